@@ -1,0 +1,27 @@
+# The core: control, OA measurement, plant model, engine state machine and the
+# simulated-time shot driver. It knows nothing of LCM, threads or files.
+add_library(retherm_core STATIC
+  src/aom_curve.cc
+  src/discrete_filter.cc
+  src/engine.cc
+  src/engine_config.cc
+  src/engine_state.cc
+  src/grueneisen.cc
+  src/laser.cc
+  src/oa_averager.cc
+  src/oa_calibration.cc
+  src/oa_probe.cc
+  src/pid.cc
+  src/shot.cc
+  src/shot_simulation.cc
+  src/supervisor.cc
+  src/thermal_site.cc
+)
+target_include_directories(retherm_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
+                                        PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(retherm_core PUBLIC Eigen3::Eigen)
+
+# The TOML config reader (files and parsing live outside the core).
+add_library(retherm_config STATIC src/config_toml.cc)
+target_include_directories(retherm_config PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(retherm_config PUBLIC retherm_core PRIVATE tomlplusplus::tomlplusplus)

@@ -1,0 +1,190 @@
+#include <pybind11/numpy.h>
+#include <pybind11/stl.h>
+
+#include "bindings.h"
+#include "retherm/engine/aom_curve.h"
+#include "retherm/engine/engine.h"
+#include "retherm/engine/engine_config.h"
+#include "retherm/engine/shot.h"
+#include "retherm/engine/supervisor.h"
+
+namespace retherm::bindings {
+namespace {
+
+// The trace as a dict of numpy arrays (t_ms, temperature_c, reference_c, power_mw, state).
+py::dict TraceToDict(const std::vector<engine::TracePoint>& trace) {
+  const py::ssize_t n = static_cast<py::ssize_t>(trace.size());
+  py::array_t<double> t(n), temp(n), ref(n), p(n);
+  py::array_t<int> st(n);
+  auto tm = t.mutable_unchecked<1>();
+  auto te = temp.mutable_unchecked<1>();
+  auto re = ref.mutable_unchecked<1>();
+  auto po = p.mutable_unchecked<1>();
+  auto s = st.mutable_unchecked<1>();
+  for (py::ssize_t i = 0; i < n; ++i) {
+    tm(i) = trace[i].t_ms;
+    te(i) = trace[i].temperature_c;
+    re(i) = trace[i].reference_c;
+    po(i) = trace[i].power_mw;
+    s(i) = static_cast<int>(trace[i].state);
+  }
+  py::dict d;
+  d["t_ms"] = t;
+  d["temperature_c"] = temp;
+  d["reference_c"] = ref;
+  d["power_mw"] = p;
+  d["state"] = st;
+  return d;
+}
+
+}  // namespace
+
+void DefineEngine(py::module_& m) {
+  using namespace retherm::engine;
+  py::class_<AomCurve>(m, "AomCurve", "P(v) = power_full_drive_mw * sin^2(pi/2 v).")
+      .def(py::init<>())
+      .def(py::init([](double p) { return AomCurve{p}; }), py::arg("power_full_drive_mw"))
+      .def_readwrite("power_full_drive_mw", &AomCurve::power_full_drive_mw)
+      .def("Validate", &AomCurve::Validate)
+      .def("PowerMw", &AomCurve::PowerMw, py::arg("drive_level"))
+      .def("DriveLevel", &AomCurve::DriveLevel, py::arg("power_mw"));
+
+  py::enum_<EngineState>(m, "EngineState")
+      .value("kIdle", EngineState::kIdle)
+      .value("kCalibrating", EngineState::kCalibrating)
+      .value("kControlling", EngineState::kControlling)
+      .value("kDone", EngineState::kDone)
+      .value("kFault", EngineState::kFault);
+  py::enum_<Fault>(m, "Fault")
+      .value("kNone", Fault::kNone)
+      .value("kOaTimeout", Fault::kOaTimeout)
+      .value("kNonFinite", Fault::kNonFinite)
+      .value("kOverTemperature", Fault::kOverTemperature)
+      .value("kIrradiationTime", Fault::kIrradiationTime)
+      .value("kCalibration", Fault::kCalibration)
+      .value("kDeadline", Fault::kDeadline)
+      .value("kAborted", Fault::kAborted);
+
+  py::class_<PrefilterConfig>(m, "PrefilterConfig")
+      .def(py::init<>())
+      .def_readwrite("num", &PrefilterConfig::num)
+      .def_readwrite("den", &PrefilterConfig::den)
+      .def("Validate", &PrefilterConfig::Validate);
+  py::class_<LimitsConfig>(m, "LimitsConfig")
+      .def(py::init<>())
+      .def_readwrite("power_max_mw", &LimitsConfig::power_max_mw)
+      .def_readwrite("temperature_max_c", &LimitsConfig::temperature_max_c)
+      .def_readwrite("irradiation_max_ms", &LimitsConfig::irradiation_max_ms)
+      .def("Validate", &LimitsConfig::Validate);
+  py::class_<CalibrationConfig>(m, "CalibrationConfig")
+      .def(py::init<>())
+      .def_readwrite("start_temperature_c", &CalibrationConfig::start_temperature_c)
+      .def_readwrite("samples", &CalibrationConfig::samples)
+      .def_readwrite("max_relative_spread", &CalibrationConfig::max_relative_spread)
+      .def_readwrite("grueneisen", &CalibrationConfig::grueneisen)
+      .def_readwrite("average_window", &CalibrationConfig::average_window)
+      .def("Validate", &CalibrationConfig::Validate);
+  py::class_<SupervisorConfig>(m, "SupervisorConfig")
+      .def(py::init<>())
+      .def_readwrite("oa_timeout_ms", &SupervisorConfig::oa_timeout_ms)
+      .def_readwrite("step_gap_max_ms", &SupervisorConfig::step_gap_max_ms)
+      .def("Validate", &SupervisorConfig::Validate);
+  py::class_<EngineConfig>(m, "EngineConfig", "The whole engine configuration.")
+      .def(py::init<>())
+      .def_readwrite("ts_s", &EngineConfig::ts_s)
+      .def_readwrite("pid", &EngineConfig::pid)
+      .def_readwrite("prefilter", &EngineConfig::prefilter)
+      .def_readwrite("limits", &EngineConfig::limits)
+      .def_readwrite("calibration", &EngineConfig::calibration)
+      .def_readwrite("aom", &EngineConfig::aom)
+      .def_readwrite("supervisor", &EngineConfig::supervisor)
+      .def_readwrite("source", &EngineConfig::source)
+      .def_readwrite("provenance", &EngineConfig::provenance)
+      .def("Validate", &EngineConfig::Validate)
+      .def_static("Paper", &EngineConfig::Paper);
+
+  py::class_<ShotRequest>(m, "ShotRequest")
+      .def(py::init<>())
+      .def(py::init([](std::int64_t shot_id, double aim_c, double duration_ms, double max_irradiation_ms,
+                       double start_temperature_c) {
+             return ShotRequest{shot_id, aim_c, duration_ms, max_irradiation_ms, start_temperature_c};
+           }),
+           py::arg("shot_id") = 1, py::arg("aim_c") = 40.0, py::arg("duration_ms") = 100.0,
+           py::arg("max_irradiation_ms") = 0.0, py::arg("start_temperature_c") = 0.0)
+      .def_readwrite("shot_id", &ShotRequest::shot_id)
+      .def_readwrite("aim_c", &ShotRequest::aim_c)
+      .def_readwrite("duration_ms", &ShotRequest::duration_ms)
+      .def_readwrite("max_irradiation_ms", &ShotRequest::max_irradiation_ms)
+      .def_readwrite("start_temperature_c", &ShotRequest::start_temperature_c);
+  m.def("ValidateShotRequest", &ValidateShotRequest, py::arg("request"), py::arg("config"));
+  m.def("ResolveShotRequest", &ResolveShotRequest, py::arg("request"), py::arg("config"));
+
+  py::class_<ShotMetrics>(m, "ShotMetrics", "The paper's metrics of one shot (Sec. 4).")
+      .def(py::init<>())
+      .def_readonly("t_rise_ms", &ShotMetrics::t_rise_ms)
+      .def_readonly("overshoot_pct", &ShotMetrics::overshoot_pct)
+      .def_readonly("t_ratio_pct", &ShotMetrics::t_ratio_pct)
+      .def_readonly("peak_temperature_c", &ShotMetrics::peak_temperature_c)
+      .def_readonly("peak_power_mw", &ShotMetrics::peak_power_mw)
+      .def_readonly("energy_mj", &ShotMetrics::energy_mj)
+      .def_readonly("samples", &ShotMetrics::samples);
+  py::class_<ShotMetricsAccumulator>(m, "ShotMetricsAccumulator")
+      .def(py::init<>())
+      .def("Begin", &ShotMetricsAccumulator::Begin, py::arg("aim_c"), py::arg("ts_s"))
+      .def("Add", &ShotMetricsAccumulator::Add, py::arg("temperature_c"), py::arg("power_mw"))
+      .def("Finish", &ShotMetricsAccumulator::Finish);
+
+  py::class_<SupervisorInput>(m, "SupervisorInput")
+      .def(py::init<>())
+      .def_readwrite("now_us", &SupervisorInput::now_us)
+      .def_readwrite("last_sample_us", &SupervisorInput::last_sample_us)
+      .def_readwrite("armed_us", &SupervisorInput::armed_us)
+      .def_readwrite("previous_step_us", &SupervisorInput::previous_step_us)
+      .def_readwrite("max_sample_temperature_c", &SupervisorInput::max_sample_temperature_c)
+      .def_readwrite("values_finite", &SupervisorInput::values_finite)
+      .def_readwrite("irradiation_ms", &SupervisorInput::irradiation_ms)
+      .def_readwrite("irradiation_cap_ms", &SupervisorInput::irradiation_cap_ms)
+      .def_readwrite("check_temperature", &SupervisorInput::check_temperature);
+  py::class_<Supervisor>(m, "Supervisor", "The safety supervisor of an active shot.")
+      .def(py::init<const SupervisorConfig&, const LimitsConfig&>(), py::arg("supervisor"), py::arg("limits"))
+      .def("Check", &Supervisor::Check, py::arg("input"))
+      .def("reason", &Supervisor::reason);
+
+  py::class_<StepOutput>(m, "StepOutput")
+      .def_readonly("power_mw", &StepOutput::power_mw)
+      .def_readonly("drive_level", &StepOutput::drive_level)
+      .def_readonly("state", &StepOutput::state)
+      .def_readonly("temperature_c", &StepOutput::temperature_c)
+      .def_readonly("reference_c", &StepOutput::reference_c)
+      .def_readonly("samples", &StepOutput::samples)
+      .def_readonly("shot_ended", &StepOutput::shot_ended);
+
+  py::class_<ShotRecord>(m, "ShotRecord", "Everything about the current or last shot.")
+      .def_readonly("request", &ShotRecord::request)
+      .def_readonly("metrics", &ShotRecord::metrics)
+      .def_readonly("fault", &ShotRecord::fault)
+      .def_property_readonly("reason", [](const ShotRecord& r) { return std::string(r.reason.data()); })
+      .def_property_readonly("trace", [](const ShotRecord& r) { return TraceToDict(r.trace); })
+      .def_readonly("trace_truncated", &ShotRecord::trace_truncated)
+      .def_readonly("ended", &ShotRecord::ended)
+      .def_readonly("calibration_scale", &ShotRecord::calibration_scale)
+      .def_readonly("calibration_spread", &ShotRecord::calibration_spread);
+
+  py::class_<Engine>(m, "Engine", "The 1 kHz closed-loop engine, driven by the caller's clock.")
+      .def(py::init<const EngineConfig&>(), py::arg("config"))
+      .def("StartShot", &Engine::StartShot, py::arg("request"), py::arg("now_us"))
+      .def("PushOaSample", &Engine::PushOaSample, py::arg("sample"))
+      .def("Step", &Engine::Step, py::arg("now_us"))
+      .def("Abort", &Engine::Abort)
+      .def("Reset", &Engine::Reset)
+      .def("state", &Engine::state)
+      .def("fault", &Engine::fault)
+      .def("fault_reason", &Engine::fault_reason)
+      .def("record", &Engine::record, py::return_value_policy::reference_internal)
+      .def("config", &Engine::config, py::return_value_policy::reference_internal)
+      .def("oa_samples_received", &Engine::oa_samples_received)
+      .def("oa_samples_lost", &Engine::oa_samples_lost)
+      .def("oa_samples_dropped", &Engine::oa_samples_dropped);
+}
+
+}  // namespace retherm::bindings

@@ -1,0 +1,137 @@
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "retherm/control/discrete_filter.h"
+#include "retherm/control/pid.h"
+#include "retherm/engine/engine_config.h"
+#include "retherm/engine/engine_state.h"
+#include "retherm/engine/shot.h"
+#include "retherm/engine/supervisor.h"
+#include "retherm/oa/oa_averager.h"
+#include "retherm/oa/oa_calibration.h"
+#include "retherm/oa/oa_sample.h"
+
+namespace retherm::engine {
+
+/// The command of one control step.
+struct StepOutput {
+  double power_mw = 0.0;         ///< treatment power, always in [0, power_max_mw]
+  double drive_level = 0.0;      ///< AOM drive for power_mw, [0, 1]
+  EngineState state = EngineState::kIdle;
+  double temperature_c = 0.0;    ///< this step's measurement (NaN before calibration)
+  double reference_c = 0.0;      ///< prefiltered reference, absolute degC (NaN if none)
+  int samples = 0;               ///< OA samples processed in this step
+  bool shot_ended = false;       ///< the shot ended (DONE or FAULT) in this step
+};
+
+/// One row of a shot's 1 kHz trace.
+struct TracePoint {
+  float t_ms = 0.0f;             ///< ms from loop start (negative while calibrating)
+  float temperature_c = 0.0f;
+  float reference_c = 0.0f;
+  float power_mw = 0.0f;
+  EngineState state = EngineState::kIdle;
+};
+
+/// Everything about the current or last shot.
+struct ShotRecord {
+  ShotRequest request;           ///< with defaults resolved
+  ShotMetrics metrics;           ///< valid once ended
+  Fault fault = Fault::kNone;
+  std::array<char, 192> reason{};///< fault reason, NUL-terminated
+  std::vector<TracePoint> trace; ///< capacity reserved at construction
+  bool trace_truncated = false;
+  bool ended = false;
+  double calibration_scale = 0.0;
+  double calibration_spread = 0.0;
+};
+
+/// The 1 kHz closed-loop engine: OA ingestion, per-site calibration,
+/// averaging, reference prefilter, PID with anti-windup, power clamp, AOM
+/// drive, and the safety supervisor, as one state machine
+///
+///   IDLE -> CALIBRATING -> CONTROLLING -> DONE,  any active state -> FAULT.
+///
+/// The engine knows no clock, thread or transport: the caller pushes OA
+/// samples (stamped with their receipt time) and calls Step() once per
+/// sample period with the current time. PushOaSample(), StartShot(), Step(),
+/// Abort() and Reset() neither allocate, lock, throw nor do I/O.
+///
+/// Timing: the samples pushed since the previous step are processed in
+/// Step(); while calibrating they calibrate the site (laser off); once the
+/// calibration is complete the loop starts in that same step (k = 0, the
+/// measurement being the mean of the newest samples) and the command of step
+/// k is meant to be applied at once and held until step k + 1.
+class Engine {
+ public:
+  static constexpr int kPendingCapacity = 64;
+
+  /// Validates a copy of `config` (throws std::invalid_argument).
+  explicit Engine(const EngineConfig& config);
+
+  /// Start a shot. `request` must have passed ValidateShotRequest(); the
+  /// engine re-checks the essentials and returns false (and does nothing)
+  /// if the request is unusable or the engine is not IDLE or DONE.
+  [[nodiscard]] bool StartShot(const ShotRequest& request, std::int64_t now_us) noexcept;
+
+  /// Queue one received OA sample for the next Step().
+  void PushOaSample(const oa::OaSample& sample) noexcept;
+
+  /// One control period at time `now_us`.
+  [[nodiscard]] StepOutput Step(std::int64_t now_us) noexcept;
+
+  /// Operator abort: an active shot ends in FAULT (kAborted), laser off.
+  void Abort() noexcept;
+
+  /// Clear a latched fault or a finished shot: back to IDLE. Returns false
+  /// (and does nothing) while a shot is active.
+  bool Reset() noexcept;
+
+  EngineState state() const { return state_; }
+  /// The latched fault while in FAULT, else Fault::kNone.
+  Fault fault() const { return state_ == EngineState::kFault ? record_.fault : Fault::kNone; }
+  const char* fault_reason() const { return state_ == EngineState::kFault ? record_.reason.data() : ""; }
+  const ShotRecord& record() const { return record_; }
+  const EngineConfig& config() const { return config_; }
+  std::int64_t oa_samples_received() const { return oa_received_; }
+  std::int64_t oa_samples_lost() const { return oa_lost_; }
+  std::int64_t oa_samples_dropped() const { return oa_dropped_; }
+
+ private:
+  void LatchFault(Fault fault, const char* reason) noexcept;
+  void EndShot() noexcept;
+  void Record(const StepOutput& out) noexcept;
+  StepOutput Off(double temperature_c) const noexcept;
+  /// Convert this step's samples to temperatures into the averager.
+  void ConvertPending(double* max_c, bool* finite) noexcept;
+
+  EngineConfig config_;
+  control::Pid pid_;
+  control::DiscreteFilter prefilter_;
+  oa::OaCalibration calibration_;
+  oa::OaAverager averager_;
+  Supervisor supervisor_;
+  ShotMetricsAccumulator metrics_;
+
+  EngineState state_ = EngineState::kIdle;
+  ShotRecord record_;
+  std::array<oa::OaSample, kPendingCapacity> pending_{};
+  int pending_head_ = 0, pending_count_ = 0;
+  std::int64_t last_seq_ = -1;
+  std::int64_t last_sample_us_ = -1;
+  std::int64_t previous_step_us_ = -1;
+  std::int64_t armed_us_ = 0;
+  int steps_ = 0;                  // steps since the shot started
+  int loop_start_step_ = -1;       // value of steps_ at loop start
+  int k_ = 0;                      // control step index since loop start
+  int steps_planned_ = 0;
+  double irradiation_ms_ = 0.0;
+  double rise_c_ = 0.0;            // aim - start, degC
+  double last_temperature_c_ = 0.0;
+  std::int64_t oa_received_ = 0, oa_lost_ = 0, oa_dropped_ = 0;
+};
+
+}  // namespace retherm::engine

@@ -1,0 +1,70 @@
+#pragma once
+
+#include <string>
+
+#include "retherm/control/pid.h"
+#include "retherm/engine/aom_curve.h"
+#include "retherm/oa/grueneisen.h"
+
+#include <vector>
+
+namespace retherm::engine {
+
+/// [prefilter]: the reference prefilter W_R(z) (descending powers of z).
+/// num = [1], den = [1] is no prefilter.
+struct PrefilterConfig {
+  std::vector<double> num{1.0};
+  std::vector<double> den{1.0};
+  void Validate() const;
+};
+
+/// [limits]: the hard safety limits.
+struct LimitsConfig {
+  double power_max_mw = 120.0;          ///< never commanded above this
+  double temperature_max_c = 70.0;      ///< measured T above this is a fault
+  double irradiation_max_ms = 1000.0;   ///< no shot irradiates longer
+  void Validate() const;
+};
+
+/// [calibration]: the per-site OA calibration.
+struct CalibrationConfig {
+  double start_temperature_c = 20.0;  ///< default known start temperature
+  int samples = 9;                    ///< OA samples with the laser off (9 = 3 ms)
+  double max_relative_spread = 0.2;   ///< std/mean of normalised amplitudes
+  oa::GrueneisenModel grueneisen;     ///< Gamma(T) = offset + slope_per_c T
+  int average_window = 3;             ///< OA samples averaged per control step
+  void Validate() const;
+};
+
+/// [supervisor]: fault detection thresholds.
+struct SupervisorConfig {
+  double oa_timeout_ms = 2.0;   ///< no OA sample for longer than this: fault
+  double step_gap_max_ms = 5.0; ///< control steps further apart than this: fault
+  void Validate() const;
+};
+
+/// The whole engine configuration ([controller], [pid], [prefilter],
+/// [limits], [calibration], [aom], [supervisor]).
+struct EngineConfig {
+  double ts_s = 1e-3;                  ///< [controller] sample time, s
+  control::PidConfig pid;              ///< [pid]; its ts_s and limits follow the above
+  PrefilterConfig prefilter;
+  LimitsConfig limits;
+  CalibrationConfig calibration;
+  AomCurve aom;
+  SupervisorConfig supervisor;
+  std::string source;                  ///< where it was loaded from (for messages)
+  std::string provenance;              ///< [provenance] as TOML text, informational
+
+  /// Copies ts_s and [0, power_max_mw] into `pid`, then validates every
+  /// section and the cross-field rules (e.g. the AOM must reach power_max_mw).
+  /// Throws std::invalid_argument naming the field, its value and the range.
+  void Validate();
+
+  /// The paper's controller (Sec. 3): Kp = 2.0673 mW/degC, Ti = 9.1690e-5 min,
+  /// Td = -8.3629e-6 min, trapezoidal integrator, backward-difference
+  /// derivative, integral sum correction, W_R as prefilter, 120 mW, 1 ms.
+  static EngineConfig Paper();
+};
+
+}  // namespace retherm::engine

@@ -1,0 +1,56 @@
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "retherm/engine/engine.h"
+#include "retherm/plant/oa_probe.h"
+#include "retherm/plant/thermal_site.h"
+
+namespace retherm::sim {
+
+/// Options of a simulated shot.
+struct ShotSimulationOptions {
+  int oa_per_step = 3;            ///< OA pulses per control period (3 kHz / 1 kHz)
+  double idle_ms_before = 0.0;    ///< laser-off time before the shot request
+  double extra_ms_after = 0.0;    ///< time simulated after the shot ends
+  /// Drop the OA pulse with this index (0-based, counted from the start), to
+  /// test loss; -1 drops none.
+  std::int64_t drop_pulse = -1;
+  /// Stop delivering OA pulses from this pulse index on (-1: never).
+  std::int64_t stop_pulses_at = -1;
+};
+
+/// The outcome of a simulated shot: the engine's record and the true state.
+struct ShotSimulationResult {
+  engine::ShotRecord record;
+  std::vector<double> t_ms;            ///< per control step, ms from loop start
+  std::vector<double> true_temperature_c;
+  std::vector<double> measured_temperature_c;
+  std::vector<double> power_mw;
+  std::vector<int> state;
+};
+
+/// Runs one shot through exactly the engine code on a simulated site, in
+/// simulated time, with the timing convention of the paper's identified
+/// model: the OA probe fires `oa_per_step` times per period (at the end of
+/// each third of it), the engine steps at the end of each period on the
+/// samples of that period, and its command is applied at once and held for
+/// the next period; the site is integrated exactly between pulses.
+/// Deterministic for a given probe seed.
+ShotSimulationResult SimulateShot(const engine::EngineConfig& config,
+                                  const plant::ThermalSiteParams& site,
+                                  const plant::OaProbeParams& probe,
+                                  const engine::ShotRequest& request,
+                                  const ShotSimulationOptions& options = {});
+
+/// The metrics of many noise-free shots at once (one per (tau, kappa, aim)
+/// triple), for design searches: returns rows of
+/// [t_rise_ms, overshoot_pct, t_ratio_pct, peak_power_mw, fault].
+std::vector<std::array<double, 5>> SimulateShotMetrics(
+    const engine::EngineConfig& config, const std::vector<double>& tau_ms,
+    const std::vector<double>& kappa_c_per_mw, const std::vector<double>& aim_c,
+    double duration_ms);
+
+}  // namespace retherm::sim

@@ -1,0 +1,275 @@
+#include "retherm/io/config_toml.h"
+
+#include <cmath>
+#include <fstream>
+#include <iomanip>
+#include <set>
+#include <sstream>
+#include <stdexcept>
+#include <toml++/toml.h>
+
+namespace retherm::io {
+namespace {
+
+using engine::EngineConfig;
+
+std::string Fmt(double v) {
+  std::ostringstream s;
+  s << std::setprecision(17) << v;
+  std::string t = s.str();
+  if (t.find_first_of(".eEn") == std::string::npos) t += ".0";  // keep it a TOML float
+  return t;
+}
+
+class Reader {
+ public:
+  Reader(const toml::table& root, std::string source) : root_(root), source_(std::move(source)) {}
+
+  const toml::table& Section(const std::string& name) {
+    const toml::node* n = root_.get(name);
+    if (!n) Fail("missing section [" + name + "]");
+    if (!n->is_table()) Fail("[" + name + "] must be a table");
+    return *n->as_table();
+  }
+
+  double Number(const toml::table& t, const std::string& section, const std::string& key) {
+    const toml::node* n = t.get(key);
+    const std::string field = section + "." + key;
+    if (!n) Fail("missing field " + field);
+    if (auto f = n->value<double>()) {
+      if (!std::isfinite(*f)) Fail(field + " = " + Fmt(*f) + " is invalid: must be a finite number");
+      return *f;
+    }
+    Fail(field + " must be a number");
+  }
+
+  int Integer(const toml::table& t, const std::string& section, const std::string& key) {
+    const toml::node* n = t.get(key);
+    const std::string field = section + "." + key;
+    if (!n) Fail("missing field " + field);
+    if (!n->is_integer()) Fail(field + " must be an integer");
+    return static_cast<int>(*n->value<int64_t>());
+  }
+
+  std::string String(const toml::table& t, const std::string& section, const std::string& key) {
+    const toml::node* n = t.get(key);
+    const std::string field = section + "." + key;
+    if (!n) Fail("missing field " + field);
+    if (!n->is_string()) Fail(field + " must be a string");
+    return *n->value<std::string>();
+  }
+
+  std::vector<double> Array(const toml::table& t, const std::string& section, const std::string& key) {
+    const toml::node* n = t.get(key);
+    const std::string field = section + "." + key;
+    if (!n) Fail("missing field " + field);
+    if (!n->is_array()) Fail(field + " must be an array of numbers");
+    std::vector<double> v;
+    for (const toml::node& e : *n->as_array()) {
+      auto f = e.value<double>();
+      if (!f) Fail(field + " must be an array of numbers");
+      v.push_back(*f);
+    }
+    return v;
+  }
+
+  void OnlyKeys(const toml::table& t, const std::string& section, const std::set<std::string>& allowed) {
+    for (const auto& [k, v] : t) {
+      const std::string key(k.str());
+      if (!allowed.count(key)) {
+        std::string list;
+        for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + a;
+        Fail("unknown field " + section + "." + key + " (allowed: " + list + ")");
+      }
+    }
+  }
+
+  [[noreturn]] void Fail(const std::string& what) const {
+    throw std::invalid_argument(source_ + ": " + what);
+  }
+  const std::string& source() const { return source_; }
+
+ private:
+  const toml::table& root_;
+  std::string source_;
+};
+
+template <typename Enum>
+Enum ParseEnum(const Reader& r, const std::string& field, const std::string& value,
+               const std::vector<std::pair<const char*, Enum>>& options) {
+  std::string list;
+  for (const auto& [name, e] : options) {
+    if (value == name) return e;
+    list += (list.empty() ? "" : ", ") + std::string(name);
+  }
+  r.Fail(field + " = \"" + value + "\" is invalid: must be one of " + list);
+}
+
+}  // namespace
+
+EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& source) {
+  toml::table root;
+  try {
+    root = toml::parse(toml_text, source);
+  } catch (const toml::parse_error& e) {
+    std::ostringstream s;
+    s << source << ":" << e.source().begin.line << ":" << e.source().begin.column << ": TOML syntax error: "
+      << e.description();
+    throw std::invalid_argument(s.str());
+  }
+  Reader r(root, source);
+  for (const auto& [k, v] : root) {
+    static const std::set<std::string> kSections{"controller", "pid",        "prefilter", "limits",
+                                                 "calibration", "aom",       "supervisor", "provenance"};
+    if (!kSections.count(std::string(k.str()))) {
+      r.Fail("unknown section [" + std::string(k.str()) +
+             "] (allowed: controller, pid, prefilter, limits, calibration, aom, supervisor, provenance)");
+    }
+  }
+  EngineConfig c;
+  c.source = source;
+
+  const toml::table& ctl = r.Section("controller");
+  r.OnlyKeys(ctl, "controller", {"ts_s", "type"});
+  c.ts_s = r.Number(ctl, "controller", "ts_s");
+  const std::string type = r.String(ctl, "controller", "type");
+  if (type != "pid") r.Fail("controller.type = \"" + type + "\" is invalid: must be one of pid");
+
+  const toml::table& pid = r.Section("pid");
+  r.OnlyKeys(pid, "pid", {"kp_mw_per_c", "ti_s", "td_s", "integrator", "derivative", "anti_windup", "tt_s"});
+  c.pid.kp_mw_per_c = r.Number(pid, "pid", "kp_mw_per_c");
+  c.pid.ti_s = r.Number(pid, "pid", "ti_s");
+  c.pid.td_s = r.Number(pid, "pid", "td_s");
+  c.pid.integrator = ParseEnum<control::IntegratorForm>(
+      r, "pid.integrator", r.String(pid, "pid", "integrator"),
+      {{"trapezoidal", control::IntegratorForm::kTrapezoidal},
+       {"forward_euler", control::IntegratorForm::kForwardEuler},
+       {"backward_euler", control::IntegratorForm::kBackwardEuler}});
+  c.pid.derivative = ParseEnum<control::DerivativeForm>(
+      r, "pid.derivative", r.String(pid, "pid", "derivative"),
+      {{"backward_difference", control::DerivativeForm::kBackwardDifference}});
+  c.pid.anti_windup = ParseEnum<control::AntiWindup>(
+      r, "pid.anti_windup", r.String(pid, "pid", "anti_windup"),
+      {{"integral_sum_correction", control::AntiWindup::kIntegralSumCorrection},
+       {"back_calculation", control::AntiWindup::kBackCalculation},
+       {"none", control::AntiWindup::kNone}});
+  if (c.pid.anti_windup == control::AntiWindup::kBackCalculation) {
+    c.pid.tt_s = r.Number(pid, "pid", "tt_s");
+  } else if (pid.get("tt_s")) {
+    c.pid.tt_s = r.Number(pid, "pid", "tt_s");
+  }
+
+  const toml::table& pf = r.Section("prefilter");
+  r.OnlyKeys(pf, "prefilter", {"num", "den"});
+  c.prefilter.num = r.Array(pf, "prefilter", "num");
+  c.prefilter.den = r.Array(pf, "prefilter", "den");
+
+  const toml::table& lim = r.Section("limits");
+  r.OnlyKeys(lim, "limits", {"power_max_mw", "temperature_max_c", "irradiation_max_ms"});
+  c.limits.power_max_mw = r.Number(lim, "limits", "power_max_mw");
+  c.limits.temperature_max_c = r.Number(lim, "limits", "temperature_max_c");
+  c.limits.irradiation_max_ms = r.Number(lim, "limits", "irradiation_max_ms");
+
+  const toml::table& cal = r.Section("calibration");
+  r.OnlyKeys(cal, "calibration",
+             {"start_temperature_c", "samples", "max_relative_spread", "grueneisen_offset", "grueneisen_slope_per_c",
+              "average_window"});
+  c.calibration.start_temperature_c = r.Number(cal, "calibration", "start_temperature_c");
+  c.calibration.samples = r.Integer(cal, "calibration", "samples");
+  c.calibration.max_relative_spread = r.Number(cal, "calibration", "max_relative_spread");
+  c.calibration.grueneisen.offset = r.Number(cal, "calibration", "grueneisen_offset");
+  c.calibration.grueneisen.slope_per_c = r.Number(cal, "calibration", "grueneisen_slope_per_c");
+  c.calibration.average_window = r.Integer(cal, "calibration", "average_window");
+
+  const toml::table& aom = r.Section("aom");
+  r.OnlyKeys(aom, "aom", {"curve", "power_full_drive_mw"});
+  const std::string curve = r.String(aom, "aom", "curve");
+  if (curve != "sin2") r.Fail("aom.curve = \"" + curve + "\" is invalid: must be one of sin2");
+  c.aom.power_full_drive_mw = r.Number(aom, "aom", "power_full_drive_mw");
+
+  const toml::table& sup = r.Section("supervisor");
+  r.OnlyKeys(sup, "supervisor", {"oa_timeout_ms", "step_gap_max_ms"});
+  c.supervisor.oa_timeout_ms = r.Number(sup, "supervisor", "oa_timeout_ms");
+  c.supervisor.step_gap_max_ms = r.Number(sup, "supervisor", "step_gap_max_ms");
+
+  if (const toml::node* prov = root.get("provenance")) {
+    if (!prov->is_table()) r.Fail("[provenance] must be a table");
+    std::ostringstream s;
+    s << *prov->as_table();
+    c.provenance = s.str();
+  }
+
+  try {
+    c.Validate();
+  } catch (const std::invalid_argument& e) {
+    r.Fail(e.what());
+  }
+  return c;
+}
+
+EngineConfig LoadEngineConfigFile(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) throw std::invalid_argument(path + ": cannot open the config file");
+  std::ostringstream s;
+  s << f.rdbuf();
+  if (f.bad()) throw std::invalid_argument(path + ": cannot read the config file");
+  return ParseEngineConfig(s.str(), path);
+}
+
+std::string ToToml(const EngineConfig& c) {
+  auto arr = [](const std::vector<double>& v) {
+    std::string s = "[";
+    for (size_t i = 0; i < v.size(); ++i) s += (i ? ", " : "") + Fmt(v[i]);
+    return s + "]";
+  };
+  std::ostringstream s;
+  s << "[controller]\ntype = \"pid\"\nts_s = " << Fmt(c.ts_s) << "\n\n";
+  s << "[pid]\nkp_mw_per_c = " << Fmt(c.pid.kp_mw_per_c) << "\nti_s = " << Fmt(c.pid.ti_s)
+    << "\ntd_s = " << Fmt(c.pid.td_s) << "\nintegrator = \"" << control::ToString(c.pid.integrator)
+    << "\"\nderivative = \"" << control::ToString(c.pid.derivative) << "\"\nanti_windup = \""
+    << control::ToString(c.pid.anti_windup) << "\"\n";
+  if (c.pid.anti_windup == control::AntiWindup::kBackCalculation) s << "tt_s = " << Fmt(c.pid.tt_s) << "\n";
+  s << "\n[prefilter]\nnum = " << arr(c.prefilter.num) << "\nden = " << arr(c.prefilter.den) << "\n\n";
+  s << "[limits]\npower_max_mw = " << Fmt(c.limits.power_max_mw) << "\ntemperature_max_c = "
+    << Fmt(c.limits.temperature_max_c) << "\nirradiation_max_ms = " << Fmt(c.limits.irradiation_max_ms) << "\n\n";
+  s << "[calibration]\nstart_temperature_c = " << Fmt(c.calibration.start_temperature_c)
+    << "\nsamples = " << c.calibration.samples << "\nmax_relative_spread = " << Fmt(c.calibration.max_relative_spread)
+    << "\ngrueneisen_offset = " << Fmt(c.calibration.grueneisen.offset)
+    << "\ngrueneisen_slope_per_c = " << Fmt(c.calibration.grueneisen.slope_per_c)
+    << "\naverage_window = " << c.calibration.average_window << "\n\n";
+  s << "[aom]\ncurve = \"sin2\"\npower_full_drive_mw = " << Fmt(c.aom.power_full_drive_mw) << "\n\n";
+  s << "[supervisor]\noa_timeout_ms = " << Fmt(c.supervisor.oa_timeout_ms)
+    << "\nstep_gap_max_ms = " << Fmt(c.supervisor.step_gap_max_ms) << "\n";
+  if (!c.provenance.empty()) s << "\n[provenance]\n" << c.provenance << "\n";
+  return s.str();
+}
+
+std::string Describe(const EngineConfig& c) {
+  std::ostringstream s;
+  s << std::setprecision(6);
+  s << "config: " << c.source << "\n";
+  s << "  controller  : PID, Ts = " << c.ts_s * 1e3 << " ms\n";
+  s << "  pid         : Kp = " << c.pid.kp_mw_per_c << " mW/degC, Ti = " << c.pid.ti_s * 1e3 << " ms ("
+    << c.pid.ti_s / 60.0 << " min), Td = " << c.pid.td_s * 1e3 << " ms (" << c.pid.td_s / 60.0 << " min)\n";
+  s << "                integrator " << control::ToString(c.pid.integrator) << ", derivative "
+    << control::ToString(c.pid.derivative) << ", anti-windup " << control::ToString(c.pid.anti_windup);
+  if (c.pid.anti_windup == control::AntiWindup::kBackCalculation) s << " (Tt = " << c.pid.tt_s * 1e3 << " ms)";
+  s << "\n  prefilter   : W_R(z) = [";
+  for (size_t i = 0; i < c.prefilter.num.size(); ++i) s << (i ? ", " : "") << c.prefilter.num[i];
+  s << "] / [";
+  for (size_t i = 0; i < c.prefilter.den.size(); ++i) s << (i ? ", " : "") << c.prefilter.den[i];
+  s << "]  (descending powers of z)\n";
+  s << "  limits      : P_max = " << c.limits.power_max_mw << " mW, T_max = " << c.limits.temperature_max_c
+    << " degC, irradiation <= " << c.limits.irradiation_max_ms << " ms\n";
+  s << "  calibration : " << c.calibration.samples << " OA samples at " << c.calibration.start_temperature_c
+    << " degC (spread <= " << c.calibration.max_relative_spread << "), Gamma(T) = " << c.calibration.grueneisen.offset
+    << " + " << c.calibration.grueneisen.slope_per_c << " T, mean of " << c.calibration.average_window
+    << " samples per step\n";
+  s << "  aom         : P = " << c.aom.power_full_drive_mw << " mW * sin^2(pi/2 v)\n";
+  s << "  supervisor  : OA timeout " << c.supervisor.oa_timeout_ms << " ms, step gap <= "
+    << c.supervisor.step_gap_max_ms << " ms\n";
+  if (!c.provenance.empty()) s << "  provenance  :\n" << c.provenance << "\n";
+  return s.str();
+}
+
+}  // namespace retherm::io

@@ -1,0 +1,282 @@
+#include "retherm/engine/engine.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <limits>
+
+namespace retherm::engine {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+EngineConfig ValidatedCopy(const EngineConfig& config) {
+  EngineConfig c = config;
+  c.Validate();
+  return c;
+}
+
+}  // namespace
+
+Engine::Engine(const EngineConfig& config)
+    : config_(ValidatedCopy(config)),
+      pid_(config_.pid),
+      prefilter_(config_.prefilter.num, config_.prefilter.den),
+      calibration_(config_.calibration.grueneisen, config_.calibration.samples,
+                   config_.calibration.max_relative_spread),
+      averager_(config_.calibration.average_window),
+      supervisor_(config_.supervisor, config_.limits) {
+  // Calibration needs samples/3 periods at nominal rate; leave ample margin
+  // for slow probes before the OA timeout, and the longest shot.
+  const double ts_ms = config_.ts_s * 1e3;
+  const size_t capacity = static_cast<size_t>(std::ceil(config_.limits.irradiation_max_ms / ts_ms)) +
+                          static_cast<size_t>(config_.calibration.samples) + 64;
+  record_.trace.reserve(capacity);
+}
+
+bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept {
+  if (state_ != EngineState::kIdle && state_ != EngineState::kDone) return false;
+  const ShotRequest r = ResolveShotRequest(request, config_);
+  const double ts_ms = config_.ts_s * 1e3;
+  const bool ok = r.shot_id > 0 && std::isfinite(r.aim_c) && std::isfinite(r.start_temperature_c) &&
+                  r.aim_c > r.start_temperature_c && r.aim_c < config_.limits.temperature_max_c &&
+                  std::isfinite(r.duration_ms) && r.duration_ms >= ts_ms &&
+                  std::isfinite(r.max_irradiation_ms) && r.duration_ms <= r.max_irradiation_ms &&
+                  r.max_irradiation_ms <= config_.limits.irradiation_max_ms;
+  if (!ok) return false;
+
+  record_.request = r;
+  record_.metrics = ShotMetrics{};
+  record_.fault = Fault::kNone;
+  record_.reason[0] = '\0';
+  record_.trace.clear();  // keeps the reserved capacity
+  record_.trace_truncated = false;
+  record_.ended = false;
+  record_.calibration_scale = 0.0;
+  record_.calibration_spread = 0.0;
+
+  pid_.Reset();
+  prefilter_.Reset();
+  calibration_.Begin(r.start_temperature_c);
+  averager_.Reset();
+  metrics_.Begin(r.aim_c, config_.ts_s);
+
+  pending_count_ = 0;  // samples from before the request are not used
+  armed_us_ = now_us;
+  previous_step_us_ = -1;
+  steps_ = 0;
+  loop_start_step_ = -1;
+  k_ = 0;
+  steps_planned_ = static_cast<int>(std::lround(r.duration_ms / ts_ms));
+  irradiation_ms_ = 0.0;
+  rise_c_ = r.aim_c - r.start_temperature_c;
+  last_temperature_c_ = kNaN;
+  state_ = EngineState::kCalibrating;
+  return true;
+}
+
+void Engine::PushOaSample(const oa::OaSample& sample) noexcept {
+  ++oa_received_;
+  if (last_seq_ >= 0 && sample.seq > last_seq_ + 1) oa_lost_ += sample.seq - last_seq_ - 1;
+  last_seq_ = sample.seq;
+  last_sample_us_ = sample.receipt_us;
+  if (pending_count_ == kPendingCapacity) {  // drop the oldest
+    pending_head_ = (pending_head_ + 1) % kPendingCapacity;
+    --pending_count_;
+    ++oa_dropped_;
+  }
+  pending_[(pending_head_ + pending_count_) % kPendingCapacity] = sample;
+  ++pending_count_;
+}
+
+void Engine::ConvertPending(double* max_c, bool* finite) noexcept {
+  for (int i = 0; i < pending_count_; ++i) {
+    const oa::OaSample& s = pending_[(pending_head_ + i) % kPendingCapacity];
+    const double t = calibration_.TemperatureC(s);
+    if (!std::isfinite(t)) {
+      *finite = false;
+      continue;
+    }
+    *max_c = std::max(*max_c, t);
+    averager_.Add(t);
+  }
+}
+
+StepOutput Engine::Off(double temperature_c) const noexcept {
+  StepOutput out;
+  out.power_mw = 0.0;
+  out.drive_level = 0.0;
+  out.state = state_;
+  out.temperature_c = temperature_c;
+  out.reference_c = kNaN;
+  return out;
+}
+
+void Engine::LatchFault(Fault fault, const char* reason) noexcept {
+  record_.fault = fault;
+  std::strncpy(record_.reason.data(), reason, record_.reason.size() - 1);
+  record_.reason[record_.reason.size() - 1] = '\0';
+  state_ = EngineState::kFault;
+  EndShot();
+}
+
+void Engine::EndShot() noexcept {
+  record_.metrics = metrics_.Finish();
+  const int start = loop_start_step_ >= 0 ? loop_start_step_ : steps_;
+  const double ts_ms = config_.ts_s * 1e3;
+  for (size_t i = 0; i < record_.trace.size(); ++i) {
+    record_.trace[i].t_ms = static_cast<float>((static_cast<int>(i) - start) * ts_ms);
+  }
+  record_.ended = true;
+  if (state_ != EngineState::kFault) state_ = EngineState::kDone;
+}
+
+void Engine::Record(const StepOutput& out) noexcept {
+  if (record_.trace.size() == record_.trace.capacity()) {
+    record_.trace_truncated = true;
+    return;
+  }
+  TracePoint p;
+  p.t_ms = static_cast<float>(steps_);  // fixed up relative to loop start in EndShot()
+  p.temperature_c = static_cast<float>(out.temperature_c);
+  p.reference_c = static_cast<float>(out.reference_c);
+  p.power_mw = static_cast<float>(out.power_mw);
+  p.state = out.state;
+  record_.trace.push_back(p);
+}
+
+void Engine::Abort() noexcept {
+  if (state_ == EngineState::kCalibrating || state_ == EngineState::kControlling) {
+    LatchFault(Fault::kAborted, "aborted by the operator");
+  }
+}
+
+bool Engine::Reset() noexcept {
+  if (state_ == EngineState::kCalibrating || state_ == EngineState::kControlling) return false;
+  state_ = EngineState::kIdle;
+  return true;
+}
+
+StepOutput Engine::Step(std::int64_t now_us) noexcept {
+  const double ts_ms = config_.ts_s * 1e3;
+  if (state_ != EngineState::kCalibrating && state_ != EngineState::kControlling) {
+    pending_count_ = 0;
+    previous_step_us_ = now_us;
+    return Off(kNaN);
+  }
+
+  SupervisorInput in;
+  in.now_us = now_us;
+  in.last_sample_us = last_sample_us_;
+  in.armed_us = armed_us_;
+  in.previous_step_us = previous_step_us_;
+  in.irradiation_cap_ms = record_.request.max_irradiation_ms;
+  in.irradiation_ms = irradiation_ms_;
+  in.max_sample_temperature_c = -std::numeric_limits<double>::infinity();
+  const int samples = pending_count_;
+
+  if (state_ == EngineState::kCalibrating) {
+    for (int i = 0; i < pending_count_ && !calibration_.complete(); ++i) {
+      const oa::CalibrationStatus st = calibration_.Add(pending_[(pending_head_ + i) % kPendingCapacity]);
+      if (st == oa::CalibrationStatus::kInvalidSample) {
+        in.values_finite = false;
+        break;
+      }
+      if (st == oa::CalibrationStatus::kTooScattered || st == oa::CalibrationStatus::kNonPositive) {
+        char reason[160];
+        std::snprintf(reason, sizeof reason, "OA calibration failed: %s (relative spread %.3f, limit %.3f)",
+                      oa::ToString(st), calibration_.relative_spread(), config_.calibration.max_relative_spread);
+        pending_count_ = 0;
+        LatchFault(Fault::kCalibration, reason);
+        StepOutput out = Off(kNaN);
+        out.shot_ended = true;
+        Record(out);
+        previous_step_us_ = now_us;
+        return out;
+      }
+    }
+    if (in.values_finite && calibration_.complete()) {
+      record_.calibration_scale = calibration_.scale();
+      record_.calibration_spread = calibration_.relative_spread();
+      state_ = EngineState::kControlling;
+      loop_start_step_ = steps_;
+      k_ = 0;
+      // The loop starts in this step, on the newest samples (read at T0).
+    } else {
+      const Fault f = supervisor_.Check(in);
+      StepOutput out = Off(kNaN);
+      if (f != Fault::kNone) {
+        pending_count_ = 0;
+        LatchFault(f, supervisor_.reason());
+        out = Off(kNaN);
+        out.shot_ended = true;
+      }
+      out.samples = samples;
+      pending_count_ = 0;
+      Record(out);
+      ++steps_;
+      previous_step_us_ = now_us;
+      return out;
+    }
+  }
+
+  // CONTROLLING.
+  double max_c = -std::numeric_limits<double>::infinity();
+  bool finite = in.values_finite;
+  ConvertPending(&max_c, &finite);
+  pending_count_ = 0;
+  const oa::OaAverager::Measurement m = averager_.Take();
+  in.values_finite = finite && std::isfinite(m.temperature_c);
+  in.max_sample_temperature_c = max_c;
+  in.check_temperature = true;
+
+  if (k_ >= steps_planned_) {  // planned time elapsed: laser off, shot done
+    EndShot();
+    StepOutput out = Off(m.temperature_c);
+    out.shot_ended = true;
+    out.samples = samples;
+    Record(out);
+    ++steps_;
+    previous_step_us_ = now_us;
+    return out;
+  }
+
+  in.irradiation_ms = irradiation_ms_ + ts_ms;
+  const Fault f = supervisor_.Check(in);
+  if (f != Fault::kNone) {
+    LatchFault(f, supervisor_.reason());
+    StepOutput out = Off(m.temperature_c);
+    out.shot_ended = true;
+    out.samples = samples;
+    Record(out);
+    ++steps_;
+    previous_step_us_ = now_us;
+    return out;
+  }
+
+  const double t0 = record_.request.start_temperature_c;
+  const double reference_rise_c = prefilter_.Step(rise_c_);
+  const control::PidOutput pid = pid_.Step(reference_rise_c - (m.temperature_c - t0));
+  double u = pid.u_mw;
+  if (!std::isfinite(u)) u = 0.0;
+  u = std::clamp(u, 0.0, config_.limits.power_max_mw);  // the last word on the limit
+
+  StepOutput out;
+  out.power_mw = u;
+  out.drive_level = config_.aom.DriveLevel(u);
+  out.state = state_;
+  out.temperature_c = m.temperature_c;
+  out.reference_c = t0 + reference_rise_c;
+  out.samples = samples;
+  metrics_.Add(m.temperature_c, u);
+  irradiation_ms_ += ts_ms;
+  last_temperature_c_ = m.temperature_c;
+  ++k_;
+  Record(out);
+  ++steps_;
+  previous_step_us_ = now_us;
+  return out;
+}
+
+}  // namespace retherm::engine

@@ -1,0 +1,46 @@
+#include "retherm/engine/supervisor.h"
+
+#include <cstdio>
+
+namespace retherm::engine {
+
+Supervisor::Supervisor(const SupervisorConfig& supervisor, const LimitsConfig& limits)
+    : supervisor_(supervisor), limits_(limits) {
+  supervisor_.Validate();
+  limits_.Validate();
+}
+
+Fault Supervisor::Check(const SupervisorInput& in) noexcept {
+  if (!in.values_finite) {
+    std::snprintf(reason_, sizeof reason_, "invalid OA sample or value (non-finite, or pulse energy <= 0)");
+    return Fault::kNonFinite;
+  }
+  if (in.check_temperature && in.max_sample_temperature_c > limits_.temperature_max_c) {
+    std::snprintf(reason_, sizeof reason_, "measured temperature %.2f degC above the hard limit %.2f degC",
+                  in.max_sample_temperature_c, limits_.temperature_max_c);
+    return Fault::kOverTemperature;
+  }
+  const std::int64_t since_us = in.now_us - (in.last_sample_us >= in.armed_us ? in.last_sample_us : in.armed_us);
+  if (since_us > static_cast<std::int64_t>(supervisor_.oa_timeout_ms * 1e3)) {
+    std::snprintf(reason_, sizeof reason_, "no OA sample for %.3f ms (limit %.3f ms)", since_us * 1e-3,
+                  supervisor_.oa_timeout_ms);
+    return Fault::kOaTimeout;
+  }
+  if (in.previous_step_us >= 0) {
+    const std::int64_t gap_us = in.now_us - in.previous_step_us;
+    if (gap_us > static_cast<std::int64_t>(supervisor_.step_gap_max_ms * 1e3)) {
+      std::snprintf(reason_, sizeof reason_, "control steps %.3f ms apart (limit %.3f ms)", gap_us * 1e-3,
+                    supervisor_.step_gap_max_ms);
+      return Fault::kDeadline;
+    }
+  }
+  if (in.irradiation_ms > in.irradiation_cap_ms + 1e-9) {
+    std::snprintf(reason_, sizeof reason_, "irradiation time %.3f ms exceeds the shot's cap %.3f ms",
+                  in.irradiation_ms, in.irradiation_cap_ms);
+    return Fault::kIrradiationTime;
+  }
+  reason_[0] = '\0';
+  return Fault::kNone;
+}
+
+}  // namespace retherm::engine
