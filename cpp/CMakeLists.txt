@@ -13,6 +13,7 @@ add_library(retherm_core STATIC
   src/oa_probe.cc
   src/pid.cc
   src/shot.cc
+  src/site_plant.cc
   src/shot_simulation.cc
   src/supervisor.cc
   src/thermal_site.cc

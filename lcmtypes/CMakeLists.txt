@@ -10,5 +10,8 @@ target_include_directories(retherm_lcmtypes INTERFACE $<BUILD_INTERFACE:${CMAKE_
 lcm_wrap_types(PYTHON_SOURCES retherm_lcm_py DESTINATION ${RETHERM_PY_BUILD_DIR} ${RETHERM_LCM_TYPES})
 add_custom_target(retherm_lcmtypes_py ALL DEPENDS ${retherm_lcm_py})
 if(SKBUILD)
-  install(FILES ${retherm_lcm_py} DESTINATION retherm)
+  # lcm_wrap_types also writes an __init__.py for the package; ours is the real one.
+  set(_msgs ${retherm_lcm_py})
+  list(FILTER _msgs EXCLUDE REGEX "__init__\\.py$")
+  install(FILES ${_msgs} DESTINATION retherm)
 endif()

@@ -1,6 +1,7 @@
 #include "bindings.h"
 #include "retherm/plant/laser.h"
 #include "retherm/plant/oa_probe.h"
+#include "retherm/plant/site_plant.h"
 #include "retherm/plant/thermal_site.h"
 
 namespace retherm::bindings {
@@ -45,12 +46,15 @@ void DefinePlant(py::module_& m) {
       .def(py::init<>())
       .def_readwrite("aom", &LaserParams::aom)
       .def_readwrite("watchdog_ms", &LaserParams::watchdog_ms);
-  py::class_<Laser>(m, "Laser", "Treatment laser behind its AOM, with its own watchdog.")
-      .def(py::init<const LaserParams&>(), py::arg("params"))
-      .def("Command", &Laser::Command, py::arg("drive_level"), py::arg("now_us"))
-      .def("PowerMw", &Laser::PowerMw, py::arg("now_us"))
-      .def("watchdog_tripped", &Laser::watchdog_tripped)
-      .def("watchdog_trips", &Laser::watchdog_trips);
+  py::class_<SitePlant>(m, "SitePlant", "Simulated site, laser (AOM, watchdog) and probe, exact between events.")
+      .def(py::init<const ThermalSiteParams&, const LaserParams&, const OaProbeParams&>(), py::arg("site"),
+           py::arg("laser"), py::arg("probe"))
+      .def("Command", &SitePlant::Command, py::arg("drive_level"), py::arg("now_us"))
+      .def("Pulse", &SitePlant::Pulse, py::arg("now_us"))
+      .def("temperature_c", &SitePlant::temperature_c)
+      .def("power_mw", &SitePlant::power_mw)
+      .def("watchdog_trips", &SitePlant::watchdog_trips)
+      .def("laser_on", &SitePlant::laser_on);
 }
 
 }  // namespace retherm::bindings

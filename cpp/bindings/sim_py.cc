@@ -32,19 +32,24 @@ void DefineSim(py::module_& m) {
       "SimulateShotMetrics",
       [](const engine::EngineConfig& config, const std::vector<double>& tau_ms,
          const std::vector<double>& kappa_c_per_mw, const std::vector<double>& aim_c, double duration_ms) {
-        std::vector<std::array<double, 5>> rows;
+        std::vector<std::array<double, kNumShotMetricsColumns>> rows;
         {
           py::gil_scoped_release release;
           rows = SimulateShotMetrics(config, tau_ms, kappa_c_per_mw, aim_c, duration_ms);
         }
-        py::array_t<double> out({static_cast<py::ssize_t>(rows.size()), static_cast<py::ssize_t>(5)});
+        py::array_t<double> out({static_cast<py::ssize_t>(rows.size()), static_cast<py::ssize_t>(kNumShotMetricsColumns)});
         auto o = out.mutable_unchecked<2>();
         for (size_t i = 0; i < rows.size(); ++i)
-          for (int j = 0; j < 5; ++j) o(i, j) = rows[i][j];
+          for (int j = 0; j < kNumShotMetricsColumns; ++j) o(i, j) = rows[i][j];
         return out;
       },
       py::arg("config"), py::arg("tau_ms"), py::arg("kappa_c_per_mw"), py::arg("aim_c"), py::arg("duration_ms"),
-      "Metrics of many noise-free shots: rows [t_rise_ms, overshoot_pct, t_ratio_pct, peak_power_mw, fault].");
+      "Metrics of many noise-free shots, one row per (tau, kappa, aim): columns [t_rise_ms, overshoot_pct,\n"
+      "t_ratio_pct, peak_power_mw, fault] of the measured temperature, then [t_rise_ms, overshoot_pct,\n"
+      "t_ratio_pct] of the true temperature at the control instants.");
+  m.attr("SHOT_METRICS_COLUMNS") = py::make_tuple("t_rise_ms", "overshoot_pct", "t_ratio_pct", "peak_power_mw",
+                                                  "fault", "true_t_rise_ms", "true_overshoot_pct",
+                                                  "true_t_ratio_pct");
 }
 
 }  // namespace retherm::bindings

@@ -76,7 +76,7 @@ ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plan
   return res;
 }
 
-std::vector<std::array<double, 5>> SimulateShotMetrics(const engine::EngineConfig& config,
+std::vector<std::array<double, kNumShotMetricsColumns>> SimulateShotMetrics(const engine::EngineConfig& config,
                                                       const std::vector<double>& tau_ms,
                                                       const std::vector<double>& kappa_c_per_mw,
                                                       const std::vector<double>& aim_c, double duration_ms) {
@@ -92,7 +92,8 @@ std::vector<std::array<double, 5>> SimulateShotMetrics(const engine::EngineConfi
   const std::int64_t ts_us = std::llround(ts_s * 1e6);
   const int per = 3;
   const double h_s = ts_s / per;
-  std::vector<std::array<double, 5>> rows(tau_ms.size());
+  std::vector<std::array<double, kNumShotMetricsColumns>> rows(tau_ms.size());
+  engine::ShotMetricsAccumulator truth;
   for (size_t i = 0; i < tau_ms.size(); ++i) {
     plant::ThermalSiteParams sp;
     sp.tau_ms = tau_ms[i];
@@ -112,6 +113,7 @@ std::vector<std::array<double, 5>> SimulateShotMetrics(const engine::EngineConfi
     if (!eng.StartShot(req, 0)) throw std::logic_error("engine refused a validated shot request");
     double power = 0.0;
     std::int64_t seq = 0;
+    truth.Begin(req.aim_c, ts_s);
     for (int n = 1;; ++n) {
       for (int m = 1; m <= per; ++m) {
         thermal.Advance(power, h_s);
@@ -123,12 +125,14 @@ std::vector<std::array<double, 5>> SimulateShotMetrics(const engine::EngineConfi
         eng.PushOaSample(s);
       }
       const engine::StepOutput out = eng.Step(n * ts_us);
+      if (out.state == engine::EngineState::kControlling) truth.Add(thermal.temperature_c(), out.power_mw);
       power = out.power_mw;
       if (out.shot_ended) break;
     }
     const engine::ShotRecord& r = eng.record();
+    const engine::ShotMetrics t = truth.Finish();
     rows[i] = {r.metrics.t_rise_ms, r.metrics.overshoot_pct, r.metrics.t_ratio_pct, r.metrics.peak_power_mw,
-               static_cast<double>(r.fault)};
+               static_cast<double>(r.fault), t.t_rise_ms, t.overshoot_pct, t.t_ratio_pct};
   }
   return rows;
 }

@@ -45,10 +45,22 @@ ShotSimulationResult SimulateShot(const engine::EngineConfig& config,
                                   const engine::ShotRequest& request,
                                   const ShotSimulationOptions& options = {});
 
+/// Columns of SimulateShotMetrics().
+enum ShotMetricsColumn {
+  kRiseMs = 0,        ///< t_rise of the measured (averaged OA) temperature, ms
+  kOvershootPct,      ///< M of the measured temperature, %
+  kRatioPct,          ///< T_ratio of the measured temperature, %
+  kPeakPowerMw,       ///< highest command, mW
+  kFaultCode,         ///< engine::Fault as a number (0 = none)
+  kTrueRiseMs,        ///< t_rise of the true site temperature at the control instants, ms
+  kTrueOvershootPct,  ///< M of the true temperature, %
+  kTrueRatioPct,      ///< T_ratio of the true temperature, %
+  kNumShotMetricsColumns
+};
+
 /// The metrics of many noise-free shots at once (one per (tau, kappa, aim)
-/// triple), for design searches: returns rows of
-/// [t_rise_ms, overshoot_pct, t_ratio_pct, peak_power_mw, fault].
-std::vector<std::array<double, 5>> SimulateShotMetrics(
+/// triple) through one engine, for design searches; rows of ShotMetricsColumn.
+std::vector<std::array<double, kNumShotMetricsColumns>> SimulateShotMetrics(
     const engine::EngineConfig& config, const std::vector<double>& tau_ms,
     const std::vector<double>& kappa_c_per_mw, const std::vector<double>& aim_c,
     double duration_ms);

@@ -1,0 +1,18 @@
+# Thin mains: LCM wiring, command line and threads. Output: <build>/retherm-engine, <build>/retherm-plant.
+find_package(CLI11 REQUIRED)
+find_package(Threads REQUIRED)
+
+add_library(retherm_app_support INTERFACE)
+target_include_directories(retherm_app_support INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(retherm_app_support INTERFACE retherm_core retherm_lcmtypes lcm CLI11::CLI11 Threads::Threads)
+
+foreach(app engine plant)
+  add_executable(retherm-${app} ${app}_main.cc)
+  target_link_libraries(retherm-${app} PRIVATE retherm_app_support)
+  set_target_properties(retherm-${app} PROPERTIES
+    RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}
+    # Exactly the liblcm 1.5.3 of the wheel, never the system's 1.3.1.
+    BUILD_RPATH "${RETHERM_LCM_LIBDIR}"
+    INSTALL_RPATH "${RETHERM_LCM_LIBDIR}")
+endforeach()
+target_link_libraries(retherm-engine PRIVATE retherm_config)

@@ -1,0 +1,11 @@
+#pragma once
+
+// LCM channel names of retherm (all start with RETHERM_).
+namespace retherm::apps {
+inline constexpr const char* kOaSampleChannel = "RETHERM_OA_SAMPLE";
+inline constexpr const char* kAomCommandChannel = "RETHERM_AOM_COMMAND";
+inline constexpr const char* kShotRequestChannel = "RETHERM_SHOT_REQUEST";
+inline constexpr const char* kShotResultChannel = "RETHERM_SHOT_RESULT";
+inline constexpr const char* kEngineStatusChannel = "RETHERM_ENGINE_STATUS";
+inline constexpr const char* kEngineCommandChannel = "RETHERM_ENGINE_COMMAND";
+}  // namespace retherm::apps

@@ -1,0 +1,174 @@
+// retherm-plant: one simulated irradiation site over LCM, standing in for
+// the eye, the treatment laser (AOM and watchdog) and the OA probe.
+//
+// A receive thread takes AOM commands (stamped on arrival) into a lock-free
+// queue; the main thread fires the probe at 3 kHz on absolute deadlines,
+// integrates the site exactly up to each pulse with the commands in between,
+// and publishes each OA sample.
+
+#include <csignal>
+#include <cstdio>
+#include <thread>
+
+#include <CLI/CLI.hpp>
+#include <lcm/lcm-cpp.hpp>
+
+#include "channels.h"
+#include "lcm_url.h"
+#include "realtime.h"
+#include "retherm/aom_command_t.hpp"
+#include "retherm/oa_sample_t.hpp"
+#include "retherm/plant/site_plant.h"
+#include "spsc_queue.h"
+
+namespace retherm::apps {
+namespace {
+
+std::atomic<bool> g_stop{false};
+void OnSignal(int) { g_stop.store(true); }
+
+struct AomEvent {
+  std::int64_t t_us = 0;
+  double drive_level = 0.0;
+};
+
+class CommandReceiver {
+ public:
+  explicit CommandReceiver(SpscQueue<AomEvent, 1024>* q) : q_(q) {}
+  void OnAom(const lcm::ReceiveBuffer*, const std::string&, const retherm::aom_command_t* msg) {
+    AomEvent e{MonotonicUs(), msg->drive_level};
+    if (!q_->Push(e)) ++overflow;
+    ++received;
+  }
+  std::atomic<std::int64_t> received{0}, overflow{0};
+
+ private:
+  SpscQueue<AomEvent, 1024>* q_;
+};
+
+int Run(int argc, char** argv) {
+  CLI::App app{
+      "retherm-plant: a simulated retinal site, treatment laser and OA probe. Integrates\n"
+      "tau d(dT)/dt = -dT + kappa P exactly, drives it with the AOM commands of RETHERM_AOM_COMMAND\n"
+      "(laser off after --watchdog-ms without one) and publishes OA samples on RETHERM_OA_SAMPLE.\n"
+      "Exit status: 0 after Ctrl-C/SIGTERM or --run-s, 1 on a runtime error, 2 on bad usage."};
+  plant::ThermalSiteParams site;
+  plant::LaserParams laser;
+  plant::OaProbeParams probe;
+  std::string url = kDefaultLcmUrl;
+  double rate_hz = 3000.0, run_s = 0.0;
+  bool no_realtime = false;
+  std::uint64_t seed = 1;
+  app.add_option("--tau-ms", site.tau_ms, "thermal time constant, ms")->capture_default_str();
+  app.add_option("--kappa", site.kappa_c_per_mw, "static gain, degC per mW")->capture_default_str();
+  app.add_option("--room-c", site.start_temperature_c, "start (room) temperature, degC")->capture_default_str();
+  app.add_option("--noise-c", probe.noise_c, "OA measurement noise, degC equivalent (std)")->capture_default_str();
+  app.add_option("--energy-jitter", probe.energy_jitter_rel, "relative std of the probe pulse energy")
+      ->capture_default_str();
+  app.add_option("--pulse-energy-uj", probe.pulse_energy_uj, "nominal probe pulse energy, uJ")->capture_default_str();
+  app.add_option("--site-scale", probe.site_scale, "OA amplitude per uJ per unit Grueneisen coefficient")
+      ->capture_default_str();
+  app.add_option("--seed", seed, "noise seed")->capture_default_str();
+  app.add_option("--aom-full-mw", laser.aom.power_full_drive_mw, "laser power at full AOM drive, mW")
+      ->capture_default_str();
+  app.add_option("--watchdog-ms", laser.watchdog_ms, "laser off after this long without an AOM command, ms")
+      ->capture_default_str();
+  app.add_option("--rate-hz", rate_hz, "OA probe pulse rate, Hz")->check(CLI::Range(100.0, 20000.0))->capture_default_str();
+  app.add_option("--lcm-url", url, "LCM URL (udpm on 239.255.x.y with ttl=0 only)")->capture_default_str();
+  app.add_option("--run-s", run_s, "stop by itself after this many seconds (0: run until signalled)")
+      ->check(CLI::Range(0.0, 1e7));
+  app.add_flag("--no-realtime", no_realtime, "do not ask for SCHED_FIFO");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int rc = app.exit(e);
+    return rc == 0 ? 0 : 2;
+  }
+  probe.seed = seed;
+  std::unique_ptr<plant::SitePlant> plant_model;
+  try {
+    plant_model = std::make_unique<plant::SitePlant>(site, laser, probe);
+  } catch (const std::invalid_argument& e) {
+    std::fprintf(stderr, "retherm-plant: %s\n", e.what());
+    return 2;
+  }
+  if (const std::string why = CheckLcmUrl(url); !why.empty()) {
+    std::fprintf(stderr, "retherm-plant: %s\n", why.c_str());
+    return 2;
+  }
+  lcm::LCM lcm(url);
+  if (!lcm.good()) {
+    std::fprintf(stderr, "retherm-plant: cannot open LCM at %s\n", url.c_str());
+    return 1;
+  }
+  std::signal(SIGINT, OnSignal);
+  std::signal(SIGTERM, OnSignal);
+
+  auto queue = std::make_unique<SpscQueue<AomEvent, 1024>>();
+  CommandReceiver rx(queue.get());
+  lcm.subscribe(kAomCommandChannel, &CommandReceiver::OnAom, &rx);
+  std::thread receive([&] {
+    while (!g_stop.load()) lcm.handleTimeout(50);
+  });
+
+  const RealtimeStatus rt = no_realtime ? RealtimeStatus{false, false, "NOT real-time: --no-realtime given"}
+                                        : MakeRealtime(70, false);
+  std::printf("retherm-plant: site tau %.3g ms, kappa %.3g degC/mW, room %.3g degC, noise %.3g degC, %.0f Hz probe, "
+              "watchdog %.3g ms; %s; LCM %s\n",
+              site.tau_ms, site.kappa_c_per_mw, site.start_temperature_c, probe.noise_c, rate_hz, laser.watchdog_ms,
+              rt.message.c_str(), url.c_str());
+  std::fflush(stdout);
+
+  const std::int64_t period_ns = std::llround(1e9 / rate_hz);
+  const std::int64_t start_ns = MonotonicNs();
+  const std::int64_t stop_ns = run_s > 0 ? start_ns + static_cast<std::int64_t>(run_s * 1e9) : 0;
+  std::int64_t next_ns = start_ns + period_ns;
+  std::int64_t seq = 0, watchdog_reported = 0;
+  double max_temperature_c = site.start_temperature_c;
+  std::array<uint8_t, 128> buf{};
+  retherm::oa_sample_t msg{};
+  LatencyStats stats;
+  while (!g_stop.load()) {
+    SleepUntilNs(next_ns);
+    const std::int64_t now_ns = MonotonicNs();
+    stats.Add(now_ns - next_ns);
+    if (now_ns - next_ns > period_ns) next_ns += (now_ns - next_ns) / period_ns * period_ns;
+    const std::int64_t now_us = now_ns / 1000;
+    AomEvent e;
+    while (queue->Pop(&e)) plant_model->Command(e.drive_level, std::min(e.t_us, now_us));
+    const plant::OaReading r = plant_model->Pulse(now_us);
+    max_temperature_c = std::max(max_temperature_c, plant_model->temperature_c());
+    msg.utime = now_us;
+    msg.seq = seq++;
+    msg.amplitude = r.amplitude;
+    msg.pulse_energy_uj = r.pulse_energy_uj;
+    const int n = msg.encode(buf.data(), 0, static_cast<int>(buf.size()));
+    if (n > 0) lcm.publish(kOaSampleChannel, buf.data(), static_cast<unsigned int>(n));
+    if (plant_model->watchdog_trips() > watchdog_reported) {
+      watchdog_reported = plant_model->watchdog_trips();
+      std::printf("retherm-plant: watchdog: no AOM command for %.3g ms, laser off\n", laser.watchdog_ms);
+      std::fflush(stdout);
+    }
+    next_ns += period_ns;
+    if (stop_ns && now_ns >= stop_ns) g_stop.store(true);
+  }
+  receive.join();
+  std::printf("retherm-plant: stopped after %lld OA pulses, %lld AOM commands, %lld watchdog trips; "
+              "max temperature %.2f degC; pulse latency p50 %.0f us, p99 %.0f us\n",
+              static_cast<long long>(seq), static_cast<long long>(rx.received.load()),
+              static_cast<long long>(plant_model->watchdog_trips()), max_temperature_c, stats.QuantileUs(0.5),
+              stats.QuantileUs(0.99));
+  return 0;
+}
+
+}  // namespace
+}  // namespace retherm::apps
+
+int main(int argc, char** argv) {
+  try {
+    return retherm::apps::Run(argc, argv);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "retherm-plant: %s\n", e.what());
+    return 1;
+  }
+}

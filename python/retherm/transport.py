@@ -1,0 +1,206 @@
+"""LCM transport of retherm: the channel names, the URL policy, and a client
+that talks to a running engine.
+
+The policy is the engine's: LCM over UDP multicast on a 239.255.x.y group with
+``ttl=0`` (nothing leaves this host); ``memq://`` is allowed only inside one
+process (tests).
+"""
+
+from __future__ import annotations
+
+import re
+import select
+import time
+from dataclasses import dataclass, field
+
+import lcm
+
+from retherm.aom_command_t import aom_command_t
+from retherm.engine_command_t import engine_command_t
+from retherm.engine_status_t import engine_status_t
+from retherm.shot_request_t import shot_request_t
+from retherm.shot_result_t import shot_result_t
+
+DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
+
+OA_SAMPLE = "RETHERM_OA_SAMPLE"
+AOM_COMMAND = "RETHERM_AOM_COMMAND"
+SHOT_REQUEST = "RETHERM_SHOT_REQUEST"
+SHOT_RESULT = "RETHERM_SHOT_RESULT"
+ENGINE_STATUS = "RETHERM_ENGINE_STATUS"
+ENGINE_COMMAND = "RETHERM_ENGINE_COMMAND"
+
+STATE_NAMES = {0: "IDLE", 1: "CALIBRATING", 2: "CONTROLLING", 3: "DONE", 4: "FAULT"}
+OUTCOME_NAMES = {1: "DONE", 2: "FAULT", 3: "REJECTED"}
+FAULT_NAMES = {
+    0: "none",
+    1: "oa_timeout",
+    2: "non_finite",
+    3: "over_temperature",
+    4: "irradiation_time",
+    5: "calibration",
+    6: "deadline",
+    7: "aborted",
+}
+
+_UDPM = re.compile(r"^udpm://239\.255\.(\d{1,3})\.(\d{1,3}):(\d{1,5})\?(.*)$")
+
+
+class TransportError(RuntimeError):
+    """The engine could not be reached or did not answer in time."""
+
+
+def check_lcm_url(url: str, allow_memq: bool = False) -> str:
+    """Return `url` if the project's transport policy allows it.
+
+    Raises
+    ------
+    ValueError
+        If `url` is not ``udpm://239.255.X.Y:PORT?...ttl=0...`` (or
+        ``memq://`` when `allow_memq`).
+    """
+    if allow_memq and url == "memq://":
+        return url
+    m = _UDPM.match(url)
+    if not m:
+        raise ValueError(
+            f"LCM URL {url!r} is not allowed: must be udpm://239.255.X.Y:PORT?ttl=0 "
+            "(multicast that stays on this host)"
+        )
+    a, b, port, opts = int(m[1]), int(m[2]), int(m[3]), m[4]
+    if a > 255 or b > 255 or not 0 < port < 65536:
+        raise ValueError(f"LCM URL {url!r} has an invalid group address or port")
+    if "ttl=0" not in opts.split("&"):
+        raise ValueError(f"LCM URL {url!r} must set ttl=0 so that no packet leaves this host")
+    return url
+
+
+@dataclass
+class ShotOutcome:
+    """A shot result as received: metrics, fault and the 1 kHz trace."""
+
+    shot_id: int
+    outcome: str
+    aim_c: float
+    t_rise_ms: float
+    overshoot_pct: float
+    t_ratio_pct: float
+    peak_temperature_c: float
+    peak_power_mw: float
+    energy_mj: float
+    fault: str
+    reason: str
+    trace: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_message(cls, m: shot_result_t) -> ShotOutcome:
+        import numpy as np
+
+        return cls(
+            shot_id=m.shot_id,
+            outcome=OUTCOME_NAMES.get(m.outcome, str(m.outcome)),
+            aim_c=m.aim_c,
+            t_rise_ms=m.t_rise_ms,
+            overshoot_pct=m.overshoot_pct,
+            t_ratio_pct=m.t_ratio_pct,
+            peak_temperature_c=m.peak_temperature_c,
+            peak_power_mw=m.peak_power_mw,
+            energy_mj=m.energy_mj,
+            fault=FAULT_NAMES.get(m.fault, str(m.fault)),
+            reason=m.reason,
+            trace={
+                "t_ms": np.asarray(m.t_ms, dtype=float),
+                "temperature_c": np.asarray(m.temperature_c, dtype=float),
+                "reference_c": np.asarray(m.reference_c, dtype=float),
+                "power_mw": np.asarray(m.power_mw, dtype=float),
+                "state": np.asarray(m.state, dtype=int),
+            },
+        )
+
+
+class EngineClient:
+    """Talks to a running engine over LCM: status, shots, operator commands."""
+
+    def __init__(self, url: str = DEFAULT_LCM_URL):
+        self.url = check_lcm_url(url, allow_memq=True)
+        self.lc = lcm.LCM(self.url)
+        self._results: dict[int, shot_result_t] = {}
+        self.status: engine_status_t | None = None
+        self.max_power_mw = 0.0
+        self.aom_commands = 0
+        self.lc.subscribe(SHOT_RESULT, self._on_result)
+        self.lc.subscribe(ENGINE_STATUS, self._on_status)
+        self.lc.subscribe(AOM_COMMAND, self._on_aom)
+
+    def _on_result(self, _channel, data):
+        m = shot_result_t.decode(data)
+        self._results[m.shot_id] = m
+
+    def _on_status(self, _channel, data):
+        self.status = engine_status_t.decode(data)
+
+    def _on_aom(self, _channel, data):
+        m = aom_command_t.decode(data)
+        self.aom_commands += 1
+        self.max_power_mw = max(self.max_power_mw, m.power_mw)
+
+    def spin(self, seconds: float) -> None:
+        """Handle incoming messages for `seconds`."""
+        end = time.monotonic() + seconds
+        fd = self.lc.fileno()
+        while (left := end - time.monotonic()) > 0:
+            r, _, _ = select.select([fd], [], [], min(left, 0.05))
+            if r:
+                self.lc.handle()
+
+    def wait_for_status(self, timeout_s: float = 5.0) -> engine_status_t:
+        """Wait until the engine's status arrives (the engine is up)."""
+        self.status = None
+        end = time.monotonic() + timeout_s
+        while self.status is None and time.monotonic() < end:
+            self.spin(0.05)
+        if self.status is None:
+            raise TransportError(f"no engine status on {ENGINE_STATUS} within {timeout_s} s at {self.url}")
+        return self.status
+
+    def command(self, command: int) -> None:
+        m = engine_command_t()
+        m.utime = int(time.time() * 1e6)
+        m.command = command
+        self.lc.publish(ENGINE_COMMAND, m.encode())
+
+    def reset(self) -> None:
+        """Clear a latched fault (or a finished shot)."""
+        self.command(engine_command_t.COMMAND_RESET)
+
+    def abort(self) -> None:
+        """Abort an active shot: laser off, latched fault."""
+        self.command(engine_command_t.COMMAND_ABORT)
+
+    def shot(
+        self,
+        aim_c: float,
+        duration_ms: float = 100.0,
+        max_irradiation_ms: float = 0.0,
+        start_temperature_c: float = 0.0,
+        shot_id: int | None = None,
+        timeout_s: float = 5.0,
+    ) -> ShotOutcome:
+        """Request a shot and wait for its result."""
+        req = shot_request_t()
+        req.utime = int(time.time() * 1e6)
+        req.shot_id = shot_id if shot_id is not None else int(time.time() * 1e3) % (1 << 40) + 1
+        req.aim_c = float(aim_c)
+        req.duration_ms = float(duration_ms)
+        req.max_irradiation_ms = float(max_irradiation_ms)
+        req.start_temperature_c = float(start_temperature_c)
+        self._results.pop(req.shot_id, None)
+        self.lc.publish(SHOT_REQUEST, req.encode())
+        end = time.monotonic() + timeout_s + (duration_ms + 10.0) * 1e-3
+        while req.shot_id not in self._results and time.monotonic() < end:
+            self.spin(0.02)
+        if req.shot_id not in self._results:
+            raise TransportError(
+                f"no result for shot {req.shot_id} within {timeout_s} s: is retherm-engine running on {self.url}?"
+            )
+        return ShotOutcome.from_message(self._results.pop(req.shot_id))
