@@ -1,11 +1,21 @@
 """retherm: temperature-controlled retinal laser therapy.
 
-The compiled core (`retherm._core`) and the generated LCM message modules
-(`retherm.msgs`) are built by CMake. In a development checkout they live in
-``build/python/retherm``; ``extend_path`` lets this package span both folders.
+The compiled core ``retherm._core`` (the C++ engine, PID, OA calibration,
+plant model and simulated shots, with their C++ names) is re-exported here.
+The generated LCM message modules (``retherm.oa_sample_t`` ...) and ``_core``
+are built by CMake; in a development checkout they live in
+``build/python/retherm``, which ``extend_path`` joins to this package.
 """
 
 from pkgutil import extend_path
 
 __path__ = extend_path(__path__, __name__)
 __version__ = "0.1.0"
+
+try:
+    from retherm._core import *  # noqa: F403
+    from retherm._core import EngineConfig, SimulateShot, SimulateShotMetrics  # noqa: F401
+except ImportError as e:  # pragma: no cover - only in an unbuilt checkout
+    raise ImportError(
+        "retherm._core is not built: run `make build` in the checkout (or `pip install .`)"
+    ) from e

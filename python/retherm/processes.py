@@ -1,0 +1,151 @@
+"""Start and stop the engine, the plant and lcm-logger as child processes.
+
+Every child gets its own process group; :class:`ProcessGroup` stops them all
+(SIGINT, then SIGTERM, then SIGKILL) when it is closed, when the caller gets
+Ctrl-C, or when any child dies, so that no process is ever left behind.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from retherm.transport import DEFAULT_LCM_URL, check_lcm_url
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def build_dir() -> Path:
+    """The CMake build directory with retherm-engine and retherm-plant."""
+    return Path(os.environ.get("RETHERM_BUILD_DIR", REPO / "build"))
+
+
+def executable(name: str) -> Path:
+    path = build_dir() / name
+    if not path.exists():
+        raise FileNotFoundError(f"{path} not found: run `make build` first")
+    return path
+
+
+def lcm_logger() -> str:
+    """The lcm-logger of the lcm 1.5.3 wheel (next to this interpreter)."""
+    here = Path(sys.executable).parent / "lcm-logger"
+    found = str(here) if here.exists() else shutil.which("lcm-logger")
+    if not found:
+        raise FileNotFoundError("lcm-logger not found (it ships with the lcm wheel: run `make setup`)")
+    return found
+
+
+@dataclass
+class Child:
+    name: str
+    popen: subprocess.Popen
+    log_path: Path | None
+
+
+class ProcessGroup:
+    """Children that live and die together.
+
+    Parameters
+    ----------
+    log_dir : Path, optional
+        Where each child's stdout/stderr go (``<name>.log``); else they are
+        inherited.
+    """
+
+    def __init__(self, log_dir: Path | None = None):
+        self.log_dir = Path(log_dir) if log_dir else None
+        if self.log_dir:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.children: list[Child] = []
+
+    def start(self, name: str, argv: list[str]) -> Child:
+        log_path = self.log_dir / f"{name}.log" if self.log_dir else None
+        out = open(log_path, "w") if log_path else None  # noqa: SIM115 - closed with the child
+        popen = subprocess.Popen(
+            [str(a) for a in argv],
+            stdout=out,
+            stderr=subprocess.STDOUT if out else None,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
+        )
+        if out:
+            out.close()
+        child = Child(name, popen, log_path)
+        self.children.append(child)
+        return child
+
+    def start_engine(self, config: Path | str, url: str = DEFAULT_LCM_URL, extra: list[str] | None = None) -> Child:
+        check_lcm_url(url)
+        return self.start("engine", [executable("retherm-engine"), "--config", config, "--lcm-url", url, *(extra or [])])
+
+    def start_plant(
+        self,
+        tau_ms: float,
+        kappa: float,
+        url: str = DEFAULT_LCM_URL,
+        noise_c: float = 0.0,
+        seed: int = 1,
+        room_c: float = 20.0,
+        extra: list[str] | None = None,
+        name: str = "plant",
+    ) -> Child:
+        check_lcm_url(url)
+        argv = [executable("retherm-plant"), "--tau-ms", tau_ms, "--kappa", kappa, "--noise-c", noise_c,
+                "--seed", seed, "--room-c", room_c, "--lcm-url", url, *(extra or [])]
+        return self.start(name, argv)
+
+    def start_logger(self, path: Path, url: str = DEFAULT_LCM_URL) -> Child:
+        check_lcm_url(url)
+        return self.start("lcm-logger", [lcm_logger(), f"--lcm-url={url}", "--quiet", "--force", str(path)])
+
+    def dead(self) -> list[Child]:
+        """Children that have exited."""
+        return [c for c in self.children if c.popen.poll() is not None]
+
+    def stop(self, child: Child, timeout_s: float = 3.0) -> int:
+        """Stop one child: SIGINT, then SIGTERM, then SIGKILL to its group."""
+        p = child.popen
+        for sig, wait in ((signal.SIGINT, timeout_s), (signal.SIGTERM, timeout_s), (signal.SIGKILL, timeout_s)):
+            if p.poll() is not None:
+                break
+            try:
+                os.killpg(p.pid, sig)
+            except ProcessLookupError:
+                break
+            try:
+                p.wait(wait)
+            except subprocess.TimeoutExpired:
+                continue
+        rc = p.wait()
+        if child in self.children:
+            self.children.remove(child)
+        return rc
+
+    def close(self) -> dict[str, int]:
+        """Stop every child (last started first); their exit codes by name."""
+        codes = {}
+        for child in reversed(list(self.children)):
+            codes[child.name] = self.stop(child)
+        return codes
+
+    def __enter__(self) -> ProcessGroup:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def wait_until(predicate, timeout_s: float, interval_s: float = 0.02) -> bool:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(interval_s)
+    return predicate()

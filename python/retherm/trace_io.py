@@ -1,0 +1,65 @@
+"""Reading and writing the 1 kHz shot traces as CSV.
+
+Columns: ``t_ms,temperature_c,power_mw,state,reference_c`` - ms from loop
+start (negative during calibration), measured temperature in degC, the
+commanded power in mW, the engine state name, and the prefiltered reference
+in degC (empty while calibrating).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from retherm.transport import STATE_NAMES
+
+TRACE_COLUMNS = ("t_ms", "temperature_c", "power_mw", "state", "reference_c")
+
+
+def _fmt(v: float) -> str:
+    return "" if not math.isfinite(v) else f"{v:.6g}"
+
+
+def write_trace_csv(path: Path | str, trace: dict) -> Path:
+    """Write a trace dict (arrays t_ms, temperature_c, power_mw, state, reference_c)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    n = len(trace["t_ms"])
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(TRACE_COLUMNS)
+        for i in range(n):
+            w.writerow([
+                _fmt(float(trace["t_ms"][i])),
+                _fmt(float(trace["temperature_c"][i])),
+                _fmt(float(trace["power_mw"][i])),
+                STATE_NAMES.get(int(trace["state"][i]), str(int(trace["state"][i]))),
+                _fmt(float(trace["reference_c"][i])),
+            ])
+    return path
+
+
+def read_trace_csv(path: Path | str) -> dict:
+    """Read a trace written by :func:`write_trace_csv` (state kept as names)."""
+    path = Path(path)
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        raise ValueError(f"{path}: no rows")
+    missing = [c for c in TRACE_COLUMNS if c not in rows[0]]
+    if missing:
+        raise ValueError(f"{path}: missing columns {missing} (expected {','.join(TRACE_COLUMNS)})")
+
+    def col(name):
+        return np.array([float(r[name]) if r[name] != "" else np.nan for r in rows])
+
+    return {
+        "t_ms": col("t_ms"),
+        "temperature_c": col("temperature_c"),
+        "power_mw": col("power_mw"),
+        "reference_c": col("reference_c"),
+        "state": np.array([r["state"] for r in rows]),
+    }

@@ -1,0 +1,25 @@
+# One ctest runs everything: every tests/cpp/*_test.cc is a GoogleTest
+# executable (tests discovered one by one), every tests/python/test_*.py a
+# pytest run through the project's interpreter (registered per file, as manif does).
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+file(GLOB RETHERM_GTESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/*_test.cc)
+foreach(src ${RETHERM_GTESTS})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/cpp/apps)
+  target_link_libraries(${name} PRIVATE retherm_core retherm_config GTest::gtest_main GTest::gmock)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30)
+endforeach()
+
+file(GLOB RETHERM_PYTESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/python/test_*.py)
+foreach(src ${RETHERM_PYTESTS})
+  get_filename_component(name ${src} NAME_WE)
+  add_test(NAME pytest.${name}
+           COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider ${src}
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties(pytest.${name} PROPERTIES
+    ENVIRONMENT "RETHERM_BUILD_DIR=${CMAKE_BINARY_DIR};PYTHONPATH=${PROJECT_SOURCE_DIR}/python:${RETHERM_PY_BUILD_DIR}"
+    TIMEOUT 600)
+endforeach()
