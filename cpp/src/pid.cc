@@ -39,7 +39,7 @@ void PidConfig::Validate() const {
   RequireRange("pid.ti_s", ti_s, 0.0, 1e3, true);
   RequireRange("pid.td_s", td_s, -1.0, 1.0);
   RequireRange("controller.ts_s", ts_s, 1e-5, 1.0);
-  RequireRange("pid.u_min_mw", u_min_mw, 0.0, 1e4);
+  RequireRange("pid.u_min_mw", u_min_mw, -1e4, 1e4);
   RequireRange("pid.u_max_mw", u_max_mw, u_min_mw, 1e4, true);
   if (anti_windup == AntiWindup::kBackCalculation) {
     RequireRange("pid.tt_s (back_calculation)", tt_s, ts_s, 1e3);

@@ -1,0 +1,157 @@
+"""End to end: the engine and the plant as two real processes over LCM udpm
+(ttl=0, a test-only 239.255.x.y group and port), driven by the Python client."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from retherm.processes import ProcessGroup, wait_until
+from retherm.simulation import simulate_shot
+from retherm.transport import EngineClient
+
+pytestmark = pytest.mark.lcm
+CONFIG = "config/paper_pid.toml"
+
+
+def start(group, url, tau=20.0, kappa=0.553, plant=True):
+    group.start_engine(CONFIG, url, extra=["--status-hz", "50"])
+    if plant:
+        group.start_plant(tau, kappa, url)
+    client = EngineClient(url)
+    client.wait_for_status(5.0)
+    time.sleep(0.1)
+    return client
+
+
+def test_shot_end_to_end(build_dir, lcm_url, tmp_path):
+    with ProcessGroup(tmp_path) as group:
+        client = start(group, lcm_url)
+        out = client.shot(40.0, duration_ms=150.0, shot_id=7)
+        client.spin(0.05)
+        status = client.status
+        codes = group.close()
+    assert codes == {"plant": 0, "engine": 0}, [p.read_text() for p in tmp_path.glob("*.log")]
+    assert out.outcome == "DONE", out.reason
+    assert out.shot_id == 7
+    sim = simulate_shot(None, 20.0, 0.553, 40.0, duration_ms=150.0)
+    # Two free-running clocks: the OA samples fall anywhere in the engine's
+    # period, so the measured rise differs from the lock-step simulation by a
+    # fraction of a millisecond (plus any host stall).
+    assert out.t_rise_ms == pytest.approx(sim.engine_metrics.t_rise_ms, abs=2.0)
+    assert out.overshoot_pct == pytest.approx(sim.engine_metrics.overshoot_pct, abs=2.0)
+    assert 0.0 <= out.peak_power_mw <= 120.0
+    assert client.max_power_mw <= 120.0
+    tr = out.trace
+    assert len(tr["t_ms"]) >= 150
+    assert np.all(tr["power_mw"][tr["state"] == 1] == 0.0)  # laser off while calibrating
+    assert status.oa_samples > 0 and status.cycles > 0
+    engine_log = (tmp_path / "engine.log").read_text()
+    assert "shot 7 DONE" in engine_log
+
+
+def test_plant_dies_mid_shot_engine_faults_with_laser_off(build_dir, lcm_url, tmp_path):
+    with ProcessGroup(tmp_path) as group:
+        client = start(group, lcm_url, plant=False)
+        plant = group.start_plant(15.0, 0.416, lcm_url)
+        time.sleep(0.2)
+        from retherm.shot_request_t import shot_request_t
+
+        req = shot_request_t()
+        req.shot_id, req.aim_c, req.duration_ms = 11, 50.0, 300.0
+        client.lc.publish("RETHERM_SHOT_REQUEST", req.encode())
+        client.spin(0.03)  # the shot is under way
+        group.stop(plant)  # the probe goes silent
+        assert wait_until(lambda: (client.spin(0.02), 11 in client._results)[1], 3.0)
+        res = client._results[11]
+        client.max_power_mw = 0.0
+        client.spin(0.1)  # commands after the fault
+        status = client.status
+    assert res.outcome == res.OUTCOME_FAULT
+    assert res.fault == 1, res.reason  # FAULT_OA_TIMEOUT
+    assert "no OA sample" in res.reason
+    assert client.max_power_mw == 0.0
+    assert status.state == 4 and "no OA sample" in status.fault_reason
+
+
+def test_engine_dies_mid_shot_plant_watchdog_turns_laser_off(build_dir, lcm_url, tmp_path):
+    with ProcessGroup(tmp_path) as group:
+        client = start(group, lcm_url, tau=40.0, kappa=1.0)
+        engine = next(c for c in group.children if c.name == "engine")
+        from retherm.shot_request_t import shot_request_t
+
+        req = shot_request_t()
+        req.shot_id, req.aim_c, req.duration_ms = 12, 45.0, 500.0
+        client.lc.publish("RETHERM_SHOT_REQUEST", req.encode())
+        client.spin(0.06)
+        engine.popen.kill()  # no last command: only the plant's watchdog can save the site
+        engine.popen.wait()
+        time.sleep(0.2)
+        group.close()
+    log = (tmp_path / "plant.log").read_text()
+    assert "watchdog: no AOM command for 5 ms, laser off" in log
+    assert "1 watchdog trips" in log
+
+
+def test_invalid_shot_is_rejected_with_reason(build_dir, lcm_url, tmp_path):
+    with ProcessGroup(tmp_path) as group:
+        client = start(group, lcm_url)
+        out = client.shot(85.0, duration_ms=50.0)
+        busy = client.shot(40.0, duration_ms=5000.0)
+    assert out.outcome == "REJECTED"
+    assert "shot.aim_c = 85 is invalid" in out.reason
+    assert busy.outcome == "REJECTED"
+    assert "shot.duration_ms = 5000 is invalid" in busy.reason
+
+
+def test_abort_latches_until_reset(build_dir, lcm_url, tmp_path):
+    from retherm.shot_request_t import shot_request_t
+
+    with ProcessGroup(tmp_path) as group:
+        client = start(group, lcm_url)
+        req = shot_request_t()
+        req.shot_id, req.aim_c, req.duration_ms = 21, 40.0, 500.0
+        client.lc.publish("RETHERM_SHOT_REQUEST", req.encode())
+        client.spin(0.05)
+        client.abort()
+        assert wait_until(lambda: (client.spin(0.02), 21 in client._results)[1], 3.0)
+        aborted = client._results.pop(21)
+        refused = client.shot(40.0, duration_ms=50.0)
+        client.reset()
+        client.spin(0.02)
+        again = client.shot(40.0, duration_ms=50.0)
+    assert aborted.outcome == aborted.OUTCOME_FAULT and aborted.reason == "aborted by the operator"
+    assert aborted.n < 500
+    assert refused.outcome == "REJECTED" and "send RESET first" in refused.reason
+    assert again.outcome == "DONE"
+
+
+def test_launch_starts_and_stops_everything(build_dir, lcm_url, tmp_path):
+    r = subprocess.run([sys.executable, "tools/launch.py", "--lcm-url", lcm_url, "--run-s", "1.0", "--log",
+                        str(tmp_path)], capture_output=True, text=True, timeout=30)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "launch: stopped plant (0), engine (0), lcm-logger (0)" in r.stdout
+    assert (tmp_path / "retherm.lcmlog").stat().st_size > 1000
+    left = subprocess.run(["pgrep", "-f", lcm_url.split("?")[0]], capture_output=True, text=True)
+    assert left.stdout.strip() == "", "processes left behind: " + left.stdout
+
+
+def test_shot_tool_end_to_end_and_without_engine(build_dir, lcm_url, tmp_path):
+    csv = tmp_path / "trace.csv"
+    with ProcessGroup(tmp_path) as group:
+        start(group, lcm_url)
+        r = subprocess.run([sys.executable, "tools/shot.py", "--aim-c", "35", "--duration-ms", "80", "--out", str(csv),
+                            "--lcm-url", lcm_url], capture_output=True, text=True, timeout=30)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "DONE" in r.stdout and "t_rise" in r.stdout
+    head = csv.read_text().splitlines()
+    assert head[0] == "t_ms,temperature_c,power_mw,state,reference_c"
+    assert len(head) > 80
+    r = subprocess.run([sys.executable, "tools/shot.py", "--aim-c", "35", "--timeout-s", "0.3", "--lcm-url", lcm_url],
+                       capture_output=True, text=True, timeout=30)
+    assert r.returncode == 3
+    assert "no engine status" in r.stderr
