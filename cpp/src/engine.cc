@@ -72,6 +72,7 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   irradiation_ms_ = 0.0;
   rise_c_ = r.aim_c - r.start_temperature_c;
   last_temperature_c_ = kNaN;
+  ended_reported_ = false;
   state_ = EngineState::kCalibrating;
   return true;
 }
@@ -159,6 +160,14 @@ bool Engine::Reset() noexcept {
 }
 
 StepOutput Engine::Step(std::int64_t now_us) noexcept {
+  StepOutput out = StepImpl(now_us);
+  // Report each shot's end exactly once, also one that Abort() ended between steps.
+  out.shot_ended = record_.ended && !ended_reported_;
+  if (out.shot_ended) ended_reported_ = true;
+  return out;
+}
+
+StepOutput Engine::StepImpl(std::int64_t now_us) noexcept {
   const double ts_ms = config_.ts_s * 1e3;
   if (state_ != EngineState::kCalibrating && state_ != EngineState::kControlling) {
     pending_count_ = 0;

@@ -24,7 +24,7 @@ struct StepOutput {
   double temperature_c = 0.0;    ///< this step's measurement (NaN before calibration)
   double reference_c = 0.0;      ///< prefiltered reference, absolute degC (NaN if none)
   int samples = 0;               ///< OA samples processed in this step
-  bool shot_ended = false;       ///< the shot ended (DONE or FAULT) in this step
+  bool shot_ended = false;       ///< the shot ended (DONE or FAULT) in or since the previous step
 };
 
 /// One row of a shot's 1 kHz trace.
@@ -101,6 +101,7 @@ class Engine {
   std::int64_t oa_samples_dropped() const { return oa_dropped_; }
 
  private:
+  StepOutput StepImpl(std::int64_t now_us) noexcept;
   void LatchFault(Fault fault, const char* reason) noexcept;
   void EndShot() noexcept;
   void Record(const StepOutput& out) noexcept;
@@ -131,6 +132,7 @@ class Engine {
   double irradiation_ms_ = 0.0;
   double rise_c_ = 0.0;            // aim - start, degC
   double last_temperature_c_ = 0.0;
+  bool ended_reported_ = true;     // the end of the last shot was reported by a Step()
   std::int64_t oa_received_ = 0, oa_lost_ = 0, oa_dropped_ = 0;
 };
 
