@@ -22,13 +22,12 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-from tqdm import tqdm  # noqa: E402
-
 from retherm.metrics import shot_metrics  # noqa: E402
 from retherm.processes import REPO, ProcessGroup  # noqa: E402
 from retherm.simulation import PAPER_CASES, simulate_shot  # noqa: E402
 from retherm.trace_io import write_trace_csv  # noqa: E402
 from retherm.transport import DEFAULT_LCM_URL, EngineClient, TransportError  # noqa: E402
+from tqdm import tqdm  # noqa: E402
 
 # Paper, Table 2 (experiments, mean +- std over all aims).
 PAPER_TABLE2 = {"t_rise_ms": (31.82, 6.71), "t_ratio_pct": (102.17, 0.90), "overshoot_pct": (9.41, 2.69),

@@ -27,7 +27,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1, help="plant noise seed")
     ap.add_argument("--room-c", type=float, default=20.0, help="room (start) temperature, degC")
     ap.add_argument("--lcm-url", default=DEFAULT_LCM_URL, help=f"LCM URL (default {DEFAULT_LCM_URL})")
-    ap.add_argument("--log", metavar="DIR", help="record all LCM traffic with lcm-logger and the processes' output here")
+    ap.add_argument("--log", metavar="DIR", help="record all LCM traffic (lcm-logger) and the processes' output here")
     ap.add_argument("--no-plant", action="store_true", help="start the engine only (for real hardware bridges)")
     ap.add_argument("--run-s", type=float, default=0.0, help="stop by itself after this many seconds (0: Ctrl-C)")
     args = ap.parse_args(argv)

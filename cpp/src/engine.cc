@@ -67,6 +67,7 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   previous_step_us_ = -1;
   steps_ = 0;
   loop_start_step_ = -1;
+  time_origin_step_ = -1;
   k_ = 0;
   steps_planned_ = static_cast<int>(std::lround(r.duration_ms / ts_ms));
   irradiation_ms_ = 0.0;
@@ -122,13 +123,18 @@ void Engine::LatchFault(Fault fault, const char* reason) noexcept {
   EndShot();
 }
 
-void Engine::EndShot() noexcept {
-  record_.metrics = metrics_.Finish();
-  const int start = loop_start_step_ >= 0 ? loop_start_step_ : steps_;
+void Engine::SetTimeOrigin(int step) noexcept {
+  // Rows recorded before the origin was known carry their step index.
+  time_origin_step_ = step;
   const double ts_ms = config_.ts_s * 1e3;
   for (size_t i = 0; i < record_.trace.size(); ++i) {
-    record_.trace[i].t_ms = static_cast<float>((static_cast<int>(i) - start) * ts_ms);
+    record_.trace[i].t_ms = static_cast<float>((static_cast<int>(i) - step) * ts_ms);
   }
+}
+
+void Engine::EndShot() noexcept {
+  record_.metrics = metrics_.Finish();
+  if (time_origin_step_ < 0) SetTimeOrigin(steps_);  // ended before the loop started
   record_.ended = true;
   if (state_ != EngineState::kFault) state_ = EngineState::kDone;
 }
@@ -139,7 +145,8 @@ void Engine::Record(const StepOutput& out) noexcept {
     return;
   }
   TracePoint p;
-  p.t_ms = static_cast<float>(steps_);  // fixed up relative to loop start in EndShot()
+  p.t_ms = time_origin_step_ >= 0 ? static_cast<float>((steps_ - time_origin_step_) * config_.ts_s * 1e3)
+                                  : static_cast<float>(steps_);  // fixed up by SetTimeOrigin()
   p.temperature_c = static_cast<float>(out.temperature_c);
   p.reference_c = static_cast<float>(out.reference_c);
   p.power_mw = static_cast<float>(out.power_mw);
@@ -210,6 +217,7 @@ StepOutput Engine::StepImpl(std::int64_t now_us) noexcept {
       record_.calibration_spread = calibration_.relative_spread();
       state_ = EngineState::kControlling;
       loop_start_step_ = steps_;
+      SetTimeOrigin(steps_);
       k_ = 0;
       // The loop starts in this step, on the newest samples (read at T0).
     } else {

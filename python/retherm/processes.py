@@ -83,7 +83,8 @@ class ProcessGroup:
 
     def start_engine(self, config: Path | str, url: str = DEFAULT_LCM_URL, extra: list[str] | None = None) -> Child:
         check_lcm_url(url)
-        return self.start("engine", [executable("retherm-engine"), "--config", config, "--lcm-url", url, *(extra or [])])
+        argv = [executable("retherm-engine"), "--config", config, "--lcm-url", url, *(extra or [])]
+        return self.start("engine", argv)
 
     def start_plant(
         self,

@@ -7,7 +7,6 @@ import subprocess
 from pathlib import Path
 
 import pytest
-
 import retherm as rt
 
 PAPER = Path("config/paper_pid.toml")
@@ -40,7 +39,7 @@ def test_to_toml_round_trips():
         ("power_max_mw = 120.0", "power_max_mw = inf", r"limits\.power_max_mw = inf is invalid"),
         ("power_max_mw = 120.0", "power_max_mw = 200.0", r"aom\.power_full_drive_mw = 150 is invalid: must be >= "),
         ("den = [1.0, -1.7770, 0.7943]", "den = [1.0, -2.5, 1.5]", r"prefilter\.den has a pole on or outside"),
-        ('integrator = "trapezoidal"', 'integrator = "tustin"', r'pid\.integrator = "tustin" is invalid: must be one of'),
+        ('integrator = "trapezoidal"', 'integrator = "tustin"', r'pid\.integrator = "tustin" is invalid: must be one'),
         ("samples = 9", "samples = 9.5", r"calibration\.samples must be an integer"),
         ("samples = 9", "samples = 0", r"calibration\.samples = 0 is invalid"),
         ("oa_timeout_ms = 2.0", "oa_timeout_ms = 2.0\nextra = 1", r"unknown field supervisor\.extra"),

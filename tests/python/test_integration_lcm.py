@@ -9,7 +9,6 @@ import time
 
 import numpy as np
 import pytest
-
 from retherm.processes import ProcessGroup, wait_until
 from retherm.simulation import simulate_shot
 from retherm.transport import EngineClient

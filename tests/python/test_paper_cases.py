@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 import retherm as rt
 from retherm.metrics import shot_metrics
 from retherm.simulation import PAPER_CASES, simulate_shot
@@ -93,3 +92,12 @@ def test_power_limit_is_active_on_a_weak_site(config):
     assert (s.power_mw == 120.0).sum() >= 5  # the limit was active for several ms
     assert np.isfinite(s.true_metrics.t_rise_ms)
     assert s.true_metrics.overshoot_pct < 8.0
+
+
+def test_trace_is_uniform_from_calibration_to_done(config):
+    r = rt.SimulateShot(config, rt.ThermalSiteParams(20.0, 0.5, 20.0), rt.OaProbeParams(), rt.ShotRequest(1, 40, 50))
+    tr = r.record.trace
+    np.testing.assert_array_equal(np.diff(tr["t_ms"]), 1.0)
+    assert tr["t_ms"][0] < 0 and tr["t_ms"][-1] == 50.0
+    assert tr["state"][-1] == int(rt.EngineState.kDone) and tr["power_mw"][-1] == 0.0
+    assert (tr["state"][tr["t_ms"] < 0] == int(rt.EngineState.kCalibrating)).all()

@@ -104,6 +104,7 @@ class Engine {
   StepOutput StepImpl(std::int64_t now_us) noexcept;
   void LatchFault(Fault fault, const char* reason) noexcept;
   void EndShot() noexcept;
+  void SetTimeOrigin(int step) noexcept;
   void Record(const StepOutput& out) noexcept;
   StepOutput Off(double temperature_c) const noexcept;
   /// Convert this step's samples to temperatures into the averager.
@@ -127,6 +128,7 @@ class Engine {
   std::int64_t armed_us_ = 0;
   int steps_ = 0;                  // steps since the shot started
   int loop_start_step_ = -1;       // value of steps_ at loop start
+  int time_origin_step_ = -1;      // step of trace time 0 (loop start), -1 until known
   int k_ = 0;                      // control step index since loop start
   int steps_planned_ = 0;
   double irradiation_ms_ = 0.0;
