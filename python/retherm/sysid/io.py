@@ -1,0 +1,264 @@
+"""Reading input/output records: the CSV format and the traces of ``tools/shot.py``.
+
+The data-set format is a CSV file per data set with a header row and the
+columns ``t_ms,power_mw,delta_t_c`` (time in ms, laser power in mW,
+temperature rise in degC), sampled uniformly (1 kHz for the retina data).
+Lines starting with ``#`` are comments.  Other column names that mean the
+same thing are accepted (see :data:`COLUMN_ALIASES`), so traces written by
+``tools/shot.py`` or by lab software can be read as they are; an explicit
+mapping can be passed as ``columns={"t": ..., "u": ..., "y": ...}``.
+
+An *absolute* temperature column (``temperature_c``, ``temp_c``) is turned
+into a rise over the mean of the leading samples at zero power (the OA
+calibration phase); a trace without such samples is rejected. In the traces
+of ``tools/shot.py`` the calibration rows have an empty temperature (the site
+is at its known start temperature, to which the OA scale is calibrated): they
+are dropped, and the first measured sample is taken as the start temperature
+when the loop's first command is already non-zero.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import DataFormatError, IdentificationError
+
+__all__ = ["Dataset", "COLUMN_ALIASES", "read_csv", "read_directory", "write_csv"]
+
+#: accepted column names (lower case) and their scale to SI-ish units
+COLUMN_ALIASES: dict[str, dict[str, float]] = {
+    "t": {"t_ms": 1e-3, "time_ms": 1e-3, "t_s": 1.0, "time_s": 1.0, "t_us": 1e-6, "utime": 1e-6, "time_us": 1e-6},
+    "u": {
+        "power_mw": 1.0,
+        "p_mw": 1.0,
+        "laser_power_mw": 1.0,
+        "power_cmd_mw": 1.0,
+        "command_mw": 1.0,
+        "u_mw": 1.0,
+        "p_l_mw": 1.0,
+        "applied_power_mw": 1.0,
+    },
+    "y": {
+        "delta_t_c": 1.0,
+        "dt_c": 1.0,
+        "delta_t_meas_c": 1.0,
+        "measured_delta_t_c": 1.0,
+        "temperature_rise_c": 1.0,
+        "rise_c": 1.0,
+        "y_c": 1.0,
+        "measured_dt_c": 1.0,
+    },
+    "y_abs": {"temperature_c": 1.0, "temp_c": 1.0, "t_abs_c": 1.0, "measured_temperature_c": 1.0},
+}
+
+#: files of a directory that are not data sets
+IGNORED_FILES = ("truth.csv",)
+
+
+@dataclass
+class Dataset:
+    """One input/output record.
+
+    Attributes
+    ----------
+    name : str
+        Data-set name (the file name without directory).
+    power_mw : ndarray
+        Input, laser power in mW.
+    delta_t_c : ndarray
+        Output, temperature rise in degC.
+    ts_s : float
+        Sample time in seconds.
+    path : str
+        Source file ('' when made in memory).
+    """
+
+    name: str
+    power_mw: np.ndarray
+    delta_t_c: np.ndarray
+    ts_s: float = 1e-3
+    path: str = ""
+    t_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples."""
+        return int(self.power_mw.size)
+
+
+def _pick(header: list[str], role: str, columns: dict[str, str] | None):
+    low = [h.strip().lower() for h in header]
+    if columns and role in columns:
+        want = columns[role].strip().lower()
+        if want not in low:
+            return None, 1.0
+        scale = next((s for a in COLUMN_ALIASES.values() for n, s in a.items() if n == want), 1.0)
+        return low.index(want), scale
+    for alias, scale in COLUMN_ALIASES[role].items():
+        if alias in low:
+            return low.index(alias), scale
+    return None, 1.0
+
+
+def read_csv(path: str | Path, columns: dict[str, str] | None = None, ts_s: float | None = None) -> Dataset:
+    """Read one data set from a CSV file.
+
+    Parameters
+    ----------
+    path : str or Path
+    columns : dict, optional
+        Explicit column names for roles ``"t"`` (time), ``"u"`` (power, mW)
+        and ``"y"`` (temperature rise, degC).  Time in ``*_ms``, ``*_s`` or
+        ``*_us`` columns is scaled accordingly.
+    ts_s : float, optional
+        Sample time, needed only when the file has no time column.
+
+    Returns
+    -------
+    Dataset
+
+    Raises
+    ------
+    DataFormatError
+        Unreadable file, missing columns, a short row or a non-numeric cell
+        (the message names the file and the row), non-uniform sampling.
+    """
+    path = Path(path)
+    name = path.name
+    try:
+        with path.open(newline="") as fh:
+            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataFormatError(f"{name}: cannot read file ({exc})") from exc
+    if not rows:
+        raise DataFormatError(f"{name}: empty file, expected a header t_ms,power_mw,delta_t_c")
+    header, body = rows[0], rows[1:]
+    it, t_scale = _pick(header, "t", columns)
+    iu, _ = _pick(header, "u", columns)
+    iy, _ = _pick(header, "y", columns)
+    absolute = False
+    if iy is None and not (columns and "y" in columns):
+        iy, _ = _pick(header, "y_abs", None)
+        absolute = iy is not None
+    missing = [r for r, i in (("power (power_mw)", iu), ("temperature rise (delta_t_c)", iy)) if i is None]
+    if missing:
+        raise DataFormatError(
+            f"{name}: no {' and no '.join(missing)} column in header {header}; expected t_ms,power_mw,delta_t_c"
+        )
+    need = [i for i in (it, iu, iy) if i is not None]
+    # Traces of tools/shot.py start with the OA calibration rows (laser off),
+    # whose temperature cell is empty: they are the known start temperature,
+    # not data. Drop such leading rows (their power must be zero).
+    calibration_rows = 0
+    if absolute:
+        while (
+            calibration_rows < len(body)
+            and len(body[calibration_rows]) > iy
+            and body[calibration_rows][iy].strip() == ""
+        ):
+            row = body[calibration_rows]
+            if len(row) > iu and row[iu].strip() not in ("0", "0.0", ""):
+                raise DataFormatError(
+                    f"{name}: row {calibration_rows + 2}: empty temperature while the laser is on ({row[iu]} mW)"
+                )
+            calibration_rows += 1
+        body = body[calibration_rows:]
+    data = np.empty((len(body), 3))
+    for k, row in enumerate(body, start=2 + calibration_rows):
+        if len(row) <= max(need):
+            raise DataFormatError(
+                f"{name}: row {k} has {len(row)} values, expected {len(header)} (mismatched column lengths)"
+            )
+        try:
+            vals = [float(row[i]) if i is not None else np.nan for i in (it, iu, iy)]
+        except ValueError as exc:
+            raise DataFormatError(f"{name}: row {k}: non-numeric value ({exc})") from exc
+        data[k - 2 - calibration_rows] = vals
+    if data.shape[0] < 2:
+        raise DataFormatError(f"{name}: only {data.shape[0]} data row(s)")
+    u, y = data[:, 1], data[:, 2]
+    if it is not None:
+        t = data[:, 0] * t_scale
+        if not np.all(np.isfinite(t)):
+            raise DataFormatError(f"{name}: non-finite time stamps")
+        dt = np.diff(t)
+        ts = float(np.median(dt))
+        if ts <= 0 or np.any(np.abs(dt - ts) > 0.01 * ts):
+            bad = int(np.flatnonzero(np.abs(dt - ts) > 0.01 * ts)[0]) if ts > 0 else 0
+            raise DataFormatError(
+                f"{name}: non-uniform or non-increasing time stamps (step {ts:g} s expected, "
+                f"row {bad + 3} differs); resample to a uniform rate first"
+            )
+    else:
+        if ts_s is None:
+            raise DataFormatError(f"{name}: no time column (t_ms) and no sample time given")
+        ts = float(ts_s)
+        t = np.arange(u.size) * ts
+    if ts_s is not None and abs(ts - ts_s) > 0.01 * ts_s:
+        raise DataFormatError(f"{name}: sample time {ts:g} s differs from the expected {ts_s:g} s")
+    if absolute:
+        lead = 0
+        while lead < u.size and u[lead] == 0:
+            lead += 1
+        if lead == 0 and calibration_rows > 0:
+            # Calibrated trace: its first sample reads the start temperature.
+            lead = 1
+        if lead == 0:
+            raise DataFormatError(
+                f"{name}: absolute temperature without leading zero-power samples, cannot compute the rise"
+            )
+        y = y - np.mean(y[:lead])
+    return Dataset(name=name, power_mw=u, delta_t_c=y, ts_s=ts, path=str(path), t_s=t)
+
+
+def read_directory(directory: str | Path, pattern: str = "*.csv", columns: dict[str, str] | None = None):
+    """Read every data set of a directory, collecting errors instead of stopping.
+
+    Parameters
+    ----------
+    directory : str or Path
+    pattern : str, default "*.csv"
+        Glob pattern; ``truth.csv`` (written by ``tools/gen_data.py``) is skipped.
+    columns : dict, optional
+        See :func:`read_csv`.
+
+    Returns
+    -------
+    datasets : list of Dataset
+        In file-name order.
+    errors : dict
+        File name -> error message for files that could not be read.
+
+    Raises
+    ------
+    IdentificationError
+        The directory does not exist.
+    """
+    directory = Path(directory)
+    if not directory.is_dir():
+        raise IdentificationError(f"{directory}: not a directory")
+    datasets, errors = [], {}
+    for p in sorted(directory.glob(pattern)):
+        if p.name in IGNORED_FILES or not p.is_file():
+            continue
+        try:
+            datasets.append(read_csv(p, columns))
+        except IdentificationError as exc:
+            errors[p.name] = str(exc)
+    return datasets, errors
+
+
+def write_csv(path: str | Path, t_ms, power_mw, delta_t_c, comment: str | None = None) -> None:
+    """Write one data set in the ``t_ms,power_mw,delta_t_c`` format."""
+    path = Path(path)
+    with path.open("w", newline="") as fh:
+        if comment:
+            for line in comment.splitlines():
+                fh.write(f"# {line}\n")
+        fh.write("t_ms,power_mw,delta_t_c\n")
+        for t, u, y in zip(t_ms, power_mw, delta_t_c):
+            fh.write(f"{t:.6g},{u:.6g},{y:.9g}\n")

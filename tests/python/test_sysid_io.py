@@ -1,0 +1,128 @@
+"""CSV reading, data errors that name the file, and the two command-line tools."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import retherm.sysid as sid
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _load_tool(name):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "tools" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def data_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sysid_data")
+    gen = _load_tool("gen_data")
+    assert gen.main(["--sets", "12", "--seed", "5", "--out", str(out)]) == 0
+    return out
+
+
+def test_gen_data_writes_sets_and_truth(data_dir):
+    files = sorted(p.name for p in data_dir.glob("site_*.csv"))
+    assert len(files) == 12
+    truth = np.genfromtxt(data_dir / "truth.csv", delimiter=",", names=True, dtype=None, encoding=None)
+    assert truth.size == 12 and np.all(truth["tau_ms"] > 5) and np.all(truth["kappa"] > 0.2)
+    d = sid.read_csv(data_dir / files[0])
+    assert d.n_samples == 50 and d.ts_s == pytest.approx(1e-3)
+    assert np.all(d.power_mw[:10] == 0) and d.power_mw[10] > 0
+
+
+def test_read_csv_aliases_and_absolute_temperature(tmp_path):
+    p = tmp_path / "trace.csv"
+    t = np.arange(30) * 1.0
+    u = np.r_[np.zeros(5), np.full(25, 40.0)]
+    y = 37.0 + np.r_[np.zeros(6), np.linspace(0, 10, 24)]
+    p.write_text(
+        "# written by a lab tool\ntime_ms,laser_power_mw,temperature_c\n"
+        + "".join(f"{a},{b},{c}\n" for a, b, c in zip(t, u, y))
+    )
+    d = sid.read_csv(p)
+    np.testing.assert_allclose(d.delta_t_c, y - 37.0)
+    p2 = tmp_path / "trace2.csv"
+    p2.write_text("ms,cmd,meas\n" + "".join(f"{a},{b},{c}\n" for a, b, c in zip(t, u, y)))
+    d2 = sid.read_csv(p2, columns={"t": "ms", "u": "cmd", "y": "meas"}, ts_s=None)
+    np.testing.assert_allclose(d2.delta_t_c, y)
+
+
+@pytest.mark.parametrize(
+    "body,match",
+    [
+        ("t_ms,power_mw,delta_t_c\n0,0,0\n1,1\n", "row 3 has 2 values"),
+        ("t_ms,power_mw\n0,0\n1,1\n", "no temperature rise"),
+        ("t_ms,power_mw,delta_t_c\n0,0,0\n1,abc,1\n", "non-numeric"),
+        ("t_ms,power_mw,delta_t_c\n0,0,0\n1,1,1\n3,1,1\n", "non-uniform"),
+        ("", "empty file"),
+    ],
+)
+def test_read_csv_errors_name_the_file(tmp_path, body, match):
+    p = tmp_path / "broken_17.csv"
+    p.write_text(body)
+    with pytest.raises(sid.DataFormatError, match=match) as exc:
+        sid.read_csv(p)
+    assert "broken_17.csv" in str(exc.value)
+    assert isinstance(exc.value, ValueError)
+
+
+@pytest.mark.parametrize(
+    "y,u,match",
+    [
+        (np.ones(50), np.ones(49), "mismatched lengths"),
+        (np.arange(15.0), np.r_[np.zeros(5), np.ones(10)], "too short"),
+        (np.r_[np.nan, np.arange(49.0)], np.r_[np.zeros(10), np.ones(40)], "non-finite output"),
+        (np.arange(50.0), np.zeros(50), "no excitation"),
+        (np.arange(50.0), np.full(50, 3.0), "constant"),
+        (np.zeros(50), np.r_[np.zeros(10), np.ones(40)], "output is constant"),
+    ],
+)
+def test_fit_rejects_bad_records(y, u, match):
+    with pytest.raises(sid.IdentificationError, match=match) as exc:
+        sid.fit(y, u, "bj", ts=1e-3, name="site_x.csv")
+    assert str(exc.value).startswith("site_x.csv")
+
+
+def test_identify_cli(data_dir, tmp_path, capsys):
+    ident = _load_tool("identify")
+    out = tmp_path / "models.json"
+    rc = ident.main([str(data_dir), "--out", str(out), "--no-progress", "--plots", str(tmp_path / "figs")])
+    assert rc == 0
+    doc = json.loads(out.read_text())
+    assert len(doc["datasets"]) == 12
+    d = doc["datasets"][0]
+    assert d["chosen"] in ("arx", "oe", "armax", "bj")
+    for st in ("arx", "oe", "armax", "bj"):
+        assert {"tau_ms", "kappa", "bfr", "A", "B", "C", "D", "F", "nk"} <= set(d["models"][st])
+    assert {"slope_per_s", "intercept", "band"} <= set(doc["correlation"])
+    assert "bfr" in doc["summary"]
+    text = capsys.readouterr().out
+    assert "paper" in text and "91.76" in text
+    for f in ("fig3_data.png", "fig4_validation.png", "fig5_correlation.png"):
+        assert (tmp_path / "figs" / f).stat().st_size > 1000
+
+
+def test_identify_cli_exit_codes(data_dir, tmp_path):
+    ident = _load_tool("identify")
+    mixed = tmp_path / "mixed"
+    mixed.mkdir()
+    for p in sorted(data_dir.glob("site_*.csv"))[:3]:
+        (mixed / p.name).write_text(p.read_text())
+    (mixed / "zz_bad.csv").write_text("t_ms,power_mw,delta_t_c\n" + "".join(f"{k},0,{k}\n" for k in range(50)))
+    out = tmp_path / "m.json"
+    assert ident.main([str(mixed), "--out", str(out), "--no-progress", "--select", "bj"]) == 1
+    doc = json.loads(out.read_text())
+    assert "zz_bad.csv" in doc["failed"] and "no excitation" in doc["failed"]["zz_bad.csv"]["*"]
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert ident.main([str(empty), "--out", str(out), "--no-progress"]) == 2
+    assert ident.main([str(tmp_path / "missing"), "--out", str(out)]) == 2
+    with pytest.raises(SystemExit) as exc:
+        ident.main([str(mixed), "--structures", "foo"])
+    assert exc.value.code == 2
