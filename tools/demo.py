@@ -52,7 +52,7 @@ def main(argv=None) -> int:
     import retherm
 
     config = retherm.LoadEngineConfigFile(args.config)
-    rows, traces = [], []
+    rows, traces, notes = [], [], []
     with ProcessGroup(out / "logs") as group:
         group.start_engine(args.config, args.lcm_url)
         client = EngineClient(args.lcm_url)
@@ -65,13 +65,20 @@ def main(argv=None) -> int:
             plant = group.start_plant(tau, kappa, args.lcm_url, noise_c=args.noise_c, seed=i + 1,
                                       name=f"plant{i + 1}")
             time.sleep(0.2)  # the probe is firing
-            try:
-                res = client.shot(aim, args.duration_ms, shot_id=i + 1, timeout_s=5.0)
-            except TransportError as e:
-                print(f"demo: {e}", file=sys.stderr)
-                return 1
+            for attempt in range(3):
+                try:
+                    res = client.shot(aim, args.duration_ms, shot_id=10 * (i + 1) + attempt, timeout_s=5.0)
+                except TransportError as e:
+                    print(f"demo: {e}", file=sys.stderr)
+                    return 1
+                client.reset()
+                if res.outcome == "DONE" or res.fault != "oa_timeout":
+                    break
+                # A host stall silenced the probe for > 2 ms: the engine rightly
+                # stopped the shot. Say so, let the site cool, and treat it again.
+                notes.append(f"shot at {aim:.0f} degC, attempt {attempt + 1}: FAULT ({res.reason}); repeated")
+                time.sleep(0.5)
             group.stop(plant)
-            client.reset()
             lcm_m = shot_metrics(res.trace["t_ms"], res.trace["temperature_c"], aim)
             sim = simulate_shot(config, tau, kappa, aim, args.duration_ms)
             write_trace_csv(out / f"shot_{int(aim)}c_lcm.csv", res.trace)
@@ -109,6 +116,9 @@ def main(argv=None) -> int:
           f" p99 {status.latency_p99_us:.0f} us, max {status.latency_max_us:.0f} us, {status.overruns} missed"
           f" periods, real-time {'yes' if status.realtime else 'NO'}; OA samples {status.oa_samples},"
           f" lost {status.oa_lost}")
+
+    for n in notes:
+        print(f"note: {n}")
 
     fig, (ax_t, ax_p) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
     colors = {30.0: "tab:orange", 40.0: "tab:red", 50.0: "darkred"}

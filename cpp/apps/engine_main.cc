@@ -44,7 +44,7 @@ struct StatusSnapshot {
   engine::EngineState state = engine::EngineState::kIdle;
   std::int64_t shot_id = 0;
   engine::Fault fault = engine::Fault::kNone;
-  char fault_reason[192] = {0};
+  char fault_reason[256] = {0};
   std::int64_t cycles = 0;
   double p50_us = 0, p99_us = 0, max_us = 0;
   std::int64_t overruns = 0;
@@ -58,7 +58,7 @@ struct Outgoing {
   engine::ShotRecord record;
   std::int64_t shot_id = 0;
   double aim_c = 0.0;
-  char reason[192] = {0};
+  char reason[256] = {0};
   std::int64_t utime = 0;
   StatusSnapshot status;
 };
@@ -164,6 +164,7 @@ class Receiver {
     s.amplitude = msg->amplitude;
     s.pulse_energy_uj = msg->pulse_energy_uj;
     s.receipt_us = MonotonicUs();
+    transit.Add((s.receipt_us - msg->utime) * 1000);  // same host, same CLOCK_MONOTONIC
     if (!oa_->Push(s)) ++oa_overflow;
   }
 
@@ -205,6 +206,7 @@ class Receiver {
   }
 
   std::atomic<std::int64_t> oa_overflow{0};
+  LatencyStats transit;  // OA sample one-way LCM latency; read only after the receive thread ends
 
  private:
   lcm::LCM* lcm_;
@@ -281,7 +283,11 @@ int Run(int argc, char** argv) {
               config.limits.power_max_mw, url.c_str());
   std::fflush(stdout);
 
+  // The receive thread is on the OA sample path: it gets real-time priority
+  // just below the control thread's, or a starved receiver looks like a
+  // silent probe (OA timeout) on a loaded machine.
   std::thread receive([&] {
+    if (!no_realtime) (void)MakeRealtime(priority > 1 ? priority - 1 : 1, false);
     while (!g_stop.load()) lcm.handleTimeout(50);
   });
 
@@ -428,10 +434,12 @@ int Run(int argc, char** argv) {
   receive.join();
   publisher.join();
   std::printf("retherm-engine: stopped after %lld cycles; wake-up latency p50 %.0f us, p99 %.0f us, max %.0f us, "
-              "%lld missed periods; OA samples %lld (lost %lld, queue overflow %lld)\n",
+              "%lld missed periods; OA samples %lld (lost %lld, queue overflow %lld); "
+              "OA one-way LCM latency p50 %.0f us, p99 %.0f us, max %.0f us\n",
               static_cast<long long>(stats.count()), stats.QuantileUs(0.5), stats.QuantileUs(0.99), stats.max_us(),
               static_cast<long long>(overruns), static_cast<long long>(eng.oa_samples_received()),
-              static_cast<long long>(eng.oa_samples_lost()), static_cast<long long>(rx.oa_overflow.load()));
+              static_cast<long long>(eng.oa_samples_lost()), static_cast<long long>(rx.oa_overflow.load()),
+              rx.transit.QuantileUs(0.5), rx.transit.QuantileUs(0.99), rx.transit.max_us());
   return 0;
 }
 

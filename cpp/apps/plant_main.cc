@@ -37,10 +37,12 @@ class CommandReceiver {
   explicit CommandReceiver(SpscQueue<AomEvent, 1024>* q) : q_(q) {}
   void OnAom(const lcm::ReceiveBuffer*, const std::string&, const retherm::aom_command_t* msg) {
     AomEvent e{MonotonicUs(), msg->drive_level};
+    transit.Add((e.t_us - msg->utime) * 1000);  // same host, same CLOCK_MONOTONIC
     if (!q_->Push(e)) ++overflow;
     ++received;
   }
   std::atomic<std::int64_t> received{0}, overflow{0};
+  LatencyStats transit;  // AOM command one-way LCM latency; read after the receive thread ends
 
  private:
   SpscQueue<AomEvent, 1024>* q_;
@@ -107,7 +109,8 @@ int Run(int argc, char** argv) {
   auto queue = std::make_unique<SpscQueue<AomEvent, 1024>>();
   CommandReceiver rx(queue.get());
   lcm.subscribe(kAomCommandChannel, &CommandReceiver::OnAom, &rx);
-  std::thread receive([&] {
+  std::thread receive([&] {  // on the AOM command path: real-time too
+    if (!no_realtime) (void)MakeRealtime(69, false);
     while (!g_stop.load()) lcm.handleTimeout(50);
   });
 
@@ -154,10 +157,11 @@ int Run(int argc, char** argv) {
   }
   receive.join();
   std::printf("retherm-plant: stopped after %lld OA pulses, %lld AOM commands, %lld watchdog trips; "
-              "max temperature %.2f degC; pulse latency p50 %.0f us, p99 %.0f us\n",
+              "max temperature %.2f degC; pulse latency p50 %.0f us, p99 %.0f us; "
+              "AOM one-way LCM latency p50 %.0f us, p99 %.0f us, max %.0f us\n",
               static_cast<long long>(seq), static_cast<long long>(rx.received.load()),
               static_cast<long long>(plant_model->watchdog_trips()), max_temperature_c, stats.QuantileUs(0.5),
-              stats.QuantileUs(0.99));
+              stats.QuantileUs(0.99), rx.transit.QuantileUs(0.5), rx.transit.QuantileUs(0.99), rx.transit.max_us());
   return 0;
 }
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,11 +15,27 @@ from retherm.simulation import simulate_shot
 from retherm.transport import EngineClient
 
 pytestmark = pytest.mark.lcm
-CONFIG = "config/paper_pid.toml"
 
 
-def start(group, url, tau=20.0, kappa=0.553, plant=True):
-    group.start_engine(CONFIG, url, extra=["--status-hz", "50"])
+@pytest.fixture()
+def config(tmp_path):
+    """The paper's config with a 20 ms OA timeout instead of 2 ms.
+
+    On this shared 2-core VM without a real-time kernel, host stalls of a few
+    ms happen (FACTS.md) and the shipped 2 ms timeout then, rightly, faults the
+    shot. Tests that need a shot to finish must not depend on the host being
+    quiet; the timeout itself is tested with the shipped value in
+    test_plant_dies_mid_shot_engine_faults_with_laser_off and in the C++ tests.
+    """
+    text = Path("config/paper_pid.toml").read_text()
+    assert "oa_timeout_ms = 2.0" in text
+    path = tmp_path / "config_test.toml"
+    path.write_text(text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0"))
+    return path
+
+
+def start(group, url, config="config/paper_pid.toml", tau=20.0, kappa=0.553, plant=True):
+    group.start_engine(config, url, extra=["--status-hz", "50"])
     if plant:
         group.start_plant(tau, kappa, url)
     client = EngineClient(url)
@@ -27,9 +44,9 @@ def start(group, url, tau=20.0, kappa=0.553, plant=True):
     return client
 
 
-def test_shot_end_to_end(build_dir, lcm_url, tmp_path):
+def test_shot_end_to_end(build_dir, lcm_url, tmp_path, config):
     with ProcessGroup(tmp_path) as group:
-        client = start(group, lcm_url)
+        client = start(group, lcm_url, config)
         out = client.shot(40.0, duration_ms=150.0, shot_id=7)
         client.spin(0.05)
         status = client.status
@@ -77,9 +94,9 @@ def test_plant_dies_mid_shot_engine_faults_with_laser_off(build_dir, lcm_url, tm
     assert status.state == 4 and "no OA sample" in status.fault_reason
 
 
-def test_engine_dies_mid_shot_plant_watchdog_turns_laser_off(build_dir, lcm_url, tmp_path):
+def test_engine_dies_mid_shot_plant_watchdog_turns_laser_off(build_dir, lcm_url, tmp_path, config):
     with ProcessGroup(tmp_path) as group:
-        client = start(group, lcm_url, tau=40.0, kappa=1.0)
+        client = start(group, lcm_url, config, tau=40.0, kappa=1.0)
         engine = next(c for c in group.children if c.name == "engine")
         from retherm.shot_request_t import shot_request_t
 
@@ -96,9 +113,9 @@ def test_engine_dies_mid_shot_plant_watchdog_turns_laser_off(build_dir, lcm_url,
     assert "1 watchdog trips" in log
 
 
-def test_invalid_shot_is_rejected_with_reason(build_dir, lcm_url, tmp_path):
+def test_invalid_shot_is_rejected_with_reason(build_dir, lcm_url, tmp_path, config):
     with ProcessGroup(tmp_path) as group:
-        client = start(group, lcm_url)
+        client = start(group, lcm_url, config)
         out = client.shot(85.0, duration_ms=50.0)
         busy = client.shot(40.0, duration_ms=5000.0)
     assert out.outcome == "REJECTED"
@@ -107,11 +124,11 @@ def test_invalid_shot_is_rejected_with_reason(build_dir, lcm_url, tmp_path):
     assert "shot.duration_ms = 5000 is invalid" in busy.reason
 
 
-def test_abort_latches_until_reset(build_dir, lcm_url, tmp_path):
+def test_abort_latches_until_reset(build_dir, lcm_url, tmp_path, config):
     from retherm.shot_request_t import shot_request_t
 
     with ProcessGroup(tmp_path) as group:
-        client = start(group, lcm_url)
+        client = start(group, lcm_url, config)
         req = shot_request_t()
         req.shot_id, req.aim_c, req.duration_ms = 21, 40.0, 500.0
         client.lc.publish("RETHERM_SHOT_REQUEST", req.encode())
@@ -131,18 +148,18 @@ def test_abort_latches_until_reset(build_dir, lcm_url, tmp_path):
 
 def test_launch_starts_and_stops_everything(build_dir, lcm_url, tmp_path):
     r = subprocess.run([sys.executable, "tools/launch.py", "--lcm-url", lcm_url, "--run-s", "1.0", "--log",
-                        str(tmp_path)], capture_output=True, text=True, timeout=30)
+                        str(tmp_path / "logs")], capture_output=True, text=True, timeout=30)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "launch: stopped plant (0), engine (0), lcm-logger (0)" in r.stdout
-    assert (tmp_path / "retherm.lcmlog").stat().st_size > 1000
+    assert (tmp_path / "logs" / "retherm.lcmlog").stat().st_size > 1000
     left = subprocess.run(["pgrep", "-f", lcm_url.split("?")[0]], capture_output=True, text=True)
     assert left.stdout.strip() == "", "processes left behind: " + left.stdout
 
 
-def test_shot_tool_end_to_end_and_without_engine(build_dir, lcm_url, tmp_path):
+def test_shot_tool_end_to_end_and_without_engine(build_dir, lcm_url, tmp_path, config):
     csv = tmp_path / "trace.csv"
     with ProcessGroup(tmp_path) as group:
-        start(group, lcm_url)
+        start(group, lcm_url, config)
         r = subprocess.run([sys.executable, "tools/shot.py", "--aim-c", "35", "--duration-ms", "80", "--out", str(csv),
                             "--lcm-url", lcm_url], capture_output=True, text=True, timeout=30)
     assert r.returncode == 0, r.stdout + r.stderr
