@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <regex>
 #include <string>
+#include <vector>
 
 namespace retherm::apps {
 
@@ -22,11 +23,33 @@ inline std::string CheckLcmUrl(const std::string& url) {
   if (std::stoi(m[1]) > 255 || std::stoi(m[2]) > 255 || std::stoi(m[3]) > 65535 || std::stoi(m[3]) == 0) {
     return "LCM URL '" + url + "' has an invalid group address or port";
   }
-  // The options: ttl=0 is required; other options are passed through.
-  const std::string opts = "&" + m[4].str() + "&";
-  if (opts.find("&ttl=0&") == std::string::npos) {
-    return "LCM URL '" + url + "' must set ttl=0 so that no packet leaves this host";
+  // The options, split as LCM splits them (on '&' and ','): a ttl must be
+  // given, and every ttl must be exactly 0 (LCM keeps the last of repeated
+  // keys, so "ttl=0&ttl=1" would send with ttl 1); no key may repeat.
+  bool ttl_seen = false;
+  std::string opts = m[4].str();
+  std::vector<std::string> keys;
+  size_t start = 0;
+  while (start <= opts.size()) {
+    const size_t end = opts.find_first_of("&,", start);
+    const std::string kv = opts.substr(start, end == std::string::npos ? std::string::npos : end - start);
+    if (!kv.empty()) {
+      const size_t eq = kv.find('=');
+      const std::string key = kv.substr(0, eq);
+      const std::string value = eq == std::string::npos ? "" : kv.substr(eq + 1);
+      for (const std::string& k : keys) {
+        if (k == key) return "LCM URL '" + url + "' repeats the option '" + key + "'";
+      }
+      keys.push_back(key);
+      if (key == "ttl") {
+        if (value != "0") return "LCM URL '" + url + "' must set ttl=0 so that no packet leaves this host";
+        ttl_seen = true;
+      }
+    }
+    if (end == std::string::npos) break;
+    start = end + 1;
   }
+  if (!ttl_seen) return "LCM URL '" + url + "' must set ttl=0 so that no packet leaves this host";
   return {};
 }
 

@@ -78,8 +78,10 @@ class LatencyStats {
   std::int64_t count() const { return count_; }
   double max_us() const { return max_ns_ * 1e-3; }
   /// The q-quantile (0..1) in us, to 1 us resolution.
-  double QuantileUs(double q) const noexcept {
+  double QuantileUs(double q) const noexcept {  // q clamped to [0, 1]
     if (count_ == 0) return 0.0;
+    if (!(q >= 0.0)) q = 0.0;  // also NaN
+    if (q > 1.0) q = 1.0;
     const std::int64_t target = static_cast<std::int64_t>(q * static_cast<double>(count_ - 1));
     std::int64_t seen = 0;
     for (int i = 0; i < kBins; ++i) {

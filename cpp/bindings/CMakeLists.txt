@@ -16,3 +16,14 @@ if(SKBUILD)
 else()
   set_target_properties(_core PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${RETHERM_PY_BUILD_DIR}/retherm)
 endif()
+
+# Type stubs (_core.pyi) next to the module, when pybind11-stubgen is installed.
+execute_process(COMMAND "${Python_EXECUTABLE}" -c "import pybind11_stubgen"
+                RESULT_VARIABLE _no_stubgen OUTPUT_QUIET ERROR_QUIET)
+if(NOT SKBUILD AND _no_stubgen EQUAL 0)
+  add_custom_command(TARGET _core POST_BUILD
+    COMMAND ${CMAKE_COMMAND} -E env "PYTHONPATH=${PROJECT_SOURCE_DIR}/python:${RETHERM_PY_BUILD_DIR}"
+            "${Python_EXECUTABLE}" -m pybind11_stubgen retherm._core -o "${RETHERM_PY_BUILD_DIR}" --exit-code
+    COMMENT "Type stubs for retherm._core"
+    VERBATIM)
+endif()

@@ -5,8 +5,8 @@ PYBIND11_MODULE(_core, m) {
   m.attr("__version__") = RETHERM_VERSION;
   retherm::bindings::DefineControl(m);
   retherm::bindings::DefineOa(m);
+  retherm::bindings::DefineEngine(m);  // before plant: LaserParams holds an AomCurve
   retherm::bindings::DefinePlant(m);
-  retherm::bindings::DefineEngine(m);
   retherm::bindings::DefineSim(m);
   retherm::bindings::DefineConfig(m);
 }

@@ -26,7 +26,7 @@ void DefineSim(py::module_& m) {
       .def_property_readonly("power_mw", [](const ShotSimulationResult& r) { return py::array(py::cast(r.power_mw)); })
       .def_property_readonly("state", [](const ShotSimulationResult& r) { return py::array(py::cast(r.state)); });
   m.def("SimulateShot", &SimulateShot, py::arg("config"), py::arg("site"), py::arg("probe"), py::arg("request"),
-        py::arg("options") = ShotSimulationOptions{},
+        py::arg_v("options", ShotSimulationOptions{}, "ShotSimulationOptions()"),
         "One shot through the engine code on a simulated site, in simulated time.");
   m.def(
       "SimulateShotMetrics",

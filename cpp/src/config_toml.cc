@@ -3,6 +3,7 @@
 #include <cmath>
 #include <fstream>
 #include <iomanip>
+#include <limits>
 #include <set>
 #include <sstream>
 #include <stdexcept>
@@ -48,7 +49,13 @@ class Reader {
     const std::string field = section + "." + key;
     if (!n) Fail("missing field " + field);
     if (!n->is_integer()) Fail(field + " must be an integer");
-    return static_cast<int>(*n->value<int64_t>());
+    const int64_t v = *n->value<int64_t>();
+    if (v < std::numeric_limits<int>::min() || v > std::numeric_limits<int>::max()) {
+      Fail(field + " = " + std::to_string(v) + " is invalid: must be in [" +
+           std::to_string(std::numeric_limits<int>::min()) + ", " + std::to_string(std::numeric_limits<int>::max()) +
+           "]");
+    }
+    return static_cast<int>(v);
   }
 
   std::string String(const toml::table& t, const std::string& section, const std::string& key) {
@@ -194,8 +201,12 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
 
   if (const toml::node* prov = root.get("provenance")) {
     if (!prov->is_table()) r.Fail("[provenance] must be a table");
+    // Kept as TOML text with the section header itself, so that nested
+    // tables keep their full path ([provenance.fit]).
+    toml::table wrapper;
+    wrapper.insert("provenance", *prov->as_table());
     std::ostringstream s;
-    s << *prov->as_table();
+    s << wrapper;
     c.provenance = s.str();
   }
 
@@ -228,7 +239,9 @@ std::string ToToml(const EngineConfig& c) {
     << "\ntd_s = " << Fmt(c.pid.td_s) << "\nintegrator = \"" << control::ToString(c.pid.integrator)
     << "\"\nderivative = \"" << control::ToString(c.pid.derivative) << "\"\nanti_windup = \""
     << control::ToString(c.pid.anti_windup) << "\"\n";
-  if (c.pid.anti_windup == control::AntiWindup::kBackCalculation) s << "tt_s = " << Fmt(c.pid.tt_s) << "\n";
+  if (c.pid.anti_windup == control::AntiWindup::kBackCalculation || c.pid.tt_s != 0.0) {
+    s << "tt_s = " << Fmt(c.pid.tt_s) << "\n";
+  }
   s << "\n[prefilter]\nnum = " << arr(c.prefilter.num) << "\nden = " << arr(c.prefilter.den) << "\n\n";
   s << "[limits]\npower_max_mw = " << Fmt(c.limits.power_max_mw) << "\ntemperature_max_c = "
     << Fmt(c.limits.temperature_max_c) << "\nirradiation_max_ms = " << Fmt(c.limits.irradiation_max_ms) << "\n\n";
@@ -240,7 +253,7 @@ std::string ToToml(const EngineConfig& c) {
   s << "[aom]\ncurve = \"sin2\"\npower_full_drive_mw = " << Fmt(c.aom.power_full_drive_mw) << "\n\n";
   s << "[supervisor]\noa_timeout_ms = " << Fmt(c.supervisor.oa_timeout_ms)
     << "\nstep_gap_max_ms = " << Fmt(c.supervisor.step_gap_max_ms) << "\n";
-  if (!c.provenance.empty()) s << "\n[provenance]\n" << c.provenance << "\n";
+  if (!c.provenance.empty()) s << "\n" << c.provenance << "\n";
   return s.str();
 }
 

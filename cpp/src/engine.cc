@@ -42,6 +42,7 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   const bool ok = r.shot_id > 0 && std::isfinite(r.aim_c) && std::isfinite(r.start_temperature_c) &&
                   r.aim_c > r.start_temperature_c && r.aim_c < config_.limits.temperature_max_c &&
                   std::isfinite(r.duration_ms) && r.duration_ms >= ts_ms &&
+                  r.start_temperature_c >= 0.0 && r.start_temperature_c <= 45.0 &&
                   std::isfinite(r.max_irradiation_ms) && r.duration_ms <= r.max_irradiation_ms &&
                   r.max_irradiation_ms <= config_.limits.irradiation_max_ms;
   if (!ok) return false;
@@ -69,7 +70,8 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   loop_start_step_ = -1;
   time_origin_step_ = -1;
   k_ = 0;
-  steps_planned_ = static_cast<int>(std::lround(r.duration_ms / ts_ms));
+  // Whole periods, rounded down: never more irradiation than requested.
+  steps_planned_ = static_cast<int>(std::floor(r.duration_ms / ts_ms + 1e-9));
   irradiation_ms_ = 0.0;
   rise_c_ = r.aim_c - r.start_temperature_c;
   last_temperature_c_ = kNaN;
@@ -201,12 +203,17 @@ StepOutput Engine::StepImpl(std::int64_t now_us) noexcept {
       }
       if (st == oa::CalibrationStatus::kTooScattered || st == oa::CalibrationStatus::kNonPositive) {
         char reason[160];
-        std::snprintf(reason, sizeof reason, "OA calibration failed: %s (relative spread %.3f, limit %.3f)",
-                      oa::ToString(st), calibration_.relative_spread(), config_.calibration.max_relative_spread);
+        if (st == oa::CalibrationStatus::kTooScattered) {
+          std::snprintf(reason, sizeof reason, "OA calibration failed: %s (relative spread %.3f, limit %.3f)",
+                        oa::ToString(st), calibration_.relative_spread(), config_.calibration.max_relative_spread);
+        } else {
+          std::snprintf(reason, sizeof reason, "OA calibration failed: %s", oa::ToString(st));
+        }
         pending_count_ = 0;
         LatchFault(Fault::kCalibration, reason);
         StepOutput out = Off(kNaN);
         out.shot_ended = true;
+        out.samples = samples;
         Record(out);
         previous_step_us_ = now_us;
         return out;
@@ -248,21 +255,19 @@ StepOutput Engine::StepImpl(std::int64_t now_us) noexcept {
   in.max_sample_temperature_c = max_c;
   in.check_temperature = true;
 
-  if (k_ >= steps_planned_) {  // planned time elapsed: laser off, shot done
-    EndShot();
-    StepOutput out = Off(m.temperature_c);
-    out.shot_ended = true;
-    out.samples = samples;
-    Record(out);
-    ++steps_;
-    previous_step_us_ = now_us;
-    return out;
-  }
-
-  in.irradiation_ms = irradiation_ms_ + ts_ms;
+  // The last step (planned time elapsed) is supervised like every other; it
+  // irradiates no more, so it does not add to the irradiation time.
+  const bool last = k_ >= steps_planned_;
+  in.irradiation_ms = last ? irradiation_ms_ : irradiation_ms_ + ts_ms;
   const Fault f = supervisor_.Check(in);
-  if (f != Fault::kNone) {
-    LatchFault(f, supervisor_.reason());
+  if (f != Fault::kNone || last) {
+    if (f != Fault::kNone) {
+      // The faulting measurement counts (e.g. in the peak temperature).
+      if (std::isfinite(m.temperature_c)) metrics_.Add(m.temperature_c, 0.0);
+      LatchFault(f, supervisor_.reason());
+    } else {
+      EndShot();
+    }
     StepOutput out = Off(m.temperature_c);
     out.shot_ended = true;
     out.samples = samples;

@@ -10,7 +10,7 @@ namespace retherm::engine {
 
 ShotRequest ResolveShotRequest(const ShotRequest& request, const EngineConfig& config) {
   ShotRequest r = request;
-  if (!(r.max_irradiation_ms > 0.0)) r.max_irradiation_ms = config.limits.irradiation_max_ms;
+  if (r.max_irradiation_ms == 0.0) r.max_irradiation_ms = config.limits.irradiation_max_ms;
   if (!std::isfinite(r.start_temperature_c) || r.start_temperature_c == 0.0) {
     r.start_temperature_c = config.calibration.start_temperature_c;
   }

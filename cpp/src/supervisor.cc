@@ -28,6 +28,10 @@ Fault Supervisor::Check(const SupervisorInput& in) noexcept {
   }
   if (in.previous_step_us >= 0) {
     const std::int64_t gap_us = in.now_us - in.previous_step_us;
+    if (gap_us < 0) {
+      std::snprintf(reason_, sizeof reason_, "the clock went back %.3f ms between control steps", -gap_us * 1e-3);
+      return Fault::kDeadline;
+    }
     if (gap_us > static_cast<std::int64_t>(supervisor_.step_gap_max_ms * 1e3)) {
       std::snprintf(reason_, sizeof reason_, "control steps %.3f ms apart (limit %.3f ms)", gap_us * 1e-3,
                     supervisor_.step_gap_max_ms);

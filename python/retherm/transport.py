@@ -70,7 +70,14 @@ def check_lcm_url(url: str, allow_memq: bool = False) -> str:
     a, b, port, opts = int(m[1]), int(m[2]), int(m[3]), m[4]
     if a > 255 or b > 255 or not 0 < port < 65536:
         raise ValueError(f"LCM URL {url!r} has an invalid group address or port")
-    if "ttl=0" not in opts.split("&"):
+    # Split as LCM does (on '&' and ','): every ttl must be exactly 0, since LCM
+    # keeps the last of repeated keys ("ttl=0&ttl=1" would send with ttl 1).
+    keys = [kv.split("=", 1) for kv in re.split(r"[&,]", opts) if kv]
+    names = [k[0] for k in keys]
+    if len(set(names)) != len(names):
+        raise ValueError(f"LCM URL {url!r} repeats an option")
+    ttls = [k[1] if len(k) > 1 else "" for k in keys if k[0] == "ttl"]
+    if ttls != ["0"]:
         raise ValueError(f"LCM URL {url!r} must set ttl=0 so that no packet leaves this host")
     return url
 

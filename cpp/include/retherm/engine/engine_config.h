@@ -54,7 +54,7 @@ struct EngineConfig {
   AomCurve aom;
   SupervisorConfig supervisor;
   std::string source;                  ///< where it was loaded from (for messages)
-  std::string provenance;              ///< [provenance] as TOML text, informational
+  std::string provenance;              ///< the [provenance] table as TOML text (with its header), informational
 
   /// Copies ts_s and [0, power_max_mw] into `pid`, then validates every
   /// section and the cross-field rules (e.g. the AOM must reach power_max_mw).

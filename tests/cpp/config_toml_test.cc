@@ -1,0 +1,376 @@
+// Tests of the TOML engine config (cpp/include/retherm/io/config_toml.h): the
+// shipped config/paper_pid.toml parses to the paper's controller, every error
+// names its field, and ToToml() round-trips.
+
+#include "retherm/io/config_toml.h"
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "retherm/engine/engine_config.h"
+
+namespace retherm::io {
+namespace {
+
+using ::testing::HasSubstr;
+using engine::EngineConfig;
+
+// A copy of config/paper_pid.toml as shipped (tests/CMakeLists.txt passes no
+// source path to the tests, so the text is embedded).
+const char* const kPaperToml = R"toml(# The paper's robust H-infinity PID (Sec. 3), as the engine runs it.
+# Kp = 2.0673 mW/degC, Ti = 9.1690e-5 min = 5.50140 ms, Td = -8.3629e-6 min = -0.501774 ms.
+# The discrete form that reproduces the paper's Td: trapezoidal (Tustin) integrator,
+# backward-difference derivative; anti-windup by integral sum correction.
+
+[controller]
+type = "pid"
+ts_s = 0.001                      # sample time, s
+
+[pid]
+kp_mw_per_c = 2.0673              # proportional gain, mW per degC
+ti_s = 0.0055014                  # integral time, s (9.1690e-5 min)
+td_s = -0.000501774               # derivative time, s (-8.3629e-6 min)
+integrator = "trapezoidal"        # trapezoidal | forward_euler | backward_euler
+derivative = "backward_difference"
+anti_windup = "integral_sum_correction"   # integral_sum_correction | back_calculation | none
+# tt_s = 0.002                    # tracking time constant, s (back_calculation only)
+
+[prefilter]                       # W_R(z), descending powers of z (DC gain 0.9942)
+num = [0.0089, 0.0083]
+den = [1.0, -1.7770, 0.7943]
+
+[limits]
+power_max_mw = 120.0              # treatment power is always in [0, power_max_mw]
+temperature_max_c = 70.0          # a measured temperature above this is a fault
+irradiation_max_ms = 1000.0       # no shot irradiates longer
+
+[calibration]
+start_temperature_c = 20.0        # known site temperature at shot start (room, ex vivo)
+samples = 9                       # OA samples with the laser off (3 ms at 3 kHz)
+max_relative_spread = 0.2         # std/mean of the calibration amplitudes
+grueneisen_offset = 0.0043        # Gamma(T) = offset + slope * T  (water)
+grueneisen_slope_per_c = 0.0053
+average_window = 3                # OA samples averaged per control step
+
+[aom]
+curve = "sin2"                    # P = power_full_drive_mw * sin^2(pi/2 * v)
+power_full_drive_mw = 150.0
+
+[supervisor]
+oa_timeout_ms = 2.0               # no OA sample for longer: fault
+step_gap_max_ms = 5.0             # control steps further apart: fault
+)toml";
+
+// The paper text with the first occurrence of `from` replaced by `to`.
+std::string Edit(const std::string& from, const std::string& to) {
+  std::string s = kPaperToml;
+  const size_t at = s.find(from);
+  if (at == std::string::npos) {
+    ADD_FAILURE() << "'" << from << "' not in the paper config";
+    return s;
+  }
+  return s.replace(at, from.size(), to);
+}
+
+// Parses `text`, expects std::invalid_argument, and returns its message.
+std::string ErrorOf(const std::string& text) {
+  try {
+    (void)ParseEngineConfig(text, "paper_pid.toml");
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  ADD_FAILURE() << "no exception (text of " << text.size() << " characters)";
+  return {};
+}
+
+void ExpectSameConfig(const EngineConfig& a, const EngineConfig& b) {
+  EXPECT_EQ(a.ts_s, b.ts_s);
+  EXPECT_EQ(a.pid.kp_mw_per_c, b.pid.kp_mw_per_c);
+  EXPECT_EQ(a.pid.ti_s, b.pid.ti_s);
+  EXPECT_EQ(a.pid.td_s, b.pid.td_s);
+  EXPECT_EQ(a.pid.ts_s, b.pid.ts_s);
+  EXPECT_EQ(a.pid.integrator, b.pid.integrator);
+  EXPECT_EQ(a.pid.derivative, b.pid.derivative);
+  EXPECT_EQ(a.pid.anti_windup, b.pid.anti_windup);
+  EXPECT_EQ(a.pid.tt_s, b.pid.tt_s);
+  EXPECT_EQ(a.pid.u_min_mw, b.pid.u_min_mw);
+  EXPECT_EQ(a.pid.u_max_mw, b.pid.u_max_mw);
+  EXPECT_EQ(a.prefilter.num, b.prefilter.num);
+  EXPECT_EQ(a.prefilter.den, b.prefilter.den);
+  EXPECT_EQ(a.limits.power_max_mw, b.limits.power_max_mw);
+  EXPECT_EQ(a.limits.temperature_max_c, b.limits.temperature_max_c);
+  EXPECT_EQ(a.limits.irradiation_max_ms, b.limits.irradiation_max_ms);
+  EXPECT_EQ(a.calibration.start_temperature_c, b.calibration.start_temperature_c);
+  EXPECT_EQ(a.calibration.samples, b.calibration.samples);
+  EXPECT_EQ(a.calibration.max_relative_spread, b.calibration.max_relative_spread);
+  EXPECT_EQ(a.calibration.grueneisen.offset, b.calibration.grueneisen.offset);
+  EXPECT_EQ(a.calibration.grueneisen.slope_per_c, b.calibration.grueneisen.slope_per_c);
+  EXPECT_EQ(a.calibration.average_window, b.calibration.average_window);
+  EXPECT_EQ(a.aom.power_full_drive_mw, b.aom.power_full_drive_mw);
+  EXPECT_EQ(a.supervisor.oa_timeout_ms, b.supervisor.oa_timeout_ms);
+  EXPECT_EQ(a.supervisor.step_gap_max_ms, b.supervisor.step_gap_max_ms);
+  EXPECT_EQ(a.provenance, b.provenance);
+}
+
+TEST(ConfigTomlTest, PaperConfigParsesToThePapersValues) {
+  const EngineConfig c = ParseEngineConfig(kPaperToml, "paper_pid.toml");
+  EXPECT_EQ(c.source, "paper_pid.toml");
+  EXPECT_EQ(c.ts_s, 1e-3);
+  EXPECT_EQ(c.pid.kp_mw_per_c, 2.0673);
+  EXPECT_EQ(c.pid.ti_s, 5.5014e-3);
+  EXPECT_NEAR(c.pid.ti_s, 9.1690e-5 * 60.0, 1e-15);
+  EXPECT_EQ(c.pid.td_s, -5.01774e-4);
+  EXPECT_NEAR(c.pid.td_s, -8.3629e-6 * 60.0, 1e-15);
+  EXPECT_EQ(c.pid.integrator, control::IntegratorForm::kTrapezoidal);
+  EXPECT_EQ(c.pid.derivative, control::DerivativeForm::kBackwardDifference);
+  EXPECT_EQ(c.pid.anti_windup, control::AntiWindup::kIntegralSumCorrection);
+  EXPECT_EQ(c.pid.ts_s, 1e-3);  // copied by Validate()
+  EXPECT_EQ(c.pid.u_min_mw, 0.0);
+  EXPECT_EQ(c.pid.u_max_mw, 120.0);
+  EXPECT_EQ(c.prefilter.num, std::vector<double>({0.0089, 0.0083}));
+  EXPECT_EQ(c.prefilter.den, std::vector<double>({1.0, -1.7770, 0.7943}));
+  EXPECT_EQ(c.limits.power_max_mw, 120.0);
+  EXPECT_EQ(c.limits.temperature_max_c, 70.0);
+  EXPECT_EQ(c.limits.irradiation_max_ms, 1000.0);
+  EXPECT_EQ(c.calibration.start_temperature_c, 20.0);
+  EXPECT_EQ(c.calibration.samples, 9);
+  EXPECT_EQ(c.calibration.max_relative_spread, 0.2);
+  EXPECT_EQ(c.calibration.grueneisen.offset, 0.0043);
+  EXPECT_EQ(c.calibration.grueneisen.slope_per_c, 0.0053);
+  EXPECT_EQ(c.calibration.average_window, 3);
+  EXPECT_EQ(c.aom.power_full_drive_mw, 150.0);
+  EXPECT_EQ(c.supervisor.oa_timeout_ms, 2.0);
+  EXPECT_EQ(c.supervisor.step_gap_max_ms, 5.0);
+  EXPECT_TRUE(c.provenance.empty());
+}
+
+TEST(ConfigTomlTest, PaperConfigEqualsEngineConfigPaper) {
+  const EngineConfig a = ParseEngineConfig(kPaperToml);
+  const EngineConfig b = EngineConfig::Paper();
+  EXPECT_EQ(a.ts_s, b.ts_s);
+  EXPECT_NEAR(a.pid.kp_mw_per_c, b.pid.kp_mw_per_c, 1e-15);
+  EXPECT_NEAR(a.pid.ti_s, b.pid.ti_s, 1e-15);
+  EXPECT_NEAR(a.pid.td_s, b.pid.td_s, 1e-15);
+  EXPECT_EQ(a.prefilter.num, b.prefilter.num);
+  EXPECT_EQ(a.prefilter.den, b.prefilter.den);
+  EXPECT_EQ(a.limits.power_max_mw, b.limits.power_max_mw);
+  EXPECT_EQ(a.calibration.samples, b.calibration.samples);
+}
+
+TEST(ConfigTomlTest, IntegersAreAcceptedWhereFloatsAreExpected) {
+  const EngineConfig c = ParseEngineConfig(Edit("power_max_mw = 120.0", "power_max_mw = 120"));
+  EXPECT_EQ(c.limits.power_max_mw, 120.0);
+}
+
+TEST(ConfigTomlTest, MissingSection) {
+  std::string text = kPaperToml;
+  text = text.substr(0, text.find("[supervisor]"));
+  EXPECT_THAT(ErrorOf(text), HasSubstr("missing section [supervisor]"));
+  EXPECT_THAT(ErrorOf(text), HasSubstr("paper_pid.toml"));
+  std::string no_aom = kPaperToml;
+  const size_t aom = no_aom.find("[aom]");
+  no_aom.erase(aom, no_aom.find("[supervisor]") - aom);
+  EXPECT_THAT(ErrorOf(no_aom), HasSubstr("missing section [aom]"));
+}
+
+TEST(ConfigTomlTest, MissingField) {
+  EXPECT_THAT(ErrorOf(Edit("ts_s = 0.001", "")), HasSubstr("missing field controller.ts_s"));
+  EXPECT_THAT(ErrorOf(Edit("ti_s = 0.0055014", "")), HasSubstr("missing field pid.ti_s"));
+  EXPECT_THAT(ErrorOf(Edit("den = [1.0, -1.7770, 0.7943]", "")), HasSubstr("missing field prefilter.den"));
+  EXPECT_THAT(ErrorOf(Edit("samples = 9", "")), HasSubstr("missing field calibration.samples"));
+  EXPECT_THAT(ErrorOf(Edit("step_gap_max_ms = 5.0", "")),
+              HasSubstr("missing field supervisor.step_gap_max_ms"));
+  // tt_s is required with back-calculation.
+  EXPECT_THAT(ErrorOf(Edit("\"integral_sum_correction\"", "\"back_calculation\"")),
+              HasSubstr("missing field pid.tt_s"));
+}
+
+TEST(ConfigTomlTest, UnknownKey) {
+  const std::string e = ErrorOf(Edit("ti_s = 0.0055014", "ti_s = 0.0055014\nkd = 1.0"));
+  EXPECT_THAT(e, HasSubstr("unknown field pid.kd"));
+  EXPECT_THAT(e, HasSubstr("allowed:"));
+  EXPECT_THAT(ErrorOf(Edit("oa_timeout_ms = 2.0", "oa_timeout_ms = 2.0\noa_timout_ms = 2.0")),
+              HasSubstr("unknown field supervisor.oa_timout_ms"));
+}
+
+TEST(ConfigTomlTest, UnknownSection) {
+  EXPECT_THAT(ErrorOf(std::string(kPaperToml) + "\n[controler]\nts_s = 0.001\n"),
+              HasSubstr("unknown section [controler]"));
+}
+
+TEST(ConfigTomlTest, WrongType) {
+  EXPECT_THAT(ErrorOf(Edit("kp_mw_per_c = 2.0673", "kp_mw_per_c = \"2.0673\"")),
+              HasSubstr("pid.kp_mw_per_c must be a number"));
+  EXPECT_THAT(ErrorOf(Edit("samples = 9", "samples = 9.0")), HasSubstr("calibration.samples must be an integer"));
+  EXPECT_THAT(ErrorOf(Edit("integrator = \"trapezoidal\"", "integrator = 1")),
+              HasSubstr("pid.integrator must be a string"));
+  EXPECT_THAT(ErrorOf(Edit("num = [0.0089, 0.0083]", "num = 0.0089")),
+              HasSubstr("prefilter.num must be an array of numbers"));
+  EXPECT_THAT(ErrorOf(Edit("num = [0.0089, 0.0083]", "num = [0.0089, \"x\"]")),
+              HasSubstr("prefilter.num must be an array of numbers"));
+  EXPECT_THAT(ErrorOf(Edit("power_max_mw = 120.0", "power_max_mw = true")),
+              HasSubstr("limits.power_max_mw must be a number"));
+}
+
+TEST(ConfigTomlTest, NonFinite) {
+  EXPECT_THAT(ErrorOf(Edit("ti_s = 0.0055014", "ti_s = nan")), HasSubstr("pid.ti_s = nan is invalid"));
+  EXPECT_THAT(ErrorOf(Edit("power_max_mw = 120.0", "power_max_mw = inf")),
+              HasSubstr("limits.power_max_mw = inf is invalid"));
+  EXPECT_THAT(ErrorOf(Edit("td_s = -0.000501774", "td_s = -inf")), HasSubstr("pid.td_s"));
+  EXPECT_THAT(ErrorOf(Edit("num = [0.0089, 0.0083]", "num = [0.0089, nan]")), HasSubstr("prefilter.num[1]"));
+}
+
+TEST(ConfigTomlTest, OutOfRange) {
+  EXPECT_THAT(ErrorOf(Edit("kp_mw_per_c = 2.0673", "kp_mw_per_c = -2.0673")),
+              HasSubstr("pid.kp_mw_per_c = -2.0673 is invalid"));
+  EXPECT_THAT(ErrorOf(Edit("power_max_mw = 120.0", "power_max_mw = 0.0")),
+              HasSubstr("limits.power_max_mw = 0 is invalid"));
+  EXPECT_THAT(ErrorOf(Edit("den = [1.0, -1.7770, 0.7943]", "den = [1.0, -2.1, 1.1]")),
+              HasSubstr("prefilter.den has a pole on or outside the unit circle"));
+  EXPECT_THAT(ErrorOf(Edit("num = [0.0089, 0.0083]", "num = [0.1, 0.0089, 0.0083, 0.0]")),
+              HasSubstr("must be proper"));
+  const std::string aom = ErrorOf(Edit("power_full_drive_mw = 150.0", "power_full_drive_mw = 100.0"));
+  EXPECT_THAT(aom, HasSubstr("aom.power_full_drive_mw = 100"));
+  EXPECT_THAT(aom, HasSubstr("limits.power_max_mw = 120"));
+  EXPECT_THAT(ErrorOf(Edit("samples = 9", "samples = 0")), HasSubstr("calibration.samples = 0 is invalid"));
+  EXPECT_THAT(ErrorOf(Edit("average_window = 3", "average_window = 9")),
+              HasSubstr("calibration.average_window"));
+  EXPECT_THAT(ErrorOf(Edit("oa_timeout_ms = 2.0", "oa_timeout_ms = 0.0")),
+              HasSubstr("supervisor.oa_timeout_ms"));
+  EXPECT_THAT(ErrorOf(Edit("temperature_max_c = 70.0", "temperature_max_c = 19.0")),
+              HasSubstr("limits.temperature_max_c"));
+  EXPECT_THAT(ErrorOf(Edit("ts_s = 0.001", "ts_s = 1.0")), HasSubstr("controller.ts_s"));
+  EXPECT_THAT(ErrorOf(Edit("step_gap_max_ms = 5.0", "step_gap_max_ms = 1.2")),
+              HasSubstr("supervisor.step_gap_max_ms"));
+  EXPECT_THAT(ErrorOf(Edit("num = [0.0089, 0.0083]", "num = [0.089, 0.083]")),
+              HasSubstr("prefilter DC gain"));
+}
+
+TEST(ConfigTomlTest, IntegerOutOfIntRange) {
+  // 2^32 + 9 must not wrap around to a valid 9 samples.
+  EXPECT_THAT(ErrorOf(Edit("samples = 9", "samples = 4294967305")), HasSubstr("calibration.samples"));
+  EXPECT_THAT(ErrorOf(Edit("average_window = 3", "average_window = 4294967299")),
+              HasSubstr("calibration.average_window"));
+}
+
+TEST(ConfigTomlTest, BadEnumStrings) {
+  const std::string e = ErrorOf(Edit("integrator = \"trapezoidal\"", "integrator = \"tustin\""));
+  EXPECT_THAT(e, HasSubstr("pid.integrator = \"tustin\" is invalid"));
+  EXPECT_THAT(e, HasSubstr("trapezoidal, forward_euler, backward_euler"));
+  EXPECT_THAT(ErrorOf(Edit("\"integral_sum_correction\"", "\"clamp\"")), HasSubstr("pid.anti_windup = \"clamp\""));
+  EXPECT_THAT(ErrorOf(Edit("derivative = \"backward_difference\"", "derivative = \"forward\"")),
+              HasSubstr("pid.derivative"));
+  EXPECT_THAT(ErrorOf(Edit("type = \"pid\"", "type = \"hinf\"")), HasSubstr("controller.type = \"hinf\""));
+  EXPECT_THAT(ErrorOf(Edit("curve = \"sin2\"", "curve = \"linear\"")), HasSubstr("aom.curve = \"linear\""));
+}
+
+TEST(ConfigTomlTest, SyntaxErrorGivesTheLineNumber) {
+  // Line 12 of the file is "ti_s = 0.0055014 ...".
+  const std::string e = ErrorOf(Edit("ti_s = 0.0055014", "ti_s = = 0.0055014"));
+  EXPECT_THAT(e, HasSubstr("paper_pid.toml:12:"));
+  EXPECT_THAT(e, HasSubstr("TOML syntax error"));
+  EXPECT_THAT(ErrorOf("[controller\n"), HasSubstr("paper_pid.toml:1:"));
+}
+
+TEST(ConfigTomlTest, SectionThatIsNotATable) {
+  std::string text = kPaperToml;
+  text = "supervisor = 3\n" + text.substr(0, text.find("[supervisor]"));
+  EXPECT_THAT(ErrorOf(text), HasSubstr("[supervisor] must be a table"));
+}
+
+TEST(ConfigTomlTest, OptionalTtIsReadWhenGiven) {
+  const EngineConfig c = ParseEngineConfig(
+      Edit("anti_windup = \"integral_sum_correction\"", "anti_windup = \"back_calculation\"\ntt_s = 0.002"));
+  EXPECT_EQ(c.pid.anti_windup, control::AntiWindup::kBackCalculation);
+  EXPECT_EQ(c.pid.tt_s, 0.002);
+  EXPECT_THAT(ErrorOf(Edit("anti_windup = \"integral_sum_correction\"",
+                           "anti_windup = \"back_calculation\"\ntt_s = 0.0005")),
+              HasSubstr("pid.tt_s"));
+}
+
+TEST(ConfigTomlTest, ToTomlRoundTripsThePaperConfig) {
+  const EngineConfig a = ParseEngineConfig(kPaperToml);
+  const EngineConfig b = ParseEngineConfig(ToToml(a));
+  ExpectSameConfig(a, b);
+  const EngineConfig p = EngineConfig::Paper();
+  ExpectSameConfig(p, ParseEngineConfig(ToToml(p)));
+}
+
+TEST(ConfigTomlTest, ToTomlRoundTripsEveryField) {
+  EngineConfig c = EngineConfig::Paper();
+  c.ts_s = 5e-4;
+  c.pid.kp_mw_per_c = 1.0 / 3.0;
+  c.pid.ti_s = 0.0123456789012345;
+  c.pid.td_s = 1e-5;
+  c.pid.integrator = control::IntegratorForm::kBackwardEuler;
+  c.pid.anti_windup = control::AntiWindup::kBackCalculation;
+  c.pid.tt_s = 2.5e-3;
+  c.prefilter.num = {0.1, 0.2 / 3.0};
+  c.prefilter.den = {1.0, -0.8};
+  c.limits.power_max_mw = 99.5;
+  c.limits.temperature_max_c = 61.25;
+  c.limits.irradiation_max_ms = 250.0;
+  c.calibration.start_temperature_c = 22.5;
+  c.calibration.samples = 12;
+  c.calibration.max_relative_spread = 0.15;
+  c.calibration.grueneisen.offset = 0.004;
+  c.calibration.grueneisen.slope_per_c = 0.0051;
+  c.calibration.average_window = 4;
+  c.aom.power_full_drive_mw = 140.0;
+  c.supervisor.oa_timeout_ms = 1.5;
+  c.supervisor.step_gap_max_ms = 3.0;
+  c.Validate();
+  ExpectSameConfig(c, ParseEngineConfig(ToToml(c)));
+  for (auto form : {control::IntegratorForm::kTrapezoidal, control::IntegratorForm::kForwardEuler}) {
+    c.pid.integrator = form;
+    c.pid.anti_windup = control::AntiWindup::kNone;
+    c.pid.tt_s = 0.0;
+    ExpectSameConfig(c, ParseEngineConfig(ToToml(c)));
+  }
+}
+
+TEST(ConfigTomlTest, ProvenanceIsKeptAndRoundTrips) {
+  const std::string text = std::string(kPaperToml) +
+                           "\n[provenance]\nsource = \"paper, Sec. 3\"\nsynthesised = 2024\n";
+  const EngineConfig a = ParseEngineConfig(text);
+  EXPECT_THAT(a.provenance, HasSubstr("paper, Sec. 3"));
+  const EngineConfig b = ParseEngineConfig(ToToml(a));
+  ExpectSameConfig(a, b);
+}
+
+TEST(ConfigTomlTest, NestedProvenanceRoundTrips) {
+  // [provenance] is free-form: a sub-table must survive ToToml() too.
+  const std::string text = std::string(kPaperToml) +
+                           "\n[provenance]\ntool = \"synth.py\"\n\n[provenance.fit]\nbfr_pct = 91.76\n";
+  const EngineConfig a = ParseEngineConfig(text);
+  EngineConfig b;
+  ASSERT_NO_THROW(b = ParseEngineConfig(ToToml(a))) << ToToml(a);
+  EXPECT_EQ(a.provenance, b.provenance);
+}
+
+TEST(ConfigTomlTest, LoadFileNamesTheFile) {
+  try {
+    (void)LoadEngineConfigFile("/nonexistent/retherm/paper_pid.toml");
+    FAIL() << "no exception";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_THAT(e.what(), HasSubstr("/nonexistent/retherm/paper_pid.toml"));
+  }
+}
+
+TEST(ConfigTomlTest, DescribeMentionsTheGains) {
+  const std::string d = Describe(ParseEngineConfig(kPaperToml, "paper_pid.toml"));
+  EXPECT_THAT(d, HasSubstr("paper_pid.toml"));
+  EXPECT_THAT(d, HasSubstr("Kp = 2.0673"));
+  EXPECT_THAT(d, HasSubstr("trapezoidal"));
+  EXPECT_THAT(d, HasSubstr("P_max = 120 mW"));
+}
+
+}  // namespace
+}  // namespace retherm::io
