@@ -341,6 +341,7 @@ int Run(int argc, char** argv) {
   engine::EngineState last_state = eng.state();
   std::array<uint8_t, 256> buf{};
   retherm::aom_command_t cmd{};
+  const std::string aom_channel = kAomCommandChannel;  // built once: no allocation per period
 
   auto push_status = [&](std::int64_t now_us) {
     Outgoing* o = outbox->BeginPush();
@@ -406,7 +407,7 @@ int Run(int argc, char** argv) {
     cmd.drive_level = out.drive_level;
     cmd.state = static_cast<int8_t>(out.state);
     const int n = cmd.encode(buf.data(), 0, static_cast<int>(buf.size()));
-    if (n > 0) lcm.publish(kAomCommandChannel, buf.data(), static_cast<unsigned int>(n));
+    if (n > 0) lcm.publish(aom_channel, buf.data(), static_cast<unsigned int>(n));
 
     if (out.shot_ended) {
       if (Outgoing* o = outbox->BeginPush()) {

@@ -130,6 +130,7 @@ int Run(int argc, char** argv) {
   double max_temperature_c = site.start_temperature_c;
   std::array<uint8_t, 128> buf{};
   retherm::oa_sample_t msg{};
+  const std::string oa_channel = kOaSampleChannel;  // built once: no allocation per pulse
   LatencyStats stats;
   while (!g_stop.load()) {
     SleepUntilNs(next_ns);
@@ -146,7 +147,7 @@ int Run(int argc, char** argv) {
     msg.amplitude = r.amplitude;
     msg.pulse_energy_uj = r.pulse_energy_uj;
     const int n = msg.encode(buf.data(), 0, static_cast<int>(buf.size()));
-    if (n > 0) lcm.publish(kOaSampleChannel, buf.data(), static_cast<unsigned int>(n));
+    if (n > 0) lcm.publish(oa_channel, buf.data(), static_cast<unsigned int>(n));
     if (plant_model->watchdog_trips() > watchdog_reported) {
       watchdog_reported = plant_model->watchdog_trips();
       std::printf("retherm-plant: watchdog: no AOM command for %.3g ms, laser off\n", laser.watchdog_ms);
