@@ -19,11 +19,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from tqdm import tqdm
-
 from retherm.processes import REPO, ProcessGroup
 from retherm.simulation import PAPER_CASES, simulate_shot
 from retherm.transport import EngineClient
+from tqdm import tqdm
 
 ENGINE_RE = re.compile(
     r"stopped after (\d+) cycles; wake-up latency p50 (\d+) us, p99 (\d+) us, max (\d+) us, (\d+) missed periods;"

@@ -12,7 +12,6 @@ import sys
 import time
 
 import numpy as np
-
 import retherm as rt
 from retherm.simulation import simulate_shot
 

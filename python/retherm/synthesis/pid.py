@@ -1,0 +1,125 @@
+"""The discrete PID exactly as the engine runs it (cpp/include/retherm/control/pid.h).
+
+.. math::
+
+    K(z) = K_p \\left(1 + \\frac{T_s}{T_i} I(z) + \\frac{T_d}{T_s} D(z)\\right),
+
+with the integrator ``I(z)``
+
+* ``trapezoidal``:    ``(z + 1) / (2 (z - 1))`` (the paper's, reproduces its Td),
+* ``forward_euler``:  ``1 / (z - 1)``,
+* ``backward_euler``: ``z / (z - 1)``,
+
+and the backward-difference derivative ``D(z) = (z - 1) / z``.  The decision
+variables are ``(Kp [mW/degC], Ti [s], Td [s])``; Td may be negative.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .uncertainty import TS_S
+
+__all__ = ["INTEGRATOR_FORMS", "Pid", "PAPER_PID"]
+
+#: integrator forms and their numerator ``N(z)`` in ``I(z) = N(z) / (z - 1)`` (descending)
+INTEGRATOR_FORMS = {
+    "trapezoidal": np.array([0.5, 0.5]),
+    "forward_euler": np.array([0.0, 1.0]),
+    "backward_euler": np.array([1.0, 0.0]),
+}
+
+
+@dataclass(frozen=True)
+class Pid:
+    """A discrete PID in the engine's parallel form.
+
+    Attributes
+    ----------
+    kp_mw_per_c : float
+        Proportional gain, mW per degC.
+    ti_s : float
+        Integral time, s (> 0).
+    td_s : float
+        Derivative time, s (may be negative).
+    ts_s : float
+        Sample time, s.
+    integrator : str
+        One of :data:`INTEGRATOR_FORMS`.
+    derivative : str
+        ``"backward_difference"`` (the only form the engine has).
+    """
+
+    kp_mw_per_c: float
+    ti_s: float
+    td_s: float
+    ts_s: float = TS_S
+    integrator: str = "trapezoidal"
+    derivative: str = "backward_difference"
+
+    def __post_init__(self):
+        if self.integrator not in INTEGRATOR_FORMS:
+            raise ValueError(f"integrator must be one of {sorted(INTEGRATOR_FORMS)}, "
+                             f"got {self.integrator!r}")
+        if self.derivative != "backward_difference":
+            raise ValueError(f"derivative must be 'backward_difference', got {self.derivative!r}")
+        if not self.ti_s > 0:
+            raise ValueError(f"ti_s must be > 0, got {self.ti_s}")
+
+    # -- parameter vectors ---------------------------------------------------------------
+    @property
+    def params(self) -> np.ndarray:
+        """``[Kp, Ti, Td]`` (mW/degC, s, s)."""
+        return np.array([self.kp_mw_per_c, self.ti_s, self.td_s])
+
+    def with_params(self, params) -> Pid:
+        """A copy with ``[Kp, Ti, Td]`` replaced."""
+        kp, ti, td = (float(v) for v in params)
+        return Pid(kp, ti, td, self.ts_s, self.integrator, self.derivative)
+
+    # -- transfer function -----------------------------------------------------------------
+    def tf_coefficients(self):
+        """``(num, den)`` of K(z), descending powers of z; ``den = z (z - 1)``."""
+        kp, ti, td, ts = self.kp_mw_per_c, self.ti_s, self.td_s, self.ts_s
+        n_i = INTEGRATOR_FORMS[self.integrator]
+        # K = Kp [z(z-1) + (Ts/Ti) z N(z) + (Td/Ts)(z-1)^2] / (z (z-1))
+        num = kp * (np.array([1.0, -1.0, 0.0]) + (ts / ti) * np.r_[n_i, 0.0]
+                    + (td / ts) * np.array([1.0, -2.0, 1.0]))
+        return num, np.array([1.0, -1.0, 0.0])
+
+    def to_control(self):
+        """K(z) as a python-control transfer function (dt in s)."""
+        import control
+
+        num, den = self.tf_coefficients()
+        return control.tf(num, den, self.ts_s)
+
+    def response(self, z):
+        """K(z) at complex points `z`, and its partial derivatives.
+
+        Returns
+        -------
+        k : ndarray
+            K(z).
+        dk : ndarray
+            ``dK/d[Kp, Ti, Td]`` stacked on a new last axis (3).
+        """
+        kp, ti, td, ts = self.kp_mw_per_c, self.ti_s, self.td_s, self.ts_s
+        n_i = INTEGRATOR_FORMS[self.integrator]
+        i_z = (n_i[0] * z + n_i[1]) / (z - 1.0)
+        d_z = (z - 1.0) / z
+        base = 1.0 + (ts / ti) * i_z + (td / ts) * d_z
+        k = kp * base
+        dk = np.stack([base, -kp * ts / ti**2 * i_z, kp / ts * d_z], axis=-1)
+        return k, dk
+
+    def describe(self) -> str:
+        """Kp, Ti, Td in the engine's units and in the paper's (min)."""
+        return (f"Kp = {self.kp_mw_per_c:.5g} mW/degC, Ti = {self.ti_s * 1e3:.5g} ms, "
+                f"Td = {self.td_s * 1e3:.5g} ms ({self.integrator}, {self.derivative})")
+
+
+#: the paper's PID: Kp = 2.0673, Ti = 9.1690e-5 min, Td = -8.3629e-6 min
+PAPER_PID = Pid(2.0673, 9.1690e-5 * 60.0, -8.3629e-6 * 60.0)

@@ -1,0 +1,121 @@
+"""The written config loads through the engine's loader and round-trips the gains."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import retherm._core as core
+from retherm.synthesis import PAPER_PID, UncertaintySet, worst_case
+from retherm.synthesis.configio import load_base, read_pid, write_config
+from retherm.synthesis.pid import Pid
+from retherm.synthesis.verify import robust_stability
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_written_config_loads_and_round_trips(tmp_path):
+    base = load_base(ROOT / "config" / "paper_pid.toml")
+    pid = Pid(1.7419123456789, 0.0135821234567, -0.000499931234567,
+              integrator="backward_euler")
+    pf = ([0.00840287, 0.00711903], [1.0, -1.77897, 0.794427])
+    out = tmp_path / "c.toml"
+    text = write_config(out, pid, pf, base, {"tool": "test", "gamma": 4.2,
+                                              "tau_ms_range": [7.27, 77.65]}, "a header")
+    assert text.startswith("# a header")
+    cfg = core.LoadEngineConfigFile(str(out))
+    got = read_pid(cfg)
+    assert (got.kp_mw_per_c, got.ti_s, got.td_s) == (pid.kp_mw_per_c, pid.ti_s, pid.td_s)
+    assert got.integrator == "backward_euler"
+    assert list(cfg.prefilter.num) == pf[0] and list(cfg.prefilter.den) == pf[1]
+    # the non-controller sections are the base's
+    assert cfg.limits.power_max_mw == base.limits.power_max_mw
+    assert cfg.calibration.samples == base.calibration.samples
+
+
+def test_engine_rejects_a_bad_prefilter(tmp_path):
+    from retherm.synthesis.errors import SynthesisError
+
+    base = load_base(ROOT / "config" / "paper_pid.toml")
+    with pytest.raises((SynthesisError, ValueError), match="prefilter"):
+        write_config(tmp_path / "x.toml", PAPER_PID, ([1.0], [1.0, -1.2]), base, {})
+
+
+@pytest.mark.parametrize("name", ["controller.toml", "controller_time.toml"])
+def test_shipped_config_loads_and_meets_its_acceptance(name):
+    path = ROOT / "config" / name
+    if not path.exists():
+        pytest.skip(f"{path} not generated yet (python tools/synth.py)")
+    cfg = core.LoadEngineConfigFile(str(path))
+    pid = read_pid(cfg)
+    uset = UncertaintySet.paper()
+    if "paper Table 1" not in path.read_text():
+        pytest.skip(f"{path} was synthesised for another uncertainty set")
+    assert robust_stability(pid, uset).stable
+    assert worst_case(pid, uset).gamma <= worst_case(PAPER_PID, uset).gamma * (1 + 1e-6)
+
+
+def test_shipped_time_design_improves_on_the_paper():
+    path = ROOT / "config" / "controller_time.toml"
+    if not path.exists():
+        pytest.skip("config/controller_time.toml not generated yet")
+    if "paper Table 1" not in path.read_text():
+        pytest.skip("synthesised for another uncertainty set")
+    from retherm.synthesis.verify import time_domain
+
+    uset = UncertaintySet.paper()
+    mine = time_domain(core.LoadEngineConfigFile(str(path)), uset)
+    paper = time_domain(core.LoadEngineConfigFile(str(ROOT / "config" / "paper_pid.toml")), uset)
+    r0, m0 = paper.true_worst_rise_ms, paper.true_worst_overshoot_pct
+    r1, m1 = mine.true_worst_rise_ms, mine.true_worst_overshoot_pct
+    assert r1 <= r0 and m1 <= m0 and (r1 < r0 or m1 < m0)
+    assert mine.faults == 0
+
+
+def test_paper_pid_time_domain_matches_facts():
+    from retherm.synthesis.verify import time_domain
+
+    cfg = core.LoadEngineConfigFile(str(ROOT / "config" / "paper_pid.toml"))
+    td = time_domain(cfg, UncertaintySet.paper())
+    assert td.true_worst_rise_ms == pytest.approx(45.53, abs=0.02)
+    assert td.true_at_rise[:2] == pytest.approx((7.27, 0.33), abs=0.01)
+    assert td.true_worst_overshoot_pct == pytest.approx(22.5, abs=0.05)
+    assert td.true_at_overshoot == pytest.approx((77.65, 1.5057, 50.0), abs=0.01)
+    assert np.isfinite(td.true_worst_t95_ms)
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, str(ROOT / "tools" / "synth.py"), *args],
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_cli_help_and_bad_input():
+    r = _cli("--help")
+    assert r.returncode == 0 and "--objective" in r.stdout
+    r = _cli("--models", "/nonexistent/models.json", "--quiet")
+    assert r.returncode == 2 and "/nonexistent/models.json" in r.stderr
+    r = _cli("--objective", "nope")
+    assert r.returncode == 2
+
+
+def test_cli_writes_a_config_the_engine_loads(tmp_path):
+    out = tmp_path / "controller.toml"
+    r = _cli("--paper-ranges", "--starts", "2", "--out", str(out), "--quiet")
+    assert r.returncode == 0, r.stderr
+    cfg = core.LoadEngineConfigFile(str(out))
+    text = out.read_text()
+    assert "[provenance]" in text and "gamma = " in text and "models_sha256" in text
+    pid = read_pid(cfg)
+    assert worst_case(pid, UncertaintySet.paper()).gamma < 5.258
+
+
+@pytest.mark.parametrize("name", ["controller.toml", "controller_time.toml"])
+def test_engine_binary_checks_the_shipped_config(name):
+    engine = ROOT / "build" / "retherm-engine"
+    path = ROOT / "config" / name
+    if not engine.exists() or not path.exists():
+        pytest.skip("engine binary or config not built yet")
+    r = subprocess.run([str(engine), "--config", str(path), "--check"], capture_output=True,
+                       text=True, timeout=30)
+    assert r.returncode == 0, r.stdout + r.stderr
