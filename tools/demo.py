@@ -1,19 +1,28 @@
 #!/usr/bin/env python3
-"""The main job, for now: the paper's PID heats three simulated retinal sites.
+"""The main job: identify, synthesise, and treat, end to end.
 
-Launches the engine and, for each of the paper's three cases (Fig. 8: tau 22,
-20, 15 ms; kappa 0.837, 0.553, 0.416 degC/mW; aims 30, 40, 50 degC), a plant
-process over LCM (udpm, ttl=0); sends the shot, and prints its metrics beside
-the same shot simulated through the bindings and beside the paper's figures.
-Writes the traces (CSV) and a PNG like the paper's Fig. 8 to --out.
+1. The paper's PID, engine and plant as two processes over LCM (udpm, ttl=0),
+   on the paper's three simulated sites (Fig. 8) and on the two sites where
+   it is worst over the band; metrics beside the bindings simulation and the
+   paper's figures.
+2. Identification: 528 synthetic data sets after the paper's protocol
+   (tools/gen_data.py), Box-Jenkins on each (tools/identify.py): Table 1 and
+   the kappa-tau correlation beside the paper's.
+3. Synthesis: the robust H-infinity PID over the identified band
+   (tools/synth.py), checked by the engine's own loader (--check).
+4. The same shots over LCM with the synthesised controller and with the
+   time-domain design shipped in config/controller_time.toml, and the worst
+   cases of all three over the whole band (simulated through the engine code).
 
-Exit status: 0 all shots DONE, 1 a shot failed or a process died, 2 bad usage.
+Writes traces (CSV), figures (PNG) and the configs to --out (default out/demo).
+Exit status: 0 all shots DONE, 1 a stage failed, 2 bad usage.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -22,127 +31,228 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+import retherm  # noqa: E402
 from retherm.metrics import shot_metrics  # noqa: E402
-from retherm.processes import REPO, ProcessGroup  # noqa: E402
+from retherm.processes import REPO, ProcessGroup, executable  # noqa: E402
 from retherm.simulation import PAPER_CASES, simulate_shot  # noqa: E402
 from retherm.trace_io import write_trace_csv  # noqa: E402
 from retherm.transport import DEFAULT_LCM_URL, EngineClient, TransportError  # noqa: E402
-from tqdm import tqdm  # noqa: E402
 
 # Paper, Table 2 (experiments, mean +- std over all aims).
-PAPER_TABLE2 = {"t_rise_ms": (31.82, 6.71), "t_ratio_pct": (102.17, 0.90), "overshoot_pct": (9.41, 2.69),
-                "m_fit_pct": (5.32, 1.88)}
+PAPER_TABLE2 = {"t_rise_ms": 31.82, "overshoot_pct": 9.41, "m_fit_pct": 5.32, "t_ratio_pct": 102.17}
+# FACTS.md, the paper's PID in noise-free simulation, true temperature: rise ms, M %, T_ratio %.
+FACTS = {30.0: (27.8, 4.9, 100.3), 40.0: (31.3, 7.6, 100.5), 50.0: (34.1, 6.0, 100.4)}
+# The paper's three sites, then where the paper's PID is slowest and where it overshoots most (FACTS.md).
+SITES = (*PAPER_CASES, (7.27, 0.33, 50.0), (77.65, 1.506, 50.0))
 
 
-def fmt(v: float, w: int = 7) -> str:
-    return f"{v:{w}.2f}" if math.isfinite(v) else " " * (w - 3) + "n/a"
+def fmt(v: float, w: int = 7, p: int = 2) -> str:
+    return f"{v:{w}.{p}f}" if math.isfinite(v) else " " * (w - 3) + "n/a"
+
+
+def stage(n: int, text: str) -> None:
+    print(f"\n=== {n}/4  {text}", flush=True)
+
+
+def run_tool(argv: list, what: str) -> subprocess.CompletedProcess:
+    r = subprocess.run([sys.executable, *map(str, argv)], capture_output=True, text=True)
+    if r.returncode != 0:
+        print(r.stdout + r.stderr, file=sys.stderr)
+        raise RuntimeError(f"{what} failed with status {r.returncode}")
+    return r
+
+
+def shots_over_lcm(config_path: Path, url: str, duration_ms: float, out: Path, label: str, notes: list):
+    """One engine with `config_path`; a plant per site; one shot per site."""
+    rows = []
+    with ProcessGroup(out / "logs" / label) as group:
+        group.start_engine(config_path, url)
+        client = EngineClient(url)
+        client.wait_for_status(5.0)
+        for i, (tau, kappa, aim) in enumerate(SITES):
+            plant = group.start_plant(tau, kappa, url, seed=i + 1, name=f"plant{i + 1}")
+            time.sleep(0.2)  # the probe is firing
+            for attempt in range(3):
+                res = client.shot(aim, duration_ms, shot_id=100 * (i + 1) + attempt, timeout_s=5.0)
+                client.reset()
+                if res.outcome == "DONE" or res.fault != "oa_timeout":
+                    break
+                # A host stall silenced the probe for > 2 ms and the engine rightly
+                # stopped the shot: say so, let the site cool, and treat it again.
+                notes.append(f"{label}, site {i + 1} ({tau} ms, {kappa}, {aim:.0f} degC), attempt {attempt + 1}:"
+                             f" FAULT ({res.reason}); repeated")
+                time.sleep(0.6)
+            group.stop(plant)
+            if res.outcome != "DONE":
+                raise RuntimeError(f"{label}: shot at site {i + 1} ended {res.outcome}: {res.reason}")
+            write_trace_csv(out / f"shot_{label}_site{i + 1}.csv", res.trace)
+            rows.append((res, shot_metrics(res.trace["t_ms"], res.trace["temperature_c"], aim)))
+        status = client.wait_for_status(2.0)
+    return rows, status
+
+
+def band_worst(config, n_tau: int = 41, n_kappa: int = 7, aims=(30.0, 40.0, 50.0), duration_ms: float = 200.0):
+    """Worst rise and M over the paper's band (true temperature), via the engine code."""
+    taus, kappas, aim_list = [], [], []
+    for tau in np.linspace(7.27, 77.65, n_tau):
+        c = 17.33 * tau * 1e-3 + 0.36
+        for kappa in np.linspace(max(0.33, c - 0.2), min(1.86, c + 0.2), n_kappa):
+            for aim in aims:
+                taus.append(tau)
+                kappas.append(kappa)
+                aim_list.append(aim)
+    r = retherm.SimulateShotMetrics(config, taus, kappas, aim_list, duration_ms)
+    cols = list(retherm.SHOT_METRICS_COLUMNS)
+    rise = r[:, cols.index("true_t_rise_ms")]
+    m = r[:, cols.index("true_overshoot_pct")]
+    ratio = r[:, cols.index("true_t_ratio_pct")]
+    never = int(np.sum(~np.isfinite(rise)))
+    return {"rise": np.nanmax(rise), "never": never, "M": np.max(m), "ratio": (np.nanmin(ratio), np.nanmax(ratio)),
+            "faults": int(np.sum(r[:, cols.index("fault")] != 0)), "shots": len(taus),
+            "peak_power": np.max(r[:, cols.index("peak_power_mw")])}
+
+
+def print_shots(label: str, rows, sims=None) -> None:
+    print(f"{label}")
+    print(f"  {'site':>3} {'tau':>6} {'kappa':>6} {'aim':>4} | over LCM: {'rise':>7} {'M %':>6} {'Mfit %':>6}"
+          f" {'Tr %':>7} {'Pmax':>6} |" + (" sim: rise*   M* %  | FACTS rise*  M*" if sims else ""))
+    for i, ((tau, kappa, aim), (res, m)) in enumerate(zip(SITES, rows)):
+        line = (f"  {i + 1:>3} {tau:6.2f} {kappa:6.3f} {aim:4.0f} |           {fmt(res.t_rise_ms)}"
+                f" {fmt(res.overshoot_pct, 6)} {fmt(m.m_fit_pct, 6)} {fmt(res.t_ratio_pct)}"
+                f" {fmt(res.peak_power_mw, 6, 1)} |")
+        if sims:
+            tm = sims[i].true_metrics
+            f = FACTS.get(aim) if i < 3 else None
+            line += f"      {fmt(tm.t_rise_ms)} {fmt(tm.overshoot_pct, 6)} |"
+            if f:
+                line += f" {f[0]:7.1f} {f[1]:5.1f}"
+        print(line)
+    n = len(PAPER_CASES)
+    mean = [sum(v) / n for v in zip(*[(r.t_rise_ms, r.overshoot_pct, m.m_fit_pct, r.t_ratio_pct) for r, m in rows[:n]])]
+    p = PAPER_TABLE2
+    print(f"  mean of sites 1-3              {fmt(mean[0])} {fmt(mean[1], 6)} {fmt(mean[2], 6)} {fmt(mean[3])}"
+          f"   (paper, Table 2, 122 experiments: {p['t_rise_ms']} ms, {p['overshoot_pct']} %,"
+          f" {p['m_fit_pct']} %, {p['t_ratio_pct']} %)")
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--config", default=str(REPO / "config" / "paper_pid.toml"), help="engine config")
     ap.add_argument("--out", default=str(REPO / "out" / "demo"), help="output directory (default out/demo)")
     ap.add_argument("--duration-ms", type=float, default=200.0, help="closed-loop time per shot (default 200)")
-    ap.add_argument("--noise-c", type=float, default=0.0, help="OA noise of the plant, degC (default 0)")
+    ap.add_argument("--sets", type=int, default=528, help="synthetic data sets to identify (default 528)")
+    ap.add_argument("--seed", type=int, default=1, help="seed of the synthetic data sets (default 1)")
+    ap.add_argument("--time-config", default=str(REPO / "config" / "controller_time.toml"),
+                    help="time-domain design to compare (default: the shipped config/controller_time.toml)")
     ap.add_argument("--lcm-url", default=DEFAULT_LCM_URL, help=f"LCM URL (default {DEFAULT_LCM_URL})")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    notes: list[str] = []
+    paper_path = REPO / "config" / "paper_pid.toml"
+    try:
+        executable("retherm-engine")
+        stage(1, "the paper's PID over LCM (engine and plant processes, udpm ttl=0)")
+        paper_cfg = retherm.LoadEngineConfigFile(str(paper_path))
+        paper_rows, status = shots_over_lcm(paper_path, args.lcm_url, args.duration_ms, out, "paper", notes)
+        sims = [simulate_shot(paper_cfg, tau, kappa, aim, args.duration_ms) for tau, kappa, aim in SITES]
+        print_shots("paper's PID (config/paper_pid.toml); * = true site temperature, lock-step simulation", paper_rows,
+                    sims)
+        print(f"  engine loop: {status.cycles} cycles, wake-up latency p50 {status.latency_p50_us:.0f} us,"
+              f" p99 {status.latency_p99_us:.0f} us, max {status.latency_max_us:.0f} us, {status.overruns} missed"
+              f" periods, real-time {'yes' if status.realtime else 'NO'}; OA samples {status.oa_samples},"
+              f" lost {status.oa_lost}")
 
-    import retherm
+        stage(2, f"identification: {args.sets} synthetic data sets, Box-Jenkins on each")
+        data = out / "data"
+        run_tool(["tools/gen_data.py", "--sets", args.sets, "--seed", args.seed, "--out", data], "gen_data.py")
+        models = out / "models.json"
+        r = run_tool(["tools/identify.py", data, "--out", models, "--select", "bj", "--plots", out / "sysid",
+                      "--no-progress"], "identify.py")
+        print("\n".join(line for line in r.stdout.splitlines() if line.strip()))
 
-    config = retherm.LoadEngineConfigFile(args.config)
-    rows, traces, notes = [], [], []
-    with ProcessGroup(out / "logs") as group:
-        group.start_engine(args.config, args.lcm_url)
-        client = EngineClient(args.lcm_url)
-        try:
-            client.wait_for_status(5.0)
-        except TransportError as e:
-            print(f"demo: {e}; see {out / 'logs' / 'engine.log'}", file=sys.stderr)
+        stage(3, "robust H-infinity PID synthesis over the identified band")
+        hinf_path = out / "controller_hinf.toml"
+        r = run_tool(["tools/synth.py", "--models", models, "--out", hinf_path, "--plots", out / "synthesis",
+                      "--quiet"], "synth.py")
+        print("\n".join(r.stdout.splitlines()[-40:]))
+        chk = subprocess.run([executable("retherm-engine"), "--config", hinf_path, "--check"], capture_output=True,
+                             text=True)
+        print(f"retherm-engine --check {hinf_path.name}: {'valid' if chk.returncode == 0 else chk.stderr.strip()}")
+        if chk.returncode != 0:
             return 1
-        for i, (tau, kappa, aim) in enumerate(tqdm(PAPER_CASES, desc="shots over LCM", unit="shot")):
-            plant = group.start_plant(tau, kappa, args.lcm_url, noise_c=args.noise_c, seed=i + 1,
-                                      name=f"plant{i + 1}")
-            time.sleep(0.2)  # the probe is firing
-            for attempt in range(3):
-                try:
-                    res = client.shot(aim, args.duration_ms, shot_id=10 * (i + 1) + attempt, timeout_s=5.0)
-                except TransportError as e:
-                    print(f"demo: {e}", file=sys.stderr)
-                    return 1
-                client.reset()
-                if res.outcome == "DONE" or res.fault != "oa_timeout":
-                    break
-                # A host stall silenced the probe for > 2 ms: the engine rightly
-                # stopped the shot. Say so, let the site cool, and treat it again.
-                notes.append(f"shot at {aim:.0f} degC, attempt {attempt + 1}: FAULT ({res.reason}); repeated")
-                time.sleep(0.5)
-            group.stop(plant)
-            lcm_m = shot_metrics(res.trace["t_ms"], res.trace["temperature_c"], aim)
-            sim = simulate_shot(config, tau, kappa, aim, args.duration_ms)
-            write_trace_csv(out / f"shot_{int(aim)}c_lcm.csv", res.trace)
-            rows.append((tau, kappa, aim, res, lcm_m, sim))
-            traces.append((aim, res.trace, sim))
-            if res.outcome != "DONE":
-                print(f"demo: shot at {aim} degC ended {res.outcome}: {res.reason}", file=sys.stderr)
-                return 1
-        status = client.wait_for_status(2.0)
 
-    print()
-    print("The paper's PID on the paper's three simulated sites (Fig. 8), shots of "
-          f"{args.duration_ms:.0f} ms, noise {args.noise_c} degC")
-    print(f"{'site':>22} | {'over LCM (two processes)':^32} | {'simulated, same engine code':^32} |"
-          f" {'FACTS.md reproduction':^21}")
-    print(f"{'tau ms  kappa  aim':>22} | {'rise':>7} {'M %':>7} {'Mfit %':>7} {'Tr %':>7} |"
-          f" {'rise':>7} {'M %':>7} {'rise*':>7} {'M* %':>7} | {'rise*':>6} {'M* %':>6} {'Tr %':>6}")
-    facts = {30.0: (27.8, 4.9, 100.3), 40.0: (31.3, 7.6, 100.5), 50.0: (34.1, 6.0, 100.4)}
-    for tau, kappa, aim, res, lcm_m, sim in rows:
-        em, tm = sim.engine_metrics, sim.true_metrics
-        f = facts[aim]
-        print(f"{tau:6.0f} {kappa:6.3f} {aim:6.0f}    | {fmt(res.t_rise_ms)} {fmt(res.overshoot_pct)}"
-              f" {fmt(lcm_m.m_fit_pct)} {fmt(res.t_ratio_pct)} | {fmt(em.t_rise_ms)} {fmt(em.overshoot_pct)}"
-              f" {fmt(tm.t_rise_ms)} {fmt(tm.overshoot_pct)} | {f[0]:6.1f} {f[1]:6.1f} {f[2]:6.1f}")
-    mean = lambda xs: sum(xs) / len(xs)  # noqa: E731
-    print(f"{'mean over the three':>22} | {fmt(mean([r[3].t_rise_ms for r in rows]))}"
-          f" {fmt(mean([r[3].overshoot_pct for r in rows]))} {fmt(mean([r[4].m_fit_pct for r in rows]))}"
-          f" {fmt(mean([r[3].t_ratio_pct for r in rows]))} |")
-    p = PAPER_TABLE2
-    print(f"{'paper, Table 2 (exp.)':>22} | {p['t_rise_ms'][0]:7.2f} {p['overshoot_pct'][0]:7.2f}"
-          f" {p['m_fit_pct'][0]:7.2f} {p['t_ratio_pct'][0]:7.2f} |  (122 ex-vivo experiments, 30-50 degC)")
-    print("rise/M: of the measured (3-sample mean OA) temperature, as the engine reports them;"
-          " * : of the true site temperature.")
-    print(f"engine loop: {status.cycles} cycles, wake-up latency p50 {status.latency_p50_us:.0f} us,"
-          f" p99 {status.latency_p99_us:.0f} us, max {status.latency_max_us:.0f} us, {status.overruns} missed"
-          f" periods, real-time {'yes' if status.realtime else 'NO'}; OA samples {status.oa_samples},"
-          f" lost {status.oa_lost}")
+        stage(4, "the synthesised controllers over LCM, and the worst cases over the band")
+        hinf_rows, _ = shots_over_lcm(hinf_path, args.lcm_url, args.duration_ms, out, "hinf", notes)
+        print_shots(f"H-infinity PID synthesised from the identified models ({hinf_path.name})", hinf_rows)
+        time_path = Path(args.time_config)
+        time_rows, _ = shots_over_lcm(time_path, args.lcm_url, args.duration_ms, out, "time", notes)
+        print_shots(f"time-domain design, PID and prefilter ({time_path.name})", time_rows)
+
+        designs = [("paper PID", paper_cfg), ("H-inf (identified band)", retherm.LoadEngineConfigFile(str(hinf_path))),
+                   ("time design", retherm.LoadEngineConfigFile(str(time_path)))]
+        print("\nworst cases over the paper's band (41 tau x 7 kappa x aims 30/40/50 degC, true temperature,"
+              f" {args.duration_ms:.0f} ms shots, engine code in simulation):")
+        print(f"  {'design':<26} {'worst rise ms':>13} {'never reach':>11} {'worst M %':>9} {'T_ratio %':>15}"
+              f" {'peak mW':>7} {'faults':>6}")
+        for name, cfg in designs:
+            w = band_worst(cfg, duration_ms=args.duration_ms)
+            print(f"  {name:<26} {fmt(w['rise'], 13)} {w['never']:>6}/{w['shots']:<4} {fmt(w['M'], 9)}"
+                  f" {w['ratio'][0]:7.2f}-{w['ratio'][1]:<7.2f} {w['peak_power']:7.1f} {w['faults']:>6}")
+    except (TransportError, RuntimeError, FileNotFoundError, ValueError) as e:
+        print(f"demo: {e}", file=sys.stderr)
+        return 1
 
     for n in notes:
         print(f"note: {n}")
+    plot(out, [("paper PID", paper_rows), ("H-inf", hinf_rows), ("time design", time_rows)],
+         paper_cfg.limits.power_max_mw)
+    print(f"\nwrote {out}/fig8_paper_pid.png, {out}/sites_all_designs.png, traces shot_*.csv, models.json,"
+          f" controller_hinf.toml, sysid/ and synthesis/ figures")
+    return 0
 
+
+def plot(out: Path, designs, power_max_mw: float) -> None:
+    # Like the paper's Fig. 8: the paper's PID on its three sites.
     fig, (ax_t, ax_p) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
-    colors = {30.0: "tab:orange", 40.0: "tab:red", 50.0: "darkred"}
-    pcolors = {30.0: "yellowgreen", 40.0: "tab:green", 50.0: "darkgreen"}
-    for aim, tr, sim in traces:
-        ax_t.plot(tr["t_ms"], tr["temperature_c"], color=colors[aim], lw=1.6, label=f"T_aim {aim:.0f} degC (LCM)")
-        ax_t.plot(sim.t_ms, sim.measured_temperature_c, color="gray", ls="--", lw=1.0)
-        ax_t.axhline(aim, color=colors[aim], ls=":", lw=0.8)
-        ax_p.plot(tr["t_ms"], tr["power_mw"], color=pcolors[aim], lw=1.6, label=f"P_L for {aim:.0f} degC")
-        ax_p.plot(sim.t_ms, sim.power_mw, color="gray", ls="--", lw=1.0)
-    ax_t.plot([], [], color="gray", ls="--", label="simulation (bindings)")
+    tc = ["tab:orange", "tab:red", "darkred"]
+    pc = ["yellowgreen", "tab:green", "darkgreen"]
+    for i, (res, _m) in enumerate(designs[0][1][:3]):
+        tr, aim = res.trace, SITES[i][2]
+        ax_t.plot(tr["t_ms"], tr["temperature_c"], color=tc[i], lw=1.6, label=f"T_aim {aim:.0f} degC")
+        ax_t.axhline(aim, color=tc[i], ls=":", lw=0.8)
+        ax_p.plot(tr["t_ms"], tr["power_mw"], color=pc[i], lw=1.6, label=f"P_L for {aim:.0f} degC")
+    ax_p.axhline(power_max_mw, color="k", ls=":", lw=0.8, label="P_lim")
     ax_t.set_ylabel("T [degC]")
-    ax_t.legend(loc="lower right", fontsize=8)
-    ax_t.set_title("Paper's PID, engine and plant over LCM (cf. paper Fig. 8)")
-    ax_p.axhline(config.limits.power_max_mw, color="k", ls=":", lw=0.8, label="P_lim")
     ax_p.set_ylabel("P_L [mW]")
     ax_p.set_xlabel("t from loop start [ms]")
+    ax_t.set_title("Paper's PID, engine and plant over LCM (cf. the paper's Fig. 8)")
+    ax_t.legend(loc="lower right", fontsize=8)
     ax_p.legend(loc="upper right", fontsize=8)
-    ax_t.set_xlim(-5, args.duration_ms)
     fig.tight_layout()
-    png = out / "fig8_paper_pid.png"
-    fig.savefig(png, dpi=110)
-    print(f"wrote {png} and the traces shot_*_lcm.csv in {out}")
-    return 0
+    fig.savefig(out / "fig8_paper_pid.png", dpi=100)
+    plt.close(fig)
+
+    # Every site, every design.
+    fig, axes = plt.subplots(2, len(SITES), figsize=(3.2 * len(SITES), 6), sharex=True)
+    colors = ["k", "tab:blue", "tab:red"]
+    for j, (tau, kappa, aim) in enumerate(SITES):
+        for (name, rows), c in zip(designs, colors):
+            tr = rows[j][0].trace
+            axes[0, j].plot(tr["t_ms"], tr["temperature_c"], color=c, lw=1.3, label=name)
+            axes[1, j].plot(tr["t_ms"], tr["power_mw"], color=c, lw=1.3)
+        axes[0, j].axhline(aim, color="gray", ls=":", lw=0.8)
+        axes[1, j].axhline(power_max_mw, color="gray", ls=":", lw=0.8)
+        axes[0, j].set_title(f"tau {tau:g} ms, kappa {kappa:g}", fontsize=9)
+        axes[1, j].set_xlabel("t [ms]")
+    axes[0, 0].set_ylabel("T [degC]")
+    axes[1, 0].set_ylabel("P_L [mW]")
+    axes[0, 0].legend(fontsize=8, loc="lower right")
+    fig.suptitle("Shots over LCM: the paper's PID, the synthesised H-inf PID and the time-domain design")
+    fig.tight_layout()
+    fig.savefig(out / "sites_all_designs.png", dpi=90)
+    plt.close(fig)
 
 
 if __name__ == "__main__":
