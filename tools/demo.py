@@ -32,7 +32,6 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-
 import retherm  # noqa: E402
 from retherm.metrics import shot_metrics  # noqa: E402
 from retherm.processes import REPO, ProcessGroup, executable  # noqa: E402
