@@ -16,7 +16,7 @@
 #include <lcm/lcm-cpp.hpp>
 
 #include "channels.h"
-#include "lcm_url.h"
+#include "lcm_session.h"
 #include "realtime.h"
 #include "retherm/aom_command_t.hpp"
 #include "retherm/engine/engine.h"
@@ -30,9 +30,6 @@
 
 namespace retherm::apps {
 namespace {
-
-std::atomic<bool> g_stop{false};
-void OnSignal(int) { g_stop.store(true); }
 
 struct Command {
   enum Kind : int { kShot, kAbort, kReset } kind = kShot;
@@ -254,18 +251,12 @@ int Run(int argc, char** argv) {
     std::cout << io::Describe(config) << "config OK\n";
     return 0;
   }
-  if (const std::string why = CheckLcmUrl(url); !why.empty()) {
-    std::fprintf(stderr, "retherm-engine: %s\n", why.c_str());
-    return 2;
-  }
 
-  lcm::LCM lcm(url);
-  if (!lcm.good()) {
-    std::fprintf(stderr, "retherm-engine: cannot open LCM at %s\n", url.c_str());
-    return 1;
-  }
-  std::signal(SIGINT, OnSignal);
-  std::signal(SIGTERM, OnSignal);
+  int exit_code = 0;
+  const std::unique_ptr<lcm::LCM> lcm_owner = OpenLcm(url, "retherm-engine", &exit_code);
+  if (!lcm_owner) return exit_code;
+  lcm::LCM& lcm = *lcm_owner;
+  InstallStopSignals();
 
   engine::Engine eng(config);
   auto oa_queue = std::make_unique<SpscQueue<oa::OaSample, 512>>();

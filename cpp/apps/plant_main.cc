@@ -14,7 +14,7 @@
 #include <lcm/lcm-cpp.hpp>
 
 #include "channels.h"
-#include "lcm_url.h"
+#include "lcm_session.h"
 #include "realtime.h"
 #include "retherm/aom_command_t.hpp"
 #include "retherm/oa_sample_t.hpp"
@@ -23,9 +23,6 @@
 
 namespace retherm::apps {
 namespace {
-
-std::atomic<bool> g_stop{false};
-void OnSignal(int) { g_stop.store(true); }
 
 struct AomEvent {
   std::int64_t t_us = 0;
@@ -94,17 +91,11 @@ int Run(int argc, char** argv) {
     std::fprintf(stderr, "retherm-plant: %s\n", e.what());
     return 2;
   }
-  if (const std::string why = CheckLcmUrl(url); !why.empty()) {
-    std::fprintf(stderr, "retherm-plant: %s\n", why.c_str());
-    return 2;
-  }
-  lcm::LCM lcm(url);
-  if (!lcm.good()) {
-    std::fprintf(stderr, "retherm-plant: cannot open LCM at %s\n", url.c_str());
-    return 1;
-  }
-  std::signal(SIGINT, OnSignal);
-  std::signal(SIGTERM, OnSignal);
+  int exit_code = 0;
+  const std::unique_ptr<lcm::LCM> lcm_owner = OpenLcm(url, "retherm-plant", &exit_code);
+  if (!lcm_owner) return exit_code;
+  lcm::LCM& lcm = *lcm_owner;
+  InstallStopSignals();
 
   auto queue = std::make_unique<SpscQueue<AomEvent, 1024>>();
   CommandReceiver rx(queue.get());

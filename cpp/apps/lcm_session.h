@@ -1,0 +1,44 @@
+#pragma once
+
+// What both processes do before their loops: check the LCM URL against the
+// transport policy, open LCM, and turn SIGINT/SIGTERM into a stop flag.
+
+#include <atomic>
+#include <csignal>
+#include <cstdio>
+#include <memory>
+#include <string>
+
+#include <lcm/lcm-cpp.hpp>
+
+#include "lcm_url.h"
+
+namespace retherm::apps {
+
+/// Set by SIGINT or SIGTERM once InstallStopSignals() ran.
+inline std::atomic<bool> g_stop{false};
+
+inline void InstallStopSignals() {
+  auto on_signal = [](int) { g_stop.store(true); };
+  std::signal(SIGINT, on_signal);
+  std::signal(SIGTERM, on_signal);
+}
+
+/// LCM at `url`, or nullptr with the message printed and `*exit_code` set:
+/// 2 for a URL the policy refuses, 1 when LCM cannot be opened.
+inline std::unique_ptr<lcm::LCM> OpenLcm(const std::string& url, const char* program, int* exit_code) {
+  if (const std::string why = CheckLcmUrl(url); !why.empty()) {
+    std::fprintf(stderr, "%s: %s\n", program, why.c_str());
+    *exit_code = 2;
+    return nullptr;
+  }
+  auto lcm = std::make_unique<lcm::LCM>(url);
+  if (!lcm->good()) {
+    std::fprintf(stderr, "%s: cannot open LCM at %s\n", program, url.c_str());
+    *exit_code = 1;
+    return nullptr;
+  }
+  return lcm;
+}
+
+}  // namespace retherm::apps
