@@ -20,8 +20,13 @@ missing=()
 for p in "${DEB_PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
-# The interpreter needs venv/ensurepip and its C headers (for pybind11).
-if ! "$PYTHON" -c "import venv, ensurepip" >/dev/null 2>&1; then missing+=(python3-venv); fi
+# The interpreter needs venv with ensurepip (Debian: python3-venv) and its C
+# headers (python3-dev, for pybind11). Try a throw-away venv to know.
+if [ ! -x "$VENV/bin/python" ]; then
+  probe=$(mktemp -d)
+  if ! "$PYTHON" -m venv "$probe/v" >/dev/null 2>&1; then missing+=(python3-venv); fi
+  rm -rf "$probe"
+fi
 if ! "$PYTHON" -c "import sysconfig, os, sys; sys.exit(0 if os.path.exists(os.path.join(sysconfig.get_paths()['include'], 'Python.h')) else 1)"; then
   missing+=(python3-dev)
 fi
