@@ -34,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from retherm.plant_model import sampled_plant_coefficients
+
 from .errors import UncertaintySetError
 
 __all__ = ["TS_S", "UncertaintySet", "plant_coefficients", "plant_tf"]
@@ -45,32 +47,13 @@ TS_S = 1e-3
 def plant_coefficients(tau_ms, kappa_c_per_mw, ts_s: float = TS_S, oa_per_step: int = 3):
     """Coefficients ``(b0, b1, a1)`` of the sampled first-order plant.
 
-    Parameters
-    ----------
-    tau_ms : array_like
-        Time constant(s), ms.
-    kappa_c_per_mw : array_like
-        Static gain(s), degC per mW (broadcast against `tau_ms`).
-    ts_s : float
-        Control period, s.
-    oa_per_step : int
-        OA samples averaged per control period (3 at 3 kHz / 1 kHz).
-
-    Returns
-    -------
-    b0, b1, a1 : ndarray
-        ``y/u = q^-1 (b0 + b1 q^-1) / (1 + a1 q^-1)``.
+    See :func:`retherm.plant_model.sampled_plant_coefficients`; raises
+    :class:`UncertaintySetError` for a time constant that is not > 0.
     """
-    tau_s = np.asarray(tau_ms, dtype=float) * 1e-3
-    kappa = np.asarray(kappa_c_per_mw, dtype=float)
-    if np.any(tau_s <= 0):
-        raise UncertaintySetError("tau_ms must be > 0")
-    a = np.exp(-ts_s / tau_s)
-    m = np.arange(1, oa_per_step + 1)
-    c = np.mean(np.exp(-np.multiply.outer(1.0 / tau_s, m * ts_s / oa_per_step)), axis=-1)
-    b0 = kappa * (1.0 - c)
-    b1 = c * kappa * (1.0 - a) - a * b0
-    return np.broadcast_arrays(b0, b1, -a)
+    try:
+        return sampled_plant_coefficients(tau_ms, kappa_c_per_mw, ts_s, oa_per_step)
+    except ValueError as e:
+        raise UncertaintySetError(str(e)) from e
 
 
 def plant_tf(tau_ms: float, kappa_c_per_mw: float, ts_s: float = TS_S, oa_per_step: int = 3):

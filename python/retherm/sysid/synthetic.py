@@ -37,6 +37,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from retherm.plant_model import sampled_plant_coefficients
+
 __all__ = [
     "Site",
     "draw_sites",
@@ -115,11 +117,8 @@ def simulate_plant(
 
 def exact_discrete_model(tau_s: float, kappa: float, ts_s: float = TS_S, oversample: int = 3):
     """``(b0, b1, a)`` of ``q^-1 (b0 + b1 q^-1) / (1 - a q^-1)`` (FACTS.md)."""
-    a = np.exp(-ts_s / tau_s)
-    c = np.mean(np.exp(-np.arange(1, oversample + 1) * ts_s / (oversample * tau_s)))
-    b0 = kappa * (1.0 - c)
-    b1 = c * kappa * (1.0 - a) - a * b0
-    return b0, b1, a
+    b0, b1, a1 = sampled_plant_coefficients(tau_s * 1e3, kappa, ts_s, oversample)
+    return float(b0), float(b1), -float(a1)
 
 
 def coloured_noise(n: int, rng: np.random.Generator, std: float, c: float, d: float, burn_in: int = 200) -> np.ndarray:
