@@ -33,8 +33,9 @@ def _columns(text: str | None) -> dict[str, str] | None:
     out = {}
     for part in text.split(","):
         key, _, val = part.partition("=")
-        if key not in ("t", "u", "y") or not val:
-            raise ValueError(f"bad --columns entry {part!r}; expected t=NAME,u=NAME,y=NAME")
+        if key not in ("t", "u", "y", "y_abs") or not val:
+            raise ValueError(f"bad --columns entry {part!r}; expected t=NAME,u=NAME,y=NAME (or y_abs=NAME for an"
+                             " absolute temperature)")
         out[key] = val
     return out
 
@@ -79,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--band-coverage", type=float, default=1.0, help="fraction of sites inside the correlation band (default 1.0)"
     )
-    ap.add_argument("--columns", default=None, help="column names, e.g. t=time_ms,u=power_mw,y=delta_t_c")
+    ap.add_argument("--columns", default=None, help="column names, e.g. t=time_ms,u=power_mw,y=delta_t_c (y_abs=NAME: absolute temperature)")
     ap.add_argument("--pattern", default="*.csv", help="file glob (default *.csv)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)

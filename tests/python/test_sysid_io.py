@@ -47,10 +47,20 @@ def test_read_csv_aliases_and_absolute_temperature(tmp_path):
     )
     d = sid.read_csv(p)
     np.testing.assert_allclose(d.delta_t_c, y - 37.0)
+    assert d.ts_s == pytest.approx(1e-3)
     p2 = tmp_path / "trace2.csv"
-    p2.write_text("ms,cmd,meas\n" + "".join(f"{a},{b},{c}\n" for a, b, c in zip(t, u, y)))
-    d2 = sid.read_csv(p2, columns={"t": "ms", "u": "cmd", "y": "meas"}, ts_s=None)
+    p2.write_text("elapsed_ms,cmd,meas\n" + "".join(f"{a},{b},{c}\n" for a, b, c in zip(t, u, y)))
+    d2 = sid.read_csv(p2, columns={"t": "elapsed_ms", "u": "cmd", "y": "meas"}, ts_s=None)
     np.testing.assert_allclose(d2.delta_t_c, y)
+    assert d2.ts_s == pytest.approx(1e-3)  # the unit comes from the name's suffix
+    d3 = sid.read_csv(p2, columns={"t": "elapsed_ms", "u": "cmd", "y_abs": "meas"})
+    np.testing.assert_allclose(d3.delta_t_c, y - 37.0)
+    p4 = tmp_path / "trace4.csv"
+    p4.write_text("elapsed,cmd,meas\n" + "".join(f"{a},{b},{c}\n" for a, b, c in zip(t, u, y)))
+    with pytest.raises(sid.DataFormatError, match="trace4.csv: time column 'elapsed' has no unit suffix"):
+        sid.read_csv(p4, columns={"t": "elapsed", "u": "cmd", "y": "meas"})
+    with pytest.raises(sid.DataFormatError, match="trace2.csv: no column 'power' \\(asked for as u=\\)"):
+        sid.read_csv(p2, columns={"t": "elapsed_ms", "u": "power", "y": "meas"})
 
 
 @pytest.mark.parametrize(
@@ -126,3 +136,22 @@ def test_identify_cli_exit_codes(data_dir, tmp_path):
     with pytest.raises(SystemExit) as exc:
         ident.main([str(mixed), "--structures", "foo"])
     assert exc.value.code == 2
+
+
+def test_reads_the_traces_of_shot_py_and_recovers_the_site(tmp_path):
+    """A trace as tools/shot.py writes it (calibration rows with empty temperature)."""
+    import retherm as rt
+    from retherm.trace_io import write_trace_csv
+
+    r = rt.SimulateShot(rt.EngineConfig.Paper(), rt.ThermalSiteParams(20.0, 0.7, 20.0), rt.OaProbeParams(),
+                        rt.ShotRequest(1, 40.0, 120.0))
+    path = write_trace_csv(tmp_path / "shot.csv", r.record.trace)
+    text = path.read_text().replace("\n-2,,0,", "\n-2,,0.00,")  # a lab tool's way of writing zero
+    path.write_text(text)
+    d = sid.read_csv(path)
+    assert d.ts_s == pytest.approx(1e-3)
+    assert d.n_samples == 121  # the calibration rows are dropped, the loop and the DONE row kept
+    m = sid.fit(d.delta_t_c, d.power_mw, "oe", nb=2, nf=1, nk=1, ts=d.ts_s)
+    # exact up to the trace's precision (float32 in the engine, 6 digits in the CSV)
+    assert m.tau_ms == pytest.approx(20.0, rel=1e-4)
+    assert m.kappa == pytest.approx(0.7, rel=1e-4)

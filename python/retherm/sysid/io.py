@@ -90,18 +90,41 @@ class Dataset:
         return int(self.power_mw.size)
 
 
-def _pick(header: list[str], role: str, columns: dict[str, str] | None):
+_TIME_SUFFIXES = (("_ms", 1e-3), ("_us", 1e-6), ("_s", 1.0))
+
+
+def _time_scale(name: str, file: str) -> float:
+    """Seconds per unit of a time column named by the user, from its suffix."""
+    known = COLUMN_ALIASES["t"].get(name)
+    if known is not None:
+        return known
+    for suffix, scale in _TIME_SUFFIXES:
+        if name.endswith(suffix):
+            return scale
+    raise DataFormatError(
+        f"{file}: time column '{name}' has no unit suffix (_ms, _s or _us): cannot tell its unit"
+    )
+
+
+def _pick(header: list[str], role: str, columns: dict[str, str] | None, file: str = ""):
     low = [h.strip().lower() for h in header]
     if columns and role in columns:
         want = columns[role].strip().lower()
         if want not in low:
-            return None, 1.0
-        scale = next((s for a in COLUMN_ALIASES.values() for n, s in a.items() if n == want), 1.0)
+            raise DataFormatError(f"{file}: no column '{columns[role]}' (asked for as {role}=) in header {header}")
+        scale = _time_scale(want, file) if role == "t" else 1.0
         return low.index(want), scale
     for alias, scale in COLUMN_ALIASES[role].items():
         if alias in low:
             return low.index(alias), scale
     return None, 1.0
+
+
+def _float_or_nan(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        return float("nan")
 
 
 def read_csv(path: str | Path, columns: dict[str, str] | None = None, ts_s: float | None = None) -> Dataset:
@@ -112,8 +135,11 @@ def read_csv(path: str | Path, columns: dict[str, str] | None = None, ts_s: floa
     path : str or Path
     columns : dict, optional
         Explicit column names for roles ``"t"`` (time), ``"u"`` (power, mW)
-        and ``"y"`` (temperature rise, degC).  Time in ``*_ms``, ``*_s`` or
-        ``*_us`` columns is scaled accordingly.
+        and ``"y"`` (temperature rise, degC) or ``"y_abs"`` (absolute
+        temperature, degC, turned into the rise over the leading zero-power
+        samples).  The unit of a time column comes from its name's suffix
+        (``_ms``, ``_s``, ``_us``); a name without one is an error, and so is a
+        named column that the file does not have.
     ts_s : float, optional
         Sample time, needed only when the file has no time column.
 
@@ -137,12 +163,15 @@ def read_csv(path: str | Path, columns: dict[str, str] | None = None, ts_s: floa
     if not rows:
         raise DataFormatError(f"{name}: empty file, expected a header t_ms,power_mw,delta_t_c")
     header, body = rows[0], rows[1:]
-    it, t_scale = _pick(header, "t", columns)
-    iu, _ = _pick(header, "u", columns)
-    iy, _ = _pick(header, "y", columns)
+    it, t_scale = _pick(header, "t", columns, name)
+    iu, _ = _pick(header, "u", columns, name)
+    iy, _ = _pick(header, "y", columns, name)
     absolute = False
-    if iy is None and not (columns and "y" in columns):
-        iy, _ = _pick(header, "y_abs", None)
+    if columns and "y_abs" in columns:  # an absolute temperature named by the user
+        iy, _ = _pick(header, "y_abs", columns, name)
+        absolute = True
+    elif iy is None and not (columns and "y" in columns):
+        iy, _ = _pick(header, "y_abs", None, name)
         absolute = iy is not None
     missing = [r for r, i in (("power (power_mw)", iu), ("temperature rise (delta_t_c)", iy)) if i is None]
     if missing:
@@ -161,7 +190,7 @@ def read_csv(path: str | Path, columns: dict[str, str] | None = None, ts_s: floa
             and body[calibration_rows][iy].strip() == ""
         ):
             row = body[calibration_rows]
-            if len(row) > iu and row[iu].strip() not in ("0", "0.0", ""):
+            if len(row) > iu and row[iu].strip() != "" and _float_or_nan(row[iu]) != 0.0:
                 raise DataFormatError(
                     f"{name}: row {calibration_rows + 2}: empty temperature while the laser is on ({row[iu]} mW)"
                 )
