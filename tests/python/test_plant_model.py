@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 import retherm as rt
 from retherm.plant_model import sampled_plant_coefficients
 from retherm.simulation import simulate_shot
