@@ -242,6 +242,17 @@ def test_flags_and_confidence_intervals():
     m = sid.fit(y + 0.05 * y.std() * rng.standard_normal(y.size), u, "bj", ts=TS)
     lo, hi = m.tau_ci_ms
     assert lo < m.tau_ms < hi and m.ok
+    assert hi - lo == pytest.approx(2 * 1.96 * m.tau_std_ms)
+    # Coverage of the nominal 95 % interval over seeded white-noise records
+    # (the noise model of OE and BJ is then right): measured 92.5 % for both
+    # with 200 records; 80 records here, so an honest band is [0.85, 1].
+    for structure in ("oe", "bj"):
+        cover = 0
+        for _ in range(80):
+            yn = y + 0.05 * y.std() * rng.standard_normal(y.size)
+            lo, hi = sid.fit(yn, u, structure, ts=TS).tau_ci_ms
+            cover += lo <= 20.0 <= hi
+        assert 0.85 <= cover / 80 <= 1.0, (structure, cover)
     # a slow site seen for 40 ms with much noise: tau poorly determined, flagged
     u, y = _site(0.3, 1.0)
     m = sid.fit(y + 0.3 * y.std() * rng.standard_normal(y.size), u, "oe", ts=TS)

@@ -167,7 +167,8 @@ def main(argv=None, root: Path | None = None) -> int:
             best, front, ref, info = time_synthesis(
                 uset, paper_pid, Prefilter(tuple(paper_pf[0]), tuple(paper_pf[1])),
                 gamma_max=args.gamma_max, base=base, weights=weights, maxfev=args.maxfev,
-                n_starts=args.time_starts, seed=args.seed, progress=bar)
+                n_starts=args.time_starts, seed=args.seed, progress=bar,
+                channels=args.channels, disturbance=args.disturbance)
             bar.close()
             t_synth = time.perf_counter() - t0
             if best is None:
@@ -189,9 +190,9 @@ def main(argv=None, root: Path | None = None) -> int:
 
     bar = _progress(args, 8, "verification")
     paper = evaluate_design("paper PID", paper_pid, paper_pf, uset, weights, base,
-                            args.disturbance, progress=bar)
+                            args.disturbance, progress=bar, channels=args.channels)
     mine = evaluate_design(label, pid, prefilter, uset, weights, base, args.disturbance,
-                           progress=bar)
+                           progress=bar, channels=args.channels)
     bar.close()
     results = [paper, mine]
     t_total = time.perf_counter() - t0

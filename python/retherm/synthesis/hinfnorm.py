@@ -12,7 +12,7 @@ grid of ``(0, pi]`` rad/sample, to which the pole angles of each system
 (and points at a few damping widths beside them) are added so that lightly
 damped peaks cannot fall between grid points; the highest local maxima are
 then refined by a vectorised bracketing zoom (9 points per bracket and
-step, the bracket shrinking 4.5x per step) to machine-level accuracy in the
+step, the bracket shrinking 5x per step) to machine-level accuracy in the
 peak value.  The tests check it against ab13dd to 1e-8 relative on random
 stable systems and on the paper's loop.
 """

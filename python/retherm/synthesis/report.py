@@ -17,7 +17,7 @@ __all__ = ["evaluate_design", "format_table"]
 
 def evaluate_design(label: str, pid: Pid, prefilter, uset: UncertaintySet,
                     weights: Weights = PAPER_WEIGHTS, base=None, disturbance: str = "output",
-                    shot_grid=(41, 7), margin_grid=(25, 5), progress=None) -> dict:
+                    shot_grid=(41, 7), margin_grid=(25, 5), progress=None, channels: str = "d") -> dict:
     """Every figure of one controller: H-infinity, stability, margins, shots.
 
     Parameters
@@ -29,6 +29,10 @@ def evaluate_design(label: str, pid: Pid, prefilter, uset: UncertaintySet,
     weights : Weights
     base : EngineConfig, optional
     shot_grid, margin_grid : (n_tau, n_kappa)
+    channels : {"d", "rd"}
+        The performance channel of the index ``gamma`` (and of its ab13dd
+        check): the one the design was tuned on. Both channels are reported
+        as ``gamma_d`` and ``gamma_rd``.
 
     Returns
     -------
@@ -49,19 +53,21 @@ def evaluate_design(label: str, pid: Pid, prefilter, uset: UncertaintySet,
            "prefilter": {"num": list(map(float, prefilter[0])),
                          "den": list(map(float, prefilter[1]))}}
     step("worst-case gamma")
-    wc = worst_case(pid, uset, weights, "d", disturbance)
+    out["channels"] = channels
+    by_channel = {ch: worst_case(pid, uset, weights, ch, disturbance) for ch in ("d", "rd")}
+    wc = by_channel[channels]
     out["gamma"] = wc.gamma
     out["worst_plant"] = {"tau_ms": wc.tau_ms, "kappa": wc.kappa,
                           "w_rad_s": wc.w_rad_per_sample / pid.ts_s}
     if math.isfinite(wc.gamma):
-        fam = LoopFamily([wc.tau_ms], [wc.kappa], weights, "d", disturbance)
+        fam = LoopFamily([wc.tau_ms], [wc.kappa], weights, channels, disturbance)
         g_ref, w_ref = hinfnorm_slicot(fam.state_space(0, pid))
         out["gamma_ab13dd"] = g_ref
         out["gamma_ab13dd_w_rad_s"] = w_ref / pid.ts_s
         out["gamma_rel_diff"] = abs(g_ref - wc.gamma) / g_ref
-    wc_rd = worst_case(pid, uset, weights, "rd", disturbance)
-    out["gamma_rd"] = wc_rd.gamma
-    out["worst_plant_rd"] = {"tau_ms": wc_rd.tau_ms, "kappa": wc_rd.kappa}
+    out["gamma_d"] = by_channel["d"].gamma
+    out["gamma_rd"] = by_channel["rd"].gamma
+    out["worst_plant_rd"] = {"tau_ms": by_channel["rd"].tau_ms, "kappa": by_channel["rd"].kappa}
     step("robust stability")
     rs = robust_stability(pid, uset)
     out["robustly_stable"] = rs.stable
@@ -89,7 +95,8 @@ def format_table(results) -> str:
         ("Kp (mW/degC)", lambda r: _f(r["pid"]["kp_mw_per_c"], ".4f")),
         ("Ti (ms)", lambda r: _f(r["pid"]["ti_s"] * 1e3, ".4f")),
         ("Td (ms)", lambda r: _f(r["pid"]["td_s"] * 1e3, ".4f")),
-        ("gamma ||[WK KS; WS S]||", lambda r: _f(r["gamma"], ".4f")),
+        ("gamma (tuned channel)", lambda r: _f(r["gamma"], ".4f")),
+        ("gamma d channel ||[WK KS; WS S]||", lambda r: _f(r["gamma_d"], ".4f")),
         ("  ab13dd at worst plant", lambda r: _f(r.get("gamma_ab13dd", math.inf), ".6f")),
         ("  worst plant tau/kappa", lambda r: f"{r['worst_plant']['tau_ms']:.2f}/"
                                                f"{r['worst_plant']['kappa']:.3f}"),

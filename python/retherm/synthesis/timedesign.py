@@ -130,6 +130,9 @@ class TimeObjective:
     duration_ms : float
     hinf_grid : (n_tau, n_kappa)
         Scenario set of the H-infinity check.
+    channels, disturbance : str
+        Performance channel and disturbance entry of the H-infinity check
+        (as for the H-infinity design).
     dc_range : (float, float)
         Allowed prefilter DC gain (default [0.99, 1]: above 1 the loop would
         buy a shorter rise by settling above the aim; the paper's W_R has 0.9942).
@@ -137,12 +140,13 @@ class TimeObjective:
 
     def __init__(self, uset: UncertaintySet, template: Pid, gamma_max: float, base=None,
                  weights: Weights = PAPER_WEIGHTS, grid=(10, 3, (30.0, 35.0, 40.0, 45.0, 50.0)),
-                 duration_ms: float = 200.0, hinf_grid=(6, 3), dc_range=(0.99, 1.0)):
+                 duration_ms: float = 200.0, hinf_grid=(6, 3), dc_range=(0.99, 1.0),
+                 channels: str = "d", disturbance: str = "output"):
         self.uset, self.template, self.gamma_max, self.base = uset, template, gamma_max, base
         self.duration_ms = duration_ms
         self.tau, self.kap, self.aim = shot_grid(uset, grid[0], grid[1], grid[2])
-        self.hinf = LoopFamily(*uset.grid(*hinf_grid), weights=weights, grid=default_grid(150),
-                               iterations=10)
+        self.hinf = LoopFamily(*uset.grid(*hinf_grid), weights=weights, channels=channels,
+                               disturbance=disturbance, grid=default_grid(150), iterations=10)
         self.dc_range = dc_range
         self._cfg = engine_config(template, None, base)
         self.evaluations = 0
