@@ -80,7 +80,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--band-coverage", type=float, default=1.0, help="fraction of sites inside the correlation band (default 1.0)"
     )
-    ap.add_argument("--columns", default=None, help="column names, e.g. t=time_ms,u=power_mw,y=delta_t_c (y_abs=NAME: absolute temperature)")
+    ap.add_argument("--columns", default=None,
+                    help="column names, e.g. t=time_ms,u=power_mw,y=delta_t_c (y_abs=NAME: absolute temperature)")
     ap.add_argument("--pattern", default="*.csv", help="file glob (default *.csv)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
