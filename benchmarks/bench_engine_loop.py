@@ -88,6 +88,9 @@ def main(argv=None) -> int:
     print(f"{'tau':>5} {'kappa':>6} {'aim':>4} | {'rise mean':>9} {'std':>5} {'sim':>6} | {'M mean':>6} {'std':>5}"
           f" {'sim':>5}")
     for (tau, kappa, aim), (rises, ms) in results.items():
+        if len(rises) < 2:
+            print(f"{tau:5.0f} {kappa:6.3f} {aim:4.0f} | fewer than 2 shots finished")
+            continue
         sim = simulate_shot(None, tau, kappa, aim, 100.0).engine_metrics
         print(f"{tau:5.0f} {kappa:6.3f} {aim:4.0f} | {statistics.mean(rises):9.2f} {statistics.stdev(rises):5.2f}"
               f" {sim.t_rise_ms:6.2f} | {statistics.mean(ms):6.2f} {statistics.stdev(ms):5.2f}"

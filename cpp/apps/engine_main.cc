@@ -265,6 +265,13 @@ int Run(int argc, char** argv) {
   auto outbox = std::make_unique<Outbox>(trace_capacity);
 
   Receiver rx(&lcm, &eng.config(), oa_queue.get(), commands.get());
+  // The receive path is real-time just below the control thread: a starved
+  // receiver looks like a silent probe (OA timeout) on a loaded machine. LCM's
+  // udpm transport starts its own socket-reading thread at the first
+  // subscribe, inheriting the policy of the thread that subscribes, so this
+  // thread takes the receive priority first; the receive thread started below
+  // inherits it too.
+  if (!no_realtime) (void)MakeRealtime(priority > 1 ? priority - 1 : 1, false);
   lcm.subscribe(kOaSampleChannel, &Receiver::OnOa, &rx);
   lcm.subscribe(kShotRequestChannel, &Receiver::OnShot, &rx);
   lcm.subscribe(kEngineCommandChannel, &Receiver::OnCommand, &rx);
@@ -274,15 +281,12 @@ int Run(int argc, char** argv) {
               config.limits.power_max_mw, url.c_str());
   std::fflush(stdout);
 
-  // The receive thread is on the OA sample path: it gets real-time priority
-  // just below the control thread's, or a starved receiver looks like a
-  // silent probe (OA timeout) on a loaded machine.
   std::thread receive([&] {
-    if (!no_realtime) (void)MakeRealtime(priority > 1 ? priority - 1 : 1, false);
     while (!g_stop.load()) lcm.handleTimeout(50);
   });
 
   std::thread publisher([&] {
+    MakeTimeShared();  // results and status are not time-critical
     while (true) {
       bool did = false;
       while (Outgoing* o = outbox->Front()) {

@@ -99,9 +99,11 @@ int Run(int argc, char** argv) {
 
   auto queue = std::make_unique<SpscQueue<AomEvent, 1024>>();
   CommandReceiver rx(queue.get());
+  // The AOM command path is real-time too: LCM's udpm reader thread, started
+  // at the first subscribe, and the receive thread inherit this priority.
+  if (!no_realtime) (void)MakeRealtime(69, false);
   lcm.subscribe(kAomCommandChannel, &CommandReceiver::OnAom, &rx);
-  std::thread receive([&] {  // on the AOM command path: real-time too
-    if (!no_realtime) (void)MakeRealtime(69, false);
+  std::thread receive([&] {
     while (!g_stop.load()) lcm.handleTimeout(50);
   });
 

@@ -63,6 +63,14 @@ inline RealtimeStatus MakeRealtime(int priority, bool lock_memory) {
   return s;
 }
 
+/// Back to SCHED_OTHER for the calling thread (for threads that inherited a
+/// real-time policy but do not need it).
+inline void MakeTimeShared() {
+  sched_param sp{};
+  sp.sched_priority = 0;
+  (void)pthread_setschedparam(pthread_self(), SCHED_OTHER, &sp);
+}
+
 /// Wake-up latency histogram in 1 us bins up to 20 ms (the last bin collects the rest).
 class LatencyStats {
  public:
