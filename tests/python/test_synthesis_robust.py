@@ -25,9 +25,14 @@ def test_synthesised_gamma_not_above_the_papers(design):
     assert g_mine <= g_paper
     # the robust loop's stopping rule: no plant of the set beyond gamma by more than 1 %
     assert mine.gamma <= res.gamma * 1.01
-    # and a dense independent grid agrees
+    # and a dense grid of the batched evaluation agrees
     fam = LoopFamily(*uset.grid(50, 11, log_tau=False))
     assert np.max(fam.norms(res.pid)[0]) <= mine.gamma * (1 + 1e-9)
+    # and so does SLICOT, independently of the batched code, on a coarse grid
+    taus, kappas = uset.grid(6, 3, log_tau=False)
+    coarse = LoopFamily(taus, kappas)
+    g_slicot = [hinfnorm_slicot(coarse.state_space(i, res.pid))[0] for i in range(len(taus))]
+    assert max(g_slicot) <= mine.gamma * (1 + 1e-6)
 
 
 def test_synthesised_pid_is_robustly_stable(design):
