@@ -46,10 +46,11 @@ void DefineSim(py::module_& m) {
       py::arg("config"), py::arg("tau_ms"), py::arg("kappa_c_per_mw"), py::arg("aim_c"), py::arg("duration_ms"),
       "Metrics of many noise-free shots, one row per (tau, kappa, aim): columns [t_rise_ms, overshoot_pct,\n"
       "t_ratio_pct, peak_power_mw, fault] of the measured temperature, then [t_rise_ms, overshoot_pct,\n"
-      "t_ratio_pct] of the true temperature at the control instants.");
+      "t_ratio_pct, t95_ms] of the true temperature at the control instants (t95_ms: first instant at 95 %\n"
+      "of the rise, inf if never).");
   m.attr("SHOT_METRICS_COLUMNS") = py::make_tuple("t_rise_ms", "overshoot_pct", "t_ratio_pct", "peak_power_mw",
                                                   "fault", "true_t_rise_ms", "true_overshoot_pct",
-                                                  "true_t_ratio_pct");
+                                                  "true_t_ratio_pct", "true_t95_ms");
 }
 
 }  // namespace retherm::bindings

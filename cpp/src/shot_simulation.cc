@@ -114,6 +114,9 @@ std::vector<std::array<double, kNumShotMetricsColumns>> SimulateShotMetrics(cons
     double power = 0.0;
     std::int64_t seq = 0;
     truth.Begin(req.aim_c, ts_s);
+    const double level_c = c.calibration.start_temperature_c + 0.95 * (req.aim_c - c.calibration.start_temperature_c);
+    double t95_ms = std::numeric_limits<double>::infinity();
+    int k = 0;
     for (int n = 1;; ++n) {
       for (int m = 1; m <= per; ++m) {
         thermal.Advance(power, h_s);
@@ -125,14 +128,18 @@ std::vector<std::array<double, kNumShotMetricsColumns>> SimulateShotMetrics(cons
         eng.PushOaSample(s);
       }
       const engine::StepOutput out = eng.Step(n * ts_us);
-      if (out.state == engine::EngineState::kControlling) truth.Add(thermal.temperature_c(), out.power_mw);
+      if (out.state == engine::EngineState::kControlling) {
+        truth.Add(thermal.temperature_c(), out.power_mw);
+        if (!std::isfinite(t95_ms) && thermal.temperature_c() >= level_c) t95_ms = k * ts_s * 1e3;
+        ++k;
+      }
       power = out.power_mw;
       if (out.shot_ended) break;
     }
     const engine::ShotRecord& r = eng.record();
     const engine::ShotMetrics t = truth.Finish();
     rows[i] = {r.metrics.t_rise_ms, r.metrics.overshoot_pct, r.metrics.t_ratio_pct, r.metrics.peak_power_mw,
-               static_cast<double>(r.fault), t.t_rise_ms, t.overshoot_pct, t.t_ratio_pct};
+               static_cast<double>(r.fault), t.t_rise_ms, t.overshoot_pct, t.t_ratio_pct, t95_ms};
   }
   return rows;
 }

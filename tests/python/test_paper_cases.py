@@ -101,3 +101,14 @@ def test_trace_is_uniform_from_calibration_to_done(config):
     assert tr["t_ms"][0] < 0 and tr["t_ms"][-1] == 50.0
     assert tr["state"][-1] == int(rt.EngineState.kDone) and tr["power_mw"][-1] == 0.0
     assert (tr["state"][tr["t_ms"] < 0] == int(rt.EngineState.kCalibrating)).all()
+
+
+def test_batched_t95_equals_the_trace(config):
+    """The true_t95_ms column: the first control instant at 95 % of the rise."""
+    rows = rt.SimulateShotMetrics(config, [22.0, 7.27], [0.837, 0.33], [30.0, 50.0], 200.0)
+    col = list(rt.SHOT_METRICS_COLUMNS).index("true_t95_ms")
+    for i, (tau, kappa, aim) in enumerate([(22.0, 0.837, 30.0), (7.27, 0.33, 50.0)]):
+        s = simulate_shot(config, tau, kappa, aim, duration_ms=200.0)
+        ctl = s.state == int(rt.EngineState.kControlling)
+        t, y = s.t_ms[ctl], s.true_temperature_c[ctl]
+        assert rows[i, col] == pytest.approx(t[np.argmax(y >= 20.0 + 0.95 * (aim - 20.0))], abs=1e-9)

@@ -371,6 +371,10 @@ def settle_times(cfg, tau_ms, kappa, aim_c, duration_ms: float = 200.0,
     `fraction` of the rise from the start temperature to the aim (``inf``: never)."""
     import retherm._core as core
 
+    if fraction == 0.95:  # computed by the batched C++ simulation
+        rows = core.SimulateShotMetrics(cfg, list(map(float, tau_ms)), list(map(float, kappa)),
+                                        list(map(float, aim_c)), duration_ms)
+        return rows[:, list(core.SHOT_METRICS_COLUMNS).index("true_t95_ms")]
     start = cfg.calibration.start_temperature_c
     out = np.empty(len(tau_ms))
     for i, (t, k, a) in enumerate(zip(tau_ms, kappa, aim_c)):

@@ -55,6 +55,7 @@ enum ShotMetricsColumn {
   kTrueRiseMs,        ///< t_rise of the true site temperature at the control instants, ms
   kTrueOvershootPct,  ///< M of the true temperature, %
   kTrueRatioPct,      ///< T_ratio of the true temperature, %
+  kTrueT95Ms,         ///< first control instant at which the true temperature covers 95 % of the rise, ms (inf: never)
   kNumShotMetricsColumns
 };
 
