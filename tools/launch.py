@@ -41,8 +41,8 @@ def main(argv=None) -> int:
     def on_signal(_sig, _frame):
         stop["flag"] = True
 
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT):  # Ctrl-C, kill, closed terminal
+        signal.signal(sig, on_signal)
 
     log_dir = Path(args.log) if args.log else None
     with ProcessGroup(log_dir) as group:

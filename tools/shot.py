@@ -2,8 +2,9 @@
 """Send one shot to a running retherm engine, wait for its result, print the
 metrics, and optionally write the 1 kHz trace to CSV.
 
-Exit status: 0 shot DONE, 1 shot ended in FAULT or was REJECTED,
-2 bad usage, 3 no answer from the engine (is it running?).
+Exit status: 0 shot DONE, 1 shot ended in FAULT or was REJECTED (or the engine
+is in a latched FAULT and --reset was not given), 2 bad usage, 3 no answer
+from the engine (is it running?), 4 the trace could not be written.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import sys
 
 from retherm.metrics import shot_metrics
 from retherm.trace_io import write_trace_csv
-from retherm.transport import DEFAULT_LCM_URL, EngineClient, TransportError, check_lcm_url
+from retherm.transport import DEFAULT_LCM_URL, FAULT_NAMES, EngineClient, TransportError, check_lcm_url
 
 
 def _f(v: float, unit: str) -> str:
@@ -41,7 +42,11 @@ def main(argv=None) -> int:
     client = EngineClient(args.lcm_url)
     try:
         status = client.wait_for_status(args.timeout_s)
-        if args.reset or status.state in (3, 4):
+        if status.state == 4 and not args.reset:  # a latched fault is cleared only when asked
+            print(f"shot: the engine is in FAULT ({FAULT_NAMES.get(status.fault, status.fault)}:"
+                  f" {status.fault_reason}); clear it with --reset once the cause is understood", file=sys.stderr)
+            return 1
+        if args.reset or status.state == 3:  # a finished shot is cleared without asking
             client.reset()
             client.spin(0.01)
         out = client.shot(args.aim_c, args.duration_ms, args.max_irradiation_ms, args.start_c, args.shot_id,
@@ -65,7 +70,11 @@ def main(argv=None) -> int:
         print(f"  peak power   {_f(out.peak_power_mw, 'mW')}")
         print(f"  energy       {_f(out.energy_mj, 'mJ')}")
     if args.out and out.outcome != "REJECTED":
-        path = write_trace_csv(args.out, out.trace)
+        try:
+            path = write_trace_csv(args.out, out.trace)
+        except OSError as e:
+            print(f"shot: cannot write the trace to {args.out}: {e}", file=sys.stderr)
+            return 4
         print(f"  trace        {path} ({len(out.trace['t_ms'])} rows)")
     return 0 if out.outcome == "DONE" else 1
 

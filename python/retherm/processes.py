@@ -1,17 +1,22 @@
 """Start and stop the engine, the plant and lcm-logger as child processes.
 
-Every child gets its own process group; :class:`ProcessGroup` stops them all
-(SIGINT, then SIGTERM, then SIGKILL) when it is closed, when the caller gets
-Ctrl-C, or when any child dies, so that no process is ever left behind.
+Every child gets its own process group (so a Ctrl-C at the terminal reaches
+only the parent, which then stops them in order) and is told by the kernel
+to terminate if its parent dies, however it dies (``PR_SET_PDEATHSIG``).
+:class:`ProcessGroup` stops them all (SIGINT, then SIGTERM, then SIGKILL) when
+it is closed or its ``with`` block is left, also by an exception; further
+SIGINTs while it is closing do not interrupt the closing.
 """
 
 from __future__ import annotations
 
+import ctypes
 import os
 import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -74,6 +79,7 @@ class ProcessGroup:
             stderr=subprocess.STDOUT if out else None,
             stdin=subprocess.DEVNULL,
             start_new_session=True,
+            preexec_fn=_die_with_parent,
         )
         if out:
             out.close()
@@ -130,10 +136,20 @@ class ProcessGroup:
         return rc
 
     def close(self) -> dict[str, int]:
-        """Stop every child (last started first); their exit codes by name."""
+        """Stop every child (last started first); their exit codes by name.
+
+        SIGINT is ignored while closing, so that a second Ctrl-C cannot leave
+        a child running half-stopped.
+        """
         codes = {}
-        for child in reversed(list(self.children)):
-            codes[child.name] = self.stop(child)
+        in_main = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if in_main else None
+        try:
+            for child in reversed(list(self.children)):
+                codes[child.name] = self.stop(child)
+        finally:
+            if in_main:
+                signal.signal(signal.SIGINT, previous)
         return codes
 
     def __enter__(self) -> ProcessGroup:
@@ -141,6 +157,13 @@ class ProcessGroup:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when the parent dies (Linux prctl)."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    pr_set_pdeathsig = 1
+    libc.prctl(pr_set_pdeathsig, signal.SIGTERM)
 
 
 def wait_until(predicate, timeout_s: float, interval_s: float = 0.02) -> bool:

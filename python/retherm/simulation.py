@@ -69,7 +69,11 @@ def simulate_shot(
     r = _core.SimulateShot(cfg, site, probe, req, options or _core.ShotSimulationOptions())
     t = np.asarray(r.t_ms)
     ctl = np.asarray(r.state) == int(_core.EngineState.kControlling)
-    truth = shot_metrics(t[ctl], np.asarray(r.true_temperature_c)[ctl], aim_c)
+    if ctl.any():
+        truth = shot_metrics(t[ctl], np.asarray(r.true_temperature_c)[ctl], aim_c)
+    else:  # the shot faulted before the loop started (e.g. calibration): no metrics
+        nan = float("nan")
+        truth = ShotMetrics(nan, nan, nan, nan, nan)
     return SimulatedShot(
         t_ms=t,
         true_temperature_c=np.asarray(r.true_temperature_c),

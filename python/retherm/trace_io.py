@@ -20,7 +20,10 @@ TRACE_COLUMNS = ("t_ms", "temperature_c", "power_mw", "state", "reference_c")
 
 
 def _fmt(v: float) -> str:
-    return "" if not math.isfinite(v) else f"{v:.6g}"
+    """9 significant digits: every float32 of the engine's trace round-trips."""
+    if math.isnan(v):
+        return ""
+    return f"{v:.9g}"  # inf is written as inf
 
 
 def write_trace_csv(path: Path | str, trace: dict) -> Path:
@@ -46,10 +49,10 @@ def read_trace_csv(path: Path | str) -> dict:
     """Read a trace written by :func:`write_trace_csv` (state kept as names)."""
     path = Path(path)
     with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    if not rows:
-        raise ValueError(f"{path}: no rows")
-    missing = [c for c in TRACE_COLUMNS if c not in rows[0]]
+        reader = csv.DictReader(f)
+        rows = list(reader)
+        fields = reader.fieldnames or []
+    missing = [c for c in TRACE_COLUMNS if c not in fields]
     if missing:
         raise ValueError(f"{path}: missing columns {missing} (expected {','.join(TRACE_COLUMNS)})")
 

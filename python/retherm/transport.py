@@ -8,6 +8,7 @@ process (tests).
 
 from __future__ import annotations
 
+import math
 import re
 import select
 import time
@@ -61,7 +62,7 @@ def check_lcm_url(url: str, allow_memq: bool = False) -> str:
     """
     if allow_memq and url == "memq://":
         return url
-    m = _UDPM.match(url)
+    m = _UDPM.fullmatch(url)
     if not m:
         raise ValueError(
             f"LCM URL {url!r} is not allowed: must be udpm://239.255.X.Y:PORT?ttl=0 "
@@ -132,23 +133,40 @@ class EngineClient:
         self.url = check_lcm_url(url, allow_memq=True)
         self.lc = lcm.LCM(self.url)
         self._results: dict[int, shot_result_t] = {}
+        self._waiting: set[int] = set()  # shot ids whose results we keep
         self.status: engine_status_t | None = None
         self.max_power_mw = 0.0
+        self.nonfinite_power = False
         self.aom_commands = 0
+        self.undecodable = 0
         self.lc.subscribe(SHOT_RESULT, self._on_result)
         self.lc.subscribe(ENGINE_STATUS, self._on_status)
         self.lc.subscribe(AOM_COMMAND, self._on_aom)
 
+    def _decode(self, cls, data):
+        try:
+            return cls.decode(data)
+        except ValueError:  # a foreign or corrupt message on our channel: count it, go on
+            self.undecodable += 1
+            return None
+
     def _on_result(self, _channel, data):
-        m = shot_result_t.decode(data)
-        self._results[m.shot_id] = m
+        m = self._decode(shot_result_t, data)
+        if m is not None and m.shot_id in self._waiting:
+            self._results[m.shot_id] = m
 
     def _on_status(self, _channel, data):
-        self.status = engine_status_t.decode(data)
+        m = self._decode(engine_status_t, data)
+        if m is not None:
+            self.status = m
 
     def _on_aom(self, _channel, data):
-        m = aom_command_t.decode(data)
+        m = self._decode(aom_command_t, data)
+        if m is None:
+            return
         self.aom_commands += 1
+        if not math.isfinite(m.power_mw):
+            self.nonfinite_power = True
         self.max_power_mw = max(self.max_power_mw, m.power_mw)
 
     def spin(self, seconds: float) -> None:
@@ -202,12 +220,22 @@ class EngineClient:
         req.max_irradiation_ms = float(max_irradiation_ms)
         req.start_temperature_c = float(start_temperature_c)
         self._results.pop(req.shot_id, None)
+        self._waiting.add(req.shot_id)
         self.lc.publish(SHOT_REQUEST, req.encode())
         end = time.monotonic() + timeout_s + (duration_ms + 10.0) * 1e-3
         while req.shot_id not in self._results and time.monotonic() < end:
             self.spin(0.02)
+        self._waiting.discard(req.shot_id)
         if req.shot_id not in self._results:
             raise TransportError(
                 f"no result for shot {req.shot_id} within {timeout_s} s: is retherm-engine running on {self.url}?"
             )
         return ShotOutcome.from_message(self._results.pop(req.shot_id))
+
+    def expect(self, shot_id: int) -> None:
+        """Keep the result of `shot_id` (requested by other means) for :meth:`result`."""
+        self._waiting.add(shot_id)
+
+    def result(self, shot_id: int):
+        """The raw result of an expected shot, if it has arrived."""
+        return self._results.get(shot_id)

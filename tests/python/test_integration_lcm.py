@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import time
@@ -61,7 +62,7 @@ def test_shot_end_to_end(build_dir, lcm_url, tmp_path, config):
     assert out.t_rise_ms == pytest.approx(sim.engine_metrics.t_rise_ms, abs=2.0)
     assert out.overshoot_pct == pytest.approx(sim.engine_metrics.overshoot_pct, abs=2.0)
     assert 0.0 <= out.peak_power_mw <= 120.0
-    assert client.max_power_mw <= 120.0
+    assert client.max_power_mw <= 120.0 and not client.nonfinite_power
     tr = out.trace
     assert len(tr["t_ms"]) >= 150
     assert np.all(tr["power_mw"][tr["state"] == 1] == 0.0)  # laser off while calibrating
@@ -79,11 +80,12 @@ def test_plant_dies_mid_shot_engine_faults_with_laser_off(build_dir, lcm_url, tm
 
         req = shot_request_t()
         req.shot_id, req.aim_c, req.duration_ms = 11, 50.0, 300.0
+        client.expect(11)
         client.lc.publish("RETHERM_SHOT_REQUEST", req.encode())
         client.spin(0.03)  # the shot is under way
         group.stop(plant)  # the probe goes silent
-        assert wait_until(lambda: (client.spin(0.02), 11 in client._results)[1], 3.0)
-        res = client._results[11]
+        assert wait_until(lambda: (client.spin(0.02), client.result(11) is not None)[1], 3.0)
+        res = client.result(11)
         client.max_power_mw = 0.0
         client.spin(0.1)  # commands after the fault
         status = client.status
@@ -110,7 +112,8 @@ def test_engine_dies_mid_shot_plant_watchdog_turns_laser_off(build_dir, lcm_url,
         group.close()
     log = (tmp_path / "plant.log").read_text()
     assert "watchdog: no AOM command for 5 ms, laser off" in log
-    assert "1 watchdog trips" in log
+    trips = int(re.search(r"AOM commands, (\d+) watchdog trips", log).group(1))
+    assert trips >= 1  # a transport stall > 5 ms during the shot may add one
 
 
 def test_invalid_shot_is_rejected_with_reason(build_dir, lcm_url, tmp_path, config):
@@ -131,11 +134,14 @@ def test_abort_latches_until_reset(build_dir, lcm_url, tmp_path, config):
         client = start(group, lcm_url, config)
         req = shot_request_t()
         req.shot_id, req.aim_c, req.duration_ms = 21, 40.0, 500.0
+        client.expect(21)
         client.lc.publish("RETHERM_SHOT_REQUEST", req.encode())
         client.spin(0.05)
         client.abort()
-        assert wait_until(lambda: (client.spin(0.02), 21 in client._results)[1], 3.0)
-        aborted = client._results.pop(21)
+        assert wait_until(lambda: (client.spin(0.02), client.result(21) is not None)[1], 3.0)
+        aborted = client.result(21)
+        tool = subprocess.run([sys.executable, "tools/shot.py", "--aim-c", "40", "--lcm-url", lcm_url],
+                              capture_output=True, text=True, timeout=30)
         refused = client.shot(40.0, duration_ms=50.0)
         client.reset()
         client.spin(0.02)
@@ -143,6 +149,8 @@ def test_abort_latches_until_reset(build_dir, lcm_url, tmp_path, config):
     assert aborted.outcome == aborted.OUTCOME_FAULT and aborted.reason == "aborted by the operator"
     assert aborted.n < 500
     assert refused.outcome == "REJECTED" and "send RESET first" in refused.reason
+    # shot.py does not clear a latched fault unless told to (--reset)
+    assert tool.returncode == 1 and "the engine is in FAULT (aborted" in tool.stderr
     assert again.outcome == "DONE"
 
 
@@ -171,3 +179,31 @@ def test_shot_tool_end_to_end_and_without_engine(build_dir, lcm_url, tmp_path, c
                        capture_output=True, text=True, timeout=30)
     assert r.returncode == 3
     assert "no engine status" in r.stderr
+
+
+def test_children_die_with_their_parent(build_dir, lcm_url, tmp_path):
+    """Even a SIGKILL of the parent leaves no engine or plant behind (PR_SET_PDEATHSIG)."""
+    script = (
+        "import sys, time\n"
+        "from retherm.processes import ProcessGroup\n"
+        "g = ProcessGroup()\n"
+        "g.start_engine('config/paper_pid.toml', sys.argv[1])\n"
+        "g.start_plant(20.0, 0.5, sys.argv[1])\n"
+        "print(' '.join(str(c.popen.pid) for c in g.children), flush=True)\n"
+        "time.sleep(60)\n"
+    )
+    parent = subprocess.Popen([sys.executable, "-c", script, lcm_url], stdout=subprocess.PIPE, text=True)
+    pids = [int(p) for p in parent.stdout.readline().split()]
+    assert len(pids) == 2
+    time.sleep(0.3)
+    parent.kill()
+    parent.wait()
+
+    def gone(pid):
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                return f.read().split()[2] == "Z"  # a zombie is dead (its reaper was the parent)
+        except FileNotFoundError:
+            return True
+
+    assert wait_until(lambda: all(gone(p) for p in pids), 5.0), pids
