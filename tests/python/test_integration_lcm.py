@@ -186,13 +186,14 @@ def test_children_die_with_their_parent(build_dir, lcm_url, tmp_path):
     script = (
         "import sys, time\n"
         "from retherm.processes import ProcessGroup\n"
-        "g = ProcessGroup()\n"
+        "g = ProcessGroup(sys.argv[2])\n"
         "g.start_engine('config/paper_pid.toml', sys.argv[1])\n"
         "g.start_plant(20.0, 0.5, sys.argv[1])\n"
         "print(' '.join(str(c.popen.pid) for c in g.children), flush=True)\n"
         "time.sleep(60)\n"
     )
-    parent = subprocess.Popen([sys.executable, "-c", script, lcm_url], stdout=subprocess.PIPE, text=True)
+    parent = subprocess.Popen([sys.executable, "-c", script, lcm_url, str(tmp_path)], stdout=subprocess.PIPE,
+                              text=True)
     pids = [int(p) for p in parent.stdout.readline().split()]
     assert len(pids) == 2
     time.sleep(0.3)
