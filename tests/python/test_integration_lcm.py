@@ -199,6 +199,7 @@ def test_children_die_with_their_parent(build_dir, lcm_url, tmp_path):
     time.sleep(0.3)
     parent.kill()
     parent.wait()
+    parent.stdout.close()
 
     def gone(pid):
         try:
