@@ -72,6 +72,10 @@ class Outbox {
     return &slots_[h % kSlots];
   }
   void CommitPush() noexcept { head_.fetch_add(1, std::memory_order_release); }
+  /// Free slots (as seen by the producer).
+  std::size_t Free() const noexcept {
+    return kSlots - (head_.load(std::memory_order_relaxed) - tail_.load(std::memory_order_acquire));
+  }
   Outgoing* Front() noexcept {
     const std::size_t t = tail_.load(std::memory_order_relaxed);
     if (t == head_.load(std::memory_order_acquire)) return nullptr;
@@ -86,8 +90,9 @@ class Outbox {
 };
 
 void CopyReason(char* dst, std::size_t n, const char* src) {
-  std::strncpy(dst, src, n - 1);
-  dst[n - 1] = '\0';
+  const std::size_t len = strnlen(src, n - 1);  // truncates, always terminated
+  std::memcpy(dst, src, len);
+  dst[len] = '\0';
 }
 
 retherm::shot_result_t ToMessage(const Outgoing& o) {
@@ -161,7 +166,8 @@ class Receiver {
     s.amplitude = msg->amplitude;
     s.pulse_energy_uj = msg->pulse_energy_uj;
     s.receipt_us = MonotonicUs();
-    transit.Add((s.receipt_us - msg->utime) * 1000);  // same host, same CLOCK_MONOTONIC
+    const std::int64_t transit_us = s.receipt_us - msg->utime;  // same host, same CLOCK_MONOTONIC
+    if (transit_us > -1000000 && transit_us < 1000000) transit.Add(transit_us * 1000);
     if (!oa_->Push(s)) ++oa_overflow;
   }
 
@@ -256,6 +262,12 @@ int Run(int argc, char** argv) {
   const std::unique_ptr<lcm::LCM> lcm_owner = OpenLcm(url, "retherm-engine", &exit_code);
   if (!lcm_owner) return exit_code;
   lcm::LCM& lcm = *lcm_owner;
+  // The control thread sends its AOM commands through an LCM instance of its
+  // own: LCM serialises sends on one instance with a plain mutex, which the
+  // time-shared publisher thread could otherwise hold while preempted.
+  const std::unique_ptr<lcm::LCM> tx_owner = OpenLcm(url, "retherm-engine", &exit_code);
+  if (!tx_owner) return exit_code;
+  lcm::LCM& tx = *tx_owner;
   InstallStopSignals();
 
   engine::Engine eng(config);
@@ -282,9 +294,12 @@ int Run(int argc, char** argv) {
   std::fflush(stdout);
 
   std::thread receive([&] {
-    while (!g_stop.load()) lcm.handleTimeout(50);
+    while (!g_stop.load()) {
+      if (lcm.handleTimeout(50) < 0) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
   });
 
+  std::atomic<bool> publisher_stop{false};
   std::thread publisher([&] {
     MakeTimeShared();  // results and status are not time-critical
     while (true) {
@@ -311,7 +326,7 @@ int Run(int argc, char** argv) {
         outbox->Pop();
         did = true;
       }
-      if (g_stop.load() && !did) break;
+      if (publisher_stop.load() && !did) break;
       std::this_thread::sleep_for(std::chrono::milliseconds(1));
     }
   });
@@ -338,7 +353,22 @@ int Run(int argc, char** argv) {
   retherm::aom_command_t cmd{};
   const std::string aom_channel = kAomCommandChannel;  // built once: no allocation per period
 
+  std::int64_t results_dropped = 0;
+  bool result_pending = false;  // a shot's end that found the outbox full
+  auto push_result = [&](std::int64_t now_us) {
+    Outgoing* o = outbox->BeginPush();
+    if (!o) {
+      result_pending = true;  // retried next period
+      return;
+    }
+    o->kind = Outgoing::kResult;
+    o->record = eng.record();  // reuses the slot's reserved trace capacity
+    o->utime = now_us;
+    outbox->CommitPush();
+    result_pending = false;
+  };
   auto push_status = [&](std::int64_t now_us) {
+    if (outbox->Free() <= 2) return;  // the last slots are kept for results and rejections
     Outgoing* o = outbox->BeginPush();
     if (!o) return;
     o->kind = Outgoing::kStatus;
@@ -370,9 +400,14 @@ int Run(int argc, char** argv) {
     }
     const std::int64_t now_us = woke_ns / 1000;
 
+    if (result_pending) push_result(now_us);
     Command c;
     while (commands->Pop(&c)) {
       if (c.kind == Command::kShot) {
+        if (result_pending) {  // the previous result never left: it is lost with the new shot
+          ++results_dropped;
+          result_pending = false;
+        }
         if (!eng.StartShot(c.request, now_us)) {
           if (Outgoing* o = outbox->BeginPush()) {
             o->kind = Outgoing::kRejected;
@@ -382,6 +417,8 @@ int Run(int argc, char** argv) {
             std::snprintf(o->reason, sizeof o->reason, "engine busy or faulted (state %s%s%s); send RESET first",
                           engine::ToString(eng.state()), eng.fault_reason()[0] ? ": " : "", eng.fault_reason());
             outbox->CommitPush();
+          } else {
+            ++results_dropped;
           }
         }
       } else if (c.kind == Command::kAbort) {
@@ -402,16 +439,9 @@ int Run(int argc, char** argv) {
     cmd.drive_level = out.drive_level;
     cmd.state = static_cast<int8_t>(out.state);
     const int n = cmd.encode(buf.data(), 0, static_cast<int>(buf.size()));
-    if (n > 0) lcm.publish(aom_channel, buf.data(), static_cast<unsigned int>(n));
+    if (n > 0) tx.publish(aom_channel, buf.data(), static_cast<unsigned int>(n));
 
-    if (out.shot_ended) {
-      if (Outgoing* o = outbox->BeginPush()) {
-        o->kind = Outgoing::kResult;
-        o->record = eng.record();  // reuses the slot's reserved trace capacity
-        o->utime = now_us;
-        outbox->CommitPush();
-      }
-    }
+    if (out.shot_ended) push_result(now_us);
     if (eng.state() != last_state || cycle % status_every == 0) push_status(now_us);
     last_state = eng.state();
     ++cycle;
@@ -425,10 +455,25 @@ int Run(int argc, char** argv) {
   cmd.power_mw = 0.0;
   cmd.drive_level = 0.0;
   cmd.state = static_cast<int8_t>(engine::EngineState::kIdle);
-  lcm.publish(kAomCommandChannel, &cmd);
+  tx.publish(kAomCommandChannel, &cmd);
+  // A shot still running ends as a fault with its result; then a last status.
+  if (eng.state() == engine::EngineState::kCalibrating || eng.state() == engine::EngineState::kControlling) {
+    eng.Abort("engine stopped during the shot");
+    if (eng.Step(MonotonicUs()).shot_ended) push_result(MonotonicUs());
+  }
+  for (int i = 0; i < 100 && result_pending; ++i) {  // up to 100 ms for the outbox to drain
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    push_result(MonotonicUs());
+  }
+  if (result_pending) ++results_dropped;
   push_status(MonotonicUs());
+  publisher_stop.store(true);
   receive.join();
   publisher.join();
+  if (results_dropped > 0) {
+    std::fprintf(stderr, "retherm-engine: %lld shot results or rejections could not be published (outbox full)\n",
+                 static_cast<long long>(results_dropped));
+  }
   std::printf("retherm-engine: stopped after %lld cycles; wake-up latency p50 %.0f us, p99 %.0f us, max %.0f us, "
               "%lld missed periods; OA samples %lld (lost %lld, queue overflow %lld); "
               "OA one-way LCM latency p50 %.0f us, p99 %.0f us, max %.0f us\n",

@@ -34,7 +34,8 @@ class CommandReceiver {
   explicit CommandReceiver(SpscQueue<AomEvent, 1024>* q) : q_(q) {}
   void OnAom(const lcm::ReceiveBuffer*, const std::string&, const retherm::aom_command_t* msg) {
     AomEvent e{MonotonicUs(), msg->drive_level};
-    transit.Add((e.t_us - msg->utime) * 1000);  // same host, same CLOCK_MONOTONIC
+    const std::int64_t transit_us = e.t_us - msg->utime;  // same host, same CLOCK_MONOTONIC
+    if (transit_us > -1000000 && transit_us < 1000000) transit.Add(transit_us * 1000);
     if (!q_->Push(e)) ++overflow;
     ++received;
   }
@@ -104,7 +105,9 @@ int Run(int argc, char** argv) {
   if (!no_realtime) (void)MakeRealtime(69, false);
   lcm.subscribe(kAomCommandChannel, &CommandReceiver::OnAom, &rx);
   std::thread receive([&] {
-    while (!g_stop.load()) lcm.handleTimeout(50);
+    while (!g_stop.load()) {
+      if (lcm.handleTimeout(50) < 0) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
   });
 
   const RealtimeStatus rt = no_realtime ? RealtimeStatus{false, false, "NOT real-time: --no-realtime given"}

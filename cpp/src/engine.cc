@@ -156,9 +156,9 @@ void Engine::Record(const StepOutput& out) noexcept {
   record_.trace.push_back(p);
 }
 
-void Engine::Abort() noexcept {
+void Engine::Abort(const char* reason) noexcept {
   if (state_ == EngineState::kCalibrating || state_ == EngineState::kControlling) {
-    LatchFault(Fault::kAborted, "aborted by the operator");
+    LatchFault(Fault::kAborted, reason != nullptr ? reason : "aborted");
   }
 }
 

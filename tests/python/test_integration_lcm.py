@@ -209,3 +209,25 @@ def test_children_die_with_their_parent(build_dir, lcm_url, tmp_path):
             return True
 
     assert wait_until(lambda: all(gone(p) for p in pids), 5.0), pids
+
+
+def test_engine_stopped_during_a_shot_reports_it_and_leaves_the_laser_off(build_dir, lcm_url, tmp_path, config):
+    from retherm.shot_request_t import shot_request_t
+
+    with ProcessGroup(tmp_path) as group:
+        client = start(group, lcm_url, config)
+        engine = next(c for c in group.children if c.name == "engine")
+        req = shot_request_t()
+        req.shot_id, req.aim_c, req.duration_ms = 31, 40.0, 800.0
+        client.expect(31)
+        client.lc.publish("RETHERM_SHOT_REQUEST", req.encode())
+        client.spin(0.05)
+        rc = group.stop(engine)  # SIGINT, as Ctrl-C
+        client.spin(0.2)
+        res = client.result(31)
+    assert rc == 0
+    assert res is not None and res.outcome == res.OUTCOME_FAULT
+    assert res.reason == "engine stopped during the shot"
+    assert client.status.state == 4  # the last status says FAULT
+    # the engine's last command was 0 mW, so the plant's watchdog had nothing to switch off
+    assert ", 0 watchdog trips;" in (tmp_path / "plant.log").read_text()

@@ -83,8 +83,9 @@ class Engine {
   /// One control period at time `now_us`.
   [[nodiscard]] StepOutput Step(std::int64_t now_us) noexcept;
 
-  /// Operator abort: an active shot ends in FAULT (kAborted), laser off.
-  void Abort() noexcept;
+  /// Operator abort: an active shot ends in FAULT (kAborted), laser off,
+  /// with `reason` (copied, truncated to the record's reason size).
+  void Abort(const char* reason = "aborted by the operator") noexcept;
 
   /// Clear a latched fault or a finished shot: back to IDLE. Returns false
   /// (and does nothing) while a shot is active.
