@@ -8,6 +8,7 @@
 // them never delays a control period.
 
 #include <csignal>
+#include <random>
 #include <cstdio>
 #include <iostream>
 #include <thread>
@@ -46,6 +47,8 @@ struct StatusSnapshot {
   double p50_us = 0, p99_us = 0, max_us = 0;
   std::int64_t overruns = 0;
   std::int64_t oa_samples = 0, oa_lost = 0;
+  std::int64_t foreign_commands = 0;
+  std::int64_t source_id = 0;
   bool realtime = false;
 };
 
@@ -149,6 +152,8 @@ retherm::engine_status_t ToMessage(const StatusSnapshot& s) {
   m.overruns = s.overruns;
   m.oa_samples = s.oa_samples;
   m.oa_lost = s.oa_lost;
+  m.foreign_commands = s.foreign_commands;
+  m.source_id = s.source_id;
   m.realtime = s.realtime;
   return m;
 }
@@ -208,6 +213,22 @@ class Receiver {
     if (!commands_->Push(c)) std::fprintf(stderr, "retherm-engine: command queue full, command dropped\n");
   }
 
+  /// AOM commands and status messages of other engines (another source_id).
+  void OnAom(const lcm::ReceiveBuffer*, const std::string&, const retherm::aom_command_t* msg) {
+    if (msg->source_id != source_id) {
+      foreign_source.store(msg->source_id);
+      ++foreign_commands;
+    }
+  }
+  void OnStatus(const lcm::ReceiveBuffer*, const std::string&, const retherm::engine_status_t* msg) {
+    if (msg->source_id != source_id) {
+      foreign_source.store(msg->source_id);
+      ++foreign_status;
+    }
+  }
+
+  std::int64_t source_id = 0;
+  std::atomic<std::int64_t> foreign_commands{0}, foreign_status{0}, foreign_source{0};
   std::atomic<std::int64_t> oa_overflow{0};
   LatencyStats transit;  // OA sample one-way LCM latency; read only after the receive thread ends
 
@@ -277,6 +298,11 @@ int Run(int argc, char** argv) {
   auto outbox = std::make_unique<Outbox>(trace_capacity);
 
   Receiver rx(&lcm, &eng.config(), oa_queue.get(), commands.get());
+  // Who we are on the transport: a random id in every command and status.
+  std::random_device entropy;
+  const std::int64_t source_id =
+      static_cast<std::int64_t>(((static_cast<std::uint64_t>(entropy()) << 32) | entropy()) >> 1) | 1;
+  rx.source_id = source_id;
   // The receive path is real-time just below the control thread: a starved
   // receiver looks like a silent probe (OA timeout) on a loaded machine. LCM's
   // udpm transport starts its own socket-reading thread at the first
@@ -287,6 +313,8 @@ int Run(int argc, char** argv) {
   lcm.subscribe(kOaSampleChannel, &Receiver::OnOa, &rx);
   lcm.subscribe(kShotRequestChannel, &Receiver::OnShot, &rx);
   lcm.subscribe(kEngineCommandChannel, &Receiver::OnCommand, &rx);
+  lcm.subscribe(kAomCommandChannel, &Receiver::OnAom, &rx);
+  lcm.subscribe(kEngineStatusChannel, &Receiver::OnStatus, &rx);
 
   std::printf("retherm-engine: %s, Kp %.4g mW/degC, Ti %.4g ms, Td %.4g ms, P_max %.4g mW, LCM %s\n",
               config.source.c_str(), config.pid.kp_mw_per_c, config.pid.ti_s * 1e3, config.pid.td_s * 1e3,
@@ -298,6 +326,17 @@ int Run(int argc, char** argv) {
       if (lcm.handleTimeout(50) < 0) std::this_thread::sleep_for(std::chrono::milliseconds(10));
     }
   });
+
+  // Refuse to run beside another engine on the same transport: two engines
+  // commanding one laser is a hazard no single engine can see in its own state.
+  std::this_thread::sleep_for(std::chrono::milliseconds(150));
+  if (rx.foreign_commands.load() > 0 || rx.foreign_status.load() > 0) {
+    std::fprintf(stderr, "retherm-engine: another engine (source id %lld) is running on %s; not starting\n",
+                 static_cast<long long>(rx.foreign_source.load()), url.c_str());
+    g_stop.store(true);
+    receive.join();
+    return 1;
+  }
 
   std::atomic<bool> publisher_stop{false};
   std::thread publisher([&] {
@@ -354,6 +393,8 @@ int Run(int argc, char** argv) {
   const std::string aom_channel = kAomCommandChannel;  // built once: no allocation per period
 
   std::int64_t results_dropped = 0;
+  std::int64_t foreign_seen = 0;
+  cmd.source_id = source_id;
   bool result_pending = false;  // a shot's end that found the outbox full
   auto push_result = [&](std::int64_t now_us) {
     Outgoing* o = outbox->BeginPush();
@@ -385,6 +426,8 @@ int Run(int argc, char** argv) {
     s.overruns = overruns;
     s.oa_samples = eng.oa_samples_received();
     s.oa_lost = eng.oa_samples_lost();
+    s.foreign_commands = rx.foreign_commands.load(std::memory_order_relaxed);
+    s.source_id = source_id;
     s.realtime = rt.fifo;
     outbox->CommitPush();
   };
@@ -429,6 +472,11 @@ int Run(int argc, char** argv) {
     }
     oa::OaSample s;
     while (oa_queue->Pop(&s)) eng.PushOaSample(s);
+    const std::int64_t foreign = rx.foreign_commands.load(std::memory_order_relaxed);
+    if (foreign != foreign_seen) {  // another engine drives the laser: stop our shot
+      foreign_seen = foreign;
+      eng.ReportForeignCommand();
+    }
 
     const engine::StepOutput out = eng.Step(now_us);
 

@@ -27,13 +27,46 @@ namespace {
 struct AomEvent {
   std::int64_t t_us = 0;
   double drive_level = 0.0;
+  std::int64_t source_id = 0;
+};
+
+/// Like a laser bridge that serves one engine: it follows one command source
+/// at a time. While commands of a second source arrive within the watchdog
+/// time of the first's, the laser is held off (both are "active"); a source
+/// may take over once the other has been silent for the watchdog time.
+class SourceArbiter {
+ public:
+  explicit SourceArbiter(std::int64_t watchdog_us) : watchdog_us_(watchdog_us) {}
+
+  /// Whether a command of `source_id` at `t_us` may drive the laser.
+  bool Accept(std::int64_t source_id, std::int64_t t_us) {
+    if (owner_ == 0 || t_us - owner_last_us_ > watchdog_us_) {  // free, or its owner went silent
+      if (owner_ != source_id && other_ == source_id) other_ = 0;
+      owner_ = source_id;
+    }
+    if (source_id == owner_) {
+      owner_last_us_ = t_us;
+    } else {
+      if (other_ != source_id) ++conflicts;
+      other_ = source_id;
+      other_last_us_ = t_us;
+    }
+    return other_ == 0 || t_us - other_last_us_ > watchdog_us_;
+  }
+
+  std::int64_t conflicts = 0;
+
+ private:
+  std::int64_t watchdog_us_;
+  std::int64_t owner_ = 0, owner_last_us_ = 0;
+  std::int64_t other_ = 0, other_last_us_ = 0;
 };
 
 class CommandReceiver {
  public:
   explicit CommandReceiver(SpscQueue<AomEvent, 1024>* q) : q_(q) {}
   void OnAom(const lcm::ReceiveBuffer*, const std::string&, const retherm::aom_command_t* msg) {
-    AomEvent e{MonotonicUs(), msg->drive_level};
+    AomEvent e{MonotonicUs(), msg->drive_level, msg->source_id};
     const std::int64_t transit_us = e.t_us - msg->utime;  // same host, same CLOCK_MONOTONIC
     if (transit_us > -1000000 && transit_us < 1000000) transit.Add(transit_us * 1000);
     if (!q_->Push(e)) ++overflow;
@@ -128,6 +161,7 @@ int Run(int argc, char** argv) {
   retherm::oa_sample_t msg{};
   const std::string oa_channel = kOaSampleChannel;  // built once: no allocation per pulse
   LatencyStats stats;
+  SourceArbiter arbiter(static_cast<std::int64_t>(laser.watchdog_ms * 1e3));
   while (!g_stop.load()) {
     SleepUntilNs(next_ns);
     const std::int64_t now_ns = MonotonicNs();
@@ -135,7 +169,16 @@ int Run(int argc, char** argv) {
     if (now_ns - next_ns > period_ns) next_ns += (now_ns - next_ns) / period_ns * period_ns;
     const std::int64_t now_us = now_ns / 1000;
     AomEvent e;
-    while (queue->Pop(&e)) plant_model->Command(e.drive_level, std::min(e.t_us, now_us));
+    while (queue->Pop(&e)) {
+      const std::int64_t conflicts_before = arbiter.conflicts;
+      const bool ok = arbiter.Accept(e.source_id, e.t_us);
+      plant_model->Command(ok ? e.drive_level : 0.0, std::min(e.t_us, now_us));
+      if (arbiter.conflicts != conflicts_before) {
+        std::printf("retherm-plant: AOM commands from two sources (%lld); laser held off while both are active\n",
+                    static_cast<long long>(e.source_id));
+        std::fflush(stdout);
+      }
+    }
     const plant::OaReading r = plant_model->Pulse(now_us);
     max_temperature_c = std::max(max_temperature_c, plant_model->temperature_c());
     msg.utime = now_us;
@@ -153,11 +196,13 @@ int Run(int argc, char** argv) {
     if (stop_ns && now_ns >= stop_ns) g_stop.store(true);
   }
   receive.join();
-  std::printf("retherm-plant: stopped after %lld OA pulses, %lld AOM commands, %lld watchdog trips; "
+  std::printf("retherm-plant: stopped after %lld OA pulses, %lld AOM commands, %lld watchdog trips, "
+              "%lld command-source conflicts; "
               "max temperature %.2f degC; pulse latency p50 %.0f us, p99 %.0f us; "
               "AOM one-way LCM latency p50 %.0f us, p99 %.0f us, max %.0f us\n",
               static_cast<long long>(seq), static_cast<long long>(rx.received.load()),
-              static_cast<long long>(plant_model->watchdog_trips()), max_temperature_c, stats.QuantileUs(0.5),
+              static_cast<long long>(plant_model->watchdog_trips()), static_cast<long long>(arbiter.conflicts),
+              max_temperature_c, stats.QuantileUs(0.5),
               stats.QuantileUs(0.99), rx.transit.QuantileUs(0.5), rx.transit.QuantileUs(0.99), rx.transit.max_us());
   return 0;
 }

@@ -63,7 +63,9 @@ void DefineEngine(py::module_& m) {
       .value("kIrradiationTime", Fault::kIrradiationTime)
       .value("kCalibration", Fault::kCalibration)
       .value("kDeadline", Fault::kDeadline)
-      .value("kAborted", Fault::kAborted);
+      .value("kAborted", Fault::kAborted)
+      .value("kOaSequence", Fault::kOaSequence)
+      .value("kForeignCommand", Fault::kForeignCommand);
 
   py::class_<PrefilterConfig>(m, "PrefilterConfig")
       .def(py::init<>())
@@ -144,7 +146,10 @@ void DefineEngine(py::module_& m) {
       .def_readwrite("values_finite", &SupervisorInput::values_finite)
       .def_readwrite("irradiation_ms", &SupervisorInput::irradiation_ms)
       .def_readwrite("irradiation_cap_ms", &SupervisorInput::irradiation_cap_ms)
-      .def_readwrite("check_temperature", &SupervisorInput::check_temperature);
+      .def_readwrite("check_temperature", &SupervisorInput::check_temperature)
+      .def_readwrite("sequence_ok", &SupervisorInput::sequence_ok)
+      .def_readwrite("sequence_from", &SupervisorInput::sequence_from)
+      .def_readwrite("sequence_to", &SupervisorInput::sequence_to);
   py::class_<Supervisor>(m, "Supervisor", "The safety supervisor of an active shot.")
       .def(py::init<const SupervisorConfig&, const LimitsConfig&>(), py::arg("supervisor"), py::arg("limits"))
       .def("Check", &Supervisor::Check, py::arg("input"))
@@ -177,6 +182,7 @@ void DefineEngine(py::module_& m) {
       .def("Step", &Engine::Step, py::arg("now_us"))
       .def("Abort", [](Engine& e, const std::string& reason) { e.Abort(reason.c_str()); },
            py::arg("reason") = "aborted by the operator")
+      .def("ReportForeignCommand", &Engine::ReportForeignCommand)
       .def("Reset", &Engine::Reset)
       .def("state", &Engine::state)
       .def("fault", &Engine::fault)

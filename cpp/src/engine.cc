@@ -64,6 +64,8 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   metrics_.Begin(r.aim_c, config_.ts_s);
 
   pending_count_ = 0;  // samples from before the request are not used
+  sequence_ok_ = true;
+  last_seq_ = -1;      // a probe restarted between shots counts from anew
   armed_us_ = now_us;
   previous_step_us_ = -1;
   steps_ = 0;
@@ -83,6 +85,11 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
 void Engine::PushOaSample(const oa::OaSample& sample) noexcept {
   ++oa_received_;
   if (last_seq_ >= 0 && sample.seq > last_seq_ + 1) oa_lost_ += sample.seq - last_seq_ - 1;
+  if (last_seq_ >= 0 && sample.seq <= last_seq_ && sequence_ok_) {  // judged by Step() if a shot is active
+    sequence_ok_ = false;
+    sequence_from_ = last_seq_;
+    sequence_to_ = sample.seq;
+  }
   last_seq_ = sample.seq;
   last_sample_us_ = sample.receipt_us;
   if (pending_count_ == kPendingCapacity) {  // drop the oldest
@@ -156,6 +163,12 @@ void Engine::Record(const StepOutput& out) noexcept {
   record_.trace.push_back(p);
 }
 
+void Engine::ReportForeignCommand() noexcept {
+  if (state_ == EngineState::kCalibrating || state_ == EngineState::kControlling) {
+    LatchFault(Fault::kForeignCommand, "another engine publishes AOM commands on this transport");
+  }
+}
+
 void Engine::Abort(const char* reason) noexcept {
   if (state_ == EngineState::kCalibrating || state_ == EngineState::kControlling) {
     LatchFault(Fault::kAborted, reason != nullptr ? reason : "aborted");
@@ -181,10 +194,14 @@ StepOutput Engine::StepImpl(std::int64_t now_us) noexcept {
   if (state_ != EngineState::kCalibrating && state_ != EngineState::kControlling) {
     pending_count_ = 0;
     previous_step_us_ = now_us;
+    sequence_ok_ = true;  // a probe restarted between shots is fine
     return Off(kNaN);
   }
 
   SupervisorInput in;
+  in.sequence_ok = sequence_ok_;
+  in.sequence_from = sequence_from_;
+  in.sequence_to = sequence_to_;
   in.now_us = now_us;
   in.last_sample_us = last_sample_us_;
   in.armed_us = armed_us_;

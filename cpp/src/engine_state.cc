@@ -23,6 +23,8 @@ const char* ToString(Fault fault) {
     case Fault::kCalibration: return "calibration";
     case Fault::kDeadline: return "deadline";
     case Fault::kAborted: return "aborted";
+    case Fault::kOaSequence: return "oa_sequence";
+    case Fault::kForeignCommand: return "foreign_command";
   }
   return "unknown";
 }

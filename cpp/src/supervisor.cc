@@ -20,6 +20,12 @@ Fault Supervisor::Check(const SupervisorInput& in) noexcept {
                   in.max_sample_temperature_c, limits_.temperature_max_c);
     return Fault::kOverTemperature;
   }
+  if (!in.sequence_ok) {
+    std::snprintf(reason_, sizeof reason_,
+                  "OA sequence number went from %lld to %lld: two probes on one transport, or the probe restarted",
+                  static_cast<long long>(in.sequence_from), static_cast<long long>(in.sequence_to));
+    return Fault::kOaSequence;
+  }
   const std::int64_t since_us = in.now_us - (in.last_sample_us >= in.armed_us ? in.last_sample_us : in.armed_us);
   if (since_us > static_cast<std::int64_t>(supervisor_.oa_timeout_ms * 1e3)) {
     std::snprintf(reason_, sizeof reason_, "no OA sample for %.3f ms (limit %.3f ms)", since_us * 1e-3,

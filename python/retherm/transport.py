@@ -42,6 +42,8 @@ FAULT_NAMES = {
     5: "calibration",
     6: "deadline",
     7: "aborted",
+    8: "oa_sequence",
+    9: "foreign_command",
 }
 
 _UDPM = re.compile(r"^udpm://239\.255\.(\d{1,3})\.(\d{1,3}):(\d{1,5})\?(.*)$")

@@ -230,4 +230,64 @@ def test_engine_stopped_during_a_shot_reports_it_and_leaves_the_laser_off(build_
     assert res.reason == "engine stopped during the shot"
     assert client.status.state == 4  # the last status says FAULT
     # the engine's last command was 0 mW, so the plant's watchdog had nothing to switch off
-    assert ", 0 watchdog trips;" in (tmp_path / "plant.log").read_text()
+    assert ", 0 watchdog trips," in (tmp_path / "plant.log").read_text()
+
+
+def test_a_second_engine_on_the_same_transport_refuses_to_start(build_dir, lcm_url, tmp_path, config):
+    with ProcessGroup(tmp_path) as group:
+        start(group, lcm_url, config, plant=False)
+        r = subprocess.run([build_dir / "retherm-engine", "--config", config, "--lcm-url", lcm_url],
+                           capture_output=True, text=True, timeout=10)
+    assert r.returncode == 1
+    assert "another engine (source id" in r.stderr and "not starting" in r.stderr
+
+
+def test_foreign_aom_commands_fault_the_shot_and_the_plant_holds_the_laser_off(build_dir, lcm_url, tmp_path,
+                                                                                config):
+    from retherm.aom_command_t import aom_command_t
+    from retherm.shot_request_t import shot_request_t
+
+    with ProcessGroup(tmp_path) as group:
+        client = start(group, lcm_url, config, tau=20.0, kappa=0.553)
+        req = shot_request_t()
+        req.shot_id, req.aim_c, req.duration_ms = 41, 40.0, 500.0
+        client.expect(41)
+        client.lc.publish("RETHERM_SHOT_REQUEST", req.encode())
+        client.spin(0.03)
+        rogue = aom_command_t()
+        rogue.source_id, rogue.drive_level, rogue.power_mw, rogue.state = 12345, 1.0, 150.0, 2
+        for i in range(20):  # a rogue engine at full drive for 20 ms
+            rogue.utime, rogue.seq = int(time.monotonic() * 1e6), i
+            client.lc.publish("RETHERM_AOM_COMMAND", rogue.encode())
+            time.sleep(0.001)
+        assert wait_until(lambda: (client.spin(0.02), client.result(41) is not None)[1], 3.0)
+        res = client.result(41)
+        client.spin(0.1)
+        status = client.status
+        group.close()
+    assert res.outcome == res.OUTCOME_FAULT and res.fault == 9, res.reason  # FAULT_FOREIGN_COMMAND
+    assert "another engine publishes AOM commands" in res.reason
+    assert status.foreign_commands >= 1
+    log = (tmp_path / "plant.log").read_text()
+    assert "AOM commands from two sources (12345); laser held off while both are active" in log
+    assert ", 1 command-source conflicts;" in log
+    # the site never saw full power: the rogue was never followed
+    max_c = float(re.search(r"max temperature ([0-9.]+) degC", log).group(1))
+    assert max_c < 40.0
+
+
+def test_two_probes_on_one_transport_fault_the_shot(build_dir, lcm_url, tmp_path, config):
+    from retherm.shot_request_t import shot_request_t
+
+    with ProcessGroup(tmp_path) as group:
+        client = start(group, lcm_url, config)
+        req = shot_request_t()
+        req.shot_id, req.aim_c, req.duration_ms = 51, 40.0, 800.0
+        client.expect(51)
+        client.lc.publish("RETHERM_SHOT_REQUEST", req.encode())
+        client.spin(0.03)
+        group.start_plant(40.0, 1.2, lcm_url, name="plant2")  # its pulse counter starts at 0 again
+        assert wait_until(lambda: (client.spin(0.02), client.result(51) is not None)[1], 3.0)
+        res = client.result(51)
+    assert res.outcome == res.OUTCOME_FAULT and res.fault == 8, res.reason  # FAULT_OA_SEQUENCE
+    assert "two probes on one transport" in res.reason

@@ -87,6 +87,10 @@ class Engine {
   /// with `reason` (copied, truncated to the record's reason size).
   void Abort(const char* reason = "aborted by the operator") noexcept;
 
+  /// The transport saw an AOM command from another engine: an active shot
+  /// ends in FAULT (kForeignCommand), laser off.
+  void ReportForeignCommand() noexcept;
+
   /// Clear a latched fault or a finished shot: back to IDLE. Returns false
   /// (and does nothing) while a shot is active.
   bool Reset() noexcept;
@@ -135,6 +139,8 @@ class Engine {
   double irradiation_ms_ = 0.0;
   double rise_c_ = 0.0;            // aim - start, degC
   double last_temperature_c_ = 0.0;
+  bool sequence_ok_ = true;        // OA seq only went up since the shot started
+  std::int64_t sequence_from_ = 0, sequence_to_ = 0;
   bool ended_reported_ = true;     // the end of the last shot was reported by a Step()
   std::int64_t oa_received_ = 0, oa_lost_ = 0, oa_dropped_ = 0;
 };

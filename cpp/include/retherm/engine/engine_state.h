@@ -22,7 +22,9 @@ enum class Fault : std::int16_t {
   kIrradiationTime = 4,   ///< irradiation longer than the shot's cap
   kCalibration = 5,       ///< calibration samples unusable
   kDeadline = 6,          ///< control step late by more than the configured gap
-  kAborted = 7,           ///< operator abort
+  kAborted = 7,           ///< operator abort (or the engine stopped)
+  kOaSequence = 8,        ///< OA sequence number repeated or went back (two probes, or a restarted one)
+  kForeignCommand = 9,    ///< another engine commands the laser on the same transport
 };
 
 const char* ToString(EngineState state);

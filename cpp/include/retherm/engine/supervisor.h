@@ -18,6 +18,9 @@ struct SupervisorInput {
   double irradiation_ms = 0.0;          ///< treatment time so far including this step, ms
   double irradiation_cap_ms = 0.0;      ///< this shot's cap, ms
   bool check_temperature = false;       ///< whether temperatures exist yet (after calibration)
+  bool sequence_ok = true;              ///< OA sequence numbers only went up since the shot started
+  std::int64_t sequence_from = 0;       ///< if not: the sequence number before ...
+  std::int64_t sequence_to = 0;         ///< ... and the one after
 };
 
 /// The safety supervisor: decides whether a step of an active shot is a
@@ -28,7 +31,7 @@ class Supervisor {
   Supervisor(const SupervisorConfig& supervisor, const LimitsConfig& limits);
 
   /// Fault::kNone, or the first fault found (in the order: non-finite,
-  /// over-temperature, OA timeout, step gap, irradiation time).
+  /// over-temperature, OA sequence, OA timeout, step gap, irradiation time).
   [[nodiscard]] Fault Check(const SupervisorInput& input) noexcept;
 
   /// Readable reason of the last fault Check() returned.
