@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import random
 import subprocess
 import sys
 import time
@@ -144,8 +145,12 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1, help="seed of the synthetic data sets (default 1)")
     ap.add_argument("--time-config", default=str(REPO / "config" / "controller_time.toml"),
                     help="time-domain design to compare (default: the shipped config/controller_time.toml)")
-    ap.add_argument("--lcm-url", default=DEFAULT_LCM_URL, help=f"LCM URL (default {DEFAULT_LCM_URL})")
+    ap.add_argument("--lcm-url", default=None,
+                    help="LCM URL (default: a random port on 239.255.76.67 with ttl=0, so that the demo never meets"
+                         f" an engine a user runs on {DEFAULT_LCM_URL})")
     args = ap.parse_args(argv)
+    if args.lcm_url is None:
+        args.lcm_url = f"udpm://239.255.76.67:{random.SystemRandom().randint(20000, 60000)}?ttl=0"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     notes: list[str] = []
