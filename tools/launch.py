@@ -48,12 +48,14 @@ def main(argv=None) -> int:
     with ProcessGroup(log_dir) as group:
         try:
             if log_dir:
-                group.start_logger(log_dir / "retherm.lcmlog", args.lcm_url)
+                # one log per run, never overwriting an earlier one
+                stamp = time.strftime("%Y%m%d-%H%M%S")
+                group.start_logger(log_dir / f"retherm-{stamp}.lcmlog", args.lcm_url)
             group.start_engine(args.config, args.lcm_url)
             if not args.no_plant:
                 group.start_plant(args.tau_ms, args.kappa, args.lcm_url, args.noise_c, args.seed, args.room_c)
             EngineClient(args.lcm_url).wait_for_status(5.0)
-        except (FileNotFoundError, TransportError) as e:
+        except (FileNotFoundError, FileExistsError, TransportError) as e:
             print(f"launch: {e}", file=sys.stderr)
             for c in group.dead():
                 print(f"launch: {c.name} exited with status {c.popen.returncode}", file=sys.stderr)

@@ -72,7 +72,10 @@ class ProcessGroup:
 
     def start(self, name: str, argv: list[str]) -> Child:
         log_path = self.log_dir / f"{name}.log" if self.log_dir else None
-        out = open(log_path, "w") if log_path else None  # noqa: SIM115 - closed with the child
+        out = open(log_path, "a") if log_path else None  # noqa: SIM115 - closed with the child; earlier runs kept
+        if out:
+            out.write(f"--- {time.strftime('%Y-%m-%d %H:%M:%S')}: {' '.join(map(str, argv))}\n")
+            out.flush()
         popen = subprocess.Popen(
             [str(a) for a in argv],
             stdout=out,
@@ -110,7 +113,9 @@ class ProcessGroup:
 
     def start_logger(self, path: Path, url: str = DEFAULT_LCM_URL) -> Child:
         check_lcm_url(url)
-        return self.start("lcm-logger", [lcm_logger(), f"--lcm-url={url}", "--quiet", "--force", str(path)])
+        if Path(path).exists():
+            raise FileExistsError(f"{path} exists: not overwriting a recording")
+        return self.start("lcm-logger", [lcm_logger(), f"--lcm-url={url}", "--quiet", str(path)])
 
     def dead(self) -> list[Child]:
         """Children that have exited."""

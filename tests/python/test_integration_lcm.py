@@ -159,7 +159,8 @@ def test_launch_starts_and_stops_everything(build_dir, lcm_url, tmp_path):
                         str(tmp_path / "logs")], capture_output=True, text=True, timeout=30)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "launch: stopped plant (0), engine (0), lcm-logger (0)" in r.stdout
-    assert (tmp_path / "logs" / "retherm.lcmlog").stat().st_size > 1000
+    (log,) = (tmp_path / "logs").glob("retherm-*.lcmlog")
+    assert log.stat().st_size > 1000
     left = subprocess.run(["pgrep", "-f", lcm_url.split("?")[0]], capture_output=True, text=True)
     assert left.stdout.strip() == "", "processes left behind: " + left.stdout
 
