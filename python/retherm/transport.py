@@ -204,16 +204,15 @@ class EngineClient:
         """Abort an active shot: laser off, latched fault."""
         self.command(engine_command_t.COMMAND_ABORT)
 
-    def shot(
+    def request_shot(
         self,
         aim_c: float,
         duration_ms: float = 100.0,
         max_irradiation_ms: float = 0.0,
         start_temperature_c: float = 0.0,
         shot_id: int | None = None,
-        timeout_s: float = 5.0,
-    ) -> ShotOutcome:
-        """Request a shot and wait for its result."""
+    ) -> int:
+        """Request a shot and return its id at once; see :meth:`wait_result`."""
         req = shot_request_t()
         req.utime = int(time.time() * 1e6)
         req.shot_id = shot_id if shot_id is not None else int(time.time() * 1e3) % (1 << 40) + 1
@@ -224,19 +223,34 @@ class EngineClient:
         self._results.pop(req.shot_id, None)
         self._waiting.add(req.shot_id)
         self.lc.publish(SHOT_REQUEST, req.encode())
-        end = time.monotonic() + timeout_s + (duration_ms + 10.0) * 1e-3
-        while req.shot_id not in self._results and time.monotonic() < end:
-            self.spin(0.02)
-        self._waiting.discard(req.shot_id)
-        if req.shot_id not in self._results:
-            raise TransportError(
-                f"no result for shot {req.shot_id} within {timeout_s} s: is retherm-engine running on {self.url}?"
-            )
-        return ShotOutcome.from_message(self._results.pop(req.shot_id))
+        return req.shot_id
 
-    def expect(self, shot_id: int) -> None:
-        """Keep the result of `shot_id` (requested by other means) for :meth:`result`."""
-        self._waiting.add(shot_id)
+    def wait_result(self, shot_id: int, timeout_s: float = 5.0):
+        """The raw ``shot_result_t`` of a requested shot, or None after `timeout_s`."""
+        end = time.monotonic() + timeout_s
+        while shot_id not in self._results and time.monotonic() < end:
+            self.spin(0.02)
+        return self._results.get(shot_id)
+
+    def shot(
+        self,
+        aim_c: float,
+        duration_ms: float = 100.0,
+        max_irradiation_ms: float = 0.0,
+        start_temperature_c: float = 0.0,
+        shot_id: int | None = None,
+        timeout_s: float = 5.0,
+    ) -> ShotOutcome:
+        """Request a shot and wait for its result."""
+        sid = self.request_shot(aim_c, duration_ms, max_irradiation_ms, start_temperature_c, shot_id)
+        m = self.wait_result(sid, timeout_s + (duration_ms + 10.0) * 1e-3)
+        self._waiting.discard(sid)
+        self._results.pop(sid, None)
+        if m is None:
+            raise TransportError(
+                f"no result for shot {sid} within {timeout_s} s: is retherm-engine running on {self.url}?"
+            )
+        return ShotOutcome.from_message(m)
 
     def result(self, shot_id: int):
         """The raw result of an expected shot, if it has arrived."""

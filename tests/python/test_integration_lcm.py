@@ -76,16 +76,11 @@ def test_plant_dies_mid_shot_engine_faults_with_laser_off(build_dir, lcm_url, tm
         client = start(group, lcm_url, plant=False)
         plant = group.start_plant(15.0, 0.416, lcm_url)
         time.sleep(0.2)
-        from retherm.shot_request_t import shot_request_t
-
-        req = shot_request_t()
-        req.shot_id, req.aim_c, req.duration_ms = 11, 50.0, 300.0
-        client.expect(11)
-        client.lc.publish("RETHERM_SHOT_REQUEST", req.encode())
+        client.request_shot(50.0, duration_ms=300.0, shot_id=11)
         client.spin(0.03)  # the shot is under way
         group.stop(plant)  # the probe goes silent
-        assert wait_until(lambda: (client.spin(0.02), client.result(11) is not None)[1], 3.0)
-        res = client.result(11)
+        res = client.wait_result(11, 3.0)
+        assert res is not None
         client.max_power_mw = 0.0
         client.spin(0.1)  # commands after the fault
         status = client.status
@@ -100,11 +95,7 @@ def test_engine_dies_mid_shot_plant_watchdog_turns_laser_off(build_dir, lcm_url,
     with ProcessGroup(tmp_path) as group:
         client = start(group, lcm_url, config, tau=40.0, kappa=1.0)
         engine = next(c for c in group.children if c.name == "engine")
-        from retherm.shot_request_t import shot_request_t
-
-        req = shot_request_t()
-        req.shot_id, req.aim_c, req.duration_ms = 12, 45.0, 500.0
-        client.lc.publish("RETHERM_SHOT_REQUEST", req.encode())
+        client.request_shot(45.0, duration_ms=500.0, shot_id=12)
         client.spin(0.06)
         engine.popen.kill()  # no last command: only the plant's watchdog can save the site
         engine.popen.wait()
@@ -128,18 +119,13 @@ def test_invalid_shot_is_rejected_with_reason(build_dir, lcm_url, tmp_path, conf
 
 
 def test_abort_latches_until_reset(build_dir, lcm_url, tmp_path, config):
-    from retherm.shot_request_t import shot_request_t
-
     with ProcessGroup(tmp_path) as group:
         client = start(group, lcm_url, config)
-        req = shot_request_t()
-        req.shot_id, req.aim_c, req.duration_ms = 21, 40.0, 500.0
-        client.expect(21)
-        client.lc.publish("RETHERM_SHOT_REQUEST", req.encode())
+        client.request_shot(40.0, duration_ms=500.0, shot_id=21)
         client.spin(0.05)
         client.abort()
-        assert wait_until(lambda: (client.spin(0.02), client.result(21) is not None)[1], 3.0)
-        aborted = client.result(21)
+        aborted = client.wait_result(21, 3.0)
+        assert aborted is not None
         tool = subprocess.run([sys.executable, "tools/shot.py", "--aim-c", "40", "--lcm-url", lcm_url],
                               capture_output=True, text=True, timeout=30)
         refused = client.shot(40.0, duration_ms=50.0)
@@ -213,15 +199,10 @@ def test_children_die_with_their_parent(build_dir, lcm_url, tmp_path):
 
 
 def test_engine_stopped_during_a_shot_reports_it_and_leaves_the_laser_off(build_dir, lcm_url, tmp_path, config):
-    from retherm.shot_request_t import shot_request_t
-
     with ProcessGroup(tmp_path) as group:
         client = start(group, lcm_url, config)
         engine = next(c for c in group.children if c.name == "engine")
-        req = shot_request_t()
-        req.shot_id, req.aim_c, req.duration_ms = 31, 40.0, 800.0
-        client.expect(31)
-        client.lc.publish("RETHERM_SHOT_REQUEST", req.encode())
+        client.request_shot(40.0, duration_ms=800.0, shot_id=31)
         client.spin(0.05)
         rc = group.stop(engine)  # SIGINT, as Ctrl-C
         client.spin(0.2)
@@ -246,14 +227,9 @@ def test_a_second_engine_on_the_same_transport_refuses_to_start(build_dir, lcm_u
 def test_foreign_aom_commands_fault_the_shot_and_the_plant_holds_the_laser_off(build_dir, lcm_url, tmp_path,
                                                                                 config):
     from retherm.aom_command_t import aom_command_t
-    from retherm.shot_request_t import shot_request_t
-
     with ProcessGroup(tmp_path) as group:
         client = start(group, lcm_url, config, tau=20.0, kappa=0.553)
-        req = shot_request_t()
-        req.shot_id, req.aim_c, req.duration_ms = 41, 40.0, 500.0
-        client.expect(41)
-        client.lc.publish("RETHERM_SHOT_REQUEST", req.encode())
+        client.request_shot(40.0, duration_ms=500.0, shot_id=41)
         client.spin(0.03)
         rogue = aom_command_t()
         rogue.source_id, rogue.drive_level, rogue.power_mw, rogue.state = 12345, 1.0, 150.0, 2
@@ -261,8 +237,8 @@ def test_foreign_aom_commands_fault_the_shot_and_the_plant_holds_the_laser_off(b
             rogue.utime, rogue.seq = int(time.monotonic() * 1e6), i
             client.lc.publish("RETHERM_AOM_COMMAND", rogue.encode())
             time.sleep(0.001)
-        assert wait_until(lambda: (client.spin(0.02), client.result(41) is not None)[1], 3.0)
-        res = client.result(41)
+        res = client.wait_result(41, 3.0)
+        assert res is not None
         client.spin(0.1)
         status = client.status
         group.close()
@@ -278,17 +254,12 @@ def test_foreign_aom_commands_fault_the_shot_and_the_plant_holds_the_laser_off(b
 
 
 def test_two_probes_on_one_transport_fault_the_shot(build_dir, lcm_url, tmp_path, config):
-    from retherm.shot_request_t import shot_request_t
-
     with ProcessGroup(tmp_path) as group:
         client = start(group, lcm_url, config)
-        req = shot_request_t()
-        req.shot_id, req.aim_c, req.duration_ms = 51, 40.0, 800.0
-        client.expect(51)
-        client.lc.publish("RETHERM_SHOT_REQUEST", req.encode())
+        client.request_shot(40.0, duration_ms=800.0, shot_id=51)
         client.spin(0.03)
         group.start_plant(40.0, 1.2, lcm_url, name="plant2")  # its pulse counter starts at 0 again
-        assert wait_until(lambda: (client.spin(0.02), client.result(51) is not None)[1], 3.0)
-        res = client.result(51)
+        res = client.wait_result(51, 3.0)
+        assert res is not None
     assert res.outcome == res.OUTCOME_FAULT and res.fault == 8, res.reason  # FAULT_OA_SEQUENCE
     assert "two probes on one transport" in res.reason
