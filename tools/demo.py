@@ -15,7 +15,9 @@
    cases of all three over the whole band (simulated through the engine code).
 
 Writes traces (CSV), figures (PNG) and the configs to --out (default out/demo).
-Exit status: 0 all shots DONE, 1 a stage failed, 2 bad usage.
+Exit status: 0 every stage ran and every shot ended DONE or, after repeated
+attempts, in a fault that host stalls cause (reported as notes); 1 a stage
+failed or a shot ended in any other fault; 2 bad usage.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import retherm  # noqa: E402
-from retherm.metrics import shot_metrics  # noqa: E402
+from retherm.metrics import ShotMetrics, shot_metrics  # noqa: E402
 from retherm.processes import REPO, ProcessGroup, executable  # noqa: E402
 from retherm.simulation import PAPER_CASES, simulate_shot  # noqa: E402
 from retherm.trace_io import write_trace_csv  # noqa: E402
@@ -44,6 +46,10 @@ from retherm.transport import DEFAULT_LCM_URL, EngineClient, TransportError  # n
 PAPER_TABLE2 = {"t_rise_ms": 31.82, "overshoot_pct": 9.41, "m_fit_pct": 5.32, "t_ratio_pct": 102.17}
 # FACTS.md, the paper's PID in noise-free simulation, true temperature: rise ms, M %, T_ratio %.
 FACTS = {30.0: (27.8, 4.9, 100.3), 40.0: (31.3, 7.6, 100.5), 50.0: (34.1, 6.0, 100.4)}
+# Faults that a host stall of this VM can cause (the probe or the loop late); the
+# demo repeats such a shot up to ATTEMPTS times and reports it, any other fault ends it.
+TIMING_FAULTS = ("oa_timeout", "deadline")
+ATTEMPTS = 6
 # The paper's three sites, then where the paper's PID is slowest and where it overshoots most (FACTS.md).
 SITES = (*PAPER_CASES, (7.27, 0.33, 50.0), (77.65, 1.506, 50.0))
 
@@ -74,21 +80,26 @@ def shots_over_lcm(config_path: Path, url: str, duration_ms: float, out: Path, l
         for i, (tau, kappa, aim) in enumerate(SITES):
             plant = group.start_plant(tau, kappa, url, seed=i + 1, name=f"plant{i + 1}")
             time.sleep(0.2)  # the probe is firing
-            for attempt in range(3):
+            for attempt in range(ATTEMPTS):
                 res = client.shot(aim, duration_ms, shot_id=100 * (i + 1) + attempt, timeout_s=5.0)
                 client.reset()
-                if res.outcome == "DONE" or res.fault != "oa_timeout":
+                if res.outcome == "DONE" or res.fault not in TIMING_FAULTS:
                     break
-                # A host stall silenced the probe for > 2 ms and the engine rightly
-                # stopped the shot: say so, let the site cool, and treat it again.
+                # A host stall silenced the probe (or the loop) for longer than the
+                # config allows and the engine rightly stopped the shot with the
+                # laser off: say so, let the site cool, and treat it again.
                 notes.append(f"{label}, site {i + 1} ({tau} ms, {kappa}, {aim:.0f} degC), attempt {attempt + 1}:"
-                             f" FAULT ({res.reason}); repeated")
+                             f" FAULT ({res.reason})")
                 time.sleep(0.6)
             group.stop(plant)
-            if res.outcome != "DONE":
+            if res.outcome != "DONE" and res.fault not in TIMING_FAULTS:
                 raise RuntimeError(f"{label}: shot at site {i + 1} ended {res.outcome}: {res.reason}")
             write_trace_csv(out / f"shot_{label}_site{i + 1}.csv", res.trace)
-            rows.append((res, shot_metrics(res.trace["t_ms"], res.trace["temperature_c"], aim)))
+            try:
+                m = shot_metrics(res.trace["t_ms"], res.trace["temperature_c"], aim)
+            except ValueError:  # faulted before the loop started
+                m = ShotMetrics(*([math.nan] * 5))
+            rows.append((res, m))
         status = client.wait_for_status(2.0)
     return rows, status
 
@@ -119,7 +130,8 @@ def print_shots(label: str, rows, sims=None) -> None:
     print(f"  {'site':>3} {'tau':>6} {'kappa':>6} {'aim':>4} | over LCM: {'rise':>7} {'M %':>6} {'Mfit %':>6}"
           f" {'Tr %':>7} {'Pmax':>6} |" + (" sim: rise*   M* %  | FACTS rise*  M*" if sims else ""))
     for i, ((tau, kappa, aim), (res, m)) in enumerate(zip(SITES, rows)):
-        line = (f"  {i + 1:>3} {tau:6.2f} {kappa:6.3f} {aim:4.0f} |           {fmt(res.t_rise_ms)}"
+        flag = "  " if res.outcome == "DONE" else "F!"
+        line = (f"  {i + 1:>3} {tau:6.2f} {kappa:6.3f} {aim:4.0f} |        {flag} {fmt(res.t_rise_ms)}"
                 f" {fmt(res.overshoot_pct, 6)} {fmt(m.m_fit_pct, 6)} {fmt(res.t_ratio_pct)}"
                 f" {fmt(res.peak_power_mw, 6, 1)} |")
         if sims:
@@ -129,10 +141,16 @@ def print_shots(label: str, rows, sims=None) -> None:
             if f:
                 line += f" {f[0]:7.1f} {f[1]:5.1f}"
         print(line)
-    n = len(PAPER_CASES)
-    mean = [sum(v) / n for v in zip(*[(r.t_rise_ms, r.overshoot_pct, m.m_fit_pct, r.t_ratio_pct) for r, m in rows[:n]])]
+    done = [(r, m) for r, m in rows[: len(PAPER_CASES)] if r.outcome == "DONE"]
+    if any(r.outcome != "DONE" for r, _ in rows):
+        print(f"  F! = every one of {ATTEMPTS} attempts faulted on a host stall (see the notes): the engine stopped the"
+              " shot with the laser off, as it must; the row shows the last attempt")
+    if not done:
+        return
+    n = len(done)
+    mean = [sum(v) / n for v in zip(*[(r.t_rise_ms, r.overshoot_pct, m.m_fit_pct, r.t_ratio_pct) for r, m in done])]
     p = PAPER_TABLE2
-    print(f"  mean of sites 1-3              {fmt(mean[0])} {fmt(mean[1], 6)} {fmt(mean[2], 6)} {fmt(mean[3])}"
+    print(f"  mean of sites 1-3 ({n} DONE)     {fmt(mean[0])} {fmt(mean[1], 6)} {fmt(mean[2], 6)} {fmt(mean[3])}"
           f"   (paper, Table 2, 122 experiments: {p['t_rise_ms']} ms, {p['overshoot_pct']} %,"
           f" {p['m_fit_pct']} %, {p['t_ratio_pct']} %)")
 
@@ -210,6 +228,9 @@ def main(argv=None) -> int:
 
     for n in notes:
         print(f"note: {n}")
+    if notes:
+        print(f"note: {len(notes)} shot(s) were stopped by the engine on a host stall (probe silent > the OA timeout,"
+              " or the loop late) and repeated; docs/engine.md has the figures of this VM")
     plot(out, [("paper PID", paper_rows), ("H-inf", hinf_rows), ("time design", time_rows)],
          paper_cfg.limits.power_max_mw)
     print(f"\nwrote {out}/fig8_paper_pid.png, {out}/sites_all_designs.png, traces shot_*.csv, models.json,"

@@ -20,18 +20,21 @@ pytestmark = pytest.mark.lcm
 
 @pytest.fixture()
 def config(tmp_path):
-    """The paper's config with a 20 ms OA timeout instead of 2 ms.
+    """The paper's config with a 20 ms OA timeout instead of 2 ms and a 50 ms
+    step-gap limit instead of 5 ms.
 
-    On this shared 2-core VM without a real-time kernel, host stalls of a few
-    ms happen (FACTS.md) and the shipped 2 ms timeout then, rightly, faults the
-    shot. Tests that need a shot to finish must not depend on the host being
-    quiet; the timeout itself is tested with the shipped value in
-    test_plant_dies_mid_shot_engine_faults_with_laser_off and in the C++ tests.
+    On this shared 2-core VM without a real-time kernel, host stalls of several
+    ms happen (FACTS.md; docs/engine.md measured up to 9 ms) and the shipped
+    limits then, rightly, fault the shot. Tests that need a shot to finish must
+    not depend on the host being quiet; the limits themselves are tested with
+    the shipped values in test_plant_dies_mid_shot_engine_faults_with_laser_off
+    and in the C++ tests.
     """
     text = Path("config/paper_pid.toml").read_text()
-    assert "oa_timeout_ms = 2.0" in text
+    assert "oa_timeout_ms = 2.0" in text and "step_gap_max_ms = 5.0" in text
     path = tmp_path / "config_test.toml"
-    path.write_text(text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0"))
+    path.write_text(text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0")
+                    .replace("step_gap_max_ms = 5.0", "step_gap_max_ms = 50.0"))
     return path
 
 
@@ -137,7 +140,7 @@ def test_abort_latches_until_reset(build_dir, lcm_url, tmp_path, config):
     assert refused.outcome == "REJECTED" and "send RESET first" in refused.reason
     # shot.py does not clear a latched fault unless told to (--reset)
     assert tool.returncode == 1 and "the engine is in FAULT (aborted" in tool.stderr
-    assert again.outcome == "DONE"
+    assert again.outcome == "DONE", again.reason
 
 
 def test_launch_starts_and_stops_everything(build_dir, lcm_url, tmp_path):
