@@ -16,6 +16,7 @@
 #include <CLI/CLI.hpp>
 #include <lcm/lcm-cpp.hpp>
 
+#include "app_main.h"
 #include "channels.h"
 #include "lcm_session.h"
 #include "realtime.h"
@@ -260,12 +261,7 @@ int Run(int argc, char** argv) {
   app.add_option("--status-hz", status_hz, "engine status rate, Hz")->check(CLI::Range(0.1, 100.0))->capture_default_str();
   app.add_option("--run-s", run_s, "stop by itself after this many seconds (0: run until signalled)")
       ->check(CLI::Range(0.0, 1e7));
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    const int rc = app.exit(e);
-    return rc == 0 ? 0 : 2;
-  }
+  if (const std::optional<int> rc = ParseCommandLine(app, argc, argv)) return *rc;
 
   engine::EngineConfig config;
   try {
@@ -536,10 +532,5 @@ int Run(int argc, char** argv) {
 }  // namespace retherm::apps
 
 int main(int argc, char** argv) {
-  try {
-    return retherm::apps::Run(argc, argv);
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "retherm-engine: %s\n", e.what());
-    return 1;
-  }
+  return retherm::apps::GuardedMain("retherm-engine", retherm::apps::Run, argc, argv);
 }

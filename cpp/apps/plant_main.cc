@@ -13,6 +13,7 @@
 #include <CLI/CLI.hpp>
 #include <lcm/lcm-cpp.hpp>
 
+#include "app_main.h"
 #include "channels.h"
 #include "lcm_session.h"
 #include "realtime.h"
@@ -111,12 +112,7 @@ int Run(int argc, char** argv) {
   app.add_option("--run-s", run_s, "stop by itself after this many seconds (0: run until signalled)")
       ->check(CLI::Range(0.0, 1e7));
   app.add_flag("--no-realtime", no_realtime, "do not ask for SCHED_FIFO");
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    const int rc = app.exit(e);
-    return rc == 0 ? 0 : 2;
-  }
+  if (const std::optional<int> rc = ParseCommandLine(app, argc, argv)) return *rc;
   probe.seed = seed;
   std::unique_ptr<plant::SitePlant> plant_model;
   try {
@@ -211,10 +207,5 @@ int Run(int argc, char** argv) {
 }  // namespace retherm::apps
 
 int main(int argc, char** argv) {
-  try {
-    return retherm::apps::Run(argc, argv);
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "retherm-plant: %s\n", e.what());
-    return 1;
-  }
+  return retherm::apps::GuardedMain("retherm-plant", retherm::apps::Run, argc, argv);
 }
