@@ -2,8 +2,10 @@
 //
 // Threads: a receive thread (LCM handle loop: OA samples, shot requests,
 // operator commands) hands data to the control thread through lock-free
-// SPSC queues; the control thread runs the core Engine on absolute 1 ms
-// deadlines (SCHED_FIFO, memory locked where allowed) and publishes the AOM
+// SPSC queues and rings a futex doorbell when a sample completes a group of
+// the probe's pulses; the control thread (SCHED_FIFO, memory locked where
+// allowed) sleeps until then or until a 1 ms backstop deadline phase-locked
+// to the probe (probe_lock.h), runs the core Engine and publishes the AOM
 // command; a publisher thread sends results and status, so that encoding
 // them never delays a control period.
 
@@ -18,7 +20,10 @@
 
 #include "app_main.h"
 #include "channels.h"
+#include "doorbell.h"
 #include "lcm_session.h"
+#include "loop_timing.h"
+#include "probe_lock.h"
 #include "realtime.h"
 #include "retherm/aom_command_t.hpp"
 #include "retherm/engine/engine.h"
@@ -51,6 +56,7 @@ struct StatusSnapshot {
   std::int64_t foreign_commands = 0;
   std::int64_t source_id = 0;
   bool realtime = false;
+  retherm::loop_timing_t timing{};
 };
 
 /// Control thread -> publisher thread: preallocated slots, SPSC.
@@ -62,6 +68,7 @@ struct Outgoing {
   char reason[256] = {0};
   std::int64_t utime = 0;
   StatusSnapshot status;
+  retherm::loop_timing_t timing{};  // of the shot (kResult)
 };
 
 class Outbox {
@@ -127,6 +134,7 @@ retherm::shot_result_t ToMessage(const Outgoing& o) {
   m.energy_mj = r.metrics.energy_mj;
   m.fault = static_cast<int16_t>(r.fault);
   m.reason = r.reason.data();
+  m.timing = o.timing;
   if (r.trace_truncated) m.reason += std::string(m.reason.empty() ? "" : "; ") + "trace truncated";
   m.n = static_cast<int32_t>(r.trace.size());
   for (const engine::TracePoint& p : r.trace) {
@@ -156,25 +164,31 @@ retherm::engine_status_t ToMessage(const StatusSnapshot& s) {
   m.foreign_commands = s.foreign_commands;
   m.source_id = s.source_id;
   m.realtime = s.realtime;
+  m.timing = s.timing;
   return m;
 }
 
 /// The receive side: LCM handlers that only decode, validate and enqueue.
 class Receiver {
  public:
-  Receiver(lcm::LCM* lcm, const engine::EngineConfig* config, SpscQueue<oa::OaSample, 512>* oa,
-           SpscQueue<Command, 16>* commands)
-      : lcm_(lcm), config_(config), oa_(oa), commands_(commands) {}
+  Receiver(lcm::LCM* lcm, const engine::EngineConfig* config, SpscQueue<ReceivedSample, 512>* oa,
+           Doorbell* bell, SpscQueue<Command, 16>* commands)
+      : lcm_(lcm), config_(config), oa_(oa), bell_(bell), commands_(commands) {}
 
   void OnOa(const lcm::ReceiveBuffer*, const std::string&, const retherm::oa_sample_t* msg) {
-    oa::OaSample s;
-    s.seq = msg->seq;
-    s.amplitude = msg->amplitude;
-    s.pulse_energy_uj = msg->pulse_energy_uj;
-    s.receipt_us = MonotonicUs();
-    const std::int64_t transit_us = s.receipt_us - msg->utime;  // same host, same CLOCK_MONOTONIC
+    ReceivedSample r;
+    r.receipt_ns = MonotonicNs();
+    r.probe_us = msg->utime;
+    r.sample.seq = msg->seq;
+    r.sample.amplitude = msg->amplitude;
+    r.sample.pulse_energy_uj = msg->pulse_energy_uj;
+    r.sample.receipt_us = r.receipt_ns / 1000;
+    const std::int64_t transit_us = r.sample.receipt_us - msg->utime;  // same host, same CLOCK_MONOTONIC
     if (transit_us > -1000000 && transit_us < 1000000) transit.Add(transit_us * 1000);
-    if (!oa_->Push(s)) ++oa_overflow;
+    if (!oa_->Push(r)) ++oa_overflow;
+    // Wake the control thread when this pulse makes a step due.
+    if (ProbeLock::Rings(msg->seq, last_seq_, config_->calibration.average_window)) bell_->Ring();
+    last_seq_ = msg->seq;
   }
 
   void OnShot(const lcm::ReceiveBuffer*, const std::string&, const retherm::shot_request_t* msg) {
@@ -236,8 +250,10 @@ class Receiver {
  private:
   lcm::LCM* lcm_;
   const engine::EngineConfig* config_;
-  SpscQueue<oa::OaSample, 512>* oa_;
+  SpscQueue<ReceivedSample, 512>* oa_;
+  Doorbell* bell_;
   SpscQueue<Command, 16>* commands_;
+  std::int64_t last_seq_ = -1;
 };
 
 int Run(int argc, char** argv) {
@@ -261,6 +277,18 @@ int Run(int argc, char** argv) {
   app.add_option("--status-hz", status_hz, "engine status rate, Hz")->check(CLI::Range(0.1, 100.0))->capture_default_str();
   app.add_option("--run-s", run_s, "stop by itself after this many seconds (0: run until signalled)")
       ->check(CLI::Range(0.0, 1e7));
+  std::string tick = "probe";
+  double slack_us = 250.0;
+  app.add_option("--tick", tick,
+                 "what runs a control step: 'probe' (the last OA pulse of each millisecond, a 1 ms clock as "
+                 "backstop) or 'clock' (a free-running 1 ms clock, for comparison)")
+      ->check(CLI::IsMember({"probe", "clock"}))
+      ->capture_default_str();
+  app.add_option("--lock-slack-us", slack_us,
+                 "backstop: a step runs on what arrived this long after the expected arrival of the "
+                 "millisecond's last OA pulse, us")
+      ->check(CLI::Range(20.0, 900.0))
+      ->capture_default_str();
   if (const std::optional<int> rc = ParseCommandLine(app, argc, argv)) return *rc;
 
   engine::EngineConfig config;
@@ -288,12 +316,13 @@ int Run(int argc, char** argv) {
   InstallStopSignals();
 
   engine::Engine eng(config);
-  auto oa_queue = std::make_unique<SpscQueue<oa::OaSample, 512>>();
+  auto oa_queue = std::make_unique<SpscQueue<ReceivedSample, 512>>();
   auto commands = std::make_unique<SpscQueue<Command, 16>>();
   const std::size_t trace_capacity = eng.record().trace.capacity();
   auto outbox = std::make_unique<Outbox>(trace_capacity);
+  Doorbell bell;
 
-  Receiver rx(&lcm, &eng.config(), oa_queue.get(), commands.get());
+  Receiver rx(&lcm, &eng.config(), oa_queue.get(), &bell, commands.get());
   // Who we are on the transport: a random id in every command and status.
   std::random_device entropy;
   const std::int64_t source_id =
@@ -380,9 +409,20 @@ int Run(int argc, char** argv) {
   const std::int64_t status_every = std::max<std::int64_t>(1, std::llround(1.0 / (status_hz * config.ts_s)));
   const std::int64_t start_ns = MonotonicNs();
   const std::int64_t stop_ns = run_s > 0 ? start_ns + static_cast<std::int64_t>(run_s * 1e9) : 0;
+  const int window = config.calibration.average_window;
+  ProbeLock lock(window, period_ns, std::llround(slack_us * 1e3), start_ns, tick == "probe");
+  std::printf("retherm-engine: control step %s\n",
+              tick == "probe" ? "on the last OA pulse of each millisecond (1 ms backstop clock)"
+                              : "on a free-running 1 ms clock (--tick clock)");
+  std::fflush(stdout);
+  std::array<ReceivedSample, ProbeLock::kCapacity> taken{};
   LatencyStats stats;
-  std::int64_t overruns = 0, cycle = 0, seq = 0;
-  std::int64_t next_ns = start_ns + period_ns;
+  auto run_timing = std::make_unique<LoopTiming>();   // since start
+  auto shot_timing = std::make_unique<LoopTiming>();  // of the current shot
+  std::int64_t cycle = 0, seq = 0;
+  std::array<std::array<std::int64_t, 3>, 256> stall_us{};  // {time, wake-up latency, periods missed}
+  std::size_t stall_count = 0;
+  std::int64_t missed_before = 0;
   engine::EngineState last_state = eng.state();
   std::array<uint8_t, 256> buf{};
   retherm::aom_command_t cmd{};
@@ -401,6 +441,7 @@ int Run(int argc, char** argv) {
     o->kind = Outgoing::kResult;
     o->record = eng.record();  // reuses the slot's reserved trace capacity
     o->utime = now_us;
+    o->timing = shot_timing->Summary();
     outbox->CommitPush();
     result_pending = false;
   };
@@ -419,46 +460,75 @@ int Run(int argc, char** argv) {
     s.p50_us = stats.QuantileUs(0.5);
     s.p99_us = stats.QuantileUs(0.99);
     s.max_us = stats.max_us();
-    s.overruns = overruns;
+    s.overruns = lock.missed_periods();
     s.oa_samples = eng.oa_samples_received();
     s.oa_lost = eng.oa_samples_lost();
     s.foreign_commands = rx.foreign_commands.load(std::memory_order_relaxed);
     s.source_id = source_id;
     s.realtime = rt.fifo;
+    s.timing = run_timing->Summary();
     outbox->CommitPush();
+  };
+  auto reject_busy = [&](const engine::ShotRequest& request, std::int64_t now_us) {
+    if (Outgoing* o = outbox->BeginPush()) {
+      o->kind = Outgoing::kRejected;
+      o->shot_id = request.shot_id;
+      o->aim_c = request.aim_c;
+      o->utime = now_us;
+      std::snprintf(o->reason, sizeof o->reason, "engine busy or faulted (state %s%s%s); send RESET first",
+                    engine::ToString(eng.state()), eng.fault_reason()[0] ? ": " : "", eng.fault_reason());
+      outbox->CommitPush();
+    } else {
+      ++results_dropped;
+    }
   };
 
   while (!g_stop.load()) {
-    SleepUntilNs(next_ns);
-    const std::int64_t woke_ns = MonotonicNs();
-    stats.Add(woke_ns - next_ns);
-    if (woke_ns - next_ns > period_ns) {  // missed whole periods: count them, do not run them late
-      const std::int64_t missed = (woke_ns - next_ns) / period_ns;
-      overruns += missed;
-      next_ns += missed * period_ns;
+    // Sleep until a step is due: the last pulse of the next millisecond's
+    // group has arrived (the receive thread rings), or the backstop deadline.
+    StepTrigger trigger = StepTrigger::kNone;
+    while (true) {
+      const std::uint32_t rung = bell.Peek();
+      ReceivedSample r;
+      while (oa_queue->Pop(&r)) lock.Add(r);
+      trigger = lock.Due(MonotonicNs());
+      if (trigger != StepTrigger::kNone || g_stop.load()) break;
+      bell.WaitUntil(rung, lock.deadline_ns());
     }
+    if (trigger == StepTrigger::kNone) break;
+    const std::int64_t woke_ns = MonotonicNs();
+    const std::int64_t deadline_ns = lock.deadline_ns();
+    const int n = lock.Take(trigger, woke_ns, taken.data());
+    // Wake-up latency: from the arrival that made the step due, or from the deadline.
+    std::int64_t wake_ns = -1;
+    if (lock.has_trigger_sample()) {
+      wake_ns = woke_ns - lock.trigger_sample().receipt_ns;
+    } else if (trigger == StepTrigger::kClock) {
+      wake_ns = woke_ns - deadline_ns;
+    }
+    if (wake_ns >= 0) stats.Add(wake_ns);
+    // Host stalls (a wake-up over 0.5 ms late, or periods without a step), kept for the exit report.
+    const std::int64_t missed_now = lock.missed_periods();
+    if ((wake_ns > 500000 || missed_now != missed_before) && stall_count < stall_us.size()) {
+      stall_us[stall_count] = {woke_ns / 1000, std::max<std::int64_t>(wake_ns, 0) / 1000, missed_now - missed_before};
+      ++stall_count;
+    }
+    missed_before = missed_now;
     const std::int64_t now_us = woke_ns / 1000;
 
     if (result_pending) push_result(now_us);
+    // Operator commands act in this step; a shot starts after it, so that its
+    // calibration begins with the next millisecond's group of pulses.
     Command c;
+    bool start_shot = false;
+    engine::ShotRequest request;
     while (commands->Pop(&c)) {
       if (c.kind == Command::kShot) {
-        if (result_pending) {  // the previous result never left: it is lost with the new shot
-          ++results_dropped;
-          result_pending = false;
-        }
-        if (!eng.StartShot(c.request, now_us)) {
-          if (Outgoing* o = outbox->BeginPush()) {
-            o->kind = Outgoing::kRejected;
-            o->shot_id = c.request.shot_id;
-            o->aim_c = c.request.aim_c;
-            o->utime = now_us;
-            std::snprintf(o->reason, sizeof o->reason, "engine busy or faulted (state %s%s%s); send RESET first",
-                          engine::ToString(eng.state()), eng.fault_reason()[0] ? ": " : "", eng.fault_reason());
-            outbox->CommitPush();
-          } else {
-            ++results_dropped;
-          }
+        if (start_shot) {  // two requests in one period: the first wins
+          reject_busy(c.request, now_us);
+        } else {
+          start_shot = true;
+          request = c.request;
         }
       } else if (c.kind == Command::kAbort) {
         eng.Abort();
@@ -466,30 +536,65 @@ int Run(int argc, char** argv) {
         (void)eng.Reset();
       }
     }
-    oa::OaSample s;
-    while (oa_queue->Pop(&s)) eng.PushOaSample(s);
+    for (int i = 0; i < n; ++i) eng.PushOaSample(taken[static_cast<size_t>(i)].sample);
     const std::int64_t foreign = rx.foreign_commands.load(std::memory_order_relaxed);
     if (foreign != foreign_seen) {  // another engine drives the laser: stop our shot
       foreign_seen = foreign;
       eng.ReportForeignCommand();
     }
 
-    const engine::StepOutput out = eng.Step(now_us);
+    const std::int64_t control_ns = MonotonicNs();  // the control instant
+    const engine::StepOutput out = eng.Step(control_ns / 1000);
 
-    cmd.utime = now_us;
     cmd.seq = seq++;
     cmd.shot_id = eng.state() == engine::EngineState::kIdle ? 0 : eng.record().request.shot_id;
     cmd.power_mw = out.power_mw;
     cmd.drive_level = out.drive_level;
     cmd.state = static_cast<int8_t>(out.state);
-    const int n = cmd.encode(buf.data(), 0, static_cast<int>(buf.size()));
-    if (n > 0) tx.publish(aom_channel, buf.data(), static_cast<unsigned int>(n));
+    const std::int64_t publish_ns = MonotonicNs();
+    cmd.utime = publish_ns / 1000;
+    const int len = cmd.encode(buf.data(), 0, static_cast<int>(buf.size()));
+    if (len > 0) tx.publish(aom_channel, buf.data(), static_cast<unsigned int>(len));
+
+    // Timing of this step: the age of the samples the engine averaged (the
+    // newest `window` of this step), and the latency from the pulse that
+    // completed the group to the command.
+    const bool in_shot = out.state == engine::EngineState::kControlling;
+    run_timing->CountStep(trigger);
+    if (in_shot) shot_timing->CountStep(trigger);
+    for (int i = std::max(0, n - window); i < n; ++i) {
+      const std::int64_t age_ns = control_ns - taken[static_cast<size_t>(i)].probe_us * 1000;
+      if (age_ns <= -1000000000 || age_ns >= 1000000000) continue;  // not the engine's clock
+      run_timing->AddSampleAge(age_ns);
+      if (in_shot) shot_timing->AddSampleAge(age_ns);
+    }
+    if (lock.has_trigger_sample()) {
+      const ReceivedSample& t = lock.trigger_sample();
+      const std::int64_t s2c_ns = publish_ns - t.probe_us * 1000;
+      const std::int64_t a2c_ns = publish_ns - t.receipt_ns;
+      if (s2c_ns > -1000000000 && s2c_ns < 1000000000) {
+        run_timing->AddSampleToCommand(s2c_ns);
+        if (in_shot) shot_timing->AddSampleToCommand(s2c_ns);
+      }
+      run_timing->AddArrivalToCommand(a2c_ns);
+      if (in_shot) shot_timing->AddArrivalToCommand(a2c_ns);
+    }
 
     if (out.shot_ended) push_result(now_us);
+    if (start_shot) {
+      if (result_pending) {  // the previous result never left: it is lost with the new shot
+        ++results_dropped;
+        result_pending = false;
+      }
+      if (eng.StartShot(request, now_us)) {
+        shot_timing->Reset();
+      } else {
+        reject_busy(request, now_us);
+      }
+    }
     if (eng.state() != last_state || cycle % status_every == 0) push_status(now_us);
     last_state = eng.state();
     ++cycle;
-    next_ns += period_ns;
     if (stop_ns && woke_ns >= stop_ns) g_stop.store(true);
   }
 
@@ -518,11 +623,26 @@ int Run(int argc, char** argv) {
     std::fprintf(stderr, "retherm-engine: %lld shot results or rejections could not be published (outbox full)\n",
                  static_cast<long long>(results_dropped));
   }
+  const retherm::loop_timing_t tm = run_timing->Summary();
+  std::printf("retherm-engine: tick %s: %lld steps on the last OA pulse of their millisecond, %lld on a lost pulse, "
+              "%lld on the backstop clock; sample age at the control instant mean %.1f us, p50 %.0f us, p99 %.0f us, "
+              "max %.0f us; OA publication -> AOM publication p50 %.0f us, p99 %.0f us, max %.0f us; "
+              "OA arrival -> AOM publication p50 %.0f us, p99 %.0f us, max %.0f us\n",
+              tick.c_str(), static_cast<long long>(tm.steps_on_sample), static_cast<long long>(tm.steps_on_lost_pulse),
+              static_cast<long long>(tm.steps_on_clock), tm.sample_age_mean_us, tm.sample_age_p50_us,
+              tm.sample_age_p99_us, tm.sample_age_max_us, tm.sample_to_command_p50_us, tm.sample_to_command_p99_us,
+              tm.sample_to_command_max_us, tm.arrival_to_command_p50_us, tm.arrival_to_command_p99_us,
+              tm.arrival_to_command_max_us);
+  for (std::size_t i = 0; i < stall_count; ++i) {
+    std::printf("retherm-engine: stall at %lld us (CLOCK_MONOTONIC): wake-up %lld us late, %lld periods missed\n",
+                static_cast<long long>(stall_us[i][0]), static_cast<long long>(stall_us[i][1]),
+                static_cast<long long>(stall_us[i][2]));
+  }
   std::printf("retherm-engine: stopped after %lld cycles; wake-up latency p50 %.0f us, p99 %.0f us, max %.0f us, "
               "%lld missed periods; OA samples %lld (lost %lld, queue overflow %lld); "
               "OA one-way LCM latency p50 %.0f us, p99 %.0f us, max %.0f us\n",
               static_cast<long long>(stats.count()), stats.QuantileUs(0.5), stats.QuantileUs(0.99), stats.max_us(),
-              static_cast<long long>(overruns), static_cast<long long>(eng.oa_samples_received()),
+              static_cast<long long>(lock.missed_periods()), static_cast<long long>(eng.oa_samples_received()),
               static_cast<long long>(eng.oa_samples_lost()), static_cast<long long>(rx.oa_overflow.load()),
               rx.transit.QuantileUs(0.5), rx.transit.QuantileUs(0.99), rx.transit.max_us());
   return 0;

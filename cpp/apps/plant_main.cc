@@ -74,7 +74,10 @@ class CommandReceiver {
     ++received;
   }
   std::atomic<std::int64_t> received{0}, overflow{0};
-  LatencyStats transit;  // AOM command one-way LCM latency; read after the receive thread ends
+  // Age of each AOM command when the laser applies it (at its receipt: the
+  // site is integrated exactly from that instant): engine publication to
+  // receipt on the same CLOCK_MONOTONIC. Read after the receive thread ends.
+  LatencyStats transit;
 
  private:
   SpscQueue<AomEvent, 1024>* q_;
@@ -195,7 +198,7 @@ int Run(int argc, char** argv) {
   std::printf("retherm-plant: stopped after %lld OA pulses, %lld AOM commands, %lld watchdog trips, "
               "%lld command-source conflicts; "
               "max temperature %.2f degC; pulse latency p50 %.0f us, p99 %.0f us; "
-              "AOM one-way LCM latency p50 %.0f us, p99 %.0f us, max %.0f us\n",
+              "AOM command age when applied (engine publication -> laser) p50 %.0f us, p99 %.0f us, max %.0f us\n",
               static_cast<long long>(seq), static_cast<long long>(rx.received.load()),
               static_cast<long long>(plant_model->watchdog_trips()), static_cast<long long>(arbiter.conflicts),
               max_temperature_c, stats.QuantileUs(0.5),

@@ -71,20 +71,31 @@ inline void MakeTimeShared() {
   (void)pthread_setschedparam(pthread_self(), SCHED_OTHER, &sp);
 }
 
-/// Wake-up latency histogram in 1 us bins up to 20 ms (the last bin collects the rest).
-class LatencyStats {
+/// Latency histogram in 1 us bins up to Bins us (the last bin collects the
+/// rest), with the exact maximum and mean. Add() is O(1) and allocation-free.
+template <int Bins>
+class BasicLatencyStats {
  public:
-  static constexpr int kBins = 20000;
+  static constexpr int kBins = Bins;
   void Add(std::int64_t latency_ns) noexcept {
     std::int64_t us = latency_ns / 1000;
     if (us < 0) us = 0;
     if (us >= kBins) us = kBins - 1;
     ++bins_[static_cast<size_t>(us)];
     ++count_;
+    sum_ns_ += latency_ns;
     if (latency_ns > max_ns_) max_ns_ = latency_ns;
+  }
+  void Reset() noexcept {
+    bins_.fill(0);
+    count_ = 0;
+    max_ns_ = 0;
+    sum_ns_ = 0;
   }
   std::int64_t count() const { return count_; }
   double max_us() const { return max_ns_ * 1e-3; }
+  /// Mean in us (0 when empty), from the exact values, not the bins.
+  double mean_us() const { return count_ > 0 ? static_cast<double>(sum_ns_) * 1e-3 / static_cast<double>(count_) : 0.0; }
   /// The q-quantile (0..1) in us, to 1 us resolution.
   double QuantileUs(double q) const noexcept {  // q clamped to [0, 1]
     if (count_ == 0) return 0.0;
@@ -103,6 +114,12 @@ class LatencyStats {
   std::array<std::int64_t, kBins> bins_{};
   std::int64_t count_ = 0;
   std::int64_t max_ns_ = 0;
+  std::int64_t sum_ns_ = 0;
 };
+
+/// Wake-up and transport latencies of a whole run: up to 20 ms.
+using LatencyStats = BasicLatencyStats<20000>;
+/// Latencies of one shot: up to 5 ms (small enough to reset per shot).
+using ShotLatencyStats = BasicLatencyStats<5000>;
 
 }  // namespace retherm::apps

@@ -19,3 +19,10 @@ except ImportError as e:  # pragma: no cover - only in an unbuilt checkout
     raise ImportError(
         "retherm._core is not built: run `make build` in the checkout (or `pip install .`)"
     ) from e
+
+# Generated messages that nest another find it as ``retherm.<type>`` (as in the
+# package __init__ that lcm-gen writes): bind the nested types here.
+try:
+    from retherm.loop_timing_t import loop_timing_t  # noqa: F401
+except ImportError:  # pragma: no cover - built without the LCM apps
+    pass

@@ -49,6 +49,11 @@ FAULT_NAMES = {
 _UDPM = re.compile(r"^udpm://239\.255\.(\d{1,3})\.(\d{1,3}):(\d{1,5})\?(.*)$")
 
 
+def loop_timing_dict(t) -> dict:
+    """The fields of a ``loop_timing_t`` (engine status or shot result) as a dict."""
+    return {name: getattr(t, name) for name in t.__slots__}
+
+
 class TransportError(RuntimeError):
     """The engine could not be reached or did not answer in time."""
 
@@ -101,6 +106,7 @@ class ShotOutcome:
     fault: str
     reason: str
     trace: dict = field(default_factory=dict)
+    timing: dict = field(default_factory=dict)  # loop_timing_t of the shot: how its steps met the probe
 
     @classmethod
     def from_message(cls, m: shot_result_t) -> ShotOutcome:
@@ -125,6 +131,7 @@ class ShotOutcome:
                 "power_mw": np.asarray(m.power_mw, dtype=float),
                 "state": np.asarray(m.state, dtype=int),
             },
+            timing=loop_timing_dict(m.timing),
         )
 
 
