@@ -638,11 +638,12 @@ int Run(int argc, char** argv) {
                 static_cast<long long>(stall_us[i][0]), static_cast<long long>(stall_us[i][1]),
                 static_cast<long long>(stall_us[i][2]));
   }
-  std::printf("retherm-engine: stopped after %lld cycles; wake-up latency p50 %.0f us, p99 %.0f us, max %.0f us, "
+  std::printf("retherm-engine: stopped after %lld cycles; wake-up latency p50 %.0f us, p99 %.0f us, p99.9 %.0f us, "
+              "max %.0f us, "
               "%lld missed periods; OA samples %lld (lost %lld, queue overflow %lld); "
               "OA one-way LCM latency p50 %.0f us, p99 %.0f us, max %.0f us\n",
-              static_cast<long long>(stats.count()), stats.QuantileUs(0.5), stats.QuantileUs(0.99), stats.max_us(),
-              static_cast<long long>(lock.missed_periods()), static_cast<long long>(eng.oa_samples_received()),
+              static_cast<long long>(stats.count()), stats.QuantileUs(0.5), stats.QuantileUs(0.99),
+              stats.QuantileUs(0.999), stats.max_us(), static_cast<long long>(lock.missed_periods()), static_cast<long long>(eng.oa_samples_received()),
               static_cast<long long>(eng.oa_samples_lost()), static_cast<long long>(rx.oa_overflow.load()),
               rx.transit.QuantileUs(0.5), rx.transit.QuantileUs(0.99), rx.transit.max_us());
   return 0;

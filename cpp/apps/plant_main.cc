@@ -115,6 +115,10 @@ int Run(int argc, char** argv) {
   app.add_option("--run-s", run_s, "stop by itself after this many seconds (0: run until signalled)")
       ->check(CLI::Range(0.0, 1e7));
   app.add_flag("--no-realtime", no_realtime, "do not ask for SCHED_FIFO");
+  std::int64_t drop_every = 0;
+  app.add_option("--drop-every", drop_every,
+                 "fire but do not publish every N-th probe pulse (the last of each N), to test lost samples; 0: none")
+      ->check(CLI::Range(static_cast<std::int64_t>(0), static_cast<std::int64_t>(1) << 40));
   if (const std::optional<int> rc = ParseCommandLine(app, argc, argv)) return *rc;
   probe.seed = seed;
   std::unique_ptr<plant::SitePlant> plant_model;
@@ -161,6 +165,7 @@ int Run(int argc, char** argv) {
   const std::string oa_channel = kOaSampleChannel;  // built once: no allocation per pulse
   LatencyStats stats;
   SourceArbiter arbiter(static_cast<std::int64_t>(laser.watchdog_ms * 1e3));
+  std::int64_t dropped_pulses = 0;
   while (!g_stop.load()) {
     SleepUntilNs(next_ns);
     const std::int64_t now_ns = MonotonicNs();
@@ -178,6 +183,7 @@ int Run(int argc, char** argv) {
         std::fflush(stdout);
       }
     }
+    // The pulse fires now (its stamp is also its publication time).
     const plant::OaReading r = plant_model->Pulse(now_us);
     max_temperature_c = std::max(max_temperature_c, plant_model->temperature_c());
     msg.utime = now_us;
@@ -185,7 +191,9 @@ int Run(int argc, char** argv) {
     msg.amplitude = r.amplitude;
     msg.pulse_energy_uj = r.pulse_energy_uj;
     const int n = msg.encode(buf.data(), 0, static_cast<int>(buf.size()));
-    if (n > 0) lcm.publish(oa_channel, buf.data(), static_cast<unsigned int>(n));
+    const bool dropped = drop_every > 0 && msg.seq % drop_every == drop_every - 1;
+    if (n > 0 && !dropped) lcm.publish(oa_channel, buf.data(), static_cast<unsigned int>(n));
+    dropped_pulses += dropped ? 1 : 0;
     if (plant_model->watchdog_trips() > watchdog_reported) {
       watchdog_reported = plant_model->watchdog_trips();
       std::printf("retherm-plant: watchdog: no AOM command for %.3g ms, laser off\n", laser.watchdog_ms);
@@ -195,6 +203,10 @@ int Run(int argc, char** argv) {
     if (stop_ns && now_ns >= stop_ns) g_stop.store(true);
   }
   receive.join();
+  if (dropped_pulses > 0) {
+    std::printf("retherm-plant: %lld probe pulses not published (--drop-every %lld)\n",
+                static_cast<long long>(dropped_pulses), static_cast<long long>(drop_every));
+  }
   std::printf("retherm-plant: stopped after %lld OA pulses, %lld AOM commands, %lld watchdog trips, "
               "%lld command-source conflicts; "
               "max temperature %.2f degC; pulse latency p50 %.0f us, p99 %.0f us; "

@@ -107,6 +107,7 @@ class ShotOutcome:
     reason: str
     trace: dict = field(default_factory=dict)
     timing: dict = field(default_factory=dict)  # loop_timing_t of the shot: how its steps met the probe
+    utime: int = 0  # the end of the shot (rejection: its receipt), us on the engine's CLOCK_MONOTONIC
 
     @classmethod
     def from_message(cls, m: shot_result_t) -> ShotOutcome:
@@ -132,6 +133,7 @@ class ShotOutcome:
                 "state": np.asarray(m.state, dtype=int),
             },
             timing=loop_timing_dict(m.timing),
+            utime=m.utime,
         )
 
 

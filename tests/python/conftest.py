@@ -28,3 +28,23 @@ def lcm_url() -> str:
     """
     port = random.SystemRandom().randint(20000, 60000)
     return f"udpm://239.255.76.68:{port}?ttl=0"
+
+
+@pytest.fixture()
+def config(tmp_path):
+    """The paper's config with a 20 ms OA timeout instead of 2 ms and a 50 ms
+    step-gap limit instead of 5 ms.
+
+    On this shared 2-core VM without a real-time kernel, host stalls of several
+    ms happen (docs/performance.md measured up to 100 ms) and the shipped
+    limits then, rightly, fault the shot. Tests that need a shot to finish must
+    not depend on the host being quiet; the limits themselves are tested with
+    the shipped values in test_plant_dies_mid_shot_engine_faults_with_laser_off
+    and in the C++ tests.
+    """
+    text = (REPO / "config" / "paper_pid.toml").read_text()
+    assert "oa_timeout_ms = 2.0" in text and "step_gap_max_ms = 5.0" in text
+    path = tmp_path / "config_test.toml"
+    path.write_text(text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0")
+                    .replace("step_gap_max_ms = 5.0", "step_gap_max_ms = 50.0"))
+    return path

@@ -7,7 +7,6 @@ import re
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,26 +15,6 @@ from retherm.simulation import simulate_shot
 from retherm.transport import EngineClient
 
 pytestmark = pytest.mark.lcm
-
-
-@pytest.fixture()
-def config(tmp_path):
-    """The paper's config with a 20 ms OA timeout instead of 2 ms and a 50 ms
-    step-gap limit instead of 5 ms.
-
-    On this shared 2-core VM without a real-time kernel, host stalls of several
-    ms happen (FACTS.md; docs/engine.md measured up to 9 ms) and the shipped
-    limits then, rightly, fault the shot. Tests that need a shot to finish must
-    not depend on the host being quiet; the limits themselves are tested with
-    the shipped values in test_plant_dies_mid_shot_engine_faults_with_laser_off
-    and in the C++ tests.
-    """
-    text = Path("config/paper_pid.toml").read_text()
-    assert "oa_timeout_ms = 2.0" in text and "step_gap_max_ms = 5.0" in text
-    path = tmp_path / "config_test.toml"
-    path.write_text(text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0")
-                    .replace("step_gap_max_ms = 5.0", "step_gap_max_ms = 50.0"))
-    return path
 
 
 def start(group, url, config="config/paper_pid.toml", tau=20.0, kappa=0.553, plant=True):
@@ -59,9 +38,9 @@ def test_shot_end_to_end(build_dir, lcm_url, tmp_path, config):
     assert out.outcome == "DONE", out.reason
     assert out.shot_id == 7
     sim = simulate_shot(None, 20.0, 0.553, 40.0, duration_ms=150.0)
-    # Two free-running clocks: the OA samples fall anywhere in the engine's
-    # period, so the measured rise differs from the lock-step simulation by a
-    # fraction of a millisecond (plus any host stall).
+    # The step is locked to the probe, but the command reaches the laser some
+    # 0.1 ms after the step (LCM both ways), which the lock-step simulation
+    # does not have; a host stall can add more.
     assert out.t_rise_ms == pytest.approx(sim.engine_metrics.t_rise_ms, abs=2.0)
     assert out.overshoot_pct == pytest.approx(sim.engine_metrics.overshoot_pct, abs=2.0)
     assert 0.0 <= out.peak_power_mw <= 120.0
