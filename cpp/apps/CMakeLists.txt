@@ -5,6 +5,11 @@ find_package(Threads REQUIRED)
 add_library(retherm_app_support INTERFACE)
 target_include_directories(retherm_app_support INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(retherm_app_support INTERFACE retherm_core retherm_lcmtypes lcm CLI11::CLI11 Threads::Threads)
+# lcm-gen's C++ decoders write doubles through int64_t pointers (lcm_coretypes.h),
+# which breaks strict aliasing: with -O2, GCC 12 then kept the zero of a
+# value-initialised message instead of the decoded drive level. Code that
+# decodes LCM messages is compiled without that assumption.
+target_compile_options(retherm_app_support INTERFACE -fno-strict-aliasing)
 
 foreach(app engine plant)
   add_executable(retherm-${app} ${app}_main.cc)

@@ -14,6 +14,7 @@
 #include <cstdio>
 #include <iostream>
 #include <thread>
+#include <type_traits>
 
 #include <CLI/CLI.hpp>
 #include <lcm/lcm-cpp.hpp>
@@ -21,6 +22,7 @@
 #include "app_main.h"
 #include "channels.h"
 #include "doorbell.h"
+#include "lcm_decode.h"
 #include "lcm_session.h"
 #include "loop_timing.h"
 #include "probe_lock.h"
@@ -54,6 +56,7 @@ struct StatusSnapshot {
   std::int64_t overruns = 0;
   std::int64_t oa_samples = 0, oa_lost = 0;
   std::int64_t foreign_commands = 0;
+  std::int64_t undecodable = 0;
   std::int64_t source_id = 0;
   bool realtime = false;
   retherm::loop_timing_t timing{};
@@ -162,6 +165,7 @@ retherm::engine_status_t ToMessage(const StatusSnapshot& s) {
   m.oa_samples = s.oa_samples;
   m.oa_lost = s.oa_lost;
   m.foreign_commands = s.foreign_commands;
+  m.undecodable = s.undecodable;
   m.source_id = s.source_id;
   m.realtime = s.realtime;
   m.timing = s.timing;
@@ -175,7 +179,7 @@ class Receiver {
            Doorbell* bell, SpscQueue<Command, 16>* commands)
       : lcm_(lcm), config_(config), oa_(oa), bell_(bell), commands_(commands) {}
 
-  void OnOa(const lcm::ReceiveBuffer*, const std::string&, const retherm::oa_sample_t* msg) {
+  void OnOa(const retherm::oa_sample_t* msg) {
     ReceivedSample r;
     r.receipt_ns = MonotonicNs();
     r.probe_us = msg->utime;
@@ -191,7 +195,7 @@ class Receiver {
     last_seq_ = msg->seq;
   }
 
-  void OnShot(const lcm::ReceiveBuffer*, const std::string&, const retherm::shot_request_t* msg) {
+  void OnShot(const retherm::shot_request_t* msg) {
     Command c;
     c.kind = Command::kShot;
     c.request.shot_id = msg->shot_id;
@@ -215,7 +219,7 @@ class Receiver {
     }
   }
 
-  void OnCommand(const lcm::ReceiveBuffer*, const std::string&, const retherm::engine_command_t* msg) {
+  void OnCommand(const retherm::engine_command_t* msg) {
     Command c;
     if (msg->command == retherm::engine_command_t::COMMAND_ABORT) {
       c.kind = Command::kAbort;
@@ -229,20 +233,38 @@ class Receiver {
   }
 
   /// AOM commands and status messages of other engines (another source_id).
-  void OnAom(const lcm::ReceiveBuffer*, const std::string&, const retherm::aom_command_t* msg) {
+  void OnAom(const retherm::aom_command_t* msg) {
     if (msg->source_id != source_id) {
       foreign_source.store(msg->source_id);
       ++foreign_commands;
     }
   }
-  void OnStatus(const lcm::ReceiveBuffer*, const std::string&, const retherm::engine_status_t* msg) {
+  void OnStatus(const retherm::engine_status_t* msg) {
     if (msg->source_id != source_id) {
       foreign_source.store(msg->source_id);
       ++foreign_status;
     }
   }
 
+  /// The LCM handler of every channel: decodes without trusting the sender
+  /// (lcm_decode.h); a message that does not decode is counted and dropped.
+  template <typename Message, void (Receiver::*Handle)(const Message*)>
+  void OnRaw(const lcm::ReceiveBuffer* rbuf, const std::string&) {
+    Message m{};
+    bool plausible = true;
+    if constexpr (std::is_same_v<Message, retherm::engine_status_t>) {
+      plausible = rbuf != nullptr && status_layout_.Plausible(static_cast<const std::uint8_t*>(rbuf->data),
+                                                              rbuf->data_size);
+    }
+    if (!plausible || !Decode(rbuf, &m)) {
+      undecodable.fetch_add(1, std::memory_order_relaxed);
+      return;
+    }
+    (this->*Handle)(&m);
+  }
+
   std::int64_t source_id = 0;
+  std::atomic<std::int64_t> undecodable{0};  // messages on our channels that did not decode
   std::atomic<std::int64_t> foreign_commands{0}, foreign_status{0}, foreign_source{0};
   std::atomic<std::int64_t> oa_overflow{0};
   LatencyStats transit;  // OA sample one-way LCM latency; read only after the receive thread ends
@@ -253,6 +275,7 @@ class Receiver {
   SpscQueue<ReceivedSample, 512>* oa_;
   Doorbell* bell_;
   SpscQueue<Command, 16>* commands_;
+  const OneStringLayout<retherm::engine_status_t, &retherm::engine_status_t::fault_reason> status_layout_;
   std::int64_t last_seq_ = -1;
 };
 
@@ -278,7 +301,7 @@ int Run(int argc, char** argv) {
   app.add_option("--run-s", run_s, "stop by itself after this many seconds (0: run until signalled)")
       ->check(CLI::Range(0.0, 1e7));
   std::string tick = "probe";
-  double slack_us = 250.0;
+  double slack_us = 400.0;  // beyond the next group's first pulse (333 us): that one reports a lost last pulse
   app.add_option("--tick", tick,
                  "what runs a control step: 'probe' (the last OA pulse of each millisecond, a 1 ms clock as "
                  "backstop) or 'clock' (a free-running 1 ms clock, for comparison)")
@@ -335,11 +358,11 @@ int Run(int argc, char** argv) {
   // thread takes the receive priority first; the receive thread started below
   // inherits it too.
   if (!no_realtime) (void)MakeRealtime(priority > 1 ? priority - 1 : 1, false);
-  lcm.subscribe(kOaSampleChannel, &Receiver::OnOa, &rx);
-  lcm.subscribe(kShotRequestChannel, &Receiver::OnShot, &rx);
-  lcm.subscribe(kEngineCommandChannel, &Receiver::OnCommand, &rx);
-  lcm.subscribe(kAomCommandChannel, &Receiver::OnAom, &rx);
-  lcm.subscribe(kEngineStatusChannel, &Receiver::OnStatus, &rx);
+  lcm.subscribe(kOaSampleChannel, &Receiver::OnRaw<retherm::oa_sample_t, &Receiver::OnOa>, &rx);
+  lcm.subscribe(kShotRequestChannel, &Receiver::OnRaw<retherm::shot_request_t, &Receiver::OnShot>, &rx);
+  lcm.subscribe(kEngineCommandChannel, &Receiver::OnRaw<retherm::engine_command_t, &Receiver::OnCommand>, &rx);
+  lcm.subscribe(kAomCommandChannel, &Receiver::OnRaw<retherm::aom_command_t, &Receiver::OnAom>, &rx);
+  lcm.subscribe(kEngineStatusChannel, &Receiver::OnRaw<retherm::engine_status_t, &Receiver::OnStatus>, &rx);
 
   std::printf("retherm-engine: %s, Kp %.4g mW/degC, Ti %.4g ms, Td %.4g ms, P_max %.4g mW, LCM %s\n",
               config.source.c_str(), config.pid.kp_mw_per_c, config.pid.ti_s * 1e3, config.pid.td_s * 1e3,
@@ -348,7 +371,13 @@ int Run(int argc, char** argv) {
 
   std::thread receive([&] {
     while (!g_stop.load()) {
-      if (lcm.handleTimeout(50) < 0) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      int rc = -1;
+      try {  // nothing a sender can do may end the engine (the handlers do not throw; LCM might)
+        rc = lcm.handleTimeout(50);
+      } catch (...) {
+        rx.undecodable.fetch_add(1, std::memory_order_relaxed);
+      }
+      if (rc < 0) std::this_thread::sleep_for(std::chrono::milliseconds(10));
     }
   });
 
@@ -464,6 +493,7 @@ int Run(int argc, char** argv) {
     s.oa_samples = eng.oa_samples_received();
     s.oa_lost = eng.oa_samples_lost();
     s.foreign_commands = rx.foreign_commands.load(std::memory_order_relaxed);
+    s.undecodable = rx.undecodable.load(std::memory_order_relaxed);
     s.source_id = source_id;
     s.realtime = rt.fifo;
     s.timing = run_timing->Summary();

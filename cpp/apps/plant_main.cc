@@ -15,6 +15,7 @@
 
 #include "app_main.h"
 #include "channels.h"
+#include "lcm_decode.h"
 #include "lcm_session.h"
 #include "realtime.h"
 #include "retherm/aom_command_t.hpp"
@@ -66,14 +67,22 @@ class SourceArbiter {
 class CommandReceiver {
  public:
   explicit CommandReceiver(SpscQueue<AomEvent, 1024>* q) : q_(q) {}
-  void OnAom(const lcm::ReceiveBuffer*, const std::string&, const retherm::aom_command_t* msg) {
+  /// Decodes without trusting the sender (lcm_decode.h): a message that
+  /// does not decode is counted and dropped.
+  void OnAom(const lcm::ReceiveBuffer* rbuf, const std::string&) {
+    retherm::aom_command_t decoded{};
+    if (!Decode(rbuf, &decoded)) {
+      ++undecodable;
+      return;
+    }
+    const retherm::aom_command_t* msg = &decoded;
     AomEvent e{MonotonicUs(), msg->drive_level, msg->source_id};
     const std::int64_t transit_us = e.t_us - msg->utime;  // same host, same CLOCK_MONOTONIC
     if (transit_us > -1000000 && transit_us < 1000000) transit.Add(transit_us * 1000);
     if (!q_->Push(e)) ++overflow;
     ++received;
   }
-  std::atomic<std::int64_t> received{0}, overflow{0};
+  std::atomic<std::int64_t> received{0}, overflow{0}, undecodable{0};
   // Age of each AOM command when the laser applies it (at its receipt: the
   // site is integrated exactly from that instant): engine publication to
   // receipt on the same CLOCK_MONOTONIC. Read after the receive thread ends.
@@ -142,7 +151,13 @@ int Run(int argc, char** argv) {
   lcm.subscribe(kAomCommandChannel, &CommandReceiver::OnAom, &rx);
   std::thread receive([&] {
     while (!g_stop.load()) {
-      if (lcm.handleTimeout(50) < 0) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      int rc = -1;
+      try {  // nothing a sender can do may end the laser bridge
+        rc = lcm.handleTimeout(50);
+      } catch (...) {
+        ++rx.undecodable;
+      }
+      if (rc < 0) std::this_thread::sleep_for(std::chrono::milliseconds(10));
     }
   });
 
@@ -206,6 +221,10 @@ int Run(int argc, char** argv) {
   if (dropped_pulses > 0) {
     std::printf("retherm-plant: %lld probe pulses not published (--drop-every %lld)\n",
                 static_cast<long long>(dropped_pulses), static_cast<long long>(drop_every));
+  }
+  if (rx.undecodable.load() > 0) {
+    std::printf("retherm-plant: %lld messages on %s did not decode (dropped)\n",
+                static_cast<long long>(rx.undecodable.load()), kAomCommandChannel);
   }
   std::printf("retherm-plant: stopped after %lld OA pulses, %lld AOM commands, %lld watchdog trips, "
               "%lld command-source conflicts; "

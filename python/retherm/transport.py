@@ -146,7 +146,8 @@ class EngineClient:
         self._results: dict[int, shot_result_t] = {}
         self._waiting: set[int] = set()  # shot ids whose results we keep
         self.status: engine_status_t | None = None
-        self.max_power_mw = 0.0
+        self.max_power_mw = 0.0  # of every AOM command heard, whoever sent it
+        self.max_power_by_source: dict[int, float] = {}  # per engine source_id
         self.nonfinite_power = False
         self.aom_commands = 0
         self.undecodable = 0
@@ -156,8 +157,12 @@ class EngineClient:
 
     def _decode(self, cls, data):
         try:
-            return cls.decode(data)
-        except ValueError:  # a foreign or corrupt message on our channel: count it, go on
+            m = cls.decode(data)
+            if len(m.encode()) != len(data):  # trailing bytes: not exactly one message (as the engine judges)
+                raise ValueError("oversized")
+            return m
+        except Exception:  # noqa: BLE001 - a foreign or corrupt message on our channel (the generated
+            # decoders raise ValueError, struct.error, UnicodeDecodeError, MemoryError...): count it, go on
             self.undecodable += 1
             return None
 
@@ -179,6 +184,7 @@ class EngineClient:
         if not math.isfinite(m.power_mw):
             self.nonfinite_power = True
         self.max_power_mw = max(self.max_power_mw, m.power_mw)
+        self.max_power_by_source[m.source_id] = max(self.max_power_by_source.get(m.source_id, 0.0), m.power_mw)
 
     def spin(self, seconds: float) -> None:
         """Handle incoming messages for `seconds`."""
