@@ -11,7 +11,9 @@ namespace retherm::engine {
 ShotRequest ResolveShotRequest(const ShotRequest& request, const EngineConfig& config) {
   ShotRequest r = request;
   if (r.max_irradiation_ms == 0.0) r.max_irradiation_ms = config.limits.irradiation_max_ms;
-  if (!std::isfinite(r.start_temperature_c) || r.start_temperature_c == 0.0) {
+  // Only NaN and 0 mean "the config's default" (shot_request_t): an infinite
+  // start temperature is an error for ValidateShotRequest to name.
+  if (std::isnan(r.start_temperature_c) || r.start_temperature_c == 0.0) {
     r.start_temperature_c = config.calibration.start_temperature_c;
   }
   return r;
