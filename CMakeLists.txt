@@ -4,6 +4,7 @@ project(retherm VERSION 0.1.0 LANGUAGES C CXX)
 option(RETHERM_BUILD_APPS "Build the engine and plant executables (need LCM)" ON)
 option(RETHERM_BUILD_TESTS "Build the GoogleTest suite and register pytest in ctest" ON)
 option(RETHERM_BUILD_PYTHON "Build the pybind11 module retherm._core" ON)
+option(RETHERM_BUILD_FUZZ "Build the libFuzzer targets in tests/fuzz (clang)" OFF)
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -14,6 +15,15 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 add_compile_options(-Wall -Wextra -Wpedantic)
+
+# Sanitizer builds (make sanitize): RETHERM_SANITIZE=address,undefined or thread,
+# for the core, the apps and the GoogleTests (not the Python module, which would
+# need the sanitizer runtime preloaded into the interpreter).
+set(RETHERM_SANITIZE "" CACHE STRING "Build with -fsanitize=<this> (e.g. address,undefined or thread)")
+if(RETHERM_SANITIZE)
+  add_compile_options(-fsanitize=${RETHERM_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all -g)
+  add_link_options(-fsanitize=${RETHERM_SANITIZE})
+endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(tomlplusplus REQUIRED)
@@ -46,6 +56,9 @@ endif()
 # Python-side build products (retherm._core, generated messages) go here in a
 # development build; retherm/__init__.py extends its __path__ to include it.
 set(RETHERM_PY_BUILD_DIR ${CMAKE_BINARY_DIR}/python)
+# Where the pytest suites find retherm._core: this build's, or (for a build
+# without the Python module, e.g. a sanitizer build) another build's.
+set(RETHERM_PY_MODULE_DIR ${RETHERM_PY_BUILD_DIR} CACHE PATH "Directory with the built retherm._core for pytest")
 
 add_subdirectory(cpp)
 if(RETHERM_BUILD_APPS)
@@ -58,4 +71,7 @@ endif()
 if(RETHERM_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+if(RETHERM_BUILD_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()

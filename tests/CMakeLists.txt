@@ -10,7 +10,7 @@ foreach(src ${RETHERM_GTESTS})
   add_executable(${name} ${src})
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/cpp/apps)
   target_link_libraries(${name} PRIVATE retherm_core retherm_config GTest::gtest_main GTest::gmock)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 PROPERTIES LABELS gtest)
 endforeach()
 
 file(GLOB RETHERM_PYTESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/python/test_*.py)
@@ -19,7 +19,14 @@ foreach(src ${RETHERM_PYTESTS})
   add_test(NAME pytest.${name}
            COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider ${src}
            WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  # Suites that start the engine and the plant over LCM are labelled "lcm"
+  # (the sanitizer builds run those and the GoogleTests).
+  set(_labels pytest)
+  if(name MATCHES "_lcm$")
+    list(APPEND _labels lcm)
+  endif()
   set_tests_properties(pytest.${name} PROPERTIES
-    ENVIRONMENT "RETHERM_BUILD_DIR=${CMAKE_BINARY_DIR};PYTHONPATH=${PROJECT_SOURCE_DIR}/python:${RETHERM_PY_BUILD_DIR}"
+    ENVIRONMENT "RETHERM_BUILD_DIR=${CMAKE_BINARY_DIR};PYTHONPATH=${PROJECT_SOURCE_DIR}/python:${RETHERM_PY_MODULE_DIR}"
+    LABELS "${_labels}"
     TIMEOUT 600)
 endforeach()

@@ -249,7 +249,7 @@ class Receiver {
   /// The LCM handler of every channel: decodes without trusting the sender
   /// (lcm_decode.h); a message that does not decode is counted and dropped.
   template <typename Message, void (Receiver::*Handle)(const Message*)>
-  void OnRaw(const lcm::ReceiveBuffer* rbuf, const std::string&) {
+  void OnRaw(const lcm::ReceiveBuffer* rbuf) {
     Message m{};
     bool plausible = true;
     if constexpr (std::is_same_v<Message, retherm::engine_status_t>) {
@@ -358,11 +358,13 @@ int Run(int argc, char** argv) {
   // thread takes the receive priority first; the receive thread started below
   // inherits it too.
   if (!no_realtime) (void)MakeRealtime(priority > 1 ? priority - 1 : 1, false);
-  lcm.subscribe(kOaSampleChannel, &Receiver::OnRaw<retherm::oa_sample_t, &Receiver::OnOa>, &rx);
-  lcm.subscribe(kShotRequestChannel, &Receiver::OnRaw<retherm::shot_request_t, &Receiver::OnShot>, &rx);
-  lcm.subscribe(kEngineCommandChannel, &Receiver::OnRaw<retherm::engine_command_t, &Receiver::OnCommand>, &rx);
-  lcm.subscribe(kAomCommandChannel, &Receiver::OnRaw<retherm::aom_command_t, &Receiver::OnAom>, &rx);
-  lcm.subscribe(kEngineStatusChannel, &Receiver::OnRaw<retherm::engine_status_t, &Receiver::OnStatus>, &rx);
+  SubscribeRaw<Receiver, &Receiver::OnRaw<retherm::oa_sample_t, &Receiver::OnOa>>(lcm, kOaSampleChannel, &rx);
+  SubscribeRaw<Receiver, &Receiver::OnRaw<retherm::shot_request_t, &Receiver::OnShot>>(lcm, kShotRequestChannel, &rx);
+  SubscribeRaw<Receiver, &Receiver::OnRaw<retherm::engine_command_t, &Receiver::OnCommand>>(lcm, kEngineCommandChannel,
+                                                                                          &rx);
+  SubscribeRaw<Receiver, &Receiver::OnRaw<retherm::aom_command_t, &Receiver::OnAom>>(lcm, kAomCommandChannel, &rx);
+  SubscribeRaw<Receiver, &Receiver::OnRaw<retherm::engine_status_t, &Receiver::OnStatus>>(lcm, kEngineStatusChannel,
+                                                                                        &rx);
 
   std::printf("retherm-engine: %s, Kp %.4g mW/degC, Ti %.4g ms, Td %.4g ms, P_max %.4g mW, LCM %s\n",
               config.source.c_str(), config.pid.kp_mw_per_c, config.pid.ti_s * 1e3, config.pid.td_s * 1e3,

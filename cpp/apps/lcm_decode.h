@@ -18,6 +18,7 @@
 #include <vector>
 
 #include <lcm/lcm-cpp.hpp>
+#include <lcm/lcm.h>
 
 namespace retherm::apps {
 
@@ -74,6 +75,22 @@ template <typename Message>
   } catch (...) {
     return false;
   }
+}
+
+/// Subscribes `handler->*Method` to `channel` through LCM's C API: the
+/// callback gets the raw buffer and nothing is allocated per message (the C++
+/// wrapper builds a std::string of the channel name for every message, and
+/// its untyped trampoline was reported by UBSan as called on a null object).
+template <typename Handler, void (Handler::*Method)(const lcm::ReceiveBuffer*)>
+void SubscribeRaw(lcm::LCM& lcm, const char* channel, Handler* handler) {
+  (void)lcm_subscribe(
+      lcm.getUnderlyingLCM(), channel,
+      [](const lcm_recv_buf_t* rbuf, const char*, void* user) {
+        if (rbuf == nullptr || user == nullptr) return;
+        const lcm::ReceiveBuffer rb{rbuf->data, rbuf->data_size, rbuf->recv_utime};
+        (static_cast<Handler*>(user)->*Method)(&rb);
+      },
+      handler);
 }
 
 }  // namespace retherm::apps

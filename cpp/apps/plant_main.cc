@@ -69,7 +69,7 @@ class CommandReceiver {
   explicit CommandReceiver(SpscQueue<AomEvent, 1024>* q) : q_(q) {}
   /// Decodes without trusting the sender (lcm_decode.h): a message that
   /// does not decode is counted and dropped.
-  void OnAom(const lcm::ReceiveBuffer* rbuf, const std::string&) {
+  void OnAom(const lcm::ReceiveBuffer* rbuf) {
     retherm::aom_command_t decoded{};
     if (!Decode(rbuf, &decoded)) {
       ++undecodable;
@@ -148,7 +148,7 @@ int Run(int argc, char** argv) {
   // The AOM command path is real-time too: LCM's udpm reader thread, started
   // at the first subscribe, and the receive thread inherit this priority.
   if (!no_realtime) (void)MakeRealtime(69, false);
-  lcm.subscribe(kAomCommandChannel, &CommandReceiver::OnAom, &rx);
+  SubscribeRaw<CommandReceiver, &CommandReceiver::OnAom>(lcm, kAomCommandChannel, &rx);
   std::thread receive([&] {
     while (!g_stop.load()) {
       int rc = -1;

@@ -51,8 +51,14 @@ inline RealtimeStatus MakeRealtime(int priority, bool lock_memory) {
   sp.sched_priority = priority;
   const int rc = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp);
   s.fifo = rc == 0;
-  if (lock_memory) s.memory_locked = mlockall(MCL_CURRENT | MCL_FUTURE) == 0;
-  const int mlock_errno = errno;
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+  // A sanitizer maps terabytes of shadow memory: locking it would fault it all in.
+  const bool sanitized = true;
+#else
+  const bool sanitized = false;
+#endif
+  if (lock_memory && !sanitized) s.memory_locked = mlockall(MCL_CURRENT | MCL_FUTURE) == 0;
+  const int mlock_errno = sanitized ? ENOTSUP : errno;
   s.message = s.fifo ? "SCHED_FIFO priority " + std::to_string(priority)
                      : std::string("NOT real-time: SCHED_FIFO refused (") + std::strerror(rc) +
                            "); running under SCHED_OTHER, expect ~50 us more wake-up latency";
