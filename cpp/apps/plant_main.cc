@@ -17,6 +17,7 @@
 #include "channels.h"
 #include "lcm_decode.h"
 #include "lcm_session.h"
+#include "probe_fault.h"
 #include "realtime.h"
 #include "retherm/aom_command_t.hpp"
 #include "retherm/oa_sample_t.hpp"
@@ -30,6 +31,7 @@ struct AomEvent {
   std::int64_t t_us = 0;
   double drive_level = 0.0;
   std::int64_t source_id = 0;
+  std::int8_t state = 0;  // the engine's state (aom_command_t STATE_*)
 };
 
 /// Like a laser bridge that serves one engine: it follows one command source
@@ -76,7 +78,7 @@ class CommandReceiver {
       return;
     }
     const retherm::aom_command_t* msg = &decoded;
-    AomEvent e{MonotonicUs(), msg->drive_level, msg->source_id};
+    AomEvent e{MonotonicUs(), msg->drive_level, msg->source_id, msg->state};
     const std::int64_t transit_us = e.t_us - msg->utime;  // same host, same CLOCK_MONOTONIC
     if (transit_us > -1000000 && transit_us < 1000000) transit.Add(transit_us * 1000);
     if (!q_->Push(e)) ++overflow;
@@ -128,7 +130,26 @@ int Run(int argc, char** argv) {
   app.add_option("--drop-every", drop_every,
                  "fire but do not publish every N-th probe pulse (the last of each N), to test lost samples; 0: none")
       ->check(CLI::Range(static_cast<std::int64_t>(0), static_cast<std::int64_t>(1) << 40));
+  std::string inject = "none";
+  ProbeFaultPlan fault;
+  app.add_option("--inject", inject,
+                 std::string("inject a probe fault during the shot, for safety tests: ") + ProbeFaultKindNames())
+      ->capture_default_str();
+  app.add_option("--inject-at-ms", fault.at_ms, "when, after the loop start (first CONTROLLING command), ms")
+      ->check(CLI::Range(0.0, 1e6))
+      ->capture_default_str();
+  app.add_option("--inject-count", fault.count, "samples affected (not for silence)")
+      ->check(CLI::Range(1, 1000000))
+      ->capture_default_str();
+  app.add_option("--inject-resume-ms", fault.resume_ms, "silence: the probe comes back after this long (0: never)")
+      ->check(CLI::Range(0.0, 1e6));
   if (const std::optional<int> rc = ParseCommandLine(app, argc, argv)) return *rc;
+  if (!ParseProbeFaultKind(inject, &fault.kind)) {
+    std::fprintf(stderr, "retherm-plant: --inject %s is not one of: none, %s\n", inject.c_str(),
+                 ProbeFaultKindNames());
+    return 2;
+  }
+  ProbeFaultInjector injector(fault);
   probe.seed = seed;
   std::unique_ptr<plant::SitePlant> plant_model;
   try {
@@ -192,6 +213,7 @@ int Run(int argc, char** argv) {
       const std::int64_t conflicts_before = arbiter.conflicts;
       const bool ok = arbiter.Accept(e.source_id, e.t_us);
       plant_model->Command(ok ? e.drive_level : 0.0, std::min(e.t_us, now_us));
+      injector.OnCommand(e.state, e.t_us);
       if (arbiter.conflicts != conflicts_before) {
         std::printf("retherm-plant: AOM commands from two sources (%lld); laser held off while both are active\n",
                     static_cast<long long>(e.source_id));
@@ -205,19 +227,27 @@ int Run(int argc, char** argv) {
     msg.seq = seq++;
     msg.amplitude = r.amplitude;
     msg.pulse_energy_uj = r.pulse_energy_uj;
-    const int n = msg.encode(buf.data(), 0, static_cast<int>(buf.size()));
     const bool dropped = drop_every > 0 && msg.seq % drop_every == drop_every - 1;
-    if (n > 0 && !dropped) lcm.publish(oa_channel, buf.data(), static_cast<unsigned int>(n));
+    const ProbeFaultAction act = injector.Apply(now_us, &msg);
+    const int n = msg.encode(buf.data(), 0, static_cast<int>(buf.size()));
+    if (n > 0 && !dropped && act.send) lcm.publish(oa_channel, buf.data(), static_cast<unsigned int>(n));
+    if (n > 0 && !dropped && act.send_twice) lcm.publish(oa_channel, buf.data(), static_cast<unsigned int>(n));
     dropped_pulses += dropped ? 1 : 0;
     if (plant_model->watchdog_trips() > watchdog_reported) {
       watchdog_reported = plant_model->watchdog_trips();
-      std::printf("retherm-plant: watchdog: no AOM command for %.3g ms, laser off\n", laser.watchdog_ms);
+      std::printf("retherm-plant: watchdog: no AOM command for %.3g ms, laser off at %lld us\n", laser.watchdog_ms,
+                  static_cast<long long>(plant_model->last_watchdog_trip_us()));
       std::fflush(stdout);
     }
     next_ns += period_ns;
     if (stop_ns && now_ns >= stop_ns) g_stop.store(true);
   }
   receive.join();
+  if (fault.kind != ProbeFaultKind::kNone) {
+    std::printf("retherm-plant: injected %s: armed at %lld us, first injected sample at %lld us, %d samples\n",
+                inject.c_str(), static_cast<long long>(injector.armed_us()),
+                static_cast<long long>(injector.first_injected_us()), injector.injected());
+  }
   if (dropped_pulses > 0) {
     std::printf("retherm-plant: %lld probe pulses not published (--drop-every %lld)\n",
                 static_cast<long long>(dropped_pulses), static_cast<long long>(drop_every));

@@ -22,6 +22,7 @@ void SitePlant::AdvanceTo(std::int64_t now_us) noexcept {
       t_us_ = std::max(t_us_, expiry_us);
       power_mw_ = 0.0;
       ++watchdog_trips_;
+      last_trip_us_ = expiry_us;
     }
   }
   site_.Advance(power_mw_, (now_us - t_us_) * 1e-6);

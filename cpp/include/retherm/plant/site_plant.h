@@ -28,6 +28,8 @@ class SitePlant {
   double temperature_c() const { return site_.temperature_c(); }
   double power_mw() const { return power_mw_; }
   std::int64_t watchdog_trips() const { return watchdog_trips_; }
+  /// The instant the watchdog last switched the laser off, us (-1: never).
+  std::int64_t last_watchdog_trip_us() const { return last_trip_us_; }
   bool laser_on() const { return power_mw_ > 0.0; }
 
  private:
@@ -40,6 +42,7 @@ class SitePlant {
   std::int64_t t_us_ = -1;          // time the site is at
   std::int64_t last_command_us_ = -1;
   std::int64_t watchdog_trips_ = 0;
+  std::int64_t last_trip_us_ = -1;
 };
 
 }  // namespace retherm::plant

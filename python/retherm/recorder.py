@@ -1,0 +1,118 @@
+"""Record the traffic between engine and plant (OA samples, AOM commands,
+shot results) in a background thread, with the senders' own time stamps, to
+measure from outside what the processes did: when the last OA sample was
+published, when the laser was commanded off, whether anything was emitted
+after a fault.
+
+All engine and plant time stamps are CLOCK_MONOTONIC microseconds of this
+host, so times from the two processes compare directly.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+
+import lcm
+
+from retherm.aom_command_t import aom_command_t
+from retherm.oa_sample_t import oa_sample_t
+from retherm.shot_result_t import shot_result_t
+from retherm.transport import AOM_COMMAND, OA_SAMPLE, SHOT_RESULT, check_lcm_url
+
+STATE_FAULT = aom_command_t.STATE_FAULT
+
+
+@dataclass
+class Traffic:
+    """What was heard: (utime_us, seq, amplitude, pulse_energy_uj) per OA
+    sample; (utime_us, seq, source_id, power_mw, state) per AOM command;
+    shot results as decoded messages."""
+
+    oa: list = field(default_factory=list)
+    aom: list = field(default_factory=list)
+    results: list = field(default_factory=list)
+    undecodable: int = 0
+
+
+class TrafficRecorder:
+    """Listens on `url` until :meth:`stop`; use as a context manager."""
+
+    def __init__(self, url: str):
+        self.url = check_lcm_url(url)
+        self.traffic = Traffic()
+        self._lc = lcm.LCM(self.url)
+        self._lc.subscribe(OA_SAMPLE, self._on_oa)
+        self._lc.subscribe(AOM_COMMAND, self._on_aom)
+        self._lc.subscribe(SHOT_RESULT, self._on_result)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="traffic-recorder", daemon=True)
+        self._lock = threading.Lock()
+
+    def __enter__(self) -> TrafficRecorder:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(2.0)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self._lc.handle_timeout(50)
+
+    def _decode(self, cls, data):
+        try:
+            return cls.decode(data)
+        except Exception:  # noqa: BLE001 - foreign or corrupt traffic is counted, not fatal
+            self.traffic.undecodable += 1
+            return None
+
+    def _on_oa(self, _channel, data):
+        m = self._decode(oa_sample_t, data)
+        if m is not None:
+            with self._lock:
+                self.traffic.oa.append((m.utime, m.seq, m.amplitude, m.pulse_energy_uj))
+
+    def _on_aom(self, _channel, data):
+        m = self._decode(aom_command_t, data)
+        if m is not None:
+            with self._lock:
+                self.traffic.aom.append((m.utime, m.seq, m.source_id, m.power_mw, m.state))
+
+    def _on_result(self, _channel, data):
+        m = self._decode(shot_result_t, data)
+        if m is not None:
+            with self._lock:
+                self.traffic.results.append(m)
+
+    def snapshot(self) -> Traffic:
+        """A copy of what was heard so far."""
+        with self._lock:
+            t = self.traffic
+            return Traffic(list(t.oa), list(t.aom), list(t.results), t.undecodable)
+
+
+def first_off_after(traffic: Traffic, t_us: int, source_id: int | None = None):
+    """The first AOM command in state FAULT with 0 mW stamped at or after
+    `t_us` (of `source_id` if given), or None."""
+    for utime, _, src, power, state in traffic.aom:
+        if utime >= t_us and state == STATE_FAULT and power == 0.0 and (source_id is None or src == source_id):
+            return utime
+    return None
+
+
+def last_oa_before(traffic: Traffic, t_us: int):
+    """The time stamp of the last OA sample published before `t_us`, or None."""
+    before = [u for u, *_ in traffic.oa if u < t_us]
+    return max(before) if before else None
+
+
+def emitted_after(traffic: Traffic, t_us: int, source_id: int | None = None) -> float:
+    """The highest power commanded after `t_us` (0.0 if none)."""
+    return max((p for u, _, src, p, _ in traffic.aom if u > t_us and (source_id is None or src == source_id)),
+               default=0.0)
