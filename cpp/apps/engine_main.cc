@@ -109,6 +109,14 @@ void CopyReason(char* dst, std::size_t n, const char* src) {
   dst[len] = '\0';
 }
 
+/// `now_ns` minus a sender's microsecond stamp, in ns; a stamp that cannot
+/// be on this host's monotonic clock (overflow) gives INT64_MAX.
+std::int64_t SinceUsStampNs(std::int64_t now_ns, std::int64_t stamp_us) {
+  constexpr std::int64_t kLimitUs = std::numeric_limits<std::int64_t>::max() / 2000;
+  if (stamp_us <= -kLimitUs || stamp_us >= kLimitUs) return std::numeric_limits<std::int64_t>::max();
+  return now_ns - stamp_us * 1000;
+}
+
 retherm::shot_result_t ToMessage(const Outgoing& o) {
   retherm::shot_result_t m{};
   m.utime = o.utime;
@@ -180,6 +188,10 @@ class Receiver {
       : lcm_(lcm), config_(config), oa_(oa), bell_(bell), commands_(commands) {}
 
   void OnOa(const retherm::oa_sample_t* msg) {
+    if (!ProbeLock::PlausibleSeq(msg->seq)) {  // not a probe's pulse counter: dropped, counted
+      undecodable.fetch_add(1, std::memory_order_relaxed);
+      return;
+    }
     ReceivedSample r;
     r.receipt_ns = MonotonicNs();
     r.probe_us = msg->utime;
@@ -187,8 +199,8 @@ class Receiver {
     r.sample.amplitude = msg->amplitude;
     r.sample.pulse_energy_uj = msg->pulse_energy_uj;
     r.sample.receipt_us = r.receipt_ns / 1000;
-    const std::int64_t transit_us = r.sample.receipt_us - msg->utime;  // same host, same CLOCK_MONOTONIC
-    if (transit_us > -1000000 && transit_us < 1000000) transit.Add(transit_us * 1000);
+    const std::int64_t transit_ns = SinceUsStampNs(r.receipt_ns, msg->utime);  // same host, same CLOCK_MONOTONIC
+    if (transit_ns > -1000000000 && transit_ns < 1000000000) transit.Add(transit_ns);
     if (!oa_->Push(r)) ++oa_overflow;
     // Wake the control thread when this pulse makes a step due.
     if (ProbeLock::Rings(msg->seq, last_seq_, config_->calibration.average_window)) bell_->Ring();
@@ -595,14 +607,14 @@ int Run(int argc, char** argv) {
     run_timing->CountStep(trigger);
     if (in_shot) shot_timing->CountStep(trigger);
     for (int i = std::max(0, n - window); i < n; ++i) {
-      const std::int64_t age_ns = control_ns - taken[static_cast<size_t>(i)].probe_us * 1000;
+      const std::int64_t age_ns = SinceUsStampNs(control_ns, taken[static_cast<size_t>(i)].probe_us);
       if (age_ns <= -1000000000 || age_ns >= 1000000000) continue;  // not the engine's clock
       run_timing->AddSampleAge(age_ns);
       if (in_shot) shot_timing->AddSampleAge(age_ns);
     }
     if (lock.has_trigger_sample()) {
       const ReceivedSample& t = lock.trigger_sample();
-      const std::int64_t s2c_ns = publish_ns - t.probe_us * 1000;
+      const std::int64_t s2c_ns = SinceUsStampNs(publish_ns, t.probe_us);
       const std::int64_t a2c_ns = publish_ns - t.receipt_ns;
       if (s2c_ns > -1000000000 && s2c_ns < 1000000000) {
         run_timing->AddSampleToCommand(s2c_ns);

@@ -79,8 +79,8 @@ class CommandReceiver {
     }
     const retherm::aom_command_t* msg = &decoded;
     AomEvent e{MonotonicUs(), msg->drive_level, msg->source_id, msg->state};
-    const std::int64_t transit_us = e.t_us - msg->utime;  // same host, same CLOCK_MONOTONIC
-    if (transit_us > -1000000 && transit_us < 1000000) transit.Add(transit_us * 1000);
+    // Same host, same CLOCK_MONOTONIC; a stamp further than 1 s off is not comparable (and cannot overflow).
+    if (msg->utime > e.t_us - 1000000 && msg->utime < e.t_us + 1000000) transit.Add((e.t_us - msg->utime) * 1000);
     if (!q_->Push(e)) ++overflow;
     ++received;
   }

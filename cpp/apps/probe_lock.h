@@ -64,6 +64,12 @@ inline const char* ToString(StepTrigger t) {
 class ProbeLock {
  public:
   static constexpr int kCapacity = 64;
+  /// Pulse counters beyond this (285,000 years at 1 kHz) or negative are not a
+  /// probe's: such a sample is refused before it reaches the lock or the engine.
+  static constexpr std::int64_t kMaxSeq = std::int64_t{1} << 53;
+
+  /// Whether `seq` can be a probe's pulse counter.
+  static constexpr bool PlausibleSeq(std::int64_t seq) noexcept { return seq >= 0 && seq < kMaxSeq; }
 
   /// `window` pulses per period of `period_ns`; the backstop fires `slack_ns`
   /// after the expected arrival of a group's last pulse; free-running steps
@@ -94,6 +100,10 @@ class ProbeLock {
   /// Stage a received sample for the next step. When the stage is full the
   /// oldest sample is dropped (counted).
   void Add(const ReceivedSample& s) noexcept {
+    if (!PlausibleSeq(s.sample.seq)) {  // the caller refuses these; never trust it here
+      ++dropped_;
+      return;
+    }
     const std::int64_t g = Div(s.sample.seq, window_);
     if (!follow_probe_) {
       Stage(s);
@@ -106,6 +116,7 @@ class ProbeLock {
       Resync(g);
       have_sample_ = true;
       locked_ = false;
+      stale_ = count_;  // staged under the old numbering: they ride with the next step, trigger nothing
     } else if (empty_wait_ && g > next_group_) {
       // The group a backstop step found empty was lost, not late: the probe
       // has moved on; the deadline (already moved by that step) stays.
@@ -163,7 +174,7 @@ class ProbeLock {
     for (int i = 0; i < count_; ++i) {
       const ReceivedSample& s = stage_[(head_ + i) % kCapacity];
       const std::int64_t g = Div(s.sample.seq, window_);
-      if (g <= step_group) {
+      if (i < stale_ || g <= step_group) {
         out[n++] = s;
         own_group = own_group || g >= next_group_;
         if (trigger == StepTrigger::kSample && s.sample.seq == step_group * window_ + window_ - 1) {
@@ -176,6 +187,7 @@ class ProbeLock {
       }
     }
     count_ = kept;
+    stale_ = 0;
     if (trigger == StepTrigger::kClock && !own_group) {
       // Nothing of the group came: it is late or lost. Wait for it one (or,
       // after a stall, several) periods later under the same number.
@@ -219,6 +231,7 @@ class ProbeLock {
       head_ = (head_ + 1) % kCapacity;
       --count_;
       ++dropped_;
+      if (stale_ > 0) --stale_;
     }
     stage_[(head_ + count_) % kCapacity] = s;
     ++count_;
@@ -245,7 +258,7 @@ class ProbeLock {
   }
 
   void Scan(std::int64_t* complete, std::int64_t* later) const noexcept {
-    for (int i = 0; i < count_; ++i) {
+    for (int i = stale_; i < count_; ++i) {
       const std::int64_t seq = stage_[(head_ + i) % kCapacity].sample.seq;
       const std::int64_t g = Div(seq, window_);
       if (g < next_group_) continue;  // late sample of a stepped group: rides along
@@ -263,6 +276,7 @@ class ProbeLock {
   bool empty_wait_ = false;  // the last step was a backstop that found nothing of next_group_
   std::array<ReceivedSample, kCapacity> stage_{};
   int head_ = 0, count_ = 0;
+  int stale_ = 0;  // the first stale_ staged samples predate a resync
   ReceivedSample trigger_sample_{};
   bool has_trigger_sample_ = false;
   std::int64_t missed_ = 0, resyncs_ = 0, dropped_ = 0;

@@ -275,6 +275,28 @@ TEST(ProbeLockTest, ARestartedProbeIsFollowedFromItsNewPhase) {
   EXPECT_EQ(on_sample.back().at_ns, again.back().receipt_ns);
 }
 
+TEST(ProbeLockTest, ASampleWithAWildCounterDoesNotMoveTheDeadlineAway) {
+  // Found by fuzzing: one sample far ahead, then the probe's own counter
+  // again. The samples staged under the wild numbering must not set the
+  // group the lock waits for.
+  ProbeLock lock(3, kPeriodNs, 400000, 0);
+  Driver d(&lock);
+  d.Run(Pulses(0, 11, 0), Pulse(11, 0).receipt_ns);
+  ReceivedSample wild = Pulse(12, 0);
+  wild.sample.seq = 5373991;
+  lock.Add(wild);
+  std::vector<ReceivedSample> rest = Pulses(13, 59, 0);
+  d.Run(rest, rest.back().receipt_ns);
+  EXPECT_LT(lock.deadline_ns() - rest.back().receipt_ns, 2 * kPeriodNs);
+  EXPECT_EQ(lock.resyncs(), 2);
+  // Back on the probe: the last groups ran on their third pulse.
+  EXPECT_EQ(d.steps.back().trigger, StepTrigger::kSample);
+  EXPECT_EQ(d.steps.back().seqs.back(), 59);
+  EXPECT_FALSE(ProbeLock::PlausibleSeq(-1));
+  EXPECT_FALSE(ProbeLock::PlausibleSeq(ProbeLock::kMaxSeq));
+  EXPECT_TRUE(ProbeLock::PlausibleSeq(0));
+}
+
 TEST(ProbeLockTest, FollowsAProbeWhosePhaseDriftsLater) {
   // A probe clock 0.5 % slow: each group comes 5 us later than the last.
   ProbeLock lock(3, kPeriodNs, kSlackNs, 0);

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <cstdlib>
 #include <stdexcept>
 #include <string>
@@ -15,8 +16,13 @@
 #include "retherm/io/config_toml.h"
 
 namespace {
-void Require(bool ok) {
-  if (!ok) std::abort();
+// A broken invariant: say which, then abort (libFuzzer keeps the input).
+#define Require(ok) RequireAt((ok), #ok, __LINE__)
+void RequireAt(bool ok, const char* what, int line) {
+  if (!ok) {
+    std::fprintf(stderr, "invariant broken at line %d: %s\n", line, what);
+    std::abort();
+  }
 }
 }  // namespace
 

@@ -11,6 +11,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <vector>
@@ -36,8 +37,13 @@ using retherm::apps::ReceivedSample;
 using retherm::apps::StepTrigger;
 namespace engine = retherm::engine;
 
-void Require(bool ok) {
-  if (!ok) std::abort();
+// A broken invariant: say which, then abort (libFuzzer keeps the input).
+#define Require(ok) RequireAt((ok), #ok, __LINE__)
+void RequireAt(bool ok, const char* what, int line) {
+  if (!ok) {
+    std::fprintf(stderr, "invariant broken at line %d: %s\n", line, what);
+    std::abort();
+  }
 }
 
 struct Harness {
@@ -77,7 +83,7 @@ struct Harness {
     switch (channel % 6) {
       case 0: {
         retherm::oa_sample_t m{};
-        if (!Decode(&rb, &m)) return;
+        if (!Decode(&rb, &m) || !ProbeLock::PlausibleSeq(m.seq)) return;  // as the engine's receiver
         ReceivedSample r;
         r.receipt_ns = now_ns;
         r.probe_us = m.utime;
