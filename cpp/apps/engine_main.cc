@@ -54,7 +54,7 @@ struct StatusSnapshot {
   std::int64_t cycles = 0;
   double p50_us = 0, p99_us = 0, max_us = 0;
   std::int64_t overruns = 0;
-  std::int64_t oa_samples = 0, oa_lost = 0;
+  std::int64_t oa_samples = 0, oa_lost = 0, oa_duplicates = 0, oa_rejected = 0;
   std::int64_t foreign_commands = 0;
   std::int64_t undecodable = 0;
   std::int64_t source_id = 0;
@@ -172,6 +172,8 @@ retherm::engine_status_t ToMessage(const StatusSnapshot& s) {
   m.overruns = s.overruns;
   m.oa_samples = s.oa_samples;
   m.oa_lost = s.oa_lost;
+  m.oa_duplicates = s.oa_duplicates;
+  m.oa_rejected = s.oa_rejected;
   m.foreign_commands = s.foreign_commands;
   m.undecodable = s.undecodable;
   m.source_id = s.source_id;
@@ -506,6 +508,8 @@ int Run(int argc, char** argv) {
     s.overruns = lock.missed_periods();
     s.oa_samples = eng.oa_samples_received();
     s.oa_lost = eng.oa_samples_lost();
+    s.oa_duplicates = eng.oa_duplicates();
+    s.oa_rejected = eng.oa_samples_rejected();
     s.foreign_commands = rx.foreign_commands.load(std::memory_order_relaxed);
     s.undecodable = rx.undecodable.load(std::memory_order_relaxed);
     s.source_id = source_id;
@@ -527,6 +531,21 @@ int Run(int argc, char** argv) {
     }
   };
 
+  // The OA timeout is watched between steps too: the control thread also
+  // wakes at the instant it passes, and a silent probe turns the laser off
+  // then, not at the next step.
+  const std::int64_t oa_timeout_ns = std::llround(config.supervisor.oa_timeout_ms * 1e6);
+  std::int64_t last_arrival_ns = 0, shot_started_ns = 0;
+  auto publish_off_now = [&](engine::EngineState state) {
+    cmd.seq = seq++;
+    cmd.power_mw = 0.0;
+    cmd.drive_level = 0.0;
+    cmd.state = static_cast<int8_t>(state);
+    cmd.utime = MonotonicUs();
+    const int len = cmd.encode(buf.data(), 0, static_cast<int>(buf.size()));
+    if (len > 0) tx.publish(aom_channel, buf.data(), static_cast<unsigned int>(len));
+  };
+
   while (!g_stop.load()) {
     // Sleep until a step is due: the last pulse of the next millisecond's
     // group has arrived (the receive thread rings), or the backstop deadline.
@@ -534,10 +553,28 @@ int Run(int argc, char** argv) {
     while (true) {
       const std::uint32_t rung = bell.Peek();
       ReceivedSample r;
-      while (oa_queue->Pop(&r)) lock.Add(r);
-      trigger = lock.Due(MonotonicNs());
+      while (oa_queue->Pop(&r)) {
+        lock.Add(r);
+        last_arrival_ns = std::max(last_arrival_ns, r.receipt_ns);
+      }
+      const std::int64_t now_ns = MonotonicNs();
+      trigger = lock.Due(now_ns);
       if (trigger != StepTrigger::kNone || g_stop.load()) break;
-      bell.WaitUntil(rung, lock.deadline_ns());
+      std::int64_t wake_ns = lock.deadline_ns();
+      const engine::EngineState st = eng.state();
+      if (st == engine::EngineState::kCalibrating || st == engine::EngineState::kControlling) {
+        const std::int64_t timeout_at_ns = std::max(last_arrival_ns, shot_started_ns) + oa_timeout_ns + 1000;
+        if (now_ns >= timeout_at_ns) {
+          if (eng.CheckOaTimeout(now_ns / 1000, last_arrival_ns / 1000)) {
+            publish_off_now(eng.state());  // the laser off now; the next step reports the shot's end
+            push_status(now_ns / 1000);
+            continue;
+          }
+        } else {
+          wake_ns = std::min(wake_ns, timeout_at_ns);
+        }
+      }
+      bell.WaitUntil(rung, wake_ns);
     }
     if (trigger == StepTrigger::kNone) break;
     const std::int64_t woke_ns = MonotonicNs();
@@ -632,6 +669,7 @@ int Run(int argc, char** argv) {
       }
       if (eng.StartShot(request, now_us)) {
         shot_timing->Reset();
+        shot_started_ns = woke_ns;
       } else {
         reject_busy(request, now_us);
       }

@@ -138,8 +138,13 @@ class ProbeLock {
     return now_ns >= deadline_ns() ? StepTrigger::kClock : StepTrigger::kNone;
   }
 
-  /// The backstop deadline of the next step, ns.
-  std::int64_t deadline_ns() const noexcept { return Expected(next_group_) + slack_ns_; }
+  /// The backstop deadline of the next step, ns: the expected arrival of the
+  /// group's last pulse plus the slack, and never later than one period plus
+  /// the slack after the previous step, whatever the probe claimed.
+  std::int64_t deadline_ns() const noexcept {
+    const std::int64_t locked = Expected(next_group_) + slack_ns_;
+    return last_step_ns_ == kNoGroup ? locked : std::min(locked, last_step_ns_ + period_ns_ + slack_ns_);
+  }
 
   /// Take the samples of the step that `trigger` (from Due()) made due, in
   /// arrival order, into `out` (room for kCapacity); returns how many. Moves
@@ -161,6 +166,7 @@ class ProbeLock {
       late_periods = (now_ns - deadline_ns()) / period_ns_;
     }
     has_trigger_sample_ = false;
+    last_step_ns_ = now_ns;
     if (!follow_probe_) {
       for (int i = 0; i < count_; ++i) out[i] = stage_[(head_ + i) % kCapacity];
       const int n = count_;
@@ -277,6 +283,7 @@ class ProbeLock {
   std::array<ReceivedSample, kCapacity> stage_{};
   int head_ = 0, count_ = 0;
   int stale_ = 0;  // the first stale_ staged samples predate a resync
+  std::int64_t last_step_ns_ = kNoGroup;  // when the previous step was taken
   ReceivedSample trigger_sample_{};
   bool has_trigger_sample_ = false;
   std::int64_t missed_ = 0, resyncs_ = 0, dropped_ = 0;

@@ -195,9 +195,20 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
   c.aom.power_full_drive_mw = r.Number(aom, "aom", "power_full_drive_mw");
 
   const toml::table& sup = r.Section("supervisor");
-  r.OnlyKeys(sup, "supervisor", {"oa_timeout_ms", "step_gap_max_ms"});
+  r.OnlyKeys(sup, "supervisor", {"oa_timeout_ms", "step_gap_max_ms", "max_rate_c_per_ms", "plausibility_margin_c",
+                                  "implausible_fault_count"});
   c.supervisor.oa_timeout_ms = r.Number(sup, "supervisor", "oa_timeout_ms");
   c.supervisor.step_gap_max_ms = r.Number(sup, "supervisor", "step_gap_max_ms");
+  // The plausibility fields are optional (their defaults are the physics of the band).
+  if (sup.contains("max_rate_c_per_ms")) {
+    c.supervisor.max_rate_c_per_ms = r.Number(sup, "supervisor", "max_rate_c_per_ms");
+  }
+  if (sup.contains("plausibility_margin_c")) {
+    c.supervisor.plausibility_margin_c = r.Number(sup, "supervisor", "plausibility_margin_c");
+  }
+  if (sup.contains("implausible_fault_count")) {
+    c.supervisor.implausible_fault_count = r.Integer(sup, "supervisor", "implausible_fault_count");
+  }
 
   if (const toml::node* prov = root.get("provenance")) {
     if (!prov->is_table()) r.Fail("[provenance] must be a table");
@@ -252,7 +263,10 @@ std::string ToToml(const EngineConfig& c) {
     << "\naverage_window = " << c.calibration.average_window << "\n\n";
   s << "[aom]\ncurve = \"sin2\"\npower_full_drive_mw = " << Fmt(c.aom.power_full_drive_mw) << "\n\n";
   s << "[supervisor]\noa_timeout_ms = " << Fmt(c.supervisor.oa_timeout_ms)
-    << "\nstep_gap_max_ms = " << Fmt(c.supervisor.step_gap_max_ms) << "\n";
+    << "\nstep_gap_max_ms = " << Fmt(c.supervisor.step_gap_max_ms)
+    << "\nmax_rate_c_per_ms = " << Fmt(c.supervisor.max_rate_c_per_ms)
+    << "\nplausibility_margin_c = " << Fmt(c.supervisor.plausibility_margin_c)
+    << "\nimplausible_fault_count = " << c.supervisor.implausible_fault_count << "\n";
   if (!c.provenance.empty()) s << "\n" << c.provenance << "\n";
   return s.str();
 }
@@ -280,7 +294,9 @@ std::string Describe(const EngineConfig& c) {
     << " samples per step\n";
   s << "  aom         : P = " << c.aom.power_full_drive_mw << " mW * sin^2(pi/2 v)\n";
   s << "  supervisor  : OA timeout " << c.supervisor.oa_timeout_ms << " ms, step gap <= "
-    << c.supervisor.step_gap_max_ms << " ms\n";
+    << c.supervisor.step_gap_max_ms << " ms; a sample changing faster than " << c.supervisor.max_rate_c_per_ms
+    << " degC/ms + " << c.supervisor.plausibility_margin_c << " degC is rejected, "
+    << c.supervisor.implausible_fault_count << " in 10 ms is a fault\n";
   if (!c.provenance.empty()) s << "  provenance  :\n" << c.provenance << "\n";
   return s.str();
 }

@@ -64,6 +64,10 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   metrics_.Begin(r.aim_c, config_.ts_s);
 
   pending_count_ = 0;  // samples from before the request are not used
+  reference_c_ = r.start_temperature_c;
+  reference_seq_ = -1;
+  rejected_count_ = 0;
+  implausible_ = false;
   sequence_ok_ = true;
   last_seq_ = -1;      // a probe restarted between shots counts from anew
   armed_us_ = now_us;
@@ -84,6 +88,10 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
 
 void Engine::PushOaSample(const oa::OaSample& sample) noexcept {
   ++oa_received_;
+  if (last_seq_ >= 0 && sample.seq == last_seq_) {  // the same pulse again: dropped, counted
+    ++oa_duplicates_;
+    return;
+  }
   if (last_seq_ >= 0 && sample.seq > last_seq_ + 1) oa_lost_ += sample.seq - last_seq_ - 1;
   if (last_seq_ >= 0 && sample.seq <= last_seq_ && sequence_ok_) {  // judged by Step() if a shot is active
     sequence_ok_ = false;
@@ -105,13 +113,56 @@ void Engine::ConvertPending(double* max_c, bool* finite) noexcept {
   for (int i = 0; i < pending_count_; ++i) {
     const oa::OaSample& s = pending_[(pending_head_ + i) % kPendingCapacity];
     const double t = calibration_.TemperatureC(s);
-    if (!std::isfinite(t)) {
+    // A negative pressure amplitude or a pulse energy <= 0 is an invalid
+    // sample, as a non-finite one is. An amplitude of 0 (the probe saw no
+    // signal) is a value, impossible for heated tissue: the plausibility check
+    // rejects it.
+    if (!std::isfinite(t) || !(s.amplitude >= 0.0) || !(s.pulse_energy_uj > 0.0)) {
       *finite = false;
       continue;
     }
+    if (!Plausible(t, s.seq)) continue;  // rejected before the controller sees it
     *max_c = std::max(*max_c, t);
     averager_.Add(t);
   }
+}
+
+bool Engine::Plausible(double t_c, std::int64_t seq) noexcept {
+  const SupervisorConfig& sc = config_.supervisor;
+  const double start_c = record_.request.start_temperature_c;
+  const double pulse_ms = config_.ts_s * 1e3 / config_.calibration.average_window;
+  const double dt_ms = reference_seq_ >= 0 && seq > reference_seq_
+                           ? static_cast<double>(std::min<std::int64_t>(seq - reference_seq_, 1000000)) * pulse_ms
+                           : pulse_ms;
+  const bool ok = std::fabs(t_c - reference_c_) <= sc.max_rate_c_per_ms * dt_ms + sc.plausibility_margin_c &&
+                  t_c >= start_c - sc.plausibility_margin_c;
+  if (ok) {
+    reference_c_ = t_c;
+    reference_seq_ = seq;
+    return true;
+  }
+  ++oa_rejected_;
+  rejected_seq_[static_cast<size_t>(rejected_count_ % kRejectRing)] = seq;
+  ++rejected_count_;
+  // implausible_fault_count rejections whose pulses span at most 10 ms.
+  const int n = std::min(sc.implausible_fault_count, kRejectRing);
+  if (rejected_count_ >= n) {
+    const std::int64_t oldest = rejected_seq_[static_cast<size_t>((rejected_count_ - n) % kRejectRing)];
+    if (static_cast<double>(seq - oldest) * pulse_ms <= 10.0) implausible_ = true;
+  }
+  return false;
+}
+
+bool Engine::CheckOaTimeout(std::int64_t now_us, std::int64_t last_arrival_us) noexcept {
+  if (state_ != EngineState::kCalibrating && state_ != EngineState::kControlling) return false;
+  const std::int64_t since = now_us - std::max({last_sample_us_, last_arrival_us, armed_us_});
+  const std::int64_t limit_us = static_cast<std::int64_t>(config_.supervisor.oa_timeout_ms * 1e3);
+  if (since <= limit_us) return false;
+  char reason[96];
+  std::snprintf(reason, sizeof reason, "no OA sample for %.3f ms (limit %.3f ms)", since * 1e-3,
+                config_.supervisor.oa_timeout_ms);
+  LatchFault(Fault::kOaTimeout, reason);
+  return true;
 }
 
 StepOutput Engine::Off(double temperature_c) const noexcept {
@@ -271,6 +322,8 @@ StepOutput Engine::StepImpl(std::int64_t now_us) noexcept {
   in.values_finite = finite && std::isfinite(m.temperature_c);
   in.max_sample_temperature_c = max_c;
   in.check_temperature = true;
+  in.implausible = implausible_;
+  in.implausible_count = config_.supervisor.implausible_fault_count;
 
   // The last step (planned time elapsed) is supervised like every other; it
   // irradiates no more, so it does not add to the irradiation time.

@@ -35,6 +35,9 @@ void CalibrationConfig::Validate() const {
 void SupervisorConfig::Validate() const {
   RequireRange("supervisor.oa_timeout_ms", oa_timeout_ms, 0.1, 100.0);
   RequireRange("supervisor.step_gap_max_ms", step_gap_max_ms, 1.0, 1000.0);
+  RequireRange("supervisor.max_rate_c_per_ms", max_rate_c_per_ms, 0.1, 1000.0);
+  RequireRange("supervisor.plausibility_margin_c", plausibility_margin_c, 0.1, 100.0);
+  RequireRange("supervisor.implausible_fault_count", implausible_fault_count, 1, 1000);
 }
 
 void EngineConfig::Validate() {

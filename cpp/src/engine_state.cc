@@ -25,6 +25,7 @@ const char* ToString(Fault fault) {
     case Fault::kAborted: return "aborted";
     case Fault::kOaSequence: return "oa_sequence";
     case Fault::kForeignCommand: return "foreign_command";
+    case Fault::kImplausibleSample: return "implausible_sample";
   }
   return "unknown";
 }

@@ -15,6 +15,12 @@ Fault Supervisor::Check(const SupervisorInput& in) noexcept {
     std::snprintf(reason_, sizeof reason_, "invalid OA sample or value (non-finite, or pulse energy <= 0)");
     return Fault::kNonFinite;
   }
+  if (in.implausible) {
+    std::snprintf(reason_, sizeof reason_,
+                  "%d OA samples within 10 ms impossible for tissue (changing faster than physics allows, or "
+                  "colder than the start): the probe cannot be trusted", in.implausible_count);
+    return Fault::kImplausibleSample;
+  }
   if (in.check_temperature && in.max_sample_temperature_c > limits_.temperature_max_c) {
     std::snprintf(reason_, sizeof reason_, "measured temperature %.2f degC above the hard limit %.2f degC",
                   in.max_sample_temperature_c, limits_.temperature_max_c);

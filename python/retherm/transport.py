@@ -44,6 +44,7 @@ FAULT_NAMES = {
     7: "aborted",
     8: "oa_sequence",
     9: "foreign_command",
+    10: "implausible_sample",
 }
 
 _UDPM = re.compile(r"^udpm://239\.255\.(\d{1,3})\.(\d{1,3}):(\d{1,5})\?(.*)$")

@@ -269,7 +269,9 @@ TEST(ProbeLockTest, ARestartedProbeIsFollowedFromItsNewPhase) {
   d.Run(again, t1 + 100 * kPeriodNs + 500000);
   EXPECT_EQ(lock.resyncs(), 1);
   const std::vector<Step> on_sample = StepsOn(d.steps, StepTrigger::kSample);
-  ASSERT_EQ(on_sample.size(), 100u);
+  // The backstop may take the first group of the new probe (it is never more
+  // than a period after the previous step); every later one is on its pulse.
+  ASSERT_GE(on_sample.size(), 99u);
   // Locked again: the last steps run on the third pulse of the new probe.
   EXPECT_EQ(on_sample.back().seqs.back(), 299);
   EXPECT_EQ(on_sample.back().at_ns, again.back().receipt_ns);
@@ -288,6 +290,12 @@ TEST(ProbeLockTest, ASampleWithAWildCounterDoesNotMoveTheDeadlineAway) {
   std::vector<ReceivedSample> rest = Pulses(13, 59, 0);
   d.Run(rest, rest.back().receipt_ns);
   EXPECT_LT(lock.deadline_ns() - rest.back().receipt_ns, 2 * kPeriodNs);
+  // Whatever the probe claims, the backstop is never more than a period (plus
+  // the slack) after the previous step.
+  ReceivedSample far = Pulse(60, 0);
+  far.sample.seq = 60 + 3 * 900;  // 900 groups ahead: no resync
+  lock.Add(far);
+  EXPECT_LE(lock.deadline_ns(), d.steps.back().at_ns + kPeriodNs + 400000);
   EXPECT_EQ(lock.resyncs(), 2);
   // Back on the probe: the last groups ran on their third pulse.
   EXPECT_EQ(d.steps.back().trigger, StepTrigger::kSample);

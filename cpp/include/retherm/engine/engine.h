@@ -77,8 +77,19 @@ class Engine {
   /// if the request is unusable or the engine is not IDLE or DONE.
   [[nodiscard]] bool StartShot(const ShotRequest& request, std::int64_t now_us) noexcept;
 
-  /// Queue one received OA sample for the next Step().
+  /// Queue one received OA sample for the next Step(). A sample whose
+  /// sequence number repeats the previous one is a duplicate: dropped and
+  /// counted; one that goes back is judged by the next Step() (a fault while
+  /// a shot is active).
   void PushOaSample(const oa::OaSample& sample) noexcept;
+
+  /// Between steps: latches the OA timeout the moment it passes, without a
+  /// control step, when no sample has arrived for longer than
+  /// supervisor.oa_timeout_ms (counted from the newest of the samples pushed,
+  /// `last_arrival_us` (a sample received but not yet pushed) and the shot's
+  /// start). Returns true when it latched the fault now; the caller then
+  /// commands the laser off at once. The next Step() reports the shot's end.
+  [[nodiscard]] bool CheckOaTimeout(std::int64_t now_us, std::int64_t last_arrival_us) noexcept;
 
   /// One control period at time `now_us`.
   [[nodiscard]] StepOutput Step(std::int64_t now_us) noexcept;
@@ -104,6 +115,10 @@ class Engine {
   std::int64_t oa_samples_received() const { return oa_received_; }
   std::int64_t oa_samples_lost() const { return oa_lost_; }
   std::int64_t oa_samples_dropped() const { return oa_dropped_; }
+  /// Samples dropped because their sequence number repeated the previous one.
+  std::int64_t oa_duplicates() const { return oa_duplicates_; }
+  /// Samples rejected as impossible for tissue before they reached the controller.
+  std::int64_t oa_samples_rejected() const { return oa_rejected_; }
 
  private:
   StepOutput StepImpl(std::int64_t now_us) noexcept;
@@ -142,7 +157,18 @@ class Engine {
   bool sequence_ok_ = true;        // OA seq only went up since the shot started
   std::int64_t sequence_from_ = 0, sequence_to_ = 0;
   bool ended_reported_ = true;     // the end of the last shot was reported by a Step()
-  std::int64_t oa_received_ = 0, oa_lost_ = 0, oa_dropped_ = 0;
+  std::int64_t oa_received_ = 0, oa_lost_ = 0, oa_dropped_ = 0, oa_duplicates_ = 0, oa_rejected_ = 0;
+  // Plausibility: the last accepted temperature and its pulse counter, and the
+  // counters of the latest rejections (a ring of implausible_fault_count).
+  double reference_c_ = 0.0;
+  std::int64_t reference_seq_ = -1;
+  static constexpr int kRejectRing = 16;
+  std::array<std::int64_t, kRejectRing> rejected_seq_{};
+  int rejected_count_ = 0;
+  bool implausible_ = false;       // too many rejections: judged by Step()
+  /// Whether temperature `t_c` of pulse `seq` is possible for tissue given
+  /// the last accepted one; updates the reference when it is.
+  bool Plausible(double t_c, std::int64_t seq) noexcept;
 };
 
 }  // namespace retherm::engine

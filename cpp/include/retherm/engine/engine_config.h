@@ -40,6 +40,14 @@ struct CalibrationConfig {
 struct SupervisorConfig {
   double oa_timeout_ms = 2.0;   ///< no OA sample for longer than this: fault
   double step_gap_max_ms = 5.0; ///< control steps further apart than this: fault
+  /// Plausibility of each OA temperature against the last accepted one, dt
+  /// (from the pulse counters) apart: |T - T_ref| <= rate * dt + margin, and
+  /// T >= T_start - margin while heated. At 120 mW the fastest site of the
+  /// band heats by ~11 degC/ms; the margin covers the probe's noise.
+  double max_rate_c_per_ms = 12.0;
+  double plausibility_margin_c = 4.0;
+  /// This many rejected samples within 10 ms is a fault (a probe that lies).
+  int implausible_fault_count = 3;
   void Validate() const;
 };
 

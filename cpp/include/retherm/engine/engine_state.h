@@ -25,6 +25,7 @@ enum class Fault : std::int16_t {
   kAborted = 7,           ///< operator abort (or the engine stopped)
   kOaSequence = 8,        ///< OA sequence number repeated or went back (two probes, or a restarted one)
   kForeignCommand = 9,    ///< another engine commands the laser on the same transport
+  kImplausibleSample = 10,///< OA samples impossible for tissue, repeatedly (a probe that lies)
 };
 
 const char* ToString(EngineState state);

@@ -21,6 +21,8 @@ struct SupervisorInput {
   bool sequence_ok = true;              ///< OA sequence numbers only went up since the shot started
   std::int64_t sequence_from = 0;       ///< if not: the sequence number before ...
   std::int64_t sequence_to = 0;         ///< ... and the one after
+  bool implausible = false;             ///< implausible_count samples impossible for tissue within 10 ms
+  int implausible_count = 0;            ///< (for the reason)
 };
 
 /// The safety supervisor: decides whether a step of an active shot is a
@@ -31,7 +33,8 @@ class Supervisor {
   Supervisor(const SupervisorConfig& supervisor, const LimitsConfig& limits);
 
   /// Fault::kNone, or the first fault found (in the order: non-finite,
-  /// over-temperature, OA sequence, OA timeout, step gap, irradiation time).
+  /// implausible samples, over-temperature, OA sequence, OA timeout, step
+  /// gap, irradiation time).
   [[nodiscard]] Fault Check(const SupervisorInput& input) noexcept;
 
   /// Readable reason of the last fault Check() returned.
