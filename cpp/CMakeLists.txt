@@ -8,6 +8,7 @@ add_library(retherm_core STATIC
   src/engine_state.cc
   src/grueneisen.cc
   src/laser.cc
+  src/model_based.cc
   src/oa_averager.cc
   src/oa_calibration.cc
   src/oa_probe.cc

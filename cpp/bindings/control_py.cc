@@ -2,6 +2,7 @@
 
 #include "bindings.h"
 #include "retherm/control/discrete_filter.h"
+#include "retherm/control/model_based.h"
 #include "retherm/control/pid.h"
 
 namespace retherm::bindings {
@@ -45,9 +46,67 @@ void DefineControl(py::module_& m) {
       .def(py::init<const PidConfig&>(), py::arg("config"))
       .def("Reset", &Pid::Reset)
       .def("Step", &Pid::Step, py::arg("error_c"))
+      .def("Preset", &Pid::Preset, py::arg("u_mw"), py::arg("error_c"))
       .def("config", &Pid::config)
       .def("integral_mw", &Pid::integral_mw)
       .def("previous_error_c", &Pid::previous_error_c);
+
+  py::class_<ModelBasedConfig>(m, "ModelBasedConfig",
+                               "Parameters of the model-based controller (see retherm/control/model_based.h).")
+      .def(py::init<>())
+      .def_readwrite("tau_min_ms", &ModelBasedConfig::tau_min_ms)
+      .def_readwrite("tau_max_ms", &ModelBasedConfig::tau_max_ms)
+      .def_readwrite("kappa_min_c_per_mw", &ModelBasedConfig::kappa_min_c_per_mw)
+      .def_readwrite("kappa_max_c_per_mw", &ModelBasedConfig::kappa_max_c_per_mw)
+      .def_readwrite("slope_c_per_mw_s", &ModelBasedConfig::slope_c_per_mw_s)
+      .def_readwrite("intercept_c_per_mw", &ModelBasedConfig::intercept_c_per_mw)
+      .def_readwrite("band_c_per_mw", &ModelBasedConfig::band_c_per_mw)
+      .def_readwrite("margin_rel", &ModelBasedConfig::margin_rel)
+      .def_readwrite("n_tau", &ModelBasedConfig::n_tau)
+      .def_readwrite("noise_c", &ModelBasedConfig::noise_c)
+      .def_readwrite("noise_max_c", &ModelBasedConfig::noise_max_c)
+      .def_readwrite("memory_ms", &ModelBasedConfig::memory_ms)
+      .def_readwrite("plausibility", &ModelBasedConfig::plausibility)
+      .def_readwrite("overshoot_margin_rel", &ModelBasedConfig::overshoot_margin_rel)
+      .def_readwrite("overshoot_margin_c", &ModelBasedConfig::overshoot_margin_c)
+      .def_readwrite("trim_time_ms", &ModelBasedConfig::trim_time_ms)
+      .def_readwrite("offset_max_rel", &ModelBasedConfig::offset_max_rel)
+      .def_readwrite("ts_s", &ModelBasedConfig::ts_s)
+      .def_readwrite("oa_per_step", &ModelBasedConfig::oa_per_step)
+      .def_readwrite("power_max_mw", &ModelBasedConfig::power_max_mw)
+      .def("Validate", &ModelBasedConfig::Validate);
+  py::class_<ModelBasedOutput>(m, "ModelBasedOutput")
+      .def(py::init<>())
+      .def_readonly("u_mw", &ModelBasedOutput::u_mw)
+      .def_readonly("track_mw", &ModelBasedOutput::track_mw)
+      .def_readonly("safe_mw", &ModelBasedOutput::safe_mw)
+      .def_readonly("tau_ms", &ModelBasedOutput::tau_ms)
+      .def_readonly("kappa_c_per_mw", &ModelBasedOutput::kappa_c_per_mw)
+      .def_readonly("offset_c", &ModelBasedOutput::offset_c)
+      .def_readonly("cost_min", &ModelBasedOutput::cost_min)
+      .def_readonly("plausible", &ModelBasedOutput::plausible)
+      .def_readonly("holding", &ModelBasedOutput::holding)
+      .def_readonly("explained", &ModelBasedOutput::explained);
+  py::enum_<ModelBasedVerdict>(m, "ModelBasedVerdict")
+      .value("kExplained", ModelBasedVerdict::kExplained)
+      .value("kNoCandidate", ModelBasedVerdict::kNoCandidate)
+      .value("kOffsetTooLarge", ModelBasedVerdict::kOffsetTooLarge)
+      .value("kNonFinite", ModelBasedVerdict::kNonFinite);
+  py::class_<ModelBasedController>(m, "ModelBasedController", "The multiple-model controller of one site.")
+      .def(py::init<const ModelBasedConfig&>(), py::arg("config"))
+      .def("Begin", &ModelBasedController::Begin, py::arg("rise_c"))
+      .def("Step", &ModelBasedController::Step, py::arg("measured_rise_c"))
+      .def("config", &ModelBasedController::config)
+      .def("candidates", &ModelBasedController::candidates)
+      .def("candidate_tau_ms", &ModelBasedController::candidate_tau_ms, py::arg("i"))
+      .def("candidate_kappa_c_per_mw", &ModelBasedController::candidate_kappa_c_per_mw, py::arg("i"))
+      .def("candidate_cost", &ModelBasedController::candidate_cost, py::arg("i"))
+      .def("candidate_rise_c", &ModelBasedController::candidate_rise_c, py::arg("i"))
+      .def("candidate_weight", &ModelBasedController::candidate_weight, py::arg("i"))
+      .def("verdict", &ModelBasedController::verdict)
+      .def("steps", &ModelBasedController::steps)
+      .def("offset_c", &ModelBasedController::offset_c)
+      .def("last", &ModelBasedController::last);
 
   py::class_<DiscreteFilter>(m, "DiscreteFilter", "SISO discrete transfer function in z (descending powers).")
       .def(py::init<>())

@@ -67,6 +67,14 @@ void DefineEngine(py::module_& m) {
       .value("kOaSequence", Fault::kOaSequence)
       .value("kForeignCommand", Fault::kForeignCommand);
 
+  py::enum_<ControllerType>(m, "ControllerType")
+      .value("kPid", ControllerType::kPid)
+      .value("kModelBased", ControllerType::kModelBased);
+  py::enum_<ControllerUsed>(m, "ControllerUsed")
+      .value("kPid", ControllerUsed::kPid)
+      .value("kModelBased", ControllerUsed::kModelBased)
+      .value("kModelBasedThenPid", ControllerUsed::kModelBasedThenPid);
+
   py::class_<PrefilterConfig>(m, "PrefilterConfig")
       .def(py::init<>())
       .def_readwrite("num", &PrefilterConfig::num)
@@ -94,7 +102,9 @@ void DefineEngine(py::module_& m) {
   py::class_<EngineConfig>(m, "EngineConfig", "The whole engine configuration.")
       .def(py::init<>())
       .def_readwrite("ts_s", &EngineConfig::ts_s)
+      .def_readwrite("controller_type", &EngineConfig::controller_type)
       .def_readwrite("pid", &EngineConfig::pid)
+      .def_readwrite("model_based", &EngineConfig::model_based)
       .def_readwrite("prefilter", &EngineConfig::prefilter)
       .def_readwrite("limits", &EngineConfig::limits)
       .def_readwrite("calibration", &EngineConfig::calibration)
@@ -173,7 +183,13 @@ void DefineEngine(py::module_& m) {
       .def_readonly("trace_truncated", &ShotRecord::trace_truncated)
       .def_readonly("ended", &ShotRecord::ended)
       .def_readonly("calibration_scale", &ShotRecord::calibration_scale)
-      .def_readonly("calibration_spread", &ShotRecord::calibration_spread);
+      .def_readonly("calibration_spread", &ShotRecord::calibration_spread)
+      .def_readonly("controller_used", &ShotRecord::controller_used)
+      .def_readonly("fallback_ms", &ShotRecord::fallback_ms)
+      .def_property_readonly("controller_reason",
+                             [](const ShotRecord& r) { return std::string(r.controller_reason.data()); })
+      .def_readonly("estimated_tau_ms", &ShotRecord::estimated_tau_ms)
+      .def_readonly("estimated_kappa_c_per_mw", &ShotRecord::estimated_kappa_c_per_mw);
 
   py::class_<Engine>(m, "Engine", "The 1 kHz closed-loop engine, driven by the caller's clock.")
       .def(py::init<const EngineConfig&>(), py::arg("config"))

@@ -14,7 +14,13 @@ void DefineSim(py::module_& m) {
       .def_readwrite("idle_ms_before", &ShotSimulationOptions::idle_ms_before)
       .def_readwrite("extra_ms_after", &ShotSimulationOptions::extra_ms_after)
       .def_readwrite("drop_pulse", &ShotSimulationOptions::drop_pulse)
-      .def_readwrite("stop_pulses_at", &ShotSimulationOptions::stop_pulses_at);
+      .def_readwrite("stop_pulses_at", &ShotSimulationOptions::stop_pulses_at)
+      .def_readwrite("calibration_noise_free", &ShotSimulationOptions::calibration_noise_free)
+      .def_readwrite("slow_mode_fraction", &ShotSimulationOptions::slow_mode_fraction)
+      .def_readwrite("slow_mode_tau_factor", &ShotSimulationOptions::slow_mode_tau_factor)
+      .def_readwrite("power_scale", &ShotSimulationOptions::power_scale)
+      .def_readwrite("kappa_drift_rel", &ShotSimulationOptions::kappa_drift_rel)
+      .def_readwrite("probe_gain", &ShotSimulationOptions::probe_gain);
   py::class_<ShotSimulationResult>(m, "ShotSimulationResult")
       .def_readonly("record", &ShotSimulationResult::record)
       .def_property_readonly("t_ms", [](const ShotSimulationResult& r) { return py::array(py::cast(r.t_ms)); })
@@ -48,6 +54,30 @@ void DefineSim(py::module_& m) {
       "t_ratio_pct, peak_power_mw, fault] of the measured temperature, then [t_rise_ms, overshoot_pct,\n"
       "t_ratio_pct, t95_ms] of the true temperature at the control instants (t95_ms: first instant at 95 %\n"
       "of the rise, inf if never).");
+  m.def(
+      "SimulateShotBatch",
+      [](const engine::EngineConfig& config, const std::vector<double>& tau_ms,
+         const std::vector<double>& kappa_c_per_mw, const std::vector<double>& aim_c,
+         const std::vector<std::uint64_t>& seed, double noise_c, double duration_ms,
+         const ShotSimulationOptions& options) {
+        std::vector<std::array<double, kNumShotBatchColumns>> rows;
+        {
+          py::gil_scoped_release release;
+          rows = SimulateShotBatch(config, tau_ms, kappa_c_per_mw, aim_c, seed, noise_c, duration_ms, options);
+        }
+        py::array_t<double> out({static_cast<py::ssize_t>(rows.size()), static_cast<py::ssize_t>(kNumShotBatchColumns)});
+        auto o = out.mutable_unchecked<2>();
+        for (size_t i = 0; i < rows.size(); ++i)
+          for (int j = 0; j < kNumShotBatchColumns; ++j) o(i, j) = rows[i][j];
+        return out;
+      },
+      py::arg("config"), py::arg("tau_ms"), py::arg("kappa_c_per_mw"), py::arg("aim_c"), py::arg("seed"),
+      py::arg("noise_c"), py::arg("duration_ms"), py::arg_v("options", ShotSimulationOptions{}, "ShotSimulationOptions()"),
+      "Many shots through SimulateShot (noise, options), one row per shot; columns SHOT_BATCH_COLUMNS.");
+  m.attr("SHOT_BATCH_COLUMNS") = py::make_tuple(
+      "t99_ms", "peak_over_c", "ratio_after_t99_pct", "true_overshoot_pct", "true_t_ratio_pct", "t_rise_ms",
+      "overshoot_pct", "t_ratio_pct", "peak_power_mw", "above_limit", "fault", "controller_used", "fallback_ms",
+      "estimated_tau_ms", "estimated_kappa");
   m.attr("SHOT_METRICS_COLUMNS") = py::make_tuple("t_rise_ms", "overshoot_pct", "t_ratio_pct", "peak_power_mw",
                                                   "fault", "true_t_rise_ms", "true_overshoot_pct",
                                                   "true_t_ratio_pct", "true_t95_ms");

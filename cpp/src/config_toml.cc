@@ -126,11 +126,11 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
   }
   Reader r(root, source);
   for (const auto& [k, v] : root) {
-    static const std::set<std::string> kSections{"controller", "pid",        "prefilter", "limits",
-                                                 "calibration", "aom",       "supervisor", "provenance"};
+    static const std::set<std::string> kSections{"controller", "pid",        "prefilter",  "limits",     "calibration",
+                                                 "aom",        "supervisor", "model_based", "provenance"};
     if (!kSections.count(std::string(k.str()))) {
       r.Fail("unknown section [" + std::string(k.str()) +
-             "] (allowed: controller, pid, prefilter, limits, calibration, aom, supervisor, provenance)");
+             "] (allowed: controller, pid, prefilter, limits, calibration, aom, supervisor, model_based, provenance)");
     }
   }
   EngineConfig c;
@@ -140,7 +140,37 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
   r.OnlyKeys(ctl, "controller", {"ts_s", "type"});
   c.ts_s = r.Number(ctl, "controller", "ts_s");
   const std::string type = r.String(ctl, "controller", "type");
-  if (type != "pid") r.Fail("controller.type = \"" + type + "\" is invalid: must be one of pid");
+  c.controller_type = ParseEnum<engine::ControllerType>(
+      r, "controller.type", type,
+      {{"pid", engine::ControllerType::kPid}, {"model_based", engine::ControllerType::kModelBased}});
+  if (c.controller_type == engine::ControllerType::kModelBased) {
+    const toml::table& mb = r.Section("model_based");
+    r.OnlyKeys(mb, "model_based",
+               {"tau_min_ms", "tau_max_ms", "kappa_min_c_per_mw", "kappa_max_c_per_mw", "slope_c_per_mw_s",
+                "intercept_c_per_mw", "band_c_per_mw", "margin_rel", "n_tau", "noise_c", "noise_max_c",
+                "memory_ms", "plausibility", "overshoot_margin_rel", "overshoot_margin_c", "trim_time_ms",
+                "offset_max_rel"});
+    control::ModelBasedConfig& m = c.model_based;
+    m.tau_min_ms = r.Number(mb, "model_based", "tau_min_ms");
+    m.tau_max_ms = r.Number(mb, "model_based", "tau_max_ms");
+    m.kappa_min_c_per_mw = r.Number(mb, "model_based", "kappa_min_c_per_mw");
+    m.kappa_max_c_per_mw = r.Number(mb, "model_based", "kappa_max_c_per_mw");
+    m.slope_c_per_mw_s = r.Number(mb, "model_based", "slope_c_per_mw_s");
+    m.intercept_c_per_mw = r.Number(mb, "model_based", "intercept_c_per_mw");
+    m.band_c_per_mw = r.Number(mb, "model_based", "band_c_per_mw");
+    m.margin_rel = r.Number(mb, "model_based", "margin_rel");
+    m.n_tau = r.Integer(mb, "model_based", "n_tau");
+    m.noise_c = r.Number(mb, "model_based", "noise_c");
+    m.noise_max_c = r.Number(mb, "model_based", "noise_max_c");
+    m.memory_ms = r.Number(mb, "model_based", "memory_ms");
+    m.plausibility = r.Number(mb, "model_based", "plausibility");
+    m.overshoot_margin_rel = r.Number(mb, "model_based", "overshoot_margin_rel");
+    m.overshoot_margin_c = r.Number(mb, "model_based", "overshoot_margin_c");
+    m.trim_time_ms = r.Number(mb, "model_based", "trim_time_ms");
+    m.offset_max_rel = r.Number(mb, "model_based", "offset_max_rel");
+  } else if (root.get("model_based")) {
+    r.Fail("[model_based] is given but controller.type = \"" + type + "\": set type = \"model_based\" or remove it");
+  }
 
   const toml::table& pid = r.Section("pid");
   r.OnlyKeys(pid, "pid", {"kp_mw_per_c", "ti_s", "td_s", "integrator", "derivative", "anti_windup", "tt_s"});
@@ -234,7 +264,7 @@ std::string ToToml(const EngineConfig& c) {
     return s + "]";
   };
   std::ostringstream s;
-  s << "[controller]\ntype = \"pid\"\nts_s = " << Fmt(c.ts_s) << "\n\n";
+  s << "[controller]\ntype = \"" << engine::ToString(c.controller_type) << "\"\nts_s = " << Fmt(c.ts_s) << "\n\n";
   s << "[pid]\nkp_mw_per_c = " << Fmt(c.pid.kp_mw_per_c) << "\nti_s = " << Fmt(c.pid.ti_s)
     << "\ntd_s = " << Fmt(c.pid.td_s) << "\nintegrator = \"" << control::ToString(c.pid.integrator)
     << "\"\nderivative = \"" << control::ToString(c.pid.derivative) << "\"\nanti_windup = \""
@@ -253,6 +283,18 @@ std::string ToToml(const EngineConfig& c) {
   s << "[aom]\ncurve = \"sin2\"\npower_full_drive_mw = " << Fmt(c.aom.power_full_drive_mw) << "\n\n";
   s << "[supervisor]\noa_timeout_ms = " << Fmt(c.supervisor.oa_timeout_ms)
     << "\nstep_gap_max_ms = " << Fmt(c.supervisor.step_gap_max_ms) << "\n";
+  if (c.controller_type == engine::ControllerType::kModelBased) {
+    const control::ModelBasedConfig& m = c.model_based;
+    s << "\n[model_based]\ntau_min_ms = " << Fmt(m.tau_min_ms) << "\ntau_max_ms = " << Fmt(m.tau_max_ms)
+      << "\nkappa_min_c_per_mw = " << Fmt(m.kappa_min_c_per_mw) << "\nkappa_max_c_per_mw = " << Fmt(m.kappa_max_c_per_mw)
+      << "\nslope_c_per_mw_s = " << Fmt(m.slope_c_per_mw_s) << "\nintercept_c_per_mw = " << Fmt(m.intercept_c_per_mw)
+      << "\nband_c_per_mw = " << Fmt(m.band_c_per_mw) << "\nmargin_rel = " << Fmt(m.margin_rel)
+      << "\nn_tau = " << m.n_tau << "\nnoise_c = " << Fmt(m.noise_c)
+      << "\nnoise_max_c = " << Fmt(m.noise_max_c) << "\nmemory_ms = " << Fmt(m.memory_ms)
+      << "\nplausibility = " << Fmt(m.plausibility) << "\novershoot_margin_rel = " << Fmt(m.overshoot_margin_rel)
+      << "\novershoot_margin_c = " << Fmt(m.overshoot_margin_c) << "\ntrim_time_ms = " << Fmt(m.trim_time_ms)
+      << "\noffset_max_rel = " << Fmt(m.offset_max_rel) << "\n";
+  }
   if (!c.provenance.empty()) s << "\n" << c.provenance << "\n";
   return s.str();
 }
@@ -261,8 +303,24 @@ std::string Describe(const EngineConfig& c) {
   std::ostringstream s;
   s << std::setprecision(6);
   s << "config: " << c.source << "\n";
-  s << "  controller  : PID, Ts = " << c.ts_s * 1e3 << " ms\n";
-  s << "  pid         : Kp = " << c.pid.kp_mw_per_c << " mW/degC, Ti = " << c.pid.ti_s * 1e3 << " ms ("
+  if (c.controller_type == engine::ControllerType::kModelBased) {
+    const control::ModelBasedConfig& m = c.model_based;
+    s << "  controller  : model_based (multiple-model, PID as bumpless fallback), Ts = " << c.ts_s * 1e3 << " ms\n";
+    s << "  model_based : band tau [" << m.tau_min_ms << ", " << m.tau_max_ms << "] ms, kappa = " << m.slope_c_per_mw_s
+      << " tau_s + " << m.intercept_c_per_mw << " +- " << m.band_c_per_mw << " clipped to [" << m.kappa_min_c_per_mw
+      << ", " << m.kappa_max_c_per_mw << "] degC/mW, widened by " << m.margin_rel * 100.0 << " %\n";
+    s << "                " << m.n_tau << " time constants (kappa by least squares), noise " << m.noise_c
+      << " degC per OA sample (explained up to " << m.noise_max_c << "), memory " << m.memory_ms
+      << " ms, plausibility chi2 " << m.plausibility << "\n";
+    s << "                overshoot margin " << m.overshoot_margin_rel * 100.0 << " % of the rise + "
+      << m.overshoot_margin_c << " degC, trim " << m.trim_time_ms << " ms, offset <= " << m.offset_max_rel * 100.0
+      << " % of the rise + 1 degC\n";
+    s << "  fallback pid: Kp";
+  } else {
+    s << "  controller  : PID, Ts = " << c.ts_s * 1e3 << " ms\n";
+    s << "  pid         : Kp";
+  }
+  s << " = " << c.pid.kp_mw_per_c << " mW/degC, Ti = " << c.pid.ti_s * 1e3 << " ms ("
     << c.pid.ti_s / 60.0 << " min), Td = " << c.pid.td_s * 1e3 << " ms (" << c.pid.td_s / 60.0 << " min)\n";
   s << "                integrator " << control::ToString(c.pid.integrator) << ", derivative "
     << control::ToString(c.pid.derivative) << ", anti-windup " << control::ToString(c.pid.anti_windup);

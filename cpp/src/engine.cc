@@ -17,11 +17,37 @@ EngineConfig ValidatedCopy(const EngineConfig& config) {
   return c;
 }
 
+// The model-based controller's config; a minimal valid one when the PID runs.
+control::ModelBasedConfig ModelBasedFor(const EngineConfig& c) {
+  if (c.controller_type == ControllerType::kModelBased) return c.model_based;
+  control::ModelBasedConfig m;
+  m.n_tau = 1;
+  m.ts_s = c.ts_s;
+  m.oa_per_step = c.calibration.average_window;
+  m.power_max_mw = c.limits.power_max_mw;
+  m.trim_time_ms = std::max(m.trim_time_ms, c.ts_s * 1e3);
+  return m;
+}
+
+void CopyText(std::array<char, 160>* dst, const char* text) noexcept {
+  std::snprintf(dst->data(), dst->size(), "%s", text);
+}
+
 }  // namespace
+
+const char* ToString(ControllerUsed used) {
+  switch (used) {
+    case ControllerUsed::kPid: return "pid";
+    case ControllerUsed::kModelBased: return "model_based";
+    case ControllerUsed::kModelBasedThenPid: return "model_based_then_pid";
+  }
+  return "unknown";
+}
 
 Engine::Engine(const EngineConfig& config)
     : config_(ValidatedCopy(config)),
       pid_(config_.pid),
+      model_based_(ModelBasedFor(config_)),
       prefilter_(config_.prefilter.num, config_.prefilter.den),
       calibration_(config_.calibration.grueneisen, config_.calibration.samples,
                    config_.calibration.max_relative_spread),
@@ -56,8 +82,17 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   record_.ended = false;
   record_.calibration_scale = 0.0;
   record_.calibration_spread = 0.0;
+  model_based_active_ = config_.controller_type == ControllerType::kModelBased;
+  record_.controller_used = model_based_active_ ? ControllerUsed::kModelBased : ControllerUsed::kPid;
+  record_.fallback_ms = kNaN;
+  CopyText(&record_.controller_reason, model_based_active_ ? "model-based: every step explained by the candidate set"
+                                                           : "pid: configured");
+  record_.estimated_tau_ms = kNaN;
+  record_.estimated_kappa_c_per_mw = kNaN;
+  u_prev_mw_ = 0.0;
 
   pid_.Reset();
+  model_based_.Begin(r.aim_c - r.start_temperature_c);
   prefilter_.Reset();
   calibration_.Begin(r.start_temperature_c);
   averager_.Reset();
@@ -295,9 +330,33 @@ StepOutput Engine::StepImpl(std::int64_t now_us) noexcept {
   }
 
   const double t0 = record_.request.start_temperature_c;
-  const double reference_rise_c = prefilter_.Step(rise_c_);
-  const control::PidOutput pid = pid_.Step(reference_rise_c - (m.temperature_c - t0));
-  double u = pid.u_mw;
+  const double reference_rise_c = prefilter_.Step(rise_c_);  // runs for the fallback too
+  const double error_c = reference_rise_c - (m.temperature_c - t0);
+  double u = 0.0;
+  double shown_reference_c = t0 + reference_rise_c;
+  if (model_based_active_) {
+    const control::ModelBasedOutput mb = model_based_.Step(m.temperature_c - t0);
+    if (mb.explained) {
+      u = mb.u_mw;
+      shown_reference_c = t0 + rise_c_;
+      record_.estimated_tau_ms = mb.tau_ms;
+      record_.estimated_kappa_c_per_mw = mb.kappa_c_per_mw;
+    } else {
+      // Bumpless: the PID continues from the previous command.
+      model_based_active_ = false;
+      record_.controller_used = ControllerUsed::kModelBasedThenPid;
+      record_.fallback_ms = k_ * ts_ms;
+      char why[160];
+      std::snprintf(why, sizeof why, "fallback to the PID at %.0f ms: %s (J_min %.1f, offset %.2f degC)",
+                    k_ * ts_ms, control::ToString(model_based_.verdict()), mb.cost_min,
+                    model_based_.offset_c());
+      CopyText(&record_.controller_reason, why);
+      pid_.Preset(u_prev_mw_, error_c);
+      u = pid_.Step(error_c).u_mw;
+    }
+  } else {
+    u = pid_.Step(error_c).u_mw;
+  }
   if (!std::isfinite(u)) u = 0.0;
   u = std::clamp(u, 0.0, config_.limits.power_max_mw);  // the last word on the limit
 
@@ -306,8 +365,9 @@ StepOutput Engine::StepImpl(std::int64_t now_us) noexcept {
   out.drive_level = config_.aom.DriveLevel(u);
   out.state = state_;
   out.temperature_c = m.temperature_c;
-  out.reference_c = t0 + reference_rise_c;
+  out.reference_c = shown_reference_c;
   out.samples = samples;
+  u_prev_mw_ = u;
   metrics_.Add(m.temperature_c, u);
   irradiation_ms_ += ts_ms;
   last_temperature_c_ = m.temperature_c;

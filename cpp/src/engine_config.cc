@@ -37,6 +37,14 @@ void SupervisorConfig::Validate() const {
   RequireRange("supervisor.step_gap_max_ms", step_gap_max_ms, 1.0, 1000.0);
 }
 
+const char* ToString(ControllerType type) {
+  switch (type) {
+    case ControllerType::kPid: return "pid";
+    case ControllerType::kModelBased: return "model_based";
+  }
+  return "unknown";
+}
+
 void EngineConfig::Validate() {
   RequireRange("controller.ts_s", ts_s, 1e-4, 0.1);
   pid.ts_s = ts_s;
@@ -48,6 +56,14 @@ void EngineConfig::Validate() {
   calibration.Validate();
   aom.Validate();
   supervisor.Validate();
+  model_based.ts_s = ts_s;
+  model_based.oa_per_step = calibration.average_window;
+  model_based.power_max_mw = limits.power_max_mw;
+  if (controller_type == ControllerType::kModelBased) {
+    model_based.Validate();
+  } else if (controller_type != ControllerType::kPid) {
+    internal::Invalid("controller.type", static_cast<double>(controller_type), "pid (0) or model_based (1)");
+  }
   if (aom.power_full_drive_mw < limits.power_max_mw) {
     throw std::invalid_argument("aom.power_full_drive_mw = " + internal::FormatValue(aom.power_full_drive_mw) +
                                 " is invalid: must be >= limits.power_max_mw = " +

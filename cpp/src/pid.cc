@@ -58,6 +58,13 @@ void Pid::Reset() {
   backcalc_mw_ = 0.0;
 }
 
+void Pid::Preset(double u_mw, double error_c) noexcept {
+  if (!std::isfinite(u_mw) || !std::isfinite(error_c)) return;
+  e_prev_c_ = error_c;
+  i_mw_ = u_mw - (config_.kp_mw_per_c + ki_) * error_c;
+  backcalc_mw_ = 0.0;
+}
+
 PidOutput Pid::Step(double error_c) noexcept {
   PidOutput out;
   if (!std::isfinite(error_c)) {

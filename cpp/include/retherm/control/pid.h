@@ -84,6 +84,12 @@ class Pid {
   /// Zero error history and integral state.
   void Reset();
 
+  /// Bumpless transfer: set the state so that the next Step(error_c) returns
+  /// `u_mw` before clamping (e(k-1) = error_c, so the derivative part is 0,
+  /// and the integral u_i = u_mw - (Kp + Kp Ts/Ti) error_c for every
+  /// integrator form).
+  void Preset(double u_mw, double error_c) noexcept;
+
   /// One sample: error e(k) in degC, returns the command parts in mW.
   /// A non-finite error gives u = u_min and leaves the state untouched.
   [[nodiscard]] PidOutput Step(double error_c) noexcept;

@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "retherm/control/discrete_filter.h"
+#include "retherm/control/model_based.h"
 #include "retherm/control/pid.h"
 #include "retherm/engine/engine_config.h"
 #include "retherm/engine/engine_state.h"
@@ -36,6 +37,15 @@ struct TracePoint {
   EngineState state = EngineState::kIdle;
 };
 
+/// Which control law ran a shot.
+enum class ControllerUsed : std::int8_t {
+  kPid = 0,                 ///< the PID all along ([controller] type = "pid")
+  kModelBased = 1,          ///< the model-based controller all along
+  kModelBasedThenPid = 2,   ///< model-based, then the PID took over (see controller_reason)
+};
+
+const char* ToString(ControllerUsed used);
+
 /// Everything about the current or last shot.
 struct ShotRecord {
   ShotRequest request;           ///< with defaults resolved
@@ -47,10 +57,16 @@ struct ShotRecord {
   bool ended = false;
   double calibration_scale = 0.0;
   double calibration_spread = 0.0;
+  ControllerUsed controller_used = ControllerUsed::kPid;
+  double fallback_ms = 0.0;            ///< ms from loop start when the PID took over (NaN: it did not)
+  std::array<char, 160> controller_reason{};  ///< why the controller ran / fell back, NUL-terminated
+  double estimated_tau_ms = 0.0;       ///< model-based: last estimate of tau (NaN for the PID)
+  double estimated_kappa_c_per_mw = 0.0;  ///< model-based: last estimate of kappa (NaN for the PID)
 };
 
 /// The 1 kHz closed-loop engine: OA ingestion, per-site calibration,
-/// averaging, reference prefilter, PID with anti-windup, power clamp, AOM
+/// averaging, reference prefilter, PID with anti-windup (or the model-based
+/// controller with the PID as its bumpless fallback), power clamp, AOM
 /// drive, and the safety supervisor, as one state machine
 ///
 ///   IDLE -> CALIBRATING -> CONTROLLING -> DONE,  any active state -> FAULT.
@@ -117,6 +133,9 @@ class Engine {
 
   EngineConfig config_;
   control::Pid pid_;
+  control::ModelBasedController model_based_;
+  bool model_based_active_ = false;  // this shot is (still) run by model_based_
+  double u_prev_mw_ = 0.0;           // previous command
   control::DiscreteFilter prefilter_;
   oa::OaCalibration calibration_;
   oa::OaAverager averager_;

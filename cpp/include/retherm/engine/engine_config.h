@@ -1,7 +1,9 @@
 #pragma once
 
+#include <cstdint>
 #include <string>
 
+#include "retherm/control/model_based.h"
 #include "retherm/control/pid.h"
 #include "retherm/engine/aom_curve.h"
 #include "retherm/oa/grueneisen.h"
@@ -43,11 +45,21 @@ struct SupervisorConfig {
   void Validate() const;
 };
 
+/// [controller] type: which control law runs the shot.
+enum class ControllerType : std::int8_t {
+  kPid = 0,         ///< the PID with its reference prefilter (the paper's structure)
+  kModelBased = 1,  ///< control::ModelBasedController, the PID as its fallback
+};
+
+const char* ToString(ControllerType type);
+
 /// The whole engine configuration ([controller], [pid], [prefilter],
 /// [limits], [calibration], [aom], [supervisor]).
 struct EngineConfig {
   double ts_s = 1e-3;                  ///< [controller] sample time, s
-  control::PidConfig pid;              ///< [pid]; its ts_s and limits follow the above
+  ControllerType controller_type = ControllerType::kPid;  ///< [controller] type
+  control::PidConfig pid;              ///< [pid]; its ts_s and limits follow the above (the fallback of model_based)
+  control::ModelBasedConfig model_based;  ///< [model_based]; ts_s, oa_per_step, power_max_mw follow the above
   PrefilterConfig prefilter;
   LimitsConfig limits;
   CalibrationConfig calibration;
@@ -56,7 +68,8 @@ struct EngineConfig {
   std::string source;                  ///< where it was loaded from (for messages)
   std::string provenance;              ///< the [provenance] table as TOML text (with its header), informational
 
-  /// Copies ts_s and [0, power_max_mw] into `pid`, then validates every
+  /// Copies ts_s and [0, power_max_mw] into `pid` (and ts_s, average_window,
+  /// power_max_mw into `model_based`, validated only for that type), then validates every
   /// section and the cross-field rules (e.g. the AOM must reach power_max_mw).
   /// Throws std::invalid_argument naming the field, its value and the range.
   void Validate();

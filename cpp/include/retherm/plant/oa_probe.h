@@ -35,6 +35,11 @@ class OaProbe {
   /// One pulse on a site at `temperature_c`.
   OaReading Fire(double temperature_c);
   const OaProbeParams& params() const { return params_; }
+  /// Change the measurement noise from the next pulse on (e.g. none while
+  /// calibrating); a negative or non-finite value is ignored.
+  void SetNoiseC(double noise_c) noexcept {
+    if (noise_c >= 0.0 && noise_c <= 20.0) params_.noise_c = noise_c;
+  }
 
  private:
   OaProbeParams params_;

@@ -1,0 +1,174 @@
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+namespace retherm::control {
+
+/// Parameters of the model-based (multiple-model) controller.
+///
+/// Plant (the paper's Eq. 2): tau d(dT)/dt = -dT + kappa P_L, dT the rise
+/// over the start temperature (degC), P_L in mW. Sampled as the engine sees
+/// it (command u(k) applied at step k and held for Ts; measurement y(k) the
+/// mean of the n = oa_per_step OA samples at the end of each n-th of the
+/// period before step k), with x(k) the true rise at step k,
+///
+///   x(k+1) = a x(k) + (1 - a) kappa u(k),          a = exp(-Ts/tau),
+///   y(k+1) = c x(k) + (1 - c) kappa u(k),          c = mean_{m=1..n} exp(-m Ts/(n tau)),
+///
+/// i.e. y/u = q^-1 (b0 + b1 q^-1)/(1 - a q^-1), b0 = kappa (1 - c),
+/// b1 = c kappa (1 - a) - a b0 (the paper's identified structure, nk = 1).
+///
+/// Candidates: n_tau log-spaced time constants tau_i over
+/// [tau_min / (1 + margin_rel), tau_max (1 + margin_rel)]; at each, every gain
+/// kappa of the band of the paper's Eq. 4, kappa = slope tau_s + intercept
+/// +- band clipped to [kappa_min, kappa_max] (at tau clipped to the band),
+/// widened to [lo_i, hi_i] = [lo (1 - margin_rel), hi (1 + margin_rel)].
+///
+/// The site starts at rest, so a candidate's simulated state on the applied
+/// command is kappa times that of the unit-gain model of tau_i, xt_i, and its
+/// prediction kappa z_i with z_i(k) = c_i xt_i(k-1) + (1 - c_i) u(k-1). Its
+/// normalised residual cost is then an exact quadratic in kappa,
+///
+///   J_i(kappa) = (S_yy - 2 kappa S_zy + kappa^2 S_zz) / sigma_y^2,
+///   S_zy(k) = lambda S_zy(k-1) + z_i(k) (y(k) - d(k)), ... ,
+///
+/// with lambda = exp(-Ts/memory), sigma_y = noise_c / sqrt(n) and d the
+/// common output offset (below): recursive least squares in kappa with
+/// forgetting, O(1) per tau. kappa*_i = clamp(S_zy/S_zz, lo_i, hi_i),
+/// J*_i = J_i(kappa*_i), J_min = min_i J*_i. With n_eff(k) = sum_{m<=k}
+/// lambda^m the expected cost of the true site, the noise scale is
+/// s = clamp(J_min / (n_eff + 3 sqrt(2 n_eff)), 1, (noise_max_c/noise_c)^2).
+/// The plausible set is {(tau_i, kappa): J_i(kappa) <= J_min + plausibility s,
+/// kappa in [lo_i, hi_i]}, an interval of kappa per tau; tau_i is weighted
+/// w_i = (1 - (J*_i - J_min) / (plausibility s))^2 if plausible.
+///
+/// Command: with A = sum w kappa* a xt / sum w, B = sum w kappa* (1 - a) / sum w
+/// (the weighted prediction x(k+1) = A + B u) and R the aim rise,
+///
+///   u_track = (R - d - A) / B                 (deadbeat on the estimate)
+///   u_safe  = min_{plausible (i, kappa)} (R + margin - d - a_i kappa xt_i) / ((1 - a_i) kappa)
+///   u(k)    = clamp(min(u_track, u_safe), 0, power_max_mw),
+///
+/// margin = overshoot_margin_rel R + overshoot_margin_c; the minimum over
+/// kappa is at the upper end of each plausible interval. A first-order site
+/// peaks at the end of a step, and a candidate held at R/kappa from then on
+/// never rises further, so u_safe is the largest power that no plausible
+/// candidate predicts to overshoot R + margin; it is full power until the last
+/// moment. Once u < power_max_mw for the first time (holding), the offset d
+/// follows the weighted residual, d += (Ts/trim_time) (y - yhat - d), which
+/// keeps the hold offset-free under a mismatch the band does not hold.
+///
+/// Safety: the controller gives up (explained() false, the engine falls back
+/// to its PID) when J_min exceeds (noise_max_c/noise_c)^2 (n_eff + 5 sqrt(2
+/// n_eff)) (no candidate explains the measurements at any tolerated noise
+/// level: a site outside the widened band, a probe that lies) or when
+/// |d| > offset_max_rel R + 1 degC (a hold that needs a larger correction than
+/// a model mismatch would).
+struct ModelBasedConfig {
+  double tau_min_ms = 7.27;            ///< band, paper Table 1
+  double tau_max_ms = 77.65;
+  double kappa_min_c_per_mw = 0.33;
+  double kappa_max_c_per_mw = 1.86;
+  double slope_c_per_mw_s = 17.33;     ///< paper Eq. 4: kappa = slope tau_s + intercept +- band
+  double intercept_c_per_mw = 0.36;
+  double band_c_per_mw = 0.2;
+  double margin_rel = 0.15;            ///< candidate set = band widened by this fraction
+  int n_tau = 64;                      ///< candidate time constants
+  double noise_c = 0.5;                ///< OA noise std per sample, degC
+  double noise_max_c = 1.5;            ///< highest noise level still explained, degC
+  double memory_ms = 50.0;             ///< residual forgetting time, ms
+  double plausibility = 6.0;           ///< chi-square distance to the best still plausible
+  double overshoot_margin_rel = 0.02;  ///< of the rise
+  double overshoot_margin_c = 0.2;     ///< degC
+  double trim_time_ms = 8.0;           ///< time constant of the offset trim, ms
+  double offset_max_rel = 0.4;         ///< largest trim, of the rise (+ 1 degC)
+  // Set by the engine from [controller], [calibration], [limits]:
+  double ts_s = 1e-3;                  ///< sample time, s
+  int oa_per_step = 3;                 ///< OA samples averaged per step
+  double power_max_mw = 120.0;         ///< command limit, mW
+
+  /// Throws std::invalid_argument naming the field, its value and the range.
+  void Validate() const;
+};
+
+/// One step's command and what the controller believes.
+struct ModelBasedOutput {
+  double u_mw = 0.0;          ///< command, in [0, power_max_mw] (0 if not explained)
+  double track_mw = 0.0;      ///< deadbeat command on the estimate (unclamped)
+  double safe_mw = 0.0;       ///< largest command no plausible candidate overshoots with
+  double tau_ms = 0.0;        ///< weighted estimate of tau
+  double kappa_c_per_mw = 0.0;///< weighted estimate of kappa
+  double offset_c = 0.0;      ///< trim d
+  double cost_min = 0.0;      ///< J_min
+  int plausible = 0;          ///< plausible candidates
+  bool holding = false;       ///< past the first command below the limit
+  bool explained = true;      ///< false: no candidate explains (fallback)
+};
+
+/// Why the controller gave up.
+enum class ModelBasedVerdict : std::int8_t {
+  kExplained = 0,
+  kNoCandidate = 1,       ///< J_min above the fallback threshold
+  kOffsetTooLarge = 2,    ///< |d| above offset_max_rel R + 1 degC
+  kNonFinite = 3,         ///< non-finite measurement
+};
+
+const char* ToString(ModelBasedVerdict verdict);
+
+/// The multiple-model controller. Begin() and Step() neither allocate, throw,
+/// lock nor do I/O; every array is sized at construction.
+class ModelBasedController {
+ public:
+  /// Validates `config` (throws std::invalid_argument) and builds the candidates.
+  explicit ModelBasedController(const ModelBasedConfig& config);
+
+  /// A new shot with aim rise `rise_c` (> 0) over the start temperature.
+  void Begin(double rise_c) noexcept;
+
+  /// One sample: measured rise y(k) over the start temperature, degC; the
+  /// returned command is assumed applied at once and held for Ts. After a
+  /// verdict other than kExplained, returns u = 0 and explained = false.
+  [[nodiscard]] ModelBasedOutput Step(double measured_rise_c) noexcept;
+
+  const ModelBasedConfig& config() const { return config_; }
+  int candidates() const { return static_cast<int>(cand_.size()); }
+  double candidate_tau_ms(int i) const { return cand_[static_cast<std::size_t>(i)].tau_ms; }
+  /// This step's least-squares kappa*_i and its cost J*_i.
+  double candidate_kappa_c_per_mw(int i) const { return kappa_[static_cast<std::size_t>(i)]; }
+  double candidate_cost(int i) const { return cost_[static_cast<std::size_t>(i)]; }
+  /// This step's state of candidate (tau_i, kappa*_i): its true rise at step k, degC.
+  double candidate_rise_c(int i) const { return kappa_[static_cast<std::size_t>(i)] * xt_[static_cast<std::size_t>(i)]; }
+  /// This step's weight of tau_i (-1: not plausible).
+  double candidate_weight(int i) const { return weight_[static_cast<std::size_t>(i)]; }
+  ModelBasedVerdict verdict() const { return verdict_; }
+  int steps() const { return k_; }
+  double offset_c() const { return offset_c_; }
+  const ModelBasedOutput& last() const { return last_; }
+
+ private:
+  struct Candidate {
+    double tau_ms;
+    double a, c;        // exp(-Ts/tau), mean of exp(-m Ts/(n tau))
+    double lo, hi;      // widened band of kappa at tau
+  };
+  ModelBasedConfig config_;
+  std::vector<Candidate> cand_;
+  std::vector<double> xt_;      // unit-gain true rise at step k
+  std::vector<double> szz_, szy_;  // forgetting sums
+  std::vector<double> kappa_;   // this step's kappa*
+  std::vector<double> cost_;    // this step's J*
+  std::vector<double> weight_;  // this step's weight, -1 if not plausible
+  std::vector<double> z_;       // this step's unit-gain predicted measurement
+  double syy_ = 0.0;
+  double lambda_ = 0.0, inv_var_ = 0.0, s_max_ = 1.0, trim_gain_ = 0.0;
+  double rise_c_ = 0.0, margin_c_ = 0.0;
+  double u_prev_ = 0.0, offset_c_ = 0.0, n_eff_ = 0.0;
+  bool holding_ = false;
+  int k_ = 0;
+  ModelBasedVerdict verdict_ = ModelBasedVerdict::kExplained;
+  ModelBasedOutput last_;
+};
+
+}  // namespace retherm::control

@@ -1,0 +1,226 @@
+#include "retherm/control/model_based.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include "validation.h"
+
+namespace retherm::control {
+
+using internal::RequireRange;
+
+const char* ToString(ModelBasedVerdict verdict) {
+  switch (verdict) {
+    case ModelBasedVerdict::kExplained: return "explained";
+    case ModelBasedVerdict::kNoCandidate: return "no_candidate";
+    case ModelBasedVerdict::kOffsetTooLarge: return "offset_too_large";
+    case ModelBasedVerdict::kNonFinite: return "non_finite";
+  }
+  return "unknown";
+}
+
+void ModelBasedConfig::Validate() const {
+  RequireRange("model_based.tau_min_ms", tau_min_ms, 0.1, 1e4);
+  RequireRange("model_based.tau_max_ms", tau_max_ms, tau_min_ms, 1e4);
+  RequireRange("model_based.kappa_min_c_per_mw", kappa_min_c_per_mw, 0.0, 100.0, true);
+  RequireRange("model_based.kappa_max_c_per_mw", kappa_max_c_per_mw, kappa_min_c_per_mw, 100.0);
+  RequireRange("model_based.slope_c_per_mw_s", slope_c_per_mw_s, -1e4, 1e4);
+  RequireRange("model_based.intercept_c_per_mw", intercept_c_per_mw, -100.0, 100.0);
+  RequireRange("model_based.band_c_per_mw", band_c_per_mw, 0.0, 100.0);
+  RequireRange("model_based.margin_rel", margin_rel, 0.0, 0.9);
+  RequireRange("model_based.n_tau", n_tau, 1, 1000);
+  RequireRange("model_based.noise_c", noise_c, 0.0, 20.0, true);
+  RequireRange("model_based.noise_max_c", noise_max_c, noise_c, 50.0);
+  RequireRange("model_based.memory_ms", memory_ms, 1.0, 1e4);
+  RequireRange("model_based.plausibility", plausibility, 0.0, 1e4, true);
+  RequireRange("model_based.overshoot_margin_rel", overshoot_margin_rel, 0.0, 0.5);
+  RequireRange("model_based.overshoot_margin_c", overshoot_margin_c, 0.0, 10.0);
+  RequireRange("model_based.trim_time_ms", trim_time_ms, ts_s * 1e3, 1e4);
+  RequireRange("model_based.offset_max_rel", offset_max_rel, 0.0, 10.0, true);
+  RequireRange("controller.ts_s", ts_s, 1e-5, 1.0);
+  RequireRange("calibration.average_window (model_based oa_per_step)", oa_per_step, 1, 16);
+  RequireRange("limits.power_max_mw (model_based)", power_max_mw, 0.0, 1e4, true);
+  // The band must hold a gain at every time constant.
+  for (int i = 0; i <= 100; ++i) {
+    const double tau = tau_min_ms + (tau_max_ms - tau_min_ms) * i / 100.0;
+    const double centre = slope_c_per_mw_s * tau * 1e-3 + intercept_c_per_mw;
+    const double lo = std::max(centre - band_c_per_mw, kappa_min_c_per_mw);
+    const double hi = std::min(centre + band_c_per_mw, kappa_max_c_per_mw);
+    if (hi < lo) {
+      internal::Invalid("model_based band at tau_ms", tau,
+                        "a time constant where slope tau_s + intercept +- band meets [kappa_min, kappa_max]");
+    }
+  }
+}
+
+ModelBasedController::ModelBasedController(const ModelBasedConfig& config) : config_(config) {
+  config_.Validate();
+  const ModelBasedConfig& c = config_;
+  const double w = 1.0 + c.margin_rel;
+  const double t_lo = c.tau_min_ms / w, t_hi = c.tau_max_ms * w;
+  const double ts_ms = c.ts_s * 1e3;
+  cand_.reserve(static_cast<size_t>(c.n_tau));
+  for (int i = 0; i < c.n_tau; ++i) {
+    Candidate cd{};
+    cd.tau_ms = c.n_tau == 1 ? std::sqrt(t_lo * t_hi) : t_lo * std::pow(t_hi / t_lo, i / (c.n_tau - 1.0));
+    const double tb = std::clamp(cd.tau_ms, c.tau_min_ms, c.tau_max_ms);
+    const double centre = c.slope_c_per_mw_s * tb * 1e-3 + c.intercept_c_per_mw;
+    cd.lo = std::max(centre - c.band_c_per_mw, c.kappa_min_c_per_mw) * (1.0 - c.margin_rel);
+    cd.hi = std::min(centre + c.band_c_per_mw, c.kappa_max_c_per_mw) * w;
+    cd.a = std::exp(-ts_ms / cd.tau_ms);
+    double mean = 0.0;
+    for (int m = 1; m <= c.oa_per_step; ++m) mean += std::exp(-m * ts_ms / (c.oa_per_step * cd.tau_ms));
+    cd.c = mean / c.oa_per_step;
+    cand_.push_back(cd);
+  }
+  const size_t n = cand_.size();
+  xt_.assign(n, 0.0);
+  szz_.assign(n, 0.0);
+  szy_.assign(n, 0.0);
+  kappa_.assign(n, 0.0);
+  cost_.assign(n, 0.0);
+  weight_.assign(n, -1.0);
+  z_.assign(n, 0.0);
+  lambda_ = std::exp(-ts_ms / c.memory_ms);
+  const double sigma_y = c.noise_c / std::sqrt(static_cast<double>(c.oa_per_step));
+  inv_var_ = 1.0 / (sigma_y * sigma_y);
+  s_max_ = (c.noise_max_c / c.noise_c) * (c.noise_max_c / c.noise_c);
+  trim_gain_ = ts_ms / c.trim_time_ms;
+  Begin(1.0);
+}
+
+void ModelBasedController::Begin(double rise_c) noexcept {
+  rise_c_ = std::isfinite(rise_c) && rise_c > 0.0 ? rise_c : 0.0;
+  margin_c_ = config_.overshoot_margin_rel * rise_c_ + config_.overshoot_margin_c;
+  std::fill(xt_.begin(), xt_.end(), 0.0);
+  std::fill(szz_.begin(), szz_.end(), 0.0);
+  std::fill(szy_.begin(), szy_.end(), 0.0);
+  std::fill(weight_.begin(), weight_.end(), -1.0);
+  for (size_t i = 0; i < cand_.size(); ++i) {
+    kappa_[i] = 0.5 * (cand_[i].lo + cand_[i].hi);
+    cost_[i] = 0.0;
+  }
+  syy_ = 0.0;
+  u_prev_ = 0.0;
+  offset_c_ = 0.0;
+  n_eff_ = 0.0;
+  holding_ = false;
+  k_ = 0;
+  verdict_ = ModelBasedVerdict::kExplained;
+  last_ = ModelBasedOutput{};
+}
+
+ModelBasedOutput ModelBasedController::Step(double y) noexcept {
+  ModelBasedOutput out;
+  if (verdict_ == ModelBasedVerdict::kExplained && !std::isfinite(y)) verdict_ = ModelBasedVerdict::kNonFinite;
+  if (verdict_ != ModelBasedVerdict::kExplained || rise_c_ <= 0.0) {
+    out.explained = verdict_ == ModelBasedVerdict::kExplained;
+    last_ = out;
+    return out;
+  }
+  const size_t n = cand_.size();
+  n_eff_ = lambda_ * n_eff_ + 1.0;
+  const double yd = y - offset_c_;
+  syy_ = lambda_ * syy_ + yd * yd;
+
+  // 1. Unit-gain prediction of this measurement per tau, the least-squares
+  //    kappa and its cost; advance the unit-gain state to step k.
+  double j_min = std::numeric_limits<double>::infinity();
+  for (size_t i = 0; i < n; ++i) {
+    const Candidate& cd = cand_[i];
+    const double z = cd.c * xt_[i] + (1.0 - cd.c) * u_prev_;
+    z_[i] = z;
+    szz_[i] = lambda_ * szz_[i] + z * z;
+    szy_[i] = lambda_ * szy_[i] + z * yd;
+    xt_[i] = cd.a * xt_[i] + (1.0 - cd.a) * u_prev_;
+    const double kls = szz_[i] > 1e-12 ? szy_[i] / szz_[i] : 0.5 * (cd.lo + cd.hi);
+    const double k = std::clamp(kls, cd.lo, cd.hi);
+    kappa_[i] = k;
+    const double j = std::max(0.0, (syy_ - 2.0 * k * szy_[i] + k * k * szz_[i]) * inv_var_);
+    cost_[i] = j;
+    j_min = std::min(j_min, j);
+  }
+  const double spread = std::sqrt(2.0 * n_eff_);
+  const double s = std::clamp(j_min / (n_eff_ + 3.0 * spread), 1.0, s_max_);
+  out.cost_min = j_min;
+  if (!(j_min <= s_max_ * (n_eff_ + 5.0 * spread))) {
+    verdict_ = ModelBasedVerdict::kNoCandidate;
+    out.explained = false;
+    last_ = out;
+    return out;
+  }
+
+  // 2. Plausible taus and their weights.
+  const double width = config_.plausibility * s;
+  const double limit = (j_min + width) / inv_var_;  // in S units
+  double sw = 0.0, sa = 0.0, sb = 0.0, sy = 0.0, st = 0.0, sk = 0.0;
+  int plausible = 0;
+  for (size_t i = 0; i < n; ++i) {
+    const double dj = cost_[i] - j_min;
+    if (dj > width) {
+      weight_[i] = -1.0;
+      continue;
+    }
+    const double q = 1.0 - dj / width;
+    const double w = q * q;
+    weight_[i] = w;
+    ++plausible;
+    const Candidate& cd = cand_[i];
+    const double k = kappa_[i];
+    sw += w;
+    sa += w * k * cd.a * xt_[i];
+    sb += w * k * (1.0 - cd.a);
+    sy += w * k * z_[i];
+    st += w * cd.tau_ms;
+    sk += w * k;
+  }
+  // sw >= 1: the best tau has weight 1.
+  if (holding_) offset_c_ += trim_gain_ * (y - sy / sw - offset_c_);
+  if (std::fabs(offset_c_) > config_.offset_max_rel * rise_c_ + 1.0) {
+    verdict_ = ModelBasedVerdict::kOffsetTooLarge;
+    out.explained = false;
+    last_ = out;
+    return out;
+  }
+
+  // 3. The largest command no plausible candidate overshoots with: at each
+  //    plausible tau the highest plausible kappa (the bound falls with kappa).
+  const double top = rise_c_ + margin_c_ - offset_c_;
+  double safe = std::numeric_limits<double>::infinity();
+  for (size_t i = 0; i < n; ++i) {
+    if (weight_[i] < 0.0) continue;
+    const Candidate& cd = cand_[i];
+    double k_up = cd.hi;
+    if (szz_[i] > 1e-12) {
+      // J_i(kappa) <= j_min + width  <=>  |kappa - kls| <= h
+      const double kls = szy_[i] / szz_[i];
+      const double floor = syy_ - kls * szy_[i];
+      const double h = std::sqrt(std::max(0.0, (limit - floor) / szz_[i]));
+      k_up = std::clamp(kls + h, cd.lo, cd.hi);
+    }
+    safe = std::min(safe, (top - cd.a * k_up * xt_[i]) / ((1.0 - cd.a) * k_up));
+  }
+  const double track = (rise_c_ - offset_c_ - sa / sw) / (sb / sw);
+  double u = std::min(track, safe);
+  if (!std::isfinite(u)) u = 0.0;
+  u = std::clamp(u, 0.0, config_.power_max_mw);
+  if (u < config_.power_max_mw) holding_ = true;
+
+  out.u_mw = u;
+  out.track_mw = track;
+  out.safe_mw = safe;
+  out.tau_ms = st / sw;
+  out.kappa_c_per_mw = sk / sw;
+  out.offset_c = offset_c_;
+  out.plausible = plausible;
+  out.holding = holding_;
+  out.explained = true;
+  u_prev_ = u;
+  ++k_;
+  last_ = out;
+  return out;
+}
+
+}  // namespace retherm::control
