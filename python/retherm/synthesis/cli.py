@@ -41,9 +41,13 @@ def build_parser(root: Path) -> argparse.ArgumentParser:
     ap.add_argument("--out", type=Path, default=None,
                     help="config to write (default config/controller.toml, "
                          "config/controller_time.toml for --objective time)")
-    ap.add_argument("--objective", choices=("hinf", "time"), default="hinf",
+    ap.add_argument("--objective", choices=("hinf", "time", "model_based"), default="hinf",
                     help="hinf: minimise the worst-case ||[W_K KS; W_S S]||_inf (default); "
-                         "time: worst rise and overshoot of engine shots, H-inf check kept")
+                         "time: worst rise and overshoot of engine shots, H-inf check kept; "
+                         "model_based: the model-based controller over the band, the base "
+                         "config's PID as its fallback (config/model_based.toml)")
+    ap.add_argument("--noise-c", type=float, default=0.5,
+                    help="model_based: OA noise, degC std per sample (default 0.5)")
     ap.add_argument("--plots", type=Path, default=None, help="directory for PNG figures")
     ap.add_argument("--base", type=Path, default=root / "config" / "paper_pid.toml",
                     help="config giving [limits], [calibration], [aom], [supervisor] "
@@ -123,8 +127,8 @@ def main(argv=None, root: Path | None = None) -> int:
         print("synth.py: error: --starts >= 1, --time-starts >= 1, 0 < --tol < 1, --maxfev >= 10",
               file=sys.stderr)
         return 2
-    out = args.out or root / "config" / ("controller.toml" if args.objective == "hinf"
-                                         else "controller_time.toml")
+    out = args.out or root / "config" / {"hinf": "controller.toml", "time": "controller_time.toml",
+                                         "model_based": "model_based.toml"}[args.objective]
     from .configio import load_base, write_config
 
     try:
@@ -134,6 +138,9 @@ def main(argv=None, root: Path | None = None) -> int:
     except (UncertaintySetError, ValueError, OSError) as exc:
         print(f"synth.py: error: {exc}", file=sys.stderr)
         return 2
+
+    if args.objective == "model_based":
+        return _model_based(args, uset, base, out, root)
 
     from .report import evaluate_design, format_table
 
@@ -282,6 +289,45 @@ def main(argv=None, root: Path | None = None) -> int:
             print(f"synth.py: acceptance failed: {p}", file=sys.stderr)
         return 1
     return 0
+
+
+def _model_based(args, uset, base, out: Path, root: Path) -> int:
+    """--objective model_based: write the config and report its band figures."""
+    from .model_based import ModelBasedDesign, band_figures, model_based_config, write_model_based_config
+
+    print(f"{TOOL}: objective model_based; uncertainty set {uset.describe()}")
+    try:
+        cfg = model_based_config(uset, base, ModelBasedDesign(noise_c=args.noise_c,
+                                                              noise_max_c=3.0 * args.noise_c))
+    except ValueError as exc:
+        print(f"synth.py: error: {exc}", file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    fig = band_figures(cfg, uset)
+    print(f"band, noise-free, {fig['shots']} shots (41 log-tau x 7 kappa x aims 30-50 degC): worst time "
+          f"to 99 % {fig['worst_t99_ms']:.1f} ms, worst peak over the aim {fig['worst_peak_over_c']:.3f} "
+          f"degC, T_ratio after t99 {fig['t_ratio_after_t99_pct'][0]:.2f}-"
+          f"{fig['t_ratio_after_t99_pct'][1]:.2f} %, fallbacks {fig['fallbacks']}, faults "
+          f"{fig['faults']} ({time.perf_counter() - t0:.1f} s)")
+    header = (f"Model-based controller written by {TOOL} (python tools/synth.py --objective "
+              f"model_based).\nCandidate set: {uset.describe()},\nwidened by "
+              f"{cfg.model_based.margin_rel * 100:g} %; the [pid] section is its fallback.\n"
+              "Do not edit by hand: rerun tools/synth.py.")
+    prov = {"tool": TOOL, "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "objective": "model_based", "uncertainty_source": _rel(uset.source, root),
+            "models_sha256": uset.sha256 or "", "noise_c": args.noise_c,
+            "base_config": _rel(args.base, root),
+            "base_sha256": hashlib.sha256(Path(args.base).read_bytes()).hexdigest(), **fig}
+    try:
+        write_model_based_config(out, cfg, prov, header)
+    except (SynthesisError, OSError) as exc:
+        print(f"synth.py: cannot write {out}: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {out}")
+    ok = fig["faults"] == 0 and fig["fallbacks"] == 0
+    if not ok:
+        print("synth.py: acceptance failed: faults or fallbacks on in-band sites", file=sys.stderr)
+    return 0 if ok else 1
 
 
 def _plots(d, uset, weights, base, paper_pid, paper_pf, pid, prefilter, paper, mine, extra,
