@@ -1,5 +1,9 @@
 #include <pybind11/stl.h>
 
+#include <chrono>
+#include <cmath>
+#include <random>
+
 #include "bindings.h"
 #include "retherm/control/discrete_filter.h"
 #include "retherm/control/model_based.h"
@@ -107,6 +111,42 @@ void DefineControl(py::module_& m) {
       .def("steps", &ModelBasedController::steps)
       .def("offset_c", &ModelBasedController::offset_c)
       .def("last", &ModelBasedController::last);
+
+  m.def(
+      "ModelBasedStepTimesNs",
+      [](const ModelBasedConfig& config, double tau_ms, double kappa_c_per_mw, double rise_c, int shots, int steps,
+         double noise_c, std::uint64_t seed) {
+        // Closed loop on the exact 1 kHz model; each Step() timed alone with steady_clock.
+        ModelBasedController c(config);
+        std::mt19937_64 rng(seed);
+        std::normal_distribution<double> n(0.0, 1.0);
+        std::vector<double> ns;
+        ns.reserve(static_cast<size_t>(shots) * static_cast<size_t>(steps));
+        const double a3 = std::exp(-config.ts_s * 1e3 / (config.oa_per_step * tau_ms));
+        {
+          py::gil_scoped_release release;
+          for (int s = 0; s < shots; ++s) {
+            c.Begin(rise_c);
+            double x = 0.0, y = 0.0;
+            for (int k = 0; k < steps; ++k) {
+              const auto t0 = std::chrono::steady_clock::now();
+              const ModelBasedOutput o = c.Step(y);
+              const auto t1 = std::chrono::steady_clock::now();
+              ns.push_back(std::chrono::duration<double, std::nano>(t1 - t0).count());
+              double sum = 0.0;
+              for (int m = 0; m < config.oa_per_step; ++m) {
+                x = a3 * x + (1.0 - a3) * kappa_c_per_mw * o.u_mw;
+                sum += x + noise_c * n(rng);
+              }
+              y = sum / config.oa_per_step;
+            }
+          }
+        }
+        return ns;
+      },
+      py::arg("config"), py::arg("tau_ms"), py::arg("kappa_c_per_mw"), py::arg("rise_c"), py::arg("shots"),
+      py::arg("steps"), py::arg("noise_c"), py::arg("seed") = 1,
+      "Benchmark helper: the time of each ModelBasedController.Step() in closed loop, ns (timed in C++).");
 
   py::class_<DiscreteFilter>(m, "DiscreteFilter", "SISO discrete transfer function in z (descending powers).")
       .def(py::init<>())

@@ -143,7 +143,7 @@ ModelBasedOutput ModelBasedController::Step(double y) noexcept {
     j_min = std::min(j_min, j);
   }
   const double spread = std::sqrt(2.0 * n_eff_);
-  const double s = std::clamp(j_min / (n_eff_ + 3.0 * spread), 1.0, s_max_);
+  const double s = std::clamp((j_min + 1.0) / n_eff_, 1.0, s_max_);
   out.cost_min = j_min;
   if (!(j_min <= s_max_ * (n_eff_ + 5.0 * spread))) {
     verdict_ = ModelBasedVerdict::kNoCandidate;

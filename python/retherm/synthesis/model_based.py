@@ -50,7 +50,7 @@ class ModelBasedDesign:
     plausibility: float = 6.0
     overshoot_margin_rel: float = 0.02
     overshoot_margin_c: float = 0.2
-    memory_ms: float = 50.0
+    memory_ms: float = 30.0
     trim_time_ms: float = 8.0
     offset_max_rel: float = 0.4
 

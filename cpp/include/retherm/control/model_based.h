@@ -39,7 +39,8 @@ namespace retherm::control {
 /// forgetting, O(1) per tau. kappa*_i = clamp(S_zy/S_zz, lo_i, hi_i),
 /// J*_i = J_i(kappa*_i), J_min = min_i J*_i. With n_eff(k) = sum_{m<=k}
 /// lambda^m the expected cost of the true site, the noise scale is
-/// s = clamp(J_min / (n_eff + 3 sqrt(2 n_eff)), 1, (noise_max_c/noise_c)^2).
+/// s = clamp((J_min + 1) / n_eff, 1, (noise_max_c/noise_c)^2) (+1: the fitted
+/// kappa), so that a noisier probe than configured widens the plausible set.
 /// The plausible set is {(tau_i, kappa): J_i(kappa) <= J_min + plausibility s,
 /// kappa in [lo_i, hi_i]}, an interval of kappa per tau; tau_i is weighted
 /// w_i = (1 - (J*_i - J_min) / (plausibility s))^2 if plausible.
@@ -78,7 +79,7 @@ struct ModelBasedConfig {
   int n_tau = 64;                      ///< candidate time constants
   double noise_c = 0.5;                ///< OA noise std per sample, degC
   double noise_max_c = 1.5;            ///< highest noise level still explained, degC
-  double memory_ms = 50.0;             ///< residual forgetting time, ms
+  double memory_ms = 30.0;             ///< residual forgetting time, ms
   double plausibility = 6.0;           ///< chi-square distance to the best still plausible
   double overshoot_margin_rel = 0.02;  ///< of the rise
   double overshoot_margin_c = 0.2;     ///< degC
