@@ -154,6 +154,36 @@ def run_case(case, configs, uset, args):
     return out
 
 
+# The paper's Table 2 (122 experiments, mean over all aims): t_rise ms, M %, M_fit %, T_ratio %.
+PAPER_TABLE2 = (31.82, 9.41, 5.32, 102.17)
+
+
+def paper_sites(configs, args):
+    """The paper's three simulated sites (Fig. 8): the engine's metrics (measured temperature), mean over seeds."""
+    from retherm.metrics import shot_metrics
+    from retherm.simulation import PAPER_CASES, simulate_shot
+
+    opt, noise = case_options("nominal", args.noisy_calibration)
+    print(f"\n== the paper's three sites (Fig. 8), OA noise {noise} degC, mean of {args.seeds} seeds, measured"
+          f" temperature as the engine reports it (paper, Table 2: t_rise {PAPER_TABLE2[0]} ms, M"
+          f" {PAPER_TABLE2[1]} %, M_fit {PAPER_TABLE2[2]} %, T_ratio {PAPER_TABLE2[3]} %)")
+    print(f"  {'controller':<12} " + " ".join(f"{f'{t:g} ms, {k:g}, {a:.0f} degC':>34}" for t, k, a in PAPER_CASES))
+    print(f"  {'':<12} " + " ".join(f"{'t_rise   M %  M_fit %  T_ratio %':>34}" for _ in PAPER_CASES))
+    for label, cfg in configs:
+        cells = []
+        for tau, kappa, aim in PAPER_CASES:
+            v = []
+            for seed in range(1, args.seeds + 1):
+                shot = simulate_shot(cfg, tau, kappa, aim, args.duration_ms, noise_c=noise, seed=seed, options=opt)
+                m = shot.engine_metrics
+                ctl = shot.state == int(core.EngineState.kControlling)
+                fit = shot_metrics(shot.t_ms[ctl], shot.measured_temperature_c[ctl], aim).m_fit_pct
+                v.append((m.t_rise_ms, m.overshoot_pct, fit, m.t_ratio_pct))
+            mean = np.nanmean(np.asarray(v, float), axis=0)
+            cells.append(f"{mean[0]:7.2f} {mean[1]:6.2f} {mean[2]:7.2f} {mean[3]:10.2f}")
+        print(f"  {label:<12} " + " ".join(f"{c:>34}" for c in cells))
+
+
 def fmt(v, w=7, p=1):
     return f"{v:{w}.{p}f}" if math.isfinite(v) else f"{'inf':>{w}}"
 
@@ -229,6 +259,8 @@ def main(argv=None) -> int:
     uset = UncertaintySet.paper()
     print(f"band: {uset.describe()}; controllers: " + ", ".join(f"{lbl} ({p})" for lbl, p in CONTROLLERS))
     everything = {}
+    if "nominal" in cases:
+        paper_sites(configs, args)
     for case in cases:
         res = run_case(case, configs, uset, args)
         print_table(case, res, args)

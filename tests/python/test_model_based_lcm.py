@@ -1,0 +1,58 @@
+"""The model-based controller end to end: engine and plant as two processes over
+LCM udpm (ttl=0, a test-only group and port), one shot on a noisy plant."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import retherm._core as core
+from retherm.processes import ProcessGroup
+from retherm.simulation import simulate_shot
+from retherm.transport import EngineClient
+
+pytestmark = pytest.mark.lcm
+
+
+def first_at(t_ms, temperature_c, level_c):
+    i = np.flatnonzero((t_ms >= 0) & (temperature_c >= level_c))
+    return t_ms[i[0]] if i.size else np.inf
+
+
+def test_model_based_shot_over_lcm(build_dir, lcm_url, tmp_path):
+    # The shipped config with the OA timeout and step gap relaxed as in
+    # test_integration_lcm.py: host stalls of this shared VM must not fault the shot.
+    text = Path("config/model_based.toml").read_text()
+    assert 'type = "model_based"' in text
+    config = tmp_path / "model_based_test.toml"
+    config.write_text(text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0")
+                      .replace("step_gap_max_ms = 5.0", "step_gap_max_ms = 50.0"))
+    tau, kappa, aim = 22.0, 0.837, 40.0
+    with ProcessGroup(tmp_path) as group:
+        group.start_engine(config, lcm_url, extra=["--status-hz", "50"])
+        group.start_plant(tau, kappa, lcm_url, noise_c=0.5, seed=5)
+        client = EngineClient(lcm_url)
+        client.wait_for_status(5.0)
+        time.sleep(0.1)
+        out = client.shot(aim, duration_ms=150.0, shot_id=11)
+        client.spin(0.05)
+        codes = group.close()
+    assert codes == {"plant": 0, "engine": 0}, [p.read_text() for p in tmp_path.glob("*.log")]
+    assert out.outcome == "DONE", out.reason
+    assert 0.0 <= out.peak_power_mw <= 120.0
+    assert client.max_power_mw <= 120.0 and not client.nonfinite_power
+    tr = out.trace
+    cfg = core.LoadEngineConfigFile(str(config))
+    sim = simulate_shot(cfg, tau, kappa, aim, duration_ms=150.0)
+    rise = aim - 20.0
+    # The heating phase at full power is steep: 95 % of the rise is crossed at
+    # the same ms as in the lock-step simulation, within the free-running clocks.
+    t_lcm = first_at(tr["t_ms"], tr["temperature_c"], 20.0 + 0.95 * rise)
+    t_sim = first_at(sim.t_ms, sim.measured_temperature_c, 20.0 + 0.95 * rise)
+    assert t_lcm == pytest.approx(t_sim, abs=2.0)
+    # The hold: the measured mean from 40 ms on within 1 % of the rise of the aim.
+    hold = tr["temperature_c"][tr["t_ms"] >= 40.0]
+    assert abs(np.mean(hold) - aim) < 0.01 * rise
+    assert np.nanmax(tr["temperature_c"]) < aim + 0.05 * rise + 1.0  # noise 0.5 / sqrt(3) included
