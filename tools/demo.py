@@ -10,9 +10,11 @@
    the kappa-tau correlation beside the paper's.
 3. Synthesis: the robust H-infinity PID over the identified band
    (tools/synth.py), checked by the engine's own loader (--check).
-4. The same shots over LCM with the synthesised controller and with the
-   time-domain design shipped in config/controller_time.toml, and the worst
-   cases of all three over the whole band (simulated through the engine code).
+4. The same shots over LCM with the synthesised controller, with the
+   time-domain design shipped in config/controller_time.toml and with the
+   model-based controller of config/model_based.toml (docs/model_based.md),
+   and the worst cases of all four over the whole band (simulated through the
+   engine code), with the time to 99 % of the rise against each site's bound.
 
 Writes traces (CSV), figures (PNG) and the configs to --out (default out/demo).
 Exit status: 0 every stage ran and every shot ended DONE or, after repeated
@@ -120,9 +122,16 @@ def band_worst(config, n_tau: int = 41, n_kappa: int = 7, aims=(30.0, 40.0, 50.0
     m = r[:, cols.index("true_overshoot_pct")]
     ratio = r[:, cols.index("true_t_ratio_pct")]
     never = int(np.sum(~np.isfinite(rise)))
+    # Time to 99 % of the rise and the peak over the aim, same shots (noise-free).
+    b = retherm.SimulateShotBatch(config, taus, kappas, aim_list, [1] * len(taus), 0.0, duration_ms)
+    bcols = list(retherm.SHOT_BATCH_COLUMNS)
+    t99 = b[:, bcols.index("t99_ms")]
+    a = np.exp(-1.0 / np.asarray(taus))
+    bound = np.ceil(np.log(1 - 0.99 * (np.asarray(aim_list) - 20.0) / (120.0 * np.asarray(kappas))) / np.log(a) - 1e-9)
     return {"rise": np.nanmax(rise), "never": never, "M": np.max(m), "ratio": (np.nanmin(ratio), np.nanmax(ratio)),
             "faults": int(np.sum(r[:, cols.index("fault")] != 0)), "shots": len(taus),
-            "peak_power": np.max(r[:, cols.index("peak_power_mw")])}
+            "peak_power": np.max(r[:, cols.index("peak_power_mw")]), "t99": np.max(t99),
+            "over_c": np.max(b[:, bcols.index("peak_over_c")]), "t99_all": t99, "bound": bound}
 
 
 def print_shots(label: str, rows, sims=None) -> None:
@@ -211,17 +220,26 @@ def main(argv=None) -> int:
         time_path = Path(args.time_config)
         time_rows, _ = shots_over_lcm(time_path, args.lcm_url, args.duration_ms, out, "time", notes)
         print_shots(f"time-domain design, PID and prefilter ({time_path.name})", time_rows)
+        mb_path = REPO / "config" / "model_based.toml"
+        mb_rows, _ = shots_over_lcm(mb_path, args.lcm_url, args.duration_ms, out, "model_based", notes)
+        print_shots(f"model-based controller, the paper's PID as fallback ({mb_path.name})", mb_rows)
 
         designs = [("paper PID", paper_cfg), ("H-inf (identified band)", retherm.LoadEngineConfigFile(str(hinf_path))),
-                   ("time design", retherm.LoadEngineConfigFile(str(time_path)))]
+                   ("time design", retherm.LoadEngineConfigFile(str(time_path))),
+                   ("model-based", retherm.LoadEngineConfigFile(str(mb_path)))]
         print("\nworst cases over the paper's band (41 tau x 7 kappa x aims 30/40/50 degC, true temperature,"
               f" {args.duration_ms:.0f} ms shots, engine code in simulation):")
         print(f"  {'design':<26} {'worst rise ms':>13} {'never reach':>11} {'worst M %':>9} {'T_ratio %':>15}"
-              f" {'peak mW':>7} {'faults':>6}")
+              f" {'peak mW':>7} {'faults':>6} {'worst t99 ms':>12} {'peak over degC':>14}")
+        worst = []
         for name, cfg in designs:
             w = band_worst(cfg, duration_ms=args.duration_ms)
+            worst.append((name, w))
             print(f"  {name:<26} {fmt(w['rise'], 13)} {w['never']:>6}/{w['shots']:<4} {fmt(w['M'], 9)}"
-                  f" {w['ratio'][0]:7.2f}-{w['ratio'][1]:<7.2f} {w['peak_power']:7.1f} {w['faults']:>6}")
+                  f" {w['ratio'][0]:7.2f}-{w['ratio'][1]:<7.2f} {w['peak_power']:7.1f} {w['faults']:>6}"
+                  f" {fmt(w['t99'], 12, 1)} {fmt(w['over_c'], 14)}")
+        print("  (t99: first instant the true temperature covers 99 % of the rise; the band's own bound with 120 mW"
+              " from loop start is at most 14 ms; noisy figures: benchmarks/bench_controllers.py)")
     except (TransportError, RuntimeError, FileNotFoundError, ValueError) as e:
         print(f"demo: {e}", file=sys.stderr)
         return 1
@@ -231,10 +249,11 @@ def main(argv=None) -> int:
     if notes:
         print(f"note: {len(notes)} shot(s) were stopped by the engine on a host stall (probe silent > the OA timeout,"
               " or the loop late) and repeated; docs/engine.md has the figures of this VM")
-    plot(out, [("paper PID", paper_rows), ("H-inf", hinf_rows), ("time design", time_rows)],
-         paper_cfg.limits.power_max_mw)
-    print(f"\nwrote {out}/fig8_paper_pid.png, {out}/sites_all_designs.png, traces shot_*.csv, models.json,"
-          f" controller_hinf.toml, sysid/ and synthesis/ figures")
+    plot(out, [("paper PID", paper_rows), ("H-inf", hinf_rows), ("time design", time_rows),
+               ("model-based", mb_rows)], paper_cfg.limits.power_max_mw)
+    plot_bound(out, worst)
+    print(f"\nwrote {out}/fig8_paper_pid.png, {out}/sites_all_designs.png, {out}/t99_vs_bound.png, traces"
+          f" shot_*.csv, models.json, controller_hinf.toml, sysid/ and synthesis/ figures")
     return 0
 
 
@@ -261,7 +280,7 @@ def plot(out: Path, designs, power_max_mw: float) -> None:
 
     # Every site, every design.
     fig, axes = plt.subplots(2, len(SITES), figsize=(3.2 * len(SITES), 6), sharex=True)
-    colors = ["k", "tab:blue", "tab:red"]
+    colors = ["k", "tab:blue", "tab:red", "tab:green"]
     for j, (tau, kappa, aim) in enumerate(SITES):
         for (name, rows), c in zip(designs, colors):
             tr = rows[j][0].trace
@@ -274,9 +293,29 @@ def plot(out: Path, designs, power_max_mw: float) -> None:
     axes[0, 0].set_ylabel("T [degC]")
     axes[1, 0].set_ylabel("P_L [mW]")
     axes[0, 0].legend(fontsize=8, loc="lower right")
-    fig.suptitle("Shots over LCM: the paper's PID, the synthesised H-inf PID and the time-domain design")
+    fig.suptitle("Shots over LCM: the paper's PID, the synthesised H-inf PID, the time-domain design and the"
+                 " model-based controller")
     fig.tight_layout()
     fig.savefig(out / "sites_all_designs.png", dpi=90)
+    plt.close(fig)
+
+
+def plot_bound(out: Path, worst) -> None:
+    """Time to 99 % of the rise against each site's 120 mW bound, every design (noise-free band grid)."""
+    fig, axes = plt.subplots(1, len(worst), figsize=(3.6 * len(worst), 3.8), sharex=True, sharey=True)
+    for ax, (name, w) in zip(axes, worst):
+        t = np.where(np.isfinite(w["t99_all"]), w["t99_all"], 200.0)
+        ax.scatter(w["bound"], t, s=5, alpha=0.5)
+        xs = np.linspace(0, 15, 10)
+        ax.plot(xs, xs, "k-", lw=0.8, label="bound")
+        ax.plot(xs, 1.3 * xs + 2, "r--", lw=0.8, label="1.3 bound + 2 ms")
+        ax.set_yscale("log")
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("bound [ms]")
+    axes[0].set_ylabel("time to 99 % [ms] (200 = never)")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "t99_vs_bound.png", dpi=90)
     plt.close(fig)
 
 

@@ -1,0 +1,93 @@
+#!/usr/bin/env python3
+"""The model-based controller over LCM against the lock-step simulation.
+
+Engine and plant as two processes over LCM udpm (ttl=0, a random port), the
+plant with 0.5 degC OA noise, the shipped ``config/model_based.toml``: the
+paper's three sites (Fig. 8) and the band's four corners at 30 and 50 degC, one
+shot each, beside ``SimulateShot`` of the same site with the same noise level
+(another noise realisation; two free-running clocks over LCM). Compared on the
+measured temperature (all that the shot result carries): the first time it
+covers 95 % of the rise (the steep, full-power part) and the mean over the hold
+(from 30 ms on) against the aim, as % of the rise. A shot that a host stall of
+this VM faults (OA timeout or deadline, laser off) is repeated, up to 6 times,
+and reported. Prints a table; asserts nothing.
+
+    .venv/bin/python benchmarks/bench_lcm_agreement.py
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import retherm._core as core
+from retherm.processes import ProcessGroup
+from retherm.simulation import PAPER_CASES, simulate_shot
+from retherm.synthesis import UncertaintySet
+from retherm.transport import EngineClient
+
+ROOT = Path(__file__).resolve().parents[1]
+NOISE_C = 0.5
+TIMING_FAULTS = ("oa_timeout", "deadline")
+
+
+def first_at(t_ms, temperature_c, level_c):
+    i = np.flatnonzero((np.asarray(t_ms) >= 0) & (np.asarray(temperature_c) >= level_c))
+    return float(np.asarray(t_ms)[i[0]]) if i.size else math.inf
+
+
+def main() -> int:
+    config = ROOT / "config" / "model_based.toml"
+    cfg = core.LoadEngineConfigFile(str(config))
+    tau_c, kappa_c = UncertaintySet.paper().corners()
+    sites = list(PAPER_CASES) + [(float(t), float(k), a) for a in (30.0, 50.0)
+                                 for t, k in zip(tau_c[:4], kappa_c[:4])]
+    url = f"udpm://239.255.76.67:{random.SystemRandom().randint(20000, 60000)}?ttl=0"
+    rows, notes = [], []
+    with tempfile.TemporaryDirectory() as logs, ProcessGroup(Path(logs)) as group:
+        group.start_engine(config, url)
+        client = EngineClient(url)
+        client.wait_for_status(5.0)
+        for i, (tau, kappa, aim) in enumerate(sites):
+            plant = group.start_plant(tau, kappa, url, noise_c=NOISE_C, seed=i + 1, name=f"plant{i}")
+            time.sleep(0.2)
+            for attempt in range(6):
+                res = client.shot(aim, 200.0, shot_id=100 * (i + 1) + attempt, timeout_s=5.0)
+                client.reset()
+                if res.outcome == "DONE" or res.fault not in TIMING_FAULTS:
+                    break
+                notes.append(f"site {i + 1} attempt {attempt + 1}: {res.fault} ({res.reason})")
+                time.sleep(0.5)
+            group.stop(plant)
+            sim = simulate_shot(cfg, tau, kappa, aim, 200.0, noise_c=NOISE_C, seed=i + 1)
+            rise = aim - 20.0
+            tr = res.trace
+            t_l = first_at(tr["t_ms"], tr["temperature_c"], 20.0 + 0.95 * rise)
+            t_s = first_at(sim.t_ms, sim.measured_temperature_c, 20.0 + 0.95 * rise)
+            hold_l = np.nanmean(tr["temperature_c"][tr["t_ms"] >= 30.0])
+            ctl = sim.t_ms >= 30.0
+            hold_s = np.nanmean(sim.measured_temperature_c[ctl])
+            rows.append((tau, kappa, aim, res.outcome, t_l, t_s, (hold_l - aim) / rise * 100,
+                         (hold_s - aim) / rise * 100, res.peak_power_mw))
+    print(f"model-based over LCM (plant noise {NOISE_C} degC) against SimulateShot, measured temperature")
+    print(f"  {'tau':>6} {'kappa':>6} {'aim':>4} {'outcome':>8} | t95 LCM  sim  diff ms | hold-aim % rise: LCM"
+          f"    sim  diff | peak mW")
+    worst_t, worst_h = 0.0, 0.0
+    for tau, kappa, aim, outcome, t_l, t_s, h_l, h_s, p in rows:
+        worst_t, worst_h = max(worst_t, abs(t_l - t_s)), max(worst_h, abs(h_l - h_s))
+        print(f"  {tau:6.2f} {kappa:6.3f} {aim:4.0f} {outcome:>8} | {t_l:7.1f} {t_s:5.1f} {t_l - t_s:7.1f} |"
+              f" {h_l:20.2f} {h_s:6.2f} {h_l - h_s:5.2f} | {p:7.1f}")
+    print(f"  worst |t95 difference| {worst_t:.1f} ms (goal 1 ms); worst |hold difference| {worst_h:.2f} % of the"
+          " rise (goal 1 %)")
+    for n in notes:
+        print(f"note: {n}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
