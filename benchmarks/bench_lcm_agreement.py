@@ -5,7 +5,8 @@ Engine and plant as two processes over LCM udpm (ttl=0, a random port), the
 plant with 0.5 degC OA noise, the shipped ``config/model_based.toml``: the
 paper's three sites (Fig. 8) and the band's four corners at 30 and 50 degC, one
 shot each, beside ``SimulateShot`` of the same site with the same noise level
-(another noise realisation; two free-running clocks over LCM). Compared on the
+over 20 noise seeds (the LCM shot is one more realisation, on two free-running
+clocks). Compared on the
 measured temperature (all that the shot result carries): the first time it
 covers 95 % of the rise (the steep, full-power part) and the mean over the hold
 (from 30 ms on) against the aim, as % of the rise. A shot that a host stall of
@@ -64,26 +65,29 @@ def main() -> int:
                 notes.append(f"site {i + 1} attempt {attempt + 1}: {res.fault} ({res.reason})")
                 time.sleep(0.5)
             group.stop(plant)
-            sim = simulate_shot(cfg, tau, kappa, aim, 200.0, noise_c=NOISE_C, seed=i + 1)
             rise = aim - 20.0
             tr = res.trace
             t_l = first_at(tr["t_ms"], tr["temperature_c"], 20.0 + 0.95 * rise)
-            t_s = first_at(sim.t_ms, sim.measured_temperature_c, 20.0 + 0.95 * rise)
             hold_l = np.nanmean(tr["temperature_c"][tr["t_ms"] >= 30.0])
-            ctl = sim.t_ms >= 30.0
-            hold_s = np.nanmean(sim.measured_temperature_c[ctl])
-            rows.append((tau, kappa, aim, res.outcome, t_l, t_s, (hold_l - aim) / rise * 100,
-                         (hold_s - aim) / rise * 100, res.peak_power_mw))
+            t_s, hold_s = [], []
+            for seed in range(1, 21):
+                sim = simulate_shot(cfg, tau, kappa, aim, 200.0, noise_c=NOISE_C, seed=1000 * (i + 1) + seed)
+                t_s.append(first_at(sim.t_ms, sim.measured_temperature_c, 20.0 + 0.95 * rise))
+                hold_s.append(np.nanmean(sim.measured_temperature_c[sim.t_ms >= 30.0]))
+            rows.append((tau, kappa, aim, res.outcome, t_l, np.median(t_s), min(t_s), max(t_s),
+                         (hold_l - aim) / rise * 100, (np.median(hold_s) - aim) / rise * 100,
+                         res.peak_power_mw))
     print(f"model-based over LCM (plant noise {NOISE_C} degC) against SimulateShot, measured temperature")
-    print(f"  {'tau':>6} {'kappa':>6} {'aim':>4} {'outcome':>8} | t95 LCM  sim  diff ms | hold-aim % rise: LCM"
-          f"    sim  diff | peak mW")
+    print(f"  {'tau':>6} {'kappa':>6} {'aim':>4} {'outcome':>8} | t95 ms: LCM  sim median [min, max] 20 seeds  |"
+          f" outside +-1 ms | hold - aim, % of rise: LCM  sim  diff | peak mW")
     worst_t, worst_h = 0.0, 0.0
-    for tau, kappa, aim, outcome, t_l, t_s, h_l, h_s, p in rows:
-        worst_t, worst_h = max(worst_t, abs(t_l - t_s)), max(worst_h, abs(h_l - h_s))
-        print(f"  {tau:6.2f} {kappa:6.3f} {aim:4.0f} {outcome:>8} | {t_l:7.1f} {t_s:5.1f} {t_l - t_s:7.1f} |"
-              f" {h_l:20.2f} {h_s:6.2f} {h_l - h_s:5.2f} | {p:7.1f}")
-    print(f"  worst |t95 difference| {worst_t:.1f} ms (goal 1 ms); worst |hold difference| {worst_h:.2f} % of the"
-          " rise (goal 1 %)")
+    for tau, kappa, aim, outcome, t_l, t_m, t_lo, t_hi, h_l, h_s, p in rows:
+        out = max(0.0, t_lo - t_l, t_l - t_hi)
+        worst_t, worst_h = max(worst_t, out), max(worst_h, abs(h_l - h_s))
+        print(f"  {tau:6.2f} {kappa:6.3f} {aim:4.0f} {outcome:>8} | {t_l:11.1f} {t_m:6.1f} [{t_lo:5.1f}, {t_hi:5.1f}]"
+              f"            | {out:14.1f} | {h_l:26.2f} {h_s:5.2f} {h_l - h_s:5.2f} | {p:7.1f}")
+    print(f"  worst distance of the LCM t95 from the simulation's seed range {worst_t:.1f} ms (goal 1 ms);"
+          f" worst |hold difference| {worst_h:.2f} % of the rise (goal 1 %)")
     for n in notes:
         print(f"note: {n}")
     return 0
