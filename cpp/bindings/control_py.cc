@@ -73,6 +73,8 @@ void DefineControl(py::module_& m) {
       .def_readwrite("plausibility", &ModelBasedConfig::plausibility)
       .def_readwrite("overshoot_margin_rel", &ModelBasedConfig::overshoot_margin_rel)
       .def_readwrite("overshoot_margin_c", &ModelBasedConfig::overshoot_margin_c)
+      .def_readwrite("target_bias_rel", &ModelBasedConfig::target_bias_rel)
+      .def_readwrite("target_bias_c", &ModelBasedConfig::target_bias_c)
       .def_readwrite("trim_time_ms", &ModelBasedConfig::trim_time_ms)
       .def_readwrite("offset_max_rel", &ModelBasedConfig::offset_max_rel)
       .def_readwrite("ts_s", &ModelBasedConfig::ts_s)

@@ -148,7 +148,8 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
     r.OnlyKeys(mb, "model_based",
                {"tau_min_ms", "tau_max_ms", "kappa_min_c_per_mw", "kappa_max_c_per_mw", "slope_c_per_mw_s",
                 "intercept_c_per_mw", "band_c_per_mw", "margin_rel", "n_tau", "noise_c", "noise_max_c",
-                "memory_ms", "plausibility", "overshoot_margin_rel", "overshoot_margin_c", "trim_time_ms",
+                "memory_ms", "plausibility", "overshoot_margin_rel", "overshoot_margin_c", "target_bias_rel",
+                "target_bias_c", "trim_time_ms",
                 "offset_max_rel"});
     control::ModelBasedConfig& m = c.model_based;
     m.tau_min_ms = r.Number(mb, "model_based", "tau_min_ms");
@@ -166,6 +167,8 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
     m.plausibility = r.Number(mb, "model_based", "plausibility");
     m.overshoot_margin_rel = r.Number(mb, "model_based", "overshoot_margin_rel");
     m.overshoot_margin_c = r.Number(mb, "model_based", "overshoot_margin_c");
+    m.target_bias_rel = r.Number(mb, "model_based", "target_bias_rel");
+    m.target_bias_c = r.Number(mb, "model_based", "target_bias_c");
     m.trim_time_ms = r.Number(mb, "model_based", "trim_time_ms");
     m.offset_max_rel = r.Number(mb, "model_based", "offset_max_rel");
   } else if (root.get("model_based")) {
@@ -292,7 +295,9 @@ std::string ToToml(const EngineConfig& c) {
       << "\nn_tau = " << m.n_tau << "\nnoise_c = " << Fmt(m.noise_c)
       << "\nnoise_max_c = " << Fmt(m.noise_max_c) << "\nmemory_ms = " << Fmt(m.memory_ms)
       << "\nplausibility = " << Fmt(m.plausibility) << "\novershoot_margin_rel = " << Fmt(m.overshoot_margin_rel)
-      << "\novershoot_margin_c = " << Fmt(m.overshoot_margin_c) << "\ntrim_time_ms = " << Fmt(m.trim_time_ms)
+      << "\novershoot_margin_c = " << Fmt(m.overshoot_margin_c)
+      << "\ntarget_bias_rel = " << Fmt(m.target_bias_rel) << "\ntarget_bias_c = " << Fmt(m.target_bias_c)
+      << "\ntrim_time_ms = " << Fmt(m.trim_time_ms)
       << "\noffset_max_rel = " << Fmt(m.offset_max_rel) << "\n";
   }
   if (!c.provenance.empty()) s << "\n" << c.provenance << "\n";
@@ -313,7 +318,8 @@ std::string Describe(const EngineConfig& c) {
       << " degC per OA sample (explained up to " << m.noise_max_c << "), memory " << m.memory_ms
       << " ms, plausibility chi2 " << m.plausibility << "\n";
     s << "                overshoot margin " << m.overshoot_margin_rel * 100.0 << " % of the rise + "
-      << m.overshoot_margin_c << " degC, trim " << m.trim_time_ms << " ms, offset <= " << m.offset_max_rel * 100.0
+      << m.overshoot_margin_c << " degC, approach bias " << m.target_bias_rel * 100.0 << " % + "
+      << m.target_bias_c << " degC, trim " << m.trim_time_ms << " ms, offset <= " << m.offset_max_rel * 100.0
       << " % of the rise + 1 degC\n";
     s << "  fallback pid: Kp";
   } else {

@@ -37,6 +37,8 @@ void ModelBasedConfig::Validate() const {
   RequireRange("model_based.plausibility", plausibility, 0.0, 1e4, true);
   RequireRange("model_based.overshoot_margin_rel", overshoot_margin_rel, 0.0, 0.5);
   RequireRange("model_based.overshoot_margin_c", overshoot_margin_c, 0.0, 10.0);
+  RequireRange("model_based.target_bias_rel", target_bias_rel, 0.0, overshoot_margin_rel);
+  RequireRange("model_based.target_bias_c", target_bias_c, 0.0, overshoot_margin_c);
   RequireRange("model_based.trim_time_ms", trim_time_ms, ts_s * 1e3, 1e4);
   RequireRange("model_based.offset_max_rel", offset_max_rel, 0.0, 10.0, true);
   RequireRange("controller.ts_s", ts_s, 1e-5, 1.0);
@@ -88,12 +90,14 @@ ModelBasedController::ModelBasedController(const ModelBasedConfig& config) : con
   inv_var_ = 1.0 / (sigma_y * sigma_y);
   s_max_ = (c.noise_max_c / c.noise_c) * (c.noise_max_c / c.noise_c);
   trim_gain_ = ts_ms / c.trim_time_ms;
+  bias_decay_ = std::exp(-ts_ms / c.trim_time_ms);
   Begin(1.0);
 }
 
 void ModelBasedController::Begin(double rise_c) noexcept {
   rise_c_ = std::isfinite(rise_c) && rise_c > 0.0 ? rise_c : 0.0;
   margin_c_ = config_.overshoot_margin_rel * rise_c_ + config_.overshoot_margin_c;
+  bias_c_ = config_.target_bias_rel * rise_c_ + config_.target_bias_c;
   std::fill(xt_.begin(), xt_.end(), 0.0);
   std::fill(szz_.begin(), szz_.end(), 0.0);
   std::fill(szy_.begin(), szy_.end(), 0.0);
@@ -122,7 +126,7 @@ ModelBasedOutput ModelBasedController::Step(double y) noexcept {
   }
   const size_t n = cand_.size();
   n_eff_ = lambda_ * n_eff_ + 1.0;
-  const double yd = y - offset_c_;
+  const double yd = y;  // kappa is fitted on the raw measurement: d takes only what it cannot explain
   syy_ = lambda_ * syy_ + yd * yd;
 
   // 1. Unit-gain prediction of this measurement per tau, the least-squares
@@ -177,7 +181,10 @@ ModelBasedOutput ModelBasedController::Step(double y) noexcept {
     sk += w * k;
   }
   // sw >= 1: the best tau has weight 1.
-  if (holding_) offset_c_ += trim_gain_ * (y - sy / sw - offset_c_);
+  if (holding_) {
+    offset_c_ += trim_gain_ * (y - sy / sw - offset_c_);
+    bias_c_ *= bias_decay_;
+  }
   if (std::fabs(offset_c_) > config_.offset_max_rel * rise_c_ + 1.0) {
     verdict_ = ModelBasedVerdict::kOffsetTooLarge;
     out.explained = false;
@@ -202,7 +209,7 @@ ModelBasedOutput ModelBasedController::Step(double y) noexcept {
     }
     safe = std::min(safe, (top - cd.a * k_up * xt_[i]) / ((1.0 - cd.a) * k_up));
   }
-  const double track = (rise_c_ - offset_c_ - sa / sw) / (sb / sw);
+  const double track = (rise_c_ + bias_c_ - offset_c_ - sa / sw) / (sb / sw);
   double u = std::min(track, safe);
   if (!std::isfinite(u)) u = 0.0;
   u = std::clamp(u, 0.0, config_.power_max_mw);

@@ -51,6 +51,8 @@ class ModelBasedDesign:
     overshoot_margin_rel: float = 0.02
     overshoot_margin_c: float = 0.2
     memory_ms: float = 30.0
+    target_bias_rel: float = 0.01
+    target_bias_c: float = 0.1
     trim_time_ms: float = 8.0
     offset_max_rel: float = 0.4
 
@@ -82,7 +84,8 @@ def model_based_config(uset: UncertaintySet, base, design: ModelBasedDesign = Mo
     mb.slope_c_per_mw_s, mb.intercept_c_per_mw, mb.band_c_per_mw = (uset.slope_per_s, uset.intercept,
                                                                       uset.band)
     for name in ("noise_c", "noise_max_c", "margin_rel", "n_tau", "plausibility",
-                 "overshoot_margin_rel", "overshoot_margin_c", "memory_ms", "trim_time_ms",
+                 "overshoot_margin_rel", "overshoot_margin_c", "memory_ms", "target_bias_rel",
+                 "target_bias_c", "trim_time_ms",
                  "offset_max_rel"):
         setattr(mb, name, getattr(design, name))
     cfg.model_based = mb

@@ -32,11 +32,12 @@ namespace retherm::control {
 /// normalised residual cost is then an exact quadratic in kappa,
 ///
 ///   J_i(kappa) = (S_yy - 2 kappa S_zy + kappa^2 S_zz) / sigma_y^2,
-///   S_zy(k) = lambda S_zy(k-1) + z_i(k) (y(k) - d(k)), ... ,
+///   S_zy(k) = lambda S_zy(k-1) + z_i(k) y(k), ... ,
 ///
-/// with lambda = exp(-Ts/memory), sigma_y = noise_c / sqrt(n) and d the
-/// common output offset (below): recursive least squares in kappa with
-/// forgetting, O(1) per tau. kappa*_i = clamp(S_zy/S_zz, lo_i, hi_i),
+/// with lambda = exp(-Ts/memory) and sigma_y = noise_c / sqrt(n): recursive
+/// least squares in kappa with forgetting, O(1) per tau. (The offset d below
+/// is kept out of the fit: with it inside, d and kappa could trade against
+/// each other in a steady hold and d would drift with the noise.) kappa*_i = clamp(S_zy/S_zz, lo_i, hi_i),
 /// J*_i = J_i(kappa*_i), J_min = min_i J*_i. With n_eff(k) = sum_{m<=k}
 /// lambda^m the expected cost of the true site, the noise scale is
 /// s = clamp((J_min + 1) / n_eff, 1, (noise_max_c/noise_c)^2) (+1: the fitted
@@ -48,18 +49,23 @@ namespace retherm::control {
 /// Command: with A = sum w kappa* a xt / sum w, B = sum w kappa* (1 - a) / sum w
 /// (the weighted prediction x(k+1) = A + B u) and R the aim rise,
 ///
-///   u_track = (R - d - A) / B                 (deadbeat on the estimate)
+///   u_track = (R + beta - d - A) / B          (deadbeat on the estimate)
 ///   u_safe  = min_{plausible (i, kappa)} (R + margin - d - a_i kappa xt_i) / ((1 - a_i) kappa)
 ///   u(k)    = clamp(min(u_track, u_safe), 0, power_max_mw),
 ///
-/// margin = overshoot_margin_rel R + overshoot_margin_c; the minimum over
+/// margin = overshoot_margin_rel R + overshoot_margin_c, and the approach bias
+/// beta = target_bias_rel R + target_bias_c (< margin) until holding, then
+/// decaying with trim_time: landing a little above the aim rather than a
+/// little short of it, where a slow site would need many ms to creep up,
+/// while u_safe still caps every plausible candidate at R + margin. The minimum over
 /// kappa is at the upper end of each plausible interval. A first-order site
 /// peaks at the end of a step, and a candidate held at R/kappa from then on
 /// never rises further, so u_safe is the largest power that no plausible
 /// candidate predicts to overshoot R + margin; it is full power until the last
 /// moment. Once u < power_max_mw for the first time (holding), the offset d
 /// follows the weighted residual, d += (Ts/trim_time) (y - yhat - d), which
-/// keeps the hold offset-free under a mismatch the band does not hold.
+/// keeps the hold offset-free under a mismatch the fit cannot absorb (a gain
+/// outside the widened band, a second slow mode).
 ///
 /// Safety: the controller gives up (explained() false, the engine falls back
 /// to its PID) when J_min exceeds (noise_max_c/noise_c)^2 (n_eff + 5 sqrt(2
@@ -83,7 +89,9 @@ struct ModelBasedConfig {
   double plausibility = 6.0;           ///< chi-square distance to the best still plausible
   double overshoot_margin_rel = 0.02;  ///< of the rise
   double overshoot_margin_c = 0.2;     ///< degC
-  double trim_time_ms = 8.0;           ///< time constant of the offset trim, ms
+  double target_bias_rel = 0.01;       ///< approach bias, of the rise
+  double target_bias_c = 0.1;          ///< approach bias, degC
+  double trim_time_ms = 8.0;           ///< time constant of the offset trim (and of the bias decay), ms
   double offset_max_rel = 0.4;         ///< largest trim, of the rise (+ 1 degC)
   // Set by the engine from [controller], [calibration], [limits]:
   double ts_s = 1e-3;                  ///< sample time, s
@@ -164,7 +172,7 @@ class ModelBasedController {
   std::vector<double> z_;       // this step's unit-gain predicted measurement
   double syy_ = 0.0;
   double lambda_ = 0.0, inv_var_ = 0.0, s_max_ = 1.0, trim_gain_ = 0.0;
-  double rise_c_ = 0.0, margin_c_ = 0.0;
+  double rise_c_ = 0.0, margin_c_ = 0.0, bias_c_ = 0.0, bias_decay_ = 0.0;
   double u_prev_ = 0.0, offset_c_ = 0.0, n_eff_ = 0.0;
   bool holding_ = false;
   int k_ = 0;
