@@ -29,6 +29,8 @@ class SimulatedShot:
     true_metrics: ShotMetrics  # on the true site temperature
     fault: object
     reason: str
+    controller_used: object = None  # _core.ControllerUsed: which control law ran the shot
+    controller_reason: str = ""     # why it ran, or why the model-based controller fell back
 
 
 def simulate_shot(
@@ -84,4 +86,6 @@ def simulate_shot(
         true_metrics=truth,
         fault=r.record.fault,
         reason=r.record.reason,
+        controller_used=r.record.controller_used,
+        controller_reason=r.record.controller_reason,
     )
