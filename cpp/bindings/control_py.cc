@@ -71,6 +71,7 @@ void DefineControl(py::module_& m) {
       .def_readwrite("noise_max_c", &ModelBasedConfig::noise_max_c)
       .def_readwrite("memory_ms", &ModelBasedConfig::memory_ms)
       .def_readwrite("plausibility", &ModelBasedConfig::plausibility)
+      .def_readwrite("prior_weight", &ModelBasedConfig::prior_weight)
       .def_readwrite("overshoot_margin_rel", &ModelBasedConfig::overshoot_margin_rel)
       .def_readwrite("overshoot_margin_c", &ModelBasedConfig::overshoot_margin_c)
       .def_readwrite("target_bias_rel", &ModelBasedConfig::target_bias_rel)

@@ -148,7 +148,7 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
     r.OnlyKeys(mb, "model_based",
                {"tau_min_ms", "tau_max_ms", "kappa_min_c_per_mw", "kappa_max_c_per_mw", "slope_c_per_mw_s",
                 "intercept_c_per_mw", "band_c_per_mw", "margin_rel", "n_tau", "noise_c", "noise_max_c",
-                "memory_ms", "plausibility", "overshoot_margin_rel", "overshoot_margin_c", "target_bias_rel",
+                "memory_ms", "plausibility", "prior_weight", "overshoot_margin_rel", "overshoot_margin_c", "target_bias_rel",
                 "target_bias_c", "trim_time_ms",
                 "offset_max_rel"});
     control::ModelBasedConfig& m = c.model_based;
@@ -165,6 +165,7 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
     m.noise_max_c = r.Number(mb, "model_based", "noise_max_c");
     m.memory_ms = r.Number(mb, "model_based", "memory_ms");
     m.plausibility = r.Number(mb, "model_based", "plausibility");
+    m.prior_weight = r.Number(mb, "model_based", "prior_weight");
     m.overshoot_margin_rel = r.Number(mb, "model_based", "overshoot_margin_rel");
     m.overshoot_margin_c = r.Number(mb, "model_based", "overshoot_margin_c");
     m.target_bias_rel = r.Number(mb, "model_based", "target_bias_rel");
@@ -294,7 +295,7 @@ std::string ToToml(const EngineConfig& c) {
       << "\nband_c_per_mw = " << Fmt(m.band_c_per_mw) << "\nmargin_rel = " << Fmt(m.margin_rel)
       << "\nn_tau = " << m.n_tau << "\nnoise_c = " << Fmt(m.noise_c)
       << "\nnoise_max_c = " << Fmt(m.noise_max_c) << "\nmemory_ms = " << Fmt(m.memory_ms)
-      << "\nplausibility = " << Fmt(m.plausibility) << "\novershoot_margin_rel = " << Fmt(m.overshoot_margin_rel)
+      << "\nplausibility = " << Fmt(m.plausibility) << "\nprior_weight = " << Fmt(m.prior_weight) << "\novershoot_margin_rel = " << Fmt(m.overshoot_margin_rel)
       << "\novershoot_margin_c = " << Fmt(m.overshoot_margin_c)
       << "\ntarget_bias_rel = " << Fmt(m.target_bias_rel) << "\ntarget_bias_c = " << Fmt(m.target_bias_c)
       << "\ntrim_time_ms = " << Fmt(m.trim_time_ms)
@@ -316,7 +317,7 @@ std::string Describe(const EngineConfig& c) {
       << ", " << m.kappa_max_c_per_mw << "] degC/mW, widened by " << m.margin_rel * 100.0 << " %\n";
     s << "                " << m.n_tau << " time constants (kappa by least squares), noise " << m.noise_c
       << " degC per OA sample (explained up to " << m.noise_max_c << "), memory " << m.memory_ms
-      << " ms, plausibility chi2 " << m.plausibility << "\n";
+      << " ms, plausibility chi2 " << m.plausibility << ", prior " << m.prior_weight << " at the widened edge\n";
     s << "                overshoot margin " << m.overshoot_margin_rel * 100.0 << " % of the rise + "
       << m.overshoot_margin_c << " degC, approach bias " << m.target_bias_rel * 100.0 << " % + "
       << m.target_bias_c << " degC, trim " << m.trim_time_ms << " ms, offset <= " << m.offset_max_rel * 100.0

@@ -35,6 +35,7 @@ void ModelBasedConfig::Validate() const {
   RequireRange("model_based.noise_max_c", noise_max_c, noise_c, 50.0);
   RequireRange("model_based.memory_ms", memory_ms, 1.0, 1e4);
   RequireRange("model_based.plausibility", plausibility, 0.0, 1e4, true);
+  RequireRange("model_based.prior_weight", prior_weight, 0.0, 1e4);
   RequireRange("model_based.overshoot_margin_rel", overshoot_margin_rel, 0.0, 0.5);
   RequireRange("model_based.overshoot_margin_c", overshoot_margin_c, 0.0, 10.0);
   RequireRange("model_based.target_bias_rel", target_bias_rel, 0.0, overshoot_margin_rel);
@@ -69,8 +70,13 @@ ModelBasedController::ModelBasedController(const ModelBasedConfig& config) : con
     cd.tau_ms = c.n_tau == 1 ? std::sqrt(t_lo * t_hi) : t_lo * std::pow(t_hi / t_lo, i / (c.n_tau - 1.0));
     const double tb = std::clamp(cd.tau_ms, c.tau_min_ms, c.tau_max_ms);
     const double centre = c.slope_c_per_mw_s * tb * 1e-3 + c.intercept_c_per_mw;
-    cd.lo = std::max(centre - c.band_c_per_mw, c.kappa_min_c_per_mw) * (1.0 - c.margin_rel);
-    cd.hi = std::min(centre + c.band_c_per_mw, c.kappa_max_c_per_mw) * w;
+    cd.lo_b = std::max(centre - c.band_c_per_mw, c.kappa_min_c_per_mw);
+    cd.hi_b = std::min(centre + c.band_c_per_mw, c.kappa_max_c_per_mw);
+    cd.lo = cd.lo_b * (1.0 - c.margin_rel);
+    cd.hi = cd.hi_b * w;
+    const double w_lo = c.margin_rel * cd.lo_b, w_hi = c.margin_rel * cd.hi_b;
+    cd.p_lo = w_lo > 0.0 ? c.prior_weight / (w_lo * w_lo) : 0.0;
+    cd.p_hi = w_hi > 0.0 ? c.prior_weight / (w_hi * w_hi) : 0.0;
     cd.a = std::exp(-ts_ms / cd.tau_ms);
     double mean = 0.0;
     for (int m = 1; m <= c.oa_per_step; ++m) mean += std::exp(-m * ts_ms / (c.oa_per_step * cd.tau_ms));
@@ -92,6 +98,35 @@ ModelBasedController::ModelBasedController(const ModelBasedConfig& config) : con
   trim_gain_ = ts_ms / c.trim_time_ms;
   bias_decay_ = std::exp(-ts_ms / c.trim_time_ms);
   Begin(1.0);
+}
+
+double ModelBasedController::Cost(std::size_t i, double k) const noexcept {
+  const Candidate& cd = cand_[i];
+  double j = (syy_ - 2.0 * k * szy_[i] + k * k * szz_[i]) * inv_var_;
+  if (k > cd.hi_b) j += cd.p_hi * (k - cd.hi_b) * (k - cd.hi_b);
+  if (k < cd.lo_b) j += cd.p_lo * (cd.lo_b - k) * (cd.lo_b - k);
+  return std::max(0.0, j);
+}
+
+double ModelBasedController::UpperPlausible(std::size_t i, double limit) const noexcept {
+  const Candidate& cd = cand_[i];
+  if (Cost(i, cd.hi) <= limit) return cd.hi;
+  // Cost is convex and piecewise quadratic: a k^2 + b k + c on the piece that holds the upper root.
+  const double zz = szz_[i] * inv_var_, zy = szy_[i] * inv_var_, yy = syy_ * inv_var_;
+  double a = zz, b = -2.0 * zy, cc = yy;
+  if (kappa_[i] >= cd.hi_b || Cost(i, cd.hi_b) <= limit) {
+    a += cd.p_hi;
+    b -= 2.0 * cd.p_hi * cd.hi_b;
+    cc += cd.p_hi * cd.hi_b * cd.hi_b;
+  } else if (!(kappa_[i] >= cd.lo_b || Cost(i, cd.lo_b) <= limit)) {
+    a += cd.p_lo;
+    b -= 2.0 * cd.p_lo * cd.lo_b;
+    cc += cd.p_lo * cd.lo_b * cd.lo_b;
+  }
+  if (!(a > 1e-300)) return cd.hi;
+  const double disc = b * b - 4.0 * a * (cc - limit);
+  const double root = (-b + std::sqrt(std::max(0.0, disc))) / (2.0 * a);
+  return std::clamp(root, kappa_[i], cd.hi);
 }
 
 void ModelBasedController::Begin(double rise_c) noexcept {
@@ -139,10 +174,17 @@ ModelBasedOutput ModelBasedController::Step(double y) noexcept {
     szz_[i] = lambda_ * szz_[i] + z * z;
     szy_[i] = lambda_ * szy_[i] + z * yd;
     xt_[i] = cd.a * xt_[i] + (1.0 - cd.a) * u_prev_;
-    const double kls = szz_[i] > 1e-12 ? szy_[i] / szz_[i] : 0.5 * (cd.lo + cd.hi);
-    const double k = std::clamp(kls, cd.lo, cd.hi);
+    double k = 0.5 * (cd.lo_b + cd.hi_b);
+    if (szz_[i] > 1e-12) {
+      // The minimiser of the fit plus the prior, in closed form on its piece.
+      const double kls = szy_[i] / szz_[i], zz = szz_[i] * inv_var_;
+      k = kls;
+      if (kls > cd.hi_b) k = (zz * kls + cd.p_hi * cd.hi_b) / (zz + cd.p_hi);
+      if (kls < cd.lo_b) k = (zz * kls + cd.p_lo * cd.lo_b) / (zz + cd.p_lo);
+      k = std::clamp(k, cd.lo, cd.hi);
+    }
     kappa_[i] = k;
-    const double j = std::max(0.0, (syy_ - 2.0 * k * szy_[i] + k * k * szz_[i]) * inv_var_);
+    const double j = Cost(i, k);
     cost_[i] = j;
     j_min = std::min(j_min, j);
   }
@@ -158,7 +200,6 @@ ModelBasedOutput ModelBasedController::Step(double y) noexcept {
 
   // 2. Plausible taus and their weights.
   const double width = config_.plausibility * s;
-  const double limit = (j_min + width) / inv_var_;  // in S units
   double sw = 0.0, sa = 0.0, sb = 0.0, sy = 0.0, st = 0.0, sk = 0.0;
   int plausible = 0;
   for (size_t i = 0; i < n; ++i) {
@@ -199,14 +240,7 @@ ModelBasedOutput ModelBasedController::Step(double y) noexcept {
   for (size_t i = 0; i < n; ++i) {
     if (weight_[i] < 0.0) continue;
     const Candidate& cd = cand_[i];
-    double k_up = cd.hi;
-    if (szz_[i] > 1e-12) {
-      // J_i(kappa) <= j_min + width  <=>  |kappa - kls| <= h
-      const double kls = szy_[i] / szz_[i];
-      const double floor = syy_ - kls * szy_[i];
-      const double h = std::sqrt(std::max(0.0, (limit - floor) / szz_[i]));
-      k_up = std::clamp(kls + h, cd.lo, cd.hi);
-    }
+    const double k_up = UpperPlausible(i, j_min + width);
     safe = std::min(safe, (top - cd.a * k_up * xt_[i]) / ((1.0 - cd.a) * k_up));
   }
   const double track = (rise_c_ + bias_c_ - offset_c_ - sa / sw) / (sb / sw);

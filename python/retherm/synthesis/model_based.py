@@ -45,9 +45,10 @@ class ModelBasedDesign:
 
     noise_c: float = 0.5
     noise_max_c: float = 1.5
-    margin_rel: float = 0.15
+    margin_rel: float = 0.25
     n_tau: int = 64
     plausibility: float = 6.0
+    prior_weight: float = 12.0
     overshoot_margin_rel: float = 0.02
     overshoot_margin_c: float = 0.2
     memory_ms: float = 30.0
@@ -83,7 +84,7 @@ def model_based_config(uset: UncertaintySet, base, design: ModelBasedDesign = Mo
     mb.kappa_min_c_per_mw, mb.kappa_max_c_per_mw = uset.kappa_min, uset.kappa_max
     mb.slope_c_per_mw_s, mb.intercept_c_per_mw, mb.band_c_per_mw = (uset.slope_per_s, uset.intercept,
                                                                       uset.band)
-    for name in ("noise_c", "noise_max_c", "margin_rel", "n_tau", "plausibility",
+    for name in ("noise_c", "noise_max_c", "margin_rel", "n_tau", "plausibility", "prior_weight",
                  "overshoot_margin_rel", "overshoot_margin_c", "memory_ms", "target_bias_rel",
                  "target_bias_c", "trim_time_ms",
                  "offset_max_rel"):

@@ -81,12 +81,13 @@ struct ModelBasedConfig {
   double slope_c_per_mw_s = 17.33;     ///< paper Eq. 4: kappa = slope tau_s + intercept +- band
   double intercept_c_per_mw = 0.36;
   double band_c_per_mw = 0.2;
-  double margin_rel = 0.15;            ///< candidate set = band widened by this fraction
+  double margin_rel = 0.25;            ///< candidate set = band widened by this fraction
   int n_tau = 64;                      ///< candidate time constants
   double noise_c = 0.5;                ///< OA noise std per sample, degC
   double noise_max_c = 1.5;            ///< highest noise level still explained, degC
   double memory_ms = 30.0;             ///< residual forgetting time, ms
   double plausibility = 6.0;           ///< chi-square distance to the best still plausible
+  double prior_weight = 12.0;          ///< cost of a gain at the widened edge of the band (0: flat prior)
   double overshoot_margin_rel = 0.02;  ///< of the rise
   double overshoot_margin_c = 0.2;     ///< degC
   double target_bias_rel = 0.01;       ///< approach bias, of the rise
@@ -161,7 +162,14 @@ class ModelBasedController {
     double tau_ms;
     double a, c;        // exp(-Ts/tau), mean of exp(-m Ts/(n tau))
     double lo, hi;      // widened band of kappa at tau
+    double lo_b, hi_b;  // the band itself
+    double p_lo, p_hi;  // prior curvature outside the band, per kappa^2
   };
+  /// J_i(kappa) with the prior: the fit's cost plus prior_weight ((kappa - hi_b)/(margin hi_b))^2 above
+  /// the band (and likewise below), 0 inside it.
+  double Cost(std::size_t i, double kappa) const noexcept;
+  /// The largest kappa in [lo_i, hi_i] with Cost(i, kappa) <= limit (kappa_i* is below it).
+  double UpperPlausible(std::size_t i, double limit) const noexcept;
   ModelBasedConfig config_;
   std::vector<Candidate> cand_;
   std::vector<double> xt_;      // unit-gain true rise at step k
