@@ -37,8 +37,13 @@ namespace retherm::control {
 /// with lambda = exp(-Ts/memory) and sigma_y = noise_c / sqrt(n): recursive
 /// least squares in kappa with forgetting, O(1) per tau. (The offset d below
 /// is kept out of the fit: with it inside, d and kappa could trade against
-/// each other in a steady hold and d would drift with the noise.) kappa*_i = clamp(S_zy/S_zz, lo_i, hi_i),
-/// J*_i = J_i(kappa*_i), J_min = min_i J*_i. With n_eff(k) = sum_{m<=k}
+/// each other in a steady hold and d would drift with the noise.) The band is
+/// the prior: outside [lo, hi] (unwidened) the cost gains
+/// prior_weight ((kappa - hi)/(margin_rel hi))^2 (likewise below lo), so the
+/// widening is plausible only when the data show it. J_i stays convex and
+/// piecewise quadratic: kappa*_i (its minimiser on [lo_i, hi_i]) and the
+/// plausible interval are closed form. J*_i = J_i(kappa*_i), J_min = min_i
+/// J*_i. With n_eff(k) = sum_{m<=k}
 /// lambda^m the expected cost of the true site, the noise scale is
 /// s = clamp((J_min + 1) / n_eff, 1, (noise_max_c/noise_c)^2) (+1: the fitted
 /// kappa), so that a noisier probe than configured widens the plausible set.
