@@ -69,6 +69,16 @@ def main(argv=None) -> int:
         print(f"  peak T       {_f(out.peak_temperature_c, 'degC')}")
         print(f"  peak power   {_f(out.peak_power_mw, 'mW')}")
         print(f"  energy       {_f(out.energy_mj, 'mJ')}")
+        print(f"  controller   {out.controller}" + (f" ({out.controller_reason})" if out.controller_reason else ""))
+        if out.controller != "pid":
+            print(f"  site est.    tau {_f(out.estimated_tau_ms, 'ms')},"
+                  f" kappa {_f(out.estimated_kappa_c_per_mw, 'degC/mW')}")
+        t = out.timing
+        if t:
+            print(f"  loop         {t['steps_on_sample']} steps on the probe's pulse,"
+                  f" {t['steps_on_lost_pulse']} on a lost pulse, {t['steps_on_clock']} on the backstop;"
+                  f" sample age {t['sample_age_mean_us']:.0f} us mean;"
+                  f" pulse -> command p99 {t['sample_to_command_p99_us']:.0f} us")
     if args.out and out.outcome != "REJECTED":
         try:
             path = write_trace_csv(args.out, out.trace)

@@ -129,6 +129,8 @@ retherm::shot_result_t ToMessage(const Outgoing& o) {
     m.peak_power_mw = m.energy_mj = 0.0;
     m.fault = 0;
     m.reason = o.reason;
+    m.controller_used = 0;
+    m.fallback_ms = m.estimated_tau_ms = m.estimated_kappa_c_per_mw = nan;
     m.n = 0;
     return m;
   }
@@ -145,6 +147,11 @@ retherm::shot_result_t ToMessage(const Outgoing& o) {
   m.energy_mj = r.metrics.energy_mj;
   m.fault = static_cast<int16_t>(r.fault);
   m.reason = r.reason.data();
+  m.controller_used = static_cast<int8_t>(r.controller_used);
+  m.controller_reason = r.controller_reason.data();
+  m.fallback_ms = r.fallback_ms;
+  m.estimated_tau_ms = r.estimated_tau_ms;
+  m.estimated_kappa_c_per_mw = r.estimated_kappa_c_per_mw;
   m.timing = o.timing;
   if (r.trace_truncated) m.reason += std::string(m.reason.empty() ? "" : "; ") + "trace truncated";
   m.n = static_cast<int32_t>(r.trace.size());

@@ -33,6 +33,7 @@ ENGINE_COMMAND = "RETHERM_ENGINE_COMMAND"
 
 STATE_NAMES = {0: "IDLE", 1: "CALIBRATING", 2: "CONTROLLING", 3: "DONE", 4: "FAULT"}
 OUTCOME_NAMES = {1: "DONE", 2: "FAULT", 3: "REJECTED"}
+CONTROLLER_NAMES = {0: "pid", 1: "model_based", 2: "model_based_then_pid"}
 FAULT_NAMES = {
     0: "none",
     1: "oa_timeout",
@@ -109,6 +110,11 @@ class ShotOutcome:
     trace: dict = field(default_factory=dict)
     timing: dict = field(default_factory=dict)  # loop_timing_t of the shot: how its steps met the probe
     utime: int = 0  # the end of the shot (rejection: its receipt), us on the engine's CLOCK_MONOTONIC
+    controller: str = "pid"  # which controller ran: pid, model_based, model_based_then_pid
+    controller_reason: str = ""
+    fallback_ms: float = math.nan  # when the PID took over (NaN: it did not)
+    estimated_tau_ms: float = math.nan
+    estimated_kappa_c_per_mw: float = math.nan
 
     @classmethod
     def from_message(cls, m: shot_result_t) -> ShotOutcome:
@@ -135,6 +141,11 @@ class ShotOutcome:
             },
             timing=loop_timing_dict(m.timing),
             utime=m.utime,
+            controller=CONTROLLER_NAMES.get(m.controller_used, str(m.controller_used)),
+            controller_reason=m.controller_reason,
+            fallback_ms=m.fallback_ms,
+            estimated_tau_ms=m.estimated_tau_ms,
+            estimated_kappa_c_per_mw=m.estimated_kappa_c_per_mw,
         )
 
 

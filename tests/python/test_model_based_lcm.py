@@ -56,3 +56,8 @@ def test_model_based_shot_over_lcm(build_dir, lcm_url, tmp_path):
     hold = tr["temperature_c"][tr["t_ms"] >= 40.0]
     assert abs(np.mean(hold) - aim) < 0.01 * rise
     assert np.nanmax(tr["temperature_c"]) < aim + 0.05 * rise + 1.0  # noise 0.5 / sqrt(3) included
+    # The result says which controller ran, and what it learned of the site.
+    assert out.controller == "model_based", out.controller_reason
+    assert np.isnan(out.fallback_ms)
+    assert 0.5 * tau < out.estimated_tau_ms < 2.0 * tau
+    assert 0.5 * kappa < out.estimated_kappa_c_per_mw < 2.0 * kappa
