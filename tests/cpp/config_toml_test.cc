@@ -374,3 +374,37 @@ TEST(ConfigTomlTest, DescribeMentionsTheGains) {
 
 }  // namespace
 }  // namespace retherm::io
+
+namespace retherm::io {
+namespace {
+
+TEST(ConfigTomlPlausibilityTest, OptionalFieldsDefaultToTheBandsPhysicsAndLoadWhenGiven) {
+  const engine::EngineConfig d = ParseEngineConfig(kPaperToml);
+  EXPECT_EQ(d.supervisor.max_rate_c_per_ms, 12.0);
+  EXPECT_EQ(d.supervisor.plausibility_margin_c, 4.0);
+  EXPECT_EQ(d.supervisor.implausible_fault_count, 3);
+  const engine::EngineConfig c = ParseEngineConfig(
+      Edit("step_gap_max_ms = 5.0", "step_gap_max_ms = 5.0\nmax_rate_c_per_ms = 20.0\nplausibility_margin_c = 2.5\n"
+                                    "implausible_fault_count = 5"));
+  EXPECT_EQ(c.supervisor.max_rate_c_per_ms, 20.0);
+  EXPECT_EQ(c.supervisor.plausibility_margin_c, 2.5);
+  EXPECT_EQ(c.supervisor.implausible_fault_count, 5);
+  // And they survive the round trip through ToToml.
+  const engine::EngineConfig r = ParseEngineConfig(ToToml(c));
+  EXPECT_EQ(r.supervisor.max_rate_c_per_ms, 20.0);
+  EXPECT_EQ(r.supervisor.implausible_fault_count, 5);
+}
+
+TEST(ConfigTomlPlausibilityTest, OutOfRangeOrWrongTypeIsRefusedByName) {
+  EXPECT_THAT(ErrorOf(Edit("step_gap_max_ms = 5.0", "step_gap_max_ms = 5.0\nmax_rate_c_per_ms = 0.0")),
+              HasSubstr("supervisor.max_rate_c_per_ms"));
+  EXPECT_THAT(ErrorOf(Edit("step_gap_max_ms = 5.0", "step_gap_max_ms = 5.0\nplausibility_margin_c = nan")),
+              HasSubstr("supervisor.plausibility_margin_c"));
+  EXPECT_THAT(ErrorOf(Edit("step_gap_max_ms = 5.0", "step_gap_max_ms = 5.0\nimplausible_fault_count = 0")),
+              HasSubstr("supervisor.implausible_fault_count"));
+  EXPECT_THAT(ErrorOf(Edit("step_gap_max_ms = 5.0", "step_gap_max_ms = 5.0\nimplausible_fault_count = 2.5")),
+              HasSubstr("supervisor.implausible_fault_count must be an integer"));
+}
+
+}  // namespace
+}  // namespace retherm::io

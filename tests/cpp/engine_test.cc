@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <functional>
 #include <limits>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -818,6 +819,147 @@ TEST(EnginePaperTest, SimulateShotIsDeterministic) {
   EXPECT_EQ(a.power_mw, b.power_mw);
   EXPECT_EQ(a.measured_temperature_c.size(), b.measured_temperature_c.size());
   EXPECT_EQ(a.true_temperature_c, b.true_temperature_c);
+}
+
+}  // namespace
+}  // namespace retherm::engine
+
+// ---------------------------------------------------------------------------
+// Samples a probe should not send: duplicates, impossible values, silence
+// between steps.
+
+namespace retherm::engine {
+namespace {
+
+StepOutput RunShot(Bench* b, double aim_c = 40.0, double duration_ms = 100.0, std::vector<double>* power = nullptr) {
+  EXPECT_TRUE(b->Start(Request(aim_c, duration_ms)));
+  StepOutput out;
+  for (int i = 0; i < 5000; ++i) {
+    out = b->Period();
+    if (power) power->push_back(out.power_mw);
+    if (out.shot_ended) break;
+  }
+  return out;
+}
+
+TEST(EngineSafetyTest, ADuplicatedSampleIsDroppedAndCounted) {
+  Bench b(EngineConfig::Paper(), Site(20.0, 0.553));
+  b.hook = [&b](std::int64_t pulse, oa::OaSample* s) {
+    if (pulse == 60) b.engine.PushOaSample(*s);  // the same pulse twice
+    return true;
+  };
+  const StepOutput out = RunShot(&b);
+  EXPECT_EQ(out.state, EngineState::kDone);
+  EXPECT_EQ(b.engine.oa_duplicates(), 1);
+  EXPECT_EQ(b.engine.oa_samples_lost(), 0);
+}
+
+TEST(EngineSafetyTest, ASequenceNumberGoingBackIsStillAFault) {
+  Bench b(EngineConfig::Paper(), Site(20.0, 0.553));
+  b.hook = [](std::int64_t pulse, oa::OaSample* s) {
+    if (pulse == 60) s->seq = 50;
+    return true;
+  };
+  RunShot(&b);
+  EXPECT_EQ(b.engine.fault(), Fault::kOaSequence);
+}
+
+TEST(EngineSafetyTest, ANegativeAmplitudeIsAnInvalidSample) {
+  Bench b(EngineConfig::Paper(), Site(20.0, 0.553));
+  b.hook = [](std::int64_t pulse, oa::OaSample* s) {
+    if (pulse == 60) s->amplitude = -s->amplitude;
+    return true;
+  };
+  RunShot(&b);
+  EXPECT_EQ(b.engine.fault(), Fault::kNonFinite);
+}
+
+TEST(EngineSafetyTest, OneImpossibleSampleIsRejectedAndDoesNotSteerTheLaser) {
+  std::vector<double> clean, hit;
+  Bench a(EngineConfig::Paper(), Site(20.0, 0.553));
+  RunShot(&a, 40.0, 100.0, &clean);
+  for (double amplitude_factor : {0.0, 1.6}) {  // reads ~-0.8 degC; reads tens of degC hotter
+    hit.clear();
+    Bench b(EngineConfig::Paper(), Site(20.0, 0.553));
+    b.hook = [amplitude_factor](std::int64_t pulse, oa::OaSample* s) {
+      if (pulse == 130) s->amplitude *= amplitude_factor;  // ~40 ms into the loop, near the aim
+      return true;
+    };
+    const StepOutput out = RunShot(&b, 40.0, 100.0, &hit);
+    EXPECT_EQ(out.state, EngineState::kDone) << amplitude_factor;
+    EXPECT_EQ(b.engine.oa_samples_rejected(), 1) << amplitude_factor;
+    ASSERT_EQ(hit.size(), clean.size());
+    double worst = 0.0;
+    for (size_t i = 0; i < hit.size(); ++i) worst = std::max(worst, std::fabs(hit[i] - clean[i]));
+    // The step ran on the other two samples: the command barely moved (it
+    // rose by 17 mW on the impossible sample before the check existed).
+    EXPECT_LT(worst, 1.0) << amplitude_factor;
+  }
+}
+
+TEST(EngineSafetyTest, ThreeImpossibleSamplesWithin10MsAreAFault) {
+  Bench b(EngineConfig::Paper(), Site(20.0, 0.553));
+  b.hook = [](std::int64_t pulse, oa::OaSample* s) {
+    if (pulse == 130 || pulse == 140 || pulse == 158) s->amplitude = 0.0;  // 28 pulses: 9.3 ms
+    return true;
+  };
+  RunShot(&b);
+  EXPECT_EQ(b.engine.fault(), Fault::kImplausibleSample);
+  EXPECT_THAT(b.engine.fault_reason(), HasSubstr("impossible for tissue"));
+  EXPECT_EQ(b.engine.oa_samples_rejected(), 3);
+}
+
+TEST(EngineSafetyTest, ThreeImpossibleSamplesFurtherApartAreRejectedOnly) {
+  Bench b(EngineConfig::Paper(), Site(20.0, 0.553));
+  b.hook = [](std::int64_t pulse, oa::OaSample* s) {
+    if (pulse == 130 || pulse == 150 || pulse == 170) s->amplitude = 0.0;  // 40 pulses: 13.3 ms
+    return true;
+  };
+  const StepOutput out = RunShot(&b);
+  EXPECT_EQ(out.state, EngineState::kDone);
+  EXPECT_EQ(b.engine.oa_samples_rejected(), 3);
+}
+
+TEST(EngineSafetyTest, ANoisyProbeOnTheFastestSiteIsNotRejected) {
+  const EngineConfig c = EngineConfig::Paper();
+  std::mt19937 rng(3);
+  std::normal_distribution<double> noise(0.0, 1.0);  // twice the paper's probe noise, degC
+  Bench b(c, Site(7.27, 0.33));                       // the fastest heating of the band
+  b.hook = [&](std::int64_t, oa::OaSample* s) {
+    const double t = c.calibration.grueneisen.TemperatureC(s->amplitude / 1000.0);
+    s->amplitude = 1000.0 * c.calibration.grueneisen.Gamma(t + noise(rng));
+    return true;
+  };
+  const StepOutput out = RunShot(&b, 50.0, 200.0);
+  EXPECT_EQ(out.state, EngineState::kDone) << b.engine.fault_reason();
+  EXPECT_EQ(b.engine.oa_samples_rejected(), 0);
+}
+
+TEST(EngineSafetyTest, TheOaTimeoutLatchesBetweenStepsTheMomentItPasses) {
+  Bench b(EngineConfig::Paper(), Site(20.0, 0.553));
+  ASSERT_TRUE(b.Start(Request(40.0, 100.0)));
+  for (int i = 0; i < 10; ++i) ASSERT_EQ(b.Period().state, i < 2 ? EngineState::kCalibrating
+                                                                   : EngineState::kControlling) << i;
+  const std::int64_t last = b.now_us();  // the last pulse of the last period arrived now
+  EXPECT_FALSE(b.engine.CheckOaTimeout(last + 2000, last));  // exactly the limit: not yet
+  EXPECT_EQ(b.engine.state(), EngineState::kControlling);
+  // A sample received but not yet pushed to the engine counts too.
+  EXPECT_FALSE(b.engine.CheckOaTimeout(last + 2500, last + 1000));
+  EXPECT_TRUE(b.engine.CheckOaTimeout(last + 2001, last));
+  EXPECT_EQ(b.engine.state(), EngineState::kFault);
+  EXPECT_EQ(b.engine.fault(), Fault::kOaTimeout);
+  EXPECT_THAT(b.engine.fault_reason(), HasSubstr("no OA sample for 2.001 ms"));
+  EXPECT_FALSE(b.engine.CheckOaTimeout(last + 3000, last));  // latched once
+  const StepOutput out = b.Period();  // the next step reports the end, laser off
+  EXPECT_TRUE(out.shot_ended);
+  EXPECT_EQ(out.power_mw, 0.0);
+  ExpectLatched(&b, Fault::kOaTimeout);
+}
+
+TEST(EngineSafetyTest, TheOaTimeoutIsNotCheckedWhenNoShotIsActive) {
+  Bench b(EngineConfig::Paper(), Site(20.0, 0.553));
+  EXPECT_FALSE(b.engine.CheckOaTimeout(1000000, 0));
+  EXPECT_EQ(b.engine.state(), EngineState::kIdle);
 }
 
 }  // namespace
