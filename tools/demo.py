@@ -39,6 +39,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import retherm  # noqa: E402
 from retherm.metrics import ShotMetrics, shot_metrics  # noqa: E402
+from retherm.paper import REPRODUCTION_PID  # noqa: E402
 from retherm.processes import REPO, ProcessGroup, executable  # noqa: E402
 from retherm.simulation import PAPER_CASES, simulate_shot  # noqa: E402
 from retherm.trace_io import write_trace_csv  # noqa: E402
@@ -46,13 +47,14 @@ from retherm.transport import DEFAULT_LCM_URL, EngineClient, TransportError  # n
 
 # Paper, Table 2 (experiments, mean +- std over all aims).
 PAPER_TABLE2 = {"t_rise_ms": 31.82, "overshoot_pct": 9.41, "m_fit_pct": 5.32, "t_ratio_pct": 102.17}
-# FACTS.md, the paper's PID in noise-free simulation, true temperature: rise ms, M %, T_ratio %.
-FACTS = {30.0: (27.8, 4.9, 100.3), 40.0: (31.3, 7.6, 100.5), 50.0: (34.1, 6.0, 100.4)}
+# The independent reproduction of the paper's PID (noise-free, true temperature): rise ms, M %, T_ratio %.
+REFERENCE = REPRODUCTION_PID
 # Faults that a host stall of this VM can cause (the probe or the loop late); the
 # demo repeats such a shot up to ATTEMPTS times and reports it, any other fault ends it.
 TIMING_FAULTS = ("oa_timeout", "deadline")
 ATTEMPTS = 6
-# The paper's three sites, then where the paper's PID is slowest and where it overshoots most (FACTS.md).
+# The paper's three sites, then where the paper's PID is slowest and where it overshoots most
+# (the independent reproduction, retherm.paper).
 SITES = (*PAPER_CASES, (7.27, 0.33, 50.0), (77.65, 1.506, 50.0))
 
 
@@ -137,7 +139,7 @@ def band_worst(config, n_tau: int = 41, n_kappa: int = 7, aims=(30.0, 40.0, 50.0
 def print_shots(label: str, rows, sims=None) -> None:
     print(f"{label}")
     print(f"  {'site':>3} {'tau':>6} {'kappa':>6} {'aim':>4} | over LCM: {'rise':>7} {'M %':>6} {'Mfit %':>6}"
-          f" {'Tr %':>7} {'Pmax':>6} |" + (" sim: rise*   M* %  | FACTS rise*  M*" if sims else ""))
+          f" {'Tr %':>7} {'Pmax':>6} |" + (" sim: rise*   M* %  | ref. rise*   M*" if sims else ""))
     for i, ((tau, kappa, aim), (res, m)) in enumerate(zip(SITES, rows)):
         flag = "  " if res.outcome == "DONE" else "F!"
         line = (f"  {i + 1:>3} {tau:6.2f} {kappa:6.3f} {aim:4.0f} |        {flag} {fmt(res.t_rise_ms)}"
@@ -145,7 +147,7 @@ def print_shots(label: str, rows, sims=None) -> None:
                 f" {fmt(res.peak_power_mw, 6, 1)} |")
         if sims:
             tm = sims[i].true_metrics
-            f = FACTS.get(aim) if i < 3 else None
+            f = REFERENCE.get(aim) if i < 3 else None
             line += f"      {fmt(tm.t_rise_ms)} {fmt(tm.overshoot_pct, 6)} |"
             if f:
                 line += f" {f[0]:7.1f} {f[1]:5.1f}"

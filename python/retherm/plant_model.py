@@ -4,7 +4,7 @@ Physics (the paper's Eq. 2): ``tau d(dT)/dt = -dT + kappa P_L``. The engine
 steps every ``Ts`` on the mean of the ``n`` OA samples of the last period
 (at the end of each n-th of it) and applies its command at once, held for
 the next period. The map from power to averaged temperature rise is then
-exactly (FACTS.md)
+exactly (docs/engine.md)
 
     y/u = q^-1 (b0 + b1 q^-1) / (1 + a1 q^-1),
     a = exp(-Ts/tau), a1 = -a, c = mean(exp(-m Ts / (n tau)), m = 1..n),

@@ -1,5 +1,6 @@
 """Noise-free closed-loop shots through the engine code reproduce the paper's
-simulated cases and FACTS.md's independent reproduction of its controller."""
+simulated cases and the independent reproduction of its controller
+(retherm.paper)."""
 
 from __future__ import annotations
 
@@ -7,10 +8,13 @@ import numpy as np
 import pytest
 import retherm as rt
 from retherm.metrics import shot_metrics
+from retherm.paper import (
+    REPRODUCTION_PID,
+    REPRODUCTION_PID_NO_PREFILTER,
+    REPRODUCTION_WORST_OVERSHOOT,
+    REPRODUCTION_WORST_RISE,
+)
 from retherm.simulation import PAPER_CASES, simulate_shot
-
-# FACTS.md: true-temperature rise (ms) and M (%) of the paper's PID with W_R.
-FACTS = {30.0: (27.8, 4.9, 100.3), 40.0: (31.3, 7.6, 100.5), 50.0: (34.1, 6.0, 100.4)}
 
 
 @pytest.fixture()
@@ -21,7 +25,7 @@ def config():
 @pytest.mark.parametrize(("tau", "kappa", "aim"), PAPER_CASES)
 def test_paper_sites_reproduce_the_reference(config, tau, kappa, aim):
     s = simulate_shot(config, tau, kappa, aim, duration_ms=200.0)
-    rise, m, ratio = FACTS[aim]
+    rise, m, ratio = REPRODUCTION_PID[aim]
     assert s.fault == rt.Fault.kNone
     assert s.true_metrics.t_rise_ms == pytest.approx(rise, abs=0.1)
     assert s.true_metrics.overshoot_pct == pytest.approx(m, abs=0.1)
@@ -34,11 +38,11 @@ def test_paper_sites_reproduce_the_reference(config, tau, kappa, aim):
 
 
 def test_without_prefilter_faster_but_more_overshoot(config):
-    """FACTS.md: without W_R, rise 12.1/16.0/18.0 ms but M 8.2/10.6/8.3 %."""
+    """The reproduction: without W_R, rise 12.1/16.0/18.0 ms but M 8.2/10.6/8.3 %."""
     pf = config.prefilter
     pf.num, pf.den = [1.0], [1.0]
     config.prefilter = pf
-    want = {30.0: (12.1, 8.2), 40.0: (16.0, 10.6), 50.0: (18.0, 8.3)}
+    want = REPRODUCTION_PID_NO_PREFILTER
     for tau, kappa, aim in PAPER_CASES:
         s = simulate_shot(config, tau, kappa, aim, duration_ms=200.0)
         assert s.true_metrics.t_rise_ms == pytest.approx(want[aim][0], abs=0.15)
@@ -46,11 +50,11 @@ def test_without_prefilter_faster_but_more_overshoot(config):
 
 
 def test_band_worst_cases_of_the_paper_pid(config):
-    """FACTS.md: worst rise 45.5 ms at (7.3 ms, 0.33), worst M 22.5 % at (77.6 ms, 1.51, 50 degC)."""
+    """The reproduction: worst rise 45.5 ms at (7.3 ms, 0.33), worst M 22.5 % at (77.6 ms, 1.51, 50 degC)."""
     rows = rt.SimulateShotMetrics(config, [7.27, 77.65], [0.33, 1.51], [50.0, 50.0], 200.0)
     cols = list(rt.SHOT_METRICS_COLUMNS)
-    assert rows[0, cols.index("true_t_rise_ms")] == pytest.approx(45.5, abs=0.1)
-    assert rows[1, cols.index("true_overshoot_pct")] == pytest.approx(22.5, abs=0.1)
+    assert rows[0, cols.index("true_t_rise_ms")] == pytest.approx(REPRODUCTION_WORST_RISE[0], abs=0.1)
+    assert rows[1, cols.index("true_overshoot_pct")] == pytest.approx(REPRODUCTION_WORST_OVERSHOOT[0], abs=0.1)
     assert (rows[:, cols.index("fault")] == 0).all()
 
 

@@ -58,7 +58,7 @@ def test_family_norm_matches_ab13dd_on_the_paper_loop(channels):
 
 
 def test_paper_pid_worst_case_gamma():
-    # reading: output disturbance, e = W_R r - y, index ||[W_K KS; W_S S]||_inf (FACTS.md)
+    # reading: output disturbance, e = W_R r - y, index ||[W_K KS; W_S S]||_inf (docs/synthesis.md)
     from retherm.synthesis.robust import worst_case
 
     wc = worst_case(PAPER_PID, UncertaintySet.paper())

@@ -16,7 +16,7 @@ Each data set is one irradiation site:
   with the power held over each millisecond; the 1 kHz measurement ``y[k]``
   is the mean of the three OA samples of millisecond ``k-1 .. k`` (the
   engine's timing), so the exact discrete model is
-  ``q^-1 (b0 + b1 q^-1) / (1 - a q^-1)`` (FACTS.md).
+  ``q^-1 (b0 + b1 q^-1) / (1 - a q^-1)`` (docs/engine.md).
 * **noise**: coloured, ``v = (1 + c q^-1) / (1 + d q^-1) e`` with
   ``c`` uniform in [0, 0.5], ``d`` uniform in [-0.85, -0.5] (low-pass,
   correlated over a few ms) and ``e`` white Gaussian scaled so that the
@@ -116,7 +116,7 @@ def simulate_plant(
 
 
 def exact_discrete_model(tau_s: float, kappa: float, ts_s: float = TS_S, oversample: int = 3):
-    """``(b0, b1, a)`` of ``q^-1 (b0 + b1 q^-1) / (1 - a q^-1)`` (FACTS.md)."""
+    """``(b0, b1, a)`` of ``q^-1 (b0 + b1 q^-1) / (1 - a q^-1)`` (docs/engine.md)."""
     b0, b1, a1 = sampled_plant_coefficients(tau_s * 1e3, kappa, ts_s, oversample)
     return float(b0), float(b1), -float(a1)
 

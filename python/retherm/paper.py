@@ -1,0 +1,34 @@
+"""Figures the project compares with, each with its source, in one place.
+
+- The paper: "Modeling and Temperature Control of Retinal Laser Therapy"
+  (its Table 1 band, Eq. 4 correlation, the simulated sites of Fig. 8 and the
+  experiments of Table 2).
+- An independent reproduction of the paper's controller, in noise-free
+  simulation with the timing convention of the paper's identified model
+  (the mean of the 3 OA samples of the last millisecond, the command applied
+  at once): the figures the engine's own simulation is tested against
+  (docs/engine.md).
+"""
+
+from __future__ import annotations
+
+# Paper, Fig. 8: the simulated sites (tau_ms, kappa degC/mW, aim degC).
+FIG8_SITES = ((22.0, 0.837, 30.0), (20.0, 0.553, 40.0), (15.0, 0.416, 50.0))
+
+# Paper, Table 2: 122 experiments, mean and std.
+TABLE2 = {"t_rise_ms": (31.82, 6.71), "t_ratio_pct": (102.17, 0.90), "overshoot_pct": (9.41, 2.69),
+          "m_fit_pct": (5.32, 1.88)}
+
+# Paper, Table 1 (BJ fits of 528 data sets): the band, and Eq. 4.
+TAU_BAND_MS = (7.27, 77.65)
+KAPPA_BAND_C_PER_MW = (0.33, 1.86)
+CORRELATION = {"slope_c_per_mw_s": 17.33, "intercept_c_per_mw": 0.36, "band_c_per_mw": 0.2}
+
+# Independent reproduction, the paper's PID with W_R, true temperature, per
+# aim of the Fig. 8 sites: (rise ms, M %, T_ratio %).
+REPRODUCTION_PID = {30.0: (27.8, 4.9, 100.3), 40.0: (31.3, 7.6, 100.5), 50.0: (34.1, 6.0, 100.4)}
+# ... without the prefilter W_R: (rise ms, M %).
+REPRODUCTION_PID_NO_PREFILTER = {30.0: (12.1, 8.2), 40.0: (16.0, 10.6), 50.0: (18.0, 8.3)}
+# ... over the band: the worst rise and where, the worst M and where (tau_ms, kappa, aim).
+REPRODUCTION_WORST_RISE = (45.5, (7.3, 0.33))
+REPRODUCTION_WORST_OVERSHOOT = (22.5, (77.6, 1.51, 50.0))
