@@ -1,0 +1,134 @@
+#!/usr/bin/env python3
+"""Detection times of the fault table, measured from outside: each fault is
+injected --repeat times into the real engine and plant over LCM (the plant's
+--inject modes, or SIGKILL/SIGSTOP of a process) during a shot of the paper's
+PID with the shipped config, and the traffic recorded (retherm.recorder)
+gives the time from the fault to the first 0 mW AOM command in FAULT (or, for
+a dead engine, to the plant's watchdog). Prints median and worst per row
+against the deadline, and writes JSON with --out. Asserts nothing (exit 0
+when it measured, 1 when a run failed to produce its figure, 2 on bad usage).
+
+    .venv/bin/python benchmarks/bench_safety.py --repeat 10
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import signal
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from retherm.processes import REPO, ProcessGroup
+from retherm.recorder import TrafficRecorder, emitted_after, first_off_after, last_oa_before
+from retherm.transport import EngineClient
+from tqdm import tqdm
+
+INJECTED = re.compile(r"first injected sample at (-?\d+) us")
+WATCHDOG = re.compile(r"laser off at (\d+) us")
+
+# name: (plant --inject args, signal to the plant, signal to the engine, measured from, deadline us)
+ROWS = {
+    "probe silent (phase 0)": (["--inject", "silence", "--inject-at-ms", "20"], None, None, "last", 2500),
+    "probe silent (phase 1/3)": (["--inject", "silence", "--inject-at-ms", "20.33"], None, None, "last", 2500),
+    "probe silent (phase 2/3)": (["--inject", "silence", "--inject-at-ms", "20.67"], None, None, "last", 2500),
+    "plant killed (SIGKILL)": ([], signal.SIGKILL, None, "last", 2500),
+    "plant frozen (SIGSTOP)": ([], signal.SIGSTOP, None, "last", 2500),
+    "NaN amplitude": (["--inject", "nan", "--inject-at-ms", "20"], None, None, "injected", 1000),
+    "Inf amplitude": (["--inject", "inf", "--inject-at-ms", "20"], None, None, "injected", 1000),
+    "pulse energy 0": (["--inject", "zero_energy", "--inject-at-ms", "20"], None, None, "injected", 1000),
+    "negative amplitude": (["--inject", "negative", "--inject-at-ms", "20"], None, None, "injected", 1000),
+    "sequence going back": (["--inject", "back", "--inject-at-ms", "20"], None, None, "injected", 1000),
+    "3 impossible samples": (["--inject", "zero_amplitude", "--inject-at-ms", "20", "--inject-count", "3"],
+                             None, None, "third", 1000),
+    "engine killed (SIGKILL)": ([], None, signal.SIGKILL, "watchdog", 5000),
+    "engine frozen (SIGSTOP)": ([], None, signal.SIGSTOP, "watchdog", 5000),
+}
+
+
+def one(logs: Path, url: str, config: str, row) -> tuple[float | None, bool]:
+    """(detection time in us or None, no emission after the fault)."""
+    inject, plant_sig, engine_sig, origin, _ = row
+    with ProcessGroup(logs) as group, TrafficRecorder(url) as rec:
+        engine = group.start_engine(config, url, ["--status-hz", "20"])
+        plant = group.start_plant(20.0, 0.553, url, extra=inject)
+        client = EngineClient(url)
+        client.wait_for_status(5.0)
+        source = client.status.source_id
+        time.sleep(0.15)
+        sid = client.request_shot(40.0, 100.0)
+        if plant_sig or engine_sig:
+            client.spin(0.03)
+            os.kill((plant if plant_sig else engine).popen.pid, plant_sig or engine_sig)
+            if engine_sig == signal.SIGSTOP:
+                time.sleep(0.05)
+                os.kill(engine.popen.pid, signal.SIGKILL)
+        client.wait_result(sid, 1.0)
+        client.spin(0.05)
+        traffic = rec.snapshot()
+        group.close()
+    text = {p.stem: p.read_text().split("--- ")[-1] for p in logs.glob("*.log")}
+    if origin == "watchdog":
+        m = WATCHDOG.search(text.get("plant", ""))
+        if not m:
+            return None, True
+        tripped = int(m[1])
+        last = max((u for u, _, src, *_ in traffic.aom if u < tripped and src == source), default=None)
+        return (tripped - last if last else None), True
+    off = first_off_after(traffic, 0, source)
+    if off is None:
+        return None, False
+    clean = emitted_after(traffic, off, source) == 0.0
+    if origin == "last":
+        last = last_oa_before(traffic, off)
+        return (off - last if last else None), clean
+    m = INJECTED.search(text.get("plant", ""))
+    if not m or int(m[1]) < 0:
+        return None, clean
+    start = int(m[1]) + (667 if origin == "third" else 0)
+    return off - start, clean
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--repeat", type=int, default=5, help="injections per row (default 5)")
+    ap.add_argument("--config", default=str(REPO / "config" / "paper_pid.toml"))
+    ap.add_argument("--lcm-url", default="udpm://239.255.76.72:7677?ttl=0")
+    ap.add_argument("--out", help="directory for logs and safety.json (default: a temporary one)")
+    args = ap.parse_args(argv)
+    if args.repeat < 1:
+        ap.error("--repeat must be at least 1")
+    out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="retherm-safety-"))
+    results = {}
+    bar = tqdm(total=len(ROWS) * args.repeat, desc="injections", unit="shot")
+    for name, row in ROWS.items():
+        times, clean = [], True
+        for i in range(args.repeat):
+            t, c = one(out / re.sub(r"\W+", "_", name) / str(i), args.lcm_url, args.config, row)
+            if t is not None:
+                times.append(t)
+            clean = clean and c
+            bar.update()
+        results[name] = {"deadline_us": row[4], "n": len(times), "of": args.repeat, "clean": clean,
+                         "median_us": statistics.median(times) if times else None,
+                         "worst_us": max(times) if times else None,
+                         "within_deadline": sum(t <= row[4] for t in times)}
+    bar.close()
+    print(f"\n{'fault':<28} {'deadline':>9} {'median':>8} {'worst':>8}  within  no emission after")
+    for name, r in results.items():
+        med = f"{r['median_us'] / 1000:.2f}" if r["median_us"] is not None else "-"
+        worst = f"{r['worst_us'] / 1000:.2f}" if r["worst_us"] is not None else "-"
+        print(f"{name:<28} {r['deadline_us'] / 1000:7.1f}ms {med:>6}ms {worst:>6}ms"
+              f"  {r['within_deadline']:>2}/{r['of']:<3}  {'yes' if r['clean'] else 'NO'}")
+    (out / "safety.json").write_text(json.dumps(results, indent=1))
+    print(f"logs and JSON: {out}")
+    return 0 if all(r["n"] == r["of"] for r in results.values()) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
