@@ -410,7 +410,16 @@ StepOutput Engine::StepImpl(std::int64_t now_us) noexcept {
   } else {
     u = pid_.Step(error_c).u_mw;
   }
-  if (!std::isfinite(u)) u = 0.0;
+  if (!std::isfinite(u)) {  // a controller that produced NaN or inf cannot be trusted: laser off, latched
+    LatchFault(Fault::kNonFinite, "controller output not finite");
+    StepOutput off = Off(m.temperature_c);
+    off.shot_ended = true;
+    off.samples = samples;
+    Record(off);
+    ++steps_;
+    previous_step_us_ = now_us;
+    return off;
+  }
   u = std::clamp(u, 0.0, config_.limits.power_max_mw);  // the last word on the limit
 
   StepOutput out;
