@@ -13,8 +13,11 @@ from __future__ import annotations
 import os
 import re
 import signal
+import subprocess
+import sys
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import pytest
 from retherm.processes import ProcessGroup
@@ -196,3 +199,91 @@ def test_engine_killed_or_frozen_the_plant_watchdog_turns_the_laser_off(build_di
         return tripped - last
 
     repeat(3, lambda i: attempt(tmp_path / f"a{i}", lcm_url, config, action=act), check)
+
+
+def test_over_temperature_turns_the_laser_off(build_dir, lcm_url, tmp_path):
+    # A slow, dark site on which the paper's PID overshoots by ~20 % of the aim,
+    # with the hard limit just above the aim.
+    text = (Path("config/paper_pid.toml").read_text()
+            .replace("temperature_max_c = 70.0", "temperature_max_c = 52.0")
+            .replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0").replace("step_gap_max_ms = 5.0",
+                                                                              "step_gap_max_ms = 50.0"))
+    config = tmp_path / "hot.toml"
+    config.write_text(text)
+
+    def run(i):
+        d = tmp_path / f"a{i}"
+        with ProcessGroup(d) as group, TrafficRecorder(lcm_url) as rec:
+            group.start_engine(config, lcm_url, extra=["--status-hz", "50"])
+            group.start_plant(77.65, 1.506, lcm_url)
+            client = EngineClient(lcm_url)
+            client.wait_for_status(5.0)
+            source = client.status.source_id
+            time.sleep(0.15)
+            res = client.shot(50.0, duration_ms=150.0)
+            client.spin(0.05)
+            traffic = rec.snapshot()
+            group.close()
+        return res, traffic, source
+
+    def check(a):
+        res, traffic, source = a
+        assert res.outcome == "FAULT" and res.fault == "over_temperature", res.reason
+        assert "above the hard limit 52.00 degC" in res.reason
+        off = first_off_after(traffic, 0, source)
+        assert off is not None and emitted_after(traffic, off, source) == 0.0
+        # The first sample above the limit, by the engine's own calibration
+        # (scale from the 9 laser-off samples at 20 degC): off within 1 ms of it.
+        shot_oa = [(u, amp / energy) for u, _, amp, energy in traffic.oa if u <= off]
+        base = sorted(x for _, x in shot_oa[:31])[15]  # the plant's first samples: laser off, 20 degC
+        scale = base / (0.0043 + 0.0053 * 20.0)
+        hot = [u for u, x in shot_oa if (x / scale - 0.0043) / 0.0053 > 52.0]
+        assert hot, "no sample above the limit before the laser went off"
+        assert off - hot[0] <= 1000, f"laser off {off - hot[0]} us after the first sample above the limit"
+
+    repeat(3, run, check)
+
+
+def test_control_steps_too_far_apart_turn_the_laser_off(build_dir, lcm_url, tmp_path, config):
+    def act(group, engine, plant):
+        os.kill(engine.popen.pid, signal.SIGSTOP)  # the engine loses 80 ms (the plant's watchdog acts)
+        time.sleep(0.08)
+        os.kill(engine.popen.pid, signal.SIGCONT)
+
+    def check(a):
+        off = assert_safe(a, "")
+        assert a.result.fault in (6, 1), a.result.reason  # deadline, or the OA timeout first
+        assert "ms apart" in a.result.reason or "no OA sample" in a.result.reason
+        return off
+
+    repeat(3, lambda i: attempt(tmp_path / f"a{i}", lcm_url, config, action=act), check)
+
+
+def test_two_busy_processes_leave_the_behaviour_unchanged(build_dir, lcm_url, tmp_path, config):
+    from retherm.simulation import simulate_shot
+
+    spin = "import time\nend = time.time() + 20\nwhile time.time() < end: pass"
+    busy = [subprocess.Popen([sys.executable, "-c", spin]) for _ in range(2)]
+    try:
+        with ProcessGroup(tmp_path) as group:
+            group.start_engine(config, lcm_url, extra=["--status-hz", "50"])
+            group.start_plant(20.0, 0.553, lcm_url)
+            client = EngineClient(lcm_url)
+            client.wait_for_status(5.0)
+            time.sleep(0.2)
+            outs = []
+            for _ in range(3):
+                outs.append(client.shot(40.0, duration_ms=100.0))
+                client.reset()
+                time.sleep(0.2)
+            group.close()
+    finally:
+        for p in busy:
+            p.kill()
+            p.wait()
+    sim = simulate_shot(None, 20.0, 0.553, 40.0, duration_ms=100.0).engine_metrics
+    for out in outs:
+        assert out.outcome == "DONE", out.reason
+        assert out.t_rise_ms == pytest.approx(sim.t_rise_ms, abs=2.0)
+        assert out.overshoot_pct == pytest.approx(sim.overshoot_pct, abs=2.0)
+        assert out.peak_power_mw <= 120.0
