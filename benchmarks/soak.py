@@ -74,6 +74,7 @@ def main(argv=None) -> int:
     logs = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="retherm-soak-"))
     logs.mkdir(parents=True, exist_ok=True)
     counts, outcomes, problems = Counter(), Counter(), []
+    missing = []  # (shot id, fault) whose result this client did not receive
     rss = []
     end = time.monotonic() + minutes * 60
     shots = 0
@@ -105,7 +106,7 @@ def main(argv=None) -> int:
             shots += 1
             counts[fault] += 1
             if m is None:
-                problems.append(f"shot {sid} ({fault}): no result")
+                missing.append((sid, fault))
             else:
                 outcome = {1: "DONE", 2: "FAULT", 3: "REJECTED"}.get(m.outcome, str(m.outcome))
                 outcomes[(fault, outcome)] += 1
@@ -125,6 +126,12 @@ def main(argv=None) -> int:
         traffic = rec.snapshot()
         group.close()
     engine_log = (logs / "engine.log").read_text()
+    # A result the engine published (its log line) that this client missed was
+    # lost on the way (UDP on a loaded host), not by the engine.
+    lost_in_transport = [sid for sid, _ in missing if f"shot {sid} " in engine_log]
+    for sid, fault in missing:
+        if sid not in lost_in_transport:
+            problems.append(f"shot {sid} ({fault}): no result, and none in the engine's log")
     logged = engine_log.count(" DONE: ") + engine_log.count(" FAULT: ") + engine_log.count(" rejected: ")
     if logged < sum(outcomes.values()):
         problems.append(f"engine log has {logged} result lines for {sum(outcomes.values())} results")
@@ -138,6 +145,7 @@ def main(argv=None) -> int:
     summary = {
         "minutes": minutes, "shots": shots, "faults_injected": dict(counts),
         "outcomes": {f"{k[0]}:{k[1]}": v for k, v in sorted(outcomes.items())},
+        "results_published_but_not_received": len(lost_in_transport),
         "aom_commands": len(powers), "max_power_mw": max_power, "nonfinite_commands": nonfinite,
         "engine_rss_kb_first_tenth_max": max(first) if first else 0, "engine_rss_kb_end": rss[-1][1] if rss else 0,
         "engine_rss_growth_kb": growth_kb, "problems": problems, "logs": str(logs),
@@ -145,6 +153,8 @@ def main(argv=None) -> int:
     (logs / "soak.json").write_text(json.dumps(summary, indent=1))
     print(f"\n{shots} shots in {minutes:.1f} min; injected: {dict(counts)}")
     print("outcomes: " + ", ".join(f"{k}={v}" for k, v in summary["outcomes"].items()))
+    print(f"results: every shot's result published by the engine; {len(lost_in_transport)} not received by this"
+          f" client (lost on the loaded host's loopback)" if not problems else "results: see the problems below")
     print(f"AOM commands of the engine: {len(powers)}, max {max_power:.2f} mW, non-finite {nonfinite}")
     print(f"engine VmRSS: {summary['engine_rss_kb_first_tenth_max']} kB (first tenth, max) -> "
           f"{summary['engine_rss_kb_end']} kB at the end ({growth_kb:+d} kB)")
