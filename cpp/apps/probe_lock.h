@@ -106,26 +106,39 @@ class ProbeLock {
     }
     const std::int64_t g = Div(s.sample.seq, window_);
     if (!follow_probe_) {
-      Stage(s);
+      Stage(s, false);
       return;
     }
-    if (!have_sample_ || g < next_group_ - 1 || g > next_group_ + kResyncGroups) {
-      // First pulse, or a probe that restarted or jumped: renumber the groups
-      // and take the phase from this pulse.
+    const bool far = have_sample_ && (g < next_group_ - 1 || g > next_group_ + kResyncGroups);
+    if (far && !(far_pending_ && s.sample.seq == far_seq_ + 1)) {
+      // A pulse counter far from the one followed: a probe that restarted or
+      // jumped, a second probe, or a wild value. It rides with the next step
+      // (the engine judges the sequence) but moves nothing here, unless the
+      // next pulse continues it with no pulse of the followed numbering in
+      // between.
+      far_pending_ = true;
+      far_seq_ = s.sample.seq;
+      Stage(s, true);
+      return;
+    }
+    if (far || !have_sample_) {
+      // First pulse, or a counter that restarted or jumped, confirmed by two
+      // consecutive pulses: renumber the groups, take the phase from this pulse.
       if (have_sample_) ++resyncs_;
+      for (int i = 0; i < count_; ++i) stale_flag_[(head_ + i) % kCapacity] = true;
       Resync(g);
       have_sample_ = true;
       locked_ = false;
-      stale_ = count_;  // staged under the old numbering: they ride with the next step, trigger nothing
     } else if (empty_wait_ && g > next_group_) {
       // The group a backstop step found empty was lost, not late: the probe
       // has moved on; the deadline (already moved by that step) stays.
       Resync(g);
     }
+    far_pending_ = false;
     empty_wait_ = empty_wait_ && g < next_group_;
     // Every pulse of a group still to come tells when its last pulse is due.
     if (g >= next_group_) Follow(g, s.receipt_ns + (window_ - 1 - Mod(s.sample.seq, window_)) * period_ns_ / window_);
-    Stage(s);
+    Stage(s, false);
   }
 
   /// Whether a step is due at `now_ns`, and why.
@@ -180,20 +193,21 @@ class ProbeLock {
     for (int i = 0; i < count_; ++i) {
       const ReceivedSample& s = stage_[(head_ + i) % kCapacity];
       const std::int64_t g = Div(s.sample.seq, window_);
-      if (i < stale_ || g <= step_group) {
+      const bool stale = stale_flag_[(head_ + i) % kCapacity];
+      if (stale || g <= step_group) {
         out[n++] = s;
-        own_group = own_group || g >= next_group_;
+        own_group = own_group || (!stale && g >= next_group_);
         if (trigger == StepTrigger::kSample && s.sample.seq == step_group * window_ + window_ - 1) {
           trigger_sample_ = s;
           has_trigger_sample_ = true;
         }
       } else {
         stage_[(head_ + kept) % kCapacity] = s;  // kept in order (kept <= i)
+        stale_flag_[(head_ + kept) % kCapacity] = false;
         ++kept;
       }
     }
     count_ = kept;
-    stale_ = 0;
     if (trigger == StepTrigger::kClock && !own_group) {
       // Nothing of the group came: it is late or lost. Wait for it one (or,
       // after a stall, several) periods later under the same number.
@@ -232,14 +246,14 @@ class ProbeLock {
     return anchor_ns_ + (group - anchor_group_) * period_ns_;
   }
 
-  void Stage(const ReceivedSample& s) noexcept {
+  void Stage(const ReceivedSample& s, bool stale) noexcept {
     if (count_ == kCapacity) {
       head_ = (head_ + 1) % kCapacity;
       --count_;
       ++dropped_;
-      if (stale_ > 0) --stale_;
     }
     stage_[(head_ + count_) % kCapacity] = s;
+    stale_flag_[(head_ + count_) % kCapacity] = stale;
     ++count_;
   }
 
@@ -264,7 +278,8 @@ class ProbeLock {
   }
 
   void Scan(std::int64_t* complete, std::int64_t* later) const noexcept {
-    for (int i = stale_; i < count_; ++i) {
+    for (int i = 0; i < count_; ++i) {
+      if (stale_flag_[(head_ + i) % kCapacity]) continue;  // rides along, triggers nothing
       const std::int64_t seq = stage_[(head_ + i) % kCapacity].sample.seq;
       const std::int64_t g = Div(seq, window_);
       if (g < next_group_) continue;  // late sample of a stepped group: rides along
@@ -282,7 +297,9 @@ class ProbeLock {
   bool empty_wait_ = false;  // the last step was a backstop that found nothing of next_group_
   std::array<ReceivedSample, kCapacity> stage_{};
   int head_ = 0, count_ = 0;
-  int stale_ = 0;  // the first stale_ staged samples predate a resync
+  std::array<bool, kCapacity> stale_flag_{};  // staged under another numbering: delivered, never a trigger
+  bool far_pending_ = false;  // the last pulse had a counter far from the one followed ...
+  std::int64_t far_seq_ = 0;  // ... this one
   std::int64_t last_step_ns_ = kNoGroup;  // when the previous step was taken
   ReceivedSample trigger_sample_{};
   bool has_trigger_sample_ = false;

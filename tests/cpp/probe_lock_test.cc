@@ -296,13 +296,38 @@ TEST(ProbeLockTest, ASampleWithAWildCounterDoesNotMoveTheDeadlineAway) {
   far.sample.seq = 60 + 3 * 900;  // 900 groups ahead: no resync
   lock.Add(far);
   EXPECT_LE(lock.deadline_ns(), d.steps.back().at_ns + kPeriodNs + 400000);
-  EXPECT_EQ(lock.resyncs(), 2);
+  EXPECT_EQ(lock.resyncs(), 0);  // one wild pulse moves nothing: it rides with a step
   // Back on the probe: the last groups ran on their third pulse.
   EXPECT_EQ(d.steps.back().trigger, StepTrigger::kSample);
   EXPECT_EQ(d.steps.back().seqs.back(), 59);
   EXPECT_FALSE(ProbeLock::PlausibleSeq(-1));
   EXPECT_FALSE(ProbeLock::PlausibleSeq(ProbeLock::kMaxSeq));
   EXPECT_TRUE(ProbeLock::PlausibleSeq(0));
+}
+
+TEST(ProbeLockTest, ASecondProbeInterleavedWithTheFirstDoesNotMoveTheLock) {
+  // Two probes on one transport (the engine faults the shot on the sequence
+  // going back): the lock stays with the first and does not count the other's
+  // numbering as missed periods.
+  ProbeLock lock(3, kPeriodNs, 400000, 0);
+  std::vector<ReceivedSample> pulses;
+  for (std::int64_t q = 0; q < 300; ++q) {
+    pulses.push_back(Pulse(1000 + q, -1000 * kPulseNs));  // the first probe, counting from 1000
+    ReceivedSample b = Pulse(q, 0);                       // the second, from 0, 0.1 ms later
+    b.receipt_ns += 100000;
+    pulses.push_back(b);
+  }
+  std::sort(pulses.begin(), pulses.end(),
+            [](const ReceivedSample& a, const ReceivedSample& b) { return a.receipt_ns < b.receipt_ns; });
+  Driver d(&lock);
+  d.Run(pulses, pulses.back().receipt_ns + 100000);
+  EXPECT_EQ(lock.resyncs(), 0);
+  EXPECT_LE(lock.missed_periods(), 1);
+  const std::vector<Step> on_sample = StepsOn(d.steps, StepTrigger::kSample);
+  EXPECT_GE(on_sample.size(), 99u);
+  std::size_t delivered = 0;
+  for (const Step& st : d.steps) delivered += st.seqs.size();
+  EXPECT_GE(delivered, 590u);  // the second probe's samples reach the engine too
 }
 
 TEST(ProbeLockTest, FollowsAProbeWhosePhaseDriftsLater) {
