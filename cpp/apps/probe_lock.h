@@ -84,6 +84,7 @@ class ProbeLock {
         follow_probe_(follow_probe) {
     anchor_group_ = 0;
     anchor_ns_ = start_ns + period_ns_ - slack_ns_;
+    last_step_ns_ = start_ns;  // the first step is due a period after the start at the latest
   }
 
   /// Whether the receive thread should wake the control thread for pulse
@@ -156,7 +157,7 @@ class ProbeLock {
   /// the slack after the previous step, whatever the probe claimed.
   std::int64_t deadline_ns() const noexcept {
     const std::int64_t locked = Expected(next_group_) + slack_ns_;
-    return last_step_ns_ == kNoGroup ? locked : std::min(locked, last_step_ns_ + period_ns_ + slack_ns_);
+    return std::min(locked, last_step_ns_ + period_ns_ + slack_ns_);
   }
 
   /// Take the samples of the step that `trigger` (from Due()) made due, in
@@ -300,7 +301,7 @@ class ProbeLock {
   std::array<bool, kCapacity> stale_flag_{};  // staged under another numbering: delivered, never a trigger
   bool far_pending_ = false;  // the last pulse had a counter far from the one followed ...
   std::int64_t far_seq_ = 0;  // ... this one
-  std::int64_t last_step_ns_ = kNoGroup;  // when the previous step was taken
+  std::int64_t last_step_ns_ = 0;  // when the previous step was taken (the start before the first)
   ReceivedSample trigger_sample_{};
   bool has_trigger_sample_ = false;
   std::int64_t missed_ = 0, resyncs_ = 0, dropped_ = 0;
