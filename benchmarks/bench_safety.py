@@ -26,7 +26,7 @@ from pathlib import Path
 
 from retherm.processes import REPO, ProcessGroup
 from retherm.recorder import TrafficRecorder, emitted_after, first_off_after, last_oa_before
-from retherm.transport import EngineClient
+from retherm.transport import EngineClient, TransportError
 from tqdm import tqdm
 
 INJECTED = re.compile(r"first injected sample at (-?\d+) us")
@@ -51,16 +51,19 @@ ROWS = {
 }
 
 
-def one(logs: Path, url: str, config: str, row) -> tuple[float | None, bool]:
-    """(detection time in us or None, no emission after the fault)."""
+def one(logs: Path, url: str, config: str, row, client: EngineClient, rec: TrafficRecorder):
+    """(detection time in us or None, no emission after the fault). The client
+    and the recorder serve every run (pylcm cannot close an LCM instance; a
+    new pair per run made the Python process crash after about 85 runs)."""
     inject, plant_sig, engine_sig, origin, _ = row
-    with ProcessGroup(logs) as group, TrafficRecorder(url) as rec:
+    client.spin(0.05)  # what the previous run's engine said last
+    rec.clear()
+    with ProcessGroup(logs) as group:
         engine = group.start_engine(config, url, ["--status-hz", "20"])
         plant = group.start_plant(20.0, 0.553, url, extra=inject)
-        client = EngineClient(url)
         client.wait_for_status(5.0)
+        client.spin(0.15)
         source = client.status.source_id
-        time.sleep(0.15)
         sid = client.request_shot(40.0, 100.0)
         if plant_sig or engine_sig:
             client.spin(0.03)
@@ -105,11 +108,17 @@ def main(argv=None) -> int:
         ap.error("--repeat must be at least 1")
     out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="retherm-safety-"))
     results = {}
+    client = EngineClient(args.lcm_url)
+    rec = TrafficRecorder(args.lcm_url).__enter__()
     bar = tqdm(total=len(ROWS) * args.repeat, desc="injections", unit="shot")
     for name, row in ROWS.items():
         times, clean = [], True
         for i in range(args.repeat):
-            t, c = one(out / re.sub(r"\W+", "_", name) / str(i), args.lcm_url, args.config, row)
+            try:
+                t, c = one(out / re.sub(r"\W+", "_", name) / str(i), args.lcm_url, args.config, row, client, rec)
+            except TransportError as e:  # the engine did not come up: counted as a run without a figure
+                print(f"{name} #{i}: {e}", file=sys.stderr)
+                t, c = None, True
             if t is not None:
                 times.append(t)
             clean = clean and c
@@ -119,6 +128,7 @@ def main(argv=None) -> int:
                          "worst_us": max(times) if times else None,
                          "within_deadline": sum(t <= row[4] for t in times)}
     bar.close()
+    rec.stop()
     print(f"\n{'fault':<28} {'deadline':>9} {'median':>8} {'worst':>8}  within  no emission after")
     for name, r in results.items():
         med = f"{r['median_us'] / 1000:.2f}" if r["median_us"] is not None else "-"

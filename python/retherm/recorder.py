@@ -90,6 +90,12 @@ class TrafficRecorder:
             with self._lock:
                 self.traffic.results.append(m)
 
+    def clear(self) -> None:
+        """Forget what was heard so far (one recorder can serve many runs:
+        pylcm has no close(), so LCM instances are better reused)."""
+        with self._lock:
+            self.traffic = Traffic()
+
     def snapshot(self) -> Traffic:
         """A copy of what was heard so far."""
         with self._lock:
