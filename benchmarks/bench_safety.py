@@ -74,6 +74,8 @@ def one(logs: Path, url: str, config: str, row, client: EngineClient, rec: Traff
         client.wait_result(sid, 1.0)
         client.spin(0.05)
         traffic = rec.snapshot()
+        if plant_sig == signal.SIGSTOP:
+            os.kill(plant.popen.pid, signal.SIGKILL)  # a frozen process would take the full close timeouts
         group.close()
     text = {p.stem: p.read_text().split("--- ")[-1] for p in logs.glob("*.log")}
     if origin == "watchdog":

@@ -211,8 +211,11 @@ class Receiver {
     const std::int64_t transit_ns = SinceUsStampNs(r.receipt_ns, msg->utime);  // same host, same CLOCK_MONOTONIC
     if (transit_ns > -1000000000 && transit_ns < 1000000000) transit.Add(transit_ns);
     if (!oa_->Push(r)) ++oa_overflow;
-    // Wake the control thread when this pulse makes a step due.
-    if (ProbeLock::Rings(msg->seq, last_seq_, config_->calibration.average_window)) bell_->Ring();
+    // Wake the control thread when this pulse makes a step due, or at once
+    // for an invalid one (the laser goes off without waiting for the step).
+    if (ProbeLock::Rings(msg->seq, last_seq_, config_->calibration.average_window) || !oa::IsValid(r.sample)) {
+      bell_->Ring();
+    }
     last_seq_ = msg->seq;
   }
 
@@ -560,9 +563,15 @@ int Run(int argc, char** argv) {
     while (true) {
       const std::uint32_t rung = bell.Peek();
       ReceivedSample r;
+      bool off_now = false;
       while (oa_queue->Pop(&r)) {
+        off_now = eng.CheckSampleNow(r.sample) || off_now;
         lock.Add(r);
         last_arrival_ns = std::max(last_arrival_ns, r.receipt_ns);
+      }
+      if (off_now) {  // an invalid sample: the laser off now; the next step reports the shot's end
+        publish_off_now(eng.state());
+        push_status(MonotonicNs() / 1000);
       }
       const std::int64_t now_ns = MonotonicNs();
       trigger = lock.Due(now_ns);

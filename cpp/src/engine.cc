@@ -152,7 +152,7 @@ void Engine::ConvertPending(double* max_c, bool* finite) noexcept {
     // sample, as a non-finite one is. An amplitude of 0 (the probe saw no
     // signal) is a value, impossible for heated tissue: the plausibility check
     // rejects it.
-    if (!std::isfinite(t) || !(s.amplitude >= 0.0) || !(s.pulse_energy_uj > 0.0)) {
+    if (!std::isfinite(t) || !oa::IsValid(s)) {
       *finite = false;
       continue;
     }
@@ -186,6 +186,18 @@ bool Engine::Plausible(double t_c, std::int64_t seq) noexcept {
     if (static_cast<double>(seq - oldest) * pulse_ms <= 10.0) implausible_ = true;
   }
   return false;
+}
+
+bool Engine::CheckSampleNow(const oa::OaSample& s) noexcept {
+  if (state_ != EngineState::kCalibrating && state_ != EngineState::kControlling) return false;
+  if (oa::IsValid(s)) return false;
+  char reason[160];
+  std::snprintf(reason, sizeof reason,
+                "invalid OA sample or value (non-finite, or pulse energy <= 0): seq %lld, amplitude %g, pulse "
+                "energy %g uJ",
+                static_cast<long long>(s.seq), s.amplitude, s.pulse_energy_uj);
+  LatchFault(Fault::kNonFinite, reason);
+  return true;
 }
 
 bool Engine::CheckOaTimeout(std::int64_t now_us, std::int64_t last_arrival_us) noexcept {

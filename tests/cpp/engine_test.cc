@@ -964,3 +964,38 @@ TEST(EngineSafetyTest, TheOaTimeoutIsNotCheckedWhenNoShotIsActive) {
 
 }  // namespace
 }  // namespace retherm::engine
+
+namespace retherm::engine {
+namespace {
+
+TEST(EngineSafetyTest, AnInvalidSampleLatchesAtOnceBetweenSteps) {
+  Bench b(EngineConfig::Paper(), Site(20.0, 0.553));
+  ASSERT_TRUE(b.Start(Request(40.0, 100.0)));
+  for (int i = 0; i < 10; ++i) (void)b.Period();
+  oa::OaSample good;
+  good.seq = 1000;
+  good.amplitude = 0.2;
+  good.pulse_energy_uj = 1.0;
+  EXPECT_FALSE(b.engine.CheckSampleNow(good));
+  EXPECT_EQ(b.engine.state(), EngineState::kControlling);
+  for (auto bad : {std::pair{kNaN, 1.0}, std::pair{-0.2, 1.0}, std::pair{0.2, 0.0}, std::pair{0.2, kNaN}}) {
+    Bench c(EngineConfig::Paper(), Site(20.0, 0.553));
+    ASSERT_TRUE(c.Start(Request(40.0, 100.0)));
+    for (int i = 0; i < 10; ++i) (void)c.Period();
+    oa::OaSample s = good;
+    s.amplitude = bad.first;
+    s.pulse_energy_uj = bad.second;
+    EXPECT_TRUE(c.engine.CheckSampleNow(s));
+    EXPECT_EQ(c.engine.fault(), Fault::kNonFinite);
+    EXPECT_THAT(c.engine.fault_reason(), HasSubstr("seq 1000"));
+    EXPECT_TRUE(c.Period().shot_ended);
+    ExpectLatched(&c, Fault::kNonFinite);
+  }
+  Bench idle(EngineConfig::Paper(), Site(20.0, 0.553));
+  oa::OaSample s = good;
+  s.amplitude = kNaN;
+  EXPECT_FALSE(idle.engine.CheckSampleNow(s));  // nothing to stop when no shot runs
+}
+
+}  // namespace
+}  // namespace retherm::engine

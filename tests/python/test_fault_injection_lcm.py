@@ -172,6 +172,9 @@ def test_three_impossible_samples_in_10_ms_turn_the_laser_off(build_dir, lcm_url
 def test_plant_killed_or_frozen_turns_the_laser_off_within_2_5_ms(build_dir, lcm_url, tmp_path, sig):
     def act(group, engine, plant):
         os.kill(plant.popen.pid, sig)
+        if sig == signal.SIGSTOP:  # frozen for 100 ms, then gone (not left frozen to the close timeouts)
+            time.sleep(0.1)
+            os.kill(plant.popen.pid, signal.SIGKILL)
 
     def check(a):
         off = assert_safe(a, "no OA sample")

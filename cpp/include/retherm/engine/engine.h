@@ -107,6 +107,12 @@ class Engine {
   /// commands the laser off at once. The next Step() reports the shot's end.
   [[nodiscard]] bool CheckOaTimeout(std::int64_t now_us, std::int64_t last_arrival_us) noexcept;
 
+  /// Between steps: latches kNonFinite at once for a received sample that is
+  /// not valid (oa::IsValid), without waiting for the step of its
+  /// millisecond. Returns true when it latched the fault now; the caller then
+  /// commands the laser off at once.
+  [[nodiscard]] bool CheckSampleNow(const oa::OaSample& sample) noexcept;
+
   /// One control period at time `now_us`.
   [[nodiscard]] StepOutput Step(std::int64_t now_us) noexcept;
 
