@@ -212,6 +212,16 @@ bool Engine::CheckOaTimeout(std::int64_t now_us, std::int64_t last_arrival_us) n
   return true;
 }
 
+StepOutput Engine::EndingStep(double temperature_c, int samples, std::int64_t now_us) noexcept {
+  StepOutput out = Off(temperature_c);
+  out.shot_ended = true;
+  out.samples = samples;
+  Record(out);
+  ++steps_;
+  previous_step_us_ = now_us;
+  return out;
+}
+
 StepOutput Engine::Off(double temperature_c) const noexcept {
   StepOutput out;
   out.power_mw = 0.0;
@@ -385,13 +395,7 @@ StepOutput Engine::StepImpl(std::int64_t now_us) noexcept {
     } else {
       EndShot();
     }
-    StepOutput out = Off(m.temperature_c);
-    out.shot_ended = true;
-    out.samples = samples;
-    Record(out);
-    ++steps_;
-    previous_step_us_ = now_us;
-    return out;
+    return EndingStep(m.temperature_c, samples, now_us);
   }
 
   const double t0 = record_.request.start_temperature_c;
@@ -424,13 +428,7 @@ StepOutput Engine::StepImpl(std::int64_t now_us) noexcept {
   }
   if (!std::isfinite(u)) {  // a controller that produced NaN or inf cannot be trusted: laser off, latched
     LatchFault(Fault::kNonFinite, "controller output not finite");
-    StepOutput off = Off(m.temperature_c);
-    off.shot_ended = true;
-    off.samples = samples;
-    Record(off);
-    ++steps_;
-    previous_step_us_ = now_us;
-    return off;
+    return EndingStep(m.temperature_c, samples, now_us);
   }
   u = std::clamp(u, 0.0, config_.limits.power_max_mw);  // the last word on the limit
 

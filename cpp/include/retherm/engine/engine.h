@@ -149,6 +149,9 @@ class Engine {
   void SetTimeOrigin(int step) noexcept;
   void Record(const StepOutput& out) noexcept;
   StepOutput Off(double temperature_c) const noexcept;
+  /// The laser-off output of the step in which the shot ended (DONE or a
+  /// latched fault), recorded.
+  StepOutput EndingStep(double temperature_c, int samples, std::int64_t now_us) noexcept;
   /// Convert this step's samples to temperatures into the averager.
   void ConvertPending(double* max_c, bool* finite) noexcept;
 
