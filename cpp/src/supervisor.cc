@@ -15,12 +15,6 @@ Fault Supervisor::Check(const SupervisorInput& in) noexcept {
     std::snprintf(reason_, sizeof reason_, "invalid OA sample or value (non-finite, or pulse energy <= 0)");
     return Fault::kNonFinite;
   }
-  if (in.implausible) {
-    std::snprintf(reason_, sizeof reason_,
-                  "%d OA samples within 10 ms impossible for tissue (changing faster than physics allows, or "
-                  "colder than the start): the probe cannot be trusted", in.implausible_count);
-    return Fault::kImplausibleSample;
-  }
   if (in.check_temperature && in.max_sample_temperature_c > limits_.temperature_max_c) {
     std::snprintf(reason_, sizeof reason_, "measured temperature %.2f degC above the hard limit %.2f degC",
                   in.max_sample_temperature_c, limits_.temperature_max_c);
@@ -31,6 +25,12 @@ Fault Supervisor::Check(const SupervisorInput& in) noexcept {
                   "OA sequence number went from %lld to %lld: two probes on one transport, or the probe restarted",
                   static_cast<long long>(in.sequence_from), static_cast<long long>(in.sequence_to));
     return Fault::kOaSequence;
+  }
+  if (in.implausible) {
+    std::snprintf(reason_, sizeof reason_,
+                  "%d OA samples within 10 ms impossible for tissue (changing faster than physics allows, or "
+                  "colder than the start): the probe cannot be trusted", in.implausible_count);
+    return Fault::kImplausibleSample;
   }
   const std::int64_t since_us = in.now_us - (in.last_sample_us >= in.armed_us ? in.last_sample_us : in.armed_us);
   if (since_us > static_cast<std::int64_t>(supervisor_.oa_timeout_ms * 1e3)) {

@@ -33,8 +33,9 @@ class Supervisor {
   Supervisor(const SupervisorConfig& supervisor, const LimitsConfig& limits);
 
   /// Fault::kNone, or the first fault found (in the order: non-finite,
-  /// implausible samples, over-temperature, OA sequence, OA timeout, step
-  /// gap, irradiation time).
+  /// over-temperature, OA sequence, implausible samples, OA timeout, step
+  /// gap, irradiation time; a second probe shows as a sequence going back
+  /// rather than as the impossible temperatures its other site scale gives).
   [[nodiscard]] Fault Check(const SupervisorInput& input) noexcept;
 
   /// Readable reason of the last fault Check() returned.
