@@ -26,6 +26,7 @@
 #include "lcm_session.h"
 #include "loop_timing.h"
 #include "probe_lock.h"
+#include "protocol_checks.h"
 #include "realtime.h"
 #include "retherm/aom_command_t.hpp"
 #include "retherm/engine/engine.h"

@@ -65,7 +65,8 @@ void DefineEngine(py::module_& m) {
       .value("kDeadline", Fault::kDeadline)
       .value("kAborted", Fault::kAborted)
       .value("kOaSequence", Fault::kOaSequence)
-      .value("kForeignCommand", Fault::kForeignCommand);
+      .value("kForeignCommand", Fault::kForeignCommand)
+      .value("kImplausibleSample", Fault::kImplausibleSample);
 
   py::enum_<ControllerType>(m, "ControllerType")
       .value("kPid", ControllerType::kPid)

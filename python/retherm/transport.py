@@ -31,22 +31,21 @@ SHOT_RESULT = "RETHERM_SHOT_RESULT"
 ENGINE_STATUS = "RETHERM_ENGINE_STATUS"
 ENGINE_COMMAND = "RETHERM_ENGINE_COMMAND"
 
-STATE_NAMES = {0: "IDLE", 1: "CALIBRATING", 2: "CONTROLLING", 3: "DONE", 4: "FAULT"}
-OUTCOME_NAMES = {1: "DONE", 2: "FAULT", 3: "REJECTED"}
-CONTROLLER_NAMES = {0: "pid", 1: "model_based", 2: "model_based_then_pid"}
-FAULT_NAMES = {
-    0: "none",
-    1: "oa_timeout",
-    2: "non_finite",
-    3: "over_temperature",
-    4: "irradiation_time",
-    5: "calibration",
-    6: "deadline",
-    7: "aborted",
-    8: "oa_sequence",
-    9: "foreign_command",
-    10: "implausible_sample",
-}
+def _names(cls, prefix: str, lower: bool = True) -> dict[int, str]:
+    """value -> name of the generated message's constants PREFIX_*: the
+    .lcm files are the one definition (e.g. FAULT_OA_TIMEOUT -> "oa_timeout")."""
+    out = {}
+    for key, value in vars(cls).items():
+        if key.startswith(prefix) and isinstance(value, int):
+            name = key[len(prefix):]
+            out[value] = name.lower() if lower else name
+    return out
+
+
+STATE_NAMES = _names(aom_command_t, "STATE_", lower=False)
+OUTCOME_NAMES = _names(shot_result_t, "OUTCOME_", lower=False)
+CONTROLLER_NAMES = _names(shot_result_t, "CONTROLLER_")
+FAULT_NAMES = _names(engine_status_t, "FAULT_")
 
 _UDPM = re.compile(r"^udpm://239\.255\.(\d{1,3})\.(\d{1,3}):(\d{1,5})\?(.*)$")
 
