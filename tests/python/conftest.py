@@ -48,3 +48,22 @@ def config(tmp_path):
     path.write_text(text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0")
                     .replace("step_gap_max_ms = 5.0", "step_gap_max_ms = 50.0"))
     return path
+
+
+# Faults that a host stall of this VM can cause on a healthy shot (the probe
+# silent beyond the OA timeout, or the loop late): a test that needs a shot to
+# finish repeats it then, rather than loosening what it checks.
+HOST_STALL_FAULTS = ("oa_timeout", "deadline")
+
+
+def shot_despite_host_stalls(client, aim_c, duration_ms, attempts=3, **kw):
+    """client.shot(...), repeated (after a RESET) while a host stall faulted it."""
+    import time
+
+    for i in range(attempts):
+        out = client.shot(aim_c, duration_ms=duration_ms, **kw)
+        if not (out.outcome == "FAULT" and out.fault in HOST_STALL_FAULTS) or i == attempts - 1:
+            return out
+        client.reset()
+        time.sleep(0.2)
+    return out

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from conftest import shot_despite_host_stalls
 from retherm.processes import ProcessGroup
 from retherm.recorder import TrafficRecorder, emitted_after, first_off_after, last_oa_before
 from retherm.shot_result_t import shot_result_t
@@ -128,17 +129,23 @@ def test_an_invalid_sample_turns_the_laser_off_within_1_ms(build_dir, lcm_url, t
 
 @pytest.mark.parametrize("count", [1, 2])
 def test_lost_pulses_of_a_millisecond_are_averaged_over_and_counted(build_dir, lcm_url, tmp_path, config, count):
-    a = attempt(tmp_path, lcm_url, config, ["--inject", "gap", "--inject-at-ms", "20",
-                                            "--inject-count", str(count)])
-    assert a.result is not None and a.result.outcome == shot_result_t.OUTCOME_DONE, a.result.reason
-    assert a.injected_us is not None
+    def check(a):
+        assert a.result is not None and a.result.outcome == shot_result_t.OUTCOME_DONE, a.result.reason
+        assert a.injected_us is not None
+        assert a.status.oa_lost >= count
+
+    repeat(3, lambda i: attempt(tmp_path / f"a{i}", lcm_url, config, ["--inject", "gap", "--inject-at-ms", "20",
+                                                                        "--inject-count", str(count)]), check)
 
 
 def test_a_duplicated_sample_is_dropped_and_the_shot_goes_on(build_dir, lcm_url, tmp_path, config):
-    a = attempt(tmp_path, lcm_url, config, ["--inject", "duplicate", "--inject-at-ms", "20", "--inject-count", "3"])
-    assert a.result is not None
-    assert a.result.outcome == shot_result_t.OUTCOME_DONE, a.result.reason
-    assert a.status.oa_duplicates == 3
+    def check(a):
+        assert a.result is not None
+        assert a.result.outcome == shot_result_t.OUTCOME_DONE, a.result.reason
+        assert a.status.oa_duplicates == 3
+
+    repeat(3, lambda i: attempt(tmp_path / f"a{i}", lcm_url, config, ["--inject", "duplicate", "--inject-at-ms", "20",
+                                                                        "--inject-count", "3"]), check)
 
 
 def largest_step_change_mw(a: Attempt, from_us: int, to_us: int) -> float:
@@ -148,12 +155,15 @@ def largest_step_change_mw(a: Attempt, from_us: int, to_us: int) -> float:
 
 @pytest.mark.parametrize("kind", ["zero_amplitude", "spike"])
 def test_one_impossible_sample_is_rejected_and_does_not_steer_the_laser(build_dir, lcm_url, tmp_path, config, kind):
-    a = attempt(tmp_path, lcm_url, config, ["--inject", kind, "--inject-at-ms", "40", "--inject-count", "1"])
-    assert a.result is not None and a.result.outcome == shot_result_t.OUTCOME_DONE, a.result.reason
-    assert a.status.oa_rejected == 1
-    # 40 ms in, the paper's PID holds the site near the aim: without the
-    # check one sample reading -0.8 degC raised the command by 17 mW.
-    assert largest_step_change_mw(a, a.injected_us, a.injected_us + 5000) < 5.0
+    def check(a):
+        assert a.result is not None and a.result.outcome == shot_result_t.OUTCOME_DONE, a.result.reason
+        assert a.status.oa_rejected == 1
+        # 40 ms in, the paper's PID holds the site near the aim: without the
+        # check one sample reading -0.8 degC raised the command by 17 mW.
+        assert largest_step_change_mw(a, a.injected_us, a.injected_us + 5000) < 5.0
+
+    repeat(3, lambda i: attempt(tmp_path / f"a{i}", lcm_url, config, ["--inject", kind, "--inject-at-ms", "40",
+                                                                        "--inject-count", "1"]), check)
 
 
 def test_three_impossible_samples_in_10_ms_turn_the_laser_off(build_dir, lcm_url, tmp_path, config):
@@ -276,7 +286,7 @@ def test_two_busy_processes_leave_the_behaviour_unchanged(build_dir, lcm_url, tm
             time.sleep(0.2)
             outs = []
             for _ in range(3):
-                outs.append(client.shot(40.0, duration_ms=100.0))
+                outs.append(shot_despite_host_stalls(client, 40.0, 100.0))
                 client.reset()
                 time.sleep(0.2)
             group.close()

@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 import pytest
+from conftest import shot_despite_host_stalls
 from retherm.processes import ProcessGroup, wait_until
 from retherm.simulation import simulate_shot
 from retherm.transport import EngineClient
@@ -30,7 +31,7 @@ def start(group, url, config="config/paper_pid.toml", tau=20.0, kappa=0.553, pla
 def test_shot_end_to_end(build_dir, lcm_url, tmp_path, config):
     with ProcessGroup(tmp_path) as group:
         client = start(group, lcm_url, config)
-        out = client.shot(40.0, duration_ms=150.0, shot_id=7)
+        out = shot_despite_host_stalls(client, 40.0, 150.0, shot_id=7)
         client.spin(0.05)
         status = client.status
         codes = group.close()

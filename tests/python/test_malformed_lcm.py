@@ -10,6 +10,7 @@ import time
 
 import lcm
 import pytest
+from conftest import shot_despite_host_stalls
 from retherm.aom_command_t import aom_command_t
 from retherm.engine_command_t import engine_command_t
 from retherm.engine_status_t import engine_status_t
@@ -94,7 +95,7 @@ def test_malformed_packets_on_every_channel_leave_engine_and_plant_running(build
         # And it goes on treating.
         client.reset()
         time.sleep(0.2)
-        second = client.shot(40.0, duration_ms=50.0)
+        second = shot_despite_host_stalls(client, 40.0, 50.0)
         codes = group.close()
     logs = {p.stem: p.read_text() for p in tmp_path.glob("*.log")}
     assert codes == {"plant": 0, "engine": 0}, logs

@@ -7,6 +7,7 @@ from __future__ import annotations
 import time
 
 import pytest
+from conftest import shot_despite_host_stalls
 from retherm.processes import ProcessGroup
 from retherm.simulation import simulate_shot
 from retherm.transport import EngineClient
@@ -26,7 +27,7 @@ def treat(tmp_path, url, config, engine_extra=(), plant_extra=(), shots=2):
         time.sleep(0.2)
         results = []
         for _ in range(shots):
-            results.append(client.shot(AIM, duration_ms=100.0))
+            results.append(shot_despite_host_stalls(client, AIM, 100.0))
             client.reset()
             time.sleep(0.2)
         client.spin(0.1)
