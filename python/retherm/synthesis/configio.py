@@ -109,10 +109,16 @@ def write_config(path, pid: Pid, prefilter, base, provenance: dict, header: str 
                        ("td", got.td_s, pid.td_s)):
         if a != b:
             raise SynthesisError(f"config does not round-trip {name}: {a!r} != {b!r}")
+    write_atomically(path, text)
+    return text
+
+
+def write_atomically(path: Path, text: str) -> None:
+    """Write `text` to `path` through a temporary file in the same folder, so
+    that a reader never sees half a config (mode 0644)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     with os.fdopen(fd, "w") as fh:
         fh.write(text)
     os.chmod(tmp, 0o644)
     os.replace(tmp, path)
-    return text

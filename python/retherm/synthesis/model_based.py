@@ -14,13 +14,12 @@ provenance.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from .configio import write_atomically
 from .errors import SynthesisError
 from .uncertainty import UncertaintySet
 
@@ -145,10 +144,5 @@ def write_model_based_config(path, cfg, provenance: dict, header: str = "") -> s
                  "slope_c_per_mw_s", "intercept_c_per_mw", "band_c_per_mw", "noise_c"):
         if getattr(a, name) != getattr(b, name):
             raise SynthesisError(f"config does not round-trip model_based.{name}")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
+    write_atomically(path, text)
     return text
