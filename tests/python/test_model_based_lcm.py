@@ -31,22 +31,32 @@ def test_model_based_shot_over_lcm(build_dir, lcm_url, tmp_path):
     config.write_text(text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0")
                       .replace("step_gap_max_ms = 5.0", "step_gap_max_ms = 50.0"))
     tau, kappa, aim = 22.0, 0.837, 40.0
-    with ProcessGroup(tmp_path) as group:
-        group.start_engine(config, lcm_url, extra=["--status-hz", "50"])
-        group.start_plant(tau, kappa, lcm_url, noise_c=0.5, seed=5)
-        client = EngineClient(lcm_url)
-        client.wait_for_status(5.0)
-        time.sleep(0.1)
-        out = shot_despite_host_stalls(client, aim, 150.0, shot_id=11)
-        client.spin(0.05)
-        codes = group.close()
+    cfg = core.LoadEngineConfigFile(str(config))
+    sim = simulate_shot(cfg, tau, kappa, aim, duration_ms=150.0)
+    # A host stall (this VM stalls for up to 100 ms) holds the commands back
+    # and the plant's watchdog turns the laser off: the shot is repeated when
+    # its own timing shows one (steps on the backstop or a sample over 1.5 ms
+    # old), never judged more leniently.
+    for attempt in range(3):
+        d = tmp_path / f"a{attempt}"
+        with ProcessGroup(d) as group:
+            group.start_engine(config, lcm_url, extra=["--status-hz", "50"])
+            group.start_plant(tau, kappa, lcm_url, noise_c=0.5, seed=5)
+            client = EngineClient(lcm_url)
+            client.wait_for_status(5.0)
+            time.sleep(0.1)
+            out = shot_despite_host_stalls(client, aim, 150.0, shot_id=11)
+            client.spin(0.05)
+            codes = group.close()
+        stalled = out.timing.get("steps_on_clock", 0) > 3 or out.timing.get("sample_age_max_us", 0) > 1500
+        if not stalled or attempt == 2:
+            break
+    tmp_path = d
     assert codes == {"plant": 0, "engine": 0}, [p.read_text() for p in tmp_path.glob("*.log")]
     assert out.outcome == "DONE", out.reason
     assert 0.0 <= out.peak_power_mw <= 120.0
     assert client.max_power_mw <= 120.0 and not client.nonfinite_power
     tr = out.trace
-    cfg = core.LoadEngineConfigFile(str(config))
-    sim = simulate_shot(cfg, tau, kappa, aim, duration_ms=150.0)
     rise = aim - 20.0
     # The heating phase at full power is steep: 95 % of the rise is crossed at
     # the same ms as in the lock-step simulation, within the free-running clocks.
