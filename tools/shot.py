@@ -13,6 +13,7 @@ import argparse
 import math
 import sys
 
+from retherm.aom_command_t import aom_command_t
 from retherm.metrics import shot_metrics
 from retherm.trace_io import write_trace_csv
 from retherm.transport import DEFAULT_LCM_URL, FAULT_NAMES, EngineClient, TransportError, check_lcm_url
@@ -42,11 +43,11 @@ def main(argv=None) -> int:
     client = EngineClient(args.lcm_url)
     try:
         status = client.wait_for_status(args.timeout_s)
-        if status.state == 4 and not args.reset:  # a latched fault is cleared only when asked
+        if status.state == aom_command_t.STATE_FAULT and not args.reset:  # a latched fault is cleared only when asked
             print(f"shot: the engine is in FAULT ({FAULT_NAMES.get(status.fault, status.fault)}:"
                   f" {status.fault_reason}); clear it with --reset once the cause is understood", file=sys.stderr)
             return 1
-        if args.reset or status.state == 3:  # a finished shot is cleared without asking
+        if args.reset or status.state == aom_command_t.STATE_DONE:  # a finished shot is cleared without asking
             client.reset()
             client.spin(0.01)
         out = client.shot(args.aim_c, args.duration_ms, args.max_irradiation_ms, args.start_c, args.shot_id,

@@ -161,6 +161,7 @@ class EngineClient:
         self.max_power_by_source: dict[int, float] = {}  # per engine source_id
         self.nonfinite_power = False
         self.aom_commands = 0
+        self.last_aom: aom_command_t | None = None  # the last AOM command heard
         self.undecodable = 0
         self.lc.subscribe(SHOT_RESULT, self._on_result)
         self.lc.subscribe(ENGINE_STATUS, self._on_status)
@@ -192,6 +193,7 @@ class EngineClient:
         if m is None:
             return
         self.aom_commands += 1
+        self.last_aom = m
         if not math.isfinite(m.power_mw):
             self.nonfinite_power = True
         self.max_power_mw = max(self.max_power_mw, m.power_mw)

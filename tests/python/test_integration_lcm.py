@@ -11,6 +11,8 @@ import time
 import numpy as np
 import pytest
 from conftest import shot_despite_host_stalls
+from retherm.aom_command_t import aom_command_t
+from retherm.engine_status_t import engine_status_t
 from retherm.processes import ProcessGroup, wait_until
 from retherm.simulation import simulate_shot
 from retherm.transport import EngineClient
@@ -48,7 +50,7 @@ def test_shot_end_to_end(build_dir, lcm_url, tmp_path, config):
     assert client.max_power_mw <= 120.0 and not client.nonfinite_power
     tr = out.trace
     assert len(tr["t_ms"]) >= 150
-    assert np.all(tr["power_mw"][tr["state"] == 1] == 0.0)  # laser off while calibrating
+    assert np.all(tr["power_mw"][tr["state"] == aom_command_t.STATE_CALIBRATING] == 0.0)  # laser off while calibrating
     assert status.oa_samples > 0 and status.cycles > 0
     engine_log = (tmp_path / "engine.log").read_text()
     assert "shot 7 DONE" in engine_log
@@ -68,10 +70,10 @@ def test_plant_dies_mid_shot_engine_faults_with_laser_off(build_dir, lcm_url, tm
         client.spin(0.1)  # commands after the fault
         status = client.status
     assert res.outcome == res.OUTCOME_FAULT
-    assert res.fault == 1, res.reason  # FAULT_OA_TIMEOUT
+    assert res.fault == engine_status_t.FAULT_OA_TIMEOUT, res.reason
     assert "no OA sample" in res.reason
     assert client.max_power_mw == 0.0
-    assert status.state == 4 and "no OA sample" in status.fault_reason
+    assert status.state == aom_command_t.STATE_FAULT and "no OA sample" in status.fault_reason
 
 
 def test_engine_dies_mid_shot_plant_watchdog_turns_laser_off(build_dir, lcm_url, tmp_path, config):
@@ -182,20 +184,29 @@ def test_children_die_with_their_parent(build_dir, lcm_url, tmp_path):
 
 
 def test_engine_stopped_during_a_shot_reports_it_and_leaves_the_laser_off(build_dir, lcm_url, tmp_path, config):
-    with ProcessGroup(tmp_path) as group:
-        client = start(group, lcm_url, config)
-        engine = next(c for c in group.children if c.name == "engine")
-        client.request_shot(40.0, duration_ms=800.0, shot_id=31)
-        client.spin(0.05)
-        rc = group.stop(engine)  # SIGINT, as Ctrl-C
-        client.spin(0.2)
-        res = client.result(31)
-    assert rc == 0
-    assert res is not None and res.outcome == res.OUTCOME_FAULT
-    assert res.reason == "engine stopped during the shot"
-    assert client.status.state == 4  # the last status says FAULT
-    # the engine's last command was 0 mW, so the plant's watchdog had nothing to switch off
-    assert ", 0 watchdog trips," in (tmp_path / "plant.log").read_text()
+    for attempt in range(3):
+        d = tmp_path / f"attempt{attempt}"
+        d.mkdir()
+        with ProcessGroup(d) as group:
+            client = start(group, lcm_url, config)
+            engine = next(c for c in group.children if c.name == "engine")
+            client.request_shot(40.0, duration_ms=800.0, shot_id=31)
+            client.spin(0.05)
+            assert client.last_aom is not None and client.last_aom.power_mw > 0.0  # heating
+            rc = group.stop(engine)  # SIGINT, as Ctrl-C
+            client.spin(0.2)
+            res = client.result(31)
+        assert rc == 0
+        assert res is not None and res.outcome == res.OUTCOME_FAULT
+        assert res.reason == "engine stopped during the shot"
+        assert client.status.state == aom_command_t.STATE_FAULT  # the last status says FAULT
+        # the engine's own last command switched the laser off
+        assert client.last_aom.power_mw == 0.0 and client.last_aom.drive_level == 0.0
+        # so the plant's watchdog had nothing to switch off, unless a host stall of
+        # more than its 5 ms silenced the engine earlier (then the shot is repeated)
+        if ", 0 watchdog trips," in (d / "plant.log").read_text():
+            return
+    pytest.fail("the plant's watchdog tripped in every attempt: " + (d / "plant.log").read_text())
 
 
 def test_a_second_engine_on_the_same_transport_refuses_to_start(build_dir, lcm_url, tmp_path, config):
@@ -225,7 +236,7 @@ def test_foreign_aom_commands_fault_the_shot_and_the_plant_holds_the_laser_off(b
         client.spin(0.1)
         status = client.status
         group.close()
-    assert res.outcome == res.OUTCOME_FAULT and res.fault == 9, res.reason  # FAULT_FOREIGN_COMMAND
+    assert res.outcome == res.OUTCOME_FAULT and res.fault == engine_status_t.FAULT_FOREIGN_COMMAND, res.reason
     assert "another engine publishes AOM commands" in res.reason
     assert status.foreign_commands >= 1
     log = (tmp_path / "plant.log").read_text()
@@ -244,5 +255,5 @@ def test_two_probes_on_one_transport_fault_the_shot(build_dir, lcm_url, tmp_path
         group.start_plant(40.0, 1.2, lcm_url, name="plant2")  # its pulse counter starts at 0 again
         res = client.wait_result(51, 3.0)
         assert res is not None
-    assert res.outcome == res.OUTCOME_FAULT and res.fault == 8, res.reason  # FAULT_OA_SEQUENCE
+    assert res.outcome == res.OUTCOME_FAULT and res.fault == engine_status_t.FAULT_OA_SEQUENCE, res.reason
     assert "two probes on one transport" in res.reason

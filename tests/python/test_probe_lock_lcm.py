@@ -8,6 +8,7 @@ import time
 
 import pytest
 from conftest import shot_despite_host_stalls
+from retherm.aom_command_t import aom_command_t
 from retherm.processes import ProcessGroup
 from retherm.simulation import simulate_shot
 from retherm.transport import EngineClient
@@ -39,7 +40,7 @@ def treat(tmp_path, url, config, engine_extra=(), plant_extra=(), shots=2):
 
 
 def controlled_steps(out):
-    return int((out.trace["state"] == 2).sum())
+    return int((out.trace["state"] == aom_command_t.STATE_CONTROLLING).sum())
 
 
 def test_every_step_of_a_shot_runs_on_the_last_pulse_of_its_millisecond(build_dir, lcm_url, tmp_path, config):

@@ -8,6 +8,7 @@ import math
 import time
 
 import pytest
+from retherm.aom_command_t import aom_command_t
 from retherm.processes import ProcessGroup
 from retherm.shot_result_t import shot_result_t
 from retherm.transport import EngineClient
@@ -52,4 +53,4 @@ def test_out_of_range_requests_are_rejected_by_field_and_the_laser_stays_off(bui
         assert m.outcome == shot_result_t.OUTCOME_REJECTED, (field, m.reason)
         assert field in m.reason, (field, m.reason)
     assert client.max_power_by_source[status.source_id] == 0.0
-    assert status.state == 0  # IDLE: nothing started
+    assert status.state == aom_command_t.STATE_IDLE  # nothing started
