@@ -1,0 +1,220 @@
+"""Treat many sites at every aim with one or more configs, over LCM or in simulation.
+
+Every aim on every site through the real engine and plant processes over LCM
+(udpm, ttl=0; the traffic recorded with lcm-logger), or with --sim the same
+shots through the bindings (the engine's own code, simulated time, all
+cores). Several configs are run side by side on the same sites and seeds.
+Writes campaign.json, shots.csv and traces/ to --out, prints Table 2 beside
+the paper's and the worst case over sites per config, and builds the report
+(report.md and a self-contained report.html).
+
+Exit status: 0 every shot ended DONE (shots a host stall stopped are repeated
+and counted), 1 a shot ended in another fault or was rejected (the campaign
+still completes and reports it), 2 bad usage or input, 3 the engine or a plant
+failed.
+
+Examples
+--------
+    python tools/campaign.py --sim --sites 2000                  # 10,000 shots, paper PID and model-based
+    python tools/campaign.py --sites 20 --aims 30,40,50          # over LCM
+    python tools/campaign.py --models out/demo/models.json --config config/controller.toml
+"""
+
+from __future__ import annotations
+
+import argparse
+import random
+import sys
+import time
+from datetime import datetime
+from pathlib import Path
+
+from retherm import _core
+from retherm.campaign import lcm_runner, provenance, sim_runner, sites, stats
+from retherm.campaign.store import Campaign, write_campaign
+from retherm.processes import REPO
+from retherm.transport import DEFAULT_LCM_URL, check_lcm_url
+
+DEFAULT_CONFIGS = (REPO / "config" / "paper_pid.toml", REPO / "config" / "model_based.toml")
+DEFAULT_AIMS = (30.0, 35.0, 40.0, 45.0, 50.0)
+
+
+def parser() -> argparse.ArgumentParser:
+    doc = __doc__.split("\n\n")
+    ap = argparse.ArgumentParser(prog="campaign", description="\n\n".join(doc[:3]),
+                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog="\n\n".join(doc[3:]))
+    ap.add_argument("--config", action="append", type=Path, metavar="FILE",
+                    help="engine config (repeat for several side by side; default config/paper_pid.toml and"
+                         " config/model_based.toml)")
+    src = ap.add_mutually_exclusive_group()
+    src.add_argument("--truth", type=Path, metavar="FILE", help="sites of a truth file (tools/gen_data.py truth.csv)")
+    src.add_argument("--models", type=Path, metavar="FILE",
+                     help="sites of the identified population (the BJ models of tools/identify.py's models.json)")
+    ap.add_argument("--sites", type=int, default=None,
+                    help="number of sites (default 20 from the paper's band; with --truth/--models: all of them)")
+    ap.add_argument("--aims", default=",".join(f"{a:g}" for a in DEFAULT_AIMS),
+                    help="aim temperatures, degC (default 30,35,40,45,50)")
+    ap.add_argument("--noise-c", type=float, default=0.5, help="OA probe noise per sample, degC (default 0.5)")
+    ap.add_argument("--seed", type=int, default=1, help="seed of the sites and the probe noise (default 1)")
+    ap.add_argument("--duration-ms", type=float, default=200.0, help="closed-loop time per shot (default 200)")
+    ap.add_argument("--start-c", type=float, default=20.0, help="site temperature before each shot (default 20)")
+    ap.add_argument("--sim", action="store_true", help="simulate through the bindings instead of over LCM")
+    ap.add_argument("--workers", type=int, default=None, help="--sim: worker processes (default: every CPU)")
+    ap.add_argument("--attempts", type=int, default=6,
+                    help="tries of a shot that host stalls stop (default 6; over LCM only)")
+    ap.add_argument("--lcm-url", default=None,
+                    help="LCM URL (default: a random port on 239.255.76.69 with ttl=0, never an engine a user runs"
+                         f" on {DEFAULT_LCM_URL})")
+    ap.add_argument("--out", type=Path, default=None, help="output directory (default reports/<date-time>)")
+    ap.add_argument("--no-report", action="store_true", help="do not build report.md / report.html")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return ap
+
+
+def _aims(text: str) -> list[float]:
+    try:
+        aims = [float(a) for a in text.split(",") if a.strip()]
+    except ValueError:
+        raise ValueError(f"--aims must be comma-separated numbers in degC, got {text!r}") from None
+    if not aims:
+        raise ValueError("--aims is empty")
+    return aims
+
+
+def _labels(paths: list[Path]) -> list[str]:
+    labels, seen = [], {}
+    for p in paths:
+        base = p.stem
+        seen[base] = seen.get(base, 0) + 1
+        labels.append(base if seen[base] == 1 else f"{base}_{seen[base]}")
+    return labels
+
+
+def _draw_sites(args) -> list[sites.Site]:
+    if args.truth:
+        return sites.truth_sites(args.truth, args.sites, args.seed)
+    if args.models:
+        return sites.model_sites(args.models, args.sites, args.seed)
+    return sites.paper_band_sites(args.sites or 20, args.seed)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = parser()
+    args = ap.parse_args(argv)
+    paths = args.config or list(DEFAULT_CONFIGS)
+    try:
+        aims = _aims(args.aims)
+        if args.sites is not None and args.sites < 1:
+            raise ValueError(f"--sites must be >= 1, got {args.sites}")
+        if args.noise_c < 0 or args.duration_ms <= 0 or args.attempts < 1:
+            raise ValueError("--noise-c must be >= 0, --duration-ms > 0 and --attempts >= 1")
+        if any(a <= args.start_c for a in aims):
+            raise ValueError(f"every aim must be above the start temperature {args.start_c} degC: {aims}")
+        configs = [(label, p, p.read_text()) for label, p in zip(_labels(paths), paths)]
+        loaded = {label: _core.ParseEngineConfig(text, str(p)) for label, p, text in configs}
+        for a in aims:  # the engine's own validation of a shot request, before anything runs
+            for label, cfg in loaded.items():
+                why = _core.ValidateShotRequest(_core.ShotRequest(1, a, args.duration_ms, 0.0, args.start_c), cfg)
+                if why:
+                    raise ValueError(f"{label}: the engine would reject the shot at {a:g} degC: {why}")
+        chosen = _draw_sites(args)
+        url = args.lcm_url or f"udpm://239.255.76.69:{random.SystemRandom().randint(20000, 60000)}?ttl=0"
+        if not args.sim:
+            check_lcm_url(url)
+    except (OSError, ValueError, RuntimeError) as exc:
+        print(f"campaign: {exc}", file=sys.stderr)
+        return 2
+    out = args.out or REPO / "reports" / datetime.now().strftime("%Y%m%d-%H%M%S")
+    if (out / "campaign.json").exists():
+        print(f"campaign: {out} already holds a campaign; choose another --out", file=sys.stderr)
+        return 2
+    out.mkdir(parents=True, exist_ok=True)
+    meta = {
+        "command": " ".join(["python", "tools/campaign.py", *(argv if argv is not None else sys.argv[1:])]),
+        "date": provenance.now_utc(), "mode": "sim" if args.sim else "lcm", "lcm_url": None if args.sim else url,
+        "seed": args.seed, "aims_c": aims, "noise_c": args.noise_c, "duration_ms": args.duration_ms,
+        "start_c": args.start_c, "site_source": ("truth " + str(args.truth)) if args.truth else
+        ("models " + str(args.models)) if args.models else "paper band",
+        "models": str(args.models) if args.models else None,
+        "sites": [s.__dict__ for s in chosen],
+        "configs": [{"label": label, "path": str(p), "sha256": provenance.sha256_file(p),
+                     "controller": str(loaded[label].controller_type).split(".")[-1].removeprefix("k"),
+                     "power_max_mw": loaded[label].limits.power_max_mw} for label, p, _ in configs],
+        "versions": provenance.versions(), "git": provenance.git_revision(REPO), "machine": provenance.machine(),
+    }
+    camp = Campaign(meta)
+    n_total = len(chosen) * len(aims) * len(configs)
+    bar = None
+    if not args.no_progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=n_total, unit="shot", desc="campaign", file=sys.stderr)
+    t0 = time.monotonic()
+    rc = 0
+    try:
+        if args.sim:
+            jobs = [(i, s, a, args.seed * 1_000_003 + 1000 * i + j + 1) for i, s in enumerate(chosen)
+                    for j, a in enumerate(aims)]
+            for label, _p, text in configs:
+                if bar:
+                    bar.set_description(label)
+                camp.shots += sim_runner.run_sim(text, label, jobs, args.noise_c, args.duration_ms, args.start_c,
+                                                 args.workers, bar.update if bar else None)
+        else:
+            from retherm.transport import EngineClient
+
+            client = EngineClient(url)
+            jobs = [(i, s, aims, args.seed * 1000 + i + 1) for i, s in enumerate(chosen)]
+            meta["engine"] = {}
+            for label, p, _text in configs:
+                if bar:
+                    bar.set_description(label)
+                shots, summary = lcm_runner.run_lcm(p, label, jobs, args.noise_c, args.duration_ms, args.start_c,
+                                                    loaded[label].limits.power_max_mw, url, out, client,
+                                                    args.attempts, bar.update if bar else None)
+                camp.shots += shots
+                meta["engine"][label] = summary
+    except lcm_runner.CampaignError as exc:
+        print(f"campaign: {exc}", file=sys.stderr)
+        rc = 3
+    except KeyboardInterrupt:
+        print("campaign: interrupted; writing the shots treated so far", file=sys.stderr)
+        rc = 130
+    finally:
+        if bar:
+            bar.close()
+    meta["wall_s"] = round(time.monotonic() - t0, 2)
+    meta["shots"] = len(camp.shots)
+    summary = [stats.config_stats(camp.of(label), loaded[label].limits.power_max_mw)
+               for label, _p, _t in configs if camp.of(label)]
+    meta["stats"] = [_stats_dict(st) for st in summary]
+    write_campaign(out, camp)
+    print(f"\n{meta['shots']} shots ({len(chosen)} sites x {len(aims)} aims x {len(configs)} configs,"
+          f" {'simulated' if args.sim else 'over LCM'}) in {meta['wall_s']:.1f} s\n")
+    print("Table 2 (measured temperature, shots that ended DONE, mean +- std):")
+    print(stats.format_table2(summary))
+    print("\nWorst case over sites and aims (t99/bnd: time to 99 % of the rise over the 120 mW bound):")
+    print(stats.format_worst(summary))
+    if not args.no_report:
+        from retherm.campaign import report
+
+        md, html = report.write_report(out)
+        print(f"\nreport: {md}\n        {html}")
+    print(f"campaign data: {out}/shots.csv, {out}/campaign.json, {out}/traces/")
+    if rc:
+        return rc
+    bad = [st for st in summary if st.done < st.shots or st.above_limit]
+    for st in bad:
+        print(f"campaign: {st.config}: {st.shots - st.done} of {st.shots} shots did not end DONE {st.faults};"
+              f" {st.above_limit} above the power limit", file=sys.stderr)
+    return 1 if bad else 0
+
+
+def _stats_dict(st: stats.ConfigStats) -> dict:
+    from dataclasses import asdict
+
+    return asdict(st)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,41 @@
+"""One treated shot of a campaign: where, what, how it ended, its figures and trace."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from retherm.campaign.figures import ShotFigures
+from retherm.campaign.sites import Site
+
+#: trace arrays every shot carries (the layout of shot_result_t)
+TRACE_KEYS = ("t_ms", "temperature_c", "power_mw", "state")
+
+
+@dataclass
+class CampaignShot:
+    """A shot of a campaign.
+
+    ``figures`` are of the measured temperature (what the engine saw, as in the
+    paper's experiments); ``true_figures`` of the site's true temperature where
+    it is known (simulation), else None. ``attempts`` counts the tries: a shot
+    stopped by a host stall is repeated, and each repetition counted.
+    """
+
+    config: str  # the config's label
+    site_index: int
+    site: Site
+    aim_c: float
+    start_c: float
+    seed: int
+    outcome: str  # DONE, FAULT or REJECTED
+    fault: str  # fault name, "none" when DONE
+    reason: str
+    controller: str  # which control law ran it
+    figures: ShotFigures
+    true_figures: ShotFigures | None = None
+    attempts: int = 1
+    stall_faults: list[str] = field(default_factory=list)  # reasons of the attempts a host stall stopped
+    trace: dict[str, np.ndarray] = field(default_factory=dict)
+    true_temperature_c: np.ndarray | None = None  # per trace step, simulation only
