@@ -97,7 +97,8 @@ def shot_figures(t_ms, temperature_c, power_mw, state, aim_c: float, start_c: fl
     t_ms, temperature_c, power_mw, state : array_like
         The 1 kHz trace: times from loop start (negative while calibrating),
         the temperature (measured, or the true one of a simulation), the
-        commanded power and the engine state per step.
+        commanded power and the engine state per step. The figures are of
+        the control steps (state CONTROLLING), as the engine's own metrics.
     aim_c, start_c : float
         Aim and start temperature, degC.
     tau_ms, kappa_c_per_mw : float
@@ -113,7 +114,7 @@ def shot_figures(t_ms, temperature_c, power_mw, state, aim_c: float, start_c: fl
         raise ValueError(f"trace columns must be 1-D of one length: {t.shape}, {y.shape}, {p.shape}, {s.shape}")
     if not aim_c > start_c:
         raise ValueError(f"aim {aim_c} degC must be above the start temperature {start_c} degC")
-    loop = (t >= 0) & np.isfinite(y)
+    loop = (t >= 0) & np.isfinite(y) & (s == aom_command_t.STATE_CONTROLLING)
     m = shot_metrics(t[loop], y[loop], aim_c)  # raises when the loop never started
     t99 = first_crossing_ms(t[loop], y[loop], start_c + T99_FRACTION * (aim_c - start_c))
     ctl = s == aom_command_t.STATE_CONTROLLING

@@ -1,0 +1,117 @@
+"""Campaigns through the bindings: sites, seeds, figures against the engine's own, the directory round trip."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from retherm import _core
+from retherm.campaign import cli, sites, stats
+from retherm.campaign.sim_runner import run_sim
+from retherm.campaign.store import CampaignFormatError, load_campaign
+from retherm.processes import REPO
+
+PAPER = REPO / "config" / "paper_pid.toml"
+MODEL_BASED = REPO / "config" / "model_based.toml"
+
+
+def test_sim_figures_agree_with_the_engines_own_metrics():
+    band = sites.paper_band_sites(6, seed=3)
+    jobs = [(i, s, a, 100 + 10 * i + j) for i, s in enumerate(band) for j, a in enumerate((30.0, 45.0))]
+    shots = run_sim(PAPER.read_text(), "paper", jobs, noise_c=0.5, duration_ms=200.0, start_c=20.0, workers=1)
+    cfg = _core.LoadEngineConfigFile(str(PAPER))
+    b = _core.SimulateShotBatch(cfg, [s.tau_ms for _, s, _, _ in jobs], [s.kappa_c_per_mw for _, s, _, _ in jobs],
+                                [a for _, _, a, _ in jobs], [seed for *_, seed in jobs], 0.5, 200.0)
+    col = list(_core.SHOT_BATCH_COLUMNS).index
+    for shot, row in zip(shots, b):
+        assert shot.outcome == "DONE"
+        # the engine's t_rise / M / T_ratio (C++, online) and the figures of the trace it published (Python)
+        assert shot.figures.t_rise_ms == pytest.approx(row[col("t_rise_ms")], abs=1e-3)
+        assert shot.figures.overshoot_pct == pytest.approx(row[col("overshoot_pct")], abs=1e-3)
+        assert shot.figures.t_ratio_pct == pytest.approx(row[col("t_ratio_pct")], abs=1e-3)
+        assert shot.figures.peak_power_mw == pytest.approx(row[col("peak_power_mw")], abs=1e-3)
+        assert shot.true_figures.t99_ms == pytest.approx(row[col("t99_ms")], abs=1.0)  # interpolated vs step grid
+        assert shot.figures.peak_power_mw <= cfg.limits.power_max_mw
+
+
+def test_parallel_and_serial_runs_are_identical():
+    band = sites.paper_band_sites(50, seed=4)
+    jobs = [(i, s, 40.0, 7 + i) for i, s in enumerate(band)] * 5  # 250 shots: the pool path
+    a = run_sim(MODEL_BASED.read_text(), "mb", jobs, 0.5, 100.0, 20.0, workers=2)
+    b = run_sim(MODEL_BASED.read_text(), "mb", jobs, 0.5, 100.0, 20.0, workers=1)
+    assert [s.figures for s in a] == [s.figures for s in b]
+    assert all(np.array_equal(x.trace["power_mw"], y.trace["power_mw"]) for x, y in zip(a, b))
+
+
+def test_campaign_cli_sim_writes_a_directory_that_reads_back(tmp_path):
+    out = tmp_path / "c"
+    rc = cli.main(["--sim", "--sites", "4", "--aims", "30,50", "--seed", "5", "--out", str(out), "--no-progress",
+                   "--no-report", "--config", str(PAPER), "--config", str(MODEL_BASED)])
+    assert rc == 0
+    camp = load_campaign(out)
+    assert camp.configs() == ["paper_pid", "model_based"]
+    assert len(camp.shots) == 4 * 2 * 2
+    meta = json.loads((out / "campaign.json").read_text())
+    assert meta["configs"][0]["sha256"] and meta["mode"] == "sim" and meta["seed"] == 5
+    a, b = camp.of("paper_pid"), camp.of("model_based")
+    # the same sites, aims and probe seeds for every config
+    assert [(s.site, s.aim_c, s.seed) for s in a] == [(s.site, s.aim_c, s.seed) for s in b]
+    for s in camp.shots:
+        assert s.outcome == "DONE" and len(s.trace["t_ms"]) == 203 and s.true_temperature_c is not None
+        assert np.nanmax(s.trace["power_mw"]) <= 120.0
+    # the stats in campaign.json are those of the shots read back
+    st = stats.config_stats(a, 120.0)
+    assert meta["stats"][0]["table2"]["t_rise_ms"]["mean"] == pytest.approx(st.table2["t_rise_ms"].mean)
+    # the model-based controller is faster than the paper's PID at every site and aim
+    assert all(y.figures.t99_ms < x.figures.t99_ms for x, y in zip(a, b))
+    assert cli.main(["--sim", "--sites", "2", "--out", str(out), "--no-progress", "--no-report"]) == 2  # no overwrite
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--aims", "30,abc"], "comma-separated"),
+    (["--aims", "30,90"], "would reject the shot at 90"),
+    (["--sites", "0"], "--sites must be >= 1"),
+    (["--config", "/nonexistent.toml"], "nonexistent"),
+])
+def test_campaign_cli_refuses_bad_input_with_a_clear_message(tmp_path, capsys, argv, message):
+    assert cli.main(["--sim", "--out", str(tmp_path / "x"), "--no-progress", "--no-report", *argv]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_sites_from_truth_and_models_files(tmp_path):
+    truth = tmp_path / "truth.csv"
+    truth.write_text("name,tau_ms,kappa\nsite_0000.csv,20.5,0.6\nsite_0001.csv,40.0,1.1\nsite_0002.csv,9.0,0.4\n")
+    got = sites.truth_sites(truth)
+    assert [(s.name, s.tau_ms, s.kappa_c_per_mw) for s in got] == [("site_0000", 20.5, 0.6), ("site_0001", 40.0, 1.1),
+                                                                 ("site_0002", 9.0, 0.4)]
+    assert len(sites.truth_sites(truth, n=2, seed=1)) == 2
+    models = tmp_path / "models.json"
+    models.write_text(json.dumps({"datasets": [
+        {"name": "a.csv", "models": {"bj": {"tau_ms": 12.0, "kappa": 0.5, "flags": []}}},
+        {"name": "b.csv", "models": {"bj": {"tau_ms": 99.0, "kappa": 0.5, "flags": ["tau_poorly_determined"]}}},
+        {"name": "c.csv", "models": {"oe": {"tau_ms": 30.0, "kappa": 0.9, "flags": []}}}]}))
+    assert [(s.name, s.tau_ms) for s in sites.model_sites(models)] == [("a", 12.0)]  # flagged and non-BJ left out
+    bad = tmp_path / "bad.csv"
+    bad.write_text("name,tau_ms,kappa\nx,-1,0.5\n")
+    with pytest.raises(sites.SiteSourceError, match=r"bad.csv, line 2.*finite > 0"):
+        sites.truth_sites(bad)
+    with pytest.raises(sites.SiteSourceError, match="not a models file"):
+        sites.model_sites(truth)
+    band = sites.paper_band_sites(500, seed=2)
+    taus = np.array([s.tau_ms for s in band])
+    kap = np.array([s.kappa_c_per_mw for s in band])
+    assert taus.min() >= 7.27 and taus.max() <= 77.65 and kap.min() >= 0.33 and kap.max() <= 1.86
+    assert np.all(np.abs(kap - (17.33e-3 * taus + 0.36)) <= 0.2 + 1e-12)
+
+
+def test_a_broken_campaign_directory_names_the_file(tmp_path):
+    out = tmp_path / "c"
+    assert cli.main(["--sim", "--sites", "1", "--aims", "40", "--out", str(out), "--no-progress", "--no-report"]) == 0
+    lines = (out / "shots.csv").read_text().splitlines()
+    (out / "shots.csv").write_text("\n".join([lines[0], lines[1].replace(",40,", ",x,", 1)]))
+    with pytest.raises(CampaignFormatError, match=r"shots.csv, line 2"):
+        load_campaign(out)
+    (out / "shots.csv").write_text("config,site\n")
+    with pytest.raises(CampaignFormatError, match="missing columns"):
+        load_campaign(out)
