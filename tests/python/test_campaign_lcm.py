@@ -1,0 +1,74 @@
+"""A campaign over LCM: the real engine and plant processes, 2 sites x 2 aims, recorded with lcm-logger."""
+
+from __future__ import annotations
+
+import json
+
+import lcm
+import numpy as np
+import pytest
+from retherm.aom_command_t import aom_command_t
+from retherm.campaign import cli
+from retherm.campaign.sim_runner import run_sim
+from retherm.campaign.store import load_campaign
+from retherm.processes import REPO
+from retherm.shot_result_t import shot_result_t
+from retherm.transport import AOM_COMMAND, SHOT_RESULT
+
+pytestmark = pytest.mark.lcm
+
+
+def relaxed(tmp_path, name):
+    """A shipped config with the tests' 20 ms OA timeout and 50 ms step gap (host stalls; see conftest)."""
+    text = (REPO / "config" / name).read_text()
+    path = tmp_path / name
+    path.write_text(text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0")
+                    .replace("step_gap_max_ms = 5.0", "step_gap_max_ms = 50.0"))
+    return path
+
+
+def test_campaign_over_lcm_treats_every_aim_on_every_site_and_records_it(build_dir, lcm_url, tmp_path):
+    out = tmp_path / "campaign"
+    configs = [relaxed(tmp_path, "paper_pid.toml"), relaxed(tmp_path, "model_based.toml")]
+    rc = cli.main(["--sites", "2", "--aims", "30,50", "--noise-c", "0", "--seed", "3", "--duration-ms", "120",
+                   "--lcm-url", lcm_url, "--out", str(out), "--no-progress", "--no-report",
+                   *[a for c in configs for a in ("--config", str(c))]])
+    assert rc == 0, (out / "logs").glob("*/*.log")
+    camp = load_campaign(out)
+    assert len(camp.shots) == 8 and all(s.outcome == "DONE" for s in camp.shots)
+    meta = json.loads((out / "campaign.json").read_text())
+    assert meta["mode"] == "lcm" and set(meta["engine"]) == {"paper_pid", "model_based"}
+
+    # every result and AOM command in the recording; the campaign's traces are the results the engine published
+    for label in ("paper_pid", "model_based"):
+        results, max_power = {}, 0.0
+        log = lcm.EventLog(str(out / "lcm" / f"{label}.lcmlog"), "r")
+        for ev in log:
+            if ev.channel == SHOT_RESULT:
+                m = shot_result_t.decode(ev.data)
+                results[m.shot_id] = m
+            elif ev.channel == AOM_COMMAND:
+                max_power = max(max_power, aom_command_t.decode(ev.data).power_mw)
+        log.close()
+        assert max_power <= 120.0
+        done = [m for m in results.values() if m.outcome == shot_result_t.OUTCOME_DONE]
+        shots = camp.of(label)
+        assert len(done) == len(shots)
+        for m, s in zip(sorted(done, key=lambda m: m.shot_id), shots):
+            assert m.aim_c == s.aim_c
+            assert np.array_equal(np.asarray(m.power_mw, dtype=np.float32), s.trace["power_mw"])
+            assert np.array_equal(np.asarray(m.temperature_c, dtype=np.float32), s.trace["temperature_c"],
+                                  equal_nan=True)
+
+    # the paper's PID beside the lock-step simulation of the same sites (noise-free): the step is locked to the
+    # probe, the command reaches the laser ~0.1 ms later (LCM both ways), a host stall can add more
+    shots = camp.of("paper_pid")
+    sims = run_sim(configs[0].read_text(), "paper_pid", [(s.site_index, s.site, s.aim_c, 1) for s in shots], 0.0,
+                   120.0, 20.0, workers=1)
+    for s, sim in zip(shots, sims):
+        assert s.figures.t_rise_ms == pytest.approx(sim.figures.t_rise_ms, abs=2.0), (s.site, s.aim_c)
+        assert s.figures.overshoot_pct == pytest.approx(sim.figures.overshoot_pct, abs=2.0), (s.site, s.aim_c)
+    # the model-based controller reaches 99 % of the rise before the PID at every site and aim
+    for pid, mb in zip(camp.of("paper_pid"), camp.of("model_based")):
+        assert (pid.site, pid.aim_c) == (mb.site, mb.aim_c)
+        assert mb.figures.t99_ms < pid.figures.t99_ms, (mb.site, mb.aim_c)
