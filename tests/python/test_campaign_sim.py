@@ -115,3 +115,23 @@ def test_a_broken_campaign_directory_names_the_file(tmp_path):
     (out / "shots.csv").write_text("config,site\n")
     with pytest.raises(CampaignFormatError, match="missing columns"):
         load_campaign(out)
+
+
+def test_stall_repeats_and_faults_round_trip_and_count(tmp_path):
+    from retherm.campaign.figures import no_figures
+    from retherm.campaign.shot import CampaignShot
+    from retherm.campaign.store import Campaign, write_campaign
+
+    site = sites.Site("s1", 20.0, 0.55)
+    shots = run_sim(PAPER.read_text(), "p", [(0, site, 40.0, 1)], 0.5, 50.0, 20.0, workers=1)
+    shots[0].attempts, shots[0].stall_faults = 3, ["no OA sample for 2.9 ms (limit 2.000 ms)", "step 6 ms late"]
+    faulted = CampaignShot("p", 0, site, 45.0, 20.0, 1, "FAULT", "over_temperature", "T 71 degC > 70 degC", "pid",
+                           no_figures(), trace={k: v[:10] for k, v in shots[0].trace.items()})
+    camp = Campaign({"configs": [{"label": "p"}]}, [shots[0], faulted])
+    write_campaign(tmp_path, camp)
+    back = load_campaign(tmp_path)
+    assert back.shots[0].attempts == 3 and back.shots[0].stall_faults == shots[0].stall_faults
+    assert back.shots[1].fault == "over_temperature" and back.shots[1].reason == faulted.reason
+    assert np.array_equal(back.shots[1].trace["power_mw"], faulted.trace["power_mw"])
+    st = stats.config_stats(back.shots, 120.0)
+    assert (st.shots, st.done, st.faults, st.stall_repeats) == (2, 1, {"over_temperature": 1}, 2)
