@@ -15,6 +15,11 @@
    model-based controller of config/model_based.toml (docs/model_based.md),
    and the worst cases of all four over the whole band (simulated through the
    engine code), with the time to 99 % of the rise against each site's bound.
+5. A treatment campaign over LCM (tools/campaign.py): 20 sites drawn from the
+   identified population x 5 aims, with the paper's PID, the synthesised
+   H-infinity PID and the model-based controller side by side, OA noise
+   0.5 degC, recorded with lcm-logger; Table 2 and the worst cases beside the
+   paper's, and the report (reports/<date-time>/report.md and report.html).
 
 Writes traces (CSV), figures (PNG) and the configs to --out (default out/demo).
 Exit status: 0 every stage ran and every shot ended DONE or, after repeated
@@ -63,7 +68,7 @@ def fmt(v: float, w: int = 7, p: int = 2) -> str:
 
 
 def stage(n: int, text: str) -> None:
-    print(f"\n=== {n}/4  {text}", flush=True)
+    print(f"\n=== {n}/5  {text}", flush=True)
 
 
 def run_tool(argv: list, what: str) -> subprocess.CompletedProcess:
@@ -174,6 +179,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1, help="seed of the synthetic data sets (default 1)")
     ap.add_argument("--time-config", default=str(REPO / "config" / "controller_time.toml"),
                     help="time-domain design to compare (default: the shipped config/controller_time.toml)")
+    ap.add_argument("--campaign-sites", type=int, default=20, help="sites of the final campaign (default 20; 0: none)")
+    ap.add_argument("--report-dir", default=None, help="where the campaign and its report go (default reports/<date-time>)")
     ap.add_argument("--lcm-url", default=None,
                     help="LCM URL (default: a random port on 239.255.76.67 with ttl=0, so that the demo never meets"
                          f" an engine a user runs on {DEFAULT_LCM_URL})")
@@ -246,6 +253,21 @@ def main(argv=None) -> int:
         print(f"demo: {e}", file=sys.stderr)
         return 1
 
+    campaign_rc, report_dir = 0, None
+    if args.campaign_sites > 0:
+        from datetime import datetime
+
+        from retherm.campaign import cli as campaign
+
+        stage(5, f"a treatment campaign over LCM: {args.campaign_sites} sites of the identified population x 5 aims,"
+                 " three controllers")
+        report_dir = Path(args.report_dir) if args.report_dir else REPO / "reports" / datetime.now().strftime(
+            "%Y%m%d-%H%M%S")
+        campaign_rc = campaign.main(["--models", str(models), "--sites", str(args.campaign_sites), "--seed",
+                                     str(args.seed), "--lcm-url", args.lcm_url, "--out", str(report_dir),
+                                     "--config", str(paper_path), "--config", str(hinf_path), "--config",
+                                     str(mb_path)])
+
     for n in notes:
         print(f"note: {n}")
     if notes:
@@ -256,7 +278,9 @@ def main(argv=None) -> int:
     plot_bound(out, worst)
     print(f"\nwrote {out}/fig8_paper_pid.png, {out}/sites_all_designs.png, {out}/t99_vs_bound.png, traces"
           f" shot_*.csv, models.json, controller_hinf.toml, sysid/ and synthesis/ figures")
-    return 0
+    if report_dir is not None:
+        print(f"campaign report: {report_dir / 'report.md'}\n                 {report_dir / 'report.html'}")
+    return 1 if campaign_rc else 0
 
 
 def plot(out: Path, designs, power_max_mw: float) -> None:
