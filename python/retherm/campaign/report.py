@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import base64
+import hashlib
 import html
 import json
 import math
@@ -124,7 +125,7 @@ def render_md(doc: Doc, base: Path) -> str:
             out.append("\n".join(lines))
         elif kind == "fig":
             rel = os.path.relpath(b[1], base)
-            out.append(f"![{b[2]}]({rel})\n\n*{b[2]}*")
+            out.append(f"![{Path(b[1]).stem}]({rel})\n\n*{b[2]}*")
     return "\n\n".join(out) + "\n"
 
 
@@ -186,7 +187,7 @@ def render_html(doc: Doc, title: str) -> str:
         elif kind == "fig":
             data = base64.b64encode(Path(b[1]).read_bytes()).decode("ascii")
             cap = _inline_html(b[2])
-            out.append(f'<figure><img alt="{html.escape(b[2])}" src="data:image/png;base64,{data}">'
+            out.append(f'<figure><img alt="{html.escape(Path(b[1]).stem)}" src="data:image/png;base64,{data}">'
                        f"<figcaption>{cap}</figcaption></figure>")
     out += ["</body>", "</html>"]
     return "\n".join(out) + "\n"
@@ -303,7 +304,7 @@ def _read_config(cf: ConfigFile) -> None:
     try:
         cf.cfg = _core.ParseEngineConfig(text, str(cf.path))
         cf.toml = tomllib.loads(text)
-    except (ValueError, tomllib.TOMLDecodeError) as exc:
+    except (ValueError, RuntimeError, tomllib.TOMLDecodeError) as exc:
         cf.status = f"**not readable now** ({exc})"
         cf.cfg, cf.path = None, None
 
@@ -317,6 +318,15 @@ class Identification:
     correlation: dict
     models: list  # SimpleNamespace(tau_ms, kappa, bfr, flags) of the chosen model of each data set
     failed: int
+
+
+def _is_num(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _stat_ok(d) -> bool:
+    return isinstance(d, dict) and (all(_is_num(d.get(k)) for k in ("min", "max", "mean", "std"))
+                                    or all(d.get(k) is None for k in ("min", "max", "mean", "std")))
 
 
 def load_identification(path: Path | str) -> Identification:
@@ -344,12 +354,14 @@ def load_identification(path: Path | str) -> Identification:
             from exc
     from retherm.sysid.population import PAPER_CORRELATION, table1
 
-    summary = doc.get("summary") if isinstance(doc.get("summary"), dict) else table1(models)
-    corr = doc.get("correlation") if isinstance(doc.get("correlation"), dict) else {"slope_per_s": None}
-    corr.setdefault("paper", PAPER_CORRELATION)
+    summary = doc.get("summary")
+    if not (isinstance(summary, dict) and all(_stat_ok(summary.get(k)) for k in ("bfr", "tau_ms", "kappa"))):
+        summary = table1(models)  # the file's own summary is missing or malformed: the same from its models
+    corr = doc.get("correlation")
+    if not (isinstance(corr, dict) and all(_is_num(corr.get(k)) for k in ("slope_per_s", "intercept", "band"))):
+        corr = {"slope_per_s": None, "note": "none in the file"}
+    corr = {"method": "?", **corr, "paper": PAPER_CORRELATION}
     structures = sorted({m.structure for m in models})
-    import hashlib
-
     return Identification(path, hashlib.sha256(raw).hexdigest(), "/".join(structures) or "?", summary, corr, models,
                           len(doc.get("failed") or {}))
 
@@ -600,6 +612,14 @@ def _true_stats(shots: list[CampaignShot], limit: float) -> stats.ConfigStats | 
     return stats.config_stats(true, limit) if true else None
 
 
+def _partial_note(doc: Doc, st_by: dict[str, stats.ConfigStats]) -> None:
+    partial = [f"{label}: {k} over {st.table2[k].n} of {st.done}" for label, st in st_by.items()
+               for k in stats.TABLE2_METRICS if st.table2[k].n < st.done]
+    if partial:
+        doc.p("Not every DONE shot has every figure (a shot that never reached its aim has no t_rise nor T_ratio):"
+              " " + "; ".join(partial) + ".")
+
+
 def _table2(doc: Doc, camp: Campaign, st_by: dict[str, stats.ConfigStats], limits: dict[str, float]) -> None:
     doc.h(2, "4. Table 2, the worst cases and the power limit")
     ptab = stats.paper_table2()
@@ -607,11 +627,7 @@ def _table2(doc: Doc, camp: Campaign, st_by: dict[str, stats.ConfigStats], limit
     rows += [_t2_row(label, st) for label, st in st_by.items()]
     doc.table(["", *_T2_HEAD], rows, "Table 2: mean +- std over the shots that ended DONE, measured temperature"
               " (what the engine saw, as in the paper's experiments), every aim")
-    partial = [f"{label}: {k} over {st.table2[k].n} of {st.done}" for label, st in st_by.items()
-               for k in stats.TABLE2_METRICS if st.table2[k].n < st.done]
-    if partial:
-        doc.p("Not every DONE shot has every figure (a shot that never reached its aim has no t_rise nor T_ratio):"
-              " " + "; ".join(partial) + ".")
+    _partial_note(doc, st_by)
     aims = sorted({s.aim_c for s in camp.shots})
     rows = []
     for label in st_by:
@@ -666,9 +682,13 @@ def _table2(doc: Doc, camp: Campaign, st_by: dict[str, stats.ConfigStats], limit
 
 
 def _figure(**kw):
+    """A figure on its own Agg canvas: no pyplot, no global backend, headless."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    return Figure(layout="constrained", **kw)
+    fig = Figure(layout="constrained", **kw)
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def _save(fig, path: Path) -> Path:
@@ -951,9 +971,6 @@ def _fig_identification(ident: Identification, camp: Campaign, out: Path) -> lis
 
 def build_report(campaign_dir: Path | str, models: Path | None = None) -> tuple[Doc, Campaign]:
     """Read the campaign, write the figures to ``<dir>/figures/`` and return the document."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     cdir = Path(campaign_dir)
     camp = _load(cdir)
     meta = camp.meta
@@ -1124,11 +1141,12 @@ def _notes(doc: Doc, camp: Campaign, st_by: dict, limits: dict, notes: list[str]
                  + ": the comparison is of the controllers, not of the tissue.")
     doc.ul(items)
     if meta.get("mode") == "sim":
-        rows = [_t2_row(label, t) for label, t in ((lab, _true_stats(camp.of(lab), limits[lab])) for lab in st_by)
-                if t is not None]
-        if rows:
-            doc.table(["true temperature", *_T2_HEAD], rows, "--sim: Table 2 of the true site temperature (no"
-                      " probe noise), for comparison with the measured one of section 4")
+        true = {lab: t for lab in st_by if (t := _true_stats(camp.of(lab), limits[lab])) is not None}
+        if true:
+            doc.table(["true temperature", *_T2_HEAD], [_t2_row(lab, t) for lab, t in true.items()],
+                      "--sim: Table 2 of the true site temperature (no probe noise), for comparison with the measured"
+                      " one of section 4")
+            _partial_note(doc, true)
     bad = [s for s in camp.shots if s.outcome != "DONE"]
     if bad:
         doc.table(["config", "site", "tau ms", "kappa", "aim degC", "outcome", "fault", "reason", "attempts"],
