@@ -114,13 +114,14 @@ def load_campaign(path: Path | str, traces: bool = True) -> Campaign:
             f = path / "traces" / f"{label}.npz"
             if not shots or not f.exists():
                 continue
-            with np.load(f) as z:
+            with np.load(f) as npz:
+                z = {k: npz[k] for k in npz.files}  # once: each NpzFile access decompresses the array again
                 if z["t_ms"].shape[0] != len(shots):
                     raise CampaignFormatError(f"{f}: {z['t_ms'].shape[0]} traces for {len(shots)} shots of {label}")
                 for i, s in enumerate(shots):
                     keep = z["state"][i] >= 0
                     s.trace = {k: z[k][i][keep] for k in TRACE_KEYS}
-                    if "true_temperature_c" in z.files:
+                    if "true_temperature_c" in z:
                         s.true_temperature_c = z["true_temperature_c"][i][keep]
     return camp
 
