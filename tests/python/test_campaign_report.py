@@ -23,7 +23,7 @@ from retherm.campaign.figures import no_figures, shot_figures
 from retherm.campaign.provenance import sha256_file
 from retherm.campaign.shot import CampaignShot
 from retherm.campaign.sites import Site
-from retherm.campaign.store import Campaign, CampaignFormatError, load_campaign, write_campaign
+from retherm.campaign.store import SHOT_COLUMNS, Campaign, CampaignFormatError, load_campaign, write_campaign
 
 REPO = Path(__file__).resolve().parents[2]
 CAL, CTL, DONE, FAULT = (aom_command_t.STATE_CALIBRATING, aom_command_t.STATE_CONTROLLING, aom_command_t.STATE_DONE,
@@ -163,6 +163,9 @@ def _shot_trace(site: Site, aim: float, start: float, limit: float, seed: int, f
     return trace
 
 
+STALLS = ["no OA sample for 2.41 ms", "control steps 6.2 ms apart"]
+
+
 def _hand_made_campaign(d: Path) -> Campaign:
     configs = [REPO / "config" / "controller.toml", REPO / "config" / "model_based.toml"]
     sites = [Site("hand001", 22.0, 0.84), Site("hand002", 60.0, 1.40)]
@@ -197,7 +200,8 @@ def _hand_made_campaign(d: Path) -> Campaign:
                     outcome="FAULT" if faulted else "DONE", fault="temperature_high" if faulted else "none",
                     reason="measured 71.2 degC above the 70 degC limit" if faulted else "",
                     controller="model_based" if "model" in p.stem else "pid", figures=fig,
-                    attempts=3 if (i, aim) == (0, 30.0) else 1, trace=tr))
+                    attempts=3 if (i, aim) == (0, 30.0) else 1, trace=tr,
+                    stall_faults=STALLS if (i, aim) == (0, 30.0) else []))
     write_campaign(d, camp)
     (d / "lcm").mkdir()
     for p in configs:
@@ -216,6 +220,10 @@ def test_report_of_hand_made_lcm_data(tmp_path):
     # the fault with its reason, the host-stall repeats, the engine's loop summary
     assert "measured 71.2 degC above the 70 degC limit" in page and "temperature_high" in md
     assert "Shots repeated after host stalls" in md and "| controller | hand001 | 30 | 3 | DONE |" in md
+    if "stall_reasons" in SHOT_COLUMNS:  # the store keeps the reasons of the repeated attempts
+        assert "; ".join(STALLS) in md
+    else:
+        assert "not the reasons of the repeated ones" in md
     assert "| controller | 1234 | 14.0 | 87.5 | 1769.4 | 3 | yes | 3702 | 0 |" in md
     # gamma and margins from controller.toml's [provenance], not computed
     assert "| gamma (worst case over the band) | 4.2111 |" in md and "computed for this report" not in md

@@ -1088,11 +1088,15 @@ def _notes(doc: Doc, camp: Campaign, st_by: dict, limits: dict, notes: list[str]
     items.append(f"{_plural(n_fault, 'shot')} did not end DONE (listed below with their reasons)." if n_fault else
                  "Every shot ended DONE.")
     repeats = sum(s.attempts - 1 for s in camp.shots)
-    if meta.get("mode") == "lcm":
-        items.append(f"Host stalls: {repeats} attempts were stopped by a host stall (the probe silent beyond the OA"
-                     " timeout, or the loop late: the engine rightly turned the laser off) and repeated after a"
-                     " RESET; the shot's figures are of its last attempt. shots.csv keeps the number of attempts, not"
-                     " the reasons of the repeated ones (those are in the lcm-logger files).")
+    rep = [s for s in camp.shots if s.attempts > 1]
+    if meta.get("mode") == "lcm" or repeats:
+        told = all(s.stall_faults for s in rep)
+        items.append(f"Host stalls: {_plural(repeats, 'attempt')} stopped by a host stall (the probe silent beyond the"
+                     " OA timeout, or the loop late: the engine rightly turned the laser off) and repeated after a"
+                     " RESET; a shot's figures are of its last attempt."
+                     + (" Their reasons are listed below." if rep and told else "" if told else
+                        " shots.csv of this campaign keeps the number of attempts, not the reasons of the repeated"
+                        " ones (those are in the lcm-logger recordings)."))
     for label, st in st_by.items():
         nan_cols = {k: sum(1 for s in camp.of(label) if s.outcome == "DONE" and math.isnan(getattr(s.figures, k)))
                     for k in ("t_rise_ms", "t99_ms", "t_ratio_pct", "t99_over_bound")}
@@ -1154,10 +1158,10 @@ def _notes(doc: Doc, camp: Campaign, st_by: dict, limits: dict, notes: list[str]
                     s.outcome, s.fault, s.reason or "-", str(s.attempts)] for s in bad[:MAX_LISTED]],
                   "Shots that did not end DONE" + (f" (the first {MAX_LISTED} of {len(bad)})"
                                                    if len(bad) > MAX_LISTED else ""))
-    rep = [s for s in camp.shots if s.attempts > 1]
     if rep:
-        doc.table(["config", "site", "aim degC", "attempts", "final outcome"],
-                  [[s.config, s.site.name, f"{s.aim_c:g}", str(s.attempts), s.outcome] for s in rep[:MAX_LISTED]],
+        doc.table(["config", "site", "aim degC", "attempts", "final outcome", "why the attempts were repeated"],
+                  [[s.config, s.site.name, f"{s.aim_c:g}", str(s.attempts), s.outcome,
+                    "; ".join(s.stall_faults) or "not recorded"] for s in rep[:MAX_LISTED]],
                   "Shots repeated after host stalls" + (f" (the first {MAX_LISTED} of {len(rep)})"
                                                         if len(rep) > MAX_LISTED else ""))
     eng = meta.get("engine") or {}
