@@ -282,7 +282,7 @@ def test_table1_and_figures_of_a_models_file_and_a_bad_one(tmp_path, capsys):
 
 
 def test_report_of_a_partial_campaign(tmp_path):
-    """A campaign interrupted before its second config: that config is said to have no shots."""
+    """A campaign interrupted before its second config, or before any shot: the report says so."""
     d = tmp_path / "hand"
     camp = _hand_made_campaign(d)
     camp.shots = [s for s in camp.shots if s.config == "controller"]
@@ -290,3 +290,9 @@ def test_report_of_a_partial_campaign(tmp_path):
     write_campaign(d, camp)
     md = report.write_report(d)[0].read_text()
     assert "No shots of model_based" in md
+    # stopped before any shot: still a report, that says so
+    camp.shots = []
+    shutil.rmtree(d)
+    write_campaign(d, camp)
+    md = report.write_report(d)[0].read_text()
+    assert md.startswith("# Treatment campaign") and "The campaign has no shots" in md and "## 6. Notes" in md

@@ -225,6 +225,10 @@ def _rel_repo(path: str | Path) -> str:
         return str(p)
 
 
+def _ms(v) -> str:
+    return f"{v:.1f} ms" if math.isfinite(v) else "never" if math.isnan(v) else "inf"
+
+
 def _plural(n: int, word: str) -> str:
     return f"{n} {word}" + ("" if n == 1 else "s")
 
@@ -776,7 +780,8 @@ def _fig_representative(camp: Campaign, out: Path, limits: dict, colors: dict) -
 
 
 def _slow_at_limit(shots: list[CampaignShot], n: int = 3) -> list[CampaignShot]:
-    at = [s for s in shots if s.figures.time_at_limit_ms > 0]
+    """The n DONE shots commanded at the power limit that were slowest to 99 % of the rise (never: slowest)."""
+    at = [s for s in shots if s.outcome == "DONE" and s.figures.time_at_limit_ms > 0]
 
     def key(s):
         v = s.figures.t99_ms
@@ -787,7 +792,8 @@ def _slow_at_limit(shots: list[CampaignShot], n: int = 3) -> list[CampaignShot]:
 
 def _fig_power_limit(camp: Campaign, out: Path, limits: dict) -> tuple[Path | None, str, dict]:
     chosen = {label: _slow_at_limit(camp.of(label)) for label in camp.configs()}
-    counts = {label: sum(1 for s in camp.of(label) if s.figures.time_at_limit_ms > 0) for label in camp.configs()}
+    counts = {label: sum(1 for s in camp.of(label) if s.outcome == "DONE" and s.figures.time_at_limit_ms > 0)
+              for label in camp.configs()}
     labels = [lab for lab, v in chosen.items() if v]
     if not labels:
         return None, "", counts
@@ -800,7 +806,7 @@ def _fig_power_limit(camp: Campaign, out: Path, limits: dict) -> tuple[Path | No
         for k, s in enumerate(chosen[label]):
             f = s.figures
             _plot_shot(ax_t, ax_p, s, cyc[k], f"{s.site.name} (τ {s.site.tau_ms:.1f}, κ {s.site.kappa_c_per_mw:.2f})"
-                       f" aim {s.aim_c:g}: t99 {_num(f.t99_ms, 1, 'never')} ms, bound {_num(f.bound_ms, 1)} ms,"
+                       f" aim {s.aim_c:g}: t99 {_ms(f.t99_ms)}, bound {_ms(f.bound_ms)},"
                        f" {f.time_at_limit_ms:g} ms at P_lim", true_too)
             ax_t.axhline(s.aim_c, ls=":", color=cyc[k], lw=1)
             if math.isfinite(f.bound_ms):
@@ -808,7 +814,7 @@ def _fig_power_limit(camp: Campaign, out: Path, limits: dict) -> tuple[Path | No
         ax_p.axhline(limits[label], ls=":", color="tab:red", lw=1, label=f"P_lim {limits[label]:g} mW")
         if true_too:
             _true_legend(ax_t)
-        ax_t.set_title(f"{label}: the slowest of {counts[label]} shots that reach P_lim", fontsize=9)
+        ax_t.set_title(f"{label}: the slowest of {counts[label]} DONE shots that reach P_lim", fontsize=9)
         ax_t.legend(fontsize=6.5, loc="lower right")
         ax_p.legend(fontsize=7, loc="upper right")
         ax_p.set_xlabel("time from loop start (ms)")
@@ -821,7 +827,7 @@ def _fig_power_limit(camp: Campaign, out: Path, limits: dict) -> tuple[Path | No
         xmax = max(40.0, 3.0 * max(slowest))  # the rise and the start of the hold
         axes[1, 0].set_xlim(-3, xmax)
     path = _save(fig, out / "fig_power_limit.png")
-    cap = ("Shots that run at the power limit (time_at_limit_ms > 0), the three slowest to reach 99 % of the rise"
+    cap = ("DONE shots that run at the power limit (time_at_limit_ms > 0), the three slowest to reach 99 % of the rise"
            " per config: temperature with the aim dotted and the site's physical bound dash-dotted (top), power"
            " with P_lim (bottom)" + (f"; the first {xmax:.0f} ms of each shot" if xmax else ""))
     return path, cap, counts
@@ -1033,7 +1039,7 @@ def build_report(campaign_dir: Path | str, models: Path | None = None) -> tuple[
     add(p, cap)
     none_at = [lab for lab, n in counts.items() if n == 0 and camp.of(lab)]
     if none_at:
-        doc.p(f"No shot of {', '.join(none_at)} ran at the power limit.")
+        doc.p(f"No DONE shot of {', '.join(none_at)} ran at the power limit.")
     add(*_fig_sites(camp, figdir, ident))
     if ident is not None:
         for p, cap in _fig_identification(ident, camp, figdir):
