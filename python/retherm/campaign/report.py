@@ -248,10 +248,10 @@ def _load(campaign_dir: Path) -> Campaign:
         camp = load_campaign(campaign_dir)
     except CampaignFormatError:
         raise
-    except KeyError as exc:
-        raise CampaignFormatError(f"{campaign_dir / 'campaign.json'}: missing key {exc}") from exc
+    except KeyError as exc:  # campaign.json without configs or labels, a traces file without an array
+        raise CampaignFormatError(f"{campaign_dir}: campaign.json or a file in traces/ lacks {exc}") from exc
     except (OSError, ValueError, zipfile.BadZipFile) as exc:
-        raise CampaignFormatError(f"{campaign_dir}: cannot read the campaign's traces ({exc})") from exc
+        raise CampaignFormatError(f"{campaign_dir}: cannot read a file in traces/ ({exc})") from exc
     meta = camp.meta
     if not isinstance(meta.get("configs"), list) or not all("label" in c for c in meta["configs"]):
         raise CampaignFormatError(f"{campaign_dir / 'campaign.json'}: 'configs' must be a list of configs with labels")
