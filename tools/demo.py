@@ -180,7 +180,8 @@ def main(argv=None) -> int:
     ap.add_argument("--time-config", default=str(REPO / "config" / "controller_time.toml"),
                     help="time-domain design to compare (default: the shipped config/controller_time.toml)")
     ap.add_argument("--campaign-sites", type=int, default=20, help="sites of the final campaign (default 20; 0: none)")
-    ap.add_argument("--report-dir", default=None, help="where the campaign and its report go (default reports/<date-time>)")
+    ap.add_argument("--report-dir", default=None,
+                    help="where the campaign and its report go (default reports/<date-time>)")
     ap.add_argument("--lcm-url", default=None,
                     help="LCM URL (default: a random port on 239.255.76.67 with ttl=0, so that the demo never meets"
                          f" an engine a user runs on {DEFAULT_LCM_URL})")

@@ -135,3 +135,19 @@ def test_stall_repeats_and_faults_round_trip_and_count(tmp_path):
     assert np.array_equal(back.shots[1].trace["power_mw"], faulted.trace["power_mw"])
     st = stats.config_stats(back.shots, 120.0)
     assert (st.shots, st.done, st.faults, st.stall_repeats) == (2, 1, {"over_temperature": 1}, 2)
+
+
+def test_a_campaign_keeps_its_configs_and_refuses_broken_traces(tmp_path):
+    out = tmp_path / "c"
+    assert cli.main(["--sim", "--sites", "1", "--aims", "40", "--out", str(out), "--no-progress", "--no-report",
+                     "--config", str(PAPER)]) == 0
+    meta = json.loads((out / "campaign.json").read_text())
+    copy = out / meta["configs"][0]["copy"]
+    assert copy.read_bytes() == PAPER.read_bytes()  # the config as run, its sha256 recorded
+    (out / "traces" / "paper_pid.npz").write_bytes(b"not a zip")
+    with pytest.raises(CampaignFormatError, match=r"paper_pid.npz: cannot read the traces"):
+        load_campaign(out)
+    assert len(load_campaign(out, traces=False).shots) == 1
+    (out / "campaign.json").write_text("{}")
+    with pytest.raises(CampaignFormatError, match="campaign.json: needs a list 'configs'"):
+        load_campaign(out)

@@ -135,13 +135,18 @@ def main(argv: list[str] | None = None) -> int:
         "seed": args.seed, "aims_c": aims, "noise_c": args.noise_c, "duration_ms": args.duration_ms,
         "start_c": args.start_c, "site_source": ("truth " + str(args.truth)) if args.truth else
         ("models " + str(args.models)) if args.models else "paper band",
-        "models": str(args.models) if args.models else None,
+        "models": str(args.models.resolve()) if args.models else None,
+        "models_sha256": provenance.sha256_file(args.models) if args.models else None,
         "sites": [s.__dict__ for s in chosen],
-        "configs": [{"label": label, "path": str(p), "sha256": provenance.sha256_file(p),
+        "configs": [{"label": label, "path": str(p.resolve()), "copy": f"configs/{label}.toml",
+                     "sha256": provenance.sha256_file(p),
                      "controller": str(loaded[label].controller_type).split(".")[-1].removeprefix("k"),
                      "power_max_mw": loaded[label].limits.power_max_mw} for label, p, _ in configs],
         "versions": provenance.versions(), "git": provenance.git_revision(REPO), "machine": provenance.machine(),
     }
+    (out / "configs").mkdir(exist_ok=True)
+    for label, _p, text in configs:  # the configs as run, beside the results (their sha256 is in campaign.json)
+        (out / "configs" / f"{label}.toml").write_text(text)
     camp = Campaign(meta)
     n_total = len(chosen) * len(aims) * len(configs)
     bar = None

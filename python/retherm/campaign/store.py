@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,6 +23,10 @@ from retherm.campaign.sites import Site
 SHOT_COLUMNS = ("config", "site_index", "site", "tau_ms", "kappa_c_per_mw", "aim_c", "start_c", "seed", "attempts",
                 "outcome", "fault", "reason", "controller", "stall_reasons", *FIGURE_COLUMNS,
                 *(f"true_{c}" for c in FIGURE_COLUMNS))
+
+
+#: columns a campaign written before they existed may lack (read as empty)
+OPTIONAL_COLUMNS = ("stall_reasons",)
 
 
 class CampaignFormatError(ValueError):
@@ -91,9 +96,12 @@ def load_campaign(path: Path | str, traces: bool = True) -> Campaign:
         with open(path / "shots.csv", newline="") as f:
             reader = csv.DictReader(f)
             rows = list(reader)
-            missing = [c for c in SHOT_COLUMNS if c not in (reader.fieldnames or [])]
+            missing = [c for c in SHOT_COLUMNS if c not in (reader.fieldnames or []) and c not in OPTIONAL_COLUMNS]
     except (OSError, ValueError) as exc:
         raise CampaignFormatError(f"{path}: not a campaign directory ({exc})") from exc
+    if not isinstance(meta, dict) or not isinstance(meta.get("configs"), list) or not all(
+            isinstance(c, dict) and "label" in c for c in meta["configs"]):
+        raise CampaignFormatError(f"{path / 'campaign.json'}: needs a list 'configs' of entries with a 'label'")
     if missing:
         raise CampaignFormatError(f"{path / 'shots.csv'}: missing columns {missing}")
     camp = Campaign(meta)
@@ -107,7 +115,8 @@ def load_campaign(path: Path | str, traces: bool = True) -> Campaign:
                 start_c=float(r["start_c"]), seed=int(r["seed"]), outcome=r["outcome"], fault=r["fault"],
                 reason=r["reason"], controller=r["controller"], figures=fig,
                 true_figures=None if all(math.isnan(v) for v in tvals) else ShotFigures(*tvals),
-                attempts=int(r["attempts"]), stall_faults=[x for x in r["stall_reasons"].split(" | ") if x]))
+                attempts=int(r["attempts"]),
+                stall_faults=[x for x in (r.get("stall_reasons") or "").split(" | ") if x]))
         except (ValueError, TypeError) as exc:
             raise CampaignFormatError(f"{path / 'shots.csv'}, line {line}: {exc}") from exc
     if traces:
@@ -116,15 +125,21 @@ def load_campaign(path: Path | str, traces: bool = True) -> Campaign:
             f = path / "traces" / f"{label}.npz"
             if not shots or not f.exists():
                 continue
-            with np.load(f) as npz:
-                z = {k: npz[k] for k in npz.files}  # once: each NpzFile access decompresses the array again
-                if z["t_ms"].shape[0] != len(shots):
-                    raise CampaignFormatError(f"{f}: {z['t_ms'].shape[0]} traces for {len(shots)} shots of {label}")
-                for i, s in enumerate(shots):
-                    keep = z["state"][i] >= 0
-                    s.trace = {k: z[k][i][keep] for k in TRACE_KEYS}
-                    if "true_temperature_c" in z:
-                        s.true_temperature_c = z["true_temperature_c"][i][keep]
+            try:
+                with np.load(f) as npz:
+                    z = {k: npz[k] for k in npz.files}  # once: each NpzFile access decompresses the array again
+            except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+                raise CampaignFormatError(f"{f}: cannot read the traces ({type(exc).__name__}: {exc})") from exc
+            missing = [k for k in TRACE_KEYS if k not in z]
+            if missing:
+                raise CampaignFormatError(f"{f}: missing trace arrays {missing}")
+            if z["t_ms"].shape[0] != len(shots):
+                raise CampaignFormatError(f"{f}: {z['t_ms'].shape[0]} traces for {len(shots)} shots of {label}")
+            for i, s in enumerate(shots):
+                keep = z["state"][i] >= 0
+                s.trace = {k: z[k][i][keep] for k in TRACE_KEYS}
+                if "true_temperature_c" in z:
+                    s.true_temperature_c = z["true_temperature_c"][i][keep]
     return camp
 
 
