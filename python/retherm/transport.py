@@ -59,6 +59,23 @@ class TransportError(RuntimeError):
     """The engine could not be reached or did not answer in time."""
 
 
+def decode_exactly(cls, data: bytes):
+    """``cls.decode(data)`` if `data` is exactly one such message, else None.
+
+    As the engine judges its input: a wrong type, a truncated message and one
+    with trailing bytes are all undecodable (the generated decoders raise
+    ValueError, struct.error, UnicodeDecodeError, MemoryError...; this never
+    raises).
+    """
+    try:
+        m = cls.decode(data)
+        if len(m.encode()) != len(data):
+            return None
+        return m
+    except Exception:  # noqa: BLE001 - a foreign or corrupt message: the caller counts it
+        return None
+
+
 def check_lcm_url(url: str, allow_memq: bool = False) -> str:
     """Return `url` if the project's transport policy allows it.
 
@@ -168,15 +185,10 @@ class EngineClient:
         self.lc.subscribe(AOM_COMMAND, self._on_aom)
 
     def _decode(self, cls, data):
-        try:
-            m = cls.decode(data)
-            if len(m.encode()) != len(data):  # trailing bytes: not exactly one message (as the engine judges)
-                raise ValueError("oversized")
-            return m
-        except Exception:  # noqa: BLE001 - a foreign or corrupt message on our channel (the generated
-            # decoders raise ValueError, struct.error, UnicodeDecodeError, MemoryError...): count it, go on
+        m = decode_exactly(cls, data)
+        if m is None:  # a foreign or corrupt message on our channel: count it, go on
             self.undecodable += 1
-            return None
+        return m
 
     def _on_result(self, _channel, data):
         m = self._decode(shot_result_t, data)

@@ -40,6 +40,11 @@ class SetResult:
         data error that stopped every structure).
     chosen : str or None
         The selected structure.
+    path : str
+        The data set's file.
+    metadata : dict
+        The data set's :attr:`Dataset.metadata` (e.g. the shot of an engine
+        log), in the JSON when not empty.
     """
 
     name: str
@@ -47,6 +52,7 @@ class SetResult:
     errors: dict[str, str] = field(default_factory=dict)
     chosen: str | None = None
     path: str = ""
+    metadata: dict = field(default_factory=dict)
 
     @property
     def model(self) -> PolynomialModel | None:
@@ -55,13 +61,16 @@ class SetResult:
 
     def to_dict(self) -> dict:
         """JSON-ready dictionary."""
-        return {
+        out = {
             "name": self.name,
             "file": self.path,
             "chosen": self.chosen,
             "models": {k: m.to_dict() for k, m in self.models.items()},
             "errors": dict(self.errors),
         }
+        if self.metadata:
+            out["metadata"] = dict(self.metadata)
+        return out
 
 
 @dataclass
@@ -174,7 +183,7 @@ def identify_many(
         raise ValueError(f"select must be 'best', 'aic' or one of {structures}, got {select!r}")
     orders = orders or {}
     ord_of = {st: make_orders(st, **orders.get(st, {})) for st in structures}
-    results = [SetResult(name=d.name, path=d.path) for d in datasets]
+    results = [SetResult(name=d.name, path=d.path, metadata=dict(d.metadata)) for d in datasets]
     for name, msg in (read_errors or {}).items():
         results.append(SetResult(name=name, errors={"*": msg}))
 

@@ -27,7 +27,7 @@ import numpy as np
 
 from .errors import DataFormatError, IdentificationError
 
-__all__ = ["Dataset", "COLUMN_ALIASES", "read_csv", "read_directory", "write_csv"]
+__all__ = ["Dataset", "COLUMN_ALIASES", "read_csv", "read_directory", "rise_over_start", "write_csv"]
 
 #: accepted column names (lower case) and their scale to SI-ish units
 COLUMN_ALIASES: dict[str, dict[str, float]] = {
@@ -75,6 +75,11 @@ class Dataset:
         Sample time in seconds.
     path : str
         Source file ('' when made in memory).
+    t_s : ndarray
+        Time of each sample in seconds (empty when made in memory).
+    metadata : dict
+        Where the record came from beyond its file, e.g. the shot of an
+        engine log (:mod:`retherm.sysid.lcmlog`); JSON-ready values.
     """
 
     name: str
@@ -83,6 +88,7 @@ class Dataset:
     ts_s: float = 1e-3
     path: str = ""
     t_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    metadata: dict = field(default_factory=dict)
 
     @property
     def n_samples(self) -> int:
@@ -230,18 +236,37 @@ def read_csv(path: str | Path, columns: dict[str, str] | None = None, ts_s: floa
     if ts_s is not None and abs(ts - ts_s) > 0.01 * ts_s:
         raise DataFormatError(f"{name}: sample time {ts:g} s differs from the expected {ts_s:g} s")
     if absolute:
-        lead = 0
-        while lead < u.size and u[lead] == 0:
-            lead += 1
-        if lead == 0 and calibration_rows > 0:
-            # Calibrated trace: its first sample reads the start temperature.
-            lead = 1
-        if lead == 0:
-            raise DataFormatError(
-                f"{name}: absolute temperature without leading zero-power samples, cannot compute the rise"
-            )
-        y = y - np.mean(y[:lead])
+        y = rise_over_start(name, u, y, calibrated=calibration_rows > 0)
     return Dataset(name=name, power_mw=u, delta_t_c=y, ts_s=ts, path=str(path), t_s=t)
+
+
+def rise_over_start(name: str, power_mw: np.ndarray, temperature_c: np.ndarray, calibrated: bool) -> np.ndarray:
+    """The temperature rise over the start temperature of a record.
+
+    The start temperature is the mean of the leading zero-power samples. In a
+    calibrated shot trace (the engine's, from loop start on; `calibrated`) the
+    laser may already be on at the first sample, which then reads the start
+    temperature: the site is still at the known temperature to which the OA
+    scale was calibrated. One rule for the CSV traces of ``tools/shot.py`` and
+    the engine's own logs (:mod:`retherm.sysid.lcmlog`).
+
+    Raises
+    ------
+    DataFormatError
+        No leading zero-power sample and not `calibrated`.
+    """
+    u = np.asarray(power_mw, dtype=float)
+    y = np.asarray(temperature_c, dtype=float)
+    lead = 0
+    while lead < u.size and u[lead] == 0:
+        lead += 1
+    if lead == 0 and calibrated:
+        lead = 1
+    if lead == 0:
+        raise DataFormatError(
+            f"{name}: absolute temperature without leading zero-power samples, cannot compute the rise"
+        )
+    return y - np.mean(y[:lead])
 
 
 def read_directory(directory: str | Path, pattern: str = "*.csv", columns: dict[str, str] | None = None):
