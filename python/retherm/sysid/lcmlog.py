@@ -1,0 +1,541 @@
+"""Identification data from the engine's own logs (``lcm-logger`` files).
+
+Every finished shot of a log becomes a :class:`~retherm.sysid.io.Dataset`:
+the power the engine commanded and the temperature rise it measured, at
+1 kHz from loop start, taken from the shot's ``shot_result_t`` trace on
+``RETHERM_SHOT_RESULT``. The conventions are those of the shot-trace CSV
+path of :func:`retherm.sysid.read_csv` (one rule, :func:`io.rise_over_start`):
+the calibration rows (no temperature, laser off) are dropped, and the rise is
+over the shot's start temperature, the temperature to which the OA scale was
+calibrated, as read by the loop's first sample (the exact calibration
+temperature is not in the result). A trace written by ``tools/shot.py`` or
+``tools/monitor.py`` and read with ``read_csv`` gives the same data set, to
+the trace's float32 precision (the CSV keeps 9 digits).
+
+The trace is cross-checked against the AOM commands of the same shot in the
+same log (``RETHERM_AOM_COMMAND``, one per control period, calibration and
+the ending step included): aligned by their sequence numbers, every command's
+power (as float32, the trace's precision) and state must equal the trace's
+row. A shot whose commands disagree is not used (skipped as
+``aom_mismatch``, with the first disagreeing row in the message); commands
+the logger did not record are only counted.
+
+Shots that did not finish (``FAULT``, ``REJECTED``) are skipped and counted
+by reason (``fault:aborted``, ``rejected`` ...); events on the channels read
+here that do not decode are counted per channel, and damaged stretches of a
+log file (a truncated last event, bytes that are not an event) are skipped
+and reported; neither stops the reading.
+
+Examples
+--------
+>>> from retherm.sysid import lcmlog  # doctest: +SKIP
+>>> res = lcmlog.read_logs(["run.lcmlog"])  # doctest: +SKIP
+>>> res.datasets[0].name, res.skipped, res.undecodable  # doctest: +SKIP
+('run.lcmlog:shot7', Counter({'fault:aborted': 1}), Counter())
+>>> shots = lcmlog.read_shots(["run.lcmlog"])  # ShotOutcome records, no engine needed  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import os
+from collections import Counter
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import lcm
+import numpy as np
+
+from retherm.aom_command_t import aom_command_t
+from retherm.shot_result_t import shot_result_t
+from retherm.transport import AOM_COMMAND, SHOT_RESULT, STATE_NAMES, ShotOutcome, decode_exactly
+
+from .errors import DataFormatError
+from .io import Dataset, rise_over_start
+
+__all__ = [
+    "AomCheck",
+    "LogDamage",
+    "LogReadResult",
+    "LoggedShot",
+    "dataset_from_trace",
+    "read_logs",
+    "read_shots",
+]
+
+_CALIBRATING = aom_command_t.STATE_CALIBRATING
+_CONTROLLING = aom_command_t.STATE_CONTROLLING
+_ACTIVE = (_CALIBRATING, _CONTROLLING)
+_TERMINAL = (aom_command_t.STATE_DONE, aom_command_t.STATE_FAULT)
+# A shot's last active command is published one period before the step that
+# ends it, whose time stamp is the result's: 1 ms on the engine's clock is
+# plenty to tell this shot's commands from a later shot's with the same id.
+_RESULT_SLACK_US = 1000
+_MAX_OFFSET_CANDIDATES = 64
+
+
+def dataset_from_trace(trace: dict, name: str, path: str = "", metadata: dict | None = None) -> Dataset:
+    """A data set from an engine trace (``shot_result_t`` arrays or ``_core`` ``ShotRecord.trace``).
+
+    Parameters
+    ----------
+    trace : dict
+        Arrays ``t_ms`` (ms from loop start, negative while calibrating),
+        ``temperature_c`` (measured, absolute; NaN while calibrating) and
+        ``power_mw`` (commanded).
+    name, path : str
+        The data set's name and source file.
+    metadata : dict, optional
+        Stored as :attr:`Dataset.metadata`.
+
+    Returns
+    -------
+    Dataset
+        From loop start: the commanded power and the rise over the start
+        temperature (see :func:`retherm.sysid.io.rise_over_start`).
+
+    Raises
+    ------
+    DataFormatError
+        A calibration row with the laser on, no sample from loop start on,
+        a first sample that is not at loop start, non-uniform time.
+    """
+    t_ms = np.asarray(trace["t_ms"], dtype=float)
+    temp = np.asarray(trace["temperature_c"], dtype=float)
+    power = np.asarray(trace["power_mw"], dtype=float)
+    if not t_ms.size == temp.size == power.size:
+        raise DataFormatError(
+            f"{name}: trace arrays of unequal length (t_ms {t_ms.size}, temperature_c {temp.size},"
+            f" power_mw {power.size})"
+        )
+    k = 0  # the calibration rows: no temperature (the known start temperature), laser off
+    while k < temp.size and np.isnan(temp[k]):
+        if power[k] != 0.0:
+            raise DataFormatError(f"{name}: trace row {k}: no temperature while the laser is on ({power[k]} mW)")
+        k += 1
+    u, y, t_s = power[k:], temp[k:], t_ms[k:] * 1e-3
+    if u.size < 2:
+        raise DataFormatError(f"{name}: only {u.size} sample(s) from loop start on (of {t_ms.size} trace rows)")
+    if t_ms[k] != 0.0:
+        raise DataFormatError(f"{name}: the first measured sample is at t = {t_ms[k]:g} ms, not at loop start (0 ms)")
+    dt = np.diff(t_s)
+    ts = float(np.median(dt))
+    bad = np.flatnonzero(np.abs(dt - ts) > 0.01 * ts) if ts > 0 else np.arange(dt.size)
+    if bad.size:
+        raise DataFormatError(
+            f"{name}: non-uniform trace time (step {ts:g} s expected, trace row {k + int(bad[0]) + 1} differs)"
+        )
+    rise = rise_over_start(name, u, y, calibrated=k > 0)
+    return Dataset(name=name, power_mw=u, delta_t_c=rise, ts_s=ts, path=path, t_s=t_s, metadata=dict(metadata or {}))
+
+
+@dataclass
+class AomCheck:
+    """How a shot's trace compares with its AOM commands in the same log.
+
+    Attributes
+    ----------
+    status : str
+        ``"agree"`` (every recorded command equals its trace row),
+        ``"disagree"`` or ``"unchecked"`` (no command of the shot in the log).
+    rows : int
+        Trace rows.
+    commands : int
+        Rows whose command the log has.
+    mismatched : int
+        Rows whose command has another power (as float32) or state.
+    max_power_diff_mw : float
+        Largest ``|command - trace|`` power over the compared rows.
+    detail : str
+        What disagrees (the first row), or why nothing was compared.
+    """
+
+    status: str
+    rows: int
+    commands: int = 0
+    mismatched: int = 0
+    max_power_diff_mw: float = 0.0
+    detail: str = ""
+
+    @property
+    def missing(self) -> int:
+        """Rows without a command in the log (the logger did not get it)."""
+        return self.rows - self.commands
+
+    def to_dict(self) -> dict:
+        return {"status": self.status, "rows": self.rows, "commands": self.commands, "missing": self.missing,
+                "mismatched": self.mismatched, "max_power_diff_mw": float(self.max_power_diff_mw),
+                "detail": self.detail}
+
+
+@dataclass
+class LoggedShot(ShotOutcome):
+    """A shot result read from a log: a :class:`~retherm.transport.ShotOutcome`
+    (what :class:`~retherm.transport.EngineClient` returns) plus where it came from."""
+
+    log_path: str = ""
+    logged_utime: int = 0  # when lcm-logger received the result, us since the Unix epoch
+    source_id: int = 0  # the engine process whose AOM commands carried the shot (0: none in the log)
+    aom: AomCheck | None = None  # the trace against the shot's AOM commands (None: not compared)
+
+
+@dataclass
+class LogDamage:
+    """A stretch of a log file that is not a whole event."""
+
+    path: str
+    offset: int
+    n_bytes: int
+    what: str
+
+    def __str__(self) -> str:
+        return f"{self.path}: {self.what} ({self.n_bytes} bytes from byte {self.offset})"
+
+
+@dataclass
+class LogReadResult:
+    """What :func:`read_logs` made of its logs.
+
+    Attributes
+    ----------
+    datasets : list of Dataset
+        One per finished shot, in log order.
+    skipped : Counter
+        Shots not used, by reason: ``fault:<fault name>``, ``rejected``,
+        ``aom_mismatch``, ``bad_trace``, ``duplicate``.
+    undecodable : Counter
+        Events on the channels read here that did not decode, by channel.
+    damage : list of LogDamage
+        Stretches of the files that were not whole events (skipped).
+    messages : list of str
+        One line per skipped shot and per shot whose trace was not checked.
+    logs : list of str
+    shots : int
+        Shot results read.
+    """
+
+    datasets: list[Dataset] = field(default_factory=list)
+    skipped: Counter = field(default_factory=Counter)
+    undecodable: Counter = field(default_factory=Counter)
+    damage: list[LogDamage] = field(default_factory=list)
+    messages: list[str] = field(default_factory=list)
+    logs: list[str] = field(default_factory=list)
+    shots: int = 0
+
+    @property
+    def n_skipped(self) -> int:
+        return sum(self.skipped.values())
+
+    @property
+    def n_undecodable(self) -> int:
+        return sum(self.undecodable.values())
+
+    def summary(self) -> str:
+        """One line: shots, data sets, skipped by reason, undecodable events, damage."""
+        why = ", ".join(f"{k} {v}" for k, v in sorted(self.skipped.items()))
+        text = (f"{self.shots} shots in {len(self.logs)} log(s): {len(self.datasets)} became data sets,"
+                f" {self.n_skipped} skipped" + (f" ({why})" if why else ""))
+        text += f"; {self.n_undecodable} undecodable events"
+        if self.undecodable:
+            text += " (" + ", ".join(f"{k} {v}" for k, v in sorted(self.undecodable.items())) + ")"
+        if self.damage:
+            text += f"; {len(self.damage)} damaged stretch(es) of log skipped"
+        return text
+
+    def to_dict(self) -> dict:
+        """JSON-ready."""
+        return {"logs": list(self.logs), "shots": self.shots, "datasets": len(self.datasets),
+                "skipped": dict(self.skipped), "undecodable": dict(self.undecodable),
+                "damage": [str(d) for d in self.damage], "messages": list(self.messages)}
+
+
+# --- reading a log ---------------------------------------------------------------------------------------------------
+
+
+def _events(path: str, damage: list[LogDamage], progress=None) -> Iterator[lcm.Event]:
+    """The events of one log; damaged stretches are skipped (to the next event
+    the LCM reader can resynchronise on) and recorded in `damage`.
+    `progress(n_bytes)` is told how far the reading has come."""
+    try:
+        log = lcm.EventLog(path, "r")
+    except OSError as exc:
+        raise DataFormatError(f"{path}: cannot open as an LCM log ({exc})") from exc
+    try:
+        size = log.size()
+        end_ok = 0  # the end of the last whole event
+        read_any = False
+        count = 0
+        while True:
+            e = log.read_next_event()
+            if e is None:
+                if end_ok >= size:
+                    break
+                log.seek(end_ok + 1)  # the next event header after the damage
+                e = log.read_next_event()
+                if e is None:
+                    if read_any:
+                        damage.append(LogDamage(path, end_ok, size - end_ok,
+                                                "ends in bytes that are not a whole event (truncated?)"))
+                    break
+                # event header: sync word, event number, time stamp, channel and data lengths (28 bytes)
+                start = log.tell() - (len(e.data) + len(e.channel.encode()) + 28)
+                damage.append(LogDamage(path, end_ok, max(start - end_ok, 1), "bytes that are not an event"))
+            read_any = True
+            end_ok = log.tell()
+            count += 1
+            if progress is not None and count % 4096 == 0:
+                progress(end_ok)
+            yield e
+        if not read_any and size > 0:
+            raise DataFormatError(f"{path}: not an LCM log (no event could be read from its {size} bytes)")
+        if progress is not None:
+            progress(size)
+    finally:
+        log.close()
+
+
+class _AomIndex:
+    """The AOM commands of a log that carry a shot id, by shot id and engine."""
+
+    def __init__(self) -> None:
+        # shot_id -> source_id -> [(seq, state, power_mw, utime)]
+        self._by_shot: dict[int, dict[int, list[tuple[int, int, float, int]]]] = {}
+        self._used: set[tuple[int, int, int]] = set()  # (shot_id, source_id, first seq) of matched segments
+
+    def add(self, m: aom_command_t) -> None:
+        if m.shot_id == 0:
+            return
+        rows = self._by_shot.setdefault(m.shot_id, {}).setdefault(m.source_id, [])
+        # After its ending step an engine repeats DONE (or FAULT) with the
+        # shot's id until the next shot or RESET; the first one is the trace's
+        # last row, the rest are kept out (hours of an engine left in DONE).
+        if m.state in _TERMINAL and rows and rows[-1][1] in _TERMINAL:
+            return
+        rows.append((m.seq, m.state, m.power_mw, m.utime))
+
+    def segments(self, shot_id: int) -> list[tuple[int, np.ndarray]]:
+        """(source_id, rows sorted by seq) of every run of the shot id: a run
+        starts where an engine goes (back) to calibrating."""
+        out = []
+        for source, rows in self._by_shot.get(shot_id, {}).items():
+            a = np.array(sorted(rows), dtype=float).reshape(-1, 4)
+            starts = [0] + [i for i in range(1, len(a)) if a[i, 1] == _CALIBRATING and a[i - 1, 1] != _CALIBRATING]
+            for s, e in zip(starts, [*starts[1:], len(a)]):
+                out.append((source, a[s:e]))
+        return out
+
+    def match(self, m: shot_result_t) -> tuple[int, AomCheck]:
+        """The engine and the check of a result's trace against its commands."""
+        n = int(m.n)
+        best = None
+        for source, seg in self.segments(m.shot_id):
+            key = (m.shot_id, source, int(seg[0, 0]))
+            active = np.isin(seg[:, 1], _ACTIVE)
+            if key in self._used or not active.any():
+                continue
+            end = seg[active, 3].max()
+            if end <= m.utime + _RESULT_SLACK_US and (best is None or end > best[0]):
+                best = (end, source, seg, key)
+        if best is None:
+            return 0, AomCheck("unchecked", n, detail=f"no AOM command of shot {m.shot_id} before its result")
+        _, source, seg, key = best
+        self._used.add(key)
+        return source, _compare(m, seg)
+
+
+def _compare(m: shot_result_t, seg: np.ndarray) -> AomCheck:
+    """Align a shot's AOM commands (rows seq, state, power, utime) with its
+    trace by sequence number and compare power and state row by row."""
+    n = int(m.n)
+    states = np.asarray(m.state, dtype=int)
+    power = np.asarray(m.power_mw, dtype=np.float32)
+    # Each state occupies one contiguous block of trace rows (calibrating,
+    # controlling): a command in that state has its row inside the block,
+    # which bounds the offset d = seq - row.
+    lo, hi = -np.inf, np.inf
+    for st in _ACTIVE:
+        seqs = seg[seg[:, 1] == st, 0]
+        if seqs.size == 0:
+            continue
+        rows = np.flatnonzero(states == st)
+        if rows.size == 0 or rows[-1] - rows[0] + 1 != rows.size:
+            return AomCheck("disagree", n, detail=(
+                f"{seqs.size} AOM commands in state {STATE_NAMES.get(st, st)}, which the trace has"
+                f" {'in no row' if rows.size == 0 else 'in more than one block of rows'}"))
+        lo = max(lo, seqs.max() - rows[-1])
+        hi = min(hi, seqs.min() - rows[0])
+    if lo > hi:
+        return AomCheck("disagree", n, detail=(
+            f"the states of the shot's {len(seg)} AOM commands do not fit the trace's rows"
+            f" (calibrating {int(np.sum(states == _CALIBRATING))}, controlling {int(np.sum(states == _CONTROLLING))})"))
+    cmd_seq = seg[:, 0]
+    best = None
+    for d in range(int(lo), int(min(hi, lo + _MAX_OFFSET_CANDIDATES - 1)) + 1):
+        want = d + np.arange(n)
+        at = np.searchsorted(cmd_seq, want)
+        at_c = np.minimum(at, len(cmd_seq) - 1)
+        present = cmd_seq[at_c] == want
+        rows = np.flatnonzero(present)
+        cmd = seg[at_c[rows]]
+        cmd_power = cmd[:, 2].astype(np.float32)
+        bad = (cmd_power != power[rows]) | (cmd[:, 1].astype(int) != states[rows])
+        score = (int(bad.sum()), -rows.size)
+        if best is None or score < best[0]:
+            best = (score, rows, cmd, cmd_power, bad)
+    (_, rows, cmd, cmd_power, bad) = best
+    diff = np.abs(cmd_power.astype(float) - power[rows].astype(float))
+    max_diff = float(diff.max()) if diff.size else 0.0
+    if not bad.any():
+        return AomCheck("agree", n, commands=rows.size, max_power_diff_mw=max_diff)
+    i = int(np.flatnonzero(bad)[0])
+    r = int(rows[i])
+    t_ms = float(m.t_ms[r])
+    detail = (f"{int(bad.sum())} of {rows.size} AOM commands disagree with the trace; first at"
+              f" row {r} (t = {t_ms:g} ms): trace {float(power[r]):.9g} mW"
+              f" {STATE_NAMES.get(int(states[r]), states[r])}, AOM command {float(cmd[i, 2]):.9g} mW"
+              f" {STATE_NAMES.get(int(cmd[i, 1]), int(cmd[i, 1]))} (seq {int(cmd[i, 0])})")
+    return AomCheck("disagree", n, commands=rows.size, mismatched=int(bad.sum()), max_power_diff_mw=max_diff,
+                    detail=detail)
+
+
+def _read_one(path: str, undecodable: Counter, damage: list[LogDamage], progress=None) -> list[LoggedShot]:
+    results: list[tuple[int, shot_result_t]] = []
+    aom = _AomIndex()
+    for e in _events(path, damage, progress):
+        if e.channel == AOM_COMMAND:
+            m = decode_exactly(aom_command_t, e.data)
+            if m is None:
+                undecodable[e.channel] += 1
+            else:
+                aom.add(m)
+        elif e.channel == SHOT_RESULT:
+            m = decode_exactly(shot_result_t, e.data)
+            if m is None:
+                undecodable[e.channel] += 1
+            else:
+                results.append((e.timestamp, m))
+    shots = []
+    for logged_utime, m in results:
+        out = LoggedShot.from_message(m)
+        out.log_path = path
+        out.logged_utime = int(logged_utime)
+        if m.outcome != shot_result_t.OUTCOME_REJECTED:
+            out.source_id, out.aom = aom.match(m)
+        shots.append(out)
+    return shots
+
+
+def _paths(paths: str | os.PathLike | Iterable[str | os.PathLike]) -> list[str]:
+    if isinstance(paths, (str, os.PathLike)):
+        return [os.fspath(paths)]
+    return [os.fspath(p) for p in paths]
+
+
+def _read_all(paths: Sequence[str], progress: bool) -> tuple[list[LoggedShot], Counter, list[LogDamage]]:
+    undecodable: Counter = Counter()
+    damage: list[LogDamage] = []
+    for p in paths:
+        if not Path(p).is_file():
+            raise DataFormatError(f"{p}: no such log file")
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=sum(os.path.getsize(p) for p in paths), unit="B", unit_scale=True, desc="read logs")
+    shots: list[LoggedShot] = []
+    done = 0
+    try:
+        for p in paths:
+            tell = None
+            if bar is not None:
+                def tell(pos, base=done):
+                    bar.n = base + pos
+                    bar.refresh()
+            shots.extend(_read_one(p, undecodable, damage, tell))
+            done += os.path.getsize(p)
+    finally:
+        if bar is not None:
+            bar.close()
+    return shots, undecodable, damage
+
+
+def read_shots(paths, progress: bool = False) -> list[LoggedShot]:
+    """Every shot result of the logs, in log order, as :class:`LoggedShot`
+    (a :class:`~retherm.transport.ShotOutcome`: a report can be built from a
+    log as from the engine's answers), with its engine and AOM check.
+
+    Raises
+    ------
+    DataFormatError
+        A file that does not exist or is not an LCM log at all.
+    """
+    return _read_all(_paths(paths), progress)[0]
+
+
+def read_logs(paths, progress: bool = False) -> LogReadResult:
+    """The data sets of every finished shot in the logs (see the module docstring).
+
+    Parameters
+    ----------
+    paths : path or iterable of paths
+        ``lcm-logger`` files.
+    progress : bool
+        A progress bar over the files.
+
+    Returns
+    -------
+    LogReadResult
+
+    Raises
+    ------
+    DataFormatError
+        A file that does not exist or is not an LCM log at all (damage inside
+        a log is reported in the result, not raised).
+    """
+    paths = _paths(paths)
+    shots, undecodable, damage = _read_all(paths, progress)
+    res = LogReadResult(undecodable=undecodable, damage=damage, logs=paths, shots=len(shots))
+    seen: Counter = Counter()
+    unique: set[tuple[str, int, int]] = set()
+    for s in shots:
+        log = Path(s.log_path).name
+        label = f"{log}: shot {s.shot_id}"
+        if s.outcome == "REJECTED":
+            res.skipped["rejected"] += 1
+            res.messages.append(f"{label}: skipped, rejected ({s.reason})")
+            continue
+        if s.outcome != "DONE":
+            res.skipped[f"fault:{s.fault}"] += 1
+            res.messages.append(f"{label}: skipped, {s.outcome} ({s.fault}: {s.reason})")
+            continue
+        key = (s.log_path, s.shot_id, s.utime)
+        if key in unique:  # the same result twice (heard twice by the logger)
+            res.skipped["duplicate"] += 1
+            res.messages.append(f"{label}: skipped, the same result again")
+            continue
+        unique.add(key)
+        if s.aom is not None and s.aom.status == "disagree":
+            res.skipped["aom_mismatch"] += 1
+            res.messages.append(f"{label}: skipped, its trace and its AOM commands disagree: {s.aom.detail}")
+            continue
+        if s.aom is None or s.aom.status == "unchecked":
+            res.messages.append(f"{label}: not cross-checked: {s.aom.detail if s.aom else 'no AOM commands'}")
+        seen[(log, s.shot_id)] += 1
+        k = seen[(log, s.shot_id)]
+        name = f"{log}:shot{s.shot_id}" + (f"({k})" if k > 1 else "")
+        meta = {
+            "log": s.log_path,
+            "shot_id": int(s.shot_id),
+            "aim_c": float(s.aim_c),
+            "outcome": s.outcome,
+            "controller_used": s.controller,
+            "source_id": int(s.source_id),
+            "utime": int(s.utime),
+            "aom_check": s.aom.to_dict() if s.aom else None,
+        }
+        try:
+            res.datasets.append(dataset_from_trace(s.trace, name, s.log_path, meta))
+        except DataFormatError as exc:
+            res.skipped["bad_trace"] += 1
+            res.messages.append(f"{label}: skipped, {exc}")
+    return res
