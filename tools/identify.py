@@ -1,19 +1,23 @@
 #!/usr/bin/env python3
-"""Identify every data set of a directory (ARX, OE, ARMAX, Box-Jenkins).
+"""Identify every data set of a directory or of engine logs (ARX, OE, ARMAX, Box-Jenkins).
 
 Reads the CSV files of DIR (columns t_ms,power_mw,delta_t_c; truth.csv is
-skipped), fits every structure to every data set, chooses one per set
-(--select), prints the population summary (Table 1) beside the paper's and
-writes everything as JSON.
+skipped), or with --lcm-log every finished shot of lcm-logger files (the
+engine's trace of each DONE shot, cross-checked against its AOM commands;
+faulted and rejected shots are skipped and counted), fits every structure to
+every data set, chooses one per set (--select), prints the population
+summary (Table 1) beside the paper's and writes everything as JSON.
 
 Exit status: 0 all data sets identified, 1 some failed (the others are in
-the JSON), 2 bad usage or no usable input.
+the JSON; with --lcm-log also a shot whose trace and AOM commands disagree),
+2 bad usage or no usable input.
 
 Examples
 --------
     python tools/identify.py out/sysid_data --out models.json
     python tools/identify.py out/sysid_data --out models.json --select bj --plots out/figs
     python tools/identify.py lab/ --out m.json --ic estimate --columns t=time_ms,u=p_mw,y=dt_c
+    python tools/identify.py --lcm-log logs/retherm-*.lcmlog --out models.json --select bj
 """
 
 from __future__ import annotations
@@ -46,7 +50,9 @@ def main(argv: list[str] | None = None) -> int:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="\n\n".join(__doc__.split("\n\n")[1:]),
     )
-    ap.add_argument("dir", type=Path, help="directory of CSV data sets")
+    ap.add_argument("dir", type=Path, nargs="?", help="directory of CSV data sets (or give --lcm-log)")
+    ap.add_argument("--lcm-log", type=Path, nargs="+", metavar="FILE",
+                    help="lcm-logger files of the engine: one data set per DONE shot (instead of DIR)")
     ap.add_argument("--out", type=Path, default=Path("models.json"), help="JSON output (default models.json)")
     ap.add_argument(
         "--structures", default="arx,oe,armax,bj", help="comma-separated structures (default arx,oe,armax,bj)"
@@ -82,10 +88,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--columns", default=None,
                     help="column names, e.g. t=time_ms,u=power_mw,y=delta_t_c (y_abs=NAME: absolute temperature)")
-    ap.add_argument("--pattern", default="*.csv", help="file glob (default *.csv)")
+    ap.add_argument("--pattern", default=None, help="file glob in DIR (default *.csv)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
 
+    if (args.dir is None) == (args.lcm_log is None):
+        ap.error("give exactly one of DIR and --lcm-log FILE [FILE ...]")
+    if args.lcm_log and (args.columns or args.pattern):
+        ap.error("--columns and --pattern apply to the CSV files of DIR, not to --lcm-log")
     structures = [s.strip().lower() for s in args.structures.split(",") if s.strip()]
     bad = [s for s in structures if s not in sid.STRUCTURES]
     if not structures or bad:
@@ -105,14 +115,31 @@ def main(argv: list[str] | None = None) -> int:
             sid.make_orders(st, **orders[st])
     except ValueError as exc:
         ap.error(str(exc))
-    if not args.dir.is_dir():
-        print(f"identify: {args.dir}: not a directory", file=sys.stderr)
-        return 2
-    datasets, read_errors = sid.read_directory(args.dir, args.pattern, columns)
-    for msg in read_errors.values():
-        print(f"identify: skipped {msg}", file=sys.stderr)
+    logs = None
+    if args.lcm_log:
+        from retherm.sysid import lcmlog
+
+        try:
+            logs = lcmlog.read_logs(args.lcm_log, progress=not args.no_progress)
+        except sid.DataFormatError as exc:
+            print(f"identify: {exc}", file=sys.stderr)
+            return 2
+        for msg in logs.messages:
+            print(f"identify: {msg}", file=sys.stderr)
+        for d in logs.damage:
+            print(f"identify: {d}", file=sys.stderr)
+        print(f"identify: {logs.summary()}")
+        datasets, read_errors, source = logs.datasets, logs.errors, " ".join(map(str, args.lcm_log))
+    else:
+        if not args.dir.is_dir():
+            print(f"identify: {args.dir}: not a directory", file=sys.stderr)
+            return 2
+        datasets, read_errors = sid.read_directory(args.dir, args.pattern or "*.csv", columns)
+        for msg in read_errors.values():
+            print(f"identify: skipped {msg}", file=sys.stderr)
+        source = str(args.dir)
     if not datasets:
-        print(f"identify: no usable data set in {args.dir}", file=sys.stderr)
+        print(f"identify: no usable data set in {source}", file=sys.stderr)
         return 2
     res = sid.identify_many(
         datasets,
@@ -136,6 +163,8 @@ def main(argv: list[str] | None = None) -> int:
         print("identify: no data set could be identified", file=sys.stderr)
         return 2
     doc = res.to_dict()
+    if logs is not None:
+        doc["lcm_logs"] = logs.to_dict()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(doc, indent=1, allow_nan=False, default=_jsonable))
     summ = doc["summary"]

@@ -173,6 +173,8 @@ def test_faulted_rejected_and_disagreeing_shots_are_skipped_by_reason(two_logs):
     assert "a.lcmlog: shot 8: skipped, its trace and its AOM commands disagree: 1 of 123 AOM commands" in text
     assert "first at row 60 (t = 58 ms)" in text
     assert "a.lcmlog: shot 10: not cross-checked: no AOM command of shot 10 before its result" in text
+    assert list(res.errors) == ["a.lcmlog:shot8"]  # wrong data is a failure, a fault or rejection is not
+    assert "first at row 60" in res.errors["a.lcmlog:shot8"]
     summary = res.summary()
     assert "8 shots in 2 log(s): 5 became data sets, 3 skipped (aom_mismatch 1, fault:aborted 1, rejected 1)" in summary
 
@@ -184,6 +186,16 @@ def test_lost_commands_are_counted_not_a_disagreement(two_logs, traces):
     assert check == {"status": "agree", "rows": n, "commands": n - 3, "missing": 3, "mismatched": 0,
                      "max_power_diff_mw": 0.0, "detail": ""}
     assert next(d for d in res.datasets if d.name == "a.lcmlog:shot10").metadata["aom_check"]["status"] == "unchecked"
+
+
+def test_logs_of_the_same_file_name_are_told_apart_by_their_path(tmp_path, traces):
+    for d in ("day1", "day2"):
+        (tmp_path / d).mkdir()
+        w = LogWriter(tmp_path / d / "run.lcmlog", source_id=1)
+        w.shot(4, traces[0])
+        w.close()
+    res = lcmlog.read_logs([tmp_path / "day1" / "run.lcmlog", tmp_path / "day2" / "run.lcmlog"])
+    assert [d.name for d in res.datasets] == [f"{tmp_path}/day1/run.lcmlog:shot4", f"{tmp_path}/day2/run.lcmlog:shot4"]
 
 
 def test_undecodable_events_are_counted_per_channel(two_logs):
@@ -274,3 +286,51 @@ def test_trace_conversion_errors_name_the_data_set():
     late["t_ms"] = late["t_ms"] + 1.0
     with pytest.raises(sid.DataFormatError, match=r"^s3: the first measured sample is at t = 1 ms"):
         lcmlog.dataset_from_trace(late, "s3")
+
+
+def _identify_tool():
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("identify", Path(__file__).resolve().parents[2] / "tools/identify.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_identify_cli_on_logs(two_logs, tmp_path, capsys):
+    import json
+
+    ident = _identify_tool()
+    out = tmp_path / "models.json"
+    # exit 1: shot 8's trace and AOM commands disagree, a failure; the fault and the rejection are not
+    assert ident.main(["--lcm-log", *map(str, two_logs), "--out", str(out), "--select", "oe", "--no-progress"]) == 1
+    doc = json.loads(out.read_text())
+    names = [d["name"] for d in doc["datasets"] if d["models"]]
+    assert names == ["a.lcmlog:shot5", "a.lcmlog:shot9", "a.lcmlog:shot10", "a.lcmlog:shot5(2)", "b.lcmlog:shot5"]
+    assert doc["datasets"][0]["metadata"]["shot_id"] == 5 and doc["datasets"][0]["file"] == str(two_logs[0])
+    assert list(doc["failed"]) == ["a.lcmlog:shot8"]
+    assert doc["lcm_logs"]["skipped"] == {"fault:aborted": 1, "rejected": 1, "aom_mismatch": 1}
+    captured = capsys.readouterr()
+    assert "identify: 8 shots in 2 log(s): 5 became data sets, 3 skipped" in captured.out
+    assert "a.lcmlog: shot 6: skipped, FAULT (aborted" in captured.err
+    # closed-loop shots of one site (tau 20 ms, kappa 0.553) with 0.3 degC probe noise, fixed seeds: OE is within
+    # 2 % on these three; 5 % checks that the log path yields identifiable data (the accuracy over many shots is
+    # benchmarks/bench_closed_loop_id.py's)
+    for d in doc["datasets"][:3]:
+        m = d["models"]["oe"]
+        assert m["tau_ms"] == pytest.approx(20.0, rel=0.05) and m["kappa"] == pytest.approx(0.553, rel=0.05)
+
+
+def test_identify_cli_log_usage_errors(two_logs, tmp_path):
+    ident = _identify_tool()
+    out = str(tmp_path / "m.json")
+    for argv in ([], [str(tmp_path), "--lcm-log", str(two_logs[0])], ["--lcm-log", str(two_logs[0]), "--columns",
+                                                                       "t=t_ms"]):
+        with pytest.raises(SystemExit) as exc:
+            ident.main([*argv, "--out", out])
+        assert exc.value.code == 2
+    assert ident.main(["--lcm-log", str(tmp_path / "missing.lcmlog"), "--out", out]) == 2
+    empty = tmp_path / "empty.lcmlog"
+    empty.write_bytes(b"")
+    assert ident.main(["--lcm-log", str(empty), "--out", out, "--no-progress"]) == 2

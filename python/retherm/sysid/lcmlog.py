@@ -199,7 +199,9 @@ class LogReadResult:
     Attributes
     ----------
     datasets : list of Dataset
-        One per finished shot, in log order.
+        One per finished shot, in log order, named ``<log>:shot<id>`` (the
+        log's file name, or its path where two logs share a file name; a
+        shot id seen again in the same log gets ``(2)``, ``(3)`` ...).
     skipped : Counter
         Shots not used, by reason: ``fault:<fault name>``, ``rejected``,
         ``aom_mismatch``, ``bad_trace``, ``duplicate``.
@@ -209,6 +211,10 @@ class LogReadResult:
         Stretches of the files that were not whole events (skipped).
     messages : list of str
         One line per skipped shot and per shot whose trace was not checked.
+    errors : dict
+        Data-set name -> message for the finished shots whose data are wrong
+        (``aom_mismatch``, ``bad_trace``): failures, unlike faults and
+        rejections (``read_errors`` of :func:`~retherm.sysid.identify_many`).
     logs : list of str
     shots : int
         Shot results read.
@@ -219,6 +225,7 @@ class LogReadResult:
     undecodable: Counter = field(default_factory=Counter)
     damage: list[LogDamage] = field(default_factory=list)
     messages: list[str] = field(default_factory=list)
+    errors: dict[str, str] = field(default_factory=dict)
     logs: list[str] = field(default_factory=list)
     shots: int = 0
 
@@ -246,7 +253,8 @@ class LogReadResult:
         """JSON-ready."""
         return {"logs": list(self.logs), "shots": self.shots, "datasets": len(self.datasets),
                 "skipped": dict(self.skipped), "undecodable": dict(self.undecodable),
-                "damage": [str(d) for d in self.damage], "messages": list(self.messages)}
+                "damage": [str(d) for d in self.damage], "messages": list(self.messages),
+                "errors": dict(self.errors)}
 
 
 # --- reading a log ---------------------------------------------------------------------------------------------------
@@ -497,8 +505,11 @@ def read_logs(paths, progress: bool = False) -> LogReadResult:
     res = LogReadResult(undecodable=undecodable, damage=damage, logs=paths, shots=len(shots))
     seen: Counter = Counter()
     unique: set[tuple[str, int, int]] = set()
+    # a log is named by its file name, or by its path where two logs share one
+    names = Counter(Path(p).name for p in paths)
+    label_of = {p: Path(p).name if names[Path(p).name] == 1 else os.path.normpath(p) for p in paths}
     for s in shots:
-        log = Path(s.log_path).name
+        log = label_of[s.log_path]
         label = f"{log}: shot {s.shot_id}"
         if s.outcome == "REJECTED":
             res.skipped["rejected"] += 1
@@ -514,15 +525,17 @@ def read_logs(paths, progress: bool = False) -> LogReadResult:
             res.messages.append(f"{label}: skipped, the same result again")
             continue
         unique.add(key)
-        if s.aom is not None and s.aom.status == "disagree":
-            res.skipped["aom_mismatch"] += 1
-            res.messages.append(f"{label}: skipped, its trace and its AOM commands disagree: {s.aom.detail}")
-            continue
-        if s.aom is None or s.aom.status == "unchecked":
-            res.messages.append(f"{label}: not cross-checked: {s.aom.detail if s.aom else 'no AOM commands'}")
         seen[(log, s.shot_id)] += 1
         k = seen[(log, s.shot_id)]
         name = f"{log}:shot{s.shot_id}" + (f"({k})" if k > 1 else "")
+        if s.aom is not None and s.aom.status == "disagree":
+            res.skipped["aom_mismatch"] += 1
+            msg = f"{label}: skipped, its trace and its AOM commands disagree: {s.aom.detail}"
+            res.messages.append(msg)
+            res.errors[name] = msg
+            continue
+        if s.aom is None or s.aom.status == "unchecked":
+            res.messages.append(f"{label}: not cross-checked: {s.aom.detail if s.aom else 'no AOM commands'}")
         meta = {
             "log": s.log_path,
             "shot_id": int(s.shot_id),
@@ -538,4 +551,5 @@ def read_logs(paths, progress: bool = False) -> LogReadResult:
         except DataFormatError as exc:
             res.skipped["bad_trace"] += 1
             res.messages.append(f"{label}: skipped, {exc}")
+            res.errors[name] = str(exc)
     return res
