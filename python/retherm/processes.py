@@ -1,4 +1,4 @@
-"""Start and stop the engine, the plant and lcm-logger as child processes.
+"""Start and stop the engine, the plant, lcm-logger and lcm-logplayer as child processes.
 
 Every child gets its own process group (so a Ctrl-C at the terminal reaches
 only the parent, which then stops them in order) and is told by the kernel
@@ -44,6 +44,15 @@ def lcm_logger() -> str:
     found = str(here) if here.exists() else shutil.which("lcm-logger")
     if not found:
         raise FileNotFoundError("lcm-logger not found (it ships with the lcm wheel: run `make setup`)")
+    return found
+
+
+def lcm_logplayer() -> str:
+    """The lcm-logplayer of the lcm wheel (next to lcm-logger), which replays a log."""
+    here = Path(sys.executable).parent / "lcm-logplayer"
+    found = str(here) if here.exists() else shutil.which("lcm-logplayer")
+    if not found:
+        raise FileNotFoundError("lcm-logplayer not found (it ships with the lcm wheel: run `make setup`)")
     return found
 
 
@@ -116,6 +125,18 @@ class ProcessGroup:
         if Path(path).exists():
             raise FileExistsError(f"{path} exists: not overwriting a recording")
         return self.start("lcm-logger", [lcm_logger(), f"--lcm-url={url}", "--quiet", str(path)])
+
+    def start_logplayer(self, path: Path, url: str = DEFAULT_LCM_URL, speed: float = 1.0,
+                        channels: str | None = None) -> Child:
+        """Replay a recorded log on `url` (`channels`: a regular expression of
+        the channels to play; all by default)."""
+        check_lcm_url(url)
+        if not Path(path).is_file():
+            raise FileNotFoundError(f"{path}: no such log file to replay")
+        argv = [lcm_logplayer(), f"--lcm-url={url}", f"--speed={speed:g}"]
+        if channels:
+            argv.append(f"--regexp={channels}")
+        return self.start("lcm-logplayer", [*argv, str(path)])
 
     def dead(self) -> list[Child]:
         """Children that have exited."""

@@ -19,6 +19,12 @@ def build_dir() -> Path:
     return d
 
 
+def random_lcm_url() -> str:
+    """A udpm URL on a test-only group and a random port, ttl=0 (never leaves the host)."""
+    port = random.SystemRandom().randint(20000, 60000)
+    return f"udpm://239.255.76.68:{port}?ttl=0"
+
+
 @pytest.fixture()
 def lcm_url() -> str:
     """A udpm URL on a test-only group and port, ttl=0 (never leaves the host).
@@ -26,14 +32,18 @@ def lcm_url() -> str:
     Each test gets its own port so that tests running in parallel under ctest
     do not hear each other.
     """
-    port = random.SystemRandom().randint(20000, 60000)
-    return f"udpm://239.255.76.68:{port}?ttl=0"
+    return random_lcm_url()
 
 
 @pytest.fixture()
 def config(tmp_path):
-    """The paper's config with a 20 ms OA timeout instead of 2 ms and a 50 ms
-    step-gap limit instead of 5 ms.
+    """The paper's config for process tests: see :func:`write_test_config`."""
+    return write_test_config(tmp_path / "config_test.toml")
+
+
+def write_test_config(path: Path) -> Path:
+    """Write the paper's config with a 20 ms OA timeout instead of 2 ms and a 50 ms
+    step-gap limit instead of 5 ms to `path`.
 
     On this shared 2-core VM without a real-time kernel, host stalls of several
     ms happen (docs/performance.md measured up to 100 ms) and the shipped
@@ -44,7 +54,6 @@ def config(tmp_path):
     """
     text = (REPO / "config" / "paper_pid.toml").read_text()
     assert "oa_timeout_ms = 2.0" in text and "step_gap_max_ms = 5.0" in text
-    path = tmp_path / "config_test.toml"
     path.write_text(text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0")
                     .replace("step_gap_max_ms = 5.0", "step_gap_max_ms = 50.0"))
     return path
@@ -56,12 +65,15 @@ def config(tmp_path):
 HOST_STALL_FAULTS = ("oa_timeout", "deadline")
 
 
-def shot_despite_host_stalls(client, aim_c, duration_ms, attempts=3, **kw):
-    """client.shot(...), repeated (after a RESET) while a host stall faulted it."""
+def shot_despite_host_stalls(client, aim_c, duration_ms, attempts=3, outcomes=None, **kw):
+    """client.shot(...), repeated (after a RESET) while a host stall faulted it;
+    every attempt's outcome is appended to `outcomes` if given."""
     import time
 
     for i in range(attempts):
         out = client.shot(aim_c, duration_ms=duration_ms, **kw)
+        if outcomes is not None:
+            outcomes.append(out)
         if not (out.outcome == "FAULT" and out.fault in HOST_STALL_FAULTS) or i == attempts - 1:
             return out
         client.reset()
