@@ -33,7 +33,25 @@ COOL_S = 0.25  # between shots the plant's one site cools back to room temperatu
 class Recording:
     log: Path
     outcomes: list  # every result the client received, in order (host-stall repeats included)
+    stalled: list  # the DONE ones among them whose own timing shows a host stall
     source_id: int  # the engine's
+
+
+def shot_until_clean(client, aim_c, shot_id, outcomes, stalled, attempts=3):
+    """A 200 ms shot, repeated while a host stall faulted it or, with the tests'
+    relaxed limits, let it finish on a record that slipped (the log reader
+    skips those as stalled): a step on an OA sample older than the reader's
+    limit, or a control period the engine missed (its overrun count grew)."""
+    for _ in range(attempts):
+        before = client.status.overruns
+        out = shot_despite_host_stalls(client, aim_c, 200.0, shot_id=shot_id, outcomes=outcomes)
+        client.spin(0.05)  # a status from after the shot
+        time.sleep(COOL_S)
+        slipped = (out.timing["sample_age_max_us"] > lcmlog.STALL_LIMIT_MS * 1e3
+                   or client.status.overruns > before)
+        if out.outcome != "DONE" or not slipped:
+            return
+        stalled.append(out)
 
 
 @pytest.fixture(scope="module")
@@ -43,6 +61,7 @@ def recording(tmp_path_factory, build_dir) -> Recording:
     config = write_test_config(d / "config_test.toml")
     log = d / "run.lcmlog"
     outcomes: list[ShotOutcome] = []
+    stalled: list[ShotOutcome] = []
     with ProcessGroup(d) as group:
         group.start_logger(log, url)
         group.start_engine(config, url, extra=["--status-hz", "50"])
@@ -51,8 +70,7 @@ def recording(tmp_path_factory, build_dir) -> Recording:
         client.wait_for_status(5.0)
         time.sleep(0.1)
         for i, aim in enumerate((35.0, 40.0, 45.0)):
-            shot_despite_host_stalls(client, aim, 200.0, shot_id=100 + i, outcomes=outcomes)
-            time.sleep(COOL_S)
+            shot_until_clean(client, aim, 100 + i, outcomes, stalled)
         client.request_shot(40.0, duration_ms=500.0, shot_id=200)
         client.spin(0.05)  # under way
         client.abort()
@@ -69,19 +87,30 @@ def recording(tmp_path_factory, build_dir) -> Recording:
         source_id = client.status.source_id
         codes = group.close()
     assert codes == {"plant": 0, "engine": 0, "lcm-logger": 0}, [p.read_text() for p in d.glob("*.log")]
-    assert [o.outcome for o in outcomes].count("DONE") == 3, [(o.shot_id, o.outcome, o.reason) for o in outcomes]
-    return Recording(log, outcomes, source_id)
+    clean = [o for o in outcomes if o.outcome == "DONE" and not any(o is x for x in stalled)]
+    assert len(clean) == 3, [(o.shot_id, o.outcome, o.reason, o.timing) for o in outcomes]
+    return Recording(log, outcomes, stalled, source_id)
 
 
-def done(rec: Recording) -> list[ShotOutcome]:
-    return [o for o in rec.outcomes if o.outcome == "DONE"]
+def done_by_name(rec: Recording) -> dict[str, ShotOutcome]:
+    """The DONE shots by the name the reader gives their data sets (a repeated id gets (2), (3) ...)."""
+    out, seen = {}, Counter()
+    for o in rec.outcomes:
+        if o.outcome == "DONE":
+            seen[o.shot_id] += 1
+            out[f"run.lcmlog:shot{o.shot_id}" + (f"({seen[o.shot_id]})" if seen[o.shot_id] > 1 else "")] = o
+    return out
 
 
 def test_data_sets_of_the_log_are_the_traces_the_client_received(recording):
     res = lcmlog.read_logs(recording.log)
-    shots = done(recording)
-    assert [d.name for d in res.datasets] == [f"run.lcmlog:shot{o.shot_id}" for o in shots]
-    for d, o in zip(res.datasets, shots):
+    by_name = done_by_name(recording)
+    names = [d.name for d in res.datasets]
+    # every shot the client saw finish cleanly is a data set; a stalled one may be skipped (see below)
+    clean = [n for n, o in by_name.items() if not any(o is x for x in recording.stalled)]
+    assert set(clean) <= set(names) <= set(by_name) and names == [n for n in by_name if n in names]
+    for d in res.datasets:
+        o = by_name[d.name]
         tr = o.trace
         k0 = int(np.flatnonzero(tr["t_ms"] == 0.0)[0])  # loop start, after the calibration rows
         assert k0 >= 1 and np.all(np.isnan(tr["temperature_c"][:k0]))
@@ -98,24 +127,30 @@ def test_data_sets_of_the_log_are_the_traces_the_client_received(recording):
         assert meta["source_id"] == recording.source_id
         check = meta["aom_check"]  # the engine's commands in the log say the same as its trace
         assert check["status"] == "agree" and check["mismatched"] == 0 and check["rows"] == len(tr["t_ms"])
-        assert check["commands"] >= check["rows"] - 2  # a lost datagram on the loaded loopback may be missing
+        assert check["commands"] >= 0.9 * check["rows"]  # a datagram the logger lost on a loaded host is only missing
 
 
-def test_faulted_and_rejected_shots_are_skipped_and_counted(recording):
+def test_faulted_rejected_and_stalled_shots_are_skipped_and_counted(recording):
     res = lcmlog.read_logs(recording.log)
     want = Counter(f"fault:{o.fault}" if o.outcome == "FAULT" else "rejected"
                    for o in recording.outcomes if o.outcome != "DONE")
     assert want["fault:aborted"] == 1 and want["rejected"] == 1  # and any host-stall faults the client saw
+    by_name = done_by_name(recording)
+    skipped_done = [n for n in by_name if n not in {d.name for d in res.datasets}]
+    assert all(any(by_name[n] is x for x in recording.stalled) for n in skipped_done)
+    if skipped_done:
+        want["stalled"] = len(skipped_done)
     assert res.skipped == want
     assert res.shots == len(recording.outcomes)
     assert any("shot 200: skipped, FAULT (aborted: aborted by the operator)" in m for m in res.messages)
+    assert sum("skipped, stalled: " in m for m in res.messages) == len(skipped_done)
 
 
 def test_corrupt_events_are_counted_not_fatal(recording):
     res = lcmlog.read_logs(recording.log)
     assert res.undecodable == Counter({SHOT_RESULT: 2})
     assert res.undecodable[AOM_COMMAND] == 0 and res.damage == []
-    assert len(res.datasets) == 3
+    assert len(res.datasets) >= 3
 
 
 def test_identify_cli_recovers_the_plants_site_from_the_log(recording, tmp_path):
@@ -123,10 +158,11 @@ def test_identify_cli_recovers_the_plants_site_from_the_log(recording, tmp_path)
     r = subprocess.run([sys.executable, str(ROOT / "tools/identify.py"), "--lcm-log", str(recording.log), "--out",
                         str(out), "--select", "bj", "--no-progress"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
-    n_skipped = len(recording.outcomes) - 3
-    assert f"identify: {len(recording.outcomes)} shots in 1 log(s): 3 became data sets, {n_skipped} skipped" in r.stdout
+    names = [d.name for d in lcmlog.read_logs(recording.log).datasets]
+    n = len(recording.outcomes)
+    assert f"identify: {n} shots in 1 log(s): {len(names)} became data sets, {n - len(names)} skipped" in r.stdout
     doc = json.loads(out.read_text())
-    assert [d["name"] for d in doc["datasets"]] == [f"run.lcmlog:shot{o.shot_id}" for o in done(recording)]
+    assert [d["name"] for d in doc["datasets"]] == names
     assert doc["failed"] == {}
     for d in doc["datasets"]:
         bj = d["models"]["bj"]

@@ -35,7 +35,8 @@ def simulated_trace(tau_ms=20.0, kappa=0.553, aim_c=40.0, noise_c=0.3, seed=1, c
     return {k: np.asarray(v) for k, v in r.record.trace.items()}
 
 
-def result_message(shot_id, trace, utime, outcome=shot_result_t.OUTCOME_DONE, fault=0, reason="", aim_c=40.0):
+def result_message(shot_id, trace, utime, outcome=shot_result_t.OUTCOME_DONE, fault=0, reason="", aim_c=40.0,
+                   sample_age_max_us=900.0):
     m = shot_result_t()
     m.utime, m.shot_id, m.outcome, m.aim_c = utime, shot_id, outcome, aim_c
     m.t_rise_ms, m.overshoot_pct, m.t_ratio_pct = 31.5, 7.25, 100.5
@@ -44,6 +45,7 @@ def result_message(shot_id, trace, utime, outcome=shot_result_t.OUTCOME_DONE, fa
     m.controller_used, m.controller_reason = shot_result_t.CONTROLLER_PID, "pid: configured"
     m.fallback_ms = m.estimated_tau_ms = m.estimated_kappa_c_per_mw = math.nan
     m.timing = loop_timing_t()
+    m.timing.sample_age_max_us = sample_age_max_us
     n = len(trace["t_ms"]) if trace else 0
     m.n = n
     for key in ("t_ms", "temperature_c", "reference_c", "power_mw"):
@@ -79,19 +81,21 @@ class LogWriter:
         for _ in range(periods):
             self.command(shot_id, 0.0, state)
 
-    def command(self, shot_id, power, state, publish=True):
-        self.utime += 1000
+    def command(self, shot_id, power, state, publish=True, late_us=0):
+        self.utime += 1000 + late_us
         self.seq += 1
         if publish:
             self.event(AOM_COMMAND, aom_message(self.seq, shot_id, power, state, self.utime, self.source_id).encode())
         self.event(OA_SAMPLE, b"\x01" * 24)  # not read: never counted
 
-    def shot(self, shot_id, trace, lost_rows=(), power_of_row=None, publish_aom=True, **result):
-        """The commands of `trace`'s rows (except `lost_rows`), then the result."""
+    def shot(self, shot_id, trace, lost_rows=(), power_of_row=None, publish_aom=True, late_rows=None, **result):
+        """The commands of `trace`'s rows (except `lost_rows`; `late_rows`:
+        row -> us later than the 1 ms period), then the result."""
         for i, (p, st) in enumerate(zip(trace["power_mw"], trace["state"])):
             if power_of_row and i in power_of_row:
                 p = power_of_row[i]
-            self.command(shot_id, p, int(st), publish=publish_aom and i not in lost_rows)
+            self.command(shot_id, p, int(st), publish=publish_aom and i not in lost_rows,
+                         late_us=(late_rows or {}).get(i, 0))
         m = result_message(shot_id, trace, self.utime, **result)
         self.event(SHOT_RESULT, m.encode())
         last = DONE if result.get("outcome", shot_result_t.OUTCOME_DONE) == shot_result_t.OUTCOME_DONE else FAULT
@@ -184,7 +188,7 @@ def test_lost_commands_are_counted_not_a_disagreement(two_logs, traces):
     check = next(d for d in res.datasets if d.name == "a.lcmlog:shot9").metadata["aom_check"]
     n = len(traces[3]["t_ms"])
     assert check == {"status": "agree", "rows": n, "commands": n - 3, "missing": 3, "mismatched": 0,
-                     "max_power_diff_mw": 0.0, "detail": ""}
+                     "max_power_diff_mw": 0.0, "max_step_interval_ms": 1.0, "max_step_interval_row": 1, "detail": ""}
     assert next(d for d in res.datasets if d.name == "a.lcmlog:shot10").metadata["aom_check"]["status"] == "unchecked"
 
 
@@ -196,6 +200,48 @@ def test_logs_of_the_same_file_name_are_told_apart_by_their_path(tmp_path, trace
         w.close()
     res = lcmlog.read_logs([tmp_path / "day1" / "run.lcmlog", tmp_path / "day2" / "run.lcmlog"])
     assert [d.name for d in res.datasets] == [f"{tmp_path}/day1/run.lcmlog:shot4", f"{tmp_path}/day2/run.lcmlog:shot4"]
+
+
+def test_commands_lost_at_both_ends_of_the_blocks_still_align(tmp_path, traces):
+    n = len(traces[0]["t_ms"])
+    w = LogWriter(tmp_path / "lossy.lcmlog", source_id=5)
+    w.shot(4, traces[0], lost_rows=(0, 1, 2, n - 2, n - 1))  # both calibration rows and both ends of the loop
+    w.close()
+    (d,) = lcmlog.read_logs(tmp_path / "lossy.lcmlog").datasets
+    assert d.metadata["aom_check"] == {"status": "agree", "rows": n, "commands": n - 5, "missing": 5,
+                                       "mismatched": 0, "max_power_diff_mw": 0.0, "max_step_interval_ms": 1.0,
+                                       "max_step_interval_row": 3, "detail": ""}
+
+
+def test_a_restarted_engine_reusing_a_shot_id_is_told_apart(tmp_path, traces):
+    w = LogWriter(tmp_path / "restart.lcmlog", source_id=1)
+    w.shot(4, traces[0])
+    w.source_id, w.seq = 2, 0  # a new engine process: another source id, its sequence from 0
+    w.idle(10)
+    w.shot(4, traces[1], power_of_row={40: 1.0})
+    w.close()
+    res = lcmlog.read_logs(tmp_path / "restart.lcmlog")
+    assert [d.metadata["source_id"] for d in res.datasets] == [1]
+    assert res.skipped == Counter({"aom_mismatch": 1})
+    assert "first at row 40" in res.errors["restart.lcmlog:shot4(2)"]
+
+
+def test_shots_that_stalled_are_skipped_with_the_stall_named(tmp_path, traces):
+    w = LogWriter(tmp_path / "stalls.lcmlog", source_id=5)
+    w.shot(1, traces[0], late_rows={51: 1400})  # 2.4 ms between two steps: within the limit, used
+    w.shot(2, traces[1], late_rows={51: 3000})  # 4 ms: the loop missed three periods
+    w.shot(3, traces[2], sample_age_max_us=5506.0)  # a step ran on a 5.5 ms old sample: the probe stalled
+    w.close()
+    res = lcmlog.read_logs(tmp_path / "stalls.lcmlog")
+    assert [d.name for d in res.datasets] == ["stalls.lcmlog:shot1"]
+    assert res.datasets[0].metadata["aom_check"]["max_step_interval_ms"] == pytest.approx(2.4)
+    assert res.skipped == Counter({"stalled": 2})
+    assert ("stalls.lcmlog: shot 2: skipped, stalled: the steps of rows 50 and 51 were 4.00 ms apart (limit 2.5 ms),"
+            " not a uniform 1 kHz record of what the site received") in res.messages
+    assert any("shot 3: skipped, stalled: the loop ran on a 5.51 ms old OA sample (limit 2.5 ms)" in m
+               for m in res.messages)
+    assert [d.name for d in lcmlog.read_logs(tmp_path / "stalls.lcmlog", stall_limit_ms=10.0).datasets] == [
+        "stalls.lcmlog:shot1", "stalls.lcmlog:shot2", "stalls.lcmlog:shot3"]
 
 
 def test_undecodable_events_are_counted_per_channel(two_logs):

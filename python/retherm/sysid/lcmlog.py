@@ -20,6 +20,14 @@ row. A shot whose commands disagree is not used (skipped as
 ``aom_mismatch``, with the first disagreeing row in the message); commands
 the logger did not record are only counted.
 
+A finished shot during which the probe, the transport or the loop stalled
+(:func:`stall`: a step on an OA sample, or two steps, more than
+:data:`STALL_LIMIT_MS` apart) is skipped as ``stalled``: its trace is not a
+uniform 1 kHz record of what the site received (the laser bridge may even have
+switched the laser off meanwhile). With the shipped limits (2 ms OA timeout,
+5 ms step gap) most such shots fault; relaxed ones (the process tests' 20 ms
+and 50 ms) let them finish.
+
 Shots that did not finish (``FAULT``, ``REJECTED``) are skipped and counted
 by reason (``fault:aborted``, ``rejected`` ...); events on the channels read
 here that do not decode are counted per channel, and damaged stretches of a
@@ -37,11 +45,13 @@ Examples
 
 from __future__ import annotations
 
+import math
 import os
 from collections import Counter
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import lcm
 import numpy as np
@@ -58,6 +68,7 @@ __all__ = [
     "LogDamage",
     "LogReadResult",
     "LoggedShot",
+    "STALL_LIMIT_MS",
     "dataset_from_trace",
     "read_logs",
     "read_shots",
@@ -72,6 +83,14 @@ _TERMINAL = (aom_command_t.STATE_DONE, aom_command_t.STATE_FAULT)
 # plenty to tell this shot's commands from a later shot's with the same id.
 _RESULT_SLACK_US = 1000
 _MAX_OFFSET_CANDIDATES = 64
+
+#: A finished shot is not used when its loop ran on an OA sample older than
+#: this, or two of its steps were further apart (ms): more than two control
+#: periods, beyond the publication jitter (up to 1.7 ms between steps, 1.6 ms of
+#: sample age in clean runs on this VM), so the record has slipped by at least
+#: one period and is not the uniform 1 kHz record of what the site received (a
+#: stall of the probe also trips the laser bridge's 5 ms watchdog).
+STALL_LIMIT_MS = 2.5
 
 
 def dataset_from_trace(trace: dict, name: str, path: str = "", metadata: dict | None = None) -> Dataset:
@@ -146,6 +165,12 @@ class AomCheck:
         Rows whose command has another power (as float32) or state.
     max_power_diff_mw : float
         Largest ``|command - trace|`` power over the compared rows.
+    max_step_interval_ms : float
+        Longest time between the commands of two consecutive rows (their
+        publication on the engine's clock; 1 ms when the loop kept time),
+        NaN when no two consecutive rows have commands.
+    max_step_interval_row : int
+        The row that began it (-1: none).
     detail : str
         What disagrees (the first row), or why nothing was compared.
     """
@@ -155,6 +180,8 @@ class AomCheck:
     commands: int = 0
     mismatched: int = 0
     max_power_diff_mw: float = 0.0
+    max_step_interval_ms: float = math.nan
+    max_step_interval_row: int = -1
     detail: str = ""
 
     @property
@@ -165,6 +192,8 @@ class AomCheck:
     def to_dict(self) -> dict:
         return {"status": self.status, "rows": self.rows, "commands": self.commands, "missing": self.missing,
                 "mismatched": self.mismatched, "max_power_diff_mw": float(self.max_power_diff_mw),
+                "max_step_interval_ms": None if math.isnan(self.max_step_interval_ms) else self.max_step_interval_ms,
+                "max_step_interval_row": self.max_step_interval_row,
                 "detail": self.detail}
 
 
@@ -204,7 +233,7 @@ class LogReadResult:
         shot id seen again in the same log gets ``(2)``, ``(3)`` ...).
     skipped : Counter
         Shots not used, by reason: ``fault:<fault name>``, ``rejected``,
-        ``aom_mismatch``, ``bad_trace``, ``duplicate``.
+        ``aom_mismatch``, ``stalled``, ``bad_trace``, ``duplicate``.
     undecodable : Counter
         Events on the channels read here that did not decode, by channel.
     damage : list of LogDamage
@@ -302,6 +331,16 @@ def _events(path: str, damage: list[LogDamage], progress=None) -> Iterator[lcm.E
         log.close()
 
 
+class _Segment(NamedTuple):
+    """One engine's AOM commands of one run of a shot id, in sequence order."""
+
+    source_id: int
+    seq: np.ndarray
+    state: np.ndarray
+    power: np.ndarray
+    utime: np.ndarray
+
+
 class _AomIndex:
     """The AOM commands of a log that carry a shot id, by shot id and engine."""
 
@@ -321,39 +360,44 @@ class _AomIndex:
             return
         rows.append((m.seq, m.state, m.power_mw, m.utime))
 
-    def segments(self, shot_id: int) -> list[tuple[int, np.ndarray]]:
-        """(source_id, rows sorted by seq) of every run of the shot id: a run
-        starts where an engine goes (back) to calibrating."""
+    def segments(self, shot_id: int) -> list[_Segment]:
+        """Every run of the shot id per engine, in sequence order: a run starts
+        where an engine goes (back) to calibrating."""
         out = []
         for source, rows in self._by_shot.get(shot_id, {}).items():
-            a = np.array(sorted(rows), dtype=float).reshape(-1, 4)
-            starts = [0] + [i for i in range(1, len(a)) if a[i, 1] == _CALIBRATING and a[i - 1, 1] != _CALIBRATING]
-            for s, e in zip(starts, [*starts[1:], len(a)]):
-                out.append((source, a[s:e]))
+            rows = sorted(rows)
+            starts = [0] + [i for i in range(1, len(rows))
+                            if rows[i][1] == _CALIBRATING and rows[i - 1][1] != _CALIBRATING]
+            for s, e in zip(starts, [*starts[1:], len(rows)]):
+                seq, state, power, utime = zip(*rows[s:e])
+                out.append(_Segment(source, np.array(seq, dtype=np.int64), np.array(state, dtype=int),
+                                    np.array(power, dtype=float), np.array(utime, dtype=np.int64)))
         return out
 
     def match(self, m: shot_result_t) -> tuple[int, AomCheck]:
-        """The engine and the check of a result's trace against its commands."""
+        """The engine and the check of a result's trace against its commands:
+        the latest unused run of the shot id whose active commands end before
+        the result."""
         n = int(m.n)
         best = None
-        for source, seg in self.segments(m.shot_id):
-            key = (m.shot_id, source, int(seg[0, 0]))
-            active = np.isin(seg[:, 1], _ACTIVE)
+        for seg in self.segments(m.shot_id):
+            key = (m.shot_id, seg.source_id, int(seg.seq[0]))
+            active = np.isin(seg.state, _ACTIVE)
             if key in self._used or not active.any():
                 continue
-            end = seg[active, 3].max()
+            end = int(seg.utime[active].max())
             if end <= m.utime + _RESULT_SLACK_US and (best is None or end > best[0]):
-                best = (end, source, seg, key)
+                best = (end, seg, key)
         if best is None:
             return 0, AomCheck("unchecked", n, detail=f"no AOM command of shot {m.shot_id} before its result")
-        _, source, seg, key = best
+        _, seg, key = best
         self._used.add(key)
-        return source, _compare(m, seg)
+        return seg.source_id, _compare(m, seg)
 
 
-def _compare(m: shot_result_t, seg: np.ndarray) -> AomCheck:
-    """Align a shot's AOM commands (rows seq, state, power, utime) with its
-    trace by sequence number and compare power and state row by row."""
+def _compare(m: shot_result_t, seg: _Segment) -> AomCheck:
+    """Align a shot's AOM commands with its trace by sequence number and
+    compare power (as float32) and state row by row."""
     n = int(m.n)
     states = np.asarray(m.state, dtype=int)
     power = np.asarray(m.power_mw, dtype=np.float32)
@@ -362,7 +406,7 @@ def _compare(m: shot_result_t, seg: np.ndarray) -> AomCheck:
     # which bounds the offset d = seq - row.
     lo, hi = -np.inf, np.inf
     for st in _ACTIVE:
-        seqs = seg[seg[:, 1] == st, 0]
+        seqs = seg.seq[seg.state == st]
         if seqs.size == 0:
             continue
         rows = np.flatnonzero(states == st)
@@ -370,40 +414,42 @@ def _compare(m: shot_result_t, seg: np.ndarray) -> AomCheck:
             return AomCheck("disagree", n, detail=(
                 f"{seqs.size} AOM commands in state {STATE_NAMES.get(st, st)}, which the trace has"
                 f" {'in no row' if rows.size == 0 else 'in more than one block of rows'}"))
-        lo = max(lo, seqs.max() - rows[-1])
-        hi = min(hi, seqs.min() - rows[0])
+        lo = max(lo, int(seqs.max()) - int(rows[-1]))
+        hi = min(hi, int(seqs.min()) - int(rows[0]))
     if lo > hi:
         return AomCheck("disagree", n, detail=(
-            f"the states of the shot's {len(seg)} AOM commands do not fit the trace's rows"
+            f"the states of the shot's {seg.seq.size} AOM commands do not fit the trace's rows"
             f" (calibrating {int(np.sum(states == _CALIBRATING))}, controlling {int(np.sum(states == _CONTROLLING))})"))
-    cmd_seq = seg[:, 0]
     best = None
+    # Several offsets fit only when commands at both ends of a block were lost:
+    # the one under which the most commands agree is taken.
     for d in range(int(lo), int(min(hi, lo + _MAX_OFFSET_CANDIDATES - 1)) + 1):
-        want = d + np.arange(n)
-        at = np.searchsorted(cmd_seq, want)
-        at_c = np.minimum(at, len(cmd_seq) - 1)
-        present = cmd_seq[at_c] == want
-        rows = np.flatnonzero(present)
-        cmd = seg[at_c[rows]]
-        cmd_power = cmd[:, 2].astype(np.float32)
-        bad = (cmd_power != power[rows]) | (cmd[:, 1].astype(int) != states[rows])
+        want = d + np.arange(n, dtype=np.int64)
+        at = np.minimum(np.searchsorted(seg.seq, want), seg.seq.size - 1)
+        rows = np.flatnonzero(seg.seq[at] == want)
+        idx = at[rows]
+        cmd_power = seg.power[idx].astype(np.float32)
+        bad = (cmd_power != power[rows]) | (seg.state[idx] != states[rows])
         score = (int(bad.sum()), -rows.size)
         if best is None or score < best[0]:
-            best = (score, rows, cmd, cmd_power, bad)
-    (_, rows, cmd, cmd_power, bad) = best
+            best = (score, rows, idx, cmd_power, bad)
+    _, rows, idx, cmd_power, bad = best
     diff = np.abs(cmd_power.astype(float) - power[rows].astype(float))
-    max_diff = float(diff.max()) if diff.size else 0.0
+    timing = {"max_power_diff_mw": float(diff.max()) if diff.size else 0.0}
+    pairs = np.flatnonzero(np.diff(rows) == 1)  # consecutive rows that both have their command
+    if pairs.size:
+        step_us = seg.utime[idx[pairs + 1]] - seg.utime[idx[pairs]]
+        j = int(np.argmax(step_us))
+        timing.update(max_step_interval_ms=float(step_us[j]) * 1e-3, max_step_interval_row=int(rows[pairs[j]]))
     if not bad.any():
-        return AomCheck("agree", n, commands=rows.size, max_power_diff_mw=max_diff)
+        return AomCheck("agree", n, commands=int(rows.size), **timing)
     i = int(np.flatnonzero(bad)[0])
-    r = int(rows[i])
-    t_ms = float(m.t_ms[r])
+    r, c = int(rows[i]), int(idx[i])
     detail = (f"{int(bad.sum())} of {rows.size} AOM commands disagree with the trace; first at"
-              f" row {r} (t = {t_ms:g} ms): trace {float(power[r]):.9g} mW"
-              f" {STATE_NAMES.get(int(states[r]), states[r])}, AOM command {float(cmd[i, 2]):.9g} mW"
-              f" {STATE_NAMES.get(int(cmd[i, 1]), int(cmd[i, 1]))} (seq {int(cmd[i, 0])})")
-    return AomCheck("disagree", n, commands=rows.size, mismatched=int(bad.sum()), max_power_diff_mw=max_diff,
-                    detail=detail)
+              f" row {r} (t = {float(m.t_ms[r]):g} ms): trace {float(power[r]):.9g} mW"
+              f" {STATE_NAMES.get(int(states[r]), states[r])}, AOM command {seg.power[c]:.9g} mW"
+              f" {STATE_NAMES.get(int(seg.state[c]), int(seg.state[c]))} (seq {int(seg.seq[c])})")
+    return AomCheck("disagree", n, commands=int(rows.size), mismatched=int(bad.sum()), detail=detail, **timing)
 
 
 def _read_one(path: str, undecodable: Counter, damage: list[LogDamage], progress=None) -> list[LoggedShot]:
@@ -480,7 +526,22 @@ def read_shots(paths, progress: bool = False) -> list[LoggedShot]:
     return _read_all(_paths(paths), progress)[0]
 
 
-def read_logs(paths, progress: bool = False) -> LogReadResult:
+def stall(shot: LoggedShot, limit_ms: float = STALL_LIMIT_MS) -> str:
+    """Why a shot's record is not a uniform 1 kHz record (a stall of the
+    probe, the transport or the loop), or "" if it is: from the shot's own
+    loop timing (the oldest OA sample a step ran on) and from its AOM
+    commands in the log (the longest time between two steps)."""
+    age_ms = float(shot.timing.get("sample_age_max_us", 0.0)) * 1e-3
+    if age_ms > limit_ms:
+        return f"the loop ran on a {age_ms:.2f} ms old OA sample"
+    a = shot.aom
+    if a is not None and a.max_step_interval_ms > limit_ms:
+        r = a.max_step_interval_row
+        return f"the steps of rows {r} and {r + 1} were {a.max_step_interval_ms:.2f} ms apart"
+    return ""
+
+
+def read_logs(paths, progress: bool = False, stall_limit_ms: float = STALL_LIMIT_MS) -> LogReadResult:
     """The data sets of every finished shot in the logs (see the module docstring).
 
     Parameters
@@ -488,7 +549,10 @@ def read_logs(paths, progress: bool = False) -> LogReadResult:
     paths : path or iterable of paths
         ``lcm-logger`` files.
     progress : bool
-        A progress bar over the files.
+        A progress bar over the bytes of the files.
+    stall_limit_ms : float
+        A finished shot that stalled beyond this (:func:`stall`,
+        :data:`STALL_LIMIT_MS`) is skipped as ``stalled``.
 
     Returns
     -------
@@ -533,6 +597,12 @@ def read_logs(paths, progress: bool = False) -> LogReadResult:
             msg = f"{label}: skipped, its trace and its AOM commands disagree: {s.aom.detail}"
             res.messages.append(msg)
             res.errors[name] = msg
+            continue
+        why = stall(s, stall_limit_ms)
+        if why:
+            res.skipped["stalled"] += 1
+            res.messages.append(f"{label}: skipped, stalled: {why} (limit {stall_limit_ms:g} ms), not a uniform"
+                                " 1 kHz record of what the site received")
             continue
         if s.aom is None or s.aom.status == "unchecked":
             res.messages.append(f"{label}: not cross-checked: {s.aom.detail if s.aom else 'no AOM commands'}")
