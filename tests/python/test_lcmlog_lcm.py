@@ -163,8 +163,11 @@ def test_identify_cli_recovers_the_plants_site_from_the_log(recording, tmp_path)
     assert f"identify: {n} shots in 1 log(s): {len(names)} became data sets, {n - len(names)} skipped" in r.stdout
     doc = json.loads(out.read_text())
     assert [d["name"] for d in doc["datasets"]] == names
-    assert doc["failed"] == {}
+    assert doc["failed"] == {} and all("bj" in d["models"] for d in doc["datasets"])
+    by_name = done_by_name(recording)
     for d in doc["datasets"]:
+        if any(by_name[d["name"]] is x for x in recording.stalled):
+            continue  # a shot the client saw slip by a period, which the reader may still take: no claim on it
         bj = d["models"]["bj"]
         # One 200 ms closed-loop shot of the paper's PID with 0.3 degC probe noise. The same engine code in
         # lock-step simulation (SimulateShot, the noisy calibration included), 1000 shots of this site at these
