@@ -16,10 +16,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import random_lcm_url, shot_despite_host_stalls, write_test_config
+from retherm.aom_command_t import aom_command_t
 from retherm.processes import ProcessGroup
 from retherm.sysid import lcmlog
 from retherm.trace_io import read_trace_csv
-from retherm.transport import AOM_COMMAND, SHOT_RESULT, STATE_NAMES, EngineClient, ShotOutcome
+from retherm.transport import AOM_COMMAND, SHOT_RESULT, STATE_NAMES, EngineClient, ShotOutcome, decode_exactly
 
 pytestmark = pytest.mark.lcm
 
@@ -37,18 +38,39 @@ class Recording:
     source_id: int  # the engine's
 
 
-def shot_until_clean(client, aim_c, shot_id, outcomes, stalled, attempts=3):
+class StepTimes:
+    """The publication times of the engine's AOM commands as the client hears
+    them, per shot id: the client's own copy of what the log reader checks."""
+
+    def __init__(self, client):
+        self.by_shot: dict[int, list[tuple[int, int, int]]] = {}
+        client.lc.subscribe(AOM_COMMAND, self._on_aom)
+
+    def _on_aom(self, _channel, data):
+        m = decode_exactly(aom_command_t, data)
+        if m is not None and m.shot_id:
+            self.by_shot.setdefault(m.shot_id, []).append((m.seq, m.utime, m.state))
+
+    def max_step_ms(self, shot_id) -> float:
+        """The longest time between two consecutive steps of the shot (its ending step included)."""
+        rows = sorted(self.by_shot.get(shot_id, []))
+        gaps = [(u2 - u1) * 1e-3 for (s1, u1, st1), (s2, u2, _) in zip(rows, rows[1:])
+                if s2 == s1 + 1 and st1 in (aom_command_t.STATE_CALIBRATING, aom_command_t.STATE_CONTROLLING)]
+        return max(gaps, default=0.0)
+
+
+def shot_until_clean(client, steps: StepTimes, aim_c, shot_id, outcomes, stalled, attempts=3):
     """A 200 ms shot, repeated while a host stall faulted it or, with the tests'
     relaxed limits, let it finish on a record that slipped (the log reader
-    skips those as stalled): a step on an OA sample older than the reader's
-    limit, or a control period the engine missed (its overrun count grew)."""
+    skips those as stalled): a step on an OA sample, or two steps, further
+    apart than the reader's limit."""
     for _ in range(attempts):
-        before = client.status.overruns
+        steps.by_shot.pop(shot_id, None)
         out = shot_despite_host_stalls(client, aim_c, 200.0, shot_id=shot_id, outcomes=outcomes)
-        client.spin(0.05)  # a status from after the shot
+        client.spin(0.02)  # the last commands
         time.sleep(COOL_S)
-        slipped = (out.timing["sample_age_max_us"] > lcmlog.STALL_LIMIT_MS * 1e3
-                   or client.status.overruns > before)
+        limit_ms = lcmlog.STALL_LIMIT_MS
+        slipped = out.timing["sample_age_max_us"] * 1e-3 > limit_ms or steps.max_step_ms(shot_id) > limit_ms
         if out.outcome != "DONE" or not slipped:
             return
         stalled.append(out)
@@ -67,10 +89,11 @@ def recording(tmp_path_factory, build_dir) -> Recording:
         group.start_engine(config, url, extra=["--status-hz", "50"])
         group.start_plant(TAU_MS, KAPPA, url, noise_c=NOISE_C, seed=3)
         client = EngineClient(url)
+        steps = StepTimes(client)
         client.wait_for_status(5.0)
         time.sleep(0.1)
         for i, aim in enumerate((35.0, 40.0, 45.0)):
-            shot_until_clean(client, aim, 100 + i, outcomes, stalled)
+            shot_until_clean(client, steps, aim, 100 + i, outcomes, stalled)
         client.request_shot(40.0, duration_ms=500.0, shot_id=200)
         client.spin(0.05)  # under way
         client.abort()
@@ -88,7 +111,7 @@ def recording(tmp_path_factory, build_dir) -> Recording:
         codes = group.close()
     assert codes == {"plant": 0, "engine": 0, "lcm-logger": 0}, [p.read_text() for p in d.glob("*.log")]
     clean = [o for o in outcomes if o.outcome == "DONE" and not any(o is x for x in stalled)]
-    assert len(clean) == 3, [(o.shot_id, o.outcome, o.reason, o.timing) for o in outcomes]
+    assert len(clean) == 3, [(o.shot_id, o.outcome, o.reason, o.timing["sample_age_max_us"]) for o in outcomes]
     return Recording(log, outcomes, stalled, source_id)
 
 

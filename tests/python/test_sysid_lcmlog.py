@@ -228,17 +228,17 @@ def test_a_restarted_engine_reusing_a_shot_id_is_told_apart(tmp_path, traces):
 
 def test_shots_that_stalled_are_skipped_with_the_stall_named(tmp_path, traces):
     w = LogWriter(tmp_path / "stalls.lcmlog", source_id=5)
-    w.shot(1, traces[0], late_rows={51: 1400})  # 2.4 ms between two steps: within the limit, used
+    w.shot(1, traces[0], late_rows={51: 1900})  # 2.9 ms between two steps: within the limit, used
     w.shot(2, traces[1], late_rows={51: 3000})  # 4 ms: the loop missed three periods
     w.shot(3, traces[2], sample_age_max_us=5506.0)  # a step ran on a 5.5 ms old sample: the probe stalled
     w.close()
     res = lcmlog.read_logs(tmp_path / "stalls.lcmlog")
     assert [d.name for d in res.datasets] == ["stalls.lcmlog:shot1"]
-    assert res.datasets[0].metadata["aom_check"]["max_step_interval_ms"] == pytest.approx(2.4)
+    assert res.datasets[0].metadata["aom_check"]["max_step_interval_ms"] == pytest.approx(2.9)
     assert res.skipped == Counter({"stalled": 2})
-    assert ("stalls.lcmlog: shot 2: skipped, stalled: the steps of rows 50 and 51 were 4.00 ms apart (limit 2.5 ms),"
+    assert ("stalls.lcmlog: shot 2: skipped, stalled: the steps of rows 50 and 51 were 4.00 ms apart (limit 3 ms),"
             " not a uniform 1 kHz record of what the site received") in res.messages
-    assert any("shot 3: skipped, stalled: the loop ran on a 5.51 ms old OA sample (limit 2.5 ms)" in m
+    assert any("shot 3: skipped, stalled: the loop ran on a 5.51 ms old OA sample (limit 3 ms)" in m
                for m in res.messages)
     assert [d.name for d in lcmlog.read_logs(tmp_path / "stalls.lcmlog", stall_limit_ms=10.0).datasets] == [
         "stalls.lcmlog:shot1", "stalls.lcmlog:shot2", "stalls.lcmlog:shot3"]

@@ -85,12 +85,14 @@ _RESULT_SLACK_US = 1000
 _MAX_OFFSET_CANDIDATES = 64
 
 #: A finished shot is not used when its loop ran on an OA sample older than
-#: this, or two of its steps were further apart (ms): more than two control
-#: periods, beyond the publication jitter (up to 1.7 ms between steps, 1.6 ms of
-#: sample age in clean runs on this VM), so the record has slipped by at least
-#: one period and is not the uniform 1 kHz record of what the site received (a
-#: stall of the probe also trips the laser bridge's 5 ms watchdog).
-STALL_LIMIT_MS = 2.5
+#: this, or two of its steps were further apart (ms): three control periods,
+#: beyond the jitter of this VM's clean runs (up to 2.2 ms between steps and
+#: 2.0 ms of sample age over the clean shots of eleven process-test
+#: recordings), short of the stalls seen there (5.5 and 7.8 ms old samples; in
+#: the first the laser bridge's 5 ms watchdog switched the laser off and BJ's
+#: tau was 11 % off). Such a record has slipped and is not the uniform 1 kHz
+#: record of what the site received.
+STALL_LIMIT_MS = 3.0
 
 
 def dataset_from_trace(trace: dict, name: str, path: str = "", metadata: dict | None = None) -> Dataset:
