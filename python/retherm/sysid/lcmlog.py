@@ -72,6 +72,7 @@ __all__ = [
     "dataset_from_trace",
     "read_logs",
     "read_shots",
+    "stall",
 ]
 
 _CALIBRATING = aom_command_t.STATE_CALIBRATING
