@@ -225,9 +225,12 @@ def test_replayed_log_into_the_monitor_gives_the_shots_and_their_traces(recordin
     text = first + rest
     for o in recording.outcomes:
         line = f"shot {o.shot_id} {o.outcome}"
-        if o.outcome != "REJECTED":
-            line += (f": t_rise {o.t_rise_ms:.2f} ms, M {o.overshoot_pct:.2f} %, T_ratio {o.t_ratio_pct:.2f} %,"
-                     f" peak power {o.peak_power_mw:.2f} mW, pid")
+        if o.outcome != "REJECTED":  # an aborted shot may not have reached the aim: no t_rise, no T_ratio
+            def f(v, unit):
+                return f"{v:.2f} {unit}" if np.isfinite(v) else "n/a"
+
+            line += (f": t_rise {f(o.t_rise_ms, 'ms')}, M {f(o.overshoot_pct, '%')}, T_ratio {f(o.t_ratio_pct, '%')},"
+                     f" peak power {f(o.peak_power_mw, 'mW')}, pid")
         assert line in text, text
     assert "engine " in text and "CONTROLLING (shot 100)" in text
     assert f"monitor: {n} shot results" in text  # it stops there, before the corrupt events at the end of the log

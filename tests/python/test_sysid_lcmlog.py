@@ -3,8 +3,11 @@ with lcm.EventLog from constructed messages: no processes."""
 
 from __future__ import annotations
 
+import importlib.util
+import json
 import math
 from collections import Counter
+from pathlib import Path
 
 import lcm
 import numpy as np
@@ -335,9 +338,6 @@ def test_trace_conversion_errors_name_the_data_set():
 
 
 def _identify_tool():
-    import importlib.util
-    from pathlib import Path
-
     spec = importlib.util.spec_from_file_location("identify", Path(__file__).resolve().parents[2] / "tools/identify.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
@@ -345,8 +345,6 @@ def _identify_tool():
 
 
 def test_identify_cli_on_logs(two_logs, tmp_path, capsys):
-    import json
-
     ident = _identify_tool()
     out = tmp_path / "models.json"
     # exit 1: shot 8's trace and AOM commands disagree, a failure; the fault and the rejection are not
