@@ -19,7 +19,10 @@ site's truth and the median signed error (bias), in percent.
 The log reader takes the rise over the loop's first reading of the start
 temperature (a shot result does not carry the calibration temperature);
 ``--start calibration`` takes it over the exact calibration temperature
-instead (known here), to show what that convention costs.
+instead (known here), to show what that convention costs, and
+``--noise-free-calibration`` leaves the probe noise out of the OA
+calibration (noisy from loop start on), to show what the calibrated scale
+costs.
 
 Usage::
 
@@ -67,14 +70,16 @@ def sites(n: int, seed: int) -> list[tuple[float, float, float]]:
     return [(float(t), float(k), AIMS_C[i % len(AIMS_C)]) for i, (t, k) in enumerate(zip(tau, kappa))]
 
 
-def simulate(cfg, site, noise_c: float, seed: int, duration_ms: float):
+def simulate(cfg, site, noise_c: float, seed: int, duration_ms: float, noise_free_calibration: bool = False):
     tau_ms, kappa, aim_c = site
     probe = rt.OaProbeParams()
     probe.grueneisen = cfg.calibration.grueneisen
     probe.noise_c = noise_c
     probe.seed = seed
+    options = rt.ShotSimulationOptions()
+    options.calibration_noise_free = noise_free_calibration
     r = rt.SimulateShot(cfg, rt.ThermalSiteParams(tau_ms, kappa, ROOM_C), probe,
-                        rt.ShotRequest(seed, aim_c, duration_ms, 0.0, ROOM_C))
+                        rt.ShotRequest(seed, aim_c, duration_ms, 0.0, ROOM_C), options)
     return r.record
 
 
@@ -95,11 +100,11 @@ def over_calibration_temperature(d, trace) -> None:
 
 
 def run_case(name: str, cfg, noise_c: float, site_list, seed: int, duration_ms: float, progress: bool,
-             start: str = "first-sample") -> dict:
+             start: str = "first-sample", noise_free_calibration: bool = False) -> dict:
     datasets, skipped = [], Counter()
     label = f"{LABELS[name]}, noise {noise_c:g} degC"
     for i, site in enumerate(tqdm(site_list, desc=f"simulate ({label})", unit="shot", disable=not progress)):
-        rec = simulate(cfg, site, noise_c, seed * 100003 + i + 1, duration_ms)
+        rec = simulate(cfg, site, noise_c, seed * 100003 + i + 1, duration_ms, noise_free_calibration)
         if rec.fault != rt.Fault.kNone:  # as the log reader: only finished shots become data sets
             skipped[f"fault:{FAULT_NAMES.get(int(rec.fault), str(rec.fault))}"] += 1
             continue
@@ -160,6 +165,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--start", choices=("first-sample", "calibration"), default="first-sample",
                     help="the rise over the start temperature as the log reader reads it (default), or over the"
                          " exact calibration temperature")
+    ap.add_argument("--noise-free-calibration", action="store_true",
+                    help="no probe noise during the OA calibration (noisy from loop start on)")
     ap.add_argument("--json", type=Path, default=None, help="write the figures as JSON")
     ap.add_argument("--no-progress", action="store_true", help="no progress bars")
     args = ap.parse_args(argv)
@@ -174,12 +181,13 @@ def main(argv: list[str] | None = None) -> int:
         cfg = rt.LoadEngineConfigFile(str(CONTROLLERS[name]))
         for noise in args.noise_c:
             cases.append(run_case(name, cfg, noise, site_list, args.seed, args.duration_ms, not args.no_progress,
-                                  args.start))
+                                  args.start, args.noise_free_calibration))
     command = "python benchmarks/bench_closed_loop_id.py " + " ".join(argv if argv is not None else sys.argv[1:])
     print(f"\n{command.strip()}")
     print(f"{args.sites} sites (tau {paper.TAU_BAND_MS[0]}-{paper.TAU_BAND_MS[1]} ms log-uniform, kappa on Eq. 4"
           f" +- {paper.CORRELATION['band_c_per_mw']}), one {args.duration_ms:g} ms shot each, aims {AIMS_C} degC;"
           f" rise over the {'calibration temperature' if args.start == 'calibration' else 'first reading'};"
+          f" calibration {'noise-free' if args.noise_free_calibration else 'noisy'};"
           f" |relative error| % against the truth: median, 90th percentile, median signed (bias)\n")
     print(table(cases))
     for c in cases:
@@ -191,7 +199,9 @@ def main(argv: list[str] | None = None) -> int:
     print()
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"command": command.strip(), "start": args.start, "cases": cases}, indent=1))
+        args.json.write_text(json.dumps({"command": command.strip(), "start": args.start,
+                                               "noise_free_calibration": args.noise_free_calibration,
+                                               "cases": cases}, indent=1))
         print(f"wrote {args.json}")
     return 0
 
