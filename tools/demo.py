@@ -268,6 +268,15 @@ def main(argv=None) -> int:
                                      str(args.seed), "--lcm-url", args.lcm_url, "--out", str(report_dir),
                                      "--config", str(paper_path), "--config", str(hinf_path), "--config",
                                      str(mb_path)])
+        if (report_dir / "shots.csv").exists():
+            from retherm.campaign.log_identification import format_summary, identify_campaign_logs
+
+            print("\nidentification from the campaign's own logs (lcm-logger -> every finished shot a data set,"
+                  " closed loop) against the sites it treated; |relative error| and median signed error:")
+            ident = identify_campaign_logs(report_dir, ("arx", "oe", "armax", "bj"))
+            for label, text in ident.read_summary.items():
+                print(f"  {label}: {text}")
+            print("\n".join("  " + line for line in format_summary(ident).splitlines()))
 
     for n in notes:
         print(f"note: {n}")

@@ -41,9 +41,10 @@ def config(tmp_path):
     return write_test_config(tmp_path / "config_test.toml")
 
 
-def write_test_config(path: Path) -> Path:
-    """Write the paper's config with a 20 ms OA timeout instead of 2 ms and a 50 ms
-    step-gap limit instead of 5 ms to `path`.
+def write_test_config(path: Path, source: str = "paper_pid.toml") -> Path:
+    """Write a shipped config (config/`source`, the paper's by default) with a
+    20 ms OA timeout instead of 2 ms and a 50 ms step-gap limit instead of 5 ms
+    to `path`.
 
     On this shared 2-core VM without a real-time kernel, host stalls of several
     ms happen (docs/performance.md measured up to 100 ms) and the shipped
@@ -52,7 +53,7 @@ def write_test_config(path: Path) -> Path:
     the shipped values in test_plant_dies_mid_shot_engine_faults_with_laser_off
     and in the C++ tests.
     """
-    text = (REPO / "config" / "paper_pid.toml").read_text()
+    text = (REPO / "config" / source).read_text()
     assert "oa_timeout_ms = 2.0" in text and "step_gap_max_ms = 5.0" in text
     path.write_text(text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0")
                     .replace("step_gap_max_ms = 5.0", "step_gap_max_ms = 50.0"))

@@ -7,11 +7,12 @@ import json
 import lcm
 import numpy as np
 import pytest
+from conftest import write_test_config
 from retherm.aom_command_t import aom_command_t
 from retherm.campaign import cli
+from retherm.campaign.log_identification import identify_campaign_logs
 from retherm.campaign.sim_runner import run_sim
 from retherm.campaign.store import load_campaign
-from retherm.processes import REPO
 from retherm.shot_result_t import shot_result_t
 from retherm.transport import AOM_COMMAND, SHOT_RESULT
 
@@ -19,12 +20,7 @@ pytestmark = pytest.mark.lcm
 
 
 def relaxed(tmp_path, name):
-    """A shipped config with the tests' 20 ms OA timeout and 50 ms step gap (host stalls; see conftest)."""
-    text = (REPO / "config" / name).read_text()
-    path = tmp_path / name
-    path.write_text(text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0")
-                    .replace("step_gap_max_ms = 5.0", "step_gap_max_ms = 50.0"))
-    return path
+    return write_test_config(tmp_path / name, name)
 
 
 def test_campaign_over_lcm_treats_every_aim_on_every_site_and_records_it(build_dir, lcm_url, tmp_path):
@@ -72,3 +68,15 @@ def test_campaign_over_lcm_treats_every_aim_on_every_site_and_records_it(build_d
     for pid, mb in zip(camp.of("paper_pid"), camp.of("model_based")):
         assert (pid.site, pid.aim_c) == (mb.site, mb.aim_c)
         assert mb.figures.t99_ms < pid.figures.t99_ms, (mb.site, mb.aim_c)
+
+    # identification from the campaign's own logs: every shot it kept is a data set of a known site; noise-free,
+    # BJ recovers the site up to the timing the 1 kHz model does not have (the command reaches the laser ~0.1 ms
+    # after the step, the probe's own clock): up to 5.5 % in tau seen on the model-based controller's 2-3 ms
+    # pulse at a fast site (tau 13 ms), ~1 % on the PID's shots
+    ident = identify_campaign_logs(out, ("bj",))
+    fitted = {f.shot_id for f in ident.fits}
+    assert fitted <= {s.shot_id for s in camp.shots}
+    # the reader leaves out a DONE shot a host stall slipped (sysid.lcmlog.stall), nothing else
+    assert len(fitted) == len(camp.shots) - sum(ident.skipped[c].get("stalled", 0) for c in ident.skipped)
+    for f in ident.fits:
+        assert abs(f.tau_rel_err) < 0.10 and abs(f.kappa_rel_err) < 0.05, f

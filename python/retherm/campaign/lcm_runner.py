@@ -109,7 +109,8 @@ def _shot(label, index, site, aim, start_c, seed, res, power_max_mw, attempts, s
     return CampaignShot(
         config=label, site_index=index, site=site, aim_c=aim, start_c=start_c, seed=seed, outcome=res.outcome,
         fault=res.fault, reason=res.reason, controller=res.controller, figures=fig, attempts=attempts,
-        stall_faults=stalls, trace={k: tr[k] for k in ("t_ms", "temperature_c", "power_mw", "state") if k in tr})
+        stall_faults=stalls, shot_id=res.shot_id,
+        trace={k: tr[k] for k in ("t_ms", "temperature_c", "power_mw", "state") if k in tr})
 
 
 def expected_duration_s(jobs, duration_ms: float) -> float:

@@ -36,6 +36,7 @@ class CampaignShot:
     figures: ShotFigures
     true_figures: ShotFigures | None = None
     attempts: int = 1
+    shot_id: int = 0  # the engine's shot id of the last attempt (over LCM; 0 in simulation)
     stall_faults: list[str] = field(default_factory=list)  # reasons of the attempts a host stall stopped
     trace: dict[str, np.ndarray] = field(default_factory=dict)
     true_temperature_c: np.ndarray | None = None  # per trace step, simulation only

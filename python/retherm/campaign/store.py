@@ -21,12 +21,12 @@ from retherm.campaign.shot import TRACE_KEYS, CampaignShot
 from retherm.campaign.sites import Site
 
 SHOT_COLUMNS = ("config", "site_index", "site", "tau_ms", "kappa_c_per_mw", "aim_c", "start_c", "seed", "attempts",
-                "outcome", "fault", "reason", "controller", "stall_reasons", *FIGURE_COLUMNS,
+                "outcome", "fault", "reason", "controller", "stall_reasons", "shot_id", *FIGURE_COLUMNS,
                 *(f"true_{c}" for c in FIGURE_COLUMNS))
 
 
 #: columns a campaign written before they existed may lack (read as empty)
-OPTIONAL_COLUMNS = ("stall_reasons",)
+OPTIONAL_COLUMNS = ("stall_reasons", "shot_id")
 
 
 class CampaignFormatError(ValueError):
@@ -59,7 +59,7 @@ def write_campaign(out: Path, campaign: Campaign) -> None:
             tf = s.true_figures.as_dict() if s.true_figures is not None else {}
             w.writerow([s.config, s.site_index, s.site.name, _num(s.site.tau_ms), _num(s.site.kappa_c_per_mw),
                         _num(s.aim_c), _num(s.start_c), s.seed, s.attempts, s.outcome, s.fault, s.reason, s.controller,
-                        " | ".join(s.stall_faults),
+                        " | ".join(s.stall_faults), s.shot_id,
                         *(_num(v) for v in s.figures.as_dict().values()),
                         *(_num(tf.get(c, math.nan)) for c in FIGURE_COLUMNS)])
     (out / "traces").mkdir(exist_ok=True)
@@ -115,7 +115,7 @@ def load_campaign(path: Path | str, traces: bool = True) -> Campaign:
                 start_c=float(r["start_c"]), seed=int(r["seed"]), outcome=r["outcome"], fault=r["fault"],
                 reason=r["reason"], controller=r["controller"], figures=fig,
                 true_figures=None if all(math.isnan(v) for v in tvals) else ShotFigures(*tvals),
-                attempts=int(r["attempts"]),
+                attempts=int(r["attempts"]), shot_id=int(r.get("shot_id") or 0),
                 stall_faults=[x for x in (r.get("stall_reasons") or "").split(" | ") if x]))
         except (ValueError, TypeError) as exc:
             raise CampaignFormatError(f"{path / 'shots.csv'}, line {line}: {exc}") from exc

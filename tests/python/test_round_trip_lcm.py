@@ -1,0 +1,71 @@
+"""The loop the paper describes, closed on the engine's own logs:
+campaign over LCM -> lcm-logger log -> identify.py --lcm-log -> synth.py -> config -> campaign."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+from conftest import write_test_config
+from retherm.campaign import cli
+from retherm.campaign.provenance import sha256_file
+from retherm.campaign.store import load_campaign
+from retherm.processes import REPO
+
+pytestmark = pytest.mark.lcm
+
+
+def run(tool, *argv):
+    r = subprocess.run([sys.executable, str(REPO / "tools" / tool), *map(str, argv)], capture_output=True, text=True,
+                       cwd=REPO)
+    return r
+
+
+def test_campaign_log_identify_synth_campaign(build_dir, lcm_url, tmp_path):
+    # the tests' 20 ms OA timeout and 50 ms step gap (host stalls; see conftest), as the base of everything
+    base = write_test_config(tmp_path / "base.toml")
+    first = tmp_path / "first"
+    assert cli.main(["--sites", "2", "--aims", "35,50", "--noise-c", "0.3", "--seed", "11", "--config", str(base),
+                     "--lcm-url", lcm_url, "--out", str(first), "--no-progress", "--no-report"]) == 0
+    truth = {s["name"]: s for s in json.loads((first / "campaign.json").read_text())["sites"]}
+
+    models = tmp_path / "models.json"
+    r = run("identify.py", "--lcm-log", first / "lcm" / "base.lcmlog", "--out", models, "--select", "bj",
+            "--no-progress")
+    assert r.returncode == 0, r.stdout + r.stderr
+    doc = json.loads(models.read_text())
+    sets = [s for s in doc["datasets"] if s.get("models")]
+    assert len(sets) >= 3  # 4 shots; a shot a host stall slipped may be skipped (sysid.lcmlog)
+    # each data set is a shot of a known site: BJ on the closed-loop shot recovers it (docs/sysid.md: median
+    # errors ~1 % at 0.5 degC; the OA scale calibrated from 9 noisy pulses spreads kappa by a few %)
+    camp = load_campaign(first, traces=False)
+    by_id = {}
+    for s in sets:
+        bj = s["models"]["bj"]
+        shot = s["metadata"]["shot_id"]
+        by_id[shot] = (bj["tau_ms"], bj["kappa"])
+    assert len(by_id) == len(sets)
+    taus = sorted(t["tau_ms"] for t in truth.values())
+    for tau, kappa in by_id.values():
+        site = min(truth.values(), key=lambda t: abs(t["tau_ms"] - tau))
+        assert tau == pytest.approx(site["tau_ms"], rel=0.08), (tau, kappa, taus)
+        assert kappa == pytest.approx(site["kappa_c_per_mw"], rel=0.10), (tau, kappa, site)
+    assert all(s.outcome == "DONE" for s in camp.shots)
+
+    ctrl = tmp_path / "controller.toml"
+    r = run("synth.py", "--models", models, "--base", base, "--out", ctrl, "--quiet", "--starts", "2")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert sha256_file(models) in ctrl.read_text()  # the config says which identification it was made from
+
+    second = tmp_path / "second"
+    assert cli.main(["--models", str(models), "--sites", "2", "--aims", "40", "--noise-c", "0.3", "--config",
+                     str(ctrl), "--lcm-url", lcm_url, "--out", str(second), "--no-progress", "--no-report"]) == 0
+    meta = json.loads((second / "campaign.json").read_text())
+    assert meta["configs"][0]["sha256"] == sha256_file(ctrl) and meta["models_sha256"] == sha256_file(models)
+    again = load_campaign(second, traces=False)
+    assert len(again.shots) == 2 and all(s.outcome == "DONE" for s in again.shots)
+    # the sites of the second campaign are the identified ones
+    identified = {round(t, 6) for t, _ in by_id.values()}
+    assert all(round(s.site.tau_ms, 6) in identified for s in again.shots)
