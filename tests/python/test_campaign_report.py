@@ -90,7 +90,7 @@ def test_sim_campaign_writes_both_reports_with_the_campaigns_own_figures(sim_dir
         assert camp.meta["git"] in page
     # the order of the sections
     heads = [md.index(h) for h in ("## 1. How to rerun", "## 2. Table 1", "## 3. The controllers", "## 4. Table 2",
-                                   "## 5. Figures", "## 6. Notes")]
+                                   "## 5. Figures", "## 6. Identification from", "## 7. Notes")]
     assert heads == sorted(heads)
     # no identification: Table 1 of the treated sites, said so
     assert "No identification was given" in md
@@ -295,4 +295,4 @@ def test_report_of_a_partial_campaign(tmp_path):
     shutil.rmtree(d)
     write_campaign(d, camp)
     md = report.write_report(d)[0].read_text()
-    assert md.startswith("# Treatment campaign") and "The campaign has no shots" in md and "## 6. Notes" in md
+    assert md.startswith("# Treatment campaign") and "The campaign has no shots" in md and "## 7. Notes" in md

@@ -11,7 +11,7 @@ structure and what a shot's excitation allows.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +48,9 @@ class LogIdentification:
     fits: list[LogFit]
     read_summary: dict[str, str]  # config -> what the log reader made of its log
     failed: int  # data sets a structure could not fit
-    skipped: dict[str, dict[str, int]] = None  # config -> shots the log reader left out, by reason
+    skipped: dict[str, dict[str, int]] = field(default_factory=dict)  # config -> shots left out, by reason
+    datasets: dict[str, list] = field(default_factory=dict)  # config -> its data sets (with keep > 0)
+    examples: list[tuple] = field(default_factory=list)  # (config, Dataset, model) of the first `keep` per config
 
     def summary(self) -> list[dict]:
         """Per config and structure: shots, median / p90 of |relative error| and median signed error, %."""
@@ -68,19 +70,26 @@ class LogIdentification:
         return rows
 
 
-def identify_campaign_logs(campaign_dir: Path | str, structures=("bj",), configs=None) -> LogIdentification:
-    """Fit every finished shot of the campaign's logs (``lcm/<config>.lcmlog``) and match it to its site."""
+def identify_campaign_logs(campaign_dir: Path | str, structures=("bj",), configs=None,
+                           keep: int = 0) -> LogIdentification:
+    """Fit every finished shot of the campaign's logs (``lcm/<config>.lcmlog``) and match it to its site.
+
+    keep: also return each config's data sets and its first `keep` (data set, model) pairs, for figures.
+    """
     campaign_dir = Path(campaign_dir)
     camp = load_campaign(campaign_dir, traces=False)
-    fits, read_summary, failed, skipped = [], {}, 0, {}
+    out = LogIdentification([], {}, 0)
     for label in configs or camp.configs():
         log = campaign_dir / "lcm" / f"{label}.lcmlog"
         if not log.exists():
             raise FileNotFoundError(f"{log}: no log of config {label} (was the campaign run with --sim?)")
         by_id = {s.shot_id: s for s in camp.of(label) if s.shot_id}
         res = read_logs([log])
-        read_summary[label] = res.summary()
-        skipped[label] = dict(res.skipped)
+        out.read_summary[label] = res.summary()
+        out.skipped[label] = dict(res.skipped)
+        if keep:
+            out.datasets[label] = list(res.datasets)
+        kept = 0
         for ds in res.datasets:
             shot = by_id.get(int(ds.metadata.get("shot_id", 0)))
             if shot is None:  # an attempt the campaign repeated (a host stall), or not of this campaign
@@ -89,12 +98,15 @@ def identify_campaign_logs(campaign_dir: Path | str, structures=("bj",), configs
                 try:
                     m = sid.fit(ds.delta_t_c, ds.power_mw, st, ts=ds.ts_s, name=ds.name)
                 except (sid.IdentificationError, ValueError, np.linalg.LinAlgError):
-                    failed += 1
+                    out.failed += 1
                     continue
-                fits.append(LogFit(label, shot.shot_id, shot.site.name, shot.aim_c, st, shot.site.tau_ms,
+                if kept < keep:
+                    out.examples.append((label, ds, m))
+                    kept += 1
+                out.fits.append(LogFit(label, shot.shot_id, shot.site.name, shot.aim_c, st, shot.site.tau_ms,
                                    shot.site.kappa_c_per_mw, float(m.tau_ms), float(m.kappa),
                                    bool(m.flags) or not math.isfinite(m.tau_ms)))
-    return LogIdentification(fits, read_summary, failed, skipped)
+    return out
 
 
 def format_summary(ident: LogIdentification) -> str:

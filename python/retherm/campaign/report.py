@@ -57,7 +57,8 @@ except ImportError:  # Python < 3.11
 __all__ = ["ReportInputError", "write_report", "build_report", "main"]
 
 #: the figures this module writes to <dir>/figures/ (a rebuild removes those it no longer makes)
-FIGURE_FILES = ("fig_sites.png", "fig_population.png", "fig_correlation.png", "fig_representative.png",
+FIGURE_FILES = ("fig_log_data.png", "fig_log_validation.png",
+                "fig_sites.png", "fig_population.png", "fig_correlation.png", "fig_representative.png",
                 "fig_power_limit.png", "fig_t99_bound.png", "fig_box.png")
 #: grids of the robustness figures computed for a PID config without [provenance]
 ROBUST_GRID = {"worst_case": (60, 9, 4), "robust_stability_n_tau": 400, "margins": (25, 5)}
@@ -1046,12 +1047,55 @@ def build_report(campaign_dir: Path | str, models: Path | None = None) -> tuple[
             add(p, cap)
     add(*_fig_t99(camp, figdir, colors))
     add(*_fig_box(camp, figdir, colors))
+    _log_identification(doc, camp, cdir, figdir, made, notes)
     for name in FIGURE_FILES:
         f = figdir / name
         if f.exists() and f not in made:
             f.unlink()
     _notes(doc, camp, st_by, limits, notes)
     return doc, camp
+
+
+def _log_identification(doc: Doc, camp: Campaign, cdir: Path, figdir: Path, made: list, notes: list[str]) -> None:
+    """Section 6: the campaign's own logs as identification data, against the sites it treated."""
+    from retherm.campaign.log_identification import identify_campaign_logs
+    from retherm.sysid.plots import plot_data, plot_validation
+
+    doc.h(2, "6. Identification from the campaign's own logs")
+    labels = [lab for lab in camp.configs() if (cdir / "lcm" / f"{lab}.lcmlog").exists()]
+    if camp.meta.get("mode") != "lcm" or not labels:
+        doc.p("A simulated campaign (or one without its lcm/ logs) has no engine logs to identify from;"
+              " `benchmarks/bench_closed_loop_id.py` measures the same on simulated shots.")
+        return
+    try:
+        ident = identify_campaign_logs(cdir, ("bj",), labels, keep=3)
+    except Exception as exc:  # noqa: BLE001 - a damaged log must not cost the rest of the report
+        doc.p(f"The logs could not be identified: {type(exc).__name__}: {exc}")
+        notes.append(f"Identification from the logs failed: {exc}")
+        return
+    doc.p("Every finished shot in `lcm/<config>.lcmlog` becomes a data set (`retherm.sysid.lcmlog`: the commanded"
+          " power and the measured rise from loop start, each trace cross-checked against its AOM commands);"
+          " a Box-Jenkins model (nb = 2, nk = 1, the paper's) of each is compared with the site the shot treated."
+          " These are closed-loop data (docs/sysid.md). Rerun: `python -m retherm.campaign.log_identification"
+          f" {cdir}` (all four structures).")
+    doc.ul([f"{lab}: {text}" for lab, text in ident.read_summary.items()])
+    rows = [[r["config"], r["structure"].upper(), r["shots"], r["flagged"], _num(r["tau_median_abs_pct"]),
+             _num(r["tau_p90_abs_pct"]), f"{r['tau_bias_pct']:+.2f}", _num(r["kappa_median_abs_pct"]),
+             _num(r["kappa_p90_abs_pct"]), f"{r['kappa_bias_pct']:+.2f}"] for r in ident.summary()]
+    doc.table(["config", "structure", "shots", "flagged", "tau |err| median %", "p90 %", "bias %",
+               "kappa |err| median %", "p90 %", "bias %"], rows,
+              "Identified tau and kappa of each shot against the true site (unflagged models; bias: median signed"
+              " error)")
+    first = next((lab for lab in labels if ident.datasets.get(lab)), None)
+    if first:
+        p = plot_data(ident.datasets[first], figdir / "fig_log_data.png")
+        made.append(p)
+        doc.fig(p, f"Like the paper's Fig. 3: the data sets of {first}'s shots from its log (power, rise)")
+    if ident.examples:
+        pairs = [(ds, m) for _lab, ds, m in ident.examples[:3]]
+        p = plot_validation(pairs, figdir / "fig_log_validation.png")
+        made.append(p)
+        doc.fig(p, "Like the paper's Fig. 4: measured rise and the BJ model's simulated output of the first shots")
 
 
 def _rerun(doc: Doc, camp: Campaign, files: list[ConfigFile], cdir: Path) -> None:
@@ -1088,7 +1132,7 @@ def _rerun(doc: Doc, camp: Campaign, files: list[ConfigFile], cdir: Path) -> Non
 
 def _notes(doc: Doc, camp: Campaign, st_by: dict, limits: dict, notes: list[str]) -> None:
     meta = camp.meta
-    doc.h(2, "6. Notes")
+    doc.h(2, "7. Notes")
     items = list(notes)
     n_fault = sum(1 for s in camp.shots if s.outcome != "DONE")
     items.append(f"{_plural(n_fault, 'shot')} did not end DONE (listed below with their reasons)." if n_fault else
