@@ -38,22 +38,23 @@ def executable(name: str) -> Path:
     return path
 
 
-def lcm_logger() -> str:
-    """The lcm-logger of the lcm 1.5.3 wheel (next to this interpreter)."""
-    here = Path(sys.executable).parent / "lcm-logger"
-    found = str(here) if here.exists() else shutil.which("lcm-logger")
+def _lcm_tool(name: str) -> str:
+    """A command-line tool of the lcm 1.5.3 wheel (next to this interpreter, else on PATH)."""
+    here = Path(sys.executable).parent / name
+    found = str(here) if here.exists() else shutil.which(name)
     if not found:
-        raise FileNotFoundError("lcm-logger not found (it ships with the lcm wheel: run `make setup`)")
+        raise FileNotFoundError(f"{name} not found (it ships with the lcm wheel: run `make setup`)")
     return found
+
+
+def lcm_logger() -> str:
+    """lcm-logger, which records every message of a URL to a file."""
+    return _lcm_tool("lcm-logger")
 
 
 def lcm_logplayer() -> str:
-    """The lcm-logplayer of the lcm wheel (next to lcm-logger), which replays a log."""
-    here = Path(sys.executable).parent / "lcm-logplayer"
-    found = str(here) if here.exists() else shutil.which("lcm-logplayer")
-    if not found:
-        raise FileNotFoundError("lcm-logplayer not found (it ships with the lcm wheel: run `make setup`)")
-    return found
+    """lcm-logplayer, which replays a log."""
+    return _lcm_tool("lcm-logplayer")
 
 
 @dataclass

@@ -80,3 +80,29 @@ def shot_despite_host_stalls(client, aim_c, duration_ms, attempts=3, outcomes=No
         client.reset()
         time.sleep(0.2)
     return out
+
+
+def shot_result_message(shot_id, outcome, trace=None, *, utime=0, aim_c=40.0, fault=0, reason="",
+                        controller_reason="", sample_age_max_us=0.0):
+    """A shot_result_t as the engine publishes it, with fixed metrics (t_rise 31.25 ms, M 7.5 %,
+    T_ratio 100.25 %, peak power 61.5 mW) and `trace` (dict of t_ms, temperature_c, reference_c,
+    power_mw, state; None: empty)."""
+    import math
+
+    from retherm.loop_timing_t import loop_timing_t
+    from retherm.shot_result_t import shot_result_t
+
+    m = shot_result_t()
+    m.utime, m.shot_id, m.outcome, m.aim_c = utime, shot_id, outcome, aim_c
+    m.t_rise_ms, m.overshoot_pct, m.t_ratio_pct = 31.25, 7.5, 100.25
+    m.peak_temperature_c, m.peak_power_mw, m.energy_mj = 43.0, 61.5, 5.0
+    m.fault, m.reason = fault, reason
+    m.controller_used, m.controller_reason = shot_result_t.CONTROLLER_PID, controller_reason
+    m.fallback_ms = m.estimated_tau_ms = m.estimated_kappa_c_per_mw = math.nan
+    m.timing = loop_timing_t()
+    m.timing.sample_age_max_us = sample_age_max_us
+    m.n = len(trace["t_ms"]) if trace else 0
+    for key in ("t_ms", "temperature_c", "reference_c", "power_mw"):
+        setattr(m, key, [float(v) for v in trace[key]] if m.n else [])
+    m.state = [int(v) for v in trace["state"]] if m.n else []
+    return m

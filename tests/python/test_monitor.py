@@ -12,6 +12,7 @@ from pathlib import Path
 
 import lcm
 import numpy as np
+from conftest import shot_result_message
 from retherm.aom_command_t import aom_command_t
 from retherm.engine_status_t import engine_status_t
 from retherm.loop_timing_t import loop_timing_t
@@ -31,21 +32,12 @@ def status(state, shot_id=0, fault=0, reason="", source_id=42):
 
 
 def result(shot_id, outcome, n=5, fault=0, reason=""):
-    m = shot_result_t()
-    m.shot_id, m.outcome, m.aim_c = shot_id, outcome, 40.0
-    m.t_rise_ms, m.overshoot_pct, m.t_ratio_pct = 31.25, 7.5, 100.25
-    m.peak_temperature_c, m.peak_power_mw, m.energy_mj = 43.0, 61.5, 5.0
-    m.fault, m.reason = fault, reason
-    m.controller_used, m.controller_reason = shot_result_t.CONTROLLER_PID, ""
-    m.fallback_ms = m.estimated_tau_ms = m.estimated_kappa_c_per_mw = math.nan
-    m.timing = loop_timing_t()
-    m.n = n
-    m.t_ms = [float(k - 2) for k in range(n)]
-    m.temperature_c = [math.nan, math.nan] + [20.0 + 0.5 * k for k in range(n - 2)]
-    m.reference_c = [math.nan, math.nan] + [20.0 + 0.25 * k for k in range(n - 2)]
-    m.power_mw = [0.0, 0.0] + [10.0 + k for k in range(n - 2)]
-    m.state = [aom_command_t.STATE_CALIBRATING] * 2 + [aom_command_t.STATE_CONTROLLING] * (n - 2)
-    return m
+    trace = {"t_ms": [float(k - 2) for k in range(n)],
+             "temperature_c": [math.nan, math.nan] + [20.0 + 0.5 * k for k in range(n - 2)],
+             "reference_c": [math.nan, math.nan] + [20.0 + 0.25 * k for k in range(n - 2)],
+             "power_mw": [0.0, 0.0] + [10.0 + k for k in range(n - 2)],
+             "state": [aom_command_t.STATE_CALIBRATING] * 2 + [aom_command_t.STATE_CONTROLLING] * (n - 2)}
+    return shot_result_message(shot_id, outcome, trace if n else None, fault=fault, reason=reason)
 
 
 def test_monitor_prints_changes_and_results_and_writes_traces(tmp_path):

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import math
 from collections import Counter
 from pathlib import Path
 
@@ -14,9 +13,9 @@ import numpy as np
 import pytest
 import retherm as rt
 import retherm.sysid as sid
+from conftest import shot_result_message
 from retherm.aom_command_t import aom_command_t
 from retherm.engine_status_t import engine_status_t
-from retherm.loop_timing_t import loop_timing_t
 from retherm.shot_result_t import shot_result_t
 from retherm.sysid import lcmlog
 from retherm.trace_io import write_trace_csv
@@ -40,21 +39,8 @@ def simulated_trace(tau_ms=20.0, kappa=0.553, aim_c=40.0, noise_c=0.3, seed=1, c
 
 def result_message(shot_id, trace, utime, outcome=shot_result_t.OUTCOME_DONE, fault=0, reason="", aim_c=40.0,
                    sample_age_max_us=900.0):
-    m = shot_result_t()
-    m.utime, m.shot_id, m.outcome, m.aim_c = utime, shot_id, outcome, aim_c
-    m.t_rise_ms, m.overshoot_pct, m.t_ratio_pct = 31.5, 7.25, 100.5
-    m.peak_temperature_c, m.peak_power_mw, m.energy_mj = 42.9, 61.0, 5.5
-    m.fault, m.reason = fault, reason
-    m.controller_used, m.controller_reason = shot_result_t.CONTROLLER_PID, "pid: configured"
-    m.fallback_ms = m.estimated_tau_ms = m.estimated_kappa_c_per_mw = math.nan
-    m.timing = loop_timing_t()
-    m.timing.sample_age_max_us = sample_age_max_us
-    n = len(trace["t_ms"]) if trace else 0
-    m.n = n
-    for key in ("t_ms", "temperature_c", "reference_c", "power_mw"):
-        setattr(m, key, [float(v) for v in trace[key]] if n else [])
-    m.state = [int(v) for v in trace["state"]] if n else []
-    return m
+    return shot_result_message(shot_id, outcome, trace, utime=utime, aim_c=aim_c, fault=fault, reason=reason,
+                               controller_reason="pid: configured", sample_age_max_us=sample_age_max_us)
 
 
 def aom_message(seq, shot_id, power, state, utime, source_id):
