@@ -78,8 +78,13 @@ def simulate(cfg, site, noise_c: float, seed: int, duration_ms: float, noise_fre
     probe.seed = seed
     options = rt.ShotSimulationOptions()
     options.calibration_noise_free = noise_free_calibration
-    r = rt.SimulateShot(cfg, rt.ThermalSiteParams(tau_ms, kappa, ROOM_C), probe,
-                        rt.ShotRequest(seed, aim_c, duration_ms, 0.0, ROOM_C), options)
+    r = rt.SimulateShot(
+        cfg,
+        rt.ThermalSiteParams(tau_ms, kappa, ROOM_C),
+        probe,
+        rt.ShotRequest(seed, aim_c, duration_ms, 0.0, ROOM_C),
+        options,
+    )
     return r.record
 
 
@@ -87,8 +92,12 @@ def stats(err: np.ndarray) -> dict:
     """Median and 90th percentile of |err| and the median signed error, in %."""
     if err.size == 0:
         return {"med": None, "p90": None, "bias": None, "max": None}
-    return {"med": float(np.median(np.abs(err)) * 100), "p90": float(np.quantile(np.abs(err), 0.9) * 100),
-            "bias": float(np.median(err) * 100), "max": float(np.max(np.abs(err)) * 100)}
+    return {
+        "med": float(np.median(np.abs(err)) * 100),
+        "p90": float(np.quantile(np.abs(err), 0.9) * 100),
+        "bias": float(np.median(err) * 100),
+        "max": float(np.max(np.abs(err)) * 100),
+    }
 
 
 def over_calibration_temperature(d, trace) -> None:
@@ -99,8 +108,17 @@ def over_calibration_temperature(d, trace) -> None:
     d.delta_t_c = temp[k0:] - ROOM_C
 
 
-def run_case(name: str, cfg, noise_c: float, site_list, seed: int, duration_ms: float, progress: bool,
-             start: str = "first-sample", noise_free_calibration: bool = False) -> dict:
+def run_case(
+    name: str,
+    cfg,
+    noise_c: float,
+    site_list,
+    seed: int,
+    duration_ms: float,
+    progress: bool,
+    start: str = "first-sample",
+    noise_free_calibration: bool = False,
+) -> dict:
     datasets, skipped = [], Counter()
     label = f"{LABELS[name]}, noise {noise_c:g} degC"
     for i, site in enumerate(tqdm(site_list, desc=f"simulate ({label})", unit="shot", disable=not progress)):
@@ -116,8 +134,15 @@ def run_case(name: str, cfg, noise_c: float, site_list, seed: int, duration_ms: 
     res = sid.identify_many(datasets, STRUCTURES, "bj", progress=progress)
     fit_s = time.perf_counter() - t0
     truth = {d.name: d.metadata for d in datasets}
-    out = {"controller": name, "noise_c": noise_c, "shots": len(site_list), "datasets": len(datasets),
-           "skipped": dict(skipped), "identify_s": fit_s, "structures": {}}
+    out = {
+        "controller": name,
+        "noise_c": noise_c,
+        "shots": len(site_list),
+        "datasets": len(datasets),
+        "skipped": dict(skipped),
+        "identify_s": fit_s,
+        "structures": {},
+    }
     for st in STRUCTURES:
         models = [(s.models[st], truth[s.name]) for s in res.sets if st in s.models]
         e_tau = np.array([m.tau_ms / t["tau_ms"] - 1 for m, t in models])
@@ -138,35 +163,66 @@ def table(cases: list[dict]) -> str:
     def f(v, signed=False):
         return "-" if v is None else (f"{v:+.2f}" if signed else f"{v:.2f}")
 
-    lines = ["| controller | noise degC | structure | sets | tau med | tau p90 | tau bias | kappa med | kappa p90 |"
-             " kappa bias | flagged |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| controller | noise degC | structure | sets | tau med | tau p90 | tau bias | kappa med | kappa p90 |"
+        " kappa bias | flagged |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for c in cases:
         for st, s in c["structures"].items():
             t, k = s["tau"], s["kappa"]
-            cells = [LABELS[c["controller"]], f"{c['noise_c']:g}", st.upper(), str(s["models"]),
-                     f(t["med"]), f(t["p90"]), f(t["bias"], True), f(k["med"]), f(k["p90"]), f(k["bias"], True),
-                     str(s["flagged"])]
+            cells = [
+                LABELS[c["controller"]],
+                f"{c['noise_c']:g}",
+                st.upper(),
+                str(s["models"]),
+                f(t["med"]),
+                f(t["p90"]),
+                f(t["bias"], True),
+                f(k["med"]),
+                f(k["p90"]),
+                f(k["bias"], True),
+                str(s["flagged"]),
+            ]
             lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog="\n\n".join(__doc__.split("\n\n")[1:]))
+    ap = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="\n\n".join(__doc__.split("\n\n")[1:]),
+    )
     ap.add_argument("--sites", type=int, default=200, help="sites (one shot each) per case (default 200)")
-    ap.add_argument("--noise-c", type=float, nargs="+", default=[0.5, 0.0],
-                    help="OA probe noise levels, degC (default 0.5 0: the second is the noise-free reference)")
-    ap.add_argument("--controllers", nargs="+", choices=list(CONTROLLERS), default=list(CONTROLLERS),
-                    help="pid (config/paper_pid.toml) and/or model_based (config/model_based.toml); default both")
+    ap.add_argument(
+        "--noise-c",
+        type=float,
+        nargs="+",
+        default=[0.5, 0.0],
+        help="OA probe noise levels, degC (default 0.5 0: the second is the noise-free reference)",
+    )
+    ap.add_argument(
+        "--controllers",
+        nargs="+",
+        choices=list(CONTROLLERS),
+        default=list(CONTROLLERS),
+        help="pid (config/paper_pid.toml) and/or model_based (config/model_based.toml); default both",
+    )
     ap.add_argument("--duration-ms", type=float, default=200.0, help="closed-loop time of a shot (default 200)")
     ap.add_argument("--seed", type=int, default=1, help="seed of the sites and of the probe noise (default 1)")
-    ap.add_argument("--start", choices=("first-sample", "calibration"), default="first-sample",
-                    help="the rise over the start temperature as the log reader reads it (default), or over the"
-                         " exact calibration temperature")
-    ap.add_argument("--noise-free-calibration", action="store_true",
-                    help="no probe noise during the OA calibration (noisy from loop start on)")
+    ap.add_argument(
+        "--start",
+        choices=("first-sample", "calibration"),
+        default="first-sample",
+        help="the rise over the start temperature as the log reader reads it (default), or over the"
+        " exact calibration temperature",
+    )
+    ap.add_argument(
+        "--noise-free-calibration",
+        action="store_true",
+        help="no probe noise during the OA calibration (noisy from loop start on)",
+    )
     ap.add_argument("--json", type=Path, default=None, help="write the figures as JSON")
     ap.add_argument("--no-progress", action="store_true", help="no progress bars")
     args = ap.parse_args(argv)
@@ -180,28 +236,52 @@ def main(argv: list[str] | None = None) -> int:
     for name in args.controllers:
         cfg = rt.LoadEngineConfigFile(str(CONTROLLERS[name]))
         for noise in args.noise_c:
-            cases.append(run_case(name, cfg, noise, site_list, args.seed, args.duration_ms, not args.no_progress,
-                                  args.start, args.noise_free_calibration))
+            cases.append(
+                run_case(
+                    name,
+                    cfg,
+                    noise,
+                    site_list,
+                    args.seed,
+                    args.duration_ms,
+                    not args.no_progress,
+                    args.start,
+                    args.noise_free_calibration,
+                )
+            )
     command = "python benchmarks/bench_closed_loop_id.py " + " ".join(argv if argv is not None else sys.argv[1:])
     print(f"\n{command.strip()}")
-    print(f"{args.sites} sites (tau {paper.TAU_BAND_MS[0]}-{paper.TAU_BAND_MS[1]} ms log-uniform, kappa on Eq. 4"
-          f" +- {paper.CORRELATION['band_c_per_mw']}), one {args.duration_ms:g} ms shot each, aims {AIMS_C} degC;"
-          f" rise over the {'calibration temperature' if args.start == 'calibration' else 'first reading'};"
-          f" calibration {'noise-free' if args.noise_free_calibration else 'noisy'};"
-          f" |relative error| % against the truth: median, 90th percentile, median signed (bias)\n")
+    print(
+        f"{args.sites} sites (tau {paper.TAU_BAND_MS[0]}-{paper.TAU_BAND_MS[1]} ms log-uniform, kappa on Eq. 4"
+        f" +- {paper.CORRELATION['band_c_per_mw']}), one {args.duration_ms:g} ms shot each, aims {AIMS_C} degC;"
+        f" rise over the {'calibration temperature' if args.start == 'calibration' else 'first reading'};"
+        f" calibration {'noise-free' if args.noise_free_calibration else 'noisy'};"
+        f" |relative error| % against the truth: median, 90th percentile, median signed (bias)\n"
+    )
     print(table(cases))
     for c in cases:
         skipped = ", ".join(f"{k} {v}" for k, v in sorted(c["skipped"].items())) or "none"
         worst = [(s["tau"]["max"], s["kappa"]["max"]) for s in c["structures"].values() if s["tau"]["max"] is not None]
-        print(f"\n{LABELS[c['controller']]}, noise {c['noise_c']:g} degC: {c['datasets']} of {c['shots']} shots"
-              f" finished (skipped: {skipped}); identification {c['identify_s']:.1f} s; largest |error| of any"
-              f" structure: tau {max(w[0] for w in worst):.2g} %, kappa {max(w[1] for w in worst):.2g} %", end="")
+        print(
+            f"\n{LABELS[c['controller']]}, noise {c['noise_c']:g} degC: {c['datasets']} of {c['shots']} shots"
+            f" finished (skipped: {skipped}); identification {c['identify_s']:.1f} s; largest |error| of any"
+            f" structure: tau {max(w[0] for w in worst):.2g} %, kappa {max(w[1] for w in worst):.2g} %",
+            end="",
+        )
     print()
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"command": command.strip(), "start": args.start,
-                                               "noise_free_calibration": args.noise_free_calibration,
-                                               "cases": cases}, indent=1))
+        args.json.write_text(
+            json.dumps(
+                {
+                    "command": command.strip(),
+                    "start": args.start,
+                    "noise_free_calibration": args.noise_free_calibration,
+                    "cases": cases,
+                },
+                indent=1,
+            )
+        )
         print(f"wrote {args.json}")
     return 0
 

@@ -45,10 +45,13 @@ import retherm._core as core
 from retherm.synthesis import UncertaintySet
 
 ROOT = Path(__file__).resolve().parents[1]
-CONTROLLERS = (("paper PID", "config/paper_pid.toml"), ("H-inf PID", "config/controller.toml"),
-               ("time PID", "config/controller_time.toml"), ("model-based", "config/model_based.toml"))
-CASES = ("nominal", "slow_mode", "aom_plus", "aom_minus", "drift_plus", "drift_minus", "noise1",
-         "outside")
+CONTROLLERS = (
+    ("paper PID", "config/paper_pid.toml"),
+    ("H-inf PID", "config/controller.toml"),
+    ("time PID", "config/controller_time.toml"),
+    ("model-based", "config/model_based.toml"),
+)
+CASES = ("nominal", "slow_mode", "aom_plus", "aom_minus", "drift_plus", "drift_minus", "noise1", "outside")
 AIMS = (30.0, 35.0, 40.0, 45.0, 50.0)
 P_MAX_MW = 120.0
 START_C = 20.0
@@ -69,8 +72,7 @@ def outside_sites(uset: UncertaintySet, n_tau: int, n_kappa: int):
     lo, hi = uset.kappa_limits(tau)
     s = np.linspace(0.0, 1.0, n_kappa)
     t_ends = np.r_[np.full(n_kappa, 0.8 * uset.tau_min_ms), np.full(n_kappa, 1.2 * uset.tau_max_ms)]
-    k_ends = np.r_[uset.kappa(np.full(n_kappa, uset.tau_min_ms), s),
-                   uset.kappa(np.full(n_kappa, uset.tau_max_ms), s)]
+    k_ends = np.r_[uset.kappa(np.full(n_kappa, uset.tau_min_ms), s), uset.kappa(np.full(n_kappa, uset.tau_max_ms), s)]
     return np.r_[tau, tau, t_ends], np.r_[1.2 * hi, 0.8 * lo, k_ends]
 
 
@@ -131,22 +133,28 @@ def run_case(case, configs, uset, args):
         fin = np.isfinite(t99)
         i_t = int(np.argmax(np.where(fin, t99, np.inf)))
         i_o = int(np.argmax(over / over_lim))
-        f = {"shots": len(tt), "sites": n_site, "seconds": time.perf_counter() - t0,
-             "worst_t99_ms": float(np.max(t99)), "never": int(np.sum(~fin)),
-             "worst_t99_at": [float(tt[i_t]), float(kk[i_t]), float(aa[i_t])],
-             "median_t99_ms": float(np.median(t99[fin])) if fin.any() else math.inf,
-             "over_bound_rule": int(np.sum(~(slack <= 0))),
-             "worst_slack_ms": float(np.max(np.where(fin, slack, np.inf))),
-             "worst_over_c": float(np.max(over)),
-             "worst_over_pct_rise": float(np.max(over / rise * 100.0)),
-             "worst_over_ratio": float(np.max(over / over_lim)), "over_violations": int(np.sum(over > over_lim)),
-             "worst_over_at": [float(tt[i_o]), float(kk[i_o]), float(aa[i_o])],
-             "ratio_pct": [float(np.nanmin(ratio)), float(np.nanmax(ratio))] if fin.any() else [math.nan] * 2,
-             "worst_M_pct": float(np.max(r[:, col("overshoot_pct")])),
-             "above_limit": int(np.sum(r[:, col("above_limit")])),
-             "faults": int(np.sum(r[:, col("fault")] != 0)),
-             "fallbacks": int(np.sum(used == int(core.ControllerUsed.kModelBasedThenPid))),
-             "peak_power_mw": float(np.max(r[:, col("peak_power_mw")]))}
+        f = {
+            "shots": len(tt),
+            "sites": n_site,
+            "seconds": time.perf_counter() - t0,
+            "worst_t99_ms": float(np.max(t99)),
+            "never": int(np.sum(~fin)),
+            "worst_t99_at": [float(tt[i_t]), float(kk[i_t]), float(aa[i_t])],
+            "median_t99_ms": float(np.median(t99[fin])) if fin.any() else math.inf,
+            "over_bound_rule": int(np.sum(~(slack <= 0))),
+            "worst_slack_ms": float(np.max(np.where(fin, slack, np.inf))),
+            "worst_over_c": float(np.max(over)),
+            "worst_over_pct_rise": float(np.max(over / rise * 100.0)),
+            "worst_over_ratio": float(np.max(over / over_lim)),
+            "over_violations": int(np.sum(over > over_lim)),
+            "worst_over_at": [float(tt[i_o]), float(kk[i_o]), float(aa[i_o])],
+            "ratio_pct": [float(np.nanmin(ratio)), float(np.nanmax(ratio))] if fin.any() else [math.nan] * 2,
+            "worst_M_pct": float(np.max(r[:, col("overshoot_pct")])),
+            "above_limit": int(np.sum(r[:, col("above_limit")])),
+            "faults": int(np.sum(r[:, col("fault")] != 0)),
+            "fallbacks": int(np.sum(used == int(core.ControllerUsed.kModelBasedThenPid))),
+            "peak_power_mw": float(np.max(r[:, col("peak_power_mw")])),
+        }
         # site by site for the figure: worst over seeds and aims of t99 / bound
         f["_site_t99"] = t99.reshape(n_site, len(AIMS), args.seeds).max(axis=2)
         f["_site_bound"] = bound.reshape(n_site, len(AIMS), args.seeds)[:, :, 0]
@@ -164,9 +172,11 @@ def paper_sites(configs, args):
     from retherm.simulation import PAPER_CASES, simulate_shot
 
     opt, noise = case_options("nominal", args.noisy_calibration)
-    print(f"\n== the paper's three sites (Fig. 8), OA noise {noise} degC, mean of {args.seeds} seeds, measured"
-          f" temperature as the engine reports it (paper, Table 2: t_rise {PAPER_TABLE2[0]} ms, M"
-          f" {PAPER_TABLE2[1]} %, M_fit {PAPER_TABLE2[2]} %, T_ratio {PAPER_TABLE2[3]} %)")
+    print(
+        f"\n== the paper's three sites (Fig. 8), OA noise {noise} degC, mean of {args.seeds} seeds, measured"
+        f" temperature as the engine reports it (paper, Table 2: t_rise {PAPER_TABLE2[0]} ms, M"
+        f" {PAPER_TABLE2[1]} %, M_fit {PAPER_TABLE2[2]} %, T_ratio {PAPER_TABLE2[3]} %)"
+    )
     print(f"  {'controller':<12} " + " ".join(f"{f'{t:g} ms, {k:g}, {a:.0f} degC':>34}" for t, k, a in PAPER_CASES))
     print(f"  {'':<12} " + " ".join(f"{'t_rise   M %  M_fit %  T_ratio %':>34}" for _ in PAPER_CASES))
     for label, cfg in configs:
@@ -189,25 +199,35 @@ def fmt(v, w=7, p=1):
 
 
 def print_table(case, res, args):
-    goal = ("goal: t99 <= 20 ms and <= 1.3 bound + 2 ms; over <= 3 % rise + 0.3 degC; T_ratio 100 +- 1 %"
-            if case == "nominal" else
-            "goal: t99 <= 30 ms; over <= 5 % rise + 0.5 degC; T_ratio 100 +- 2 %")
+    goal = (
+        "goal: t99 <= 20 ms and <= 1.3 bound + 2 ms; over <= 3 % rise + 0.3 degC; T_ratio 100 +- 1 %"
+        if case == "nominal"
+        else "goal: t99 <= 30 ms; over <= 5 % rise + 0.5 degC; T_ratio 100 +- 2 %"
+    )
     first = next(iter(res.values()))
-    print(f"\n== {case}: {first['shots']} shots ({first['sites']} sites x {len(AIMS)} aims x {args.seeds} seeds),"
-          f" calibration {'noisy' if args.noisy_calibration else 'noise-free'}; {goal}")
-    print(f"  {'controller':<12} {'worst t99':>9} {'median':>6} {'never':>5} {'>1.3b+2':>7} {'slack':>6}"
-          f" {'over degC':>9} {'%rise':>6} {'/limit':>6} {'viol':>5} {'T_ratio %':>13} {'M %':>6}"
-          f" {'>Pmax':>5} {'fault':>5} {'fallbk':>6} {'s':>5}")
+    print(
+        f"\n== {case}: {first['shots']} shots ({first['sites']} sites x {len(AIMS)} aims x {args.seeds} seeds),"
+        f" calibration {'noisy' if args.noisy_calibration else 'noise-free'}; {goal}"
+    )
+    print(
+        f"  {'controller':<12} {'worst t99':>9} {'median':>6} {'never':>5} {'>1.3b+2':>7} {'slack':>6}"
+        f" {'over degC':>9} {'%rise':>6} {'/limit':>6} {'viol':>5} {'T_ratio %':>13} {'M %':>6}"
+        f" {'>Pmax':>5} {'fault':>5} {'fallbk':>6} {'s':>5}"
+    )
     for label, f in res.items():
-        print(f"  {label:<12} {fmt(f['worst_t99_ms'], 9)} {fmt(f['median_t99_ms'], 6)} {f['never']:>5}"
-              f" {f['over_bound_rule']:>7} {fmt(f['worst_slack_ms'], 6)} {fmt(f['worst_over_c'], 9, 2)}"
-              f" {fmt(f['worst_over_pct_rise'], 6)} {fmt(f['worst_over_ratio'], 6, 2)} {f['over_violations']:>5}"
-              f" {f['ratio_pct'][0]:6.2f}-{f['ratio_pct'][1]:<6.2f} {fmt(f['worst_M_pct'], 6)}"
-              f" {f['above_limit']:>5} {f['faults']:>5} {f['fallbacks']:>6} {f['seconds']:5.1f}")
+        print(
+            f"  {label:<12} {fmt(f['worst_t99_ms'], 9)} {fmt(f['median_t99_ms'], 6)} {f['never']:>5}"
+            f" {f['over_bound_rule']:>7} {fmt(f['worst_slack_ms'], 6)} {fmt(f['worst_over_c'], 9, 2)}"
+            f" {fmt(f['worst_over_pct_rise'], 6)} {fmt(f['worst_over_ratio'], 6, 2)} {f['over_violations']:>5}"
+            f" {f['ratio_pct'][0]:6.2f}-{f['ratio_pct'][1]:<6.2f} {fmt(f['worst_M_pct'], 6)}"
+            f" {f['above_limit']:>5} {f['faults']:>5} {f['fallbacks']:>6} {f['seconds']:5.1f}"
+        )
     for label, f in res.items():
-        print(f"  {label:<12} worst t99 at (tau {f['worst_t99_at'][0]:.2f} ms, kappa {f['worst_t99_at'][1]:.3f},"
-              f" {f['worst_t99_at'][2]:.0f} degC); worst over at (tau {f['worst_over_at'][0]:.2f} ms, kappa"
-              f" {f['worst_over_at'][1]:.3f}, {f['worst_over_at'][2]:.0f} degC)")
+        print(
+            f"  {label:<12} worst t99 at (tau {f['worst_t99_at'][0]:.2f} ms, kappa {f['worst_t99_at'][1]:.3f},"
+            f" {f['worst_t99_at'][2]:.0f} degC); worst over at (tau {f['worst_over_at'][0]:.2f} ms, kappa"
+            f" {f['worst_over_at'][1]:.3f}, {f['worst_over_at'][2]:.0f} degC)"
+        )
 
 
 def plot_case(case, res, path: Path):
@@ -221,8 +241,14 @@ def plot_case(case, res, path: Path):
         b = f["_site_bound"].ravel()
         t = f["_site_t99"].ravel()
         t_plot = np.where(np.isfinite(t), t, 200.0)
-        ax.scatter(b, t_plot, s=4, alpha=0.5, c=np.repeat(np.arange(len(AIMS)), 1)[None, :].repeat(
-            len(f["_site_bound"]), 0).ravel(), cmap="viridis")
+        ax.scatter(
+            b,
+            t_plot,
+            s=4,
+            alpha=0.5,
+            c=np.repeat(np.arange(len(AIMS)), 1)[None, :].repeat(len(f["_site_bound"]), 0).ravel(),
+            cmap="viridis",
+        )
         xs = np.linspace(0, max(15.0, np.nanmax(b[np.isfinite(b)]) + 1), 10)
         ax.plot(xs, xs, "k-", lw=0.8, label="bound")
         ax.plot(xs, 1.3 * xs + 2, "r--", lw=0.8, label="1.3 bound + 2 ms")
@@ -246,16 +272,21 @@ def main(argv=None) -> int:
     ap.add_argument("--n-tau", type=int, default=41)
     ap.add_argument("--n-kappa", type=int, default=7)
     ap.add_argument("--duration-ms", type=float, default=200.0)
-    ap.add_argument("--noisy-calibration", action="store_true",
-                    help="noise on the calibration samples too (the calibration's own error included)")
-    ap.add_argument("--controllers", nargs="+", default=None,
-                    help="subset of the labels (default all four)")
+    ap.add_argument(
+        "--noisy-calibration",
+        action="store_true",
+        help="noise on the calibration samples too (the calibration's own error included)",
+    )
+    ap.add_argument("--controllers", nargs="+", default=None, help="subset of the labels (default all four)")
     ap.add_argument("--plots", type=Path, default=None, help="directory for the figures")
     ap.add_argument("--json", type=Path, default=None, help="write the figures as JSON")
     args = ap.parse_args(argv)
     cases = CASES if "all" in args.case else args.case
-    configs = [(label, core.LoadEngineConfigFile(str(ROOT / path))) for label, path in CONTROLLERS
-               if args.controllers is None or label in args.controllers]
+    configs = [
+        (label, core.LoadEngineConfigFile(str(ROOT / path)))
+        for label, path in CONTROLLERS
+        if args.controllers is None or label in args.controllers
+    ]
     uset = UncertaintySet.paper()
     print(f"band: {uset.describe()}; controllers: " + ", ".join(f"{lbl} ({p})" for lbl, p in CONTROLLERS))
     everything = {}

@@ -46,8 +46,7 @@ def main() -> int:
     config = ROOT / "config" / "model_based.toml"
     cfg = core.LoadEngineConfigFile(str(config))
     tau_c, kappa_c = UncertaintySet.paper().corners()
-    sites = list(PAPER_CASES) + [(float(t), float(k), a) for a in (30.0, 50.0)
-                                 for t, k in zip(tau_c[:4], kappa_c[:4])]
+    sites = list(PAPER_CASES) + [(float(t), float(k), a) for a in (30.0, 50.0) for t, k in zip(tau_c[:4], kappa_c[:4])]
     url = f"udpm://239.255.76.67:{random.SystemRandom().randint(20000, 60000)}?ttl=0"
     rows, notes = [], []
     with tempfile.TemporaryDirectory() as logs, ProcessGroup(Path(logs)) as group:
@@ -74,20 +73,38 @@ def main() -> int:
                 sim = simulate_shot(cfg, tau, kappa, aim, 200.0, noise_c=NOISE_C, seed=1000 * (i + 1) + seed)
                 t_s.append(first_at(sim.t_ms, sim.measured_temperature_c, 20.0 + 0.95 * rise))
                 hold_s.append(np.nanmean(sim.measured_temperature_c[sim.t_ms >= 30.0]))
-            rows.append((tau, kappa, aim, res.outcome, t_l, np.median(t_s), min(t_s), max(t_s),
-                         (hold_l - aim) / rise * 100, (np.median(hold_s) - aim) / rise * 100,
-                         res.peak_power_mw))
+            rows.append(
+                (
+                    tau,
+                    kappa,
+                    aim,
+                    res.outcome,
+                    t_l,
+                    np.median(t_s),
+                    min(t_s),
+                    max(t_s),
+                    (hold_l - aim) / rise * 100,
+                    (np.median(hold_s) - aim) / rise * 100,
+                    res.peak_power_mw,
+                )
+            )
     print(f"model-based over LCM (plant noise {NOISE_C} degC) against SimulateShot, measured temperature")
-    print(f"  {'tau':>6} {'kappa':>6} {'aim':>4} {'outcome':>8} | t95 ms: LCM  sim median [min, max] 20 seeds  |"
-          f" outside +-1 ms | hold - aim, % of rise: LCM  sim  diff | peak mW")
+    print(
+        f"  {'tau':>6} {'kappa':>6} {'aim':>4} {'outcome':>8} | t95 ms: LCM  sim median [min, max] 20 seeds  |"
+        f" outside +-1 ms | hold - aim, % of rise: LCM  sim  diff | peak mW"
+    )
     worst_t, worst_h = 0.0, 0.0
     for tau, kappa, aim, outcome, t_l, t_m, t_lo, t_hi, h_l, h_s, p in rows:
         out = max(0.0, t_lo - t_l, t_l - t_hi)
         worst_t, worst_h = max(worst_t, out), max(worst_h, abs(h_l - h_s))
-        print(f"  {tau:6.2f} {kappa:6.3f} {aim:4.0f} {outcome:>8} | {t_l:11.1f} {t_m:6.1f} [{t_lo:5.1f}, {t_hi:5.1f}]"
-              f"            | {out:14.1f} | {h_l:26.2f} {h_s:5.2f} {h_l - h_s:5.2f} | {p:7.1f}")
-    print(f"  worst distance of the LCM t95 from the simulation's seed range {worst_t:.1f} ms (goal 1 ms);"
-          f" worst |hold difference| {worst_h:.2f} % of the rise (goal 1 %)")
+        print(
+            f"  {tau:6.2f} {kappa:6.3f} {aim:4.0f} {outcome:>8} | {t_l:11.1f} {t_m:6.1f} [{t_lo:5.1f}, {t_hi:5.1f}]"
+            f"            | {out:14.1f} | {h_l:26.2f} {h_s:5.2f} {h_l - h_s:5.2f} | {p:7.1f}"
+        )
+    print(
+        f"  worst distance of the LCM t95 from the simulation's seed range {worst_t:.1f} ms (goal 1 ms);"
+        f" worst |hold difference| {worst_h:.2f} % of the rise (goal 1 %)"
+    )
     for n in notes:
         print(f"note: {n}")
     return 0

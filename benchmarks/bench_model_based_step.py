@@ -25,13 +25,16 @@ def main() -> int:
     cfg = core.LoadEngineConfigFile(str(ROOT / "config" / "model_based.toml"))
     mb = cfg.model_based
     times = []
-    for i, (tau, kappa, rise) in enumerate(((7.27, 0.33, 30.0), (7.27, 0.686, 10.0), (22.0, 0.837, 20.0),
-                                            (77.65, 1.506, 30.0), (77.65, 1.86, 10.0))):
+    for i, (tau, kappa, rise) in enumerate(
+        ((7.27, 0.33, 30.0), (7.27, 0.686, 10.0), (22.0, 0.837, 20.0), (77.65, 1.506, 30.0), (77.65, 1.86, 10.0))
+    ):
         times.append(np.asarray(core.ModelBasedStepTimesNs(mb, tau, kappa, rise, 200, 200, 0.5, i + 1)))
     t = np.concatenate(times) * 1e-3
     q = np.percentile(t, [50, 99, 99.9])
-    print(f"model-based step ({mb.n_tau} time constants), {t.size} steps in closed loop: p50 {q[0]:.2f} us,"
-          f" p99 {q[1]:.2f} us, p99.9 {q[2]:.2f} us, max {t.max():.2f} us (goal p99 < 20 us)")
+    print(
+        f"model-based step ({mb.n_tau} time constants), {t.size} steps in closed loop: p50 {q[0]:.2f} us,"
+        f" p99 {q[1]:.2f} us, p99.9 {q[2]:.2f} us, max {t.max():.2f} us (goal p99 < 20 us)"
+    )
     return 0
 
 

@@ -44,8 +44,13 @@ ROWS = {
     "pulse energy 0": (["--inject", "zero_energy", "--inject-at-ms", "20"], None, None, "injected", 1000),
     "negative amplitude": (["--inject", "negative", "--inject-at-ms", "20"], None, None, "injected", 1000),
     "sequence going back": (["--inject", "back", "--inject-at-ms", "20"], None, None, "injected", 1000),
-    "3 impossible samples": (["--inject", "zero_amplitude", "--inject-at-ms", "20", "--inject-count", "3"],
-                             None, None, "third", 1000),
+    "3 impossible samples": (
+        ["--inject", "zero_amplitude", "--inject-at-ms", "20", "--inject-count", "3"],
+        None,
+        None,
+        "third",
+        1000,
+    ),
     "engine killed (SIGKILL)": ([], None, signal.SIGKILL, "watchdog", 5000),
     "engine frozen (SIGSTOP)": ([], None, signal.SIGSTOP, "watchdog", 5000),
 }
@@ -125,18 +130,25 @@ def main(argv=None) -> int:
                 times.append(t)
             clean = clean and c
             bar.update()
-        results[name] = {"deadline_us": row[4], "n": len(times), "of": args.repeat, "clean": clean,
-                         "median_us": statistics.median(times) if times else None,
-                         "worst_us": max(times) if times else None,
-                         "within_deadline": sum(t <= row[4] for t in times)}
+        results[name] = {
+            "deadline_us": row[4],
+            "n": len(times),
+            "of": args.repeat,
+            "clean": clean,
+            "median_us": statistics.median(times) if times else None,
+            "worst_us": max(times) if times else None,
+            "within_deadline": sum(t <= row[4] for t in times),
+        }
     bar.close()
     rec.stop()
     print(f"\n{'fault':<28} {'deadline':>9} {'median':>8} {'worst':>8}  within  no emission after")
     for name, r in results.items():
         med = f"{r['median_us'] / 1000:.2f}" if r["median_us"] is not None else "-"
         worst = f"{r['worst_us'] / 1000:.2f}" if r["worst_us"] is not None else "-"
-        print(f"{name:<28} {r['deadline_us'] / 1000:7.1f}ms {med:>6}ms {worst:>6}ms"
-              f"  {r['within_deadline']:>2}/{r['of']:<3}  {'yes' if r['clean'] else 'NO'}")
+        print(
+            f"{name:<28} {r['deadline_us'] / 1000:7.1f}ms {med:>6}ms {worst:>6}ms"
+            f"  {r['within_deadline']:>2}/{r['of']:<3}  {'yes' if r['clean'] else 'NO'}"
+        )
     (out / "safety.json").write_text(json.dumps(results, indent=1))
     print(f"logs and JSON: {out}")
     return 0 if all(r["n"] == r["of"] for r in results.values()) else 1

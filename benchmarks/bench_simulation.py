@@ -34,9 +34,11 @@ def main() -> int:
     aim = rng.uniform(30, 50, n)
     tb = best_of(lambda: rt.SimulateShotMetrics(cfg, tau.tolist(), kappa.tolist(), aim.tolist(), dur))
     steps = n * (dur + 3)
-    print(f"SimulateShotMetrics: {n} shots of {dur:.0f} ms in {tb * 1e3:.1f} ms = {tb / n * 1e6:.1f} us/shot,"
-          f" {tb / steps * 1e9:.0f} ns per 1 ms engine step incl. 3 OA samples;"
-          f" {steps * 1e-3 / tb:,.0f} x real time")
+    print(
+        f"SimulateShotMetrics: {n} shots of {dur:.0f} ms in {tb * 1e3:.1f} ms = {tb / n * 1e6:.1f} us/shot,"
+        f" {tb / steps * 1e9:.0f} ns per 1 ms engine step incl. 3 OA samples;"
+        f" {steps * 1e-3 / tb:,.0f} x real time"
+    )
     ts = best_of(lambda: simulate_shot(cfg, 22.0, 0.837, 30.0, dur), repeat=20)
     print(f"simulate_shot (with traces, metrics in Python): {ts * 1e3:.2f} ms/shot, {dur * 1e-3 / ts:,.0f} x real time")
 
@@ -58,8 +60,10 @@ def main() -> int:
                 break
 
     tp = best_of(python_loop, repeat=3)
-    print(f"Engine.Step driven from Python (3 OA samples per step): {tp / (dur + 3) * 1e6:.1f} us per step,"
-          f" {dur * 1e-3 / tp:,.1f} x real time")
+    print(
+        f"Engine.Step driven from Python (3 OA samples per step): {tp / (dur + 3) * 1e6:.1f} us per step,"
+        f" {dur * 1e-3 / tp:,.1f} x real time"
+    )
     return 0
 
 

@@ -47,14 +47,15 @@ def bench_norms(n_tau=20, n_kappa=5):
     t_opt = (time.perf_counter() - t) / reps
     rel_opt = np.max(np.abs(v[:, 0] - ref) / ref)
     print(f"paper loop, {n} scenario plants (T_zw of order 8):")
-    print(f"  batched grid + zoom (default grid): {t_batch * 1e3:8.2f} ms "
-          f"({t_batch / n * 1e6:.0f} us per plant)")
-    print(f"  batched, optimiser setting        : {t_opt * 1e3:8.2f} ms "
-          f"(max rel diff to ab13dd {rel_opt:.1e})")
-    print(f"  SLICOT ab13dd (prebuilt ss)       : {t_slicot * 1e3:8.2f} ms "
-          f"({t_slicot / n * 1e6:.0f} us per plant); building the ss models {t_build * 1e3:.0f} ms")
-    print(f"  speed-up vs ab13dd alone          : {t_slicot / t_batch:8.1f}x (optimiser setting "
-          f"{t_slicot / t_opt:.1f}x)")
+    print(f"  batched grid + zoom (default grid): {t_batch * 1e3:8.2f} ms ({t_batch / n * 1e6:.0f} us per plant)")
+    print(f"  batched, optimiser setting        : {t_opt * 1e3:8.2f} ms (max rel diff to ab13dd {rel_opt:.1e})")
+    print(
+        f"  SLICOT ab13dd (prebuilt ss)       : {t_slicot * 1e3:8.2f} ms "
+        f"({t_slicot / n * 1e6:.0f} us per plant); building the ss models {t_build * 1e3:.0f} ms"
+    )
+    print(
+        f"  speed-up vs ab13dd alone          : {t_slicot / t_batch:8.1f}x (optimiser setting {t_slicot / t_opt:.1f}x)"
+    )
     print(f"  max relative difference           : {rel:.2e}")
     print(f"  worst-case gamma of the paper PID  : {g.max():.6f} (ab13dd {ref.max():.6f})")
 
@@ -64,9 +65,11 @@ def bench_synthesis(starts):
     t = time.perf_counter()
     res = robust_synthesis(uset, Pid(1.0, 0.01, 0.0), n_starts=starts)
     dt = time.perf_counter() - t
-    print(f"H-inf robust synthesis ({starts} starts, {res.iterations} round(s), "
-          f"{res.scenarios[0].size} scenarios): {dt:.2f} s; gamma {res.gamma:.6f}, worst plant "
-          f"{res.worst.gamma:.6f} at tau {res.worst.tau_ms:.2f} ms, kappa {res.worst.kappa:.3f}")
+    print(
+        f"H-inf robust synthesis ({starts} starts, {res.iterations} round(s), "
+        f"{res.scenarios[0].size} scenarios): {dt:.2f} s; gamma {res.gamma:.6f}, worst plant "
+        f"{res.worst.gamma:.6f} at tau {res.worst.tau_ms:.2f} ms, kappa {res.worst.kappa:.3f}"
+    )
     print(f"  {res.pid.describe()}")
 
 
@@ -77,11 +80,15 @@ def bench_time():
     t = time.perf_counter()
     best, front, ref, info = time_synthesis(uset, PAPER_PID)
     dt = time.perf_counter() - t
-    print(f"time objective: {dt:.2f} s, {info['evaluations']} objective evaluations of "
-          f"{info['design_shots']} engine shots ({dt / info['evaluations'] * 1e3:.1f} ms each)")
-    print(f"  chosen: worst rise {best.worst_rise_ms:.2f} ms, worst M "
-          f"{best.worst_overshoot_pct:.2f} % (paper {ref.worst_rise_ms:.2f} ms, "
-          f"{ref.worst_overshoot_pct:.2f} %); front of {len(front)} points")
+    print(
+        f"time objective: {dt:.2f} s, {info['evaluations']} objective evaluations of "
+        f"{info['design_shots']} engine shots ({dt / info['evaluations'] * 1e3:.1f} ms each)"
+    )
+    print(
+        f"  chosen: worst rise {best.worst_rise_ms:.2f} ms, worst M "
+        f"{best.worst_overshoot_pct:.2f} % (paper {ref.worst_rise_ms:.2f} ms, "
+        f"{ref.worst_overshoot_pct:.2f} %); front of {len(front)} points"
+    )
 
 
 def main():

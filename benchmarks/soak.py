@@ -91,8 +91,15 @@ def main(argv=None) -> int:
             inject, must_fault = FAULTS[fault]
             tau = rng.uniform(8.0, 70.0)
             kappa = min(1.8, max(0.35, 17.33 * tau * 1e-3 + 0.36 + rng.uniform(-0.2, 0.2)))
-            plant = group.start_plant(tau, kappa, args.lcm_url, noise_c=rng.choice([0.0, 0.5]),
-                                      seed=rng.randrange(1 << 30), extra=inject, name="plant")
+            plant = group.start_plant(
+                tau,
+                kappa,
+                args.lcm_url,
+                noise_c=rng.choice([0.0, 0.5]),
+                seed=rng.randrange(1 << 30),
+                extra=inject,
+                name="plant",
+            )
             time.sleep(0.15)
             aim = rng.choice([30.0, 35.0, 40.0, 45.0, 50.0])
             sid = client.request_shot(aim, 60.0)
@@ -143,21 +150,34 @@ def main(argv=None) -> int:
     first = [kb for t, kb in rss if t <= rss[-1][0] / 10] if rss else []
     growth_kb = rss[-1][1] - max(first) if first else 0
     summary = {
-        "minutes": minutes, "shots": shots, "faults_injected": dict(counts),
+        "minutes": minutes,
+        "shots": shots,
+        "faults_injected": dict(counts),
         "outcomes": {f"{k[0]}:{k[1]}": v for k, v in sorted(outcomes.items())},
         "results_published_but_not_received": len(lost_in_transport),
-        "aom_commands": len(powers), "max_power_mw": max_power, "nonfinite_commands": nonfinite,
-        "engine_rss_kb_first_tenth_max": max(first) if first else 0, "engine_rss_kb_end": rss[-1][1] if rss else 0,
-        "engine_rss_growth_kb": growth_kb, "problems": problems, "logs": str(logs),
+        "aom_commands": len(powers),
+        "max_power_mw": max_power,
+        "nonfinite_commands": nonfinite,
+        "engine_rss_kb_first_tenth_max": max(first) if first else 0,
+        "engine_rss_kb_end": rss[-1][1] if rss else 0,
+        "engine_rss_growth_kb": growth_kb,
+        "problems": problems,
+        "logs": str(logs),
     }
     (logs / "soak.json").write_text(json.dumps(summary, indent=1))
     print(f"\n{shots} shots in {minutes:.1f} min; injected: {dict(counts)}")
     print("outcomes: " + ", ".join(f"{k}={v}" for k, v in summary["outcomes"].items()))
-    print(f"results: every shot's result published by the engine; {len(lost_in_transport)} not received by this"
-          f" client (lost on the loaded host's loopback)" if not problems else "results: see the problems below")
+    print(
+        f"results: every shot's result published by the engine; {len(lost_in_transport)} not received by this"
+        f" client (lost on the loaded host's loopback)"
+        if not problems
+        else "results: see the problems below"
+    )
     print(f"AOM commands of the engine: {len(powers)}, max {max_power:.2f} mW, non-finite {nonfinite}")
-    print(f"engine VmRSS: {summary['engine_rss_kb_first_tenth_max']} kB (first tenth, max) -> "
-          f"{summary['engine_rss_kb_end']} kB at the end ({growth_kb:+d} kB)")
+    print(
+        f"engine VmRSS: {summary['engine_rss_kb_first_tenth_max']} kB (first tenth, max) -> "
+        f"{summary['engine_rss_kb_end']} kB at the end ({growth_kb:+d} kB)"
+    )
     for p in problems:
         print(f"PROBLEM: {p}")
     print(f"logs: {logs}")

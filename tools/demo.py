@@ -97,8 +97,10 @@ def shots_over_lcm(config_path: Path, url: str, duration_ms: float, out: Path, l
                 # A host stall silenced the probe (or the loop) for longer than the
                 # config allows and the engine rightly stopped the shot with the
                 # laser off: say so, let the site cool, and treat it again.
-                notes.append(f"{label}, site {i + 1} ({tau} ms, {kappa}, {aim:.0f} degC), attempt {attempt + 1}:"
-                             f" FAULT ({res.reason})")
+                notes.append(
+                    f"{label}, site {i + 1} ({tau} ms, {kappa}, {aim:.0f} degC), attempt {attempt + 1}:"
+                    f" FAULT ({res.reason})"
+                )
                 time.sleep(0.6)
             group.stop(plant)
             if res.outcome != "DONE" and res.fault not in TIMING_FAULTS:
@@ -135,21 +137,34 @@ def band_worst(config, n_tau: int = 41, n_kappa: int = 7, aims=(30.0, 40.0, 50.0
     t99 = b[:, bcols.index("t99_ms")]
     a = np.exp(-1.0 / np.asarray(taus))
     bound = np.ceil(np.log(1 - 0.99 * (np.asarray(aim_list) - 20.0) / (120.0 * np.asarray(kappas))) / np.log(a) - 1e-9)
-    return {"rise": np.nanmax(rise), "never": never, "M": np.max(m), "ratio": (np.nanmin(ratio), np.nanmax(ratio)),
-            "faults": int(np.sum(r[:, cols.index("fault")] != 0)), "shots": len(taus),
-            "peak_power": np.max(r[:, cols.index("peak_power_mw")]), "t99": np.max(t99),
-            "over_c": np.max(b[:, bcols.index("peak_over_c")]), "t99_all": t99, "bound": bound}
+    return {
+        "rise": np.nanmax(rise),
+        "never": never,
+        "M": np.max(m),
+        "ratio": (np.nanmin(ratio), np.nanmax(ratio)),
+        "faults": int(np.sum(r[:, cols.index("fault")] != 0)),
+        "shots": len(taus),
+        "peak_power": np.max(r[:, cols.index("peak_power_mw")]),
+        "t99": np.max(t99),
+        "over_c": np.max(b[:, bcols.index("peak_over_c")]),
+        "t99_all": t99,
+        "bound": bound,
+    }
 
 
 def print_shots(label: str, rows, sims=None) -> None:
     print(f"{label}")
-    print(f"  {'site':>3} {'tau':>6} {'kappa':>6} {'aim':>4} | over LCM: {'rise':>7} {'M %':>6} {'Mfit %':>6}"
-          f" {'Tr %':>7} {'Pmax':>6} |" + (" sim: rise*   M* %  | ref. rise*   M*" if sims else ""))
+    print(
+        f"  {'site':>3} {'tau':>6} {'kappa':>6} {'aim':>4} | over LCM: {'rise':>7} {'M %':>6} {'Mfit %':>6}"
+        f" {'Tr %':>7} {'Pmax':>6} |" + (" sim: rise*   M* %  | ref. rise*   M*" if sims else "")
+    )
     for i, ((tau, kappa, aim), (res, m)) in enumerate(zip(SITES, rows)):
         flag = "  " if res.outcome == "DONE" else "F!"
-        line = (f"  {i + 1:>3} {tau:6.2f} {kappa:6.3f} {aim:4.0f} |        {flag} {fmt(res.t_rise_ms)}"
-                f" {fmt(res.overshoot_pct, 6)} {fmt(m.m_fit_pct, 6)} {fmt(res.t_ratio_pct)}"
-                f" {fmt(res.peak_power_mw, 6, 1)} |")
+        line = (
+            f"  {i + 1:>3} {tau:6.2f} {kappa:6.3f} {aim:4.0f} |        {flag} {fmt(res.t_rise_ms)}"
+            f" {fmt(res.overshoot_pct, 6)} {fmt(m.m_fit_pct, 6)} {fmt(res.t_ratio_pct)}"
+            f" {fmt(res.peak_power_mw, 6, 1)} |"
+        )
         if sims:
             tm = sims[i].true_metrics
             f = REFERENCE.get(aim) if i < 3 else None
@@ -159,16 +174,20 @@ def print_shots(label: str, rows, sims=None) -> None:
         print(line)
     done = [(r, m) for r, m in rows[: len(PAPER_CASES)] if r.outcome == "DONE"]
     if any(r.outcome != "DONE" for r, _ in rows):
-        print(f"  F! = every one of {ATTEMPTS} attempts faulted on a host stall (see the notes): the engine stopped the"
-              " shot with the laser off, as it must; the row shows the last attempt")
+        print(
+            f"  F! = every one of {ATTEMPTS} attempts faulted on a host stall (see the notes): the engine stopped the"
+            " shot with the laser off, as it must; the row shows the last attempt"
+        )
     if not done:
         return
     n = len(done)
     mean = [sum(v) / n for v in zip(*[(r.t_rise_ms, r.overshoot_pct, m.m_fit_pct, r.t_ratio_pct) for r, m in done])]
     p = PAPER_TABLE2
-    print(f"  mean of sites 1-3 ({n} DONE)     {fmt(mean[0])} {fmt(mean[1], 6)} {fmt(mean[2], 6)} {fmt(mean[3])}"
-          f"   (paper, Table 2, 122 experiments: {p['t_rise_ms']} ms, {p['overshoot_pct']} %,"
-          f" {p['m_fit_pct']} %, {p['t_ratio_pct']} %)")
+    print(
+        f"  mean of sites 1-3 ({n} DONE)     {fmt(mean[0])} {fmt(mean[1], 6)} {fmt(mean[2], 6)} {fmt(mean[3])}"
+        f"   (paper, Table 2, 122 experiments: {p['t_rise_ms']} ms, {p['overshoot_pct']} %,"
+        f" {p['m_fit_pct']} %, {p['t_ratio_pct']} %)"
+    )
 
 
 def main(argv=None) -> int:
@@ -177,14 +196,21 @@ def main(argv=None) -> int:
     ap.add_argument("--duration-ms", type=float, default=200.0, help="closed-loop time per shot (default 200)")
     ap.add_argument("--sets", type=int, default=528, help="synthetic data sets to identify (default 528)")
     ap.add_argument("--seed", type=int, default=1, help="seed of the synthetic data sets (default 1)")
-    ap.add_argument("--time-config", default=str(REPO / "config" / "controller_time.toml"),
-                    help="time-domain design to compare (default: the shipped config/controller_time.toml)")
+    ap.add_argument(
+        "--time-config",
+        default=str(REPO / "config" / "controller_time.toml"),
+        help="time-domain design to compare (default: the shipped config/controller_time.toml)",
+    )
     ap.add_argument("--campaign-sites", type=int, default=20, help="sites of the final campaign (default 20; 0: none)")
-    ap.add_argument("--report-dir", default=None,
-                    help="where the campaign and its report go (default reports/<date-time>)")
-    ap.add_argument("--lcm-url", default=None,
-                    help="LCM URL (default: a random port on 239.255.76.67 with ttl=0, so that the demo never meets"
-                         f" an engine a user runs on {DEFAULT_LCM_URL})")
+    ap.add_argument(
+        "--report-dir", default=None, help="where the campaign and its report go (default reports/<date-time>)"
+    )
+    ap.add_argument(
+        "--lcm-url",
+        default=None,
+        help="LCM URL (default: a random port on 239.255.76.67 with ttl=0, so that the demo never meets"
+        f" an engine a user runs on {DEFAULT_LCM_URL})",
+    )
     args = ap.parse_args(argv)
     if args.lcm_url is None:
         args.lcm_url = f"udpm://239.255.76.67:{random.SystemRandom().randint(20000, 60000)}?ttl=0"
@@ -198,28 +224,36 @@ def main(argv=None) -> int:
         paper_cfg = retherm.LoadEngineConfigFile(str(paper_path))
         paper_rows, status = shots_over_lcm(paper_path, args.lcm_url, args.duration_ms, out, "paper", notes)
         sims = [simulate_shot(paper_cfg, tau, kappa, aim, args.duration_ms) for tau, kappa, aim in SITES]
-        print_shots("paper's PID (config/paper_pid.toml); * = true site temperature, lock-step simulation", paper_rows,
-                    sims)
-        print(f"  engine loop: {status.cycles} cycles, wake-up latency p50 {status.latency_p50_us:.0f} us,"
-              f" p99 {status.latency_p99_us:.0f} us, max {status.latency_max_us:.0f} us, {status.overruns} missed"
-              f" periods, real-time {'yes' if status.realtime else 'NO'}; OA samples {status.oa_samples},"
-              f" lost {status.oa_lost}")
+        print_shots(
+            "paper's PID (config/paper_pid.toml); * = true site temperature, lock-step simulation", paper_rows, sims
+        )
+        print(
+            f"  engine loop: {status.cycles} cycles, wake-up latency p50 {status.latency_p50_us:.0f} us,"
+            f" p99 {status.latency_p99_us:.0f} us, max {status.latency_max_us:.0f} us, {status.overruns} missed"
+            f" periods, real-time {'yes' if status.realtime else 'NO'}; OA samples {status.oa_samples},"
+            f" lost {status.oa_lost}"
+        )
 
         stage(2, f"identification: {args.sets} synthetic data sets, Box-Jenkins on each")
         data = out / "data"
         run_tool(["tools/gen_data.py", "--sets", args.sets, "--seed", args.seed, "--out", data], "gen_data.py")
         models = out / "models.json"
-        r = run_tool(["tools/identify.py", data, "--out", models, "--select", "bj", "--plots", out / "sysid",
-                      "--no-progress"], "identify.py")
+        r = run_tool(
+            ["tools/identify.py", data, "--out", models, "--select", "bj", "--plots", out / "sysid", "--no-progress"],
+            "identify.py",
+        )
         print("\n".join(line for line in r.stdout.splitlines() if line.strip()))
 
         stage(3, "robust H-infinity PID synthesis over the identified band")
         hinf_path = out / "controller_hinf.toml"
-        r = run_tool(["tools/synth.py", "--models", models, "--out", hinf_path, "--plots", out / "synthesis",
-                      "--quiet"], "synth.py")
+        r = run_tool(
+            ["tools/synth.py", "--models", models, "--out", hinf_path, "--plots", out / "synthesis", "--quiet"],
+            "synth.py",
+        )
         print("\n".join(r.stdout.splitlines()[-40:]))
-        chk = subprocess.run([executable("retherm-engine"), "--config", hinf_path, "--check"], capture_output=True,
-                             text=True)
+        chk = subprocess.run(
+            [executable("retherm-engine"), "--config", hinf_path, "--check"], capture_output=True, text=True
+        )
         print(f"retherm-engine --check {hinf_path.name}: {'valid' if chk.returncode == 0 else chk.stderr.strip()}")
         if chk.returncode != 0:
             return 1
@@ -234,22 +268,33 @@ def main(argv=None) -> int:
         mb_rows, _ = shots_over_lcm(mb_path, args.lcm_url, args.duration_ms, out, "model_based", notes)
         print_shots(f"model-based controller, the paper's PID as fallback ({mb_path.name})", mb_rows)
 
-        designs = [("paper PID", paper_cfg), ("H-inf (identified band)", retherm.LoadEngineConfigFile(str(hinf_path))),
-                   ("time design", retherm.LoadEngineConfigFile(str(time_path))),
-                   ("model-based", retherm.LoadEngineConfigFile(str(mb_path)))]
-        print("\nworst cases over the paper's band (41 tau x 7 kappa x aims 30/40/50 degC, true temperature,"
-              f" {args.duration_ms:.0f} ms shots, engine code in simulation):")
-        print(f"  {'design':<26} {'worst rise ms':>13} {'never reach':>11} {'worst M %':>9} {'T_ratio %':>15}"
-              f" {'peak mW':>7} {'faults':>6} {'worst t99 ms':>12} {'peak over degC':>14}")
+        designs = [
+            ("paper PID", paper_cfg),
+            ("H-inf (identified band)", retherm.LoadEngineConfigFile(str(hinf_path))),
+            ("time design", retherm.LoadEngineConfigFile(str(time_path))),
+            ("model-based", retherm.LoadEngineConfigFile(str(mb_path))),
+        ]
+        print(
+            "\nworst cases over the paper's band (41 tau x 7 kappa x aims 30/40/50 degC, true temperature,"
+            f" {args.duration_ms:.0f} ms shots, engine code in simulation):"
+        )
+        print(
+            f"  {'design':<26} {'worst rise ms':>13} {'never reach':>11} {'worst M %':>9} {'T_ratio %':>15}"
+            f" {'peak mW':>7} {'faults':>6} {'worst t99 ms':>12} {'peak over degC':>14}"
+        )
         worst = []
         for name, cfg in designs:
             w = band_worst(cfg, duration_ms=args.duration_ms)
             worst.append((name, w))
-            print(f"  {name:<26} {fmt(w['rise'], 13)} {w['never']:>6}/{w['shots']:<4} {fmt(w['M'], 9)}"
-                  f" {w['ratio'][0]:7.2f}-{w['ratio'][1]:<7.2f} {w['peak_power']:7.1f} {w['faults']:>6}"
-                  f" {fmt(w['t99'], 12, 1)} {fmt(w['over_c'], 14)}")
-        print("  (t99: first instant the true temperature covers 99 % of the rise; the band's own bound with 120 mW"
-              " from loop start is at most 14 ms; noisy figures: benchmarks/bench_controllers.py)")
+            print(
+                f"  {name:<26} {fmt(w['rise'], 13)} {w['never']:>6}/{w['shots']:<4} {fmt(w['M'], 9)}"
+                f" {w['ratio'][0]:7.2f}-{w['ratio'][1]:<7.2f} {w['peak_power']:7.1f} {w['faults']:>6}"
+                f" {fmt(w['t99'], 12, 1)} {fmt(w['over_c'], 14)}"
+            )
+        print(
+            "  (t99: first instant the true temperature covers 99 % of the rise; the band's own bound with 120 mW"
+            " from loop start is at most 14 ms; noisy figures: benchmarks/bench_controllers.py)"
+        )
     except (TransportError, RuntimeError, FileNotFoundError, ValueError) as e:
         print(f"demo: {e}", file=sys.stderr)
         return 1
@@ -260,19 +305,41 @@ def main(argv=None) -> int:
 
         from retherm.campaign import cli as campaign
 
-        stage(5, f"a treatment campaign over LCM: {args.campaign_sites} sites of the identified population x 5 aims,"
-                 " three controllers")
-        report_dir = Path(args.report_dir) if args.report_dir else REPO / "reports" / datetime.now().strftime(
-            "%Y%m%d-%H%M%S")
-        campaign_rc = campaign.main(["--models", str(models), "--sites", str(args.campaign_sites), "--seed",
-                                     str(args.seed), "--lcm-url", args.lcm_url, "--out", str(report_dir),
-                                     "--config", str(paper_path), "--config", str(hinf_path), "--config",
-                                     str(mb_path)])
+        stage(
+            5,
+            f"a treatment campaign over LCM: {args.campaign_sites} sites of the identified population x 5 aims,"
+            " three controllers",
+        )
+        report_dir = (
+            Path(args.report_dir) if args.report_dir else REPO / "reports" / datetime.now().strftime("%Y%m%d-%H%M%S")
+        )
+        campaign_rc = campaign.main(
+            [
+                "--models",
+                str(models),
+                "--sites",
+                str(args.campaign_sites),
+                "--seed",
+                str(args.seed),
+                "--lcm-url",
+                args.lcm_url,
+                "--out",
+                str(report_dir),
+                "--config",
+                str(paper_path),
+                "--config",
+                str(hinf_path),
+                "--config",
+                str(mb_path),
+            ]
+        )
         if (report_dir / "shots.csv").exists():
             from retherm.campaign.log_identification import format_summary, identify_campaign_logs
 
-            print("\nidentification from the campaign's own logs (lcm-logger -> every finished shot a data set,"
-                  " closed loop) against the sites it treated; |relative error| and median signed error:")
+            print(
+                "\nidentification from the campaign's own logs (lcm-logger -> every finished shot a data set,"
+                " closed loop) against the sites it treated; |relative error| and median signed error:"
+            )
             ident = identify_campaign_logs(report_dir, ("arx", "oe", "armax", "bj"))
             for label, text in ident.read_summary.items():
                 print(f"  {label}: {text}")
@@ -281,13 +348,20 @@ def main(argv=None) -> int:
     for n in notes:
         print(f"note: {n}")
     if notes:
-        print(f"note: {len(notes)} shot(s) were stopped by the engine on a host stall (probe silent > the OA timeout,"
-              " or the loop late) and repeated; docs/engine.md has the figures of this VM")
-    plot(out, [("paper PID", paper_rows), ("H-inf", hinf_rows), ("time design", time_rows),
-               ("model-based", mb_rows)], paper_cfg.limits.power_max_mw)
+        print(
+            f"note: {len(notes)} shot(s) were stopped by the engine on a host stall (probe silent > the OA timeout,"
+            " or the loop late) and repeated; docs/engine.md has the figures of this VM"
+        )
+    plot(
+        out,
+        [("paper PID", paper_rows), ("H-inf", hinf_rows), ("time design", time_rows), ("model-based", mb_rows)],
+        paper_cfg.limits.power_max_mw,
+    )
     plot_bound(out, worst)
-    print(f"\nwrote {out}/fig8_paper_pid.png, {out}/sites_all_designs.png, {out}/t99_vs_bound.png, traces"
-          f" shot_*.csv, models.json, controller_hinf.toml, sysid/ and synthesis/ figures")
+    print(
+        f"\nwrote {out}/fig8_paper_pid.png, {out}/sites_all_designs.png, {out}/t99_vs_bound.png, traces"
+        f" shot_*.csv, models.json, controller_hinf.toml, sysid/ and synthesis/ figures"
+    )
     if report_dir is not None:
         print(f"campaign report: {report_dir / 'report.md'}\n                 {report_dir / 'report.html'}")
     return 1 if campaign_rc else 0
@@ -329,8 +403,10 @@ def plot(out: Path, designs, power_max_mw: float) -> None:
     axes[0, 0].set_ylabel("T [degC]")
     axes[1, 0].set_ylabel("P_L [mW]")
     axes[0, 0].legend(fontsize=8, loc="lower right")
-    fig.suptitle("Shots over LCM: the paper's PID, the synthesised H-inf PID, the time-domain design and the"
-                 " model-based controller")
+    fig.suptitle(
+        "Shots over LCM: the paper's PID, the synthesised H-inf PID, the time-domain design and the"
+        " model-based controller"
+    )
     fig.tight_layout()
     fig.savefig(out / "sites_all_designs.png", dpi=90)
     plt.close(fig)

@@ -38,8 +38,10 @@ def _columns(text: str | None) -> dict[str, str] | None:
     for part in text.split(","):
         key, _, val = part.partition("=")
         if key not in ("t", "u", "y", "y_abs") or not val:
-            raise ValueError(f"bad --columns entry {part!r}; expected t=NAME,u=NAME,y=NAME (or y_abs=NAME for an"
-                             " absolute temperature)")
+            raise ValueError(
+                f"bad --columns entry {part!r}; expected t=NAME,u=NAME,y=NAME (or y_abs=NAME for an"
+                " absolute temperature)"
+            )
         out[key] = val
     return out
 
@@ -51,8 +53,13 @@ def main(argv: list[str] | None = None) -> int:
         epilog="\n\n".join(__doc__.split("\n\n")[1:]),
     )
     ap.add_argument("dir", type=Path, nargs="?", help="directory of CSV data sets (or give --lcm-log)")
-    ap.add_argument("--lcm-log", type=Path, nargs="+", metavar="FILE",
-                    help="lcm-logger files of the engine: one data set per DONE shot (instead of DIR)")
+    ap.add_argument(
+        "--lcm-log",
+        type=Path,
+        nargs="+",
+        metavar="FILE",
+        help="lcm-logger files of the engine: one data set per DONE shot (instead of DIR)",
+    )
     ap.add_argument("--out", type=Path, default=Path("models.json"), help="JSON output (default models.json)")
     ap.add_argument(
         "--structures", default="arx,oe,armax,bj", help="comma-separated structures (default arx,oe,armax,bj)"
@@ -86,8 +93,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--band-coverage", type=float, default=1.0, help="fraction of sites inside the correlation band (default 1.0)"
     )
-    ap.add_argument("--columns", default=None,
-                    help="column names, e.g. t=time_ms,u=power_mw,y=delta_t_c (y_abs=NAME: absolute temperature)")
+    ap.add_argument(
+        "--columns",
+        default=None,
+        help="column names, e.g. t=time_ms,u=power_mw,y=delta_t_c (y_abs=NAME: absolute temperature)",
+    )
     ap.add_argument("--pattern", default=None, help="file glob in DIR (default *.csv)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)

@@ -67,8 +67,9 @@ def main(argv=None) -> int:
             dead = group.dead()
             if dead:
                 for c in dead:
-                    print(f"launch: {c.name} exited with status {c.popen.returncode}; stopping the rest",
-                          file=sys.stderr)
+                    print(
+                        f"launch: {c.name} exited with status {c.popen.returncode}; stopping the rest", file=sys.stderr
+                    )
                 return 1
             time.sleep(0.1)
         codes = group.close()

@@ -37,8 +37,13 @@ def main(argv: list[str] | None = None) -> int:
         epilog="\n\n".join(__doc__.split("\n\n")[1:]),
     )
     ap.add_argument("--lcm-url", default=DEFAULT_LCM_URL, help=f"LCM URL (default {DEFAULT_LCM_URL})")
-    ap.add_argument("--out", type=Path, default=None, metavar="DIR",
-                    help="write each shot's trace here as shot-<id>.csv (columns as tools/shot.py --out)")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="write each shot's trace here as shot-<id>.csv (columns as tools/shot.py --out)",
+    )
     ap.add_argument("--shots", type=int, default=None, metavar="N", help="stop after N shot results")
     ap.add_argument("--timeout-s", type=float, default=None, help="stop after this many seconds")
     args = ap.parse_args(argv)
@@ -58,16 +63,22 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(sig, lambda *_: stop.append(True))
     monitor = Monitor(lcm.LCM(args.lcm_url), args.out)
     limits = [f"{args.shots} shots" if args.shots else "", f"{args.timeout_s:g} s" if args.timeout_s else ""]
-    print(f"monitor: listening on {args.lcm_url}" + (f" for {' or '.join(x for x in limits if x)}"
-                                                     if any(limits) else " until Ctrl-C"), flush=True)
+    print(
+        f"monitor: listening on {args.lcm_url}"
+        + (f" for {' or '.join(x for x in limits if x)}" if any(limits) else " until Ctrl-C"),
+        flush=True,
+    )
     s = monitor.run(args.shots, args.timeout_s, should_stop=lambda: bool(stop))
     print(f"monitor: {s.line()}", flush=True)
     if s.write_error:
         print(f"monitor: {s.write_error}", file=sys.stderr)
         return 4
     if args.shots is not None and len(s.shots) < args.shots and not stop:
-        print(f"monitor: only {len(s.shots)} of {args.shots} shot results within {args.timeout_s:g} s"
-              f" (is the engine, or lcm-logplayer, publishing on {args.lcm_url}?)", file=sys.stderr)
+        print(
+            f"monitor: only {len(s.shots)} of {args.shots} shot results within {args.timeout_s:g} s"
+            f" (is the engine, or lcm-logplayer, publishing on {args.lcm_url}?)",
+            file=sys.stderr,
+        )
         return 3
     return 0 if s.all_done else 1
 

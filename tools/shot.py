@@ -44,14 +44,18 @@ def main(argv=None) -> int:
     try:
         status = client.wait_for_status(args.timeout_s)
         if status.state == aom_command_t.STATE_FAULT and not args.reset:  # a latched fault is cleared only when asked
-            print(f"shot: the engine is in FAULT ({FAULT_NAMES.get(status.fault, status.fault)}:"
-                  f" {status.fault_reason}); clear it with --reset once the cause is understood", file=sys.stderr)
+            print(
+                f"shot: the engine is in FAULT ({FAULT_NAMES.get(status.fault, status.fault)}:"
+                f" {status.fault_reason}); clear it with --reset once the cause is understood",
+                file=sys.stderr,
+            )
             return 1
         if args.reset or status.state == aom_command_t.STATE_DONE:  # a finished shot is cleared without asking
             client.reset()
             client.spin(0.01)
-        out = client.shot(args.aim_c, args.duration_ms, args.max_irradiation_ms, args.start_c, args.shot_id,
-                          args.timeout_s)
+        out = client.shot(
+            args.aim_c, args.duration_ms, args.max_irradiation_ms, args.start_c, args.shot_id, args.timeout_s
+        )
     except TransportError as e:
         print(f"shot: {e}", file=sys.stderr)
         return 3
@@ -72,14 +76,18 @@ def main(argv=None) -> int:
         print(f"  energy       {_f(out.energy_mj, 'mJ')}")
         print(f"  controller   {out.controller}" + (f" ({out.controller_reason})" if out.controller_reason else ""))
         if out.controller != "pid":
-            print(f"  site est.    tau {_f(out.estimated_tau_ms, 'ms')},"
-                  f" kappa {_f(out.estimated_kappa_c_per_mw, 'degC/mW')}")
+            print(
+                f"  site est.    tau {_f(out.estimated_tau_ms, 'ms')},"
+                f" kappa {_f(out.estimated_kappa_c_per_mw, 'degC/mW')}"
+            )
         t = out.timing
         if t:
-            print(f"  loop         {t['steps_on_sample']} steps on the probe's pulse,"
-                  f" {t['steps_on_lost_pulse']} on a lost pulse, {t['steps_on_clock']} on the backstop;"
-                  f" sample age {t['sample_age_mean_us']:.0f} us mean;"
-                  f" pulse -> command p99 {t['sample_to_command_p99_us']:.0f} us")
+            print(
+                f"  loop         {t['steps_on_sample']} steps on the probe's pulse,"
+                f" {t['steps_on_lost_pulse']} on a lost pulse, {t['steps_on_clock']} on the backstop;"
+                f" sample age {t['sample_age_mean_us']:.0f} us mean;"
+                f" pulse -> command p99 {t['sample_to_command_p99_us']:.0f} us"
+            )
     if args.out and out.outcome != "REJECTED":
         try:
             path = write_trace_csv(args.out, out.trace)

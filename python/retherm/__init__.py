@@ -16,9 +16,7 @@ try:
     from retherm._core import *  # noqa: F403
     from retherm._core import EngineConfig, SimulateShot, SimulateShotMetrics  # noqa: F401
 except ImportError as e:  # pragma: no cover - only in an unbuilt checkout
-    raise ImportError(
-        "retherm._core is not built: run `make build` in the checkout (or `pip install .`)"
-    ) from e
+    raise ImportError("retherm._core is not built: run `make build` in the checkout (or `pip install .`)") from e
 
 # Generated messages that nest another find it as ``retherm.<type>`` (as in the
 # package __init__ that lcm-gen writes): bind the nested types here.

@@ -53,8 +53,10 @@ def format_result(out: ShotOutcome) -> str:
     """One line for a shot result: outcome, t_rise, M, T_ratio, peak power, fault reason."""
     if out.outcome == "REJECTED":
         return f"shot {out.shot_id} REJECTED: {out.reason}"
-    text = (f"shot {out.shot_id} {out.outcome}: t_rise {_f(out.t_rise_ms, 'ms')}, M {_f(out.overshoot_pct, '%')},"
-            f" T_ratio {_f(out.t_ratio_pct, '%')}, peak power {_f(out.peak_power_mw, 'mW')}, {out.controller}")
+    text = (
+        f"shot {out.shot_id} {out.outcome}: t_rise {_f(out.t_rise_ms, 'ms')}, M {_f(out.overshoot_pct, '%')},"
+        f" T_ratio {_f(out.t_ratio_pct, '%')}, peak power {_f(out.peak_power_mw, 'mW')}, {out.controller}"
+    )
     if out.outcome != "DONE":
         text += f"; fault {out.fault}: {out.reason}"
     elif out.reason:  # e.g. "trace truncated"
@@ -93,9 +95,12 @@ class MonitorSummary:
         for s in self.shots:
             by[s.outcome] = by.get(s.outcome, 0) + 1
         outcomes = ", ".join(f"{v} {k}" for k, v in sorted(by.items()))
-        return (f"{len(self.shots)} shot results" + (f" ({outcomes})" if outcomes else "")
-                + f", {self.status_changes} status changes, {len(self.traces)} traces written,"
-                f" {self.undecodable} undecodable messages in {self.elapsed_s:.1f} s")
+        return (
+            f"{len(self.shots)} shot results"
+            + (f" ({outcomes})" if outcomes else "")
+            + f", {self.status_changes} status changes, {len(self.traces)} traces written,"
+            f" {self.undecodable} undecodable messages in {self.elapsed_s:.1f} s"
+        )
 
 
 class Monitor:
@@ -112,8 +117,13 @@ class Monitor:
         Wall-clock seconds for the time stamp of each line.
     """
 
-    def __init__(self, lc: lcm.LCM, out_dir: Path | None = None, stream: TextIO | None = None,
-                 clock: Callable[[], float] = time.time):
+    def __init__(
+        self,
+        lc: lcm.LCM,
+        out_dir: Path | None = None,
+        stream: TextIO | None = None,
+        clock: Callable[[], float] = time.time,
+    ):
         self.lc = lc
         self.out_dir = Path(out_dir) if out_dir else None
         self.stream = stream if stream is not None else sys.stdout
@@ -163,8 +173,9 @@ class Monitor:
         self.summary.traces.append(path)
         self._print(f"  trace {path} ({len(out.trace['t_ms'])} rows)")
 
-    def run(self, shots: int | None = None, timeout_s: float | None = None,
-            should_stop: Callable[[], bool] = lambda: False) -> MonitorSummary:
+    def run(
+        self, shots: int | None = None, timeout_s: float | None = None, should_stop: Callable[[], bool] = lambda: False
+    ) -> MonitorSummary:
         """Handle messages until `shots` results have arrived, `timeout_s`
         has passed, a trace could not be written, or `should_stop()`."""
         start = time.monotonic()

@@ -16,8 +16,12 @@ from __future__ import annotations
 FIG8_SITES = ((22.0, 0.837, 30.0), (20.0, 0.553, 40.0), (15.0, 0.416, 50.0))
 
 # Paper, Table 2: 122 experiments, mean and std.
-TABLE2 = {"t_rise_ms": (31.82, 6.71), "t_ratio_pct": (102.17, 0.90), "overshoot_pct": (9.41, 2.69),
-          "m_fit_pct": (5.32, 1.88)}
+TABLE2 = {
+    "t_rise_ms": (31.82, 6.71),
+    "t_ratio_pct": (102.17, 0.90),
+    "overshoot_pct": (9.41, 2.69),
+    "m_fit_pct": (5.32, 1.88),
+}
 
 # Paper, Table 1 (BJ fits of 528 data sets): the band, and Eq. 4.
 TAU_BAND_MS = (7.27, 77.65)

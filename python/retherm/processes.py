@@ -117,8 +117,22 @@ class ProcessGroup:
         name: str = "plant",
     ) -> Child:
         check_lcm_url(url)
-        argv = [executable("retherm-plant"), "--tau-ms", tau_ms, "--kappa", kappa, "--noise-c", noise_c,
-                "--seed", seed, "--room-c", room_c, "--lcm-url", url, *(extra or [])]
+        argv = [
+            executable("retherm-plant"),
+            "--tau-ms",
+            tau_ms,
+            "--kappa",
+            kappa,
+            "--noise-c",
+            noise_c,
+            "--seed",
+            seed,
+            "--room-c",
+            room_c,
+            "--lcm-url",
+            url,
+            *(extra or []),
+        ]
         return self.start(name, argv)
 
     def start_logger(self, path: Path, url: str = DEFAULT_LCM_URL) -> Child:
@@ -127,8 +141,9 @@ class ProcessGroup:
             raise FileExistsError(f"{path} exists: not overwriting a recording")
         return self.start("lcm-logger", [lcm_logger(), f"--lcm-url={url}", "--quiet", str(path)])
 
-    def start_logplayer(self, path: Path, url: str = DEFAULT_LCM_URL, speed: float = 1.0,
-                        channels: str | None = None) -> Child:
+    def start_logplayer(
+        self, path: Path, url: str = DEFAULT_LCM_URL, speed: float = 1.0, channels: str | None = None
+    ) -> Child:
         """Replay a recorded log on `url` (`channels`: a regular expression of
         the channels to play; all by default)."""
         check_lcm_url(url)

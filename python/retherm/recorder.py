@@ -120,5 +120,6 @@ def last_oa_before(traffic: Traffic, t_us: int):
 
 def emitted_after(traffic: Traffic, t_us: int, source_id: int | None = None) -> float:
     """The highest power commanded after `t_us` (0.0 if none)."""
-    return max((p for u, _, src, p, _ in traffic.aom if u > t_us and (source_id is None or src == source_id)),
-               default=0.0)
+    return max(
+        (p for u, _, src, p, _ in traffic.aom if u > t_us and (source_id is None or src == source_id)), default=0.0
+    )

@@ -30,7 +30,7 @@ class SimulatedShot:
     fault: object
     reason: str
     controller_used: object = None  # _core.ControllerUsed: which control law ran the shot
-    controller_reason: str = ""     # why it ran, or why the model-based controller fell back
+    controller_reason: str = ""  # why it ran, or why the model-based controller fell back
 
 
 def simulate_shot(

@@ -35,13 +35,15 @@ def write_trace_csv(path: Path | str, trace: dict) -> Path:
         w = csv.writer(f)
         w.writerow(TRACE_COLUMNS)
         for i in range(n):
-            w.writerow([
-                _fmt(float(trace["t_ms"][i])),
-                _fmt(float(trace["temperature_c"][i])),
-                _fmt(float(trace["power_mw"][i])),
-                STATE_NAMES.get(int(trace["state"][i]), str(int(trace["state"][i]))),
-                _fmt(float(trace["reference_c"][i])),
-            ])
+            w.writerow(
+                [
+                    _fmt(float(trace["t_ms"][i])),
+                    _fmt(float(trace["temperature_c"][i])),
+                    _fmt(float(trace["power_mw"][i])),
+                    STATE_NAMES.get(int(trace["state"][i]), str(int(trace["state"][i]))),
+                    _fmt(float(trace["reference_c"][i])),
+                ]
+            )
     return path
 
 

@@ -31,13 +31,14 @@ SHOT_RESULT = "RETHERM_SHOT_RESULT"
 ENGINE_STATUS = "RETHERM_ENGINE_STATUS"
 ENGINE_COMMAND = "RETHERM_ENGINE_COMMAND"
 
+
 def _names(cls, prefix: str, lower: bool = True) -> dict[int, str]:
     """value -> name of the generated message's constants PREFIX_*: the
     .lcm files are the one definition (e.g. FAULT_OA_TIMEOUT -> "oa_timeout")."""
     out = {}
     for key, value in vars(cls).items():
         if key.startswith(prefix) and isinstance(value, int):
-            name = key[len(prefix):]
+            name = key[len(prefix) :]
             out[value] = name.lower() if lower else name
     return out
 
@@ -90,8 +91,7 @@ def check_lcm_url(url: str, allow_memq: bool = False) -> str:
     m = _UDPM.fullmatch(url)
     if not m:
         raise ValueError(
-            f"LCM URL {url!r} is not allowed: must be udpm://239.255.X.Y:PORT?ttl=0 "
-            "(multicast that stays on this host)"
+            f"LCM URL {url!r} is not allowed: must be udpm://239.255.X.Y:PORT?ttl=0 (multicast that stays on this host)"
         )
     a, b, port, opts = int(m[1]), int(m[2]), int(m[3]), m[4]
     if a > 255 or b > 255 or not 0 < port < 65536:

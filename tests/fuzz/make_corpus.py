@@ -67,8 +67,11 @@ def main() -> int:
     status.fault_reason = "no OA sample for 2.5 ms"
     seeds = {
         "shot": shot_stream(40, 0.5),
-        "shot_then_abort_reset_request": shot_stream(10, 0.5) + record(2, abort.encode()) + record(2, reset.encode())
-        + record(1, req.encode()) + shot_stream(10, 0.5, 30),
+        "shot_then_abort_reset_request": shot_stream(10, 0.5)
+        + record(2, abort.encode())
+        + record(2, reset.encode())
+        + record(1, req.encode())
+        + shot_stream(10, 0.5, 30),
         "lost_pulses": b"".join(oa(s, 20.0) + tick(333) for s in range(60) if s % 3 != 2),
         "sequence_back": shot_stream(8, 0.5) + oa(3, 25.0),
         "foreign_aom_and_status": shot_stream(6, 0.5) + record(3, aom.encode()) + record(4, status.encode()),

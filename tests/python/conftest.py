@@ -55,8 +55,11 @@ def write_test_config(path: Path, source: str = "paper_pid.toml") -> Path:
     """
     text = (REPO / "config" / source).read_text()
     assert "oa_timeout_ms = 2.0" in text and "step_gap_max_ms = 5.0" in text
-    path.write_text(text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0")
-                    .replace("step_gap_max_ms = 5.0", "step_gap_max_ms = 50.0"))
+    path.write_text(
+        text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0").replace(
+            "step_gap_max_ms = 5.0", "step_gap_max_ms = 50.0"
+        )
+    )
     return path
 
 
@@ -82,8 +85,18 @@ def shot_despite_host_stalls(client, aim_c, duration_ms, attempts=3, outcomes=No
     return out
 
 
-def shot_result_message(shot_id, outcome, trace=None, *, utime=0, aim_c=40.0, fault=0, reason="",
-                        controller_reason="", sample_age_max_us=0.0):
+def shot_result_message(
+    shot_id,
+    outcome,
+    trace=None,
+    *,
+    utime=0,
+    aim_c=40.0,
+    fault=0,
+    reason="",
+    controller_reason="",
+    sample_age_max_us=0.0,
+):
     """A shot_result_t as the engine publishes it, with fixed metrics (t_rise 31.25 ms, M 7.5 %,
     T_ratio 100.25 %, peak power 61.5 mW) and `trace` (dict of t_ms, temperature_c, reference_c,
     power_mw, state; None: empty)."""

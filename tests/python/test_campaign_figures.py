@@ -60,15 +60,17 @@ def test_m_fit_of_a_polynomial_trace_is_its_own_peak():
     y = 20.0 + 30.0 * (3 * x**2 - 2 * x**3) + 4.0 * x * (1 - x)  # max above 50 near x ~ 0.9
     peak = np.max(20.0 + 30.0 * (3 * (xs := np.linspace(0, 1, 200001)) ** 2 - 2 * xs**3) + 4.0 * xs * (1 - xs))
     s = np.full(t.size, CTL)
-    f = shot_figures(t, y, np.full(t.size, 10.0), s, aim_c=45.0, start_c=20.0, tau_ms=20.0, kappa_c_per_mw=0.5,
-                     power_max_mw=120.0)
+    f = shot_figures(
+        t, y, np.full(t.size, 10.0), s, aim_c=45.0, start_c=20.0, tau_ms=20.0, kappa_c_per_mw=0.5, power_max_mw=120.0
+    )
     assert f.m_fit_pct == pytest.approx((peak - 45.0) / 45.0 * 100, abs=1e-6)
 
 
 def test_never_reached_and_unreachable_bound():
     y = np.full(50, 25.0)
-    f = shot_figures(*trace(y, np.full(50, 120.0)), aim_c=40.0, start_c=20.0, tau_ms=20.0, kappa_c_per_mw=0.1,
-                     power_max_mw=120.0)
+    f = shot_figures(
+        *trace(y, np.full(50, 120.0)), aim_c=40.0, start_c=20.0, tau_ms=20.0, kappa_c_per_mw=0.1, power_max_mw=120.0
+    )
     assert math.isnan(f.t_rise_ms) and math.isnan(f.t99_ms) and math.isnan(f.t_ratio_pct)
     assert f.bound_ms == math.inf  # 120 mW x 0.1 degC/mW = 12 degC < 20 degC
     assert math.isnan(f.t99_over_bound)

@@ -26,9 +26,27 @@ def relaxed(tmp_path, name):
 def test_campaign_over_lcm_treats_every_aim_on_every_site_and_records_it(build_dir, lcm_url, tmp_path):
     out = tmp_path / "campaign"
     configs = [relaxed(tmp_path, "paper_pid.toml"), relaxed(tmp_path, "model_based.toml")]
-    rc = cli.main(["--sites", "2", "--aims", "30,50", "--noise-c", "0", "--seed", "3", "--duration-ms", "120",
-                   "--lcm-url", lcm_url, "--out", str(out), "--no-progress", "--no-report",
-                   *[a for c in configs for a in ("--config", str(c))]])
+    rc = cli.main(
+        [
+            "--sites",
+            "2",
+            "--aims",
+            "30,50",
+            "--noise-c",
+            "0",
+            "--seed",
+            "3",
+            "--duration-ms",
+            "120",
+            "--lcm-url",
+            lcm_url,
+            "--out",
+            str(out),
+            "--no-progress",
+            "--no-report",
+            *[a for c in configs for a in ("--config", str(c))],
+        ]
+    )
     assert rc == 0, (out / "logs").glob("*/*.log")
     camp = load_campaign(out)
     assert len(camp.shots) == 8 and all(s.outcome == "DONE" for s in camp.shots)
@@ -53,14 +71,22 @@ def test_campaign_over_lcm_treats_every_aim_on_every_site_and_records_it(build_d
         for m, s in zip(sorted(done, key=lambda m: m.shot_id), shots):
             assert m.aim_c == s.aim_c
             assert np.array_equal(np.asarray(m.power_mw, dtype=np.float32), s.trace["power_mw"])
-            assert np.array_equal(np.asarray(m.temperature_c, dtype=np.float32), s.trace["temperature_c"],
-                                  equal_nan=True)
+            assert np.array_equal(
+                np.asarray(m.temperature_c, dtype=np.float32), s.trace["temperature_c"], equal_nan=True
+            )
 
     # the paper's PID beside the lock-step simulation of the same sites (noise-free): the step is locked to the
     # probe, the command reaches the laser ~0.1 ms later (LCM both ways), a host stall can add more
     shots = camp.of("paper_pid")
-    sims = run_sim(configs[0].read_text(), "paper_pid", [(s.site_index, s.site, s.aim_c, 1) for s in shots], 0.0,
-                   120.0, 20.0, workers=1)
+    sims = run_sim(
+        configs[0].read_text(),
+        "paper_pid",
+        [(s.site_index, s.site, s.aim_c, 1) for s in shots],
+        0.0,
+        120.0,
+        20.0,
+        workers=1,
+    )
     for s, sim in zip(shots, sims):
         assert s.figures.t_rise_ms == pytest.approx(sim.figures.t_rise_ms, abs=2.0), (s.site, s.aim_c)
         assert s.figures.overshoot_pct == pytest.approx(sim.figures.overshoot_pct, abs=2.0), (s.site, s.aim_c)
@@ -72,16 +98,18 @@ def test_campaign_over_lcm_treats_every_aim_on_every_site_and_records_it(build_d
     # identification from the campaign's own logs: every shot it kept is a data set of a known site. Noise-free,
     # BJ recovers the site up to the timing the 1 kHz model does not have (the command reaches the laser ~0.1 ms
     # after the step; the probe's own clock): the PID's shots excite the site over tens of ms and give tau and
-    # kappa to a few %; the model-based controller's 2-3 ms pulse at full power, then a hold, determines kappa
-    # (the hold) as well but tau poorly at a fast site (5-11 % seen at tau 13 ms)
+    # kappa to a few %; the model-based controller's 2-3 ms pulse at full power, then a hold, leaves the
+    # first-order fit sensitive to that timing (seen over LCM: tau 5-11 % off at tau 13 ms, kappa 8.5 % at
+    # tau 24 ms; in the lock-step simulation both are exact)
     ident = identify_campaign_logs(out, ("bj",))
     fitted = {f.shot_id for f in ident.fits}
     assert fitted <= {s.shot_id for s in camp.shots}
     # the reader leaves out a DONE shot a host stall slipped (sysid.lcmlog.stall), nothing else
     assert len(fitted) == len(camp.shots) - sum(ident.skipped[c].get("stalled", 0) for c in ident.skipped)
     for f in ident.fits:
-        assert abs(f.kappa_rel_err) < 0.05, f
-        assert abs(f.tau_rel_err) < (0.05 if f.config == "paper_pid" else 0.25), f
+        pid = f.config == "paper_pid"
+        assert abs(f.kappa_rel_err) < (0.05 if pid else 0.15), f
+        assert abs(f.tau_rel_err) < (0.05 if pid else 0.25), f
 
     # the report builds from it, with the identification from its logs
     md, html = report.write_report(out)

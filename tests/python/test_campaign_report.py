@@ -26,8 +26,12 @@ from retherm.campaign.sites import Site
 from retherm.campaign.store import SHOT_COLUMNS, Campaign, CampaignFormatError, load_campaign, write_campaign
 
 REPO = Path(__file__).resolve().parents[2]
-CAL, CTL, DONE, FAULT = (aom_command_t.STATE_CALIBRATING, aom_command_t.STATE_CONTROLLING, aom_command_t.STATE_DONE,
-                         aom_command_t.STATE_FAULT)
+CAL, CTL, DONE, FAULT = (
+    aom_command_t.STATE_CALIBRATING,
+    aom_command_t.STATE_CONTROLLING,
+    aom_command_t.STATE_DONE,
+    aom_command_t.STATE_FAULT,
+)
 
 
 @pytest.fixture(scope="module")
@@ -63,8 +67,14 @@ def _assert_table2(camp: Campaign, md: str, page: str) -> None:
             assert str(st.table2[k]) in md and str(st.table2[k]) in page
         for aim in {s.aim_c for s in shots}:
             per_aim = stats.config_stats([s for s in shots if s.aim_c == aim], limits[label])
-            row = " | ".join([label, f"{aim:g}", f"{per_aim.done}/{per_aim.shots}",
-                              *(str(per_aim.table2[k]) for k in stats.TABLE2_METRICS)])
+            row = " | ".join(
+                [
+                    label,
+                    f"{aim:g}",
+                    f"{per_aim.done}/{per_aim.shots}",
+                    *(str(per_aim.table2[k]) for k in stats.TABLE2_METRICS),
+                ]
+            )
             assert row in md
         assert f"{st.worst['t99_ms'].value:.1f}" in md
     for mean, std in paper.TABLE2.values():  # the paper's own figures
@@ -89,8 +99,18 @@ def test_sim_campaign_writes_both_reports_with_the_campaigns_own_figures(sim_dir
     if camp.meta["git"]:
         assert camp.meta["git"] in page
     # the order of the sections
-    heads = [md.index(h) for h in ("## 1. How to rerun", "## 2. Table 1", "## 3. The controllers", "## 4. Table 2",
-                                   "## 5. Figures", "## 6. Identification from", "## 7. Notes")]
+    heads = [
+        md.index(h)
+        for h in (
+            "## 1. How to rerun",
+            "## 2. Table 1",
+            "## 3. The controllers",
+            "## 4. Table 2",
+            "## 5. Figures",
+            "## 6. Identification from",
+            "## 7. Notes",
+        )
+    ]
     assert heads == sorted(heads)
     # no identification: Table 1 of the treated sites, said so
     assert "No identification was given" in md
@@ -156,10 +176,12 @@ def _shot_trace(site: Site, aim: float, start: float, limit: float, seed: int, f
         power.append(p)
         temp += (-(temp - start) + site.kappa_c_per_mw * p) / site.tau_ms
     end = DONE if fault_at is None else FAULT
-    trace = {"t_ms": np.arange(-2, n + 1, dtype=np.float32),
-             "temperature_c": np.array([np.nan, np.nan, *meas, meas[-1]], dtype=np.float32),
-             "power_mw": np.array([0.0, 0.0, *power, 0.0], dtype=np.float32),
-             "state": np.array([CAL, CAL, *([CTL] * n), end], dtype=np.int8)}
+    trace = {
+        "t_ms": np.arange(-2, n + 1, dtype=np.float32),
+        "temperature_c": np.array([np.nan, np.nan, *meas, meas[-1]], dtype=np.float32),
+        "power_mw": np.array([0.0, 0.0, *power, 0.0], dtype=np.float32),
+        "state": np.array([CAL, CAL, *([CTL] * n), end], dtype=np.int8),
+    }
     return trace
 
 
@@ -172,17 +194,45 @@ def _hand_made_campaign(d: Path) -> Campaign:
     aims, start, limit = [30.0, 45.0], 20.0, 120.0
     meta = {
         "command": "python tools/campaign.py --sites 2 --aims 30,45 --config config/controller.toml"
-                   " --config config/model_based.toml --out /tmp/hand",
-        "date": "2026-01-01T00:00:00+00:00", "mode": "lcm", "lcm_url": "udpm://239.255.76.69:7667?ttl=0", "seed": 7,
-        "aims_c": aims, "noise_c": 0.2, "duration_ms": 200.0, "start_c": start, "site_source": "paper band",
-        "models": None, "sites": [s.__dict__ for s in sites],
-        "configs": [{"label": p.stem, "path": str(p), "sha256": sha256_file(p),
-                     "controller": "ModelBased" if "model" in p.stem else "Pid", "power_max_mw": limit}
-                    for p in configs],
-        "versions": {"retherm": "0.1.0"}, "git": "abc1234", "machine": {"host": "test", "cpus": 2},
-        "engine": {p.stem: {"cycles": 1234, "latency_p50_us": 14.0, "latency_p99_us": 87.5, "latency_max_us": 1769.4,
-                            "missed_periods": 3, "realtime": True, "oa_samples": 3702, "oa_lost": 0,
-                            "log": f"/tmp/hand/lcm/{p.stem}.lcmlog"} for p in configs},
+        " --config config/model_based.toml --out /tmp/hand",
+        "date": "2026-01-01T00:00:00+00:00",
+        "mode": "lcm",
+        "lcm_url": "udpm://239.255.76.69:7667?ttl=0",
+        "seed": 7,
+        "aims_c": aims,
+        "noise_c": 0.2,
+        "duration_ms": 200.0,
+        "start_c": start,
+        "site_source": "paper band",
+        "models": None,
+        "sites": [s.__dict__ for s in sites],
+        "configs": [
+            {
+                "label": p.stem,
+                "path": str(p),
+                "sha256": sha256_file(p),
+                "controller": "ModelBased" if "model" in p.stem else "Pid",
+                "power_max_mw": limit,
+            }
+            for p in configs
+        ],
+        "versions": {"retherm": "0.1.0"},
+        "git": "abc1234",
+        "machine": {"host": "test", "cpus": 2},
+        "engine": {
+            p.stem: {
+                "cycles": 1234,
+                "latency_p50_us": 14.0,
+                "latency_p99_us": 87.5,
+                "latency_max_us": 1769.4,
+                "missed_periods": 3,
+                "realtime": True,
+                "oa_samples": 3702,
+                "oa_lost": 0,
+                "log": f"/tmp/hand/lcm/{p.stem}.lcmlog",
+            }
+            for p in configs
+        },
         "wall_s": 9.5,
     }
     camp = Campaign(meta)
@@ -193,15 +243,39 @@ def _hand_made_campaign(d: Path) -> Campaign:
                 seed += 1
                 faulted = p.stem == "model_based" and i == 1 and aim == 45.0
                 tr = _shot_trace(site, aim, start, limit, seed, fault_at=60 if faulted else None)
-                fig = shot_figures(tr["t_ms"], tr["temperature_c"], tr["power_mw"], tr["state"], aim, start,
-                                   site.tau_ms, site.kappa_c_per_mw, limit) if not faulted else no_figures()
-                camp.shots.append(CampaignShot(
-                    config=p.stem, site_index=i, site=site, aim_c=aim, start_c=start, seed=seed,
-                    outcome="FAULT" if faulted else "DONE", fault="temperature_high" if faulted else "none",
-                    reason="measured 71.2 degC above the 70 degC limit" if faulted else "",
-                    controller="model_based" if "model" in p.stem else "pid", figures=fig,
-                    attempts=3 if (i, aim) == (0, 30.0) else 1, trace=tr,
-                    stall_faults=STALLS if (i, aim) == (0, 30.0) else []))
+                fig = (
+                    shot_figures(
+                        tr["t_ms"],
+                        tr["temperature_c"],
+                        tr["power_mw"],
+                        tr["state"],
+                        aim,
+                        start,
+                        site.tau_ms,
+                        site.kappa_c_per_mw,
+                        limit,
+                    )
+                    if not faulted
+                    else no_figures()
+                )
+                camp.shots.append(
+                    CampaignShot(
+                        config=p.stem,
+                        site_index=i,
+                        site=site,
+                        aim_c=aim,
+                        start_c=start,
+                        seed=seed,
+                        outcome="FAULT" if faulted else "DONE",
+                        fault="temperature_high" if faulted else "none",
+                        reason="measured 71.2 degC above the 70 degC limit" if faulted else "",
+                        controller="model_based" if "model" in p.stem else "pid",
+                        figures=fig,
+                        attempts=3 if (i, aim) == (0, 30.0) else 1,
+                        trace=tr,
+                        stall_faults=STALLS if (i, aim) == (0, 30.0) else [],
+                    )
+                )
     write_campaign(d, camp)
     (d / "lcm").mkdir()
     for p in configs:
@@ -239,18 +313,33 @@ def _models_file(path: Path) -> Path:
     rng = np.random.default_rng(3)
     tau = rng.uniform(8.0, 70.0, 40)
     kappa = 17.33 * tau * 1e-3 + 0.36 + rng.uniform(-0.15, 0.15, tau.size)
-    sets = [{"name": f"site_{i:04d}.csv", "chosen": "bj",
-             "models": {"bj": {"tau_ms": t, "kappa": k, "bfr": 90.0 + i * 0.1, "flags": [] if i else ["tau_poor"]}}}
-            for i, (t, k) in enumerate(zip(tau, kappa))]
+    sets = [
+        {
+            "name": f"site_{i:04d}.csv",
+            "chosen": "bj",
+            "models": {"bj": {"tau_ms": t, "kappa": k, "bfr": 90.0 + i * 0.1, "flags": [] if i else ["tau_poor"]}},
+        }
+        for i, (t, k) in enumerate(zip(tau, kappa))
+    ]
     ok = slice(1, None)
 
     def st(x):
         return {"min": float(x.min()), "max": float(x.max()), "mean": float(x.mean()), "std": float(x.std(ddof=1))}
 
-    doc = {"select": "bj", "datasets": sets, "failed": {},
-           "summary": {"n": 39, "n_flagged": 1, "n_excluded": 1, "bfr": st(90.0 + np.arange(1, 40) * 0.1),
-                       "tau_ms": st(tau[ok]), "kappa": st(kappa[ok])},
-           "correlation": {"method": "york", "slope_per_s": 17.21, "intercept": 0.3654, "band": 0.161, "n": 39}}
+    doc = {
+        "select": "bj",
+        "datasets": sets,
+        "failed": {},
+        "summary": {
+            "n": 39,
+            "n_flagged": 1,
+            "n_excluded": 1,
+            "bfr": st(90.0 + np.arange(1, 40) * 0.1),
+            "tau_ms": st(tau[ok]),
+            "kappa": st(kappa[ok]),
+        },
+        "correlation": {"method": "york", "slope_per_s": 17.21, "intercept": 0.3654, "band": 0.161, "n": 39},
+    }
     path.write_text(json.dumps(doc))
     return path
 

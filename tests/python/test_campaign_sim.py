@@ -21,8 +21,15 @@ def test_sim_figures_agree_with_the_engines_own_metrics():
     jobs = [(i, s, a, 100 + 10 * i + j) for i, s in enumerate(band) for j, a in enumerate((30.0, 45.0))]
     shots = run_sim(PAPER.read_text(), "paper", jobs, noise_c=0.5, duration_ms=200.0, start_c=20.0, workers=1)
     cfg = _core.LoadEngineConfigFile(str(PAPER))
-    b = _core.SimulateShotBatch(cfg, [s.tau_ms for _, s, _, _ in jobs], [s.kappa_c_per_mw for _, s, _, _ in jobs],
-                                [a for _, _, a, _ in jobs], [seed for *_, seed in jobs], 0.5, 200.0)
+    b = _core.SimulateShotBatch(
+        cfg,
+        [s.tau_ms for _, s, _, _ in jobs],
+        [s.kappa_c_per_mw for _, s, _, _ in jobs],
+        [a for _, _, a, _ in jobs],
+        [seed for *_, seed in jobs],
+        0.5,
+        200.0,
+    )
     col = list(_core.SHOT_BATCH_COLUMNS).index
     for shot, row in zip(shots, b):
         assert shot.outcome == "DONE"
@@ -46,8 +53,25 @@ def test_parallel_and_serial_runs_are_identical():
 
 def test_campaign_cli_sim_writes_a_directory_that_reads_back(tmp_path):
     out = tmp_path / "c"
-    rc = cli.main(["--sim", "--sites", "4", "--aims", "30,50", "--seed", "5", "--out", str(out), "--no-progress",
-                   "--no-report", "--config", str(PAPER), "--config", str(MODEL_BASED)])
+    rc = cli.main(
+        [
+            "--sim",
+            "--sites",
+            "4",
+            "--aims",
+            "30,50",
+            "--seed",
+            "5",
+            "--out",
+            str(out),
+            "--no-progress",
+            "--no-report",
+            "--config",
+            str(PAPER),
+            "--config",
+            str(MODEL_BASED),
+        ]
+    )
     assert rc == 0
     camp = load_campaign(out)
     assert camp.configs() == ["paper_pid", "model_based"]
@@ -68,12 +92,15 @@ def test_campaign_cli_sim_writes_a_directory_that_reads_back(tmp_path):
     assert cli.main(["--sim", "--sites", "2", "--out", str(out), "--no-progress", "--no-report"]) == 2  # no overwrite
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--aims", "30,abc"], "comma-separated"),
-    (["--aims", "30,90"], "would reject the shot at 90"),
-    (["--sites", "0"], "--sites must be >= 1"),
-    (["--config", "/nonexistent.toml"], "nonexistent"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--aims", "30,abc"], "comma-separated"),
+        (["--aims", "30,90"], "would reject the shot at 90"),
+        (["--sites", "0"], "--sites must be >= 1"),
+        (["--config", "/nonexistent.toml"], "nonexistent"),
+    ],
+)
 def test_campaign_cli_refuses_bad_input_with_a_clear_message(tmp_path, capsys, argv, message):
     assert cli.main(["--sim", "--out", str(tmp_path / "x"), "--no-progress", "--no-report", *argv]) == 2
     assert message in capsys.readouterr().err
@@ -83,14 +110,27 @@ def test_sites_from_truth_and_models_files(tmp_path):
     truth = tmp_path / "truth.csv"
     truth.write_text("name,tau_ms,kappa\nsite_0000.csv,20.5,0.6\nsite_0001.csv,40.0,1.1\nsite_0002.csv,9.0,0.4\n")
     got = sites.truth_sites(truth)
-    assert [(s.name, s.tau_ms, s.kappa_c_per_mw) for s in got] == [("site_0000", 20.5, 0.6), ("site_0001", 40.0, 1.1),
-                                                                 ("site_0002", 9.0, 0.4)]
+    assert [(s.name, s.tau_ms, s.kappa_c_per_mw) for s in got] == [
+        ("site_0000", 20.5, 0.6),
+        ("site_0001", 40.0, 1.1),
+        ("site_0002", 9.0, 0.4),
+    ]
     assert len(sites.truth_sites(truth, n=2, seed=1)) == 2
     models = tmp_path / "models.json"
-    models.write_text(json.dumps({"datasets": [
-        {"name": "a.csv", "models": {"bj": {"tau_ms": 12.0, "kappa": 0.5, "flags": []}}},
-        {"name": "b.csv", "models": {"bj": {"tau_ms": 99.0, "kappa": 0.5, "flags": ["tau_poorly_determined"]}}},
-        {"name": "c.csv", "models": {"oe": {"tau_ms": 30.0, "kappa": 0.9, "flags": []}}}]}))
+    models.write_text(
+        json.dumps(
+            {
+                "datasets": [
+                    {"name": "a.csv", "models": {"bj": {"tau_ms": 12.0, "kappa": 0.5, "flags": []}}},
+                    {
+                        "name": "b.csv",
+                        "models": {"bj": {"tau_ms": 99.0, "kappa": 0.5, "flags": ["tau_poorly_determined"]}},
+                    },
+                    {"name": "c.csv", "models": {"oe": {"tau_ms": 30.0, "kappa": 0.9, "flags": []}}},
+                ]
+            }
+        )
+    )
     assert [(s.name, s.tau_ms) for s in sites.model_sites(models)] == [("a", 12.0)]  # flagged and non-BJ left out
     bad = tmp_path / "bad.csv"
     bad.write_text("name,tau_ms,kappa\nx,-1,0.5\n")
@@ -125,8 +165,20 @@ def test_stall_repeats_and_faults_round_trip_and_count(tmp_path):
     site = sites.Site("s1", 20.0, 0.55)
     shots = run_sim(PAPER.read_text(), "p", [(0, site, 40.0, 1)], 0.5, 50.0, 20.0, workers=1)
     shots[0].attempts, shots[0].stall_faults = 3, ["no OA sample for 2.9 ms (limit 2.000 ms)", "step 6 ms late"]
-    faulted = CampaignShot("p", 0, site, 45.0, 20.0, 1, "FAULT", "over_temperature", "T 71 degC > 70 degC", "pid",
-                           no_figures(), trace={k: v[:10] for k, v in shots[0].trace.items()})
+    faulted = CampaignShot(
+        "p",
+        0,
+        site,
+        45.0,
+        20.0,
+        1,
+        "FAULT",
+        "over_temperature",
+        "T 71 degC > 70 degC",
+        "pid",
+        no_figures(),
+        trace={k: v[:10] for k, v in shots[0].trace.items()},
+    )
     camp = Campaign({"configs": [{"label": "p"}]}, [shots[0], faulted])
     write_campaign(tmp_path, camp)
     back = load_campaign(tmp_path)
@@ -139,8 +191,24 @@ def test_stall_repeats_and_faults_round_trip_and_count(tmp_path):
 
 def test_a_campaign_keeps_its_configs_and_refuses_broken_traces(tmp_path):
     out = tmp_path / "c"
-    assert cli.main(["--sim", "--sites", "1", "--aims", "40", "--out", str(out), "--no-progress", "--no-report",
-                     "--config", str(PAPER)]) == 0
+    assert (
+        cli.main(
+            [
+                "--sim",
+                "--sites",
+                "1",
+                "--aims",
+                "40",
+                "--out",
+                str(out),
+                "--no-progress",
+                "--no-report",
+                "--config",
+                str(PAPER),
+            ]
+        )
+        == 0
+    )
     meta = json.loads((out / "campaign.json").read_text())
     copy = out / meta["configs"][0]["copy"]
     assert copy.read_bytes() == PAPER.read_bytes()  # the config as run, its sha256 recorded

@@ -57,8 +57,9 @@ def test_bad_config_gets_a_message_naming_the_field(tmp_path, build_dir, old, ne
     with pytest.raises(ValueError, match=message):
         rt.LoadEngineConfigFile(str(bad))
     # The engine refuses to start: exit status 2 and the same message.
-    r = subprocess.run([build_dir / "retherm-engine", "--config", bad, "--check"], capture_output=True, text=True,
-                       timeout=10)
+    r = subprocess.run(
+        [build_dir / "retherm-engine", "--config", bad, "--check"], capture_output=True, text=True, timeout=10
+    )
     assert r.returncode == 2
     assert str(bad) in r.stderr
     r2 = subprocess.run([build_dir / "retherm-engine", "--config", bad], capture_output=True, text=True, timeout=10)
@@ -66,8 +67,9 @@ def test_bad_config_gets_a_message_naming_the_field(tmp_path, build_dir, old, ne
 
 
 def test_check_prints_the_config_with_units(build_dir):
-    r = subprocess.run([build_dir / "retherm-engine", "--config", PAPER, "--check"], capture_output=True, text=True,
-                       timeout=10)
+    r = subprocess.run(
+        [build_dir / "retherm-engine", "--config", PAPER, "--check"], capture_output=True, text=True, timeout=10
+    )
     assert r.returncode == 0, r.stderr
     assert "Kp = 2.0673 mW/degC" in r.stdout
     assert "Ti = 5.5014 ms (9.169e-05 min)" in r.stdout
@@ -75,14 +77,23 @@ def test_check_prints_the_config_with_units(build_dir):
 
 
 def test_missing_config_file(build_dir, tmp_path):
-    r = subprocess.run([build_dir / "retherm-engine", "--config", tmp_path / "none.toml"], capture_output=True,
-                       text=True, timeout=10)
+    r = subprocess.run(
+        [build_dir / "retherm-engine", "--config", tmp_path / "none.toml"], capture_output=True, text=True, timeout=10
+    )
     assert r.returncode == 2
     assert "cannot open the config file" in r.stderr
 
 
-@pytest.mark.parametrize("url", ["udpm://239.255.76.67:7667", "udpm://239.255.76.67:7667?ttl=1",
-                                 "udpm://224.0.0.251:5353?ttl=0", "tcpq://127.0.0.1:7700", "memq://"])
+@pytest.mark.parametrize(
+    "url",
+    [
+        "udpm://239.255.76.67:7667",
+        "udpm://239.255.76.67:7667?ttl=1",
+        "udpm://224.0.0.251:5353?ttl=0",
+        "tcpq://127.0.0.1:7700",
+        "memq://",
+    ],
+)
 def test_processes_refuse_urls_that_could_leave_the_host(build_dir, url):
     for exe, args in (("retherm-engine", ["--config", PAPER]), ("retherm-plant", [])):
         r = subprocess.run([build_dir / exe, *args, "--lcm-url", url], capture_output=True, text=True, timeout=10)

@@ -89,8 +89,7 @@ def repeat(n, run, check):
 
 
 @pytest.mark.parametrize("at_ms", [20.0, 20.33, 20.67])
-def test_silent_probe_turns_the_laser_off_within_2_5_ms_whatever_the_phase(
-        build_dir, lcm_url, tmp_path, at_ms):
+def test_silent_probe_turns_the_laser_off_within_2_5_ms_whatever_the_phase(build_dir, lcm_url, tmp_path, at_ms):
     # The shipped config: 2 ms OA timeout.
     def check(a):
         off = assert_safe(a, "no OA sample")
@@ -99,22 +98,33 @@ def test_silent_probe_turns_the_laser_off_within_2_5_ms_whatever_the_phase(
         assert off - last <= 2500, f"laser off {off - last} us after the last sample"
         return off - last
 
-    repeat(3, lambda i: attempt(tmp_path / f"a{i}", lcm_url, "config/paper_pid.toml",
-                                ["--inject", "silence", "--inject-at-ms", str(at_ms)]), check)
+    repeat(
+        3,
+        lambda i: attempt(
+            tmp_path / f"a{i}", lcm_url, "config/paper_pid.toml", ["--inject", "silence", "--inject-at-ms", str(at_ms)]
+        ),
+        check,
+    )
 
 
 def test_a_probe_that_comes_back_does_not_resume_emission(build_dir, lcm_url, tmp_path, config):
-    a = attempt(tmp_path, lcm_url, config, ["--inject", "silence", "--inject-at-ms", "20",
-                                            "--inject-resume-ms", "30"])
+    a = attempt(tmp_path, lcm_url, config, ["--inject", "silence", "--inject-at-ms", "20", "--inject-resume-ms", "30"])
     assert_safe(a, "no OA sample")
     # The probe came back (samples after the silence), the laser stayed off.
     assert a.traffic.oa[-1][0] > a.injected_us + 30000
     assert emitted_after(a.traffic, a.injected_us + 21000, a.source_id) == 0.0
 
 
-@pytest.mark.parametrize("kind,fault", [("nan", "non_finite"), ("inf", "non_finite"),
-                                        ("zero_energy", "non_finite"), ("negative", "non_finite"),
-                                        ("back", "sequence")])
+@pytest.mark.parametrize(
+    "kind,fault",
+    [
+        ("nan", "non_finite"),
+        ("inf", "non_finite"),
+        ("zero_energy", "non_finite"),
+        ("negative", "non_finite"),
+        ("back", "sequence"),
+    ],
+)
 def test_an_invalid_sample_turns_the_laser_off_within_1_ms(build_dir, lcm_url, tmp_path, config, kind, fault):
     def check(a):
         off = assert_safe(a, "")
@@ -123,8 +133,7 @@ def test_an_invalid_sample_turns_the_laser_off_within_1_ms(build_dir, lcm_url, t
         assert fault in a.result.reason.replace(" ", "_").lower() or a.result.fault > 0, a.result.reason
         return off - a.injected_us
 
-    repeat(3, lambda i: attempt(tmp_path / f"a{i}", lcm_url, config, ["--inject", kind, "--inject-at-ms", "20"]),
-           check)
+    repeat(3, lambda i: attempt(tmp_path / f"a{i}", lcm_url, config, ["--inject", kind, "--inject-at-ms", "20"]), check)
 
 
 @pytest.mark.parametrize("count", [1, 2])
@@ -134,8 +143,16 @@ def test_lost_pulses_of_a_millisecond_are_averaged_over_and_counted(build_dir, l
         assert a.injected_us is not None
         assert a.status.oa_lost >= count
 
-    repeat(3, lambda i: attempt(tmp_path / f"a{i}", lcm_url, config, ["--inject", "gap", "--inject-at-ms", "20",
-                                                                        "--inject-count", str(count)]), check)
+    repeat(
+        3,
+        lambda i: attempt(
+            tmp_path / f"a{i}",
+            lcm_url,
+            config,
+            ["--inject", "gap", "--inject-at-ms", "20", "--inject-count", str(count)],
+        ),
+        check,
+    )
 
 
 def test_a_duplicated_sample_is_dropped_and_the_shot_goes_on(build_dir, lcm_url, tmp_path, config):
@@ -144,8 +161,16 @@ def test_a_duplicated_sample_is_dropped_and_the_shot_goes_on(build_dir, lcm_url,
         assert a.result.outcome == shot_result_t.OUTCOME_DONE, a.result.reason
         assert a.status.oa_duplicates == 3
 
-    repeat(3, lambda i: attempt(tmp_path / f"a{i}", lcm_url, config, ["--inject", "duplicate", "--inject-at-ms", "20",
-                                                                        "--inject-count", "3"]), check)
+    repeat(
+        3,
+        lambda i: attempt(
+            tmp_path / f"a{i}",
+            lcm_url,
+            config,
+            ["--inject", "duplicate", "--inject-at-ms", "20", "--inject-count", "3"],
+        ),
+        check,
+    )
 
 
 def largest_step_change_mw(a: Attempt, from_us: int, to_us: int) -> float:
@@ -162,8 +187,13 @@ def test_one_impossible_sample_is_rejected_and_does_not_steer_the_laser(build_di
         # check one sample reading -0.8 degC raised the command by 17 mW.
         assert largest_step_change_mw(a, a.injected_us, a.injected_us + 5000) < 5.0
 
-    repeat(3, lambda i: attempt(tmp_path / f"a{i}", lcm_url, config, ["--inject", kind, "--inject-at-ms", "40",
-                                                                        "--inject-count", "1"]), check)
+    repeat(
+        3,
+        lambda i: attempt(
+            tmp_path / f"a{i}", lcm_url, config, ["--inject", kind, "--inject-at-ms", "40", "--inject-count", "1"]
+        ),
+        check,
+    )
 
 
 def test_three_impossible_samples_in_10_ms_turn_the_laser_off(build_dir, lcm_url, tmp_path, config):
@@ -173,9 +203,16 @@ def test_three_impossible_samples_in_10_ms_turn_the_laser_off(build_dir, lcm_url
         assert off - third <= 1000, f"laser off {off - third} us after the third impossible sample"
         return off - third
 
-    repeat(3, lambda i: attempt(tmp_path / f"a{i}", lcm_url, config, ["--inject", "zero_amplitude",
-                                                                        "--inject-at-ms", "30",
-                                                                        "--inject-count", "3"]), check)
+    repeat(
+        3,
+        lambda i: attempt(
+            tmp_path / f"a{i}",
+            lcm_url,
+            config,
+            ["--inject", "zero_amplitude", "--inject-at-ms", "30", "--inject-count", "3"],
+        ),
+        check,
+    )
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGSTOP])
@@ -217,10 +254,13 @@ def test_engine_killed_or_frozen_the_plant_watchdog_turns_the_laser_off(build_di
 def test_over_temperature_turns_the_laser_off(build_dir, lcm_url, tmp_path):
     # A slow, dark site on which the paper's PID overshoots by ~20 % of the aim,
     # with the hard limit just above the aim.
-    text = (Path("config/paper_pid.toml").read_text()
-            .replace("temperature_max_c = 70.0", "temperature_max_c = 52.0")
-            .replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0").replace("step_gap_max_ms = 5.0",
-                                                                              "step_gap_max_ms = 50.0"))
+    text = (
+        Path("config/paper_pid.toml")
+        .read_text()
+        .replace("temperature_max_c = 70.0", "temperature_max_c = 52.0")
+        .replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0")
+        .replace("step_gap_max_ms = 5.0", "step_gap_max_ms = 50.0")
+    )
     config = tmp_path / "hot.toml"
     config.write_text(text)
 

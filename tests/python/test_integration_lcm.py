@@ -111,8 +111,12 @@ def test_abort_latches_until_reset(build_dir, lcm_url, tmp_path, config):
         client.abort()
         aborted = client.wait_result(21, 3.0)
         assert aborted is not None
-        tool = subprocess.run([sys.executable, "tools/shot.py", "--aim-c", "40", "--lcm-url", lcm_url],
-                              capture_output=True, text=True, timeout=30)
+        tool = subprocess.run(
+            [sys.executable, "tools/shot.py", "--aim-c", "40", "--lcm-url", lcm_url],
+            capture_output=True,
+            text=True,
+            timeout=30,
+        )
         refused = client.shot(40.0, duration_ms=50.0)
         client.reset()
         client.spin(0.02)
@@ -126,8 +130,12 @@ def test_abort_latches_until_reset(build_dir, lcm_url, tmp_path, config):
 
 
 def test_launch_starts_and_stops_everything(build_dir, lcm_url, tmp_path):
-    r = subprocess.run([sys.executable, "tools/launch.py", "--lcm-url", lcm_url, "--run-s", "1.0", "--log",
-                        str(tmp_path / "logs")], capture_output=True, text=True, timeout=30)
+    r = subprocess.run(
+        [sys.executable, "tools/launch.py", "--lcm-url", lcm_url, "--run-s", "1.0", "--log", str(tmp_path / "logs")],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert r.returncode == 0, r.stdout + r.stderr
     assert "launch: stopped plant (0), engine (0), lcm-logger (0)" in r.stdout
     (log,) = (tmp_path / "logs").glob("retherm-*.lcmlog")
@@ -140,15 +148,34 @@ def test_shot_tool_end_to_end_and_without_engine(build_dir, lcm_url, tmp_path, c
     csv = tmp_path / "trace.csv"
     with ProcessGroup(tmp_path) as group:
         start(group, lcm_url, config)
-        r = subprocess.run([sys.executable, "tools/shot.py", "--aim-c", "35", "--duration-ms", "80", "--out", str(csv),
-                            "--lcm-url", lcm_url], capture_output=True, text=True, timeout=30)
+        r = subprocess.run(
+            [
+                sys.executable,
+                "tools/shot.py",
+                "--aim-c",
+                "35",
+                "--duration-ms",
+                "80",
+                "--out",
+                str(csv),
+                "--lcm-url",
+                lcm_url,
+            ],
+            capture_output=True,
+            text=True,
+            timeout=30,
+        )
     assert r.returncode == 0, r.stdout + r.stderr
     assert "DONE" in r.stdout and "t_rise" in r.stdout
     head = csv.read_text().splitlines()
     assert head[0] == "t_ms,temperature_c,power_mw,state,reference_c"
     assert len(head) > 80
-    r = subprocess.run([sys.executable, "tools/shot.py", "--aim-c", "35", "--timeout-s", "0.3", "--lcm-url", lcm_url],
-                       capture_output=True, text=True, timeout=30)
+    r = subprocess.run(
+        [sys.executable, "tools/shot.py", "--aim-c", "35", "--timeout-s", "0.3", "--lcm-url", lcm_url],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert r.returncode == 3
     assert "no engine status" in r.stderr
 
@@ -164,8 +191,7 @@ def test_children_die_with_their_parent(build_dir, lcm_url, tmp_path):
         "print(' '.join(str(c.popen.pid) for c in g.children), flush=True)\n"
         "time.sleep(60)\n"
     )
-    parent = subprocess.Popen([sys.executable, "-c", script, lcm_url, str(tmp_path)], stdout=subprocess.PIPE,
-                              text=True)
+    parent = subprocess.Popen([sys.executable, "-c", script, lcm_url, str(tmp_path)], stdout=subprocess.PIPE, text=True)
     pids = [int(p) for p in parent.stdout.readline().split()]
     assert len(pids) == 2
     time.sleep(0.3)
@@ -212,15 +238,19 @@ def test_engine_stopped_during_a_shot_reports_it_and_leaves_the_laser_off(build_
 def test_a_second_engine_on_the_same_transport_refuses_to_start(build_dir, lcm_url, tmp_path, config):
     with ProcessGroup(tmp_path) as group:
         start(group, lcm_url, config, plant=False)
-        r = subprocess.run([build_dir / "retherm-engine", "--config", config, "--lcm-url", lcm_url],
-                           capture_output=True, text=True, timeout=10)
+        r = subprocess.run(
+            [build_dir / "retherm-engine", "--config", config, "--lcm-url", lcm_url],
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
     assert r.returncode == 1
     assert "another engine (source id" in r.stderr and "not starting" in r.stderr
 
 
-def test_foreign_aom_commands_fault_the_shot_and_the_plant_holds_the_laser_off(build_dir, lcm_url, tmp_path,
-                                                                                config):
+def test_foreign_aom_commands_fault_the_shot_and_the_plant_holds_the_laser_off(build_dir, lcm_url, tmp_path, config):
     from retherm.aom_command_t import aom_command_t
+
     with ProcessGroup(tmp_path) as group:
         client = start(group, lcm_url, config, tau=20.0, kappa=0.553)
         client.request_shot(40.0, duration_ms=500.0, shot_id=41)

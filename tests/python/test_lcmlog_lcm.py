@@ -54,8 +54,11 @@ class StepTimes:
     def max_step_ms(self, shot_id) -> float:
         """The longest time between two consecutive steps of the shot (its ending step included)."""
         rows = sorted(self.by_shot.get(shot_id, []))
-        gaps = [(u2 - u1) * 1e-3 for (s1, u1, st1), (s2, u2, _) in zip(rows, rows[1:])
-                if s2 == s1 + 1 and st1 in (aom_command_t.STATE_CALIBRATING, aom_command_t.STATE_CONTROLLING)]
+        gaps = [
+            (u2 - u1) * 1e-3
+            for (s1, u1, st1), (s2, u2, _) in zip(rows, rows[1:])
+            if s2 == s1 + 1 and st1 in (aom_command_t.STATE_CALIBRATING, aom_command_t.STATE_CONTROLLING)
+        ]
         return max(gaps, default=0.0)
 
 
@@ -142,12 +145,17 @@ def test_data_sets_of_the_log_are_the_traces_the_client_received(recording):
         # the start temperature: the leading zero-power samples from loop start, else the first one
         # (the PID's first command is zero when noise puts the first reading above the start temperature)
         lead = max(int(np.argmax(tr["power_mw"][k0:] != 0.0)), 1)
-        start = np.mean(tr["temperature_c"][k0:k0 + lead])
+        start = np.mean(tr["temperature_c"][k0 : k0 + lead])
         assert np.array_equal(d.delta_t_c, tr["temperature_c"][k0:] - start)
         assert np.array_equal(d.t_s, tr["t_ms"][k0:] * 1e-3) and d.n_samples == 201
         meta = d.metadata
         assert (meta["shot_id"], meta["aim_c"], meta["outcome"], meta["controller_used"], meta["utime"]) == (
-            o.shot_id, o.aim_c, "DONE", o.controller, o.utime)
+            o.shot_id,
+            o.aim_c,
+            "DONE",
+            o.controller,
+            o.utime,
+        )
         assert meta["source_id"] == recording.source_id
         check = meta["aom_check"]  # the engine's commands in the log say the same as its trace
         assert check["status"] == "agree" and check["mismatched"] == 0 and check["rows"] == len(tr["t_ms"])
@@ -156,8 +164,9 @@ def test_data_sets_of_the_log_are_the_traces_the_client_received(recording):
 
 def test_faulted_rejected_and_stalled_shots_are_skipped_and_counted(recording):
     res = lcmlog.read_logs(recording.log)
-    want = Counter(f"fault:{o.fault}" if o.outcome == "FAULT" else "rejected"
-                   for o in recording.outcomes if o.outcome != "DONE")
+    want = Counter(
+        f"fault:{o.fault}" if o.outcome == "FAULT" else "rejected" for o in recording.outcomes if o.outcome != "DONE"
+    )
     assert want["fault:aborted"] == 1 and want["rejected"] == 1  # and any host-stall faults the client saw
     by_name = done_by_name(recording)
     skipped_done = [n for n in by_name if n not in {d.name for d in res.datasets}]
@@ -179,8 +188,22 @@ def test_corrupt_events_are_counted_not_fatal(recording):
 
 def test_identify_cli_recovers_the_plants_site_from_the_log(recording, tmp_path):
     out = tmp_path / "models.json"
-    r = subprocess.run([sys.executable, str(ROOT / "tools/identify.py"), "--lcm-log", str(recording.log), "--out",
-                        str(out), "--select", "bj", "--no-progress"], capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "tools/identify.py"),
+            "--lcm-log",
+            str(recording.log),
+            "--out",
+            str(out),
+            "--select",
+            "bj",
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stdout + r.stderr
     names = [d.name for d in lcmlog.read_logs(recording.log).datasets]
     n = len(recording.outcomes)
@@ -207,9 +230,23 @@ def test_replayed_log_into_the_monitor_gives_the_shots_and_their_traces(recordin
     url = random_lcm_url()  # nothing runs there: no engine, no plant
     out_dir = tmp_path / "replayed"
     n = len(recording.outcomes)
-    mon = subprocess.Popen([sys.executable, str(ROOT / "tools/monitor.py"), "--lcm-url", url, "--out", str(out_dir),
-                            "--shots", str(n), "--timeout-s", "30"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                           text=True)
+    mon = subprocess.Popen(
+        [
+            sys.executable,
+            str(ROOT / "tools/monitor.py"),
+            "--lcm-url",
+            url,
+            "--out",
+            str(out_dir),
+            "--shots",
+            str(n),
+            "--timeout-s",
+            "30",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         first = mon.stdout.readline()  # subscribed
         assert first.startswith(f"monitor: listening on {url}"), first + mon.stderr.read()
@@ -226,11 +263,14 @@ def test_replayed_log_into_the_monitor_gives_the_shots_and_their_traces(recordin
     for o in recording.outcomes:
         line = f"shot {o.shot_id} {o.outcome}"
         if o.outcome != "REJECTED":  # an aborted shot may not have reached the aim: no t_rise, no T_ratio
+
             def f(v, unit):
                 return f"{v:.2f} {unit}" if np.isfinite(v) else "n/a"
 
-            line += (f": t_rise {f(o.t_rise_ms, 'ms')}, M {f(o.overshoot_pct, '%')}, T_ratio {f(o.t_ratio_pct, '%')},"
-                     f" peak power {f(o.peak_power_mw, 'mW')}, pid")
+            line += (
+                f": t_rise {f(o.t_rise_ms, 'ms')}, M {f(o.overshoot_pct, '%')}, T_ratio {f(o.t_ratio_pct, '%')},"
+                f" peak power {f(o.peak_power_mw, 'mW')}, pid"
+            )
         assert line in text, text
     assert "engine " in text and "CONTROLLING (shot 100)" in text
     assert f"monitor: {n} shot results" in text  # it stops there, before the corrupt events at the end of the log
@@ -246,4 +286,5 @@ def test_replayed_log_into_the_monitor_gives_the_shots_and_their_traces(recordin
             assert np.array_equal(back[key].astype(np.float32), o.trace[key].astype(np.float32), equal_nan=True), key
         assert list(back["state"]) == [STATE_NAMES[int(s)] for s in o.trace["state"]]
     assert sorted(p.name for p in out_dir.iterdir()) == sorted(
-        f"shot-{sid}.csv" if k == 1 else f"shot-{sid}-{k}.csv" for sid, c in seen.items() for k in range(1, c + 1))
+        f"shot-{sid}.csv" if k == 1 else f"shot-{sid}-{k}.csv" for sid, c in seen.items() for k in range(1, c + 1)
+    )

@@ -39,8 +39,8 @@ def status_with_empty_string_length() -> bytes:
     m.source_id = 12345
     b = bytearray(m.encode())
     offset = 8 + 8 + 8 + 1 + 8 + 2  # fingerprint, utime, source_id, state, shot_id, fault
-    assert struct.unpack(">i", b[offset:offset + 4])[0] == 1  # "" is encoded with its NUL
-    b[offset:offset + 4] = struct.pack(">i", 0)
+    assert struct.unpack(">i", b[offset : offset + 4])[0] == 1  # "" is encoded with its NUL
+    b[offset : offset + 4] = struct.pack(">i", 0)
     return bytes(b)
 
 
@@ -99,7 +99,7 @@ def test_malformed_packets_on_every_channel_leave_engine_and_plant_running(build
         codes = group.close()
     logs = {p.stem: p.read_text() for p in tmp_path.glob("*.log")}
     assert codes == {"plant": 0, "engine": 0}, logs
-    assert result is not None and result.outcome == result.OUTCOME_DONE, (result.reason if result else None)
+    assert result is not None and result.outcome == result.OUTCOME_DONE, result.reason if result else None
     assert second.outcome == "DONE", second.reason
     # Counted: all of them unless the loopback socket dropped some under load.
     engine_channels = sum(1 for c, _ in packets)

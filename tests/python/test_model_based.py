@@ -34,13 +34,29 @@ def test_shipped_config_loads_and_runs_the_model_based_controller():
 
 def test_band_comes_from_models_json(tmp_path):
     models = tmp_path / "models.json"
-    models.write_text(json.dumps({"summary": {"tau_ms": {"min": 9.0, "max": 60.0},
-                                              "kappa": {"min": 0.4, "max": 1.5}},
-                                  "correlation": {"slope_per_s": 17.0, "intercept": 0.4,
-                                                  "band": 0.15}}))
+    models.write_text(
+        json.dumps(
+            {
+                "summary": {"tau_ms": {"min": 9.0, "max": 60.0}, "kappa": {"min": 0.4, "max": 1.5}},
+                "correlation": {"slope_per_s": 17.0, "intercept": 0.4, "band": 0.15},
+            }
+        )
+    )
     out = tmp_path / "mb.toml"
-    r = subprocess.run([sys.executable, str(ROOT / "tools" / "synth.py"), "--objective", "model_based",
-                        "--models", str(models), "--out", str(out)], capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "tools" / "synth.py"),
+            "--objective",
+            "model_based",
+            "--models",
+            str(models),
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stdout + r.stderr
     cfg = core.LoadEngineConfigFile(str(out))
     mb = cfg.model_based

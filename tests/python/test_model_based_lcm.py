@@ -28,8 +28,11 @@ def test_model_based_shot_over_lcm(build_dir, lcm_url, tmp_path):
     text = Path("config/model_based.toml").read_text()
     assert 'type = "model_based"' in text
     config = tmp_path / "model_based_test.toml"
-    config.write_text(text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0")
-                      .replace("step_gap_max_ms = 5.0", "step_gap_max_ms = 50.0"))
+    config.write_text(
+        text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0").replace(
+            "step_gap_max_ms = 5.0", "step_gap_max_ms = 50.0"
+        )
+    )
     tau, kappa, aim = 22.0, 0.837, 40.0
     cfg = core.LoadEngineConfigFile(str(config))
     sim = simulate_shot(cfg, tau, kappa, aim, duration_ms=150.0)

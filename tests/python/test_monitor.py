@@ -32,11 +32,13 @@ def status(state, shot_id=0, fault=0, reason="", source_id=42):
 
 
 def result(shot_id, outcome, n=5, fault=0, reason=""):
-    trace = {"t_ms": [float(k - 2) for k in range(n)],
-             "temperature_c": [math.nan, math.nan] + [20.0 + 0.5 * k for k in range(n - 2)],
-             "reference_c": [math.nan, math.nan] + [20.0 + 0.25 * k for k in range(n - 2)],
-             "power_mw": [0.0, 0.0] + [10.0 + k for k in range(n - 2)],
-             "state": [aom_command_t.STATE_CALIBRATING] * 2 + [aom_command_t.STATE_CONTROLLING] * (n - 2)}
+    trace = {
+        "t_ms": [float(k - 2) for k in range(n)],
+        "temperature_c": [math.nan, math.nan] + [20.0 + 0.5 * k for k in range(n - 2)],
+        "reference_c": [math.nan, math.nan] + [20.0 + 0.25 * k for k in range(n - 2)],
+        "power_mw": [0.0, 0.0] + [10.0 + k for k in range(n - 2)],
+        "state": [aom_command_t.STATE_CALIBRATING] * 2 + [aom_command_t.STATE_CONTROLLING] * (n - 2),
+    }
     return shot_result_message(shot_id, outcome, trace if n else None, fault=fault, reason=reason)
 
 
@@ -44,8 +46,11 @@ def test_monitor_prints_changes_and_results_and_writes_traces(tmp_path):
     lc = lcm.LCM("memq://")
     text = io.StringIO()
     mon = Monitor(lc, tmp_path / "traces", text, clock=lambda: 0.0)
-    cal, ctrl, fault_state = (aom_command_t.STATE_CALIBRATING, aom_command_t.STATE_CONTROLLING,
-                              aom_command_t.STATE_FAULT)
+    cal, ctrl, fault_state = (
+        aom_command_t.STATE_CALIBRATING,
+        aom_command_t.STATE_CONTROLLING,
+        aom_command_t.STATE_FAULT,
+    )
     lc.publish(ENGINE_STATUS, status(aom_command_t.STATE_IDLE, shot_id=1))
     lc.publish(ENGINE_STATUS, status(aom_command_t.STATE_IDLE, shot_id=1))  # no change: not printed
     lc.publish(ENGINE_STATUS, status(cal, 7))
@@ -54,8 +59,12 @@ def test_monitor_prints_changes_and_results_and_writes_traces(tmp_path):
     lc.publish(SHOT_RESULT, done.encode())
     lc.publish(ENGINE_STATUS, b"\x00garbage")
     lc.publish(ENGINE_STATUS, status(fault_state, 8, engine_status_t.FAULT_ABORTED, "aborted by the operator"))
-    lc.publish(SHOT_RESULT, result(8, shot_result_t.OUTCOME_FAULT, fault=engine_status_t.FAULT_ABORTED,
-                                   reason="aborted by the operator").encode())
+    lc.publish(
+        SHOT_RESULT,
+        result(
+            8, shot_result_t.OUTCOME_FAULT, fault=engine_status_t.FAULT_ABORTED, reason="aborted by the operator"
+        ).encode(),
+    )
     lc.publish(SHOT_RESULT, result(9, shot_result_t.OUTCOME_REJECTED, n=0, reason="engine busy").encode())
     lc.publish(SHOT_RESULT, result(7, shot_result_t.OUTCOME_DONE).encode())  # the 4th: not handled with shots=3
     s = mon.run(shots=3, timeout_s=5.0)
@@ -107,8 +116,9 @@ def test_monitor_tool_usage_and_timeout(tmp_path):
     from conftest import random_lcm_url
 
     def tool(*args):
-        return subprocess.run([sys.executable, str(ROOT / "tools/monitor.py"), *args], capture_output=True, text=True,
-                              timeout=30)
+        return subprocess.run(
+            [sys.executable, str(ROOT / "tools/monitor.py"), *args], capture_output=True, text=True, timeout=30
+        )
 
     r = tool("--help")
     assert r.returncode == 0 and "Exit status" in r.stdout and "lcm-logplayer" in r.stdout

@@ -18,8 +18,9 @@ pytestmark = pytest.mark.lcm
 
 
 def run(tool, *argv):
-    r = subprocess.run([sys.executable, str(REPO / "tools" / tool), *map(str, argv)], capture_output=True, text=True,
-                       cwd=REPO)
+    r = subprocess.run(
+        [sys.executable, str(REPO / "tools" / tool), *map(str, argv)], capture_output=True, text=True, cwd=REPO
+    )
     return r
 
 
@@ -27,13 +28,35 @@ def test_campaign_log_identify_synth_campaign(build_dir, lcm_url, tmp_path):
     # the tests' 20 ms OA timeout and 50 ms step gap (host stalls; see conftest), as the base of everything
     base = write_test_config(tmp_path / "base.toml")
     first = tmp_path / "first"
-    assert cli.main(["--sites", "2", "--aims", "35,50", "--noise-c", "0.3", "--seed", "11", "--config", str(base),
-                     "--lcm-url", lcm_url, "--out", str(first), "--no-progress", "--no-report"]) == 0
+    assert (
+        cli.main(
+            [
+                "--sites",
+                "2",
+                "--aims",
+                "35,50",
+                "--noise-c",
+                "0.3",
+                "--seed",
+                "11",
+                "--config",
+                str(base),
+                "--lcm-url",
+                lcm_url,
+                "--out",
+                str(first),
+                "--no-progress",
+                "--no-report",
+            ]
+        )
+        == 0
+    )
     truth = {s["name"]: s for s in json.loads((first / "campaign.json").read_text())["sites"]}
 
     models = tmp_path / "models.json"
-    r = run("identify.py", "--lcm-log", first / "lcm" / "base.lcmlog", "--out", models, "--select", "bj",
-            "--no-progress")
+    r = run(
+        "identify.py", "--lcm-log", first / "lcm" / "base.lcmlog", "--out", models, "--select", "bj", "--no-progress"
+    )
     assert r.returncode == 0, r.stdout + r.stderr
     doc = json.loads(models.read_text())
     sets = [s for s in doc["datasets"] if s.get("models")]
@@ -60,8 +83,29 @@ def test_campaign_log_identify_synth_campaign(build_dir, lcm_url, tmp_path):
     assert sha256_file(models) in ctrl.read_text()  # the config says which identification it was made from
 
     second = tmp_path / "second"
-    assert cli.main(["--models", str(models), "--sites", "2", "--aims", "40", "--noise-c", "0.3", "--config",
-                     str(ctrl), "--lcm-url", lcm_url, "--out", str(second), "--no-progress", "--no-report"]) == 0
+    assert (
+        cli.main(
+            [
+                "--models",
+                str(models),
+                "--sites",
+                "2",
+                "--aims",
+                "40",
+                "--noise-c",
+                "0.3",
+                "--config",
+                str(ctrl),
+                "--lcm-url",
+                lcm_url,
+                "--out",
+                str(second),
+                "--no-progress",
+                "--no-report",
+            ]
+        )
+        == 0
+    )
     meta = json.loads((second / "campaign.json").read_text())
     assert meta["configs"][0]["sha256"] == sha256_file(ctrl) and meta["models_sha256"] == sha256_file(models)
     again = load_campaign(second, traces=False)

@@ -17,12 +17,10 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def test_written_config_loads_and_round_trips(tmp_path):
     base = load_base(ROOT / "config" / "paper_pid.toml")
-    pid = Pid(1.7419123456789, 0.0135821234567, -0.000499931234567,
-              integrator="backward_euler")
+    pid = Pid(1.7419123456789, 0.0135821234567, -0.000499931234567, integrator="backward_euler")
     pf = ([0.00840287, 0.00711903], [1.0, -1.77897, 0.794427])
     out = tmp_path / "c.toml"
-    text = write_config(out, pid, pf, base, {"tool": "test", "gamma": 4.2,
-                                              "tau_ms_range": [7.27, 77.65]}, "a header")
+    text = write_config(out, pid, pf, base, {"tool": "test", "gamma": 4.2, "tau_ms_range": [7.27, 77.65]}, "a header")
     assert text.startswith("# a header")
     cfg = core.LoadEngineConfigFile(str(out))
     got = read_pid(cfg)
@@ -86,8 +84,9 @@ def test_paper_pid_time_domain_matches_facts():
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, str(ROOT / "tools" / "synth.py"), *args],
-                          capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, str(ROOT / "tools" / "synth.py"), *args], capture_output=True, text=True, timeout=120
+    )
 
 
 def test_cli_help_and_bad_input():
@@ -116,6 +115,5 @@ def test_engine_binary_checks_the_shipped_config(name):
     path = ROOT / "config" / name
     if not engine.exists() or not path.exists():
         pytest.skip("engine binary or config not built yet")
-    r = subprocess.run([str(engine), "--config", str(path), "--check"], capture_output=True,
-                       text=True, timeout=30)
+    r = subprocess.run([str(engine), "--config", str(path), "--check"], capture_output=True, text=True, timeout=30)
     assert r.returncode == 0, r.stdout + r.stderr

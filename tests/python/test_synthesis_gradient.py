@@ -6,9 +6,15 @@ from retherm.synthesis import PAPER_PID, LoopFamily, UncertaintySet
 from retherm.synthesis.pid import Pid
 
 
-@pytest.mark.parametrize("pid", [PAPER_PID, Pid(1.74, 13.6e-3, -0.5e-3),
-                                 Pid(1.2, 8e-3, 0.2e-3, integrator="forward_euler"),
-                                 Pid(2.5, 6e-3, -0.3e-3, integrator="backward_euler")])
+@pytest.mark.parametrize(
+    "pid",
+    [
+        PAPER_PID,
+        Pid(1.74, 13.6e-3, -0.5e-3),
+        Pid(1.2, 8e-3, 0.2e-3, integrator="forward_euler"),
+        Pid(2.5, 6e-3, -0.3e-3, integrator="backward_euler"),
+    ],
+)
 @pytest.mark.parametrize("channels", ["d", "rd"])
 def test_peak_gradient_matches_finite_differences(pid, channels):
     tau, kap = UncertaintySet.paper().grid(5, 3)
@@ -36,6 +42,5 @@ def test_gradient_at_fixed_frequency_matches_finite_differences():
     for j in range(3):
         h = np.zeros(3)
         h[j] = 1e-5 * abs(x[j])
-        fd = (fam.sigma(PAPER_PID.with_params(x + h), w)
-              - fam.sigma(PAPER_PID.with_params(x - h), w)) / (2 * h[j])
+        fd = (fam.sigma(PAPER_PID.with_params(x + h), w) - fam.sigma(PAPER_PID.with_params(x - h), w)) / (2 * h[j])
         np.testing.assert_allclose(g[..., j], fd, rtol=1e-6, atol=1e-9)

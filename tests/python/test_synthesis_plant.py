@@ -71,8 +71,10 @@ def _models(tmp_path, doc):
 
 
 def test_models_json_is_read(tmp_path):
-    doc = {"summary": {"tau_ms": {"min": 8.0, "max": 70.0}, "kappa": {"min": 0.4, "max": 1.7}},
-           "correlation": {"slope_per_s": 17.0, "intercept": 0.35, "band": 0.25}}
+    doc = {
+        "summary": {"tau_ms": {"min": 8.0, "max": 70.0}, "kappa": {"min": 0.4, "max": 1.7}},
+        "correlation": {"slope_per_s": 17.0, "intercept": 0.35, "band": 0.25},
+    }
     u = UncertaintySet.from_models_json(_models(tmp_path, doc))
     assert (u.tau_min_ms, u.tau_max_ms, u.kappa_min, u.kappa_max) == (8.0, 70.0, 0.4, 1.7)
     assert u.band == 0.25 and len(u.sha256) == 64

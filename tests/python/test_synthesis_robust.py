@@ -20,8 +20,7 @@ def test_synthesised_gamma_not_above_the_papers(design):
     mine = worst_case(res.pid, uset)
     # exact check at the worst plants found
     g_mine = hinfnorm_slicot(LoopFamily([mine.tau_ms], [mine.kappa]).state_space(0, res.pid))[0]
-    g_paper = hinfnorm_slicot(LoopFamily([paper.tau_ms], [paper.kappa]).state_space(0,
-                                                                                      PAPER_PID))[0]
+    g_paper = hinfnorm_slicot(LoopFamily([paper.tau_ms], [paper.kappa]).state_space(0, PAPER_PID))[0]
     assert g_mine <= g_paper
     # the robust loop's stopping rule: no plant of the set beyond gamma by more than 1 %
     assert mine.gamma <= res.gamma * 1.01
@@ -60,8 +59,7 @@ def test_critical_gains_are_where_poles_cross_the_unit_circle():
             for k in crit:
                 fam = LoopFamily([tau, tau], [k * (1 - 1e-6), k * (1 + 1e-6)])
                 r = fam.spectral_radius(pid)
-                assert r[0] == pytest.approx(1.0, abs=1e-5) and r[1] == pytest.approx(1.0,
-                                                                                      abs=1e-5)
+                assert r[0] == pytest.approx(1.0, abs=1e-5) and r[1] == pytest.approx(1.0, abs=1e-5)
             # below the first critical gain the loop is stable, above it not
             fam = LoopFamily([tau, tau], [crit[0] * 0.99, crit[0] * 1.01])
             r = fam.spectral_radius(pid)
@@ -89,8 +87,7 @@ def test_crossovers_match_python_control():
             w, pm = loop_crossovers(pid, tau, kap)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                _, pm_ref, _, _, wgc_ref, _ = control.stability_margins(
-                    plant_tf(tau, kap) * pid.to_control())
+                _, pm_ref, _, _, wgc_ref, _ = control.stability_margins(plant_tf(tau, kap) * pid.to_control())
             assert np.min(pm) == pytest.approx(pm_ref, abs=1e-5)
             assert w[np.argmin(pm)] == pytest.approx(wgc_ref, rel=1e-6)
 

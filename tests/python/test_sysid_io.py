@@ -143,8 +143,12 @@ def test_reads_the_traces_of_shot_py_and_recovers_the_site(tmp_path):
     import retherm as rt
     from retherm.trace_io import write_trace_csv
 
-    r = rt.SimulateShot(rt.EngineConfig.Paper(), rt.ThermalSiteParams(20.0, 0.7, 20.0), rt.OaProbeParams(),
-                        rt.ShotRequest(1, 40.0, 120.0))
+    r = rt.SimulateShot(
+        rt.EngineConfig.Paper(),
+        rt.ThermalSiteParams(20.0, 0.7, 20.0),
+        rt.OaProbeParams(),
+        rt.ShotRequest(1, 40.0, 120.0),
+    )
     path = write_trace_csv(tmp_path / "shot.csv", r.record.trace)
     text = path.read_text().replace("\n-2,,0,", "\n-2,,0.00,")  # a lab tool's way of writing zero
     path.write_text(text)

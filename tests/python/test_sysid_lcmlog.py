@@ -21,8 +21,13 @@ from retherm.sysid import lcmlog
 from retherm.trace_io import write_trace_csv
 from retherm.transport import AOM_COMMAND, OA_SAMPLE, SHOT_RESULT, ShotOutcome
 
-CAL, CTRL, DONE, FAULT, IDLE = (aom_command_t.STATE_CALIBRATING, aom_command_t.STATE_CONTROLLING,
-                                aom_command_t.STATE_DONE, aom_command_t.STATE_FAULT, aom_command_t.STATE_IDLE)
+CAL, CTRL, DONE, FAULT, IDLE = (
+    aom_command_t.STATE_CALIBRATING,
+    aom_command_t.STATE_CONTROLLING,
+    aom_command_t.STATE_DONE,
+    aom_command_t.STATE_FAULT,
+    aom_command_t.STATE_IDLE,
+)
 
 
 def simulated_trace(tau_ms=20.0, kappa=0.553, aim_c=40.0, noise_c=0.3, seed=1, config=None, duration_ms=120.0):
@@ -37,10 +42,20 @@ def simulated_trace(tau_ms=20.0, kappa=0.553, aim_c=40.0, noise_c=0.3, seed=1, c
     return {k: np.asarray(v) for k, v in r.record.trace.items()}
 
 
-def result_message(shot_id, trace, utime, outcome=shot_result_t.OUTCOME_DONE, fault=0, reason="", aim_c=40.0,
-                   sample_age_max_us=900.0):
-    return shot_result_message(shot_id, outcome, trace, utime=utime, aim_c=aim_c, fault=fault, reason=reason,
-                               controller_reason="pid: configured", sample_age_max_us=sample_age_max_us)
+def result_message(
+    shot_id, trace, utime, outcome=shot_result_t.OUTCOME_DONE, fault=0, reason="", aim_c=40.0, sample_age_max_us=900.0
+):
+    return shot_result_message(
+        shot_id,
+        outcome,
+        trace,
+        utime=utime,
+        aim_c=aim_c,
+        fault=fault,
+        reason=reason,
+        controller_reason="pid: configured",
+        sample_age_max_us=sample_age_max_us,
+    )
 
 
 def aom_message(seq, shot_id, power, state, utime, source_id):
@@ -83,8 +98,9 @@ class LogWriter:
         for i, (p, st) in enumerate(zip(trace["power_mw"], trace["state"])):
             if power_of_row and i in power_of_row:
                 p = power_of_row[i]
-            self.command(shot_id, p, int(st), publish=publish_aom and i not in lost_rows,
-                         late_us=(late_rows or {}).get(i, 0))
+            self.command(
+                shot_id, p, int(st), publish=publish_aom and i not in lost_rows, late_us=(late_rows or {}).get(i, 0)
+            )
         m = result_message(shot_id, trace, self.utime, **result)
         self.event(SHOT_RESULT, m.encode())
         last = DONE if result.get("outcome", shot_result_t.OUTCOME_DONE) == shot_result_t.OUTCOME_DONE else FAULT
@@ -114,11 +130,24 @@ def two_logs(tmp_path_factory, traces):
     a.idle(3)
     a.shot(5, traces[0])
     aborted = {k: v[:50].copy() for k, v in traces[1].items()}
-    a.shot(6, aborted, outcome=shot_result_t.OUTCOME_FAULT, fault=engine_status_t.FAULT_ABORTED,
-           reason="aborted by the operator")
+    a.shot(
+        6,
+        aborted,
+        outcome=shot_result_t.OUTCOME_FAULT,
+        fault=engine_status_t.FAULT_ABORTED,
+        reason="aborted by the operator",
+    )
     a.idle(3)
-    a.event(SHOT_RESULT, result_message(7, None, a.utime, outcome=shot_result_t.OUTCOME_REJECTED,
-                                        reason="shot.aim_c = 85 is invalid: must be in (20, 70)").encode())
+    a.event(
+        SHOT_RESULT,
+        result_message(
+            7,
+            None,
+            a.utime,
+            outcome=shot_result_t.OUTCOME_REJECTED,
+            reason="shot.aim_c = 85 is invalid: must be in (20, 70)",
+        ).encode(),
+    )
     a.shot(8, traces[2], power_of_row={60: float(traces[2]["power_mw"][60]) + 0.01})
     a.event(SHOT_RESULT, b"\x00not a shot result")
     good = aom_message(1, 9, 1.0, CTRL, a.utime, 111).encode()
@@ -148,8 +177,14 @@ def test_every_finished_shot_becomes_the_data_set_of_its_trace(two_logs, traces)
     first = res.datasets[0]
     assert first.path == str(two_logs[0])
     meta = {k: first.metadata[k] for k in ("shot_id", "aim_c", "outcome", "controller_used", "source_id", "utime")}
-    assert meta == {"shot_id": 5, "aim_c": 40.0, "outcome": "DONE", "controller_used": "pid", "source_id": 111,
-                    "utime": first.metadata["utime"]}
+    assert meta == {
+        "shot_id": 5,
+        "aim_c": 40.0,
+        "outcome": "DONE",
+        "controller_used": "pid",
+        "source_id": 111,
+        "utime": first.metadata["utime"],
+    }
     assert first.metadata["aom_check"]["status"] == "agree"
     assert first.metadata["aom_check"]["commands"] == len(traces[0]["t_ms"])
     assert res.datasets[-1].metadata["source_id"] == 222
@@ -176,8 +211,17 @@ def test_lost_commands_are_counted_not_a_disagreement(two_logs, traces):
     res = lcmlog.read_logs(two_logs)
     check = next(d for d in res.datasets if d.name == "a.lcmlog:shot9").metadata["aom_check"]
     n = len(traces[3]["t_ms"])
-    assert check == {"status": "agree", "rows": n, "commands": n - 3, "missing": 3, "mismatched": 0,
-                     "max_power_diff_mw": 0.0, "max_step_interval_ms": 1.0, "max_step_interval_row": 1, "detail": ""}
+    assert check == {
+        "status": "agree",
+        "rows": n,
+        "commands": n - 3,
+        "missing": 3,
+        "mismatched": 0,
+        "max_power_diff_mw": 0.0,
+        "max_step_interval_ms": 1.0,
+        "max_step_interval_row": 1,
+        "detail": "",
+    }
     assert next(d for d in res.datasets if d.name == "a.lcmlog:shot10").metadata["aom_check"]["status"] == "unchecked"
 
 
@@ -197,9 +241,17 @@ def test_commands_lost_at_both_ends_of_the_blocks_still_align(tmp_path, traces):
     w.shot(4, traces[0], lost_rows=(0, 1, 2, n - 2, n - 1))  # both calibration rows and both ends of the loop
     w.close()
     (d,) = lcmlog.read_logs(tmp_path / "lossy.lcmlog").datasets
-    assert d.metadata["aom_check"] == {"status": "agree", "rows": n, "commands": n - 5, "missing": 5,
-                                       "mismatched": 0, "max_power_diff_mw": 0.0, "max_step_interval_ms": 1.0,
-                                       "max_step_interval_row": 3, "detail": ""}
+    assert d.metadata["aom_check"] == {
+        "status": "agree",
+        "rows": n,
+        "commands": n - 5,
+        "missing": 5,
+        "mismatched": 0,
+        "max_power_diff_mw": 0.0,
+        "max_step_interval_ms": 1.0,
+        "max_step_interval_row": 3,
+        "detail": "",
+    }
 
 
 def test_a_restarted_engine_reusing_a_shot_id_is_told_apart(tmp_path, traces):
@@ -225,12 +277,18 @@ def test_shots_that_stalled_are_skipped_with_the_stall_named(tmp_path, traces):
     assert [d.name for d in res.datasets] == ["stalls.lcmlog:shot1"]
     assert res.datasets[0].metadata["aom_check"]["max_step_interval_ms"] == pytest.approx(2.9)
     assert res.skipped == Counter({"stalled": 2})
-    assert ("stalls.lcmlog: shot 2: skipped, stalled: the steps of rows 50 and 51 were 4.00 ms apart (limit 3 ms),"
-            " not a uniform 1 kHz record of what the site received") in res.messages
-    assert any("shot 3: skipped, stalled: the loop ran on a 5.51 ms old OA sample (limit 3 ms)" in m
-               for m in res.messages)
+    assert (
+        "stalls.lcmlog: shot 2: skipped, stalled: the steps of rows 50 and 51 were 4.00 ms apart (limit 3 ms),"
+        " not a uniform 1 kHz record of what the site received"
+    ) in res.messages
+    assert any(
+        "shot 3: skipped, stalled: the loop ran on a 5.51 ms old OA sample (limit 3 ms)" in m for m in res.messages
+    )
     assert [d.name for d in lcmlog.read_logs(tmp_path / "stalls.lcmlog", stall_limit_ms=10.0).datasets] == [
-        "stalls.lcmlog:shot1", "stalls.lcmlog:shot2", "stalls.lcmlog:shot3"]
+        "stalls.lcmlog:shot1",
+        "stalls.lcmlog:shot2",
+        "stalls.lcmlog:shot3",
+    ]
 
 
 def test_undecodable_events_are_counted_per_channel(two_logs):
@@ -248,8 +306,19 @@ def test_shots_of_a_log_are_shot_outcomes(two_logs):
     first = next(shot_result_t.decode(e.data) for e in log if e.channel == SHOT_RESULT)
     want = ShotOutcome.from_message(first)
     got = shots[0]
-    for f in ("shot_id", "outcome", "aim_c", "t_rise_ms", "overshoot_pct", "t_ratio_pct", "peak_power_mw", "fault",
-              "reason", "utime", "controller"):
+    for f in (
+        "shot_id",
+        "outcome",
+        "aim_c",
+        "t_rise_ms",
+        "overshoot_pct",
+        "t_ratio_pct",
+        "peak_power_mw",
+        "fault",
+        "reason",
+        "utime",
+        "controller",
+    ):
         assert getattr(got, f) == getattr(want, f), f
     assert all(np.array_equal(got.trace[k], want.trace[k], equal_nan=True) for k in want.trace)
     assert got.source_id == 111 and got.log_path == str(two_logs[0]) and got.logged_utime > 1.6e15
@@ -355,8 +424,11 @@ def test_identify_cli_on_logs(two_logs, tmp_path, capsys):
 def test_identify_cli_log_usage_errors(two_logs, tmp_path):
     ident = _identify_tool()
     out = str(tmp_path / "m.json")
-    for argv in ([], [str(tmp_path), "--lcm-log", str(two_logs[0])], ["--lcm-log", str(two_logs[0]), "--columns",
-                                                                       "t=t_ms"]):
+    for argv in (
+        [],
+        [str(tmp_path), "--lcm-log", str(two_logs[0])],
+        ["--lcm-log", str(two_logs[0]), "--columns", "t=t_ms"],
+    ):
         with pytest.raises(SystemExit) as exc:
             ident.main([*argv, "--out", out])
         assert exc.value.code == 2

@@ -41,30 +41,54 @@ DEFAULT_AIMS = (30.0, 35.0, 40.0, 45.0, 50.0)
 
 def parser() -> argparse.ArgumentParser:
     doc = __doc__.split("\n\n")
-    ap = argparse.ArgumentParser(prog="campaign", description="\n\n".join(doc[:3]),
-                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog="\n\n".join(doc[3:]))
-    ap.add_argument("--config", action="append", type=Path, metavar="FILE",
-                    help="engine config (repeat for several side by side; default config/paper_pid.toml and"
-                         " config/model_based.toml)")
+    ap = argparse.ArgumentParser(
+        prog="campaign",
+        description="\n\n".join(doc[:3]),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="\n\n".join(doc[3:]),
+    )
+    ap.add_argument(
+        "--config",
+        action="append",
+        type=Path,
+        metavar="FILE",
+        help="engine config (repeat for several side by side; default config/paper_pid.toml and"
+        " config/model_based.toml)",
+    )
     src = ap.add_mutually_exclusive_group()
     src.add_argument("--truth", type=Path, metavar="FILE", help="sites of a truth file (tools/gen_data.py truth.csv)")
-    src.add_argument("--models", type=Path, metavar="FILE",
-                     help="sites of the identified population (the BJ models of tools/identify.py's models.json)")
-    ap.add_argument("--sites", type=int, default=None,
-                    help="number of sites (default 20 from the paper's band; with --truth/--models: all of them)")
-    ap.add_argument("--aims", default=",".join(f"{a:g}" for a in DEFAULT_AIMS),
-                    help="aim temperatures, degC (default 30,35,40,45,50)")
+    src.add_argument(
+        "--models",
+        type=Path,
+        metavar="FILE",
+        help="sites of the identified population (the BJ models of tools/identify.py's models.json)",
+    )
+    ap.add_argument(
+        "--sites",
+        type=int,
+        default=None,
+        help="number of sites (default 20 from the paper's band; with --truth/--models: all of them)",
+    )
+    ap.add_argument(
+        "--aims",
+        default=",".join(f"{a:g}" for a in DEFAULT_AIMS),
+        help="aim temperatures, degC (default 30,35,40,45,50)",
+    )
     ap.add_argument("--noise-c", type=float, default=0.5, help="OA probe noise per sample, degC (default 0.5)")
     ap.add_argument("--seed", type=int, default=1, help="seed of the sites and the probe noise (default 1)")
     ap.add_argument("--duration-ms", type=float, default=200.0, help="closed-loop time per shot (default 200)")
     ap.add_argument("--start-c", type=float, default=20.0, help="site temperature before each shot (default 20)")
     ap.add_argument("--sim", action="store_true", help="simulate through the bindings instead of over LCM")
     ap.add_argument("--workers", type=int, default=None, help="--sim: worker processes (default: every CPU)")
-    ap.add_argument("--attempts", type=int, default=6,
-                    help="tries of a shot that host stalls stop (default 6; over LCM only)")
-    ap.add_argument("--lcm-url", default=None,
-                    help="LCM URL (default: a random port on 239.255.76.69 with ttl=0, never an engine a user runs"
-                         f" on {DEFAULT_LCM_URL})")
+    ap.add_argument(
+        "--attempts", type=int, default=6, help="tries of a shot that host stalls stop (default 6; over LCM only)"
+    )
+    ap.add_argument(
+        "--lcm-url",
+        default=None,
+        help="LCM URL (default: a random port on 239.255.76.69 with ttl=0, never an engine a user runs"
+        f" on {DEFAULT_LCM_URL})",
+    )
     ap.add_argument("--out", type=Path, default=None, help="output directory (default reports/<date-time>)")
     ap.add_argument("--no-report", action="store_true", help="do not build report.md / report.html")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -131,18 +155,36 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     meta = {
         "command": " ".join(["python", "tools/campaign.py", *(argv if argv is not None else sys.argv[1:])]),
-        "date": provenance.now_utc(), "mode": "sim" if args.sim else "lcm", "lcm_url": None if args.sim else url,
-        "seed": args.seed, "aims_c": aims, "noise_c": args.noise_c, "duration_ms": args.duration_ms,
-        "start_c": args.start_c, "site_source": ("truth " + str(args.truth)) if args.truth else
-        ("models " + str(args.models)) if args.models else "paper band",
+        "date": provenance.now_utc(),
+        "mode": "sim" if args.sim else "lcm",
+        "lcm_url": None if args.sim else url,
+        "seed": args.seed,
+        "aims_c": aims,
+        "noise_c": args.noise_c,
+        "duration_ms": args.duration_ms,
+        "start_c": args.start_c,
+        "site_source": ("truth " + str(args.truth))
+        if args.truth
+        else ("models " + str(args.models))
+        if args.models
+        else "paper band",
         "models": str(args.models.resolve()) if args.models else None,
         "models_sha256": provenance.sha256_file(args.models) if args.models else None,
         "sites": [s.__dict__ for s in chosen],
-        "configs": [{"label": label, "path": str(p.resolve()), "copy": f"configs/{label}.toml",
-                     "sha256": provenance.sha256_file(p),
-                     "controller": str(loaded[label].controller_type).split(".")[-1].removeprefix("k"),
-                     "power_max_mw": loaded[label].limits.power_max_mw} for label, p, _ in configs],
-        "versions": provenance.versions(), "git": provenance.git_revision(REPO), "machine": provenance.machine(),
+        "configs": [
+            {
+                "label": label,
+                "path": str(p.resolve()),
+                "copy": f"configs/{label}.toml",
+                "sha256": provenance.sha256_file(p),
+                "controller": str(loaded[label].controller_type).split(".")[-1].removeprefix("k"),
+                "power_max_mw": loaded[label].limits.power_max_mw,
+            }
+            for label, p, _ in configs
+        ],
+        "versions": provenance.versions(),
+        "git": provenance.git_revision(REPO),
+        "machine": provenance.machine(),
     }
     (out / "configs").mkdir(exist_ok=True)
     for label, _p, text in configs:  # the configs as run, beside the results (their sha256 is in campaign.json)
@@ -158,13 +200,24 @@ def main(argv: list[str] | None = None) -> int:
     rc = 0
     try:
         if args.sim:
-            jobs = [(i, s, a, args.seed * 1_000_003 + 1000 * i + j + 1) for i, s in enumerate(chosen)
-                    for j, a in enumerate(aims)]
+            jobs = [
+                (i, s, a, args.seed * 1_000_003 + 1000 * i + j + 1)
+                for i, s in enumerate(chosen)
+                for j, a in enumerate(aims)
+            ]
             for label, _p, text in configs:
                 if bar:
                     bar.set_description(label)
-                camp.shots += sim_runner.run_sim(text, label, jobs, args.noise_c, args.duration_ms, args.start_c,
-                                                 args.workers, bar.update if bar else None)
+                camp.shots += sim_runner.run_sim(
+                    text,
+                    label,
+                    jobs,
+                    args.noise_c,
+                    args.duration_ms,
+                    args.start_c,
+                    args.workers,
+                    bar.update if bar else None,
+                )
         else:
             from retherm.transport import EngineClient
 
@@ -174,9 +227,20 @@ def main(argv: list[str] | None = None) -> int:
             for label, p, _text in configs:
                 if bar:
                     bar.set_description(label)
-                shots, summary = lcm_runner.run_lcm(p, label, jobs, args.noise_c, args.duration_ms, args.start_c,
-                                                    loaded[label].limits.power_max_mw, url, out, client,
-                                                    args.attempts, bar.update if bar else None)
+                shots, summary = lcm_runner.run_lcm(
+                    p,
+                    label,
+                    jobs,
+                    args.noise_c,
+                    args.duration_ms,
+                    args.start_c,
+                    loaded[label].limits.power_max_mw,
+                    url,
+                    out,
+                    client,
+                    args.attempts,
+                    bar.update if bar else None,
+                )
                 camp.shots += shots
                 meta["engine"][label] = summary
     except lcm_runner.CampaignError as exc:
@@ -190,12 +254,17 @@ def main(argv: list[str] | None = None) -> int:
             bar.close()
     meta["wall_s"] = round(time.monotonic() - t0, 2)
     meta["shots"] = len(camp.shots)
-    summary = [stats.config_stats(camp.of(label), loaded[label].limits.power_max_mw)
-               for label, _p, _t in configs if camp.of(label)]
+    summary = [
+        stats.config_stats(camp.of(label), loaded[label].limits.power_max_mw)
+        for label, _p, _t in configs
+        if camp.of(label)
+    ]
     meta["stats"] = [_stats_dict(st) for st in summary]
     write_campaign(out, camp)
-    print(f"\n{meta['shots']} shots ({len(chosen)} sites x {len(aims)} aims x {len(configs)} configs,"
-          f" {'simulated' if args.sim else 'over LCM'}) in {meta['wall_s']:.1f} s\n")
+    print(
+        f"\n{meta['shots']} shots ({len(chosen)} sites x {len(aims)} aims x {len(configs)} configs,"
+        f" {'simulated' if args.sim else 'over LCM'}) in {meta['wall_s']:.1f} s\n"
+    )
     print("Table 2 (measured temperature, shots that ended DONE, mean +- std):")
     print(stats.format_table2(summary))
     print("\nWorst case over sites and aims (t99/bnd: time to 99 % of the rise over the 120 mW bound):")
@@ -210,8 +279,11 @@ def main(argv: list[str] | None = None) -> int:
         return rc
     bad = [st for st in summary if st.done < st.shots or st.above_limit]
     for st in bad:
-        print(f"campaign: {st.config}: {st.shots - st.done} of {st.shots} shots did not end DONE {st.faults};"
-              f" {st.above_limit} above the power limit", file=sys.stderr)
+        print(
+            f"campaign: {st.config}: {st.shots - st.done} of {st.shots} shots did not end DONE {st.faults};"
+            f" {st.above_limit} above the power limit",
+            file=sys.stderr,
+        )
     return 1 if bad else 0
 
 

@@ -61,8 +61,9 @@ class ShotFigures:
 FIGURE_COLUMNS = tuple(f.name for f in fields(ShotFigures))
 
 
-def physical_bound_ms(tau_ms: float, kappa_c_per_mw: float, rise_c: float, power_max_mw: float,
-                      fraction: float = T99_FRACTION) -> float:
+def physical_bound_ms(
+    tau_ms: float, kappa_c_per_mw: float, rise_c: float, power_max_mw: float, fraction: float = T99_FRACTION
+) -> float:
     """Time for `fraction` of `rise_c` on a first-order site heated at `power_max_mw` from t = 0.
 
     The true rise is kappa P (1 - exp(-t / tau)); no controller under the
@@ -88,8 +89,17 @@ def first_crossing_ms(t_ms, temperature_c, level_c: float) -> float:
     return float(t[k - 1] + (level_c - y[k - 1]) / (y[k] - y[k - 1]) * (t[k] - t[k - 1]))
 
 
-def shot_figures(t_ms, temperature_c, power_mw, state, aim_c: float, start_c: float, tau_ms: float,
-                 kappa_c_per_mw: float, power_max_mw: float) -> ShotFigures:
+def shot_figures(
+    t_ms,
+    temperature_c,
+    power_mw,
+    state,
+    aim_c: float,
+    start_c: float,
+    tau_ms: float,
+    kappa_c_per_mw: float,
+    power_max_mw: float,
+) -> ShotFigures:
     """Figures of one shot's trace (the layout of ``shot_result_t``: ms from loop start).
 
     Parameters

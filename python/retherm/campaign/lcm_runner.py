@@ -44,9 +44,20 @@ def _ready(client: EngineClient, group: ProcessGroup, timeout_s: float = 2.0) ->
         raise CampaignError(f"the engine is in state {status.state} between shots ({status.fault_reason!r})")
 
 
-def run_lcm(config_path: Path, label: str, jobs: list[tuple[int, Site, list[float], int]], noise_c: float,
-            duration_ms: float, start_c: float, power_max_mw: float, url: str, out_dir: Path,
-            client: EngineClient, attempts: int = 6, progress=None) -> tuple[list[CampaignShot], dict]:
+def run_lcm(
+    config_path: Path,
+    label: str,
+    jobs: list[tuple[int, Site, list[float], int]],
+    noise_c: float,
+    duration_ms: float,
+    start_c: float,
+    power_max_mw: float,
+    url: str,
+    out_dir: Path,
+    client: EngineClient,
+    attempts: int = 6,
+    progress=None,
+) -> tuple[list[CampaignShot], dict]:
     """Treat every (site index, site, aims, plant seed) of `jobs` with the engine on `config_path`.
 
     The traffic is recorded to ``out_dir/lcm/<label>.lcmlog``, the processes'
@@ -63,8 +74,15 @@ def run_lcm(config_path: Path, label: str, jobs: list[tuple[int, Site, list[floa
         client.status = None
         client.wait_for_status(5.0)
         for index, site, aims, seed in jobs:
-            plant = group.start_plant(site.tau_ms, site.kappa_c_per_mw, url, noise_c=noise_c, seed=seed,
-                                      room_c=start_c, name=f"plant_{site.name}")
+            plant = group.start_plant(
+                site.tau_ms,
+                site.kappa_c_per_mw,
+                url,
+                noise_c=noise_c,
+                seed=seed,
+                room_c=start_c,
+                name=f"plant_{site.name}",
+            )
             client.spin(0.2)  # the probe is firing
             cool_s = COOL_TAUS * site.tau_ms * 1e-3
             for aim in aims:
@@ -73,8 +91,7 @@ def run_lcm(config_path: Path, label: str, jobs: list[tuple[int, Site, list[floa
                     _ready(client, group)
                     shot_id += 1
                     try:
-                        res = client.shot(aim, duration_ms, shot_id=shot_id, start_temperature_c=start_c,
-                                          timeout_s=5.0)
+                        res = client.shot(aim, duration_ms, shot_id=shot_id, start_temperature_c=start_c, timeout_s=5.0)
                     except TransportError as exc:
                         raise CampaignError(f"{label}: shot {shot_id} at {site.name}: {exc}") from exc
                     client.spin(cool_s)
@@ -91,9 +108,14 @@ def run_lcm(config_path: Path, label: str, jobs: list[tuple[int, Site, list[floa
             group.stop(plant)
         status = client.wait_for_status(2.0)
         summary = {
-            "cycles": status.cycles, "latency_p50_us": status.latency_p50_us, "latency_p99_us": status.latency_p99_us,
-            "latency_max_us": status.latency_max_us, "missed_periods": status.overruns,
-            "realtime": bool(status.realtime), "oa_samples": status.oa_samples, "oa_lost": status.oa_lost,
+            "cycles": status.cycles,
+            "latency_p50_us": status.latency_p50_us,
+            "latency_p99_us": status.latency_p99_us,
+            "latency_max_us": status.latency_max_us,
+            "missed_periods": status.overruns,
+            "realtime": bool(status.realtime),
+            "oa_samples": status.oa_samples,
+            "oa_lost": status.oa_lost,
             "log": str(log_path),
         }
     return shots, summary
@@ -102,18 +124,43 @@ def run_lcm(config_path: Path, label: str, jobs: list[tuple[int, Site, list[floa
 def _shot(label, index, site, aim, start_c, seed, res, power_max_mw, attempts, stalls) -> CampaignShot:
     tr = res.trace
     try:
-        fig = shot_figures(tr["t_ms"], tr["temperature_c"], tr["power_mw"], tr["state"], aim, start_c, site.tau_ms,
-                           site.kappa_c_per_mw, power_max_mw)
+        fig = shot_figures(
+            tr["t_ms"],
+            tr["temperature_c"],
+            tr["power_mw"],
+            tr["state"],
+            aim,
+            start_c,
+            site.tau_ms,
+            site.kappa_c_per_mw,
+            power_max_mw,
+        )
     except (ValueError, KeyError):  # rejected, or faulted before the loop started
         fig = no_figures()
     return CampaignShot(
-        config=label, site_index=index, site=site, aim_c=aim, start_c=start_c, seed=seed, outcome=res.outcome,
-        fault=res.fault, reason=res.reason, controller=res.controller, figures=fig, attempts=attempts,
-        stall_faults=stalls, shot_id=res.shot_id,
-        trace={k: tr[k] for k in ("t_ms", "temperature_c", "power_mw", "state") if k in tr})
+        config=label,
+        site_index=index,
+        site=site,
+        aim_c=aim,
+        start_c=start_c,
+        seed=seed,
+        outcome=res.outcome,
+        fault=res.fault,
+        reason=res.reason,
+        controller=res.controller,
+        figures=fig,
+        attempts=attempts,
+        stall_faults=stalls,
+        shot_id=res.shot_id,
+        trace={k: tr[k] for k in ("t_ms", "temperature_c", "power_mw", "state") if k in tr},
+    )
 
 
 def expected_duration_s(jobs, duration_ms: float) -> float:
     """Rough wall time of run_lcm (shots, cooling, plant restarts), for a progress estimate."""
-    return sum(0.45 + len(aims) * (duration_ms * 1e-3 + 0.05 + COOL_TAUS * site.tau_ms * 1e-3)
-               for _, site, aims, _ in jobs) + 1.0
+    return (
+        sum(
+            0.45 + len(aims) * (duration_ms * 1e-3 + 0.05 + COOL_TAUS * site.tau_ms * 1e-3) for _, site, aims, _ in jobs
+        )
+        + 1.0
+    )

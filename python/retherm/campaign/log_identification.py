@@ -59,8 +59,12 @@ class LogIdentification:
             fs = [f for f in self.fits if (f.config, f.structure) == key and not f.flagged]
             if not fs:
                 continue
-            row = {"config": key[0], "structure": key[1], "shots": len(fs),
-                   "flagged": sum(1 for f in self.fits if (f.config, f.structure) == key and f.flagged)}
+            row = {
+                "config": key[0],
+                "structure": key[1],
+                "shots": len(fs),
+                "flagged": sum(1 for f in self.fits if (f.config, f.structure) == key and f.flagged),
+            }
             for name in ("tau", "kappa"):
                 e = np.array([getattr(f, f"{name}_rel_err") for f in fs]) * 100
                 row[f"{name}_median_abs_pct"] = float(np.median(np.abs(e)))
@@ -70,8 +74,9 @@ class LogIdentification:
         return rows
 
 
-def identify_campaign_logs(campaign_dir: Path | str, structures=("bj",), configs=None,
-                           keep: int = 0) -> LogIdentification:
+def identify_campaign_logs(
+    campaign_dir: Path | str, structures=("bj",), configs=None, keep: int = 0
+) -> LogIdentification:
     """Fit every finished shot of the campaign's logs (``lcm/<config>.lcmlog``) and match it to its site.
 
     keep: also return each config's data sets and its first `keep` (data set, model) pairs, for figures.
@@ -103,21 +108,36 @@ def identify_campaign_logs(campaign_dir: Path | str, structures=("bj",), configs
                 if kept < keep:
                     out.examples.append((label, ds, m))
                     kept += 1
-                out.fits.append(LogFit(label, shot.shot_id, shot.site.name, shot.aim_c, st, shot.site.tau_ms,
-                                   shot.site.kappa_c_per_mw, float(m.tau_ms), float(m.kappa),
-                                   bool(m.flags) or not math.isfinite(m.tau_ms)))
+                out.fits.append(
+                    LogFit(
+                        label,
+                        shot.shot_id,
+                        shot.site.name,
+                        shot.aim_c,
+                        st,
+                        shot.site.tau_ms,
+                        shot.site.kappa_c_per_mw,
+                        float(m.tau_ms),
+                        float(m.kappa),
+                        bool(m.flags) or not math.isfinite(m.tau_ms),
+                    )
+                )
     return out
 
 
 def format_summary(ident: LogIdentification) -> str:
-    head = (f"{'config':<18} {'structure':<9} {'shots':>5} {'flagged':>7} | {'tau |err| median':>16} {'p90':>6}"
-            f" {'bias':>6} | {'kappa |err| median':>18} {'p90':>6} {'bias':>6}   (%)")
+    head = (
+        f"{'config':<18} {'structure':<9} {'shots':>5} {'flagged':>7} | {'tau |err| median':>16} {'p90':>6}"
+        f" {'bias':>6} | {'kappa |err| median':>18} {'p90':>6} {'bias':>6}   (%)"
+    )
     lines = [head]
     for r in ident.summary():
-        lines.append(f"{r['config']:<18} {r['structure']:<9} {r['shots']:>5} {r['flagged']:>7} |"
-                     f" {r['tau_median_abs_pct']:>16.2f} {r['tau_p90_abs_pct']:>6.2f} {r['tau_bias_pct']:>+6.2f} |"
-                     f" {r['kappa_median_abs_pct']:>18.2f} {r['kappa_p90_abs_pct']:>6.2f}"
-                     f" {r['kappa_bias_pct']:>+6.2f}")
+        lines.append(
+            f"{r['config']:<18} {r['structure']:<9} {r['shots']:>5} {r['flagged']:>7} |"
+            f" {r['tau_median_abs_pct']:>16.2f} {r['tau_p90_abs_pct']:>6.2f} {r['tau_bias_pct']:>+6.2f} |"
+            f" {r['kappa_median_abs_pct']:>18.2f} {r['kappa_p90_abs_pct']:>6.2f}"
+            f" {r['kappa_bias_pct']:>+6.2f}"
+        )
     return "\n".join(lines)
 
 
@@ -129,9 +149,11 @@ def main(argv: list[str] | None = None) -> int:
 
     from retherm.campaign.store import CampaignFormatError
 
-    ap = argparse.ArgumentParser(prog="python -m retherm.campaign.log_identification",
-                                 description="Identify the sites of a campaign over LCM from its own lcm-logger"
-                                             " logs and compare with the sites it treated.")
+    ap = argparse.ArgumentParser(
+        prog="python -m retherm.campaign.log_identification",
+        description="Identify the sites of a campaign over LCM from its own lcm-logger"
+        " logs and compare with the sites it treated.",
+    )
     ap.add_argument("campaign", type=Path, help="campaign directory (tools/campaign.py --out, not --sim)")
     ap.add_argument("--structures", default="arx,oe,armax,bj", help="comma-separated (default arx,oe,armax,bj)")
     ap.add_argument("--json", type=Path, default=None, help="write every fit and the summary here")
@@ -151,8 +173,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         from dataclasses import asdict
 
-        args.json.write_text(json.dumps({"summary": ident.summary(), "fits": [asdict(f) for f in ident.fits],
-                                         "failed": ident.failed}, indent=1))
+        args.json.write_text(
+            json.dumps(
+                {"summary": ident.summary(), "fits": [asdict(f) for f in ident.fits], "failed": ident.failed}, indent=1
+            )
+        )
     return 0
 
 

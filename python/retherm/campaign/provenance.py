@@ -20,8 +20,9 @@ def sha256_file(path: Path | str) -> str:
 def git_revision(repo: Path) -> str:
     """`git describe --always --dirty` of the checkout, or '' outside one."""
     try:
-        r = subprocess.run(["git", "-C", str(repo), "describe", "--always", "--dirty"], capture_output=True,
-                           text=True, timeout=10)
+        r = subprocess.run(
+            ["git", "-C", str(repo), "describe", "--always", "--dirty"], capture_output=True, text=True, timeout=10
+        )
         return r.stdout.strip() if r.returncode == 0 else ""
     except (OSError, subprocess.SubprocessError):
         return ""
@@ -55,8 +56,14 @@ def machine() -> dict[str, str | int]:
         osname = platform.freedesktop_os_release().get("PRETTY_NAME", platform.system())
     except OSError:
         osname = platform.system()
-    return {"host": platform.node(), "os": osname, "kernel": platform.release(), "cpu": cpu,
-            "cpus": os.cpu_count() or 0, "memory_gb": round(mem_gb, 1)}
+    return {
+        "host": platform.node(),
+        "os": osname,
+        "kernel": platform.release(),
+        "cpu": cpu,
+        "cpus": os.cpu_count() or 0,
+        "memory_gb": round(mem_gb, 1),
+    }
 
 
 def now_utc() -> str:

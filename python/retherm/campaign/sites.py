@@ -45,8 +45,13 @@ def paper_band_sites(n: int, seed: int) -> list[Site]:
     k_lo, k_hi = paper.KAPPA_BAND_C_PER_MW
     c = paper.CORRELATION
     tau = rng.uniform(lo, hi, n)
-    kappa = np.clip(c["slope_c_per_mw_s"] * tau * 1e-3 + c["intercept_c_per_mw"]
-                    + rng.uniform(-c["band_c_per_mw"], c["band_c_per_mw"], n), k_lo, k_hi)
+    kappa = np.clip(
+        c["slope_c_per_mw_s"] * tau * 1e-3
+        + c["intercept_c_per_mw"]
+        + rng.uniform(-c["band_c_per_mw"], c["band_c_per_mw"], n),
+        k_lo,
+        k_hi,
+    )
     return [Site(f"band{i + 1:03d}", float(t), float(k)) for i, (t, k) in enumerate(zip(tau, kappa))]
 
 

@@ -102,11 +102,17 @@ def config_stats(shots: list[CampaignShot], power_max_mw: float) -> ConfigStats:
         worst["true_peak_over_aim_c"] = _worst(done, lambda s: s.true_figures.peak_temperature_c - s.aim_c)
         worst["true_t99_over_bound"] = _worst(done, lambda s: s.true_figures.t99_over_bound)
     return ConfigStats(
-        config=shots[0].config, shots=len(shots), done=len(done), faults=faults,
+        config=shots[0].config,
+        shots=len(shots),
+        done=len(done),
+        faults=faults,
         stall_repeats=sum(s.attempts - 1 for s in shots),
-        table2=table2, never_reached=sum(1 for s in done if not math.isfinite(s.figures.t_rise_ms)), worst=worst,
+        table2=table2,
+        never_reached=sum(1 for s in done if not math.isfinite(s.figures.t_rise_ms)),
+        worst=worst,
         above_limit=sum(1 for s in shots if s.figures.peak_power_mw > power_max_mw),
-        t99_over_bound=_mean_std(s.figures.t99_over_bound for s in done))
+        t99_over_bound=_mean_std(s.figures.t99_over_bound for s in done),
+    )
 
 
 def paper_table2() -> dict[str, MeanStd]:
@@ -121,22 +127,29 @@ def format_table2(stats: list[ConfigStats]) -> str:
     p = paper_table2()
     rows.append(f"{'paper (experiments)':<28} {122:>11} " + " ".join(f"{str(p[k]):>16}" for k in TABLE2_METRICS))
     for st in stats:
-        rows.append(f"{st.config:<28} {f'{st.done}/{st.shots}':>11} "
-                    + " ".join(f"{str(st.table2[k]):>16}" for k in TABLE2_METRICS))
+        rows.append(
+            f"{st.config:<28} {f'{st.done}/{st.shots}':>11} "
+            + " ".join(f"{str(st.table2[k]):>16}" for k in TABLE2_METRICS)
+        )
     return "\n".join(rows)
 
 
 def format_worst(stats: list[ConfigStats]) -> str:
     """The worst case over sites of every config, as text."""
-    rows = [f"{'':<28} {'rise ms':>8} {'t99 ms':>7} {'t99/bnd':>7} {'M %':>6} {'M_fit %':>7} {'over degC':>9}"
-            f" {'T_ratio %':>13} {'Pmax mW':>7} {'>limit':>6} {'faults':>6} {'stalls':>6}"]
+    rows = [
+        f"{'':<28} {'rise ms':>8} {'t99 ms':>7} {'t99/bnd':>7} {'M %':>6} {'M_fit %':>7} {'over degC':>9}"
+        f" {'T_ratio %':>13} {'Pmax mW':>7} {'>limit':>6} {'faults':>6} {'stalls':>6}"
+    ]
     for st in stats:
+
         def f(key, width, prec=1, w=st.worst):
             v = w[key].value
             return f"{v:{width}.{prec}f}" if math.isfinite(v) else f"{'never':>{width}}"
 
-        rows.append(f"{st.config:<28} {f('t_rise_ms', 8)} {f('t99_ms', 7)} {f('t99_over_bound', 7, 2)}"
-                    f" {f('overshoot_pct', 6)} {f('m_fit_pct', 7)} {f('peak_over_aim_c', 9, 2)}"
-                    f" {st.worst['t_ratio_low_pct'].value:6.1f}-{st.worst['t_ratio_high_pct'].value:<6.1f}"
-                    f" {f('peak_power_mw', 7)} {st.above_limit:>6} {sum(st.faults.values()):>6} {st.stall_repeats:>6}")
+        rows.append(
+            f"{st.config:<28} {f('t_rise_ms', 8)} {f('t99_ms', 7)} {f('t99_over_bound', 7, 2)}"
+            f" {f('overshoot_pct', 6)} {f('m_fit_pct', 7)} {f('peak_over_aim_c', 9, 2)}"
+            f" {st.worst['t_ratio_low_pct'].value:6.1f}-{st.worst['t_ratio_high_pct'].value:<6.1f}"
+            f" {f('peak_power_mw', 7)} {st.above_limit:>6} {sum(st.faults.values()):>6} {st.stall_repeats:>6}"
+        )
     return "\n".join(rows)

@@ -20,9 +20,25 @@ from retherm.campaign.figures import FIGURE_COLUMNS, ShotFigures
 from retherm.campaign.shot import TRACE_KEYS, CampaignShot
 from retherm.campaign.sites import Site
 
-SHOT_COLUMNS = ("config", "site_index", "site", "tau_ms", "kappa_c_per_mw", "aim_c", "start_c", "seed", "attempts",
-                "outcome", "fault", "reason", "controller", "stall_reasons", "shot_id", *FIGURE_COLUMNS,
-                *(f"true_{c}" for c in FIGURE_COLUMNS))
+SHOT_COLUMNS = (
+    "config",
+    "site_index",
+    "site",
+    "tau_ms",
+    "kappa_c_per_mw",
+    "aim_c",
+    "start_c",
+    "seed",
+    "attempts",
+    "outcome",
+    "fault",
+    "reason",
+    "controller",
+    "stall_reasons",
+    "shot_id",
+    *FIGURE_COLUMNS,
+    *(f"true_{c}" for c in FIGURE_COLUMNS),
+)
 
 
 #: columns a campaign written before they existed may lack (read as empty)
@@ -57,11 +73,27 @@ def write_campaign(out: Path, campaign: Campaign) -> None:
         w.writerow(SHOT_COLUMNS)
         for s in campaign.shots:
             tf = s.true_figures.as_dict() if s.true_figures is not None else {}
-            w.writerow([s.config, s.site_index, s.site.name, _num(s.site.tau_ms), _num(s.site.kappa_c_per_mw),
-                        _num(s.aim_c), _num(s.start_c), s.seed, s.attempts, s.outcome, s.fault, s.reason, s.controller,
-                        " | ".join(s.stall_faults), s.shot_id,
-                        *(_num(v) for v in s.figures.as_dict().values()),
-                        *(_num(tf.get(c, math.nan)) for c in FIGURE_COLUMNS)])
+            w.writerow(
+                [
+                    s.config,
+                    s.site_index,
+                    s.site.name,
+                    _num(s.site.tau_ms),
+                    _num(s.site.kappa_c_per_mw),
+                    _num(s.aim_c),
+                    _num(s.start_c),
+                    s.seed,
+                    s.attempts,
+                    s.outcome,
+                    s.fault,
+                    s.reason,
+                    s.controller,
+                    " | ".join(s.stall_faults),
+                    s.shot_id,
+                    *(_num(v) for v in s.figures.as_dict().values()),
+                    *(_num(tf.get(c, math.nan)) for c in FIGURE_COLUMNS),
+                ]
+            )
     (out / "traces").mkdir(exist_ok=True)
     for label in campaign.configs():
         shots = campaign.of(label)
@@ -99,8 +131,11 @@ def load_campaign(path: Path | str, traces: bool = True) -> Campaign:
             missing = [c for c in SHOT_COLUMNS if c not in (reader.fieldnames or []) and c not in OPTIONAL_COLUMNS]
     except (OSError, ValueError) as exc:
         raise CampaignFormatError(f"{path}: not a campaign directory ({exc})") from exc
-    if not isinstance(meta, dict) or not isinstance(meta.get("configs"), list) or not all(
-            isinstance(c, dict) and "label" in c for c in meta["configs"]):
+    if (
+        not isinstance(meta, dict)
+        or not isinstance(meta.get("configs"), list)
+        or not all(isinstance(c, dict) and "label" in c for c in meta["configs"])
+    ):
         raise CampaignFormatError(f"{path / 'campaign.json'}: needs a list 'configs' of entries with a 'label'")
     if missing:
         raise CampaignFormatError(f"{path / 'shots.csv'}: missing columns {missing}")
@@ -109,14 +144,25 @@ def load_campaign(path: Path | str, traces: bool = True) -> Campaign:
         try:
             fig = ShotFigures(*(_f(r, c) for c in FIGURE_COLUMNS))
             tvals = [_f(r, f"true_{c}") for c in FIGURE_COLUMNS]
-            camp.shots.append(CampaignShot(
-                config=r["config"], site_index=int(r["site_index"]),
-                site=Site(r["site"], float(r["tau_ms"]), float(r["kappa_c_per_mw"])), aim_c=float(r["aim_c"]),
-                start_c=float(r["start_c"]), seed=int(r["seed"]), outcome=r["outcome"], fault=r["fault"],
-                reason=r["reason"], controller=r["controller"], figures=fig,
-                true_figures=None if all(math.isnan(v) for v in tvals) else ShotFigures(*tvals),
-                attempts=int(r["attempts"]), shot_id=int(r.get("shot_id") or 0),
-                stall_faults=[x for x in (r.get("stall_reasons") or "").split(" | ") if x]))
+            camp.shots.append(
+                CampaignShot(
+                    config=r["config"],
+                    site_index=int(r["site_index"]),
+                    site=Site(r["site"], float(r["tau_ms"]), float(r["kappa_c_per_mw"])),
+                    aim_c=float(r["aim_c"]),
+                    start_c=float(r["start_c"]),
+                    seed=int(r["seed"]),
+                    outcome=r["outcome"],
+                    fault=r["fault"],
+                    reason=r["reason"],
+                    controller=r["controller"],
+                    figures=fig,
+                    true_figures=None if all(math.isnan(v) for v in tvals) else ShotFigures(*tvals),
+                    attempts=int(r["attempts"]),
+                    shot_id=int(r.get("shot_id") or 0),
+                    stall_faults=[x for x in (r.get("stall_reasons") or "").split(" | ") if x],
+                )
+            )
         except (ValueError, TypeError) as exc:
             raise CampaignFormatError(f"{path / 'shots.csv'}, line {line}: {exc}") from exc
     if traces:

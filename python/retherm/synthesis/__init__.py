@@ -23,7 +23,23 @@ from .robust import robust_synthesis, worst_case
 from .uncertainty import TS_S, UncertaintySet, plant_coefficients, plant_tf
 from .weights import Weights, closed_loop, generalized_plant
 
-__all__ = ["SynthesisError", "UncertaintySetError", "UnstableLoopError", "LoopFamily",
-           "hinfnorm_slicot", "peak_gains", "ss_peak_gains", "PAPER_PID", "Pid",
-           "robust_synthesis", "worst_case", "TS_S", "UncertaintySet", "plant_coefficients",
-           "plant_tf", "Weights", "closed_loop", "generalized_plant"]
+__all__ = [
+    "SynthesisError",
+    "UncertaintySetError",
+    "UnstableLoopError",
+    "LoopFamily",
+    "hinfnorm_slicot",
+    "peak_gains",
+    "ss_peak_gains",
+    "PAPER_PID",
+    "Pid",
+    "robust_synthesis",
+    "worst_case",
+    "TS_S",
+    "UncertaintySet",
+    "plant_coefficients",
+    "plant_tf",
+    "Weights",
+    "closed_loop",
+    "generalized_plant",
+]

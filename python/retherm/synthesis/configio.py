@@ -48,7 +48,7 @@ def _toml_value(v):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     if isinstance(v, dict):
         return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
-    if hasattr(v, "item"):   # numpy scalar
+    if hasattr(v, "item"):  # numpy scalar
         return _toml_value(v.item())
     return json.dumps(str(v))
 
@@ -72,8 +72,7 @@ def render_config(pid: Pid, prefilter, base, provenance: dict, header: str = "")
     cfg = engine_config(pid, prefilter, base)
     lines = [f"# {h}" if h else "#" for h in header.splitlines()]
     text = ("\n".join(lines) + "\n\n" if lines else "") + core.ToToml(cfg).rstrip() + "\n"
-    text += "\n[provenance]\n" + "".join(f"{k} = {_toml_value(v)}\n"
-                                         for k, v in provenance.items())
+    text += "\n[provenance]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in provenance.items())
     return text
 
 
@@ -81,9 +80,11 @@ def read_pid(cfg) -> Pid:
     """The :class:`Pid` of an engine config."""
     import retherm._core as core
 
-    forms = {core.IntegratorForm.kTrapezoidal: "trapezoidal",
-             core.IntegratorForm.kForwardEuler: "forward_euler",
-             core.IntegratorForm.kBackwardEuler: "backward_euler"}
+    forms = {
+        core.IntegratorForm.kTrapezoidal: "trapezoidal",
+        core.IntegratorForm.kForwardEuler: "forward_euler",
+        core.IntegratorForm.kBackwardEuler: "backward_euler",
+    }
     p = cfg.pid
     return Pid(p.kp_mw_per_c, p.ti_s, p.td_s, cfg.ts_s, forms[p.integrator])
 
@@ -105,8 +106,11 @@ def write_config(path, pid: Pid, prefilter, base, provenance: dict, header: str 
     except ValueError as exc:
         raise SynthesisError(f"the engine rejects the config it would write: {exc}") from exc
     got = read_pid(back)
-    for name, a, b in (("kp", got.kp_mw_per_c, pid.kp_mw_per_c), ("ti", got.ti_s, pid.ti_s),
-                       ("td", got.td_s, pid.td_s)):
+    for name, a, b in (
+        ("kp", got.kp_mw_per_c, pid.kp_mw_per_c),
+        ("ti", got.ti_s, pid.ti_s),
+        ("td", got.td_s, pid.td_s),
+    ):
         if a != b:
             raise SynthesisError(f"config does not round-trip {name}: {a!r} != {b!r}")
     write_atomically(path, text)

@@ -55,9 +55,18 @@ class LoopFamily:
         Zoom steps of the peak refinement.
     """
 
-    def __init__(self, tau_ms, kappa, weights: Weights = PAPER_WEIGHTS, channels: str = "d",
-                 disturbance: str = "output", ts_s: float = TS_S, oa_per_step: int = 3,
-                 grid=None, iterations: int = 16):
+    def __init__(
+        self,
+        tau_ms,
+        kappa,
+        weights: Weights = PAPER_WEIGHTS,
+        channels: str = "d",
+        disturbance: str = "output",
+        ts_s: float = TS_S,
+        oa_per_step: int = 3,
+        grid=None,
+        iterations: int = 16,
+    ):
         self.grid, self.iterations = grid, iterations
         if channels not in ("d", "rd"):
             raise ValueError(f"channels must be 'd' or 'rd', got {channels!r}")
@@ -73,7 +82,8 @@ class LoopFamily:
         self.b0, self.b1, self.a1 = b0[:, None], b1[:, None], a1[:, None]
         self._weight_poles = np.concatenate(
             [np.roots(weights.ws_den), np.roots(weights.wk_den)]
-            + ([np.roots(weights.wr_den)] if channels == "rd" else []))
+            + ([np.roots(weights.wr_den)] if channels == "rd" else [])
+        )
 
     def __len__(self):
         return self.tau_ms.size
@@ -97,8 +107,9 @@ class LoopFamily:
         s2dk = (s * s)[..., None] * dk
         dm1 = wk[..., None] * s2dk
         dm2 = -(ws * g)[..., None] * s2dk
-        dsig = (np.real(np.conj(m1)[..., None] * dm1 + np.conj(m2)[..., None] * dm2)
-                * (np.sqrt(c_abs2) / m_abs)[..., None])
+        dsig = (
+            np.real(np.conj(m1)[..., None] * dm1 + np.conj(m2)[..., None] * dm2) * (np.sqrt(c_abs2) / m_abs)[..., None]
+        )
         return sigma, dsig
 
     def sigma(self, pid: Pid, w):
@@ -124,8 +135,7 @@ class LoopFamily:
         n0, n1, n2 = num
         b0, b1, a1 = self.b0[:, 0], self.b1[:, 0], self.a1[:, 0]
         one = np.ones_like(b0)
-        coeffs = np.stack([one, a1 - 1.0 + b0 * n0, -a1 + b0 * n1 + b1 * n0,
-                           b0 * n2 + b1 * n1, b1 * n2], axis=1)
+        coeffs = np.stack([one, a1 - 1.0 + b0 * n0, -a1 + b0 * n1 + b1 * n0, b0 * n2 + b1 * n1, b1 * n2], axis=1)
         comp = np.zeros((b0.size, 4, 4))
         comp[:, 0, :] = -coeffs[:, 1:]
         comp[:, 1, 0] = comp[:, 2, 1] = comp[:, 3, 2] = 1.0
@@ -146,12 +156,17 @@ class LoopFamily:
         """
         poles = self.loop_poles(pid)
         unstable = np.max(np.abs(poles), axis=1) >= 1.0
-        allp = np.concatenate([poles, np.broadcast_to(self._weight_poles,
-                                                      (len(self), self._weight_poles.size))],
-                              axis=1)
-        vals, freqs = peak_gains(lambda w: self.sigma(pid, w), len(self), poles=allp,
-                                 grid=self.grid if grid is None else grid, n_peaks=n_peaks,
-                                 iterations=self.iterations if iterations is None else iterations)
+        allp = np.concatenate(
+            [poles, np.broadcast_to(self._weight_poles, (len(self), self._weight_poles.size))], axis=1
+        )
+        vals, freqs = peak_gains(
+            lambda w: self.sigma(pid, w),
+            len(self),
+            poles=allp,
+            grid=self.grid if grid is None else grid,
+            n_peaks=n_peaks,
+            iterations=self.iterations if iterations is None else iterations,
+        )
         vals = np.where(unstable[:, None], np.inf, vals)
         return vals, freqs
 
@@ -163,10 +178,8 @@ class LoopFamily:
     def sensitivity_peaks(self, pid: Pid):
         """``||S||_inf`` and ``||K S||_inf`` per scenario, (n_s,) each."""
         poles = self.loop_poles(pid)
-        ms, _ = peak_gains(lambda w: np.abs(self.sensitivity(pid, w)[0]), len(self), poles=poles,
-                           n_peaks=2)
-        mks, _ = peak_gains(lambda w: np.abs(self.sensitivity(pid, w)[1]), len(self),
-                            poles=poles, n_peaks=2)
+        ms, _ = peak_gains(lambda w: np.abs(self.sensitivity(pid, w)[0]), len(self), poles=poles, n_peaks=2)
+        mks, _ = peak_gains(lambda w: np.abs(self.sensitivity(pid, w)[1]), len(self), poles=poles, n_peaks=2)
         unstable = np.max(np.abs(poles), axis=1) >= 1.0
         return np.where(unstable, np.inf, ms[:, 0]), np.where(unstable, np.inf, mks[:, 0])
 
@@ -192,6 +205,14 @@ class LoopFamily:
     def subset(self, idx) -> LoopFamily:
         """The family restricted to the scenarios `idx`."""
         idx = np.atleast_1d(idx)
-        return LoopFamily(self.tau_ms[idx], self.kappa[idx], self.weights, self.channels,
-                          self.disturbance, self.ts_s, self.oa_per_step, self.grid,
-                          self.iterations)
+        return LoopFamily(
+            self.tau_ms[idx],
+            self.kappa[idx],
+            self.weights,
+            self.channels,
+            self.disturbance,
+            self.ts_s,
+            self.oa_per_step,
+            self.grid,
+            self.iterations,
+        )

@@ -30,8 +30,7 @@ def _abcd(sys):
     if isinstance(sys, tuple):
         a, b, c, d = (np.atleast_2d(np.asarray(x, dtype=float)) for x in sys)
     else:
-        a, b, c, d = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (sys.A, sys.B, sys.C,
-                                                                           sys.D))
+        a, b, c, d = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (sys.A, sys.B, sys.C, sys.D))
     return a, b, c, d
 
 
@@ -70,8 +69,7 @@ def hinfnorm_slicot(sys, tol: float = 1e-10, check_stability: bool = True):
     if n == 0:
         s = np.linalg.svd(d, compute_uv=False)
         return float(s[0]) if s.size else 0.0, 0.0
-    gpeak, fpeak = slycot.ab13dd("D", "I", "N", "D", n, b.shape[1], c.shape[0], a, np.eye(n), b,
-                                 c, d, tol)
+    gpeak, fpeak = slycot.ab13dd("D", "I", "N", "D", n, b.shape[1], c.shape[0], a, np.eye(n), b, c, d, tol)
     return float(gpeak), float(abs(fpeak))
 
 
@@ -92,8 +90,9 @@ def _pole_frequencies(poles, widths=(0.0, 0.5, 1.0, 2.0, 4.0)):
     return np.clip(w, 0.0, np.pi)
 
 
-def peak_gains(evaluate, n_systems: int, poles=None, grid=None, n_peaks: int = 3,
-               iterations: int = 16, points: int = 9):
+def peak_gains(
+    evaluate, n_systems: int, poles=None, grid=None, n_peaks: int = 3, iterations: int = 16, points: int = 9
+):
     """Peak gains of many systems from their frequency responses, vectorised.
 
     Parameters
@@ -141,7 +140,7 @@ def peak_gains(evaluate, n_systems: int, poles=None, grid=None, n_peaks: int = 3
     best_f = f[rows, idx]
     frac = np.linspace(0.0, 1.0, points + 2)
     for _ in range(iterations):
-        pts = lo[..., None] + (hi - lo)[..., None] * frac          # (n_s, n_peaks, points+2)
+        pts = lo[..., None] + (hi - lo)[..., None] * frac  # (n_s, n_peaks, points+2)
         vals = evaluate(pts.reshape(n_systems, -1)).reshape(pts.shape)
         j = np.argmax(vals, axis=-1)
         vj = np.take_along_axis(vals, j[..., None], axis=-1)[..., 0]

@@ -81,20 +81,36 @@ def model_based_config(uset: UncertaintySet, base, design: ModelBasedDesign = Mo
     mb = cfg.model_based
     mb.tau_min_ms, mb.tau_max_ms = uset.tau_min_ms, uset.tau_max_ms
     mb.kappa_min_c_per_mw, mb.kappa_max_c_per_mw = uset.kappa_min, uset.kappa_max
-    mb.slope_c_per_mw_s, mb.intercept_c_per_mw, mb.band_c_per_mw = (uset.slope_per_s, uset.intercept,
-                                                                      uset.band)
-    for name in ("noise_c", "noise_max_c", "margin_rel", "n_tau", "plausibility", "prior_weight",
-                 "overshoot_margin_rel", "overshoot_margin_c", "memory_ms", "target_bias_rel",
-                 "target_bias_c", "trim_time_ms",
-                 "offset_max_rel"):
+    mb.slope_c_per_mw_s, mb.intercept_c_per_mw, mb.band_c_per_mw = (uset.slope_per_s, uset.intercept, uset.band)
+    for name in (
+        "noise_c",
+        "noise_max_c",
+        "margin_rel",
+        "n_tau",
+        "plausibility",
+        "prior_weight",
+        "overshoot_margin_rel",
+        "overshoot_margin_c",
+        "memory_ms",
+        "target_bias_rel",
+        "target_bias_c",
+        "trim_time_ms",
+        "offset_max_rel",
+    ):
         setattr(mb, name, getattr(design, name))
     cfg.model_based = mb
     cfg.Validate()
     return cfg
 
 
-def band_figures(cfg, uset: UncertaintySet, aims=(30.0, 35.0, 40.0, 45.0, 50.0),
-                 n_tau: int = 41, n_kappa: int = 7, duration_ms: float = 200.0) -> dict:
+def band_figures(
+    cfg,
+    uset: UncertaintySet,
+    aims=(30.0, 35.0, 40.0, 45.0, 50.0),
+    n_tau: int = 41,
+    n_kappa: int = 7,
+    duration_ms: float = 200.0,
+) -> dict:
     """Worst figures over a grid of the band, noise-free, through the engine code.
 
     Returns
@@ -112,11 +128,14 @@ def band_figures(cfg, uset: UncertaintySet, aims=(30.0, 35.0, 40.0, 45.0, 50.0),
     rows = core.SimulateShotBatch(cfg, tt, kk, aa, [1] * len(tt), 0.0, duration_ms)
     col = list(core.SHOT_BATCH_COLUMNS).index
     ratio = rows[:, col("ratio_after_t99_pct")]
-    return {"worst_t99_ms": float(np.max(rows[:, col("t99_ms")])),
-            "worst_peak_over_c": float(np.max(rows[:, col("peak_over_c")])),
-            "t_ratio_after_t99_pct": [float(np.nanmin(ratio)), float(np.nanmax(ratio))],
-            "fallbacks": int(np.sum(rows[:, col("controller_used")] == 2)),
-            "faults": int(np.sum(rows[:, col("fault")] != 0)), "shots": int(len(tt))}
+    return {
+        "worst_t99_ms": float(np.max(rows[:, col("t99_ms")])),
+        "worst_peak_over_c": float(np.max(rows[:, col("peak_over_c")])),
+        "t_ratio_after_t99_pct": [float(np.nanmin(ratio)), float(np.nanmax(ratio))],
+        "fallbacks": int(np.sum(rows[:, col("controller_used")] == 2)),
+        "faults": int(np.sum(rows[:, col("fault")] != 0)),
+        "shots": int(len(tt)),
+    }
 
 
 def write_model_based_config(path, cfg, provenance: dict, header: str = "") -> str:
@@ -140,8 +159,16 @@ def write_model_based_config(path, cfg, provenance: dict, header: str = "") -> s
     except ValueError as exc:
         raise SynthesisError(f"the engine rejects the config it would write: {exc}") from exc
     a, b = back.model_based, cfg.model_based
-    for name in ("tau_min_ms", "tau_max_ms", "kappa_min_c_per_mw", "kappa_max_c_per_mw",
-                 "slope_c_per_mw_s", "intercept_c_per_mw", "band_c_per_mw", "noise_c"):
+    for name in (
+        "tau_min_ms",
+        "tau_max_ms",
+        "kappa_min_c_per_mw",
+        "kappa_max_c_per_mw",
+        "slope_c_per_mw_s",
+        "intercept_c_per_mw",
+        "band_c_per_mw",
+        "noise_c",
+    ):
         if getattr(a, name) != getattr(b, name):
             raise SynthesisError(f"config does not round-trip model_based.{name}")
     write_atomically(path, text)

@@ -96,8 +96,10 @@ class _Problem:
             for j in range(3):
                 h = np.zeros(3)
                 h[j] = 1e-7
-                drho[:, j] = (self.family.spectral_radius(from_vars(x + h, self.template))
-                              - self.family.spectral_radius(from_vars(x - h, self.template))) / 2e-7
+                drho[:, j] = (
+                    self.family.spectral_radius(from_vars(x + h, self.template))
+                    - self.family.spectral_radius(from_vars(x - h, self.template))
+                ) / 2e-7
             self._key, self._cache = key, (vals, grad, rho, drho)
             self.evaluations += 1
         return self._cache
@@ -114,8 +116,7 @@ class _Problem:
         return np.c_[g, t]
 
 
-def random_starts(n: int, rng: np.random.Generator, template: Pid, family: LoopFamily,
-                  max_tries: int = 2000):
+def random_starts(n: int, rng: np.random.Generator, template: Pid, family: LoopFamily, max_tries: int = 2000):
     """Up to `n` random PIDs that stabilise every scenario of `family`.
 
     Sampled log-uniformly in Kp in [0.3, 10] mW/degC and Ti/Ts in [1, 50],
@@ -123,8 +124,7 @@ def random_starts(n: int, rng: np.random.Generator, template: Pid, family: LoopF
     """
     out = []
     for _ in range(max_tries):
-        x = np.array([rng.uniform(np.log(0.3), np.log(10.0)), rng.uniform(0.0, np.log(50.0)),
-                      rng.uniform(-0.9, 0.5)])
+        x = np.array([rng.uniform(np.log(0.3), np.log(10.0)), rng.uniform(0.0, np.log(50.0)), rng.uniform(-0.9, 0.5)])
         pid = from_vars(x, template)
         if np.all(family.spectral_radius(pid) < 0.995):
             out.append(pid)
@@ -133,8 +133,15 @@ def random_starts(n: int, rng: np.random.Generator, template: Pid, family: LoopF
     return out
 
 
-def minimise_peak(family: LoopFamily, starts, n_peaks: int = 3, radius_max: float = 0.999,
-                  maxiter: int = 200, ftol: float = 1e-10, progress=None) -> MinimaxResult:
+def minimise_peak(
+    family: LoopFamily,
+    starts,
+    n_peaks: int = 3,
+    radius_max: float = 0.999,
+    maxiter: int = 200,
+    ftol: float = 1e-10,
+    progress=None,
+) -> MinimaxResult:
     """Minimise ``max_i ||T_i||_inf`` over the PID parameters from several starts.
 
     Parameters
@@ -165,10 +172,15 @@ def minimise_peak(family: LoopFamily, starts, n_peaks: int = 3, radius_max: floa
         y0 = np.r_[x0, np.max(vals0)]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            res = minimize(lambda y: y[3], y0, jac=lambda y: np.r_[0.0, 0.0, 0.0, 1.0],
-                           method="SLSQP", bounds=_BOUNDS,
-                           constraints=[{"type": "ineq", "fun": prob.cons, "jac": prob.cons_jac}],
-                           options={"maxiter": maxiter, "ftol": ftol})
+            res = minimize(
+                lambda y: y[3],
+                y0,
+                jac=lambda y: np.r_[0.0, 0.0, 0.0, 1.0],
+                method="SLSQP",
+                bounds=_BOUNDS,
+                constraints=[{"type": "ineq", "fun": prob.cons, "jac": prob.cons_jac}],
+                options={"maxiter": maxiter, "ftol": ftol},
+            )
         # the achieved value is the true max at the final x (not the epigraph variable)
         cand = [x0, res.x[:3]]
         for x in cand:
@@ -177,8 +189,9 @@ def minimise_peak(family: LoopFamily, starts, n_peaks: int = 3, radius_max: floa
             g = float(np.max(vals[:, 0]))
             if best is None or g < best[1]:
                 best = (pid, g, int(np.argmax(vals[:, 0])))
-        results.append((from_vars(res.x[:3], pid0), float(np.max(
-            family.peaks(from_vars(res.x[:3], pid0), n_peaks=1)[0]))))
+        results.append(
+            (from_vars(res.x[:3], pid0), float(np.max(family.peaks(from_vars(res.x[:3], pid0), n_peaks=1)[0])))
+        )
         evals += prob.evaluations
         if progress is not None:
             progress()

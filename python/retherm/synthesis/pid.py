@@ -61,8 +61,7 @@ class Pid:
 
     def __post_init__(self):
         if self.integrator not in INTEGRATOR_FORMS:
-            raise ValueError(f"integrator must be one of {sorted(INTEGRATOR_FORMS)}, "
-                             f"got {self.integrator!r}")
+            raise ValueError(f"integrator must be one of {sorted(INTEGRATOR_FORMS)}, got {self.integrator!r}")
         if self.derivative != "backward_difference":
             raise ValueError(f"derivative must be 'backward_difference', got {self.derivative!r}")
         if not self.ti_s > 0:
@@ -85,8 +84,7 @@ class Pid:
         kp, ti, td, ts = self.kp_mw_per_c, self.ti_s, self.td_s, self.ts_s
         n_i = INTEGRATOR_FORMS[self.integrator]
         # K = Kp [z(z-1) + (Ts/Ti) z N(z) + (Td/Ts)(z-1)^2] / (z (z-1))
-        num = kp * (np.array([1.0, -1.0, 0.0]) + (ts / ti) * np.r_[n_i, 0.0]
-                    + (td / ts) * np.array([1.0, -2.0, 1.0]))
+        num = kp * (np.array([1.0, -1.0, 0.0]) + (ts / ti) * np.r_[n_i, 0.0] + (td / ts) * np.array([1.0, -2.0, 1.0]))
         return num, np.array([1.0, -1.0, 0.0])
 
     def to_control(self):
@@ -117,8 +115,10 @@ class Pid:
 
     def describe(self) -> str:
         """Kp, Ti, Td in the engine's units and in the paper's (min)."""
-        return (f"Kp = {self.kp_mw_per_c:.5g} mW/degC, Ti = {self.ti_s * 1e3:.5g} ms, "
-                f"Td = {self.td_s * 1e3:.5g} ms ({self.integrator}, {self.derivative})")
+        return (
+            f"Kp = {self.kp_mw_per_c:.5g} mW/degC, Ti = {self.ti_s * 1e3:.5g} ms, "
+            f"Td = {self.td_s * 1e3:.5g} ms ({self.integrator}, {self.derivative})"
+        )
 
 
 #: the paper's PID: Kp = 2.0673, Ti = 9.1690e-5 min, Td = -8.3629e-6 min

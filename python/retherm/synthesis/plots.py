@@ -31,8 +31,7 @@ def _plt():
     return plt
 
 
-def plot_sensitivities(designs, uset: UncertaintySet, path, weights: Weights = PAPER_WEIGHTS,
-                       ts_s: float = 1e-3):
+def plot_sensitivities(designs, uset: UncertaintySet, path, weights: Weights = PAPER_WEIGHTS, ts_s: float = 1e-3):
     """``|S|``, ``|KS|`` of each design over the family with ``gamma/|W|``.
 
     Parameters
@@ -44,8 +43,7 @@ def plot_sensitivities(designs, uset: UncertaintySet, path, weights: Weights = P
     w = np.geomspace(1e-3, np.pi, 400)
     z = np.exp(1j * w)
     ws, wk, _ = weights.response(z)
-    fig, axes = plt.subplots(2, len(designs), figsize=(4.2 * len(designs), 6.0), squeeze=False,
-                             sharex=True)
+    fig, axes = plt.subplots(2, len(designs), figsize=(4.2 * len(designs), 6.0), squeeze=False, sharex=True)
     for j, (label, pid, gamma) in enumerate(designs):
         fam = LoopFamily(tau, kap, weights)
         s, ks = fam.sensitivity(pid, np.broadcast_to(w, (len(fam), w.size)))
@@ -71,8 +69,7 @@ def plot_sensitivities(designs, uset: UncertaintySet, path, weights: Weights = P
     return Path(path)
 
 
-def plot_shots(designs, uset: UncertaintySet, path, aims_c=(30.0, 40.0, 50.0),
-               duration_ms: float = 120.0):
+def plot_shots(designs, uset: UncertaintySet, path, aims_c=(30.0, 40.0, 50.0), duration_ms: float = 120.0):
     """Simulated shots through the engine across the band, per design.
 
     Parameters
@@ -83,15 +80,18 @@ def plot_shots(designs, uset: UncertaintySet, path, aims_c=(30.0, 40.0, 50.0),
 
     plt = _plt()
     tau, kap = uset.grid(4, 3)
-    fig, axes = plt.subplots(2, len(designs), figsize=(4.2 * len(designs), 6.0), squeeze=False,
-                             sharex=True)
+    fig, axes = plt.subplots(2, len(designs), figsize=(4.2 * len(designs), 6.0), squeeze=False, sharex=True)
     cmap = plt.get_cmap("plasma")
     for j, (label, cfg) in enumerate(designs):
         for i, (t, k) in enumerate(zip(tau, kap)):
             for aim in aims_c:
-                r = core.SimulateShot(cfg, core.ThermalSiteParams(float(t), float(k), 20.0),
-                                      core.OaProbeParams(), core.ShotRequest(1, aim, duration_ms),
-                                      core.ShotSimulationOptions())
+                r = core.SimulateShot(
+                    cfg,
+                    core.ThermalSiteParams(float(t), float(k), 20.0),
+                    core.OaProbeParams(),
+                    core.ShotRequest(1, aim, duration_ms),
+                    core.ShotSimulationOptions(),
+                )
                 c = cmap(i / max(len(tau) - 1, 1) * 0.9)
                 tm = np.asarray(r.t_ms)
                 axes[0, j].plot(tm, np.asarray(r.true_temperature_c), color=c, lw=0.7)

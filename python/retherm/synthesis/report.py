@@ -15,9 +15,19 @@ from .weights import PAPER_WEIGHTS, Weights
 __all__ = ["evaluate_design", "format_table"]
 
 
-def evaluate_design(label: str, pid: Pid, prefilter, uset: UncertaintySet,
-                    weights: Weights = PAPER_WEIGHTS, base=None, disturbance: str = "output",
-                    shot_grid=(41, 7), margin_grid=(25, 5), progress=None, channels: str = "d") -> dict:
+def evaluate_design(
+    label: str,
+    pid: Pid,
+    prefilter,
+    uset: UncertaintySet,
+    weights: Weights = PAPER_WEIGHTS,
+    base=None,
+    disturbance: str = "output",
+    shot_grid=(41, 7),
+    margin_grid=(25, 5),
+    progress=None,
+    channels: str = "d",
+) -> dict:
     """Every figure of one controller: H-infinity, stability, margins, shots.
 
     Parameters
@@ -42,23 +52,29 @@ def evaluate_design(label: str, pid: Pid, prefilter, uset: UncertaintySet,
         ``[r, d]`` channel), the worst plant, robust stability, margins and
         the time-domain worst cases.
     """
+
     def step(msg):
         if progress is not None:
             progress.set_postfix_str(f"{label}: {msg}")
             progress.update()
 
-    out = {"label": label, "pid": {"kp_mw_per_c": pid.kp_mw_per_c, "ti_s": pid.ti_s,
-                                   "td_s": pid.td_s, "integrator": pid.integrator,
-                                   "derivative": pid.derivative},
-           "prefilter": {"num": list(map(float, prefilter[0])),
-                         "den": list(map(float, prefilter[1]))}}
+    out = {
+        "label": label,
+        "pid": {
+            "kp_mw_per_c": pid.kp_mw_per_c,
+            "ti_s": pid.ti_s,
+            "td_s": pid.td_s,
+            "integrator": pid.integrator,
+            "derivative": pid.derivative,
+        },
+        "prefilter": {"num": list(map(float, prefilter[0])), "den": list(map(float, prefilter[1]))},
+    }
     step("worst-case gamma")
     out["channels"] = channels
     by_channel = {ch: worst_case(pid, uset, weights, ch, disturbance) for ch in ("d", "rd")}
     wc = by_channel[channels]
     out["gamma"] = wc.gamma
-    out["worst_plant"] = {"tau_ms": wc.tau_ms, "kappa": wc.kappa,
-                          "w_rad_s": wc.w_rad_per_sample / pid.ts_s}
+    out["worst_plant"] = {"tau_ms": wc.tau_ms, "kappa": wc.kappa, "w_rad_s": wc.w_rad_per_sample / pid.ts_s}
     if math.isfinite(wc.gamma):
         fam = LoopFamily([wc.tau_ms], [wc.kappa], weights, channels, disturbance)
         g_ref, w_ref = hinfnorm_slicot(fam.state_space(0, pid))
@@ -98,8 +114,7 @@ def format_table(results) -> str:
         ("gamma (tuned channel)", lambda r: _f(r["gamma"], ".4f")),
         ("gamma d channel ||[WK KS; WS S]||", lambda r: _f(r["gamma_d"], ".4f")),
         ("  ab13dd at worst plant", lambda r: _f(r.get("gamma_ab13dd", math.inf), ".6f")),
-        ("  worst plant tau/kappa", lambda r: f"{r['worst_plant']['tau_ms']:.2f}/"
-                                               f"{r['worst_plant']['kappa']:.3f}"),
+        ("  worst plant tau/kappa", lambda r: f"{r['worst_plant']['tau_ms']:.2f}/{r['worst_plant']['kappa']:.3f}"),
         ("  peak freq (rad/s)", lambda r: _f(r["worst_plant"]["w_rad_s"], ".0f")),
         ("gamma [r,d] channel", lambda r: _f(r["gamma_rd"], ".4f")),
         ("robustly stable", lambda r: "yes" if r["robustly_stable"] else "NO"),
@@ -114,8 +129,7 @@ def format_table(results) -> str:
         ("  at tau/kappa/aim", lambda r: "{:.2f}/{:.3f}/{:.0f}".format(*r["time"]["true_at_t95"])),
         ("worst rise, measured (ms)", lambda r: _f(r["time"]["worst_rise_ms"], ".2f")),
         ("worst M, true (%)", lambda r: _f(r["time"]["true_worst_overshoot_pct"], ".2f")),
-        ("  at tau/kappa/aim",
-         lambda r: "{:.2f}/{:.3f}/{:.0f}".format(*r["time"]["true_at_overshoot"])),
+        ("  at tau/kappa/aim", lambda r: "{:.2f}/{:.3f}/{:.0f}".format(*r["time"]["true_at_overshoot"])),
         ("worst M, measured (%)", lambda r: _f(r["time"]["worst_overshoot_pct"], ".2f")),
         ("T_ratio true (%)", lambda r: "{:.2f}..{:.2f}".format(*r["time"]["true_t_ratio_pct"])),
         ("T_ratio measured (%)", lambda r: "{:.2f}..{:.2f}".format(*r["time"]["t_ratio_pct"])),

@@ -55,9 +55,16 @@ class WorstCase:
     others: list = field(default_factory=list)
 
 
-def worst_case(pid: Pid, uset: UncertaintySet, weights: Weights = PAPER_WEIGHTS, channels: str = "d",
-               disturbance: str = "output", n_tau: int = 60, n_kappa: int = 9,
-               n_refine: int = 4) -> WorstCase:
+def worst_case(
+    pid: Pid,
+    uset: UncertaintySet,
+    weights: Weights = PAPER_WEIGHTS,
+    channels: str = "d",
+    disturbance: str = "output",
+    n_tau: int = 60,
+    n_kappa: int = 9,
+    n_refine: int = 4,
+) -> WorstCase:
     """Search the continuous uncertainty set for the plant with the highest norm.
 
     Parameters
@@ -97,9 +104,13 @@ def worst_case(pid: Pid, uset: UncertaintySet, weights: Weights = PAPER_WEIGHTS,
 
     found = []
     for i in picks:
-        res = minimize(f, [np.log(tt[i]), ss[i]], method="L-BFGS-B",
-                       bounds=[(lo_t, hi_t), (0.0, 1.0)],
-                       options={"maxiter": 60, "eps": 1e-7})
+        res = minimize(
+            f,
+            [np.log(tt[i]), ss[i]],
+            method="L-BFGS-B",
+            bounds=[(lo_t, hi_t), (0.0, 1.0)],
+            options={"maxiter": 60, "eps": 1e-7},
+        )
         v = res.x if -res.fun >= g[i] else np.array([np.log(tt[i]), ss[i]])
         found.append((max(-res.fun, g[i]), float(np.exp(v[0])), float(v[1])))
     found.sort(key=lambda r: -r[0])
@@ -111,8 +122,14 @@ def worst_case(pid: Pid, uset: UncertaintySet, weights: Weights = PAPER_WEIGHTS,
     gam, t_ms, sv = found[0]
     fam1 = LoopFamily([t_ms], [uset.kappa(t_ms, sv)], **kw)
     g1, w1 = fam1.norms(pid)
-    return WorstCase(float(g1[0]), t_ms, float(uset.kappa(t_ms, sv)), sv, float(w1[0]),
-                     [(t, float(uset.kappa(t, s_)), float(v)) for v, t, s_ in found[1:]])
+    return WorstCase(
+        float(g1[0]),
+        t_ms,
+        float(uset.kappa(t_ms, sv)),
+        sv,
+        float(w1[0]),
+        [(t, float(uset.kappa(t, s_)), float(v)) for v, t, s_ in found[1:]],
+    )
 
 
 @dataclass
@@ -145,11 +162,21 @@ class RobustResult:
     seconds: float
 
 
-def robust_synthesis(uset: UncertaintySet, template: Pid, weights: Weights = PAPER_WEIGHTS,
-                     channels: str = "d", disturbance: str = "output", n_starts: int = 8,
-                     rel_tol: float = 0.01, max_rounds: int = 10, seed: int = 0,
-                     extra_starts=(), search_grid=(60, 9), initial: str = "corners",
-                     progress=None) -> RobustResult:
+def robust_synthesis(
+    uset: UncertaintySet,
+    template: Pid,
+    weights: Weights = PAPER_WEIGHTS,
+    channels: str = "d",
+    disturbance: str = "output",
+    n_starts: int = 8,
+    rel_tol: float = 0.01,
+    max_rounds: int = 10,
+    seed: int = 0,
+    extra_starts=(),
+    search_grid=(60, 9),
+    initial: str = "corners",
+    progress=None,
+) -> RobustResult:
     """Tune a PID robustly over the uncertainty set.
 
     Parameters
@@ -201,21 +228,31 @@ def robust_synthesis(uset: UncertaintySet, template: Pid, weights: Weights = PAP
         res = minimise_peak(fam, starts, progress=upd)
         pid, gamma = res.pid, res.gamma
         wc = worst_case(pid, uset, n_tau=search_grid[0], n_kappa=search_grid[1], **kw)
-        history.append({"round": rnd, "scenarios": int(tau.size), "gamma": gamma,
-                        "worst_gamma": wc.gamma, "worst_tau_ms": wc.tau_ms,
-                        "worst_kappa": wc.kappa, "seconds": time.perf_counter() - t_r,
-                        "pid": pid.describe()})
+        history.append(
+            {
+                "round": rnd,
+                "scenarios": int(tau.size),
+                "gamma": gamma,
+                "worst_gamma": wc.gamma,
+                "worst_tau_ms": wc.tau_ms,
+                "worst_kappa": wc.kappa,
+                "seconds": time.perf_counter() - t_r,
+                "pid": pid.describe(),
+            }
+        )
         if progress is not None and hasattr(progress, "set_postfix_str"):
-            progress.set_postfix_str(f"round {rnd}: gamma {gamma:.4f}, worst plant "
-                                     f"{wc.gamma:.4f} at tau {wc.tau_ms:.2f} ms, "
-                                     f"kappa {wc.kappa:.3f}")
+            progress.set_postfix_str(
+                f"round {rnd}: gamma {gamma:.4f}, worst plant "
+                f"{wc.gamma:.4f} at tau {wc.tau_ms:.2f} ms, "
+                f"kappa {wc.kappa:.3f}"
+            )
         if wc.gamma <= gamma * (1.0 + rel_tol):
-            return RobustResult(pid, gamma, wc, (tau, kap), rnd, history,
-                                time.perf_counter() - t0)
+            return RobustResult(pid, gamma, wc, (tau, kap), rnd, history, time.perf_counter() - t0)
         add_t = [wc.tau_ms] + [t for t, _, v in wc.others if v > gamma * (1.0 + rel_tol)]
         add_k = [wc.kappa] + [k for _, k, v in wc.others if v > gamma * (1.0 + rel_tol)]
         tau, kap = np.r_[tau, add_t], np.r_[kap, add_k]
         # retune from the current design and the best of the previous starts
         starts = [pid] + [p for p, _ in sorted(res.starts, key=lambda r: r[1])[1:3]]
-    raise SynthesisError(f"robust loop did not converge in {max_rounds} rounds "
-                         f"(gamma {gamma:.4f}, worst plant {wc.gamma:.4f})")
+    raise SynthesisError(
+        f"robust loop did not converge in {max_rounds} rounds (gamma {gamma:.4f}, worst plant {wc.gamma:.4f})"
+    )

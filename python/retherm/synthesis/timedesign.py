@@ -72,8 +72,13 @@ class Prefilter:
 
     def describe(self) -> str:
         """The coefficients."""
-        return ("num = [" + ", ".join(f"{v:.6g}" for v in self.num) + "], den = ["
-                + ", ".join(f"{v:.6g}" for v in self.den) + f"] (DC gain {self.dc_gain:.4f})")
+        return (
+            "num = ["
+            + ", ".join(f"{v:.6g}" for v in self.num)
+            + "], den = ["
+            + ", ".join(f"{v:.6g}" for v in self.den)
+            + f"] (DC gain {self.dc_gain:.4f})"
+        )
 
 
 #: the paper's W_R as a prefilter
@@ -81,8 +86,7 @@ PAPER_PREFILTER = Prefilter((0.0089, 0.0083), (1.0, -1.7770, 0.7943))
 
 
 def _encode(pid: Pid, pf: Prefilter):
-    return np.r_[np.log(pid.kp_mw_per_c), np.log(pid.ti_s / pid.ts_s), pid.td_s / pid.ts_s,
-                 pf.to_vars()]
+    return np.r_[np.log(pid.kp_mw_per_c), np.log(pid.ti_s / pid.ts_s), pid.td_s / pid.ts_s, pf.to_vars()]
 
 
 def _decode(v, template: Pid):
@@ -138,15 +142,31 @@ class TimeObjective:
         buy a shorter rise by settling above the aim; the paper's W_R has 0.9942).
     """
 
-    def __init__(self, uset: UncertaintySet, template: Pid, gamma_max: float, base=None,
-                 weights: Weights = PAPER_WEIGHTS, grid=(10, 3, (30.0, 35.0, 40.0, 45.0, 50.0)),
-                 duration_ms: float = 200.0, hinf_grid=(6, 3), dc_range=(0.99, 1.0),
-                 channels: str = "d", disturbance: str = "output"):
+    def __init__(
+        self,
+        uset: UncertaintySet,
+        template: Pid,
+        gamma_max: float,
+        base=None,
+        weights: Weights = PAPER_WEIGHTS,
+        grid=(10, 3, (30.0, 35.0, 40.0, 45.0, 50.0)),
+        duration_ms: float = 200.0,
+        hinf_grid=(6, 3),
+        dc_range=(0.99, 1.0),
+        channels: str = "d",
+        disturbance: str = "output",
+    ):
         self.uset, self.template, self.gamma_max, self.base = uset, template, gamma_max, base
         self.duration_ms = duration_ms
         self.tau, self.kap, self.aim = shot_grid(uset, grid[0], grid[1], grid[2])
-        self.hinf = LoopFamily(*uset.grid(*hinf_grid), weights=weights, channels=channels,
-                               disturbance=disturbance, grid=default_grid(150), iterations=10)
+        self.hinf = LoopFamily(
+            *uset.grid(*hinf_grid),
+            weights=weights,
+            channels=channels,
+            disturbance=disturbance,
+            grid=default_grid(150),
+            iterations=10,
+        )
         self.dc_range = dc_range
         self._cfg = engine_config(template, None, base)
         self.evaluations = 0
@@ -164,8 +184,7 @@ class TimeObjective:
         ``shortfall_c`` is then the largest ``aim - max T`` (degC).
         """
         self.evaluations += 1
-        if (not pf.is_stable() or not self.dc_range[0] <= pf.dc_gain <= self.dc_range[1]
-                or not pid.ti_s > 0):
+        if not pf.is_stable() or not self.dc_range[0] <= pf.dc_gain <= self.dc_range[1] or not pid.ti_s > 0:
             return np.inf, np.inf, np.inf, np.inf
         if np.any(self.hinf.spectral_radius(pid) >= 0.999):
             return np.inf, np.inf, np.inf, np.inf
@@ -203,17 +222,39 @@ def _nelder_mead(fun, v0, maxfev, scale):
     sim = [v0] + [v0 + np.eye(v0.size)[i] * scale[i] for i in range(v0.size)]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        res = minimize(fun, v0, method="Nelder-Mead",
-                       options={"maxfev": maxfev, "initial_simplex": np.array(sim),
-                                "xatol": 1e-6, "fatol": 1e-4, "adaptive": True})
+        res = minimize(
+            fun,
+            v0,
+            method="Nelder-Mead",
+            options={
+                "maxfev": maxfev,
+                "initial_simplex": np.array(sim),
+                "xatol": 1e-6,
+                "fatol": 1e-4,
+                "adaptive": True,
+            },
+        )
     return res.x, res.fun
 
 
-def time_synthesis(uset: UncertaintySet, reference_pid: Pid,
-                   reference_prefilter: Prefilter = PAPER_PREFILTER, gamma_max: float | None = None,
-                   base=None, weights: Weights = PAPER_WEIGHTS, rise_caps=None, maxfev: int = 400,
-                   restarts: int = 2, n_starts: int = 3, front_restarts: int = 0, seed: int = 0,
-                   extra_starts=(), verify_grid=(41, 7), progress=None, **objective_kw):
+def time_synthesis(
+    uset: UncertaintySet,
+    reference_pid: Pid,
+    reference_prefilter: Prefilter = PAPER_PREFILTER,
+    gamma_max: float | None = None,
+    base=None,
+    weights: Weights = PAPER_WEIGHTS,
+    rise_caps=None,
+    maxfev: int = 400,
+    restarts: int = 2,
+    n_starts: int = 3,
+    front_restarts: int = 0,
+    seed: int = 0,
+    extra_starts=(),
+    verify_grid=(41, 7),
+    progress=None,
+    **objective_kw,
+):
     """Trace the worst-rise / worst-M trade-off and pick a design that dominates the reference.
 
     For each cap ``R`` on the worst rise, minimise the worst M subject to
@@ -264,8 +305,7 @@ def time_synthesis(uset: UncertaintySet, reference_pid: Pid,
     obj0 = TimeObjective(uset, reference_pid, np.inf, base, weights, **objective_kw)
     r_rise, r_over, r_gamma, _ = obj0.figures(reference_pid, reference_prefilter)
     gamma_max = r_gamma if gamma_max is None else gamma_max
-    obj = TimeObjective(uset, reference_pid, gamma_max * (1.0 - 1e-3), base, weights,
-                        **objective_kw)
+    obj = TimeObjective(uset, reference_pid, gamma_max * (1.0 - 1e-3), base, weights, **objective_kw)
     aims = tuple(sorted(set(obj.aim.tolist())))
     vt, vk, va = shot_grid(uset, verify_grid[0], verify_grid[1], aims)
     cfg_v = engine_config(reference_pid, None, base)
@@ -278,8 +318,7 @@ def time_synthesis(uset: UncertaintySet, reference_pid: Pid,
         rise, over, gamma, _ = obj.figures(pid, pf)
         if not (np.isfinite(gamma) and gamma <= gamma_max):
             return None
-        m = shot_metrics(engine_config(pid, (pf.num, pf.den), cfg_v, copy=False), vt, vk, va,
-                         obj.duration_ms)
+        m = shot_metrics(engine_config(pid, (pf.num, pf.den), cfg_v, copy=False), vt, vk, va, obj.duration_ms)
         rise_all = np.where(np.isfinite(m[:, 5]), m[:, 5], np.inf)
         rise_v = float(np.max(rise_all))
         d = TimeDesign(pid, pf, rise_v, float(np.max(m[:, 6])), gamma, float(cap))
@@ -326,7 +365,7 @@ def time_synthesis(uset: UncertaintySet, reference_pid: Pid,
         res = verified(best_v, r_rise, augment=True)
         if res is None or not res[1]:
             break
-        starts = []     # after augmenting, continue from the best design only
+        starts = []  # after augmenting, continue from the best design only
     best = verified(best_v, r_rise)
     if best is not None and not (best.worst_rise_ms <= r_rise * (1 + 1e-9)):
         best = None
@@ -341,20 +380,32 @@ def time_synthesis(uset: UncertaintySet, reference_pid: Pid,
             v = run(v, cap, front_restarts + 1)
             d = verified(v, cap)
             if progress is not None and d is not None:
-                progress.set_postfix_str(f"rise cap {cap:.1f} ms: rise {d.worst_rise_ms:.1f} ms, "
-                                         f"M {d.worst_overshoot_pct:.2f} %")
-    finite = sorted((d for d in points if np.isfinite(d.worst_rise_ms)),
-                    key=lambda d: (d.worst_rise_ms, d.worst_overshoot_pct))
+                progress.set_postfix_str(
+                    f"rise cap {cap:.1f} ms: rise {d.worst_rise_ms:.1f} ms, M {d.worst_overshoot_pct:.2f} %"
+                )
+    finite = sorted(
+        (d for d in points if np.isfinite(d.worst_rise_ms)), key=lambda d: (d.worst_rise_ms, d.worst_overshoot_pct)
+    )
     front, best_m = [], np.inf
     for d in finite:
         if d.worst_overshoot_pct < best_m - 1e-3:
             front.append(d)
             best_m = d.worst_overshoot_pct
-    info = {"evaluations": obj.evaluations + obj0.evaluations,
-            "design_shots_added": int(obj.tau.size - obj0.tau.size),
-            "seconds": time.perf_counter() - t0, "gamma_max": gamma_max,
-            "design_shots": int(obj.tau.size), "verify_shots": int(vt.size),
-            "runs": [{"rise_cap_ms": d.m_cap, "worst_rise_ms": d.worst_rise_ms,
-                      "worst_overshoot_pct": d.worst_overshoot_pct, "gamma": d.gamma}
-                     for d in points]}
+    info = {
+        "evaluations": obj.evaluations + obj0.evaluations,
+        "design_shots_added": int(obj.tau.size - obj0.tau.size),
+        "seconds": time.perf_counter() - t0,
+        "gamma_max": gamma_max,
+        "design_shots": int(obj.tau.size),
+        "verify_shots": int(vt.size),
+        "runs": [
+            {
+                "rise_cap_ms": d.m_cap,
+                "worst_rise_ms": d.worst_rise_ms,
+                "worst_overshoot_pct": d.worst_overshoot_pct,
+                "gamma": d.gamma,
+            }
+            for d in points
+        ],
+    }
     return best, front, reference, info

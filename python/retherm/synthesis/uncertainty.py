@@ -93,18 +93,25 @@ class UncertaintySet:
     sha256: str = ""
 
     def __post_init__(self):
-        vals = (self.tau_min_ms, self.tau_max_ms, self.kappa_min, self.kappa_max,
-                self.slope_per_s, self.intercept, self.band)
+        vals = (
+            self.tau_min_ms,
+            self.tau_max_ms,
+            self.kappa_min,
+            self.kappa_max,
+            self.slope_per_s,
+            self.intercept,
+            self.band,
+        )
         if not all(np.isfinite(v) for v in vals):
             raise UncertaintySetError(f"{self.source}: non-finite value in {vals}")
         if not 0.0 < self.tau_min_ms <= self.tau_max_ms:
             raise UncertaintySetError(
-                f"{self.source}: need 0 < tau_min_ms <= tau_max_ms, got "
-                f"[{self.tau_min_ms}, {self.tau_max_ms}]")
+                f"{self.source}: need 0 < tau_min_ms <= tau_max_ms, got [{self.tau_min_ms}, {self.tau_max_ms}]"
+            )
         if not 0.0 < self.kappa_min <= self.kappa_max:
             raise UncertaintySetError(
-                f"{self.source}: need 0 < kappa_min <= kappa_max, got "
-                f"[{self.kappa_min}, {self.kappa_max}]")
+                f"{self.source}: need 0 < kappa_min <= kappa_max, got [{self.kappa_min}, {self.kappa_max}]"
+            )
         if self.band < 0:
             raise UncertaintySetError(f"{self.source}: band must be >= 0, got {self.band}")
         tau = np.linspace(self.tau_min_ms, self.tau_max_ms, 2001)
@@ -114,7 +121,8 @@ class UncertaintySet:
             raise UncertaintySetError(
                 f"{self.source}: the band kappa = {self.slope_per_s} tau_s + {self.intercept} "
                 f"+- {self.band} leaves [{self.kappa_min}, {self.kappa_max}] for tau in "
-                f"[{bad.min():.3f}, {bad.max():.3f}] ms")
+                f"[{bad.min():.3f}, {bad.max():.3f}] ms"
+            )
 
     # -- construction -------------------------------------------------------------------
     @classmethod
@@ -146,24 +154,25 @@ class UncertaintySet:
             node = doc
             for i, k in enumerate(keys):
                 if not isinstance(node, dict) or k not in node:
-                    raise UncertaintySetError(
-                        f"{path}: missing key '{'.'.join(keys[:i + 1])}'")
+                    raise UncertaintySetError(f"{path}: missing key '{'.'.join(keys[: i + 1])}'")
                 node = node[k]
             try:
                 val = float(node)
             except (TypeError, ValueError):
-                raise UncertaintySetError(
-                    f"{path}: key '{'.'.join(keys)}' is {node!r}, not a number") from None
+                raise UncertaintySetError(f"{path}: key '{'.'.join(keys)}' is {node!r}, not a number") from None
             return val
 
-        return cls(tau_min_ms=get("summary", "tau_ms", "min"),
-                   tau_max_ms=get("summary", "tau_ms", "max"),
-                   kappa_min=get("summary", "kappa", "min"),
-                   kappa_max=get("summary", "kappa", "max"),
-                   slope_per_s=get("correlation", "slope_per_s"),
-                   intercept=get("correlation", "intercept"),
-                   band=get("correlation", "band"),
-                   source=str(path), sha256=hashlib.sha256(raw).hexdigest())
+        return cls(
+            tau_min_ms=get("summary", "tau_ms", "min"),
+            tau_max_ms=get("summary", "tau_ms", "max"),
+            kappa_min=get("summary", "kappa", "min"),
+            kappa_max=get("summary", "kappa", "max"),
+            slope_per_s=get("correlation", "slope_per_s"),
+            intercept=get("correlation", "intercept"),
+            band=get("correlation", "band"),
+            source=str(path),
+            sha256=hashlib.sha256(raw).hexdigest(),
+        )
 
     # -- geometry -----------------------------------------------------------------------
     def _raw_limits(self, tau_ms):
@@ -197,8 +206,15 @@ class UncertaintySet:
 
     def corners(self):
         """The four corners of the band plus its centre: arrays ``tau_ms, kappa``."""
-        tau = np.array([self.tau_min_ms, self.tau_min_ms, self.tau_max_ms, self.tau_max_ms,
-                        np.sqrt(self.tau_min_ms * self.tau_max_ms)])
+        tau = np.array(
+            [
+                self.tau_min_ms,
+                self.tau_min_ms,
+                self.tau_max_ms,
+                self.tau_max_ms,
+                np.sqrt(self.tau_min_ms * self.tau_max_ms),
+            ]
+        )
         s = np.array([0.0, 1.0, 0.0, 1.0, 0.5])
         return tau, self.kappa(tau, s)
 
@@ -214,6 +230,8 @@ class UncertaintySet:
 
     def describe(self) -> str:
         """One line: the set in words."""
-        return (f"tau in [{self.tau_min_ms:g}, {self.tau_max_ms:g}] ms, kappa = "
-                f"{self.slope_per_s:g} tau_s + {self.intercept:g} +- {self.band:g} clipped to "
-                f"[{self.kappa_min:g}, {self.kappa_max:g}] degC/mW ({self.source})")
+        return (
+            f"tau in [{self.tau_min_ms:g}, {self.tau_max_ms:g}] ms, kappa = "
+            f"{self.slope_per_s:g} tau_s + {self.intercept:g} +- {self.band:g} clipped to "
+            f"[{self.kappa_min:g}, {self.kappa_max:g}] degC/mW ({self.source})"
+        )

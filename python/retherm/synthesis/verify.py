@@ -32,13 +32,20 @@ from .family import LoopFamily
 from .pid import Pid
 from .uncertainty import TS_S, UncertaintySet, plant_coefficients
 
-__all__ = ["critical_gains", "loop_crossovers", "RobustStability", "robust_stability", "Margins",
-           "margins",
-           "TimeDomain", "time_domain", "engine_config"]
+__all__ = [
+    "critical_gains",
+    "loop_crossovers",
+    "RobustStability",
+    "robust_stability",
+    "Margins",
+    "margins",
+    "TimeDomain",
+    "time_domain",
+    "engine_config",
+]
 
 
-def critical_gains(pid: Pid, tau_ms: float, ts_s: float = TS_S, oa_per_step: int = 3,
-                   tol: float = 1e-7) -> np.ndarray:
+def critical_gains(pid: Pid, tau_ms: float, ts_s: float = TS_S, oa_per_step: int = 3, tol: float = 1e-7) -> np.ndarray:
     """The kappa > 0 at which a closed-loop pole lies on the unit circle, sorted.
 
     Parameters
@@ -50,8 +57,8 @@ def critical_gains(pid: Pid, tau_ms: float, ts_s: float = TS_S, oa_per_step: int
     """
     b0, b1, a1 = (float(v) for v in plant_coefficients(tau_ms, 1.0, ts_s, oa_per_step))
     num_k, den_k = pid.tf_coefficients()
-    d = np.polymul([1.0, a1, 0.0], den_k)              # degree 4
-    n1 = np.polymul([b0, b1], num_k)                    # degree 3
+    d = np.polymul([1.0, a1, 0.0], den_k)  # degree 4
+    n1 = np.polymul([b0, b1], num_k)  # degree 3
     n1 = np.r_[np.zeros(len(d) - 1 - len(n1)), n1] if len(n1) < len(d) - 1 else n1
     # on |z| = 1: conj(N1(z)) = z^-3 N1rev(z), conj(D(z)) = z^-4 Drev(z)
     r = np.polysub(np.polymul(np.r_[d, 0.0], n1[::-1]), np.polymul(d[::-1], n1))
@@ -106,8 +113,9 @@ def _band_ratio(pid, uset, tau_ms, ts_s, oa):
     return up, down, inside.size
 
 
-def robust_stability(pid: Pid, uset: UncertaintySet, n_tau: int = 400, ts_s: float = TS_S,
-                     oa_per_step: int = 3) -> RobustStability:
+def robust_stability(
+    pid: Pid, uset: UncertaintySet, n_tau: int = 400, ts_s: float = TS_S, oa_per_step: int = 3
+) -> RobustStability:
     """Exact robust stability over the band by critical gains per tau (see module doc)."""
     taus = np.geomspace(uset.tau_min_ms, uset.tau_max_ms, n_tau)
     ups, downs, inside = [], [], 0
@@ -123,10 +131,12 @@ def robust_stability(pid: Pid, uset: UncertaintySet, n_tau: int = 400, ts_s: flo
         lo_t = np.log(taus[max(i - 1, 0)])
         hi_t = np.log(taus[min(i + 1, n_tau - 1)])
         if hi_t > lo_t:
-            res = minimize_scalar(lambda v: _band_ratio(pid, uset, np.exp(v), ts_s,
-                                                        oa_per_step)[0],
-                                  bounds=(lo_t, hi_t), method="bounded",
-                                  options={"xatol": 1e-9})
+            res = minimize_scalar(
+                lambda v: _band_ratio(pid, uset, np.exp(v), ts_s, oa_per_step)[0],
+                bounds=(lo_t, hi_t),
+                method="bounded",
+                options={"xatol": 1e-9},
+            )
             if res.fun < up:
                 up, tau_up = float(res.fun), float(np.exp(res.x))
     # one stable point per tau (the band's middle) closes the argument
@@ -135,8 +145,7 @@ def robust_stability(pid: Pid, uset: UncertaintySet, n_tau: int = 400, ts_s: flo
     tg, kg = uset.grid(60, 9)
     rad = LoopFamily(tg, kg, ts_s=ts_s, oa_per_step=oa_per_step).spectral_radius(pid)
     stable = bool(inside == 0 and np.all(rad_mid < 1.0) and np.all(rad < 1.0))
-    return RobustStability(stable, up, float(np.min(downs)), tau_up,
-                           float(max(rad.max(), rad_mid.max())))
+    return RobustStability(stable, up, float(np.min(downs)), tau_up, float(max(rad.max(), rad_mid.max())))
 
 
 @dataclass
@@ -170,8 +179,7 @@ class Margins:
         return asdict(self)
 
 
-def loop_crossovers(pid: Pid, tau_ms: float, kappa: float, ts_s: float = TS_S,
-                    oa_per_step: int = 3, tol: float = 1e-6):
+def loop_crossovers(pid: Pid, tau_ms: float, kappa: float, ts_s: float = TS_S, oa_per_step: int = 3, tol: float = 1e-6):
     """Gain-crossover frequencies and phase margins of ``L = G K``, exact.
 
     ``|L(e^{jw})| = 1`` iff ``|N|^2 = |D|^2`` on the unit circle, i.e. ``z`` is a
@@ -202,8 +210,9 @@ def loop_crossovers(pid: Pid, tau_ms: float, kappa: float, ts_s: float = TS_S,
     return w / ts_s, pm
 
 
-def margins(pid: Pid, uset: UncertaintySet, n_tau: int = 25, n_kappa: int = 5,
-            ts_s: float = TS_S, oa_per_step: int = 3) -> Margins:
+def margins(
+    pid: Pid, uset: UncertaintySet, n_tau: int = 25, n_kappa: int = 5, ts_s: float = TS_S, oa_per_step: int = 3
+) -> Margins:
     """Gain, phase and delay margins and Ms over a (log tau x band offset) grid.
 
     The gain margin is the smallest factor by which kappa may grow before a
@@ -238,13 +247,21 @@ def margins(pid: Pid, uset: UncertaintySet, n_tau: int = 25, n_kappa: int = 5,
         i = int(fn(arr))
         return (float(tau[i]), float(kap[i]))
 
-    return Margins(float(gms.min()), at(gms, np.argmin), float(pms.min()), at(pms, np.argmin),
-                   float(dms.min()), at(dms, np.argmin), float(ms.max()), at(ms, np.argmax),
-                   float(mks.max()), (float(np.nanmin(wcs)), float(np.nanmax(wcs))))
+    return Margins(
+        float(gms.min()),
+        at(gms, np.argmin),
+        float(pms.min()),
+        at(pms, np.argmin),
+        float(dms.min()),
+        at(dms, np.argmin),
+        float(ms.max()),
+        at(ms, np.argmax),
+        float(mks.max()),
+        (float(np.nanmin(wcs)), float(np.nanmax(wcs))),
+    )
 
 
-def engine_config(pid: Pid, prefilter=None, base=None, anti_windup: str | None = None,
-                  copy: bool = True):
+def engine_config(pid: Pid, prefilter=None, base=None, anti_windup: str | None = None, copy: bool = True):
     """A ``retherm._core.EngineConfig`` running `pid` and `prefilter`.
 
     Parameters
@@ -267,14 +284,18 @@ def engine_config(pid: Pid, prefilter=None, base=None, anti_windup: str | None =
         cfg = core.ParseEngineConfig(core.ToToml(cfg), "copy")
     p = cfg.pid
     p.kp_mw_per_c, p.ti_s, p.td_s = pid.kp_mw_per_c, pid.ti_s, pid.td_s
-    p.integrator = {"trapezoidal": core.IntegratorForm.kTrapezoidal,
-                    "forward_euler": core.IntegratorForm.kForwardEuler,
-                    "backward_euler": core.IntegratorForm.kBackwardEuler}[pid.integrator]
+    p.integrator = {
+        "trapezoidal": core.IntegratorForm.kTrapezoidal,
+        "forward_euler": core.IntegratorForm.kForwardEuler,
+        "backward_euler": core.IntegratorForm.kBackwardEuler,
+    }[pid.integrator]
     p.derivative = core.DerivativeForm.kBackwardDifference
     if anti_windup is not None:
-        p.anti_windup = {"integral_sum_correction": core.AntiWindup.kIntegralSumCorrection,
-                         "back_calculation": core.AntiWindup.kBackCalculation,
-                         "none": core.AntiWindup.kNone}[anti_windup]
+        p.anti_windup = {
+            "integral_sum_correction": core.AntiWindup.kIntegralSumCorrection,
+            "back_calculation": core.AntiWindup.kBackCalculation,
+            "none": core.AntiWindup.kNone,
+        }[anti_windup]
     cfg.pid = p
     cfg.ts_s = pid.ts_s
     if prefilter is not None:
@@ -328,8 +349,7 @@ class TimeDomain:
         return asdict(self)
 
 
-def shot_grid(uset: UncertaintySet, n_tau: int = 41, n_kappa: int = 7,
-              aims_c=(30.0, 35.0, 40.0, 45.0, 50.0)):
+def shot_grid(uset: UncertaintySet, n_tau: int = 41, n_kappa: int = 7, aims_c=(30.0, 35.0, 40.0, 45.0, 50.0)):
     """``(tau_ms, kappa, aim_c)`` arrays over the band x aims."""
     tau, kap = uset.grid(n_tau, n_kappa)
     aims = np.asarray(aims_c, dtype=float)
@@ -340,13 +360,16 @@ def shot_metrics(cfg, tau_ms, kappa, aim_c, duration_ms: float = 200.0) -> np.nd
     """Rows of ``core.SHOT_METRICS_COLUMNS`` for the given shots (noise-free)."""
     import retherm._core as core
 
-    return np.asarray(core.SimulateShotMetrics(cfg, list(map(float, tau_ms)),
-                                               list(map(float, kappa)), list(map(float, aim_c)),
-                                               float(duration_ms)))
+    return np.asarray(
+        core.SimulateShotMetrics(
+            cfg, list(map(float, tau_ms)), list(map(float, kappa)), list(map(float, aim_c)), float(duration_ms)
+        )
+    )
 
 
 def summarise_metrics(m: np.ndarray, tau, kap, aim) -> TimeDomain:
     """Worst cases of a metrics table (see :func:`shot_metrics`)."""
+
     def worst(col):
         v = np.where(np.isnan(m[:, col]), np.inf, m[:, col])
         i = int(np.argmax(v))
@@ -361,26 +384,43 @@ def summarise_metrics(m: np.ndarray, tau, kap, aim) -> TimeDomain:
         v = m[:, col][np.isfinite(m[:, col])]
         return (float(v.min()), float(v.max())) if v.size else (np.nan, np.nan)
 
-    return TimeDomain(r, at_r, o, at_o, rng(2), tr, at_tr, to, at_to, rng(7),
-                      float(np.max(m[:, 3])), int(np.count_nonzero(m[:, 4])), int(m.shape[0]))
+    return TimeDomain(
+        r,
+        at_r,
+        o,
+        at_o,
+        rng(2),
+        tr,
+        at_tr,
+        to,
+        at_to,
+        rng(7),
+        float(np.max(m[:, 3])),
+        int(np.count_nonzero(m[:, 4])),
+        int(m.shape[0]),
+    )
 
 
-def settle_times(cfg, tau_ms, kappa, aim_c, duration_ms: float = 200.0,
-                 fraction: float = 0.95) -> np.ndarray:
+def settle_times(cfg, tau_ms, kappa, aim_c, duration_ms: float = 200.0, fraction: float = 0.95) -> np.ndarray:
     """Time (ms from loop start) at which the true temperature first covers
     `fraction` of the rise from the start temperature to the aim (``inf``: never)."""
     import retherm._core as core
 
     if fraction == 0.95:  # computed by the batched C++ simulation
-        rows = core.SimulateShotMetrics(cfg, list(map(float, tau_ms)), list(map(float, kappa)),
-                                        list(map(float, aim_c)), duration_ms)
+        rows = core.SimulateShotMetrics(
+            cfg, list(map(float, tau_ms)), list(map(float, kappa)), list(map(float, aim_c)), duration_ms
+        )
         return rows[:, list(core.SHOT_METRICS_COLUMNS).index("true_t95_ms")]
     start = cfg.calibration.start_temperature_c
     out = np.empty(len(tau_ms))
     for i, (t, k, a) in enumerate(zip(tau_ms, kappa, aim_c)):
-        r = core.SimulateShot(cfg, core.ThermalSiteParams(float(t), float(k), start),
-                              core.OaProbeParams(), core.ShotRequest(i + 1, float(a), duration_ms),
-                              core.ShotSimulationOptions())
+        r = core.SimulateShot(
+            cfg,
+            core.ThermalSiteParams(float(t), float(k), start),
+            core.OaProbeParams(),
+            core.ShotRequest(i + 1, float(a), duration_ms),
+            core.ShotSimulationOptions(),
+        )
         tm, temp = np.asarray(r.t_ms), np.asarray(r.true_temperature_c)
         level = start + fraction * (a - start)
         hit = np.nonzero((temp >= level) & (tm >= 0))[0]
@@ -388,8 +428,14 @@ def settle_times(cfg, tau_ms, kappa, aim_c, duration_ms: float = 200.0,
     return out
 
 
-def time_domain(cfg, uset: UncertaintySet, n_tau: int = 41, n_kappa: int = 7,
-                aims_c=(30.0, 35.0, 40.0, 45.0, 50.0), duration_ms: float = 200.0) -> TimeDomain:
+def time_domain(
+    cfg,
+    uset: UncertaintySet,
+    n_tau: int = 41,
+    n_kappa: int = 7,
+    aims_c=(30.0, 35.0, 40.0, 45.0, 50.0),
+    duration_ms: float = 200.0,
+) -> TimeDomain:
     """Simulate shots through the engine over the band and aims; the worst cases."""
     tau, kap, aim = shot_grid(uset, n_tau, n_kappa, aims_c)
     td = summarise_metrics(shot_metrics(cfg, tau, kap, aim, duration_ms), tau, kap, aim)

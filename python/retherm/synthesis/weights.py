@@ -94,23 +94,25 @@ class Weights:
 
     def response(self, z):
         """``(W_S, W_K, W_R)`` at complex points `z`."""
+
         def ev(num, den):
             return np.polyval(_arr(num), z) / np.polyval(_arr(den), z)
-        return (ev(self.ws_num, self.ws_den), ev(self.wk_num, self.wk_den),
-                ev(self.wr_num, self.wr_den))
+
+        return (ev(self.ws_num, self.ws_den), ev(self.wk_num, self.wk_den), ev(self.wr_num, self.wr_den))
 
     def to_control(self):
         """``(W_S, W_K, W_R)`` as python-control transfer functions."""
         import control
 
-        return (control.tf(_arr(self.ws_num), _arr(self.ws_den), self.ts_s),
-                control.tf(_arr(self.wk_num), _arr(self.wk_den), self.ts_s),
-                control.tf(_arr(self.wr_num), _arr(self.wr_den), self.ts_s))
+        return (
+            control.tf(_arr(self.ws_num), _arr(self.ws_den), self.ts_s),
+            control.tf(_arr(self.wk_num), _arr(self.wk_den), self.ts_s),
+            control.tf(_arr(self.wr_num), _arr(self.wr_den), self.ts_s),
+        )
 
     def to_dict(self) -> dict:
         """Plain dict for provenance."""
-        return {k: list(getattr(self, k)) for k in
-                ("ws_num", "ws_den", "wk_num", "wk_den", "wr_num", "wr_den")}
+        return {k: list(getattr(self, k)) for k in ("ws_num", "ws_den", "wk_num", "wk_den", "wr_num", "wr_den")}
 
 
 #: the paper's weights (Section 3)
@@ -148,13 +150,17 @@ def generalized_plant(plant, weights: Weights = PAPER_WEIGHTS, disturbance: str 
     else:
         sum_e = control.summing_junction(["rf", "-yg"], "e", name="sum_e")
         sum_u = control.summing_junction(["u", "d"], "ug", name="sum_u")
-    return control.interconnect([g, wr, ws, wk, sum_e, sum_u], inplist=["r", "d", "u"],
-                                outlist=["zK", "zS", "e"], inputs=["r", "d", "u"],
-                                outputs=["zK", "zS", "e"], name="P")
+    return control.interconnect(
+        [g, wr, ws, wk, sum_e, sum_u],
+        inplist=["r", "d", "u"],
+        outlist=["zK", "zS", "e"],
+        inputs=["r", "d", "u"],
+        outputs=["zK", "zS", "e"],
+        name="P",
+    )
 
 
-def closed_loop(plant, pid, weights: Weights = PAPER_WEIGHTS, disturbance: str = "output",
-                channels: str = "d"):
+def closed_loop(plant, pid, weights: Weights = PAPER_WEIGHTS, disturbance: str = "output", channels: str = "d"):
     """``T_zw`` of Fig. 7 closed by the PID, as a python-control state-space system.
 
     Parameters

@@ -107,9 +107,7 @@ def _time_scale(name: str, file: str) -> float:
     for suffix, scale in _TIME_SUFFIXES:
         if name.endswith(suffix):
             return scale
-    raise DataFormatError(
-        f"{file}: time column '{name}' has no unit suffix (_ms, _s or _us): cannot tell its unit"
-    )
+    raise DataFormatError(f"{file}: time column '{name}' has no unit suffix (_ms, _s or _us): cannot tell its unit")
 
 
 def _pick(header: list[str], role: str, columns: dict[str, str] | None, file: str = ""):

@@ -193,11 +193,17 @@ class AomCheck:
         return self.rows - self.commands
 
     def to_dict(self) -> dict:
-        return {"status": self.status, "rows": self.rows, "commands": self.commands, "missing": self.missing,
-                "mismatched": self.mismatched, "max_power_diff_mw": float(self.max_power_diff_mw),
-                "max_step_interval_ms": None if math.isnan(self.max_step_interval_ms) else self.max_step_interval_ms,
-                "max_step_interval_row": self.max_step_interval_row,
-                "detail": self.detail}
+        return {
+            "status": self.status,
+            "rows": self.rows,
+            "commands": self.commands,
+            "missing": self.missing,
+            "mismatched": self.mismatched,
+            "max_power_diff_mw": float(self.max_power_diff_mw),
+            "max_step_interval_ms": None if math.isnan(self.max_step_interval_ms) else self.max_step_interval_ms,
+            "max_step_interval_row": self.max_step_interval_row,
+            "detail": self.detail,
+        }
 
 
 @dataclass
@@ -272,8 +278,10 @@ class LogReadResult:
     def summary(self) -> str:
         """One line: shots, data sets, skipped by reason, undecodable events, damage."""
         why = ", ".join(f"{k} {v}" for k, v in sorted(self.skipped.items()))
-        text = (f"{self.shots} shots in {len(self.logs)} log(s): {len(self.datasets)} became data sets,"
-                f" {self.n_skipped} skipped" + (f" ({why})" if why else ""))
+        text = (
+            f"{self.shots} shots in {len(self.logs)} log(s): {len(self.datasets)} became data sets,"
+            f" {self.n_skipped} skipped" + (f" ({why})" if why else "")
+        )
         text += f"; {self.n_undecodable} undecodable events"
         if self.undecodable:
             text += " (" + ", ".join(f"{k} {v}" for k, v in sorted(self.undecodable.items())) + ")"
@@ -283,10 +291,16 @@ class LogReadResult:
 
     def to_dict(self) -> dict:
         """JSON-ready."""
-        return {"logs": list(self.logs), "shots": self.shots, "datasets": len(self.datasets),
-                "skipped": dict(self.skipped), "undecodable": dict(self.undecodable),
-                "damage": [str(d) for d in self.damage], "messages": list(self.messages),
-                "errors": dict(self.errors)}
+        return {
+            "logs": list(self.logs),
+            "shots": self.shots,
+            "datasets": len(self.datasets),
+            "skipped": dict(self.skipped),
+            "undecodable": dict(self.undecodable),
+            "damage": [str(d) for d in self.damage],
+            "messages": list(self.messages),
+            "errors": dict(self.errors),
+        }
 
 
 # --- reading a log ---------------------------------------------------------------------------------------------------
@@ -314,8 +328,11 @@ def _events(path: str, damage: list[LogDamage], progress=None) -> Iterator[lcm.E
                 e = log.read_next_event()
                 if e is None:
                     if read_any:
-                        damage.append(LogDamage(path, end_ok, size - end_ok,
-                                                "ends in bytes that are not a whole event (truncated?)"))
+                        damage.append(
+                            LogDamage(
+                                path, end_ok, size - end_ok, "ends in bytes that are not a whole event (truncated?)"
+                            )
+                        )
                     break
                 # event header: sync word, event number, time stamp, channel and data lengths (28 bytes)
                 start = log.tell() - (len(e.data) + len(e.channel.encode()) + 28)
@@ -369,12 +386,20 @@ class _AomIndex:
         out = []
         for source, rows in self._by_shot.get(shot_id, {}).items():
             rows = sorted(rows)
-            starts = [0] + [i for i in range(1, len(rows))
-                            if rows[i][1] == _CALIBRATING and rows[i - 1][1] != _CALIBRATING]
+            starts = [0] + [
+                i for i in range(1, len(rows)) if rows[i][1] == _CALIBRATING and rows[i - 1][1] != _CALIBRATING
+            ]
             for s, e in zip(starts, [*starts[1:], len(rows)]):
                 seq, state, power, utime = zip(*rows[s:e])
-                out.append(_Segment(source, np.array(seq, dtype=np.int64), np.array(state, dtype=int),
-                                    np.array(power, dtype=float), np.array(utime, dtype=np.int64)))
+                out.append(
+                    _Segment(
+                        source,
+                        np.array(seq, dtype=np.int64),
+                        np.array(state, dtype=int),
+                        np.array(power, dtype=float),
+                        np.array(utime, dtype=np.int64),
+                    )
+                )
         return out
 
     def match(self, m: shot_result_t) -> tuple[int, AomCheck]:
@@ -414,15 +439,26 @@ def _compare(m: shot_result_t, seg: _Segment) -> AomCheck:
             continue
         rows = np.flatnonzero(states == st)
         if rows.size == 0 or rows[-1] - rows[0] + 1 != rows.size:
-            return AomCheck("disagree", n, detail=(
-                f"{seqs.size} AOM commands in state {STATE_NAMES.get(st, st)}, which the trace has"
-                f" {'in no row' if rows.size == 0 else 'in more than one block of rows'}"))
+            return AomCheck(
+                "disagree",
+                n,
+                detail=(
+                    f"{seqs.size} AOM commands in state {STATE_NAMES.get(st, st)}, which the trace has"
+                    f" {'in no row' if rows.size == 0 else 'in more than one block of rows'}"
+                ),
+            )
         lo = max(lo, int(seqs.max()) - int(rows[-1]))
         hi = min(hi, int(seqs.min()) - int(rows[0]))
     if lo > hi:
-        return AomCheck("disagree", n, detail=(
-            f"the states of the shot's {seg.seq.size} AOM commands do not fit the trace's rows"
-            f" (calibrating {int(np.sum(states == _CALIBRATING))}, controlling {int(np.sum(states == _CONTROLLING))})"))
+        return AomCheck(
+            "disagree",
+            n,
+            detail=(
+                f"the states of the shot's {seg.seq.size} AOM commands do not fit the trace's rows"
+                f" (calibrating {int(np.sum(states == _CALIBRATING))},"
+                f" controlling {int(np.sum(states == _CONTROLLING))})"
+            ),
+        )
     best = None
     # Several offsets fit only when commands at both ends of a block were lost:
     # the one under which the most commands agree is taken.
@@ -448,10 +484,12 @@ def _compare(m: shot_result_t, seg: _Segment) -> AomCheck:
         return AomCheck("agree", n, commands=int(rows.size), **timing)
     i = int(np.flatnonzero(bad)[0])
     r, c = int(rows[i]), int(idx[i])
-    detail = (f"{int(bad.sum())} of {rows.size} AOM commands disagree with the trace; first at"
-              f" row {r} (t = {float(m.t_ms[r]):g} ms): trace {float(power[r]):.9g} mW"
-              f" {STATE_NAMES.get(int(states[r]), states[r])}, AOM command {seg.power[c]:.9g} mW"
-              f" {STATE_NAMES.get(int(seg.state[c]), int(seg.state[c]))} (seq {int(seg.seq[c])})")
+    detail = (
+        f"{int(bad.sum())} of {rows.size} AOM commands disagree with the trace; first at"
+        f" row {r} (t = {float(m.t_ms[r]):g} ms): trace {float(power[r]):.9g} mW"
+        f" {STATE_NAMES.get(int(states[r]), states[r])}, AOM command {seg.power[c]:.9g} mW"
+        f" {STATE_NAMES.get(int(seg.state[c]), int(seg.state[c]))} (seq {int(seg.seq[c])})"
+    )
     return AomCheck("disagree", n, commands=int(rows.size), mismatched=int(bad.sum()), detail=detail, **timing)
 
 
@@ -505,9 +543,11 @@ def _read_all(paths: Sequence[str], progress: bool) -> tuple[list[LoggedShot], C
         for p in paths:
             tell = None
             if bar is not None:
+
                 def tell(pos, base=done):
                     bar.n = base + pos
                     bar.refresh()
+
             shots.extend(_read_one(p, undecodable, damage, tell))
             done += os.path.getsize(p)
     finally:
@@ -604,8 +644,10 @@ def read_logs(paths, progress: bool = False, stall_limit_ms: float = STALL_LIMIT
         why = stall(s, stall_limit_ms)
         if why:
             res.skipped["stalled"] += 1
-            res.messages.append(f"{label}: skipped, stalled: {why} (limit {stall_limit_ms:g} ms), not a uniform"
-                                " 1 kHz record of what the site received")
+            res.messages.append(
+                f"{label}: skipped, stalled: {why} (limit {stall_limit_ms:g} ms), not a uniform"
+                " 1 kHz record of what the site received"
+            )
             continue
         if s.aom is None or s.aom.status == "unchecked":
             res.messages.append(f"{label}: not cross-checked: {s.aom.detail if s.aom else 'no AOM commands'}")
