@@ -43,6 +43,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import retherm  # noqa: E402
+from retherm import paper  # noqa: E402
+from retherm.campaign.figures import physical_bound_ms  # noqa: E402
 from retherm.metrics import ShotMetrics, shot_metrics  # noqa: E402
 from retherm.paper import REPRODUCTION_PID  # noqa: E402
 from retherm.processes import REPO, ProcessGroup, executable  # noqa: E402
@@ -50,8 +52,8 @@ from retherm.simulation import PAPER_CASES, simulate_shot  # noqa: E402
 from retherm.trace_io import write_trace_csv  # noqa: E402
 from retherm.transport import DEFAULT_LCM_URL, EngineClient, TransportError  # noqa: E402
 
-# Paper, Table 2 (experiments, mean +- std over all aims).
-PAPER_TABLE2 = {"t_rise_ms": 31.82, "overshoot_pct": 9.41, "m_fit_pct": 5.32, "t_ratio_pct": 102.17}
+# Paper, Table 2 (experiments, mean over all aims).
+PAPER_TABLE2 = {k: mean for k, (mean, _std) in paper.TABLE2.items()}
 # The independent reproduction of the paper's PID (noise-free, true temperature): rise ms, M %, T_ratio %.
 REFERENCE = REPRODUCTION_PID
 # Faults that a host stall of this VM can cause (the probe or the loop late); the
@@ -60,7 +62,11 @@ TIMING_FAULTS = ("oa_timeout", "deadline")
 ATTEMPTS = 6
 # The paper's three sites, then where the paper's PID is slowest and where it overshoots most
 # (the independent reproduction, retherm.paper).
-SITES = (*PAPER_CASES, (7.27, 0.33, 50.0), (77.65, 1.506, 50.0))
+SITES = (
+    *PAPER_CASES,
+    (*paper.REPRODUCTION_WORST_RISE[1], 50.0),
+    paper.REPRODUCTION_WORST_OVERSHOOT[1],
+)
 
 
 def fmt(v: float, w: int = 7, p: int = 2) -> str:
@@ -118,9 +124,12 @@ def shots_over_lcm(config_path: Path, url: str, duration_ms: float, out: Path, l
 def band_worst(config, n_tau: int = 41, n_kappa: int = 7, aims=(30.0, 40.0, 50.0), duration_ms: float = 200.0):
     """Worst rise and M over the paper's band (true temperature), via the engine code."""
     taus, kappas, aim_list = [], [], []
-    for tau in np.linspace(7.27, 77.65, n_tau):
-        c = 17.33 * tau * 1e-3 + 0.36
-        for kappa in np.linspace(max(0.33, c - 0.2), min(1.86, c + 0.2), n_kappa):
+    c4 = paper.CORRELATION
+    k_lo, k_hi = paper.KAPPA_BAND_C_PER_MW
+    for tau in np.linspace(*paper.TAU_BAND_MS, n_tau):
+        c = c4["slope_c_per_mw_s"] * tau * 1e-3 + c4["intercept_c_per_mw"]
+        band = c4["band_c_per_mw"]
+        for kappa in np.linspace(max(k_lo, c - band), min(k_hi, c + band), n_kappa):
             for aim in aims:
                 taus.append(tau)
                 kappas.append(kappa)
@@ -135,8 +144,8 @@ def band_worst(config, n_tau: int = 41, n_kappa: int = 7, aims=(30.0, 40.0, 50.0
     b = retherm.SimulateShotBatch(config, taus, kappas, aim_list, [1] * len(taus), 0.0, duration_ms)
     bcols = list(retherm.SHOT_BATCH_COLUMNS)
     t99 = b[:, bcols.index("t99_ms")]
-    a = np.exp(-1.0 / np.asarray(taus))
-    bound = np.ceil(np.log(1 - 0.99 * (np.asarray(aim_list) - 20.0) / (120.0 * np.asarray(kappas))) / np.log(a) - 1e-9)
+    limit = config.limits.power_max_mw
+    bound = np.array([physical_bound_ms(t, k, a - 20.0, limit) for t, k, a in zip(taus, kappas, aim_list)])
     return {
         "rise": np.nanmax(rise),
         "never": never,

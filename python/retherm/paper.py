@@ -23,10 +23,19 @@ TABLE2 = {
     "m_fit_pct": (5.32, 1.88),
 }
 
-# Paper, Table 1 (BJ fits of 528 data sets): the band, and Eq. 4.
-TAU_BAND_MS = (7.27, 77.65)
-KAPPA_BAND_C_PER_MW = (0.33, 1.86)
+# Paper, Table 1 (BJ fits of 528 data sets): (min, max, mean, std) of BFR %, tau ms, kappa degC/mW.
+TABLE1 = {"bfr": (84.19, 95.65, 91.76, 1.91), "tau_ms": (7.27, 77.65, 23.94, 13.81), "kappa": (0.33, 1.86, 0.77, 0.24)}
+TABLE1_SETS = 528
+# ... the band it spans, and Eq. 4: kappa = 17.33 tau[s] + 0.36 +- 0.2.
+TAU_BAND_MS = TABLE1["tau_ms"][:2]
+KAPPA_BAND_C_PER_MW = TABLE1["kappa"][:2]
 CORRELATION = {"slope_c_per_mw_s": 17.33, "intercept_c_per_mw": 0.36, "band_c_per_mw": 0.2}
+
+# Paper, Sec. 3: the robust PID, Kp in mW/degC, Ti and Td in minutes as the paper gives them.
+PID_KP_MW_PER_C = 2.0673
+PID_TI_MIN = 9.1690e-5
+PID_TD_MIN = -8.3629e-6
+TABLE2_EXPERIMENTS = 122
 
 # Independent reproduction, the paper's PID with W_R, true temperature, per
 # aim of the Fig. 8 sites: (rise ms, M %, T_ratio %).

@@ -9,11 +9,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from retherm import _core
+from retherm import _core, paper
 from retherm.metrics import ShotMetrics, shot_metrics
 
 # The simulated cases of the paper's Fig. 8 (Sec. 4): (tau_ms, kappa, aim_c).
-PAPER_CASES = ((22.0, 0.837, 30.0), (20.0, 0.553, 40.0), (15.0, 0.416, 50.0))
+PAPER_CASES = paper.FIG8_SITES
 
 
 @dataclass

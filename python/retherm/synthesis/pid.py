@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from retherm import paper
+
 from .uncertainty import TS_S
 
 __all__ = ["INTEGRATOR_FORMS", "Pid", "PAPER_PID"]
@@ -121,5 +123,5 @@ class Pid:
         )
 
 
-#: the paper's PID: Kp = 2.0673, Ti = 9.1690e-5 min, Td = -8.3629e-6 min
-PAPER_PID = Pid(2.0673, 9.1690e-5 * 60.0, -8.3629e-6 * 60.0)
+#: the paper's PID: Kp = 2.0673, Ti = 9.1690e-5 min, Td = -8.3629e-6 min (retherm.paper)
+PAPER_PID = Pid(paper.PID_KP_MW_PER_C, paper.PID_TI_MIN * 60.0, paper.PID_TD_MIN * 60.0)

@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from retherm import paper
 from retherm.plant_model import sampled_plant_coefficients
 
 from .errors import UncertaintySetError
@@ -129,7 +130,16 @@ class UncertaintySet:
     def paper(cls) -> UncertaintySet:
         """The paper's Table 1 and Eq. 4: tau in [7.27, 77.65] ms, kappa in [0.33, 1.86],
         kappa = 17.33 tau_s + 0.36 +- 0.2."""
-        return cls(7.27, 77.65, 0.33, 1.86, 17.33, 0.36, 0.2, "paper Table 1 and Eq. 4", "")
+        c = paper.CORRELATION
+        return cls(
+            *paper.TAU_BAND_MS,
+            *paper.KAPPA_BAND_C_PER_MW,
+            c["slope_c_per_mw_s"],
+            c["intercept_c_per_mw"],
+            c["band_c_per_mw"],
+            "paper Table 1 and Eq. 4",
+            "",
+        )
 
     @classmethod
     def from_models_json(cls, path) -> UncertaintySet:

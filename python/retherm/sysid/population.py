@@ -28,6 +28,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from retherm import paper
+
 __all__ = [
     "PAPER_TABLE1",
     "PAPER_CORRELATION",
@@ -38,14 +40,14 @@ __all__ = [
     "correlation_from_models",
 ]
 
-#: the paper's Table 1 ([min, max], mean, std), 528 BJ models
-PAPER_TABLE1 = {
-    "bfr": (84.19, 95.65, 91.76, 1.91),
-    "tau_ms": (7.27, 77.65, 23.94, 13.81),
-    "kappa": (0.33, 1.86, 0.77, 0.24),
+#: the paper's Table 1 ([min, max], mean, std), 528 BJ models (retherm.paper)
+PAPER_TABLE1 = dict(paper.TABLE1)
+#: the paper's Eq. 4: kappa = 17.33 * tau[s] + 0.36 +- 0.2 (retherm.paper)
+PAPER_CORRELATION = {
+    "slope_per_s": paper.CORRELATION["slope_c_per_mw_s"],
+    "intercept": paper.CORRELATION["intercept_c_per_mw"],
+    "band": paper.CORRELATION["band_c_per_mw"],
 }
-#: the paper's Eq. 4: kappa = 17.33 * tau[s] + 0.36 +- 0.2
-PAPER_CORRELATION = {"slope_per_s": 17.33, "intercept": 0.36, "band": 0.2}
 
 
 def _stats(x: np.ndarray) -> dict:
