@@ -4,13 +4,17 @@ The compiled core ``retherm._core`` (the C++ engine, PID, OA calibration,
 plant model and simulated shots, with their C++ names) is re-exported here.
 The generated LCM message modules (``retherm.oa_sample_t`` ...) and ``_core``
 are built by CMake; in a development checkout they live in
-``build/python/retherm``, which ``extend_path`` joins to this package.
+``build/python/retherm``, which ``extend_path`` joins to this package; in an
+installed wheel they are in the package itself, with the engine and plant
+executables (``retherm/bin``, see :func:`retherm.processes.executable`) and the
+shipped configs (:mod:`retherm.configs`).
 """
 
 from pkgutil import extend_path
 
+from retherm._version import __version__  # noqa: F401 - the one source of the version
+
 __path__ = extend_path(__path__, __name__)
-__version__ = "0.1.0"
 
 try:
     from retherm._core import *  # noqa: F403
