@@ -21,21 +21,78 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from retherm.locations import PACKAGE_DIR, checkout
 from retherm.transport import DEFAULT_LCM_URL, check_lcm_url
 
-REPO = Path(__file__).resolve().parents[2]
+#: the source checkout's root (None when retherm is installed, not imported from a
+#: checkout); kept for the checkout's tests and benchmarks, the package does not use it
+REPO = checkout()
+
+#: a directory with retherm-engine and retherm-plant, e.g. an install prefix's bin/
+BIN_DIR_ENV = "RETHERM_BIN_DIR"
+#: a CMake build directory (its top level holds the executables); set by ctest for the tests
+BUILD_DIR_ENV = "RETHERM_BUILD_DIR"
+#: where the wheel installs the executables (the top-level CMakeLists.txt's install rules)
+PACKAGE_BIN_DIR = PACKAGE_DIR / "bin"
+EXECUTABLES = ("retherm-engine", "retherm-plant")
 
 
-def build_dir() -> Path:
-    """The CMake build directory with retherm-engine and retherm-plant."""
-    return Path(os.environ.get("RETHERM_BUILD_DIR", REPO / "build"))
+def build_dir() -> Path | None:
+    """The CMake build directory: ``$RETHERM_BUILD_DIR``, else the checkout's
+    ``build/`` (None outside a checkout)."""
+    if os.environ.get(BUILD_DIR_ENV):
+        return Path(os.environ[BUILD_DIR_ENV])
+    root = checkout()
+    return root / "build" if root is not None else None
 
 
-def executable(name: str) -> Path:
-    path = build_dir() / name
-    if not path.exists():
-        raise FileNotFoundError(f"{path} not found: run `make build` first")
-    return path
+def executable_dirs(bin_dir: Path | str | None = None) -> list[tuple[Path, str]]:
+    """The directories :func:`executable` searches, in order, each with where it comes from.
+
+    A directory given explicitly (`bin_dir`, else ``$RETHERM_BIN_DIR``, else
+    ``$RETHERM_BUILD_DIR``) is the only one searched: a build someone named is
+    never silently replaced by another. Without one: the executables installed
+    with the package (``retherm/bin``), then the build of the checkout the
+    package is imported from (``<checkout>/build``); ``PATH`` comes last.
+    """
+    for value, why in ((bin_dir, "bin_dir"), (os.environ.get(BIN_DIR_ENV), BIN_DIR_ENV)):
+        if value:
+            return [(Path(value), why)]
+    if os.environ.get(BUILD_DIR_ENV):
+        return [(Path(os.environ[BUILD_DIR_ENV]), BUILD_DIR_ENV)]
+    out = [(PACKAGE_BIN_DIR, "installed with the package")]
+    root = checkout()
+    if root is not None:
+        out.append((root / "build", "the checkout's build"))
+    return out
+
+
+def executable(name: str, bin_dir: Path | str | None = None, use_path: bool = True) -> Path:
+    """The path of `name` (``retherm-engine`` or ``retherm-plant``).
+
+    Searched in :func:`executable_dirs`; without an explicit directory,
+    ``PATH`` is the last resort (`use_path`).
+
+    Raises
+    ------
+    FileNotFoundError
+        Not found; the message lists where it looked.
+    """
+    dirs = executable_dirs(bin_dir)
+    for d, _why in dirs:
+        path = d / name
+        if path.is_file() and os.access(path, os.X_OK):
+            return path
+    explicit = bin_dir or os.environ.get(BIN_DIR_ENV) or os.environ.get(BUILD_DIR_ENV)
+    if use_path and not explicit:
+        found = shutil.which(name)
+        if found:
+            return Path(found)
+    looked = "; ".join(f"{d} ({why})" for d, why in dirs) + ("" if explicit or not use_path else "; PATH")
+    raise FileNotFoundError(
+        f"{name} not found in {looked}: in a checkout run `make build`; an installed retherm has it in"
+        f" {PACKAGE_BIN_DIR} (or set {BIN_DIR_ENV} to the directory that holds it)"
+    )
 
 
 def _lcm_tool(name: str) -> str:
@@ -72,10 +129,14 @@ class ProcessGroup:
     log_dir : Path, optional
         Where each child's stdout/stderr go (``<name>.log``); else they are
         inherited.
+    bin_dir : Path, optional
+        Where retherm-engine and retherm-plant are (default: see
+        :func:`executable`).
     """
 
-    def __init__(self, log_dir: Path | None = None):
+    def __init__(self, log_dir: Path | None = None, bin_dir: Path | str | None = None):
         self.log_dir = Path(log_dir) if log_dir else None
+        self.bin_dir = bin_dir
         if self.log_dir:
             self.log_dir.mkdir(parents=True, exist_ok=True)
         self.children: list[Child] = []
@@ -102,7 +163,7 @@ class ProcessGroup:
 
     def start_engine(self, config: Path | str, url: str = DEFAULT_LCM_URL, extra: list[str] | None = None) -> Child:
         check_lcm_url(url)
-        argv = [executable("retherm-engine"), "--config", config, "--lcm-url", url, *(extra or [])]
+        argv = [executable("retherm-engine", self.bin_dir), "--config", config, "--lcm-url", url, *(extra or [])]
         return self.start("engine", argv)
 
     def start_plant(
@@ -118,7 +179,7 @@ class ProcessGroup:
     ) -> Child:
         check_lcm_url(url)
         argv = [
-            executable("retherm-plant"),
+            executable("retherm-plant", self.bin_dir),
             "--tau-ms",
             tau_ms,
             "--kappa",
