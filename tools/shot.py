@@ -1,102 +1,13 @@
 #!/usr/bin/env python3
-"""Send one shot to a running retherm engine, wait for its result, print the
-metrics, and optionally write the 1 kHz trace to CSV.
+"""Send one shot to a running retherm engine and print its result (trace to CSV with --out).
 
-Exit status: 0 shot DONE, 1 shot ended in FAULT or was REJECTED (or the engine
-is in a latched FAULT and --reset was not given), 2 bad usage, 3 no answer
-from the engine (is it running?), 4 the trace could not be written.
+A thin wrapper: the tool is retherm.cli.shot (the console script `retherm-shot` of an
+installed retherm); see `python tools/shot.py --help`.
 """
 
-from __future__ import annotations
-
-import argparse
-import math
 import sys
 
-from retherm.aom_command_t import aom_command_t
-from retherm.metrics import shot_metrics
-from retherm.trace_io import write_trace_csv
-from retherm.transport import DEFAULT_LCM_URL, FAULT_NAMES, EngineClient, TransportError, check_lcm_url
-
-
-def _f(v: float, unit: str) -> str:
-    return "n/a" if not math.isfinite(v) else f"{v:.2f} {unit}"
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--aim-c", type=float, required=True, help="aim temperature, degC (absolute)")
-    ap.add_argument("--duration-ms", type=float, default=100.0, help="closed-loop time after calibration (default 100)")
-    ap.add_argument("--max-irradiation-ms", type=float, default=0.0, help="cap on irradiation (default: the config's)")
-    ap.add_argument("--start-c", type=float, default=0.0, help="known site temperature (default: the config's)")
-    ap.add_argument("--shot-id", type=int, default=None, help="shot id (default: from the clock)")
-    ap.add_argument("--out", metavar="CSV", help="write the trace here (t_ms,temperature_c,power_mw,state,reference_c)")
-    ap.add_argument("--reset", action="store_true", help="send RESET first (clears a latched fault)")
-    ap.add_argument("--timeout-s", type=float, default=5.0, help="how long to wait for the result")
-    ap.add_argument("--lcm-url", default=DEFAULT_LCM_URL, help=f"LCM URL (default {DEFAULT_LCM_URL})")
-    args = ap.parse_args(argv)
-    try:
-        check_lcm_url(args.lcm_url)
-    except ValueError as e:
-        ap.error(str(e))
-
-    client = EngineClient(args.lcm_url)
-    try:
-        status = client.wait_for_status(args.timeout_s)
-        if status.state == aom_command_t.STATE_FAULT and not args.reset:  # a latched fault is cleared only when asked
-            print(
-                f"shot: the engine is in FAULT ({FAULT_NAMES.get(status.fault, status.fault)}:"
-                f" {status.fault_reason}); clear it with --reset once the cause is understood",
-                file=sys.stderr,
-            )
-            return 1
-        if args.reset or status.state == aom_command_t.STATE_DONE:  # a finished shot is cleared without asking
-            client.reset()
-            client.spin(0.01)
-        out = client.shot(
-            args.aim_c, args.duration_ms, args.max_irradiation_ms, args.start_c, args.shot_id, args.timeout_s
-        )
-    except TransportError as e:
-        print(f"shot: {e}", file=sys.stderr)
-        return 3
-    print(f"shot {out.shot_id}: {out.outcome}" + (f" ({out.fault}: {out.reason})" if out.reason else ""))
-    if out.outcome != "REJECTED":
-        print(f"  aim          {out.aim_c:.2f} degC")
-        print(f"  t_rise       {_f(out.t_rise_ms, 'ms')}")
-        print(f"  M            {_f(out.overshoot_pct, '%')}")
-        if out.trace["t_ms"].size and out.aim_c > 0:
-            try:
-                m_fit = shot_metrics(out.trace["t_ms"], out.trace["temperature_c"], out.aim_c).m_fit_pct
-            except ValueError:  # no sample from loop start on (a fault during calibration)
-                m_fit = float("nan")
-            print(f"  M_fit        {_f(m_fit, '%')}  (7th-order polynomial fit, as the paper)")
-        print(f"  T_ratio      {_f(out.t_ratio_pct, '%')}")
-        print(f"  peak T       {_f(out.peak_temperature_c, 'degC')}")
-        print(f"  peak power   {_f(out.peak_power_mw, 'mW')}")
-        print(f"  energy       {_f(out.energy_mj, 'mJ')}")
-        print(f"  controller   {out.controller}" + (f" ({out.controller_reason})" if out.controller_reason else ""))
-        if out.controller != "pid":
-            print(
-                f"  site est.    tau {_f(out.estimated_tau_ms, 'ms')},"
-                f" kappa {_f(out.estimated_kappa_c_per_mw, 'degC/mW')}"
-            )
-        t = out.timing
-        if t:
-            print(
-                f"  loop         {t['steps_on_sample']} steps on the probe's pulse,"
-                f" {t['steps_on_lost_pulse']} on a lost pulse, {t['steps_on_clock']} on the backstop;"
-                f" sample age {t['sample_age_mean_us']:.0f} us mean;"
-                f" pulse -> command p99 {t['sample_to_command_p99_us']:.0f} us"
-            )
-    if args.out and out.outcome != "REJECTED":
-        try:
-            path = write_trace_csv(args.out, out.trace)
-        except OSError as e:
-            print(f"shot: cannot write the trace to {args.out}: {e}", file=sys.stderr)
-            return 4
-        print(f"  trace        {path} ({len(out.trace['t_ms'])} rows)")
-    return 0 if out.outcome == "DONE" else 1
-
+from retherm.cli.shot import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -1,0 +1,92 @@
+"""Start the engine and a simulated plant over LCM (and lcm-logger if asked),
+run until Ctrl-C (or --run-s), then stop them all cleanly.
+
+The executables are found as retherm.processes.executable says: --bin-dir,
+else $RETHERM_BIN_DIR, else $RETHERM_BUILD_DIR; else those installed with the
+package, the checkout's build/, PATH.
+
+Exit status: 0 after a clean stop, 1 if a process died or failed to start,
+2 on bad usage.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+from pathlib import Path
+
+from retherm import configs
+from retherm.processes import BIN_DIR_ENV, ProcessGroup
+from retherm.transport import DEFAULT_LCM_URL, EngineClient, TransportError, check_lcm_url
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--config", default=None, help=f"engine config (TOML; default: the shipped {configs.PAPER_PID})")
+    ap.add_argument("--tau-ms", type=float, default=22.0, help="site time constant, ms (default 22)")
+    ap.add_argument("--kappa", type=float, default=0.837, help="site static gain, degC/mW (default 0.837)")
+    ap.add_argument("--noise-c", type=float, default=0.0, help="OA noise, degC equivalent (default 0)")
+    ap.add_argument("--seed", type=int, default=1, help="plant noise seed")
+    ap.add_argument("--room-c", type=float, default=20.0, help="room (start) temperature, degC")
+    ap.add_argument("--lcm-url", default=DEFAULT_LCM_URL, help=f"LCM URL (default {DEFAULT_LCM_URL})")
+    ap.add_argument("--log", metavar="DIR", help="record all LCM traffic (lcm-logger) and the processes' output here")
+    ap.add_argument("--no-plant", action="store_true", help="start the engine only (for real hardware bridges)")
+    ap.add_argument("--run-s", type=float, default=0.0, help="stop by itself after this many seconds (0: Ctrl-C)")
+    ap.add_argument(
+        "--bin-dir",
+        type=Path,
+        default=None,
+        help=f"directory with retherm-engine and retherm-plant (default: ${BIN_DIR_ENV}, or see above)",
+    )
+    args = ap.parse_args(argv)
+    try:
+        check_lcm_url(args.lcm_url)
+    except ValueError as e:
+        ap.error(str(e))
+
+    stop = {"flag": False}
+
+    def on_signal(_sig, _frame):
+        stop["flag"] = True
+
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT):  # Ctrl-C, kill, closed terminal
+        signal.signal(sig, on_signal)
+
+    log_dir = Path(args.log) if args.log else None
+    with ProcessGroup(log_dir, args.bin_dir) as group:
+        try:
+            config = args.config or configs.config_path(configs.PAPER_PID)
+            if log_dir:
+                # one log per run, never overwriting an earlier one
+                stamp = time.strftime("%Y%m%d-%H%M%S")
+                group.start_logger(log_dir / f"retherm-{stamp}.lcmlog", args.lcm_url)
+            group.start_engine(config, args.lcm_url)
+            if not args.no_plant:
+                group.start_plant(args.tau_ms, args.kappa, args.lcm_url, args.noise_c, args.seed, args.room_c)
+            EngineClient(args.lcm_url).wait_for_status(5.0)
+        except (FileNotFoundError, FileExistsError, TransportError) as e:
+            print(f"launch: {e}", file=sys.stderr)
+            for c in group.dead():
+                print(f"launch: {c.name} exited with status {c.popen.returncode}", file=sys.stderr)
+            return 1
+        names = ", ".join(c.name for c in group.children)
+        print(f"launch: running {names} on {args.lcm_url}; Ctrl-C to stop", flush=True)
+        end = time.monotonic() + args.run_s if args.run_s > 0 else None
+        while not stop["flag"] and (end is None or time.monotonic() < end):
+            dead = group.dead()
+            if dead:
+                for c in dead:
+                    print(
+                        f"launch: {c.name} exited with status {c.popen.returncode}; stopping the rest", file=sys.stderr
+                    )
+                return 1
+            time.sleep(0.1)
+        codes = group.close()
+    print("launch: stopped " + ", ".join(f"{k} ({v})" for k, v in codes.items()))
+    return 0 if all(v == 0 for v in codes.values()) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
