@@ -18,6 +18,7 @@ Examples
     python tools/campaign.py --sim --sites 2000                  # 10,000 shots, paper PID and model-based
     python tools/campaign.py --sites 20 --aims 30,40,50          # over LCM
     python tools/campaign.py --models out/demo/models.json --config config/controller.toml
+    retherm-campaign --sim --sites 20 --out campaign1        # installed: the shipped configs, anywhere
 """
 
 from __future__ import annotations
@@ -26,17 +27,49 @@ import argparse
 import random
 import sys
 import time
+from dataclasses import asdict, dataclass
 from datetime import datetime
 from pathlib import Path
 
-from retherm import _core
+from retherm import _core, configs
 from retherm.campaign import lcm_runner, provenance, sim_runner, sites, stats
 from retherm.campaign.store import Campaign, write_campaign
-from retherm.processes import REPO
+from retherm.locations import checkout, output_root
 from retherm.transport import DEFAULT_LCM_URL, check_lcm_url
 
-DEFAULT_CONFIGS = (REPO / "config" / "paper_pid.toml", REPO / "config" / "model_based.toml")
+#: the configs run by default (shipped with retherm, see retherm.configs)
+DEFAULT_CONFIG_NAMES = (configs.PAPER_PID, configs.MODEL_BASED)
 DEFAULT_AIMS = (30.0, 35.0, 40.0, 45.0, 50.0)
+
+
+@dataclass
+class ConfigRun:
+    """One config of the campaign: its label, file, text as read and the engine's parse of it."""
+
+    label: str
+    path: Path
+    text: str
+    cfg: _core.EngineConfig
+
+
+@dataclass
+class Plan:
+    """A checked campaign: what runs where, before anything runs."""
+
+    configs: list[ConfigRun]
+    aims: list[float]
+    sites: list[sites.Site]
+    url: str
+    out: Path
+
+    @property
+    def n_shots(self) -> int:
+        return len(self.sites) * len(self.aims) * len(self.configs)
+
+
+def default_configs() -> list[Path]:
+    """The configs a campaign runs without --config."""
+    return [configs.config_path(name) for name in DEFAULT_CONFIG_NAMES]
 
 
 def parser() -> argparse.ArgumentParser:
@@ -52,8 +85,8 @@ def parser() -> argparse.ArgumentParser:
         action="append",
         type=Path,
         metavar="FILE",
-        help="engine config (repeat for several side by side; default config/paper_pid.toml and"
-        " config/model_based.toml)",
+        help="engine config (repeat for several side by side; default the shipped paper_pid.toml and"
+        " model_based.toml, see retherm.configs)",
     )
     src = ap.add_mutually_exclusive_group()
     src.add_argument("--truth", type=Path, metavar="FILE", help="sites of a truth file (tools/gen_data.py truth.csv)")
@@ -89,7 +122,12 @@ def parser() -> argparse.ArgumentParser:
         help="LCM URL (default: a random port on 239.255.76.69 with ttl=0, never an engine a user runs"
         f" on {DEFAULT_LCM_URL})",
     )
-    ap.add_argument("--out", type=Path, default=None, help="output directory (default reports/<date-time>)")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output directory (default reports/<date-time>: the checkout's, else under the current directory)",
+    )
     ap.add_argument("--no-report", action="store_true", help="do not build report.md / report.html")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     return ap
@@ -122,127 +160,148 @@ def _draw_sites(args) -> list[sites.Site]:
     return sites.paper_band_sites(args.sites or 20, args.seed)
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = parser()
-    args = ap.parse_args(argv)
-    paths = args.config or list(DEFAULT_CONFIGS)
-    try:
-        aims = _aims(args.aims)
-        if args.sites is not None and args.sites < 1:
-            raise ValueError(f"--sites must be >= 1, got {args.sites}")
-        if args.noise_c < 0 or args.duration_ms <= 0 or args.attempts < 1:
-            raise ValueError("--noise-c must be >= 0, --duration-ms > 0 and --attempts >= 1")
-        if any(a <= args.start_c for a in aims):
-            raise ValueError(f"every aim must be above the start temperature {args.start_c} degC: {aims}")
-        configs = [(label, p, p.read_text()) for label, p in zip(_labels(paths), paths)]
-        loaded = {label: _core.ParseEngineConfig(text, str(p)) for label, p, text in configs}
-        for a in aims:  # the engine's own validation of a shot request, before anything runs
-            for label, cfg in loaded.items():
-                why = _core.ValidateShotRequest(_core.ShotRequest(1, a, args.duration_ms, 0.0, args.start_c), cfg)
-                if why:
-                    raise ValueError(f"{label}: the engine would reject the shot at {a:g} degC: {why}")
-        chosen = _draw_sites(args)
-        url = args.lcm_url or f"udpm://239.255.76.69:{random.SystemRandom().randint(20000, 60000)}?ttl=0"
-        if not args.sim:
-            check_lcm_url(url)
-    except (OSError, ValueError, RuntimeError) as exc:
-        print(f"campaign: {exc}", file=sys.stderr)
-        return 2
-    out = args.out or REPO / "reports" / datetime.now().strftime("%Y%m%d-%H%M%S")
-    if (out / "campaign.json").exists():
-        print(f"campaign: {out} already holds a campaign; choose another --out", file=sys.stderr)
-        return 2
-    out.mkdir(parents=True, exist_ok=True)
-    meta = {
-        "command": " ".join(["python", "tools/campaign.py", *(argv if argv is not None else sys.argv[1:])]),
+def _command(argv: list[str] | None) -> str:
+    """How this campaign is rerun (campaign.json's "command")."""
+    script = Path(sys.argv[0]).name == "retherm-campaign" or checkout() is None
+    words = ["retherm-campaign"] if script else ["python", "tools/campaign.py"]
+    return " ".join([*words, *(argv if argv is not None else sys.argv[1:])])
+
+
+def _load_configs(paths: list[Path]) -> list[ConfigRun]:
+    runs = []
+    for label, p in zip(_labels(paths), paths):
+        text = p.read_text()
+        runs.append(ConfigRun(label, p, text, _core.ParseEngineConfig(text, str(p))))
+    return runs
+
+
+def _plan(args: argparse.Namespace) -> Plan:
+    """Check the command line against the engine's own rules.
+
+    Raises
+    ------
+    OSError, ValueError, RuntimeError
+        With the message to print (exit status 2).
+    """
+    aims = _aims(args.aims)
+    if args.sites is not None and args.sites < 1:
+        raise ValueError(f"--sites must be >= 1, got {args.sites}")
+    if args.noise_c < 0 or args.duration_ms <= 0 or args.attempts < 1:
+        raise ValueError("--noise-c must be >= 0, --duration-ms > 0 and --attempts >= 1")
+    if any(a <= args.start_c for a in aims):
+        raise ValueError(f"every aim must be above the start temperature {args.start_c} degC: {aims}")
+    runs = _load_configs(args.config or default_configs())
+    for a in aims:  # the engine's own validation of a shot request, before anything runs
+        for run in runs:
+            why = _core.ValidateShotRequest(_core.ShotRequest(1, a, args.duration_ms, 0.0, args.start_c), run.cfg)
+            if why:
+                raise ValueError(f"{run.label}: the engine would reject the shot at {a:g} degC: {why}")
+    chosen = _draw_sites(args)
+    url = args.lcm_url or f"udpm://239.255.76.69:{random.SystemRandom().randint(20000, 60000)}?ttl=0"
+    if not args.sim:
+        check_lcm_url(url)
+    out = args.out or output_root() / "reports" / datetime.now().strftime("%Y%m%d-%H%M%S")
+    return Plan(runs, aims, chosen, url, out)
+
+
+def _site_source(args: argparse.Namespace) -> str:
+    if args.truth:
+        return "truth " + str(args.truth)
+    return "models " + str(args.models) if args.models else "paper band"
+
+
+def _metadata(args: argparse.Namespace, plan: Plan, argv: list[str] | None) -> dict:
+    """campaign.json's record of the campaign (what ran, with what, where)."""
+    root = checkout()
+    return {
+        "command": _command(argv),
         "date": provenance.now_utc(),
         "mode": "sim" if args.sim else "lcm",
-        "lcm_url": None if args.sim else url,
+        "lcm_url": None if args.sim else plan.url,
         "seed": args.seed,
-        "aims_c": aims,
+        "aims_c": plan.aims,
         "noise_c": args.noise_c,
         "duration_ms": args.duration_ms,
         "start_c": args.start_c,
-        "site_source": ("truth " + str(args.truth))
-        if args.truth
-        else ("models " + str(args.models))
-        if args.models
-        else "paper band",
+        "site_source": _site_source(args),
         "models": str(args.models.resolve()) if args.models else None,
         "models_sha256": provenance.sha256_file(args.models) if args.models else None,
-        "sites": [s.__dict__ for s in chosen],
+        "sites": [s.__dict__ for s in plan.sites],
         "configs": [
             {
-                "label": label,
-                "path": str(p.resolve()),
-                "copy": f"configs/{label}.toml",
-                "sha256": provenance.sha256_file(p),
-                "controller": str(loaded[label].controller_type).split(".")[-1].removeprefix("k"),
-                "power_max_mw": loaded[label].limits.power_max_mw,
+                "label": run.label,
+                "path": str(run.path.resolve()),
+                "copy": f"configs/{run.label}.toml",
+                "sha256": provenance.sha256_file(run.path),
+                "controller": str(run.cfg.controller_type).split(".")[-1].removeprefix("k"),
+                "power_max_mw": run.cfg.limits.power_max_mw,
             }
-            for label, p, _ in configs
+            for run in plan.configs
         ],
         "versions": provenance.versions(),
-        "git": provenance.git_revision(REPO),
+        "git": provenance.git_revision(root) if root is not None else "",
         "machine": provenance.machine(),
     }
-    (out / "configs").mkdir(exist_ok=True)
-    for label, _p, text in configs:  # the configs as run, beside the results (their sha256 is in campaign.json)
-        (out / "configs" / f"{label}.toml").write_text(text)
-    camp = Campaign(meta)
-    n_total = len(chosen) * len(aims) * len(configs)
+
+
+def _run_sim(args: argparse.Namespace, plan: Plan, camp: Campaign, bar) -> None:
+    jobs = [
+        (i, s, a, args.seed * 1_000_003 + 1000 * i + j + 1)
+        for i, s in enumerate(plan.sites)
+        for j, a in enumerate(plan.aims)
+    ]
+    for run in plan.configs:
+        if bar:
+            bar.set_description(run.label)
+        camp.shots += sim_runner.run_sim(
+            run.text,
+            run.label,
+            jobs,
+            args.noise_c,
+            args.duration_ms,
+            args.start_c,
+            args.workers,
+            bar.update if bar else None,
+        )
+
+
+def _run_lcm(args: argparse.Namespace, plan: Plan, camp: Campaign, bar) -> None:
+    from retherm.transport import EngineClient
+
+    client = EngineClient(plan.url)
+    jobs = [(i, s, plan.aims, args.seed * 1000 + i + 1) for i, s in enumerate(plan.sites)]
+    camp.meta["engine"] = {}
+    for run in plan.configs:
+        if bar:
+            bar.set_description(run.label)
+        shots, summary = lcm_runner.run_lcm(
+            run.path,
+            run.label,
+            jobs,
+            args.noise_c,
+            args.duration_ms,
+            args.start_c,
+            run.cfg.limits.power_max_mw,
+            plan.url,
+            plan.out,
+            client,
+            args.attempts,
+            bar.update if bar else None,
+        )
+        camp.shots += shots
+        camp.meta["engine"][run.label] = summary
+
+
+def _run(args: argparse.Namespace, plan: Plan, camp: Campaign) -> int:
+    """Treat every shot; 0, or 3 (the engine or a plant failed) or 130 (interrupted)."""
     bar = None
     if not args.no_progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=n_total, unit="shot", desc="campaign", file=sys.stderr)
-    t0 = time.monotonic()
+        bar = tqdm(total=plan.n_shots, unit="shot", desc="campaign", file=sys.stderr)
     rc = 0
     try:
-        if args.sim:
-            jobs = [
-                (i, s, a, args.seed * 1_000_003 + 1000 * i + j + 1)
-                for i, s in enumerate(chosen)
-                for j, a in enumerate(aims)
-            ]
-            for label, _p, text in configs:
-                if bar:
-                    bar.set_description(label)
-                camp.shots += sim_runner.run_sim(
-                    text,
-                    label,
-                    jobs,
-                    args.noise_c,
-                    args.duration_ms,
-                    args.start_c,
-                    args.workers,
-                    bar.update if bar else None,
-                )
-        else:
-            from retherm.transport import EngineClient
-
-            client = EngineClient(url)
-            jobs = [(i, s, aims, args.seed * 1000 + i + 1) for i, s in enumerate(chosen)]
-            meta["engine"] = {}
-            for label, p, _text in configs:
-                if bar:
-                    bar.set_description(label)
-                shots, summary = lcm_runner.run_lcm(
-                    p,
-                    label,
-                    jobs,
-                    args.noise_c,
-                    args.duration_ms,
-                    args.start_c,
-                    loaded[label].limits.power_max_mw,
-                    url,
-                    out,
-                    client,
-                    args.attempts,
-                    bar.update if bar else None,
-                )
-                camp.shots += shots
-                meta["engine"][label] = summary
+        (_run_sim if args.sim else _run_lcm)(args, plan, camp, bar)
     except lcm_runner.CampaignError as exc:
         print(f"campaign: {exc}", file=sys.stderr)
         rc = 3
@@ -252,17 +311,13 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if bar:
             bar.close()
-    meta["wall_s"] = round(time.monotonic() - t0, 2)
-    meta["shots"] = len(camp.shots)
-    summary = [
-        stats.config_stats(camp.of(label), loaded[label].limits.power_max_mw)
-        for label, _p, _t in configs
-        if camp.of(label)
-    ]
-    meta["stats"] = [_stats_dict(st) for st in summary]
-    write_campaign(out, camp)
+    return rc
+
+
+def _print_results(args: argparse.Namespace, plan: Plan, camp: Campaign, summary: list[stats.ConfigStats]) -> None:
+    meta = camp.meta
     print(
-        f"\n{meta['shots']} shots ({len(chosen)} sites x {len(aims)} aims x {len(configs)} configs,"
+        f"\n{meta['shots']} shots ({len(plan.sites)} sites x {len(plan.aims)} aims x {len(plan.configs)} configs,"
         f" {'simulated' if args.sim else 'over LCM'}) in {meta['wall_s']:.1f} s\n"
     )
     print("Table 2 (measured temperature, shots that ended DONE, mean +- std):")
@@ -272,9 +327,39 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_report:
         from retherm.campaign import report
 
-        md, html = report.write_report(out)
+        md, html = report.write_report(plan.out)
         print(f"\nreport: {md}\n        {html}")
-    print(f"campaign data: {out}/shots.csv, {out}/campaign.json, {out}/traces/")
+    print(f"campaign data: {plan.out}/shots.csv, {plan.out}/campaign.json, {plan.out}/traces/")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run a campaign; returns the exit status (see the module doc)."""
+    args = parser().parse_args(argv)
+    try:
+        plan = _plan(args)
+    except (OSError, ValueError, RuntimeError) as exc:
+        print(f"campaign: {exc}", file=sys.stderr)
+        return 2
+    if (plan.out / "campaign.json").exists():
+        print(f"campaign: {plan.out} already holds a campaign; choose another --out", file=sys.stderr)
+        return 2
+    plan.out.mkdir(parents=True, exist_ok=True)
+    camp = Campaign(_metadata(args, plan, argv))
+    (plan.out / "configs").mkdir(exist_ok=True)
+    for run in plan.configs:  # the configs as run, beside the results (their sha256 is in campaign.json)
+        (plan.out / "configs" / f"{run.label}.toml").write_text(run.text)
+    t0 = time.monotonic()
+    rc = _run(args, plan, camp)
+    camp.meta["wall_s"] = round(time.monotonic() - t0, 2)
+    camp.meta["shots"] = len(camp.shots)
+    summary = [
+        stats.config_stats(camp.of(run.label), run.cfg.limits.power_max_mw)
+        for run in plan.configs
+        if camp.of(run.label)
+    ]
+    camp.meta["stats"] = [asdict(st) for st in summary]
+    write_campaign(plan.out, camp)
+    _print_results(args, plan, camp, summary)
     if rc:
         return rc
     bad = [st for st in summary if st.done < st.shots or st.above_limit]
@@ -285,12 +370,6 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
     return 1 if bad else 0
-
-
-def _stats_dict(st: stats.ConfigStats) -> dict:
-    from dataclasses import asdict
-
-    return asdict(st)
 
 
 if __name__ == "__main__":

@@ -42,12 +42,12 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from retherm import paper
+from retherm import configs, paper
 from retherm.campaign import stats
 from retherm.campaign.provenance import sha256_file
 from retherm.campaign.shot import CampaignShot
 from retherm.campaign.store import Campaign, CampaignFormatError, load_campaign
-from retherm.processes import REPO
+from retherm.locations import checkout, output_root
 
 try:
     import tomllib
@@ -245,9 +245,10 @@ def _g(v, digits: int = 5) -> str:
 
 
 def _rel_repo(path: str | Path) -> str:
+    """`path` relative to the checkout (outside one: to the current directory) when inside it."""
     p = Path(path)
     try:
-        return str(p.resolve().relative_to(REPO))
+        return str(p.resolve().relative_to(output_root().resolve()))
     except (ValueError, OSError):
         return str(p)
 
@@ -296,7 +297,16 @@ def _candidates(path_text: str, campaign_dir: Path) -> list[Path]:
     p = Path(path_text)
     if p.is_absolute():
         return [p]
-    return [Path.cwd() / p, REPO / p, campaign_dir / p]
+    root = checkout()
+    return [Path.cwd() / p, *([root / p] if root is not None else []), campaign_dir / p]
+
+
+def _shipped_config(name: str) -> list[Path]:
+    """The shipped config of that file name, if retherm has one (retherm.configs)."""
+    try:
+        return [configs.config_dir() / name]
+    except FileNotFoundError:
+        return []
 
 
 @dataclass
@@ -315,7 +325,7 @@ def _find_config(entry: dict, campaign_dir: Path) -> ConfigFile:
     first = next((c for c in cands if c.is_file()), None)
     extra = [campaign_dir / "configs" / f"{entry['label']}.toml"]
     if recorded:
-        extra.append(REPO / "config" / Path(recorded).name)
+        extra += _shipped_config(Path(recorded).name)
     for c in [*cands, *extra]:
         try:
             if c.is_file() and sha256_file(c) == want:
@@ -1393,11 +1403,14 @@ def _rerun(doc: Doc, camp: Campaign, files: list[ConfigFile], cdir: Path) -> Non
     meta = camp.meta
     doc.h(2, "1. How to rerun")
     git = meta.get("git") or ""
-    where = (
-        f"from the repository root at git revision `{git}` (`git checkout {git.removesuffix('-dirty')}`)"
-        if git
-        else "from the repository root (the campaign was not run from a git checkout)"
-    )
+    installed = str(meta.get("command", "")).startswith("retherm-campaign")
+    if git:
+        where = f"from the repository root at git revision `{git}` (`git checkout {git.removesuffix('-dirty')}`)"
+    elif installed:
+        version = (meta.get("versions") or {}).get("retherm", "?")
+        where = f"with the retherm {version} wheel installed, in any directory"
+    else:
+        where = "from the repository root (the campaign was not run from a git checkout)"
     doc.p(f"The command, {where}; the `--out` directory must not hold a campaign yet, so give a new one:")
     doc.pre(meta.get("command", "(campaign.json records no command)"))
     items = []
