@@ -1,8 +1,14 @@
-"""``python tools/synth.py``: robust PID synthesis that writes the engine's config.
+"""``python tools/synth.py`` (``retherm-synth``): robust PID synthesis that writes the engine's config.
 
 Exit codes: 0 the design meets its acceptance; 1 it does not (gamma above
 the paper's PID's, not robustly stable, or, for ``--objective time``, no
 improvement on the paper's worst cases); 2 bad usage or input.
+
+Defaults are relative to the checkout the package is imported from
+(``config/paper_pid.toml`` as the base, ``models.json`` of its root,
+``config/controller.toml`` written); outside a checkout the base is the
+shipped config (:mod:`retherm.configs`) and the current directory takes the
+checkout's place.
 """
 
 from __future__ import annotations
@@ -11,24 +17,35 @@ import argparse
 import datetime as _dt
 import hashlib
 import json
-import math
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from .. import __version__
+from .. import __version__, configs
+from ..locations import checkout
 from .errors import SynthesisError, UncertaintySetError
 from .pid import PAPER_PID, Pid
 from .uncertainty import UncertaintySet
 from .weights import Weights
 
+if TYPE_CHECKING:
+    from retherm._core import EngineConfig
+
+    from .report import DesignEvaluation
+    from .robust import RobustResult
+    from .timedesign import TimeDesign
+
 __all__ = ["main", "build_parser"]
 
 TOOL = f"retherm synth {__version__}"
+#: the config written without --out, by objective
+OUT_NAMES = {"hinf": "controller.toml", "time": "controller_time.toml", "model_based": "model_based.toml"}
 
 
-def build_parser(root: Path) -> argparse.ArgumentParser:
-    """The argument parser (defaults relative to the repository `root`)."""
+def build_parser(root: Path | None = None) -> argparse.ArgumentParser:
+    """The argument parser (defaults are resolved by :func:`main`, relative to the checkout `root`)."""
     ap = argparse.ArgumentParser(
         prog="synth.py",
         description="Robust fixed-structure H-infinity PID synthesis over the identified "
@@ -66,7 +83,7 @@ def build_parser(root: Path) -> argparse.ArgumentParser:
     ap.add_argument(
         "--base",
         type=Path,
-        default=root / "config" / "paper_pid.toml",
+        default=None,
         help="config giving [limits], [calibration], [aom], [supervisor] (default config/paper_pid.toml)",
     )
     ap.add_argument(
@@ -110,6 +127,99 @@ def build_parser(root: Path) -> argparse.ArgumentParser:
     return ap
 
 
+@dataclass
+class Inputs:
+    """What a design is made over and for: the band, the weights, the base config."""
+
+    uset: UncertaintySet
+    weights: Weights
+    base: EngineConfig  # [limits], [calibration], [aom], [supervisor] of the design (configio.load_base)
+    base_path: Path
+    out: Path
+
+    @property
+    def paper_prefilter(self) -> tuple[list[float], list[float]]:
+        return (list(self.weights.wr_num), list(self.weights.wr_den))
+
+
+@dataclass
+class Synthesis:
+    """A synthesised design before its verification.
+
+    ``robust`` is the H-infinity loop's result (``--objective hinf``);
+    ``front``, ``reference`` and ``info`` are the time objective's trade-off
+    front, reference design and figures.
+    """
+
+    label: str
+    pid: Pid
+    prefilter: tuple[list[float], list[float]]
+    seconds: float
+    robust: RobustResult | None = None
+    front: list[TimeDesign] = field(default_factory=list)
+    reference: TimeDesign | None = None
+    info: dict = field(default_factory=dict)
+
+    @property
+    def scenarios(self) -> tuple[list[float], list[float]] | None:
+        """The robust loop's final scenario plants (tau ms, kappa), if any."""
+        if self.robust is None:
+            return None
+        return list(map(float, self.robust.scenarios[0])), list(map(float, self.robust.scenarios[1]))
+
+    def to_dict(self) -> dict:
+        """The ``synthesis`` section of ``--json``."""
+        if self.robust is not None:
+            tau, kappa = self.scenarios
+            return {
+                "rounds": self.robust.iterations,
+                "scenarios": int(self.robust.scenarios[0].size),
+                "history": self.robust.history,
+                "synthesis_s": self.seconds,
+                "scenario_tau_ms": tau,
+                "scenario_kappa": kappa,
+            }
+        ref = self.reference
+        return {
+            "synthesis_s": self.seconds,
+            "front": [
+                {
+                    "worst_rise_ms": d.worst_rise_ms,
+                    "worst_overshoot_pct": d.worst_overshoot_pct,
+                    "gamma": d.gamma,
+                    "rise_cap_ms": d.m_cap,
+                    "pid": d.pid.describe(),
+                    "prefilter": d.prefilter.describe(),
+                }
+                for d in self.front
+            ],
+            "reference_design_grid": {
+                "worst_rise_ms": ref.worst_rise_ms,
+                "worst_overshoot_pct": ref.worst_overshoot_pct,
+                "gamma": ref.gamma,
+            },
+            **self.info,
+        }
+
+
+@dataclass
+class Verdict:
+    """The paper's PID and the design, evaluated alike, and what fails the acceptance."""
+
+    paper: DesignEvaluation
+    mine: DesignEvaluation
+    problems: list[str]
+    seconds: float  # synthesis and verification
+
+    @property
+    def gamma(self) -> float:
+        return self.mine.gamma_ab13dd
+
+    @property
+    def gamma_paper(self) -> float:
+        return self.paper.gamma_ab13dd
+
+
 def _uncertainty(args, root: Path) -> UncertaintySet:
     if args.paper_ranges:
         return UncertaintySet.paper()
@@ -127,24 +237,6 @@ def _progress(args, total, desc):
     return tqdm(total=total, desc=desc, disable=args.quiet, file=sys.stderr, leave=True, dynamic_ncols=True)
 
 
-def _compact(d):
-    """Figures for the config's provenance."""
-    t = d["time"]
-    return {
-        "gamma": d["gamma"],
-        "gamma_ab13dd": d.get("gamma_ab13dd", math.inf),
-        "gamma_rd": d["gamma_rd"],
-        "robustly_stable": d["robustly_stable"],
-        "kappa_gain_margin": d["kappa_gain_margin"],
-        "phase_margin_deg": d["margins"]["phase_margin_deg"],
-        "delay_margin_ms": d["margins"]["delay_margin_ms"],
-        "ms": d["margins"]["ms"],
-        "worst_rise_true_ms": t["true_worst_rise_ms"],
-        "worst_overshoot_true_pct": t["true_worst_overshoot_pct"],
-        "t_ratio_true_pct": list(t["true_t_ratio_pct"]),
-    }
-
-
 def _rel(path, root: Path) -> str:
     """`path` relative to the repository root when inside it."""
     try:
@@ -153,135 +245,83 @@ def _rel(path, root: Path) -> str:
         return str(path)
 
 
-def main(argv=None, root: Path | None = None) -> int:
-    """Run the CLI; returns the exit code."""
-    root = Path(root) if root is not None else Path(__file__).resolve().parents[3]
-    ap = build_parser(root)
-    args = ap.parse_args(argv)
-    if args.starts < 1 or not 0 < args.tol < 1 or args.maxfev < 10 or args.time_starts < 1:
-        ap.print_usage(sys.stderr)
-        print("synth.py: error: --starts >= 1, --time-starts >= 1, 0 < --tol < 1, --maxfev >= 10", file=sys.stderr)
-        return 2
-    out = (
-        args.out
-        or root
-        / "config"
-        / {"hinf": "controller.toml", "time": "controller_time.toml", "model_based": "model_based.toml"}[args.objective]
+def _inputs(args, root: Path, in_checkout: bool) -> Inputs:
+    """The band, weights and base config, and where the config goes.
+
+    Raises
+    ------
+    UncertaintySetError, ValueError, OSError
+        Unusable input (exit status 2).
+    """
+    from .configio import load_base
+
+    base_path = args.base or (
+        root / "config" / configs.PAPER_PID if in_checkout else configs.config_path(configs.PAPER_PID)
     )
-    from .configio import load_base, write_config
+    name = OUT_NAMES[args.objective]
+    out = args.out or (root / "config" / name if in_checkout else root / name)
+    uset = _uncertainty(args, root)
+    weights = Weights.from_toml(args.weights) if args.weights else Weights()
+    return Inputs(uset, weights, load_base(base_path), Path(base_path), out)
 
-    try:
-        uset = _uncertainty(args, root)
-        weights = Weights.from_toml(args.weights) if args.weights else Weights()
-        base = load_base(args.base)
-    except (UncertaintySetError, ValueError, OSError) as exc:
-        print(f"synth.py: error: {exc}", file=sys.stderr)
-        return 2
 
-    if args.objective == "model_based":
-        return _model_based(args, uset, base, out, root)
+def _paper_pid(args, inp: Inputs) -> Pid:
+    return Pid(PAPER_PID.kp_mw_per_c, PAPER_PID.ti_s, PAPER_PID.td_s, inp.base.ts_s, args.integrator)
 
-    from .report import evaluate_design, format_table
 
-    print(f"{TOOL}: objective {args.objective}; uncertainty set {uset.describe()}")
-    template = Pid(1.0, 0.01, 0.0, base.ts_s, args.integrator)
-    paper_pf = (list(weights.wr_num), list(weights.wr_den))
-    paper_pid = Pid(PAPER_PID.kp_mw_per_c, PAPER_PID.ti_s, PAPER_PID.td_s, base.ts_s, args.integrator)
+def _synthesise_hinf(args, inp: Inputs) -> Synthesis:
+    from .robust import robust_synthesis
+
     t0 = time.perf_counter()
-    results, extra = [], {}
-    try:
-        if args.objective == "hinf":
-            from .robust import robust_synthesis
-
-            bar = _progress(args, None, "H-inf tuning (starts)")
-            res = robust_synthesis(
-                uset,
-                template,
-                weights,
-                args.channels,
-                args.disturbance,
-                n_starts=args.starts,
-                rel_tol=args.tol,
-                seed=args.seed,
-                progress=bar,
-            )
-            bar.close()
-            t_synth = time.perf_counter() - t0
-            pid, prefilter = res.pid, paper_pf
-            extra = {
-                "rounds": res.iterations,
-                "scenarios": int(res.scenarios[0].size),
-                "history": res.history,
-                "synthesis_s": t_synth,
-                "scenario_tau_ms": list(map(float, res.scenarios[0])),
-                "scenario_kappa": list(map(float, res.scenarios[1])),
-            }
-            label = "H-inf (synth)"
-        else:
-            from .timedesign import Prefilter, time_synthesis
-
-            bar = _progress(args, args.time_starts + 8, "time-domain tuning")
-            best, front, ref, info = time_synthesis(
-                uset,
-                paper_pid,
-                Prefilter(tuple(paper_pf[0]), tuple(paper_pf[1])),
-                gamma_max=args.gamma_max,
-                base=base,
-                weights=weights,
-                maxfev=args.maxfev,
-                n_starts=args.time_starts,
-                seed=args.seed,
-                progress=bar,
-                channels=args.channels,
-                disturbance=args.disturbance,
-            )
-            bar.close()
-            t_synth = time.perf_counter() - t0
-            if best is None:
-                raise SynthesisError("the time objective found no design within the H-infinity check")
-            pid, prefilter = best.pid, (list(best.prefilter.num), list(best.prefilter.den))
-            extra = {
-                "synthesis_s": t_synth,
-                "front": [
-                    {
-                        "worst_rise_ms": d.worst_rise_ms,
-                        "worst_overshoot_pct": d.worst_overshoot_pct,
-                        "gamma": d.gamma,
-                        "rise_cap_ms": d.m_cap,
-                        "pid": d.pid.describe(),
-                        "prefilter": d.prefilter.describe(),
-                    }
-                    for d in front
-                ],
-                "reference_design_grid": {
-                    "worst_rise_ms": ref.worst_rise_ms,
-                    "worst_overshoot_pct": ref.worst_overshoot_pct,
-                    "gamma": ref.gamma,
-                },
-                **info,
-            }
-            label = "time (synth)"
-    except SynthesisError as exc:
-        print(f"synth.py: synthesis failed: {exc}", file=sys.stderr)
-        return 1
-    print(f"synthesis: {pid.describe()} in {t_synth:.2f} s")
-
-    bar = _progress(args, 8, "verification")
-    paper = evaluate_design(
-        "paper PID", paper_pid, paper_pf, uset, weights, base, args.disturbance, progress=bar, channels=args.channels
-    )
-    mine = evaluate_design(
-        label, pid, prefilter, uset, weights, base, args.disturbance, progress=bar, channels=args.channels
+    bar = _progress(args, None, "H-inf tuning (starts)")
+    res = robust_synthesis(
+        inp.uset,
+        Pid(1.0, 0.01, 0.0, inp.base.ts_s, args.integrator),
+        inp.weights,
+        args.channels,
+        args.disturbance,
+        n_starts=args.starts,
+        rel_tol=args.tol,
+        seed=args.seed,
+        progress=bar,
     )
     bar.close()
-    results = [paper, mine]
-    t_total = time.perf_counter() - t0
+    return Synthesis("H-inf (synth)", res.pid, inp.paper_prefilter, time.perf_counter() - t0, robust=res)
 
-    # acceptance
+
+def _synthesise_time(args, inp: Inputs) -> Synthesis:
+    from .timedesign import Prefilter, time_synthesis
+
+    t0 = time.perf_counter()
+    pf = inp.paper_prefilter
+    bar = _progress(args, args.time_starts + 8, "time-domain tuning")
+    best, front, ref, info = time_synthesis(
+        inp.uset,
+        _paper_pid(args, inp),
+        Prefilter(tuple(pf[0]), tuple(pf[1])),
+        gamma_max=args.gamma_max,
+        base=inp.base,
+        weights=inp.weights,
+        maxfev=args.maxfev,
+        n_starts=args.time_starts,
+        seed=args.seed,
+        progress=bar,
+        channels=args.channels,
+        disturbance=args.disturbance,
+    )
+    bar.close()
+    seconds = time.perf_counter() - t0
+    if best is None:
+        raise SynthesisError("the time objective found no design within the H-infinity check")
+    prefilter = (list(best.prefilter.num), list(best.prefilter.den))
+    return Synthesis("time (synth)", best.pid, prefilter, seconds, front=front, reference=ref, info=info)
+
+
+def _acceptance(args, paper: DesignEvaluation, mine: DesignEvaluation) -> list[str]:
+    """Why the design is not accepted (empty: accepted)."""
     problems = []
-    g_mine = mine.get("gamma_ab13dd", math.inf)
-    g_paper = paper.get("gamma_ab13dd", math.inf)
-    if not mine["robustly_stable"]:
+    g_mine, g_paper = mine.gamma_ab13dd, paper.gamma_ab13dd
+    if not mine.robustly_stable:
         problems.append("not robustly stable over the band")
     if args.objective == "hinf" or args.gamma_max is None:
         if not g_mine <= g_paper * (1.0 + 1e-9):
@@ -289,19 +329,46 @@ def main(argv=None, root: Path | None = None) -> int:
     elif not g_mine <= args.gamma_max * (1.0 + 1e-9):
         problems.append(f"worst-case gamma {g_mine:.6f} above --gamma-max {args.gamma_max}")
     if args.objective == "time":
-        pt, mt = paper["time"], mine["time"]
-        r0, m0 = pt["true_worst_rise_ms"], pt["true_worst_overshoot_pct"]
-        r1, m1 = mt["true_worst_rise_ms"], mt["true_worst_overshoot_pct"]
+        r0, m0 = paper.time.true_worst_rise_ms, paper.time.true_worst_overshoot_pct
+        r1, m1 = mine.time.true_worst_rise_ms, mine.time.true_worst_overshoot_pct
         if not (r1 <= r0 and m1 <= m0 and (r1 < r0 or m1 < m0)):
             problems.append(
                 f"does not improve on the paper's worst cases (rise {r1:.2f} vs {r0:.2f} ms, M {m1:.2f} vs {m0:.2f} %)"
             )
+    return problems
+
+
+def _verify(args, inp: Inputs, syn: Synthesis, t0: float) -> Verdict:
+    """The paper's PID and the design through the same evaluation, and the acceptance."""
+    from .report import evaluate_design
+
+    bar = _progress(args, 8, "verification")
+    common = dict(progress=bar, channels=args.channels)
+    paper = evaluate_design(
+        "paper PID",
+        _paper_pid(args, inp),
+        inp.paper_prefilter,
+        inp.uset,
+        inp.weights,
+        inp.base,
+        args.disturbance,
+        **common,
+    )
+    mine = evaluate_design(
+        syn.label, syn.pid, syn.prefilter, inp.uset, inp.weights, inp.base, args.disturbance, **common
+    )
+    bar.close()
+    return Verdict(paper, mine, _acceptance(args, paper, mine), time.perf_counter() - t0)
+
+
+def _print_results(args, syn: Synthesis, verdict: Verdict) -> None:
+    from .report import format_table
 
     print()
-    print(format_table(results))
+    print(format_table([verdict.paper, verdict.mine]))
     print()
-    if args.objective == "hinf":
-        for h in extra["history"]:
+    if syn.robust is not None:
+        for h in syn.robust.history:
             print(
                 f"robust loop round {h['round']}: {h['scenarios']} scenario plants, gamma "
                 f"{h['gamma']:.6f}, worst plant of the set {h['worst_gamma']:.6f} at tau "
@@ -310,107 +377,133 @@ def main(argv=None, root: Path | None = None) -> int:
     else:
         print(
             "trade-off front (worst over the verification grid, true temperature; "
-            f"H-inf bound {extra['gamma_max']:.4f}):"
+            f"H-inf bound {syn.info['gamma_max']:.4f}):"
         )
-        for f in extra["front"]:
+        for d in syn.front:
             print(
-                f"  worst rise {f['worst_rise_ms']:7.2f} ms   worst M {f['worst_overshoot_pct']:6.2f} %"
-                f"   gamma {f['gamma']:.4f}   {f['pid']}; prefilter {f['prefilter']}"
+                f"  worst rise {d.worst_rise_ms:7.2f} ms   worst M {d.worst_overshoot_pct:6.2f} %"
+                f"   gamma {d.gamma:.4f}   {d.pid.describe()}; prefilter {d.prefilter.describe()}"
             )
+    g_mine, g_paper = verdict.gamma, verdict.gamma_paper
     d_gamma = (g_mine - g_paper) / g_paper * 100.0
     print(
         f"gamma: {g_mine:.6f} vs the paper PID's {g_paper:.6f} ({d_gamma:+.2f} %); "
-        f"synthesis {t_synth:.2f} s, with verification {t_total:.2f} s"
+        f"synthesis {syn.seconds:.2f} s, with verification {verdict.seconds:.2f} s"
     )
 
-    header = (
-        f"Controller written by {TOOL} (python tools/synth.py --objective "
-        f"{args.objective}).\n{pid.describe()}\n"
-        f"worst-case gamma {g_mine:.6f} (paper PID {g_paper:.6f}) over "
-        f"{uset.describe()}\nDo not edit by hand: rerun tools/synth.py."
-    )
-    models_sha = uset.sha256 or ""
-    prov = {
+
+def _provenance(args, inp: Inputs, syn: Synthesis, verdict: Verdict, root: Path) -> dict:
+    """The config's [provenance]: where the design comes from and its figures."""
+    uset, mine = inp.uset, verdict.mine
+    return {
         "tool": TOOL,
         "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "objective": args.objective,
         "channels": args.channels,
         "disturbance": args.disturbance,
-        "weights": weights.source,
+        "weights": inp.weights.source,
         "uncertainty_source": _rel(uset.source, root),
-        "models_sha256": models_sha,
+        "models_sha256": uset.sha256 or "",
         "tau_ms_range": [uset.tau_min_ms, uset.tau_max_ms],
         "kappa_range": [uset.kappa_min, uset.kappa_max],
         "correlation": {"slope_per_s": uset.slope_per_s, "intercept": uset.intercept, "band": uset.band},
-        "gamma": g_mine,
-        "gamma_paper_pid": g_paper,
-        "worst_plant_tau_ms": mine["worst_plant"]["tau_ms"],
-        "worst_plant_kappa": mine["worst_plant"]["kappa"],
-        "robustly_stable": bool(mine["robustly_stable"]),
-        "kappa_gain_margin": mine["kappa_gain_margin"],
-        "phase_margin_deg": mine["margins"]["phase_margin_deg"],
-        "delay_margin_ms": mine["margins"]["delay_margin_ms"],
-        "ms": mine["margins"]["ms"],
-        "worst_rise_true_ms": mine["time"]["true_worst_rise_ms"],
-        "worst_overshoot_true_pct": mine["time"]["true_worst_overshoot_pct"],
-        "synthesis_s": round(t_synth, 3),
-        "base_config": _rel(args.base, root),
-        "base_sha256": hashlib.sha256(Path(args.base).read_bytes()).hexdigest(),
-        "accepted": not problems,
+        "gamma": verdict.gamma,
+        "gamma_paper_pid": verdict.gamma_paper,
+        "worst_plant_tau_ms": mine.worst_plant.tau_ms,
+        "worst_plant_kappa": mine.worst_plant.kappa,
+        "robustly_stable": bool(mine.robustly_stable),
+        "kappa_gain_margin": mine.kappa_gain_margin,
+        "phase_margin_deg": mine.margins.phase_margin_deg,
+        "delay_margin_ms": mine.margins.delay_margin_ms,
+        "ms": mine.margins.ms,
+        "worst_rise_true_ms": mine.time.true_worst_rise_ms,
+        "worst_overshoot_true_pct": mine.time.true_worst_overshoot_pct,
+        "synthesis_s": round(syn.seconds, 3),
+        "base_config": _rel(inp.base_path, root),
+        "base_sha256": hashlib.sha256(inp.base_path.read_bytes()).hexdigest(),
+        "accepted": not verdict.problems,
     }
-    try:
-        write_config(out, pid, prefilter, base, prov, header)
-    except (SynthesisError, OSError) as exc:
-        print(f"synth.py: cannot write {out}: {exc}", file=sys.stderr)
-        return 2
-    print(f"wrote {out}")
 
+
+def _write_design(args, inp: Inputs, syn: Synthesis, verdict: Verdict, root: Path) -> bool:
+    """Write the config (False, after saying why, if it cannot be written)."""
+    from .configio import write_config
+
+    header = (
+        f"Controller written by {TOOL} (python tools/synth.py --objective "
+        f"{args.objective}).\n{syn.pid.describe()}\n"
+        f"worst-case gamma {verdict.gamma:.6f} (paper PID {verdict.gamma_paper:.6f}) over "
+        f"{inp.uset.describe()}\nDo not edit by hand: rerun tools/synth.py."
+    )
+    try:
+        write_config(inp.out, syn.pid, syn.prefilter, inp.base, _provenance(args, inp, syn, verdict, root), header)
+    except (SynthesisError, OSError) as exc:
+        print(f"synth.py: cannot write {inp.out}: {exc}", file=sys.stderr)
+        return False
+    print(f"wrote {inp.out}")
+    return True
+
+
+def _write_json(path: Path, inp: Inputs, syn: Synthesis, verdict: Verdict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    doc = {
+        "tool": TOOL,
+        "uncertainty": inp.uset.to_dict(),
+        "results": [verdict.paper.to_dict(), verdict.mine.to_dict()],
+        "synthesis": syn.to_dict(),
+        "problems": verdict.problems,
+    }
+    path.write_text(json.dumps(doc, indent=1, default=float))
+
+
+def main(argv=None, root: Path | None = None) -> int:
+    """Run the CLI; returns the exit code."""
+    in_checkout = root is not None or checkout() is not None
+    root = Path(root) if root is not None else (checkout() or Path.cwd())
+    ap = build_parser(root)
+    args = ap.parse_args(argv)
+    if args.starts < 1 or not 0 < args.tol < 1 or args.maxfev < 10 or args.time_starts < 1:
+        ap.print_usage(sys.stderr)
+        print("synth.py: error: --starts >= 1, --time-starts >= 1, 0 < --tol < 1, --maxfev >= 10", file=sys.stderr)
+        return 2
+    try:
+        inp = _inputs(args, root, in_checkout)
+    except (UncertaintySetError, ValueError, OSError) as exc:
+        print(f"synth.py: error: {exc}", file=sys.stderr)
+        return 2
+    if args.objective == "model_based":
+        return _model_based(args, inp, root)
+
+    print(f"{TOOL}: objective {args.objective}; uncertainty set {inp.uset.describe()}")
+    t0 = time.perf_counter()
+    try:
+        syn = (_synthesise_hinf if args.objective == "hinf" else _synthesise_time)(args, inp)
+    except SynthesisError as exc:
+        print(f"synth.py: synthesis failed: {exc}", file=sys.stderr)
+        return 1
+    print(f"synthesis: {syn.pid.describe()} in {syn.seconds:.2f} s")
+    verdict = _verify(args, inp, syn, t0)
+    _print_results(args, syn, verdict)
+    if not _write_design(args, inp, syn, verdict, root):
+        return 2
     if args.plots is not None:
-        _plots(
-            args.plots,
-            uset,
-            weights,
-            base,
-            paper_pid,
-            paper_pf,
-            pid,
-            prefilter,
-            paper,
-            mine,
-            extra,
-            args.objective,
-            label,
-        )
+        _plots(args.plots, inp, syn, verdict, args.objective)
         print(f"plots in {args.plots}")
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(
-            json.dumps(
-                {
-                    "tool": TOOL,
-                    "uncertainty": uset.to_dict(),
-                    "results": results,
-                    "synthesis": extra,
-                    "problems": problems,
-                },
-                indent=1,
-                default=float,
-            )
-        )
-    if problems:
-        for p in problems:
-            print(f"synth.py: acceptance failed: {p}", file=sys.stderr)
-        return 1
-    return 0
+        _write_json(args.json, inp, syn, verdict)
+    for p in verdict.problems:
+        print(f"synth.py: acceptance failed: {p}", file=sys.stderr)
+    return 1 if verdict.problems else 0
 
 
-def _model_based(args, uset, base, out: Path, root: Path) -> int:
+def _model_based(args, inp: Inputs, root: Path) -> int:
     """--objective model_based: write the config and report its band figures."""
     from .model_based import ModelBasedDesign, band_figures, model_based_config, write_model_based_config
 
+    uset = inp.uset
     print(f"{TOOL}: objective model_based; uncertainty set {uset.describe()}")
     try:
-        cfg = model_based_config(uset, base, ModelBasedDesign(noise_c=args.noise_c, noise_max_c=3.0 * args.noise_c))
+        cfg = model_based_config(uset, inp.base, ModelBasedDesign(noise_c=args.noise_c, noise_max_c=3.0 * args.noise_c))
     except ValueError as exc:
         print(f"synth.py: error: {exc}", file=sys.stderr)
         return 2
@@ -436,50 +529,54 @@ def _model_based(args, uset, base, out: Path, root: Path) -> int:
         "uncertainty_source": _rel(uset.source, root),
         "models_sha256": uset.sha256 or "",
         "noise_c": args.noise_c,
-        "base_config": _rel(args.base, root),
-        "base_sha256": hashlib.sha256(Path(args.base).read_bytes()).hexdigest(),
+        "base_config": _rel(inp.base_path, root),
+        "base_sha256": hashlib.sha256(inp.base_path.read_bytes()).hexdigest(),
         **fig,
     }
     try:
-        write_model_based_config(out, cfg, prov, header)
+        write_model_based_config(inp.out, cfg, prov, header)
     except (SynthesisError, OSError) as exc:
-        print(f"synth.py: cannot write {out}: {exc}", file=sys.stderr)
+        print(f"synth.py: cannot write {inp.out}: {exc}", file=sys.stderr)
         return 2
-    print(f"wrote {out}")
+    print(f"wrote {inp.out}")
     ok = fig["faults"] == 0 and fig["fallbacks"] == 0
     if not ok:
         print("synth.py: acceptance failed: faults or fallbacks on in-band sites", file=sys.stderr)
     return 0 if ok else 1
 
 
-def _plots(d, uset, weights, base, paper_pid, paper_pf, pid, prefilter, paper, mine, extra, objective, label):
+def _plots(d: Path, inp: Inputs, syn: Synthesis, verdict: Verdict, objective: str) -> None:
     from . import plots
     from .verify import engine_config
 
+    paper, mine = verdict.paper, verdict.mine
     d.mkdir(parents=True, exist_ok=True)
     plots.plot_sensitivities(
-        [("paper PID", paper_pid, paper["gamma"]), (label, pid, mine["gamma"])], uset, d / "sensitivities.png", weights
+        [("paper PID", paper.pid, paper.gamma), (syn.label, syn.pid, mine.gamma)],
+        inp.uset,
+        d / "sensitivities.png",
+        inp.weights,
     )
     plots.plot_shots(
-        [("paper PID", engine_config(paper_pid, paper_pf, base)), (label, engine_config(pid, prefilter, base))],
-        uset,
+        [
+            ("paper PID", engine_config(paper.pid, inp.paper_prefilter, inp.base)),
+            (syn.label, engine_config(syn.pid, syn.prefilter, inp.base)),
+        ],
+        inp.uset,
         d / "shots.png",
     )
     marks = []
     for r, mk, size in ((paper, ("rs", "rD", "r^"), 15), (mine, ("bs", "bD", "b^"), 8)):
         marks += [
-            (f"{r['label']}: worst gamma", r["worst_plant"]["tau_ms"], r["worst_plant"]["kappa"], mk[0], size),
-            (f"{r['label']}: worst rise", *r["time"]["true_at_rise"][:2], mk[1], size),
-            (f"{r['label']}: worst M", *r["time"]["true_at_overshoot"][:2], mk[2], size),
+            (f"{r.label}: worst gamma", r.worst_plant.tau_ms, r.worst_plant.kappa, mk[0], size),
+            (f"{r.label}: worst rise", *r.time.true_at_rise[:2], mk[1], size),
+            (f"{r.label}: worst M", *r.time.true_at_overshoot[:2], mk[2], size),
         ]
-    sc = None
-    if "scenario_tau_ms" in extra:
-        sc = (extra["scenario_tau_ms"], extra["scenario_kappa"])
-    plots.plot_band(uset, d / "band.png", sc, marks)
+    plots.plot_band(inp.uset, d / "band.png", syn.scenarios, marks)
     if objective == "time":
-        front = [(f["worst_rise_ms"], f["worst_overshoot_pct"]) for f in extra["front"]]
+        front = [(f.worst_rise_ms, f.worst_overshoot_pct) for f in syn.front]
         pts = [
-            ("paper PID", paper["time"]["true_worst_rise_ms"], paper["time"]["true_worst_overshoot_pct"], "r*"),
-            (label, mine["time"]["true_worst_rise_ms"], mine["time"]["true_worst_overshoot_pct"], "bs"),
+            ("paper PID", paper.time.true_worst_rise_ms, paper.time.true_worst_overshoot_pct, "r*"),
+            (syn.label, mine.time.true_worst_rise_ms, mine.time.true_worst_overshoot_pct, "bs"),
         ]
         plots.plot_tradeoff(front, d / "tradeoff.png", pts)

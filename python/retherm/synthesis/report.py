@@ -3,16 +3,105 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 from .family import LoopFamily
 from .hinfnorm import hinfnorm_slicot
 from .pid import Pid
 from .robust import worst_case
 from .uncertainty import UncertaintySet
-from .verify import engine_config, margins, robust_stability, time_domain
+from .verify import Margins, TimeDomain, engine_config, margins, robust_stability, time_domain
 from .weights import PAPER_WEIGHTS, Weights
 
-__all__ = ["evaluate_design", "format_table"]
+__all__ = ["DesignEvaluation", "WorstPlant", "evaluate_design", "format_table"]
+
+
+@dataclass
+class WorstPlant:
+    """Where a worst case is: the site (tau ms, kappa degC/mW) and, for the tuned
+    channel, the frequency of the peak (rad/s)."""
+
+    tau_ms: float
+    kappa: float
+    w_rad_s: float | None = None
+
+    def to_dict(self) -> dict:
+        out = {"tau_ms": self.tau_ms, "kappa": self.kappa}
+        if self.w_rad_s is not None:
+            out["w_rad_s"] = self.w_rad_s
+        return out
+
+
+@dataclass
+class DesignEvaluation:
+    """Every figure of one controller (:func:`evaluate_design`).
+
+    Attributes
+    ----------
+    gamma : float
+        Worst case over the continuous band (batched search) on the tuned
+        channel, at ``worst_plant``; ``gamma_ab13dd`` the same by SLICOT at
+        that plant (``inf`` when ``gamma`` is not finite).
+    gamma_d, gamma_rd : float
+        Both channels' worst cases (``worst_plant_rd``: where ``gamma_rd`` is).
+    robustly_stable, kappa_gain_margin, kappa_gain_margin_tau_ms
+        Exact robust stability over the band and the upward kappa margin.
+    margins : Margins
+    time : TimeDomain
+        Classical margins and the closed-loop shots' worst cases.
+    """
+
+    label: str
+    pid: Pid
+    prefilter: tuple[list[float], list[float]]
+    channels: str
+    gamma: float
+    worst_plant: WorstPlant
+    gamma_d: float
+    gamma_rd: float
+    worst_plant_rd: WorstPlant
+    robustly_stable: bool
+    kappa_gain_margin: float
+    kappa_gain_margin_tau_ms: float
+    margins: Margins
+    time: TimeDomain
+    gamma_ab13dd: float = math.inf
+    gamma_ab13dd_w_rad_s: float | None = None
+    gamma_rel_diff: float | None = None
+
+    def to_dict(self) -> dict:
+        """JSON-ready dictionary (the ``results`` of ``synth --json``)."""
+        out = {
+            "label": self.label,
+            "pid": {
+                "kp_mw_per_c": self.pid.kp_mw_per_c,
+                "ti_s": self.pid.ti_s,
+                "td_s": self.pid.td_s,
+                "integrator": self.pid.integrator,
+                "derivative": self.pid.derivative,
+            },
+            "prefilter": {"num": list(self.prefilter[0]), "den": list(self.prefilter[1])},
+            "channels": self.channels,
+            "gamma": self.gamma,
+            "worst_plant": self.worst_plant.to_dict(),
+        }
+        if self.gamma_rel_diff is not None:  # gamma finite: the SLICOT check was made
+            out["gamma_ab13dd"] = self.gamma_ab13dd
+            out["gamma_ab13dd_w_rad_s"] = self.gamma_ab13dd_w_rad_s
+            out["gamma_rel_diff"] = self.gamma_rel_diff
+        out.update(
+            {
+                "gamma_d": self.gamma_d,
+                "gamma_rd": self.gamma_rd,
+                "worst_plant_rd": self.worst_plant_rd.to_dict(),
+                "robustly_stable": self.robustly_stable,
+                "kappa_gain_margin": self.kappa_gain_margin,
+                "kappa_gain_margin_tau_ms": self.kappa_gain_margin_tau_ms,
+                "margins": self.margins.to_dict(),
+                "time": self.time.to_dict(),
+            }
+        )
+        return out
 
 
 def evaluate_design(
@@ -27,7 +116,7 @@ def evaluate_design(
     margin_grid=(25, 5),
     progress=None,
     channels: str = "d",
-) -> dict:
+) -> DesignEvaluation:
     """Every figure of one controller: H-infinity, stability, margins, shots.
 
     Parameters
@@ -46,11 +135,7 @@ def evaluate_design(
 
     Returns
     -------
-    dict
-        ``gamma`` (worst case over the continuous band, batched search) and
-        ``gamma_ab13dd`` (SLICOT at that plant), ``gamma_rd`` (the whole
-        ``[r, d]`` channel), the worst plant, robust stability, margins and
-        the time-domain worst cases.
+    DesignEvaluation
     """
 
     def step(msg):
@@ -58,44 +143,41 @@ def evaluate_design(
             progress.set_postfix_str(f"{label}: {msg}")
             progress.update()
 
-    out = {
-        "label": label,
-        "pid": {
-            "kp_mw_per_c": pid.kp_mw_per_c,
-            "ti_s": pid.ti_s,
-            "td_s": pid.td_s,
-            "integrator": pid.integrator,
-            "derivative": pid.derivative,
-        },
-        "prefilter": {"num": list(map(float, prefilter[0])), "den": list(map(float, prefilter[1]))},
-    }
     step("worst-case gamma")
-    out["channels"] = channels
     by_channel = {ch: worst_case(pid, uset, weights, ch, disturbance) for ch in ("d", "rd")}
     wc = by_channel[channels]
-    out["gamma"] = wc.gamma
-    out["worst_plant"] = {"tau_ms": wc.tau_ms, "kappa": wc.kappa, "w_rad_s": wc.w_rad_per_sample / pid.ts_s}
+    ab13dd = {}
     if math.isfinite(wc.gamma):
         fam = LoopFamily([wc.tau_ms], [wc.kappa], weights, channels, disturbance)
         g_ref, w_ref = hinfnorm_slicot(fam.state_space(0, pid))
-        out["gamma_ab13dd"] = g_ref
-        out["gamma_ab13dd_w_rad_s"] = w_ref / pid.ts_s
-        out["gamma_rel_diff"] = abs(g_ref - wc.gamma) / g_ref
-    out["gamma_d"] = by_channel["d"].gamma
-    out["gamma_rd"] = by_channel["rd"].gamma
-    out["worst_plant_rd"] = {"tau_ms": by_channel["rd"].tau_ms, "kappa": by_channel["rd"].kappa}
+        ab13dd = {
+            "gamma_ab13dd": g_ref,
+            "gamma_ab13dd_w_rad_s": w_ref / pid.ts_s,
+            "gamma_rel_diff": abs(g_ref - wc.gamma) / g_ref,
+        }
     step("robust stability")
     rs = robust_stability(pid, uset)
-    out["robustly_stable"] = rs.stable
-    out["kappa_gain_margin"] = rs.gain_margin_up
-    out["kappa_gain_margin_tau_ms"] = rs.tau_at_up_ms
     step("margins")
     mg = margins(pid, uset, *margin_grid)
-    out["margins"] = mg.to_dict()
     step("closed-loop shots")
     cfg = engine_config(pid, prefilter, base)
-    out["time"] = time_domain(cfg, uset, *shot_grid).to_dict()
-    return out
+    return DesignEvaluation(
+        label=label,
+        pid=pid,
+        prefilter=(list(map(float, prefilter[0])), list(map(float, prefilter[1]))),
+        channels=channels,
+        gamma=wc.gamma,
+        worst_plant=WorstPlant(wc.tau_ms, wc.kappa, wc.w_rad_per_sample / pid.ts_s),
+        gamma_d=by_channel["d"].gamma,
+        gamma_rd=by_channel["rd"].gamma,
+        worst_plant_rd=WorstPlant(by_channel["rd"].tau_ms, by_channel["rd"].kappa),
+        robustly_stable=rs.stable,
+        kappa_gain_margin=rs.gain_margin_up,
+        kappa_gain_margin_tau_ms=rs.tau_at_up_ms,
+        margins=mg,
+        time=time_domain(cfg, uset, *shot_grid),
+        **ab13dd,
+    )
 
 
 def _f(v, fmt):
@@ -105,41 +187,41 @@ def _f(v, fmt):
         return str(v)
 
 
-def format_table(results) -> str:
+def format_table(results: list[DesignEvaluation]) -> str:
     """Side-by-side table of :func:`evaluate_design` results."""
     rows = [
-        ("Kp (mW/degC)", lambda r: _f(r["pid"]["kp_mw_per_c"], ".4f")),
-        ("Ti (ms)", lambda r: _f(r["pid"]["ti_s"] * 1e3, ".4f")),
-        ("Td (ms)", lambda r: _f(r["pid"]["td_s"] * 1e3, ".4f")),
-        ("gamma (tuned channel)", lambda r: _f(r["gamma"], ".4f")),
-        ("gamma d channel ||[WK KS; WS S]||", lambda r: _f(r["gamma_d"], ".4f")),
-        ("  ab13dd at worst plant", lambda r: _f(r.get("gamma_ab13dd", math.inf), ".6f")),
-        ("  worst plant tau/kappa", lambda r: f"{r['worst_plant']['tau_ms']:.2f}/{r['worst_plant']['kappa']:.3f}"),
-        ("  peak freq (rad/s)", lambda r: _f(r["worst_plant"]["w_rad_s"], ".0f")),
-        ("gamma [r,d] channel", lambda r: _f(r["gamma_rd"], ".4f")),
-        ("robustly stable", lambda r: "yes" if r["robustly_stable"] else "NO"),
-        ("kappa gain margin (exact)", lambda r: _f(r["kappa_gain_margin"], ".3f")),
-        ("phase margin (deg)", lambda r: _f(r["margins"]["phase_margin_deg"], ".2f")),
-        ("delay margin (ms)", lambda r: _f(r["margins"]["delay_margin_ms"], ".3f")),
-        ("Ms = max ||S||", lambda r: _f(r["margins"]["ms"], ".3f")),
-        ("max ||KS|| (mW/degC)", lambda r: _f(r["margins"]["mks"], ".3f")),
-        ("worst rise, true (ms)", lambda r: _f(r["time"]["true_worst_rise_ms"], ".2f")),
-        ("  at tau/kappa/aim", lambda r: "{:.2f}/{:.3f}/{:.0f}".format(*r["time"]["true_at_rise"])),
-        ("worst time to 95 %, true (ms)", lambda r: _f(r["time"]["true_worst_t95_ms"], ".1f")),
-        ("  at tau/kappa/aim", lambda r: "{:.2f}/{:.3f}/{:.0f}".format(*r["time"]["true_at_t95"])),
-        ("worst rise, measured (ms)", lambda r: _f(r["time"]["worst_rise_ms"], ".2f")),
-        ("worst M, true (%)", lambda r: _f(r["time"]["true_worst_overshoot_pct"], ".2f")),
-        ("  at tau/kappa/aim", lambda r: "{:.2f}/{:.3f}/{:.0f}".format(*r["time"]["true_at_overshoot"])),
-        ("worst M, measured (%)", lambda r: _f(r["time"]["worst_overshoot_pct"], ".2f")),
-        ("T_ratio true (%)", lambda r: "{:.2f}..{:.2f}".format(*r["time"]["true_t_ratio_pct"])),
-        ("T_ratio measured (%)", lambda r: "{:.2f}..{:.2f}".format(*r["time"]["t_ratio_pct"])),
-        ("peak power (mW)", lambda r: _f(r["time"]["peak_power_mw"], ".1f")),
-        ("faults / shots", lambda r: f"{r['time']['faults']}/{r['time']['n_shots']}"),
+        ("Kp (mW/degC)", lambda r: _f(r.pid.kp_mw_per_c, ".4f")),
+        ("Ti (ms)", lambda r: _f(r.pid.ti_s * 1e3, ".4f")),
+        ("Td (ms)", lambda r: _f(r.pid.td_s * 1e3, ".4f")),
+        ("gamma (tuned channel)", lambda r: _f(r.gamma, ".4f")),
+        ("gamma d channel ||[WK KS; WS S]||", lambda r: _f(r.gamma_d, ".4f")),
+        ("  ab13dd at worst plant", lambda r: _f(r.gamma_ab13dd, ".6f")),
+        ("  worst plant tau/kappa", lambda r: f"{r.worst_plant.tau_ms:.2f}/{r.worst_plant.kappa:.3f}"),
+        ("  peak freq (rad/s)", lambda r: _f(r.worst_plant.w_rad_s, ".0f")),
+        ("gamma [r,d] channel", lambda r: _f(r.gamma_rd, ".4f")),
+        ("robustly stable", lambda r: "yes" if r.robustly_stable else "NO"),
+        ("kappa gain margin (exact)", lambda r: _f(r.kappa_gain_margin, ".3f")),
+        ("phase margin (deg)", lambda r: _f(r.margins.phase_margin_deg, ".2f")),
+        ("delay margin (ms)", lambda r: _f(r.margins.delay_margin_ms, ".3f")),
+        ("Ms = max ||S||", lambda r: _f(r.margins.ms, ".3f")),
+        ("max ||KS|| (mW/degC)", lambda r: _f(r.margins.mks, ".3f")),
+        ("worst rise, true (ms)", lambda r: _f(r.time.true_worst_rise_ms, ".2f")),
+        ("  at tau/kappa/aim", lambda r: "{:.2f}/{:.3f}/{:.0f}".format(*r.time.true_at_rise)),
+        ("worst time to 95 %, true (ms)", lambda r: _f(r.time.true_worst_t95_ms, ".1f")),
+        ("  at tau/kappa/aim", lambda r: "{:.2f}/{:.3f}/{:.0f}".format(*r.time.true_at_t95)),
+        ("worst rise, measured (ms)", lambda r: _f(r.time.worst_rise_ms, ".2f")),
+        ("worst M, true (%)", lambda r: _f(r.time.true_worst_overshoot_pct, ".2f")),
+        ("  at tau/kappa/aim", lambda r: "{:.2f}/{:.3f}/{:.0f}".format(*r.time.true_at_overshoot)),
+        ("worst M, measured (%)", lambda r: _f(r.time.worst_overshoot_pct, ".2f")),
+        ("T_ratio true (%)", lambda r: "{:.2f}..{:.2f}".format(*r.time.true_t_ratio_pct)),
+        ("T_ratio measured (%)", lambda r: "{:.2f}..{:.2f}".format(*r.time.t_ratio_pct)),
+        ("peak power (mW)", lambda r: _f(r.time.peak_power_mw, ".1f")),
+        ("faults / shots", lambda r: f"{r.time.faults}/{r.time.n_shots}"),
     ]
     w0 = max(len(n) for n, _ in rows) + 2
     cols = [[fn(r) for _, fn in rows] for r in results]
-    widths = [max(len(r["label"]), *(len(c) for c in col)) + 2 for r, col in zip(results, cols)]
-    lines = [" " * w0 + "".join(r["label"].rjust(w) for r, w in zip(results, widths))]
+    widths = [max(len(r.label), *(len(c) for c in col)) + 2 for r, col in zip(results, cols)]
+    lines = [" " * w0 + "".join(r.label.rjust(w) for r, w in zip(results, widths))]
     for i, (name, _) in enumerate(rows):
         lines.append(name.ljust(w0) + "".join(col[i].rjust(w) for col, w in zip(cols, widths)))
     return "\n".join(lines)
