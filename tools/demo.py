@@ -43,9 +43,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import retherm  # noqa: E402
+from retherm import configs  # noqa: E402
+from retherm.locations import output_root  # noqa: E402
 from retherm.metrics import ShotMetrics, shot_metrics  # noqa: E402
 from retherm.paper import REPRODUCTION_PID  # noqa: E402
-from retherm.processes import REPO, ProcessGroup, executable  # noqa: E402
+from retherm.processes import ProcessGroup, executable  # noqa: E402
 from retherm.simulation import PAPER_CASES, simulate_shot  # noqa: E402
 from retherm.trace_io import write_trace_csv  # noqa: E402
 from retherm.transport import DEFAULT_LCM_URL, EngineClient, TransportError  # noqa: E402
@@ -71,8 +73,9 @@ def stage(n: int, text: str) -> None:
     print(f"\n=== {n}/5  {text}", flush=True)
 
 
-def run_tool(argv: list, what: str) -> subprocess.CompletedProcess:
-    r = subprocess.run([sys.executable, *map(str, argv)], capture_output=True, text=True)
+def run_tool(module: str, argv: list, what: str) -> subprocess.CompletedProcess:
+    """``python -m module argv...`` (the tool of tools/ that wraps it), its output captured."""
+    r = subprocess.run([sys.executable, "-m", module, *map(str, argv)], capture_output=True, text=True)
     if r.returncode != 0:
         print(r.stdout + r.stderr, file=sys.stderr)
         raise RuntimeError(f"{what} failed with status {r.returncode}")
@@ -192,13 +195,13 @@ def print_shots(label: str, rows, sims=None) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", default=str(REPO / "out" / "demo"), help="output directory (default out/demo)")
+    ap.add_argument("--out", default=str(output_root() / "out" / "demo"), help="output directory (default out/demo)")
     ap.add_argument("--duration-ms", type=float, default=200.0, help="closed-loop time per shot (default 200)")
     ap.add_argument("--sets", type=int, default=528, help="synthetic data sets to identify (default 528)")
     ap.add_argument("--seed", type=int, default=1, help="seed of the synthetic data sets (default 1)")
     ap.add_argument(
         "--time-config",
-        default=str(REPO / "config" / "controller_time.toml"),
+        default=None,
         help="time-domain design to compare (default: the shipped config/controller_time.toml)",
     )
     ap.add_argument("--campaign-sites", type=int, default=20, help="sites of the final campaign (default 20; 0: none)")
@@ -217,7 +220,7 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     notes: list[str] = []
-    paper_path = REPO / "config" / "paper_pid.toml"
+    paper_path = configs.config_path(configs.PAPER_PID)
     try:
         executable("retherm-engine")
         stage(1, "the paper's PID over LCM (engine and plant processes, udpm ttl=0)")
@@ -236,10 +239,11 @@ def main(argv=None) -> int:
 
         stage(2, f"identification: {args.sets} synthetic data sets, Box-Jenkins on each")
         data = out / "data"
-        run_tool(["tools/gen_data.py", "--sets", args.sets, "--seed", args.seed, "--out", data], "gen_data.py")
+        run_tool("retherm.cli.gen_data", ["--sets", args.sets, "--seed", args.seed, "--out", data], "gen_data.py")
         models = out / "models.json"
         r = run_tool(
-            ["tools/identify.py", data, "--out", models, "--select", "bj", "--plots", out / "sysid", "--no-progress"],
+            "retherm.sysid.cli",
+            [data, "--out", models, "--select", "bj", "--plots", out / "sysid", "--no-progress"],
             "identify.py",
         )
         print("\n".join(line for line in r.stdout.splitlines() if line.strip()))
@@ -247,7 +251,8 @@ def main(argv=None) -> int:
         stage(3, "robust H-infinity PID synthesis over the identified band")
         hinf_path = out / "controller_hinf.toml"
         r = run_tool(
-            ["tools/synth.py", "--models", models, "--out", hinf_path, "--plots", out / "synthesis", "--quiet"],
+            "retherm.synthesis.cli",
+            ["--models", models, "--out", hinf_path, "--plots", out / "synthesis", "--quiet"],
             "synth.py",
         )
         print("\n".join(r.stdout.splitlines()[-40:]))
@@ -261,10 +266,10 @@ def main(argv=None) -> int:
         stage(4, "the synthesised controllers over LCM, and the worst cases over the band")
         hinf_rows, _ = shots_over_lcm(hinf_path, args.lcm_url, args.duration_ms, out, "hinf", notes)
         print_shots(f"H-infinity PID synthesised from the identified models ({hinf_path.name})", hinf_rows)
-        time_path = Path(args.time_config)
+        time_path = Path(args.time_config) if args.time_config else configs.config_path("controller_time.toml")
         time_rows, _ = shots_over_lcm(time_path, args.lcm_url, args.duration_ms, out, "time", notes)
         print_shots(f"time-domain design, PID and prefilter ({time_path.name})", time_rows)
-        mb_path = REPO / "config" / "model_based.toml"
+        mb_path = configs.config_path(configs.MODEL_BASED)
         mb_rows, _ = shots_over_lcm(mb_path, args.lcm_url, args.duration_ms, out, "model_based", notes)
         print_shots(f"model-based controller, the paper's PID as fallback ({mb_path.name})", mb_rows)
 
@@ -311,7 +316,9 @@ def main(argv=None) -> int:
             " three controllers",
         )
         report_dir = (
-            Path(args.report_dir) if args.report_dir else REPO / "reports" / datetime.now().strftime("%Y%m%d-%H%M%S")
+            Path(args.report_dir)
+            if args.report_dir
+            else output_root() / "reports" / datetime.now().strftime("%Y%m%d-%H%M%S")
         )
         campaign_rc = campaign.main(
             [
