@@ -3,7 +3,8 @@ variables, Steiglitz-McBride and Hannan-Rissanen noise models.
 
 All functions work on stacks of records ``(N, T)`` (one row per data set)
 and use the zero-initial-state convention of the package: samples before
-the record are zero.  They serve as estimators in their own right (ARX, IV)
+the record are zero (:func:`arx_stack` also takes the others, ``"estimate"``
+and ``"exclude"``).  They serve as estimators in their own right (ARX, IV)
 and as starting points of the prediction-error search (:mod:`.pem`).
 """
 
@@ -50,8 +51,9 @@ def arx_stack(Y: np.ndarray, U: np.ndarray, orders: Orders, ic: str = "zero"):
     The regression is built from the PEM Jacobian, which for ARX does not
     depend on the parameters: ``e = y - Phi theta`` with
     ``Phi = [-y(t-1) .. -y(t-na), u(t-nk) .. u(t-nk-nb+1)]`` (and impulse
-    columns for ``ic="estimate"``), so the least-squares solution is the
-    prediction-error estimate.
+    columns for ``ic="estimate"``; for ``ic="exclude"`` only the rows from
+    ``t = max(na, nb + nk - 1)`` on, as MATLAB's ``arx``), so the
+    least-squares solution is the prediction-error estimate.
 
     Returns
     -------

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import IdentificationError
-from .estimate import DEFAULT_MAX_TAU_REL_STD, _min_samples, fit_stack, validate_record
+from .estimate import DEFAULT_MAX_TAU_REL_STD, _min_samples, check_ic, fit_stack, validate_record
 from .io import Dataset
 from .pem import PemOptions
 from .polynomial import STRUCTURES, PolynomialModel, make_orders
@@ -159,7 +159,8 @@ def identify_many(
         minimises the simulation error, so ``"best"`` tends to choose OE.
     orders : dict, optional
         Per-structure order overrides, e.g. ``{"bj": {"nf": 2}}``.
-    ic : {"zero", "estimate"}
+    ic : {"zero", "estimate", "exclude"}
+        See :func:`retherm.sysid.fit`; ``"exclude"`` for ARX only.
     options : PemOptions
     max_tau_rel_std : float
         Models with ``std(tau)/tau`` above this are flagged.
@@ -183,6 +184,8 @@ def identify_many(
         raise ValueError(f"select must be 'best', 'aic' or one of {structures}, got {select!r}")
     orders = orders or {}
     ord_of = {st: make_orders(st, **orders.get(st, {})) for st in structures}
+    for st, o in ord_of.items():
+        check_ic(ic, o, st)
     results = [SetResult(name=d.name, path=d.path, metadata=dict(d.metadata)) for d in datasets]
     for name, msg in (read_errors or {}).items():
         results.append(SetResult(name=name, errors={"*": msg}))

@@ -99,9 +99,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--plots", type=Path, default=None, help="write Figs. 3-5 as PNG here")
     ap.add_argument(
         "--ic",
-        choices=("zero", "estimate"),
+        choices=("zero", "estimate", "exclude"),
         default="zero",
-        help="initial state: zero (records start at rest, default) or estimate",
+        help="initial state: zero (records start at rest, default), estimate, or exclude (ARX only: the"
+        " regression starts after the first max(na, nb+nk-1) samples, as MATLAB's arx)",
     )
     for o in Orders._fields:
         ap.add_argument(f"--{o}", type=int, default=None, help=f"order {o} for every structure that has it")
@@ -152,7 +153,7 @@ def _check(ap: argparse.ArgumentParser, args: argparse.Namespace) -> Request:
     orders = {st: {o: v for o, v in given.items() if o in sid.STRUCTURES[st]} for st in structures}
     try:
         for st in structures:
-            sid.make_orders(st, **orders[st])
+            sid.estimate.check_ic(args.ic, sid.make_orders(st, **orders[st]), st)
     except ValueError as exc:
         ap.error(str(exc))
     return Request(structures, orders, columns)

@@ -23,11 +23,23 @@ from .filtering import lfilter_batch, polymul_batch, shift, stabilize
 from .pem import PemOptions, jacobian, levenberg_marquardt, residuals, unpack
 from .polynomial import Orders, PolynomialModel, best_fit_rate, make_orders, physical_parameters
 
-__all__ = ["fit", "fit_stack", "validate_record", "DEFAULT_MAX_TAU_REL_STD"]
+__all__ = ["fit", "fit_stack", "validate_record", "check_ic", "DEFAULT_MAX_TAU_REL_STD", "IC_CHOICES"]
 
 #: a tau whose relative standard deviation exceeds this is "poorly determined"
 DEFAULT_MAX_TAU_REL_STD = 0.3
-IC_CHOICES = ("zero", "estimate")
+IC_CHOICES = ("zero", "estimate", "exclude")
+
+
+def check_ic(ic: str, orders: Orders, structure: str) -> None:
+    """Raise ValueError for an unknown `ic`, or ``"exclude"`` with a noise or
+    output-error model (the classic regression convention is ARX's)."""
+    if ic not in IC_CHOICES:
+        raise ValueError(f"ic must be one of {IC_CHOICES}, got {ic!r}")
+    if ic == "exclude" and orders.nc + orders.nd + orders.nf:
+        raise ValueError(
+            f"ic='exclude' (the regression of MATLAB's arx) is for ARX; {structure} with {orders} needs"
+            " 'zero' or 'estimate'"
+        )
 
 
 def validate_record(y, u, name: str = "data", min_samples: int = 10):
@@ -112,14 +124,17 @@ def _initial(Y, U, orders: Orders, ic: str, options: PemOptions):
     return theta, ok
 
 
-def _simulate_stack(A, B, F, U, nk, Y=None):
-    """Simulated outputs; with ``Y`` the initial state of ``1/(AF)`` is fitted."""
+def _simulate_stack(A, B, F, U, nk, Y=None, n_free=None):
+    """Simulated outputs; with ``Y`` the free response of ``1/(AF)`` is fitted
+    too: `n_free` impulses at ``t = 0 ..`` (default the order of ``AF``, the
+    initial state; ``max(na, nb + nk - 1)`` when the presample of the input
+    is unknown as well, ``ic="exclude"``)."""
     den = polymul_batch(A, F)
     ys = lfilter_batch(B, den, shift(U[:, None], nk))[:, 0]
-    if Y is None or den.shape[1] == 1:
+    n = den.shape[1] - 1 if n_free is None else n_free
+    if Y is None or n == 0:
         return ys
     n_sets, n_t = Y.shape
-    n = den.shape[1] - 1
     imp = np.zeros((n_sets, 1, n_t))
     imp[:, 0, 0] = 1.0
     h = lfilter_batch(np.ones((n_sets, 1)), den, imp)[:, 0]
@@ -198,8 +213,9 @@ def fit_stack(
         Default: the paper's orders for ``structure`` (:data:`STRUCTURES`).
     ts : float
         Sample time in seconds.
-    ic : {"zero", "estimate"}
-        Initial-condition convention (see :mod:`retherm.sysid.pem`).
+    ic : {"zero", "estimate", "exclude"}
+        Initial-condition convention (see :mod:`retherm.sysid.pem`);
+        ``"exclude"`` for ARX only.
     names : sequence of str, optional
         Data-set names used in models and error messages.
     options : PemOptions
@@ -212,8 +228,6 @@ def fit_stack(
         One :class:`PolynomialModel` per row, or an
         :class:`IdentificationError` for a row that could not be identified.
     """
-    if ic not in IC_CHOICES:
-        raise ValueError(f"ic must be one of {IC_CHOICES}, got {ic!r}")
     options = options or PemOptions()
     Y = np.atleast_2d(np.asarray(Y, dtype=float))
     U = np.atleast_2d(np.asarray(U, dtype=float))
@@ -221,6 +235,7 @@ def fit_stack(
         raise ValueError(f"Y and U must have the same shape, got {Y.shape} and {U.shape}")
     orders = orders or make_orders(structure)
     structure = structure.lower()
+    check_ic(ic, orders, structure)
     n_sets, n_t = Y.shape
     names = list(names) if names is not None else [f"set {i}" for i in range(n_sets)]
     need = _min_samples(orders, ic)
@@ -245,7 +260,8 @@ def fit_stack(
     e, cache = residuals(theta, Y, U, orders, ic)
     J = jacobian(theta, cache, orders, ic)
     n_par = theta.shape[1]
-    dof = max(n_t - n_par, 1)
+    n_used = n_t - (orders.n_excluded if ic == "exclude" else 0)  # prediction errors in the criterion
+    dof = max(n_used - n_par, 1)
     sigma2 = 2.0 * cost / dof
     with np.errstate(all="ignore"):
         Hinv = np.linalg.pinv(np.einsum("ntp,ntq->npq", J, J))
@@ -255,7 +271,9 @@ def fit_stack(
             cov_all = sigma2[:, None, None] * Hinv
     tau_s, kappa, pole, pc = _physical_with_cov(theta, cov_all, orders, ic, ts)
     A, B, C, D, F, P, R = unpack(theta, orders, ic)
-    y_sim = _simulate_stack(A, B, F, U, orders.nk, Y if ic == "estimate" else None)
+    # the simulated output of BFR: from rest ("zero"), else with the free response fitted too
+    n_free = orders.n_excluded if ic == "exclude" else None
+    y_sim = _simulate_stack(A, B, F, U, orders.nk, None if ic == "zero" else Y, n_free)
     bfr = best_fit_rate(Y, y_sim)
     npar = orders.n_params
 
@@ -307,7 +325,7 @@ def fit_stack(
                 tau_kappa_cov_ms=float(pc[i, 0, 1] * 1e3),
                 pole=complex(p),
                 name=names[i],
-                n_samples=n_t,
+                n_samples=n_used,
                 iterations=int(iters[i]),
                 converged=bool(conv[i]),
                 cost=float(cost[i]),
@@ -348,9 +366,12 @@ def fit(
         paper's: ``nb=2, nk=1`` and first order elsewhere.
     ts : float, default 1.0
         Sample time in seconds (1e-3 for the retina data).
-    ic : {"zero", "estimate"}, default "zero"
+    ic : {"zero", "estimate", "exclude"}, default "zero"
         ``"zero"``: the record starts at rest; ``"estimate"``: the initial
-        state is estimated with the parameters.  Recorded in ``model.ic``.
+        state is estimated with the parameters; ``"exclude"`` (ARX only): the
+        classic regression of MATLAB's and Octave's ``arx``, nothing assumed
+        before the record, the criterion from sample ``max(na, nb + nk - 1)``
+        on.  Recorded in ``model.ic``.
     name : str
         Name used in error messages and stored in the model.
     options : PemOptions, optional
@@ -375,9 +396,8 @@ def fit(
     >>> m = fit(y, u, structure="bj", nb=2, nc=1, nd=1, nf=1, nk=1, ts=1e-3)  # doctest: +SKIP
     >>> m.tau_ms, m.kappa, m.bfr  # doctest: +SKIP
     """
-    if ic not in IC_CHOICES:
-        raise ValueError(f"ic must be one of {IC_CHOICES}, got {ic!r}")
     orders = make_orders(structure, na=na, nb=nb, nc=nc, nd=nd, nf=nf, nk=nk)
+    check_ic(ic, orders, structure)
     y, u = validate_record(y, u, name, _min_samples(orders, ic))
     res = fit_stack(
         y[None],

@@ -31,7 +31,13 @@ acts through two impulse responses,
 with ``P`` of ``nf`` and ``R`` of ``max(na + nd, nc)`` coefficients (the
 presample of ``A y`` and the state of the noise model).  Their Jacobian
 columns are ``-D/(CF) delta(t-k)`` and ``1/C delta(t-k)``.  For ARX this is
-exactly "leave the first ``na`` residuals free".
+exactly "leave the first ``na`` residuals free".  ``ic="exclude"`` (ARX only,
+:func:`retherm.sysid.estimate.fit_stack` checks) is the classic regression
+of MATLAB's and Octave's ``arx``: nothing is assumed before the record, not
+even the input, and the criterion starts at sample ``n0 = max(na, nb + nk -
+1)``, the first with a full regressor; the first ``n0`` prediction errors and
+their Jacobian rows are zero (for ARX the later ones do not depend on the
+presample).
 
 Minimisation is Levenberg-Marquardt with Marquardt's diagonal scaling, run
 for every data set of the stack at once but with each set's own damping,
@@ -127,7 +133,7 @@ def residuals(theta: np.ndarray, Y: np.ndarray, U: np.ndarray, orders: Orders, i
     Y, U : ndarray, shape (N, T)
         Outputs and inputs.
     orders : Orders
-    ic : {"zero", "estimate"}
+    ic : {"zero", "estimate", "exclude"}
 
     Returns
     -------
@@ -151,7 +157,11 @@ def residuals(theta: np.ndarray, Y: np.ndarray, U: np.ndarray, orders: Orders, i
     if R.shape[1]:
         z = z + lfilter_batch(R, one, _impulse(n_sets, n_t))
     e = lfilter_batch(one, C, z) if orders.nc else z
-    return e[:, 0], {"y": y, "us": us, "w": w, "v": v, "e": e, "A": A, "C": C, "D": D, "F": F}
+    e = e[:, 0]
+    if ic == "exclude":
+        e = e.copy()
+        e[:, : orders.n_excluded] = 0.0
+    return e, {"y": y, "us": us, "w": w, "v": v, "e": e[:, None], "A": A, "C": C, "D": D, "F": F}
 
 
 def jacobian(theta: np.ndarray, cache: dict, orders: Orders, ic: str) -> np.ndarray:
@@ -186,7 +196,10 @@ def jacobian(theta: np.ndarray, cache: dict, orders: Orders, ic: str) -> np.ndar
         cols_d = [shift(h[:, 1], k) for k in range(1, orders.nd + 1)]
         cols_r = [shift(h[:, 2], k) for k in range(n_r)] if n_r else []
     cols += cols_b + cols_c + cols_d + cols_f + cols_p + cols_r
-    return np.stack(cols, axis=-1)
+    J = np.stack(cols, axis=-1)
+    if ic == "exclude":
+        J[:, : orders.n_excluded, :] = 0.0
+    return J
 
 
 def _stable(theta: np.ndarray, orders: Orders, ic: str) -> np.ndarray:

@@ -48,6 +48,13 @@ class Orders(NamedTuple):
         return self.na + self.nb + self.nc + self.nd + self.nf
 
     @property
+    def n_excluded(self) -> int:
+        """Samples without a full regressor, ``max(na, nb + nk - 1)``: those
+        ``ic="exclude"`` leaves out of the criterion (the regression convention
+        of MATLAB's and Octave's ``arx``)."""
+        return max(self.na, self.nb + self.nk - 1)
+
+    @property
     def names(self) -> list[str]:
         """Parameter names in the packing order ``a, b, c, d, f``."""
         out = [f"a{k}" for k in range(1, self.na + 1)]
@@ -70,9 +77,11 @@ class Orders(NamedTuple):
 
         ``n_p`` terms are the free response of ``1/F`` (seen through the
         noise filter), ``n_r`` the free response of the ``A`` presample and of
-        the noise model ``C/D``; see :mod:`retherm.sysid.pem`.
+        the noise model ``C/D``; see :mod:`retherm.sysid.pem`. None for
+        ``"zero"`` and ``"exclude"`` (which drops the first :attr:`n_excluded`
+        samples instead).
         """
-        if ic == "zero":
+        if ic in ("zero", "exclude"):
             return 0, 0
         return self.nf, max(self.na + self.nd, self.nc)
 
@@ -207,17 +216,23 @@ class PolynomialModel:
         Input delay in samples.
     ts_s : float
         Sample time in seconds.
-    ic : {"zero", "estimate"}
+    ic : {"zero", "estimate", "exclude"}
         Initial-condition convention the fit used: ``"zero"`` - the record
         starts at rest (all filter states zero); ``"estimate"`` - the initial
-        state was estimated together with the parameters.
+        state was estimated together with the parameters; ``"exclude"`` (ARX)
+        - nothing assumed before the record, the regression starts after its
+        first ``max(na, nb + nk - 1)`` samples.
     x0 : ndarray
-        Estimated initial-state coefficients (empty for ``ic="zero"``).
+        Estimated initial-state coefficients (empty for ``ic="zero"`` and
+        ``"exclude"``).
     cov : ndarray or None
         Covariance of the parameters ``a, b, c, d, f`` (packing order of
         :attr:`Orders.names`), ``sigma^2 (J^T J)^-1`` at the optimum.
     noise_variance : float
         Estimated innovation variance ``sum(e^2) / (N - n_theta)``.
+    n_samples : int
+        Prediction errors in the criterion ``N`` (the record's length, less
+        the excluded samples for ``ic="exclude"``).
     bfr : float
         Best fit rate (%) of the simulated output on the estimation data.
     tau_ms, kappa : float
