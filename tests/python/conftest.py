@@ -41,8 +41,9 @@ def config(tmp_path):
     return write_test_config(tmp_path / "config_test.toml")
 
 
-def write_test_config(path: Path, source: str = "paper_pid.toml") -> Path:
-    """Write a shipped config (config/`source`, the paper's by default) with a
+def write_test_config(path: Path, source: str = "paper_pid.toml", source_dir: Path | None = None) -> Path:
+    """Write a shipped config (config/`source`, the paper's by default; from
+    `source_dir` if given, e.g. an installed package's configs) with a
     20 ms OA timeout instead of 2 ms and a 50 ms step-gap limit instead of 5 ms
     to `path`.
 
@@ -53,7 +54,7 @@ def write_test_config(path: Path, source: str = "paper_pid.toml") -> Path:
     the shipped values in test_plant_dies_mid_shot_engine_faults_with_laser_off
     and in the C++ tests.
     """
-    text = (REPO / "config" / source).read_text()
+    text = (Path(source_dir or REPO / "config") / source).read_text()
     assert "oa_timeout_ms = 2.0" in text and "step_gap_max_ms = 5.0" in text
     path.write_text(
         text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0").replace(
