@@ -580,3 +580,7 @@ def _plots(d: Path, inp: Inputs, syn: Synthesis, verdict: Verdict, objective: st
             (syn.label, mine.time.true_worst_rise_ms, mine.time.true_worst_overshoot_pct, "bs"),
         ]
         plots.plot_tradeoff(front, d / "tradeoff.png", pts)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
