@@ -35,6 +35,7 @@ import random
 import subprocess
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import matplotlib
@@ -118,6 +119,23 @@ def shots_over_lcm(config_path: Path, url: str, duration_ms: float, out: Path, l
     return rows, status
 
 
+@dataclass
+class BandWorst:
+    """Worst cases of one design over the paper's band (true temperature, engine code, noise-free)."""
+
+    rise: float  # worst t_rise, ms (shots that reach the aim)
+    never: int  # shots that never reach the aim
+    overshoot: float  # worst M, %
+    ratio: tuple[float, float]  # T_ratio range, %
+    faults: int
+    shots: int
+    peak_power: float  # mW
+    t99: float  # worst time to 99 % of the rise, ms
+    over_c: float  # worst peak over the aim, degC
+    t99_all: np.ndarray  # per shot
+    bound: np.ndarray  # per shot: the 120 mW bound on the time to 99 %, ms
+
+
 def band_worst(config, n_tau: int = 41, n_kappa: int = 7, aims=(30.0, 40.0, 50.0), duration_ms: float = 200.0):
     """Worst rise and M over the paper's band (true temperature), via the engine code."""
     taus, kappas, aim_list = [], [], []
@@ -140,19 +158,19 @@ def band_worst(config, n_tau: int = 41, n_kappa: int = 7, aims=(30.0, 40.0, 50.0
     t99 = b[:, bcols.index("t99_ms")]
     a = np.exp(-1.0 / np.asarray(taus))
     bound = np.ceil(np.log(1 - 0.99 * (np.asarray(aim_list) - 20.0) / (120.0 * np.asarray(kappas))) / np.log(a) - 1e-9)
-    return {
-        "rise": np.nanmax(rise),
-        "never": never,
-        "M": np.max(m),
-        "ratio": (np.nanmin(ratio), np.nanmax(ratio)),
-        "faults": int(np.sum(r[:, cols.index("fault")] != 0)),
-        "shots": len(taus),
-        "peak_power": np.max(r[:, cols.index("peak_power_mw")]),
-        "t99": np.max(t99),
-        "over_c": np.max(b[:, bcols.index("peak_over_c")]),
-        "t99_all": t99,
-        "bound": bound,
-    }
+    return BandWorst(
+        rise=np.nanmax(rise),
+        never=never,
+        overshoot=np.max(m),
+        ratio=(np.nanmin(ratio), np.nanmax(ratio)),
+        faults=int(np.sum(r[:, cols.index("fault")] != 0)),
+        shots=len(taus),
+        peak_power=np.max(r[:, cols.index("peak_power_mw")]),
+        t99=np.max(t99),
+        over_c=np.max(b[:, bcols.index("peak_over_c")]),
+        t99_all=t99,
+        bound=bound,
+    )
 
 
 def print_shots(label: str, rows, sims=None) -> None:
@@ -193,7 +211,24 @@ def print_shots(label: str, rows, sims=None) -> None:
     )
 
 
-def main(argv=None) -> int:
+@dataclass
+class Run:
+    """What the stages made: the configs, the shots over LCM per design, the band's worst cases."""
+
+    out: Path
+    lcm_url: str
+    paper_path: Path
+    paper_cfg: object  # retherm.EngineConfig
+    notes: list[str] = field(default_factory=list)
+    rows: dict[str, list] = field(default_factory=dict)  # design -> (ShotOutcome, ShotMetrics) per site
+    models: Path | None = None
+    hinf_path: Path | None = None
+    time_path: Path | None = None
+    mb_path: Path | None = None
+    worst: list[tuple[str, BandWorst]] = field(default_factory=list)
+
+
+def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default=str(output_root() / "out" / "demo"), help="output directory (default out/demo)")
     ap.add_argument("--duration-ms", type=float, default=200.0, help="closed-loop time per shot (default 200)")
@@ -214,157 +249,165 @@ def main(argv=None) -> int:
         help="LCM URL (default: a random port on 239.255.76.67 with ttl=0, so that the demo never meets"
         f" an engine a user runs on {DEFAULT_LCM_URL})",
     )
-    args = ap.parse_args(argv)
+    return ap
+
+
+def stage_paper(args, run: Run) -> None:
+    stage(1, "the paper's PID over LCM (engine and plant processes, udpm ttl=0)")
+    rows, status = shots_over_lcm(run.paper_path, run.lcm_url, args.duration_ms, run.out, "paper", run.notes)
+    run.rows["paper PID"] = rows
+    sims = [simulate_shot(run.paper_cfg, tau, kappa, aim, args.duration_ms) for tau, kappa, aim in SITES]
+    print_shots("paper's PID (config/paper_pid.toml); * = true site temperature, lock-step simulation", rows, sims)
+    print(
+        f"  engine loop: {status.cycles} cycles, wake-up latency p50 {status.latency_p50_us:.0f} us,"
+        f" p99 {status.latency_p99_us:.0f} us, max {status.latency_max_us:.0f} us, {status.overruns} missed"
+        f" periods, real-time {'yes' if status.realtime else 'NO'}; OA samples {status.oa_samples},"
+        f" lost {status.oa_lost}"
+    )
+
+
+def stage_identification(args, run: Run) -> None:
+    stage(2, f"identification: {args.sets} synthetic data sets, Box-Jenkins on each")
+    data = run.out / "data"
+    run_tool("retherm.cli.gen_data", ["--sets", args.sets, "--seed", args.seed, "--out", data], "gen_data.py")
+    run.models = run.out / "models.json"
+    r = run_tool(
+        "retherm.sysid.cli",
+        [data, "--out", run.models, "--select", "bj", "--plots", run.out / "sysid", "--no-progress"],
+        "identify.py",
+    )
+    print("\n".join(line for line in r.stdout.splitlines() if line.strip()))
+
+
+def stage_synthesis(run: Run) -> bool:
+    """The H-infinity PID over the identified band; False if the engine's loader refuses it."""
+    stage(3, "robust H-infinity PID synthesis over the identified band")
+    run.hinf_path = run.out / "controller_hinf.toml"
+    r = run_tool(
+        "retherm.synthesis.cli",
+        ["--models", run.models, "--out", run.hinf_path, "--plots", run.out / "synthesis", "--quiet"],
+        "synth.py",
+    )
+    print("\n".join(r.stdout.splitlines()[-40:]))
+    chk = subprocess.run(
+        [executable("retherm-engine"), "--config", run.hinf_path, "--check"], capture_output=True, text=True
+    )
+    print(f"retherm-engine --check {run.hinf_path.name}: {'valid' if chk.returncode == 0 else chk.stderr.strip()}")
+    return chk.returncode == 0
+
+
+def stage_designs(args, run: Run) -> None:
+    stage(4, "the synthesised controllers over LCM, and the worst cases over the band")
+    run.time_path = Path(args.time_config) if args.time_config else configs.config_path("controller_time.toml")
+    run.mb_path = configs.config_path(configs.MODEL_BASED)
+    for name, path, label, title in (
+        (
+            "H-inf",
+            run.hinf_path,
+            "hinf",
+            f"H-infinity PID synthesised from the identified models ({run.hinf_path.name})",
+        ),
+        ("time design", run.time_path, "time", f"time-domain design, PID and prefilter ({run.time_path.name})"),
+        (
+            "model-based",
+            run.mb_path,
+            "model_based",
+            f"model-based controller, the paper's PID as fallback ({run.mb_path.name})",
+        ),
+    ):
+        run.rows[name], _ = shots_over_lcm(path, run.lcm_url, args.duration_ms, run.out, label, run.notes)
+        print_shots(title, run.rows[name])
+    designs = [
+        ("paper PID", run.paper_cfg),
+        ("H-inf (identified band)", retherm.LoadEngineConfigFile(str(run.hinf_path))),
+        ("time design", retherm.LoadEngineConfigFile(str(run.time_path))),
+        ("model-based", retherm.LoadEngineConfigFile(str(run.mb_path))),
+    ]
+    print(
+        "\nworst cases over the paper's band (41 tau x 7 kappa x aims 30/40/50 degC, true temperature,"
+        f" {args.duration_ms:.0f} ms shots, engine code in simulation):"
+    )
+    print(
+        f"  {'design':<26} {'worst rise ms':>13} {'never reach':>11} {'worst M %':>9} {'T_ratio %':>15}"
+        f" {'peak mW':>7} {'faults':>6} {'worst t99 ms':>12} {'peak over degC':>14}"
+    )
+    for name, cfg in designs:
+        w = band_worst(cfg, duration_ms=args.duration_ms)
+        run.worst.append((name, w))
+        print(
+            f"  {name:<26} {fmt(w.rise, 13)} {w.never:>6}/{w.shots:<4} {fmt(w.overshoot, 9)}"
+            f" {w.ratio[0]:7.2f}-{w.ratio[1]:<7.2f} {w.peak_power:7.1f} {w.faults:>6}"
+            f" {fmt(w.t99, 12, 1)} {fmt(w.over_c, 14)}"
+        )
+    print(
+        "  (t99: first instant the true temperature covers 99 % of the rise; the band's own bound with 120 mW"
+        " from loop start is at most 14 ms; noisy figures: benchmarks/bench_controllers.py)"
+    )
+
+
+def stage_campaign(args, run: Run) -> tuple[int, Path]:
+    """The campaign over LCM with three of the designs, and its logs identified; its exit status and directory."""
+    from datetime import datetime
+
+    from retherm.campaign import cli as campaign
+
+    stage(
+        5,
+        f"a treatment campaign over LCM: {args.campaign_sites} sites of the identified population x 5 aims,"
+        " three controllers",
+    )
+    report_dir = (
+        Path(args.report_dir)
+        if args.report_dir
+        else output_root() / "reports" / datetime.now().strftime("%Y%m%d-%H%M%S")
+    )
+    argv = ["--models", str(run.models), "--sites", str(args.campaign_sites), "--seed", str(args.seed)]
+    argv += ["--lcm-url", run.lcm_url, "--out", str(report_dir)]
+    for path in (run.paper_path, run.hinf_path, run.mb_path):
+        argv += ["--config", str(path)]
+    rc = campaign.main(argv)
+    if (report_dir / "shots.csv").exists():
+        from retherm.campaign.log_identification import format_summary, identify_campaign_logs
+
+        print(
+            "\nidentification from the campaign's own logs (lcm-logger -> every finished shot a data set,"
+            " closed loop) against the sites it treated; |relative error| and median signed error:"
+        )
+        ident = identify_campaign_logs(report_dir, ("arx", "oe", "armax", "bj"))
+        for label, text in ident.read_summary.items():
+            print(f"  {label}: {text}")
+        print("\n".join("  " + line for line in format_summary(ident).splitlines()))
+    return rc, report_dir
+
+
+def main(argv=None) -> int:
+    args = parser().parse_args(argv)
     if args.lcm_url is None:
         args.lcm_url = f"udpm://239.255.76.67:{random.SystemRandom().randint(20000, 60000)}?ttl=0"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    notes: list[str] = []
-    paper_path = configs.config_path(configs.PAPER_PID)
     try:
+        paper_path = configs.config_path(configs.PAPER_PID)
         executable("retherm-engine")
-        stage(1, "the paper's PID over LCM (engine and plant processes, udpm ttl=0)")
-        paper_cfg = retherm.LoadEngineConfigFile(str(paper_path))
-        paper_rows, status = shots_over_lcm(paper_path, args.lcm_url, args.duration_ms, out, "paper", notes)
-        sims = [simulate_shot(paper_cfg, tau, kappa, aim, args.duration_ms) for tau, kappa, aim in SITES]
-        print_shots(
-            "paper's PID (config/paper_pid.toml); * = true site temperature, lock-step simulation", paper_rows, sims
-        )
-        print(
-            f"  engine loop: {status.cycles} cycles, wake-up latency p50 {status.latency_p50_us:.0f} us,"
-            f" p99 {status.latency_p99_us:.0f} us, max {status.latency_max_us:.0f} us, {status.overruns} missed"
-            f" periods, real-time {'yes' if status.realtime else 'NO'}; OA samples {status.oa_samples},"
-            f" lost {status.oa_lost}"
-        )
-
-        stage(2, f"identification: {args.sets} synthetic data sets, Box-Jenkins on each")
-        data = out / "data"
-        run_tool("retherm.cli.gen_data", ["--sets", args.sets, "--seed", args.seed, "--out", data], "gen_data.py")
-        models = out / "models.json"
-        r = run_tool(
-            "retherm.sysid.cli",
-            [data, "--out", models, "--select", "bj", "--plots", out / "sysid", "--no-progress"],
-            "identify.py",
-        )
-        print("\n".join(line for line in r.stdout.splitlines() if line.strip()))
-
-        stage(3, "robust H-infinity PID synthesis over the identified band")
-        hinf_path = out / "controller_hinf.toml"
-        r = run_tool(
-            "retherm.synthesis.cli",
-            ["--models", models, "--out", hinf_path, "--plots", out / "synthesis", "--quiet"],
-            "synth.py",
-        )
-        print("\n".join(r.stdout.splitlines()[-40:]))
-        chk = subprocess.run(
-            [executable("retherm-engine"), "--config", hinf_path, "--check"], capture_output=True, text=True
-        )
-        print(f"retherm-engine --check {hinf_path.name}: {'valid' if chk.returncode == 0 else chk.stderr.strip()}")
-        if chk.returncode != 0:
+        run = Run(out, args.lcm_url, paper_path, retherm.LoadEngineConfigFile(str(paper_path)))
+        stage_paper(args, run)
+        stage_identification(args, run)
+        if not stage_synthesis(run):
             return 1
-
-        stage(4, "the synthesised controllers over LCM, and the worst cases over the band")
-        hinf_rows, _ = shots_over_lcm(hinf_path, args.lcm_url, args.duration_ms, out, "hinf", notes)
-        print_shots(f"H-infinity PID synthesised from the identified models ({hinf_path.name})", hinf_rows)
-        time_path = Path(args.time_config) if args.time_config else configs.config_path("controller_time.toml")
-        time_rows, _ = shots_over_lcm(time_path, args.lcm_url, args.duration_ms, out, "time", notes)
-        print_shots(f"time-domain design, PID and prefilter ({time_path.name})", time_rows)
-        mb_path = configs.config_path(configs.MODEL_BASED)
-        mb_rows, _ = shots_over_lcm(mb_path, args.lcm_url, args.duration_ms, out, "model_based", notes)
-        print_shots(f"model-based controller, the paper's PID as fallback ({mb_path.name})", mb_rows)
-
-        designs = [
-            ("paper PID", paper_cfg),
-            ("H-inf (identified band)", retherm.LoadEngineConfigFile(str(hinf_path))),
-            ("time design", retherm.LoadEngineConfigFile(str(time_path))),
-            ("model-based", retherm.LoadEngineConfigFile(str(mb_path))),
-        ]
-        print(
-            "\nworst cases over the paper's band (41 tau x 7 kappa x aims 30/40/50 degC, true temperature,"
-            f" {args.duration_ms:.0f} ms shots, engine code in simulation):"
-        )
-        print(
-            f"  {'design':<26} {'worst rise ms':>13} {'never reach':>11} {'worst M %':>9} {'T_ratio %':>15}"
-            f" {'peak mW':>7} {'faults':>6} {'worst t99 ms':>12} {'peak over degC':>14}"
-        )
-        worst = []
-        for name, cfg in designs:
-            w = band_worst(cfg, duration_ms=args.duration_ms)
-            worst.append((name, w))
-            print(
-                f"  {name:<26} {fmt(w['rise'], 13)} {w['never']:>6}/{w['shots']:<4} {fmt(w['M'], 9)}"
-                f" {w['ratio'][0]:7.2f}-{w['ratio'][1]:<7.2f} {w['peak_power']:7.1f} {w['faults']:>6}"
-                f" {fmt(w['t99'], 12, 1)} {fmt(w['over_c'], 14)}"
-            )
-        print(
-            "  (t99: first instant the true temperature covers 99 % of the rise; the band's own bound with 120 mW"
-            " from loop start is at most 14 ms; noisy figures: benchmarks/bench_controllers.py)"
-        )
+        stage_designs(args, run)
     except (TransportError, RuntimeError, FileNotFoundError, ValueError) as e:
         print(f"demo: {e}", file=sys.stderr)
         return 1
-
-    campaign_rc, report_dir = 0, None
-    if args.campaign_sites > 0:
-        from datetime import datetime
-
-        from retherm.campaign import cli as campaign
-
-        stage(
-            5,
-            f"a treatment campaign over LCM: {args.campaign_sites} sites of the identified population x 5 aims,"
-            " three controllers",
-        )
-        report_dir = (
-            Path(args.report_dir)
-            if args.report_dir
-            else output_root() / "reports" / datetime.now().strftime("%Y%m%d-%H%M%S")
-        )
-        campaign_rc = campaign.main(
-            [
-                "--models",
-                str(models),
-                "--sites",
-                str(args.campaign_sites),
-                "--seed",
-                str(args.seed),
-                "--lcm-url",
-                args.lcm_url,
-                "--out",
-                str(report_dir),
-                "--config",
-                str(paper_path),
-                "--config",
-                str(hinf_path),
-                "--config",
-                str(mb_path),
-            ]
-        )
-        if (report_dir / "shots.csv").exists():
-            from retherm.campaign.log_identification import format_summary, identify_campaign_logs
-
-            print(
-                "\nidentification from the campaign's own logs (lcm-logger -> every finished shot a data set,"
-                " closed loop) against the sites it treated; |relative error| and median signed error:"
-            )
-            ident = identify_campaign_logs(report_dir, ("arx", "oe", "armax", "bj"))
-            for label, text in ident.read_summary.items():
-                print(f"  {label}: {text}")
-            print("\n".join("  " + line for line in format_summary(ident).splitlines()))
-
-    for n in notes:
+    campaign_rc, report_dir = stage_campaign(args, run) if args.campaign_sites > 0 else (0, None)
+    for n in run.notes:
         print(f"note: {n}")
-    if notes:
+    if run.notes:
         print(
-            f"note: {len(notes)} shot(s) were stopped by the engine on a host stall (probe silent > the OA timeout,"
-            " or the loop late) and repeated; docs/engine.md has the figures of this VM"
+            f"note: {len(run.notes)} shot(s) were stopped by the engine on a host stall (probe silent > the OA"
+            " timeout, or the loop late) and repeated; docs/engine.md has the figures of this VM"
         )
-    plot(
-        out,
-        [("paper PID", paper_rows), ("H-inf", hinf_rows), ("time design", time_rows), ("model-based", mb_rows)],
-        paper_cfg.limits.power_max_mw,
-    )
-    plot_bound(out, worst)
+    plot(out, list(run.rows.items()), run.paper_cfg.limits.power_max_mw)
+    plot_bound(out, run.worst)
     print(
         f"\nwrote {out}/fig8_paper_pid.png, {out}/sites_all_designs.png, {out}/t99_vs_bound.png, traces"
         f" shot_*.csv, models.json, controller_hinf.toml, sysid/ and synthesis/ figures"
@@ -423,8 +466,8 @@ def plot_bound(out: Path, worst) -> None:
     """Time to 99 % of the rise against each site's 120 mW bound, every design (noise-free band grid)."""
     fig, axes = plt.subplots(1, len(worst), figsize=(3.6 * len(worst), 3.8), sharex=True, sharey=True)
     for ax, (name, w) in zip(axes, worst):
-        t = np.where(np.isfinite(w["t99_all"]), w["t99_all"], 200.0)
-        ax.scatter(w["bound"], t, s=5, alpha=0.5)
+        t = np.where(np.isfinite(w.t99_all), w.t99_all, 200.0)
+        ax.scatter(w.bound, t, s=5, alpha=0.5)
         xs = np.linspace(0, 15, 10)
         ax.plot(xs, xs, "k-", lw=0.8, label="bound")
         ax.plot(xs, 1.3 * xs + 2, "r--", lw=0.8, label="1.3 bound + 2 ms")
