@@ -110,6 +110,7 @@ def test_campaign_log_identify_synth_campaign(build_dir, lcm_url, tmp_path):
     assert meta["configs"][0]["sha256"] == sha256_file(ctrl) and meta["models_sha256"] == sha256_file(models)
     again = load_campaign(second, traces=False)
     assert len(again.shots) == 2 and all(s.outcome == "DONE" for s in again.shots)
-    # the sites of the second campaign are the identified ones
-    identified = {round(t, 6) for t, _ in by_id.values()}
-    assert all(round(s.site.tau_ms, 6) in identified for s in again.shots)
+    # the sites of the second campaign are the identified ones (shots.csv keeps 9 significant digits, so
+    # compare to that precision: rounding both to 6 decimals differed when the 7th was near a half)
+    identified = [t for t, _ in by_id.values()]
+    assert all(any(abs(s.site.tau_ms - t) <= 1e-8 * t for t in identified) for s in again.shots)
