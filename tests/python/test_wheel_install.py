@@ -57,7 +57,10 @@ def _version() -> str:
 def wheel(tmp_path_factory) -> Path:
     dist = tmp_path_factory.mktemp("dist")
     (REPO / "build").mkdir(exist_ok=True)
-    env = {**os.environ, "CMAKE_BUILD_PARALLEL_LEVEL": "2"}  # 2 cores shared with the other tests
+    # 2 cores shared with the other tests (ctest -j 2): two compile jobs at the lowest priority, so that the
+    # LCM tests running beside a cold build (their clients, lcm-logger) are not starved
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env["CMAKE_BUILD_PARALLEL_LEVEL"] = "2"
     t0 = time.monotonic()
     with open(REPO / "build" / "wheel-build.lock", "w") as lock:  # one build at a time in the build directory
         fcntl.flock(lock, fcntl.LOCK_EX)
@@ -68,6 +71,7 @@ def wheel(tmp_path_factory) -> Path:
             text=True,
             env=env,
             timeout=BUILD_TIMEOUT_S,
+            preexec_fn=lambda: os.nice(19),
         )
     assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-4000:]
     wheels = list(dist.glob("retherm-*.whl"))
