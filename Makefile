@@ -5,7 +5,7 @@ PY     := .venv/bin/python
 BUILD  := build
 JOBS   ?= 2
 
-.PHONY: all setup configure build test demo clean format sanitize fuzz ctest
+.PHONY: all setup configure build test demo clean format sanitize fuzz ctest lint
 
 all: build
 
@@ -20,7 +20,12 @@ configure: setup $(BUILD)/build.ninja
 build: configure
 	cmake --build $(BUILD) -j $(JOBS)
 
-test: ctest fuzz sanitize
+test: lint ctest fuzz sanitize
+
+# Format and lint checks (fail on a diff): ruff check + ruff format --check on
+# the Python, clang-format on the C++.
+lint: setup
+	bash tools/lint_python.sh
 
 ctest: build
 	cd $(BUILD) && ctest --output-on-failure -j $(JOBS)
