@@ -1,5 +1,5 @@
-// Tests of the apps' header-only helpers: the LCM URL policy (lcm_url.h), the
-// SPSC queue (spsc_queue.h) and the latency histogram (realtime.h).
+// Tests of the apps' header-only helpers: the LCM URL policy (lcm_url.h) and
+// the latency histogram (realtime.h). The SPSC queue has spsc_queue_test.cc.
 
 #include <cstdint>
 #include <memory>
@@ -10,7 +10,6 @@
 
 #include "lcm_url.h"
 #include "realtime.h"
-#include "spsc_queue.h"
 
 namespace retherm::apps {
 namespace {
@@ -77,54 +76,6 @@ TEST(LcmUrlTest, RefusesATtlThatLcmWouldOverride) {
   // would send these with ttl=1, off this host.
   EXPECT_THAT(CheckLcmUrl("udpm://239.255.76.67:7667?ttl=0&ttl=1"), Not(IsEmpty()));
   EXPECT_THAT(CheckLcmUrl("udpm://239.255.76.67:7667?ttl=0&recv_buf_size=1,ttl=1"), Not(IsEmpty()));
-}
-
-TEST(SpscQueueTest, PushPopOrder) {
-  SpscQueue<int, 8> q;
-  for (int i = 0; i < 5; ++i) EXPECT_TRUE(q.Push(i * 10));
-  int v = -1;
-  for (int i = 0; i < 5; ++i) {
-    ASSERT_TRUE(q.Pop(&v));
-    EXPECT_EQ(v, i * 10);
-  }
-  EXPECT_FALSE(q.Pop(&v));
-}
-
-TEST(SpscQueueTest, EmptyPopLeavesTheValue) {
-  SpscQueue<int, 4> q;
-  int v = 42;
-  EXPECT_FALSE(q.Pop(&v));
-  EXPECT_EQ(v, 42);
-}
-
-TEST(SpscQueueTest, FullRefusesPushUntilPopped) {
-  SpscQueue<int, 4> q;
-  for (int i = 0; i < 4; ++i) EXPECT_TRUE(q.Push(i));
-  EXPECT_FALSE(q.Push(99));  // full: the value is not stored
-  int v = -1;
-  ASSERT_TRUE(q.Pop(&v));
-  EXPECT_EQ(v, 0);
-  EXPECT_TRUE(q.Push(4));
-  EXPECT_FALSE(q.Push(5));
-  for (int expected = 1; expected <= 4; ++expected) {
-    ASSERT_TRUE(q.Pop(&v));
-    EXPECT_EQ(v, expected);
-  }
-  EXPECT_FALSE(q.Pop(&v));
-}
-
-TEST(SpscQueueTest, WrapsAroundManyTimes) {
-  SpscQueue<std::int64_t, 4> q;
-  std::int64_t next_in = 0, next_out = 0, v = 0;
-  for (int round = 0; round < 1000; ++round) {
-    const int n = 1 + round % 4;
-    for (int i = 0; i < n; ++i) ASSERT_TRUE(q.Push(next_in++));
-    for (int i = 0; i < n; ++i) {
-      ASSERT_TRUE(q.Pop(&v));
-      ASSERT_EQ(v, next_out++);
-    }
-    ASSERT_FALSE(q.Pop(&v));
-  }
 }
 
 TEST(LatencyStatsTest, EmptyHistogram) {
