@@ -10,6 +10,8 @@ foreach(src ${RETHERM_GTESTS})
   add_executable(${name} ${src})
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/cpp/apps)
   target_link_libraries(${name} PRIVATE retherm_core retherm_config GTest::gtest_main GTest::gmock)
+  # Files the tests read: the shared test data (the same files the pytest suites read).
+  target_compile_definitions(${name} PRIVATE RETHERM_LCM_URLS_TXT="${CMAKE_CURRENT_SOURCE_DIR}/data/lcm_urls.txt")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 PROPERTIES LABELS gtest)
 endforeach()
 

@@ -3,8 +3,12 @@
 // The transport policy of the retherm processes: LCM over UDP multicast on
 // an administratively scoped 239.255.x.y group with ttl=0, so that no packet
 // ever leaves this host. Anything else is refused before LCM is created.
+// memq:// (LCM's queue inside one process) is allowed only where the caller
+// says so: unit tests that never leave their process.
+//
+// The same rule, with the same messages, is retherm.transport.check_lcm_url
+// in Python; tests/data/lcm_urls.txt lists the URLs both are tested against.
 
-#include <cstdio>
 #include <regex>
 #include <string>
 #include <vector>
@@ -14,42 +18,62 @@ namespace retherm::apps {
 inline constexpr const char* kDefaultLcmUrl = "udpm://239.255.76.67:7667?ttl=0";
 
 /// Empty if `url` is allowed, else why not.
-inline std::string CheckLcmUrl(const std::string& url) {
-  static const std::regex kUdpm(R"(^udpm://239\.255\.(\d{1,3})\.(\d{1,3}):(\d{1,5})\?(.*)$)");
+///
+/// Beyond the form udpm://239.255.X.Y:PORT?OPTIONS, the rule follows how LCM
+/// reads a URL (lcm_parse_url, lcm_udpm.c): it reads the group with
+/// inet_aton and the port with strtol(..., 0), where a leading 0 means octal
+/// (so 076 would be 62), hence numbers are plain decimal; it splits the
+/// options on '&' and ',' and keeps the last of repeated keys (so
+/// "ttl=0&ttl=1" would send with ttl 1), hence no key may repeat and every
+/// ttl must be exactly "0". Only printable ASCII without spaces is accepted
+/// at all (what follows a NUL byte LCM would never see).
+inline std::string CheckLcmUrl(const std::string& url, bool allow_memq = false) {
+  if (allow_memq && url == "memq://") return {};
+  const std::string quoted = "LCM URL '" + url + "'";
+  for (const char ch : url) {
+    if (ch < '!' || ch > '~') {
+      return quoted + " is not allowed: it contains a space, a control character or a non-ASCII character";
+    }
+  }
+  static const std::regex kUdpm(R"(^udpm://239\.255\.([0-9]{1,3})\.([0-9]{1,3}):([0-9]{1,5})\?(.*)$)");
   std::smatch m;
   if (!std::regex_match(url, m, kUdpm)) {
-    return "LCM URL '" + url + "' is not allowed: must be udpm://239.255.X.Y:PORT?ttl=0 (multicast that stays on this host)";
+    return quoted + " is not allowed: must be udpm://239.255.X.Y:PORT?ttl=0 (multicast that stays on this host)";
+  }
+  for (int i = 1; i <= 3; ++i) {
+    if (m[i].length() > 1 && m[i].str()[0] == '0') {
+      return quoted + " has an invalid group address or port: numbers must be decimal without leading zeros";
+    }
   }
   if (std::stoi(m[1]) > 255 || std::stoi(m[2]) > 255 || std::stoi(m[3]) > 65535 || std::stoi(m[3]) == 0) {
-    return "LCM URL '" + url + "' has an invalid group address or port";
+    return quoted + " has an invalid group address or port";
   }
-  // The options, split as LCM splits them (on '&' and ','): a ttl must be
-  // given, and every ttl must be exactly 0 (LCM keeps the last of repeated
-  // keys, so "ttl=0&ttl=1" would send with ttl 1); no key may repeat.
+  // The options, split as LCM splits them: a ttl must be given, every ttl
+  // must be exactly 0, and no key may repeat.
   bool ttl_seen = false;
-  std::string opts = m[4].str();
+  const std::string opts = m[4].str();
   std::vector<std::string> keys;
-  size_t start = 0;
+  std::size_t start = 0;
   while (start <= opts.size()) {
-    const size_t end = opts.find_first_of("&,", start);
+    const std::size_t end = opts.find_first_of("&,", start);
     const std::string kv = opts.substr(start, end == std::string::npos ? std::string::npos : end - start);
     if (!kv.empty()) {
-      const size_t eq = kv.find('=');
+      const std::size_t eq = kv.find('=');
       const std::string key = kv.substr(0, eq);
       const std::string value = eq == std::string::npos ? "" : kv.substr(eq + 1);
       for (const std::string& k : keys) {
-        if (k == key) return "LCM URL '" + url + "' repeats the option '" + key + "'";
+        if (k == key) return quoted + " repeats the option '" + key + "' (LCM would keep the last)";
       }
       keys.push_back(key);
       if (key == "ttl") {
-        if (value != "0") return "LCM URL '" + url + "' must set ttl=0 so that no packet leaves this host";
+        if (value != "0") return quoted + " must set ttl=0 so that no packet leaves this host";
         ttl_seen = true;
       }
     }
     if (end == std::string::npos) break;
     start = end + 1;
   }
-  if (!ttl_seen) return "LCM URL '" + url + "' must set ttl=0 so that no packet leaves this host";
+  if (!ttl_seen) return quoted + " must set ttl=0 so that no packet leaves this host";
   return {};
 }
 

@@ -80,31 +80,52 @@ def decode_exactly(cls, data: bytes):
 def check_lcm_url(url: str, allow_memq: bool = False) -> str:
     """Return `url` if the project's transport policy allows it.
 
+    The rule of the engine and the plant (cpp/apps/lcm_url.h), with the same
+    messages: ``udpm://239.255.X.Y:PORT?...ttl=0...`` in printable ASCII,
+    numbers in plain decimal (LCM reads a leading 0 as octal), options split
+    as LCM splits them (on '&' and ','), no option repeated (LCM keeps the
+    last, so "ttl=0&ttl=1" would send with ttl 1) and every ttl exactly 0.
+    ``memq://`` only when `allow_memq` (a queue inside this process).
+    tests/data/lcm_urls.txt lists the URLs both implementations are tested on.
+
     Raises
     ------
     ValueError
-        If `url` is not ``udpm://239.255.X.Y:PORT?...ttl=0...`` (or
-        ``memq://`` when `allow_memq`).
+        If the policy refuses `url`, saying why.
     """
     if allow_memq and url == "memq://":
         return url
-    m = _UDPM.fullmatch(url)
+    quoted = f"LCM URL '{url}'"
+    if any(not "!" <= ch <= "~" for ch in url):
+        raise ValueError(f"{quoted} is not allowed: it contains a space, a control character or a non-ASCII character")
+    # [0-9], not \d: Python's \d also matches other scripts' digits, which int() reads.
+    m = re.fullmatch(r"udpm://239\.255\.([0-9]{1,3})\.([0-9]{1,3}):([0-9]{1,5})\?(.*)", url)
     if not m:
         raise ValueError(
-            f"LCM URL {url!r} is not allowed: must be udpm://239.255.X.Y:PORT?ttl=0 (multicast that stays on this host)"
+            f"{quoted} is not allowed: must be udpm://239.255.X.Y:PORT?ttl=0 (multicast that stays on this host)"
+        )
+    if any(len(g) > 1 and g[0] == "0" for g in m.groups()[:3]):
+        raise ValueError(
+            f"{quoted} has an invalid group address or port: numbers must be decimal without leading zeros"
         )
     a, b, port, opts = int(m[1]), int(m[2]), int(m[3]), m[4]
     if a > 255 or b > 255 or not 0 < port < 65536:
-        raise ValueError(f"LCM URL {url!r} has an invalid group address or port")
-    # Split as LCM does (on '&' and ','): every ttl must be exactly 0, since LCM
-    # keeps the last of repeated keys ("ttl=0&ttl=1" would send with ttl 1).
-    keys = [kv.split("=", 1) for kv in re.split(r"[&,]", opts) if kv]
-    names = [k[0] for k in keys]
-    if len(set(names)) != len(names):
-        raise ValueError(f"LCM URL {url!r} repeats an option")
-    ttls = [k[1] if len(k) > 1 else "" for k in keys if k[0] == "ttl"]
-    if ttls != ["0"]:
-        raise ValueError(f"LCM URL {url!r} must set ttl=0 so that no packet leaves this host")
+        raise ValueError(f"{quoted} has an invalid group address or port")
+    ttl_seen = False
+    keys: list[str] = []
+    for kv in re.split(r"[&,]", opts):
+        if not kv:
+            continue
+        key, _, value = kv.partition("=")
+        if key in keys:
+            raise ValueError(f"{quoted} repeats the option '{key}' (LCM would keep the last)")
+        keys.append(key)
+        if key == "ttl":
+            if value != "0":
+                raise ValueError(f"{quoted} must set ttl=0 so that no packet leaves this host")
+            ttl_seen = True
+    if not ttl_seen:
+        raise ValueError(f"{quoted} must set ttl=0 so that no packet leaves this host")
     return url
 
 
