@@ -4,12 +4,21 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
+# Tests of the apps' units (cpp/apps) link retherm_apps, and LCM with it;
+# they are left out of a build without the apps.
+set(RETHERM_APP_GTESTS engine_loop_test engine_receiver_test lcm_translate_test plant_cycle_test source_arbiter_test)
 file(GLOB RETHERM_GTESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/*_test.cc)
 foreach(src ${RETHERM_GTESTS})
   get_filename_component(name ${src} NAME_WE)
+  if(name IN_LIST RETHERM_APP_GTESTS AND NOT TARGET retherm_apps)
+    continue()
+  endif()
   add_executable(${name} ${src})
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/cpp/apps)
   target_link_libraries(${name} PRIVATE retherm_core retherm_config GTest::gtest_main GTest::gmock)
+  if(name IN_LIST RETHERM_APP_GTESTS)
+    target_link_libraries(${name} PRIVATE retherm_apps)
+  endif()
   # Files the tests read: the shared test data (the same files the pytest suites read).
   target_compile_definitions(${name} PRIVATE RETHERM_LCM_URLS_TXT="${CMAKE_CURRENT_SOURCE_DIR}/data/lcm_urls.txt")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 PROPERTIES LABELS gtest)

@@ -1,13 +1,17 @@
 #pragma once
 
-// What both processes do before their loops: check the LCM URL against the
-// transport policy, open LCM, and turn SIGINT/SIGTERM into a stop flag.
+// What both processes do around their loops: check the LCM URL against the
+// transport policy, open LCM, turn SIGINT/SIGTERM into a stop flag, and run
+// LCM's receive loop until then.
 
 #include <atomic>
+#include <chrono>
+#include <cstdint>
 #include <csignal>
 #include <cstdio>
 #include <memory>
 #include <string>
+#include <thread>
 
 #include <lcm/lcm-cpp.hpp>
 
@@ -39,6 +43,22 @@ inline std::unique_ptr<lcm::LCM> OpenLcm(const std::string& url, const char* pro
     return nullptr;
   }
   return lcm;
+}
+
+/// A receive thread's loop: dispatches `lcm`'s messages to their handlers
+/// until `stop` is set. Nothing a sender can do may end the process: the
+/// handlers do not throw, and anything LCM itself throws is counted in
+/// `*failures` and the loop goes on.
+inline void HandleUntilStopped(lcm::LCM& lcm, const std::atomic<bool>& stop, std::atomic<std::int64_t>* failures) {
+  while (!stop.load()) {
+    int rc = -1;
+    try {
+      rc = lcm.handleTimeout(50);
+    } catch (...) {
+      failures->fetch_add(1, std::memory_order_relaxed);
+    }
+    if (rc < 0) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
 }
 
 }  // namespace retherm::apps

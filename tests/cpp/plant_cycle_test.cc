@@ -1,0 +1,190 @@
+// Tests of the simulated plant's probe period (cpp/apps/plant_cycle.h) and
+// of its AOM command receiver (cpp/apps/aom_receiver.h): commands drive the
+// laser through the source arbiter, each pulse is numbered and stamped, and
+// the test options (--drop-every, --inject) act on exactly the pulses they
+// name.
+
+#include "plant_cycle.h"
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "aom_receiver.h"
+#include "retherm/aom_command_t.hpp"
+
+namespace retherm::apps {
+namespace {
+
+constexpr std::int64_t kPulseUs = 333;
+constexpr std::int64_t kWatchdogUs = 5000;
+constexpr std::int64_t kA = 1001, kB = 2003;
+
+std::unique_ptr<plant::SitePlant> Plant() {
+  return std::make_unique<plant::SitePlant>(plant::ThermalSiteParams{}, plant::LaserParams{},
+                                            plant::OaProbeParams{});
+}
+
+AomEvent Command(std::int64_t source_id, std::int64_t t_us, double drive_level,
+                 std::int8_t state = retherm::aom_command_t::STATE_CONTROLLING) {
+  return AomEvent{t_us, drive_level, source_id, state};
+}
+
+TEST(PlantCycleTest, PulsesAreNumberedAndStampedAndTheLaserHeats) {
+  auto p = Plant();
+  PlantCycle cycle(p.get(), ProbeFaultPlan{}, kWatchdogUs, 0);
+  retherm::oa_sample_t msg{};
+  EXPECT_EQ(cycle.Fire(kPulseUs, &msg), 1);
+  EXPECT_EQ(msg.seq, 0);
+  EXPECT_EQ(msg.utime, kPulseUs);
+  const double cold = msg.amplitude;
+  EXPECT_GT(cold, 0.0);
+  EXPECT_FALSE(cycle.Apply(Command(kA, 400, 1.0), 666));
+  for (int k = 2; k <= 10; ++k) EXPECT_EQ(cycle.Fire(k * kPulseUs, &msg), 1);
+  EXPECT_EQ(msg.seq, 9);
+  EXPECT_EQ(cycle.pulses(), 10);
+  EXPECT_GT(msg.amplitude, cold);  // the site warmed: the OA amplitude grows with temperature
+  EXPECT_GT(cycle.max_temperature_c(), 21.0);
+  EXPECT_GT(p->power_mw(), 0.0);
+}
+
+TEST(PlantCycleTest, ASecondSourceHoldsTheLaserOff) {
+  auto p = Plant();
+  PlantCycle cycle(p.get(), ProbeFaultPlan{}, kWatchdogUs, 0);
+  retherm::oa_sample_t msg{};
+  EXPECT_FALSE(cycle.Apply(Command(kA, 0, 1.0), 0));
+  EXPECT_GT(p->power_mw(), 0.0);
+  EXPECT_TRUE(cycle.Apply(Command(kB, 100, 1.0), 100));  // the conflict begins: reported once
+  EXPECT_EQ(p->power_mw(), 0.0);
+  EXPECT_FALSE(cycle.Apply(Command(kA, 1000, 1.0), 1000));
+  EXPECT_EQ(p->power_mw(), 0.0);  // the owner is held off too
+  EXPECT_EQ(cycle.Fire(1100, &msg), 1);  // the probe still fires
+  EXPECT_EQ(cycle.arbiter().conflicts(), 1);
+}
+
+TEST(PlantCycleTest, ACommandIsAppliedNoLaterThanThePulse) {
+  // A command stamped after the pulse (a receipt racing the probe's clock) acts at the pulse.
+  auto p = Plant();
+  PlantCycle cycle(p.get(), ProbeFaultPlan{}, kWatchdogUs, 0);
+  retherm::oa_sample_t msg{};
+  ASSERT_EQ(cycle.Fire(1000, &msg), 1);
+  cycle.Apply(Command(kA, 1500, 1.0), 1200);
+  ASSERT_EQ(cycle.Fire(1200, &msg), 1);  // time never runs backwards in the plant
+  EXPECT_GT(p->power_mw(), 0.0);
+}
+
+TEST(PlantCycleTest, DropEveryWithholdsTheLastOfEachN) {
+  auto p = Plant();
+  PlantCycle cycle(p.get(), ProbeFaultPlan{}, kWatchdogUs, 3);
+  retherm::oa_sample_t msg{};
+  std::vector<std::int64_t> withheld;
+  for (int k = 1; k <= 9; ++k) {
+    if (cycle.Fire(k * kPulseUs, &msg) == 0) withheld.push_back(msg.seq);
+  }
+  EXPECT_EQ(withheld, std::vector<std::int64_t>({2, 5, 8}));
+  EXPECT_EQ(cycle.dropped_pulses(), 3);
+  EXPECT_EQ(cycle.pulses(), 9);
+}
+
+TEST(PlantCycleTest, AFaultActsOnlyOnceArmedByTheLoopStart) {
+  auto p = Plant();
+  ProbeFaultPlan plan;
+  plan.kind = ProbeFaultKind::kDuplicate;
+  plan.at_ms = 1.0;
+  plan.count = 2;
+  PlantCycle cycle(p.get(), plan, kWatchdogUs, 0);
+  retherm::oa_sample_t msg{};
+  // Calibrating: not armed, whatever the time.
+  cycle.Apply(Command(kA, 0, 0.0, retherm::aom_command_t::STATE_CALIBRATING), 0);
+  for (int k = 1; k <= 6; ++k) EXPECT_EQ(cycle.Fire(k * kPulseUs, &msg), 1);
+  EXPECT_FALSE(cycle.injector().armed());
+  // The first CONTROLLING command arms it; 1 ms later two pulses go out twice.
+  const std::int64_t t0 = 7 * kPulseUs;
+  cycle.Apply(Command(kA, t0, 0.5), t0);
+  EXPECT_TRUE(cycle.injector().armed());
+  std::vector<int> sends;
+  for (int k = 1; k <= 6; ++k) sends.push_back(cycle.Fire(t0 + k * kPulseUs, &msg));
+  EXPECT_EQ(sends, std::vector<int>({1, 1, 1, 2, 2, 1}));  // 0.999 ms after the loop start is not yet 1 ms
+  EXPECT_EQ(cycle.injector().injected(), 2);
+}
+
+TEST(PlantCycleTest, AGapFaultLosesPulses) {
+  auto p = Plant();
+  ProbeFaultPlan plan;
+  plan.kind = ProbeFaultKind::kGap;
+  plan.at_ms = 0.0;
+  plan.count = 3;
+  PlantCycle cycle(p.get(), plan, kWatchdogUs, 0);
+  retherm::oa_sample_t msg{};
+  cycle.Apply(Command(kA, 0, 0.5), 0);
+  int sent = 0;
+  for (int k = 1; k <= 10; ++k) sent += cycle.Fire(k * kPulseUs, &msg);
+  EXPECT_EQ(sent, 7);
+  EXPECT_EQ(cycle.pulses(), 10);
+  EXPECT_EQ(cycle.dropped_pulses(), 0);  // lost by the fault, not by --drop-every
+}
+
+lcm::ReceiveBuffer Buffer(std::vector<std::uint8_t>* bytes) {
+  return lcm::ReceiveBuffer{bytes->data(), static_cast<std::uint32_t>(bytes->size()), 0};
+}
+
+std::vector<std::uint8_t> Encoded(const retherm::aom_command_t& m) {
+  std::vector<std::uint8_t> b(static_cast<std::size_t>(m.getEncodedSize()));
+  (void)m.encode(b.data(), 0, static_cast<int>(b.size()));
+  return b;
+}
+
+TEST(AomReceiverTest, QueuesEachCommandStampedOnArrival) {
+  auto queue = std::make_unique<AomQueue>();
+  AomReceiver rx(queue.get());
+  retherm::aom_command_t m{};
+  m.utime = 1'000'000;
+  m.source_id = kA;
+  m.drive_level = 0.25;
+  m.state = retherm::aom_command_t::STATE_CONTROLLING;
+  std::vector<std::uint8_t> bytes = Encoded(m);
+  const lcm::ReceiveBuffer rb = Buffer(&bytes);
+  rx.OnAomAt(&rb, 1'000'150);
+  AomEvent e;
+  ASSERT_TRUE(queue->Pop(&e));
+  EXPECT_EQ(e.t_us, 1'000'150);
+  EXPECT_EQ(e.source_id, kA);
+  EXPECT_EQ(e.drive_level, 0.25);
+  EXPECT_EQ(e.state, +retherm::aom_command_t::STATE_CONTROLLING);
+  EXPECT_EQ(rx.received.load(), 1);
+  EXPECT_EQ(rx.transit.count(), 1);
+  EXPECT_EQ(rx.transit.QuantileUs(0.5), 150.0);
+  // A stamp not on this clock is delivered but not counted as a transit time.
+  m.utime = 5;
+  bytes = Encoded(m);
+  const lcm::ReceiveBuffer far = Buffer(&bytes);
+  rx.OnAomAt(&far, 9'000'000);
+  EXPECT_TRUE(queue->Pop(&e));
+  EXPECT_EQ(rx.transit.count(), 1);
+}
+
+TEST(AomReceiverTest, CountsWhatDoesNotDecodeAndWhatDoesNotFit) {
+  auto queue = std::make_unique<AomQueue>();
+  AomReceiver rx(queue.get());
+  std::vector<std::uint8_t> junk = {1, 2, 3, 4, 5, 6, 7, 8, 9};
+  const lcm::ReceiveBuffer bad = Buffer(&junk);
+  rx.OnAomAt(&bad, 1);
+  rx.OnAomAt(nullptr, 1);
+  EXPECT_EQ(rx.undecodable.load(), 2);
+  EXPECT_EQ(rx.received.load(), 0);
+  std::vector<std::uint8_t> bytes = Encoded(retherm::aom_command_t{});
+  bytes.push_back(0);  // one byte too many: not exactly one message
+  const lcm::ReceiveBuffer trailing = Buffer(&bytes);
+  rx.OnAomAt(&trailing, 1);
+  EXPECT_EQ(rx.undecodable.load(), 3);
+  bytes.pop_back();
+  const lcm::ReceiveBuffer good = Buffer(&bytes);
+  for (std::size_t i = 0; i < AomQueue::kCapacity + 1; ++i) rx.OnAomAt(&good, 1);
+  EXPECT_EQ(rx.overflow.load(), 1);
+  EXPECT_EQ(rx.received.load(), static_cast<std::int64_t>(AomQueue::kCapacity + 1));
+}
+
+}  // namespace
+}  // namespace retherm::apps
