@@ -19,8 +19,11 @@ foreach(src ${RETHERM_GTESTS})
   if(name IN_LIST RETHERM_APP_GTESTS)
     target_link_libraries(${name} PRIVATE retherm_apps)
   endif()
-  # Files the tests read: the shared test data (the same files the pytest suites read).
-  target_compile_definitions(${name} PRIVATE RETHERM_LCM_URLS_TXT="${CMAKE_CURRENT_SOURCE_DIR}/data/lcm_urls.txt")
+  # Files the tests read: the shipped configs and the shared test data (the
+  # same files the engine and the pytest suites read).
+  target_compile_definitions(${name} PRIVATE
+    RETHERM_PAPER_PID_TOML="${PROJECT_SOURCE_DIR}/config/paper_pid.toml"
+    RETHERM_LCM_URLS_TXT="${CMAKE_CURRENT_SOURCE_DIR}/data/lcm_urls.txt")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 PROPERTIES LABELS gtest)
 endforeach()
 

@@ -4,9 +4,11 @@
 
 #include "retherm/io/config_toml.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -22,55 +24,22 @@ namespace {
 using ::testing::HasSubstr;
 using engine::EngineConfig;
 
-// A copy of config/paper_pid.toml as shipped (tests/CMakeLists.txt passes no
-// source path to the tests, so the text is embedded).
-const char* const kPaperToml = R"toml(# The paper's robust H-infinity PID (Sec. 3), as the engine runs it.
-# Kp = 2.0673 mW/degC, Ti = 9.1690e-5 min = 5.50140 ms, Td = -8.3629e-6 min = -0.501774 ms.
-# The discrete form that reproduces the paper's Td: trapezoidal (Tustin) integrator,
-# backward-difference derivative; anti-windup by integral sum correction.
-
-[controller]
-type = "pid"
-ts_s = 0.001                      # sample time, s
-
-[pid]
-kp_mw_per_c = 2.0673              # proportional gain, mW per degC
-ti_s = 0.0055014                  # integral time, s (9.1690e-5 min)
-td_s = -0.000501774               # derivative time, s (-8.3629e-6 min)
-integrator = "trapezoidal"        # trapezoidal | forward_euler | backward_euler
-derivative = "backward_difference"
-anti_windup = "integral_sum_correction"   # integral_sum_correction | back_calculation | none
-# tt_s = 0.002                    # tracking time constant, s (back_calculation only)
-
-[prefilter]                       # W_R(z), descending powers of z (DC gain 0.9942)
-num = [0.0089, 0.0083]
-den = [1.0, -1.7770, 0.7943]
-
-[limits]
-power_max_mw = 120.0              # treatment power is always in [0, power_max_mw]
-temperature_max_c = 70.0          # a measured temperature above this is a fault
-irradiation_max_ms = 1000.0       # no shot irradiates longer
-
-[calibration]
-start_temperature_c = 20.0        # known site temperature at shot start (room, ex vivo)
-samples = 9                       # OA samples with the laser off (3 ms at 3 kHz)
-max_relative_spread = 0.2         # std/mean of the calibration amplitudes
-grueneisen_offset = 0.0043        # Gamma(T) = offset + slope * T  (water)
-grueneisen_slope_per_c = 0.0053
-average_window = 3                # OA samples averaged per control step
-
-[aom]
-curve = "sin2"                    # P = power_full_drive_mw * sin^2(pi/2 * v)
-power_full_drive_mw = 150.0
-
-[supervisor]
-oa_timeout_ms = 2.0               # no OA sample for longer: fault
-step_gap_max_ms = 5.0             # control steps further apart: fault
-)toml";
+// config/paper_pid.toml as shipped (tests/CMakeLists.txt passes its path):
+// the tests below edit it to reach each error.
+const std::string& PaperToml() {
+  static const std::string text = [] {
+    std::ifstream f(RETHERM_PAPER_PID_TOML, std::ios::binary);
+    EXPECT_TRUE(f.good()) << "cannot open " << RETHERM_PAPER_PID_TOML;
+    std::ostringstream s;
+    s << f.rdbuf();
+    return s.str();
+  }();
+  return text;
+}
 
 // The paper text with the first occurrence of `from` replaced by `to`.
 std::string Edit(const std::string& from, const std::string& to) {
-  std::string s = kPaperToml;
+  std::string s = PaperToml();
   const size_t at = s.find(from);
   if (at == std::string::npos) {
     ADD_FAILURE() << "'" << from << "' not in the paper config";
@@ -120,7 +89,7 @@ void ExpectSameConfig(const EngineConfig& a, const EngineConfig& b) {
 }
 
 TEST(ConfigTomlTest, PaperConfigParsesToThePapersValues) {
-  const EngineConfig c = ParseEngineConfig(kPaperToml, "paper_pid.toml");
+  const EngineConfig c = ParseEngineConfig(PaperToml(), "paper_pid.toml");
   EXPECT_EQ(c.source, "paper_pid.toml");
   EXPECT_EQ(c.ts_s, 1e-3);
   EXPECT_EQ(c.pid.kp_mw_per_c, 2.0673);
@@ -152,7 +121,7 @@ TEST(ConfigTomlTest, PaperConfigParsesToThePapersValues) {
 }
 
 TEST(ConfigTomlTest, PaperConfigEqualsEngineConfigPaper) {
-  const EngineConfig a = ParseEngineConfig(kPaperToml);
+  const EngineConfig a = ParseEngineConfig(PaperToml());
   const EngineConfig b = EngineConfig::Paper();
   EXPECT_EQ(a.ts_s, b.ts_s);
   EXPECT_NEAR(a.pid.kp_mw_per_c, b.pid.kp_mw_per_c, 1e-15);
@@ -170,11 +139,11 @@ TEST(ConfigTomlTest, IntegersAreAcceptedWhereFloatsAreExpected) {
 }
 
 TEST(ConfigTomlTest, MissingSection) {
-  std::string text = kPaperToml;
+  std::string text = PaperToml();
   text = text.substr(0, text.find("[supervisor]"));
   EXPECT_THAT(ErrorOf(text), HasSubstr("missing section [supervisor]"));
   EXPECT_THAT(ErrorOf(text), HasSubstr("paper_pid.toml"));
-  std::string no_aom = kPaperToml;
+  std::string no_aom = PaperToml();
   const size_t aom = no_aom.find("[aom]");
   no_aom.erase(aom, no_aom.find("[supervisor]") - aom);
   EXPECT_THAT(ErrorOf(no_aom), HasSubstr("missing section [aom]"));
@@ -201,7 +170,7 @@ TEST(ConfigTomlTest, UnknownKey) {
 }
 
 TEST(ConfigTomlTest, UnknownSection) {
-  EXPECT_THAT(ErrorOf(std::string(kPaperToml) + "\n[controler]\nts_s = 0.001\n"),
+  EXPECT_THAT(ErrorOf(PaperToml() + "\n[controler]\nts_s = 0.001\n"),
               HasSubstr("unknown section [controler]"));
 }
 
@@ -272,15 +241,19 @@ TEST(ConfigTomlTest, BadEnumStrings) {
 }
 
 TEST(ConfigTomlTest, SyntaxErrorGivesTheLineNumber) {
-  // Line 12 of the file is "ti_s = 0.0055014 ...".
+  // The line of "ti_s = 0.0055014 ..." in the file (12 as shipped).
+  const std::string& text = PaperToml();
+  const std::size_t at = text.find("ti_s = 0.0055014");
+  ASSERT_NE(at, std::string::npos);
+  const long line = 1 + std::count(text.begin(), text.begin() + static_cast<std::ptrdiff_t>(at), '\n');
   const std::string e = ErrorOf(Edit("ti_s = 0.0055014", "ti_s = = 0.0055014"));
-  EXPECT_THAT(e, HasSubstr("paper_pid.toml:12:"));
+  EXPECT_THAT(e, HasSubstr("paper_pid.toml:" + std::to_string(line) + ":"));
   EXPECT_THAT(e, HasSubstr("TOML syntax error"));
   EXPECT_THAT(ErrorOf("[controller\n"), HasSubstr("paper_pid.toml:1:"));
 }
 
 TEST(ConfigTomlTest, SectionThatIsNotATable) {
-  std::string text = kPaperToml;
+  std::string text = PaperToml();
   text = "supervisor = 3\n" + text.substr(0, text.find("[supervisor]"));
   EXPECT_THAT(ErrorOf(text), HasSubstr("[supervisor] must be a table"));
 }
@@ -296,7 +269,7 @@ TEST(ConfigTomlTest, OptionalTtIsReadWhenGiven) {
 }
 
 TEST(ConfigTomlTest, ToTomlRoundTripsThePaperConfig) {
-  const EngineConfig a = ParseEngineConfig(kPaperToml);
+  const EngineConfig a = ParseEngineConfig(PaperToml());
   const EngineConfig b = ParseEngineConfig(ToToml(a));
   ExpectSameConfig(a, b);
   const EngineConfig p = EngineConfig::Paper();
@@ -337,7 +310,7 @@ TEST(ConfigTomlTest, ToTomlRoundTripsEveryField) {
 }
 
 TEST(ConfigTomlTest, ProvenanceIsKeptAndRoundTrips) {
-  const std::string text = std::string(kPaperToml) +
+  const std::string text = PaperToml() +
                            "\n[provenance]\nsource = \"paper, Sec. 3\"\nsynthesised = 2024\n";
   const EngineConfig a = ParseEngineConfig(text);
   EXPECT_THAT(a.provenance, HasSubstr("paper, Sec. 3"));
@@ -347,7 +320,7 @@ TEST(ConfigTomlTest, ProvenanceIsKeptAndRoundTrips) {
 
 TEST(ConfigTomlTest, NestedProvenanceRoundTrips) {
   // [provenance] is free-form: a sub-table must survive ToToml() too.
-  const std::string text = std::string(kPaperToml) +
+  const std::string text = PaperToml() +
                            "\n[provenance]\ntool = \"synth.py\"\n\n[provenance.fit]\nbfr_pct = 91.76\n";
   const EngineConfig a = ParseEngineConfig(text);
   EngineConfig b;
@@ -365,7 +338,7 @@ TEST(ConfigTomlTest, LoadFileNamesTheFile) {
 }
 
 TEST(ConfigTomlTest, DescribeMentionsTheGains) {
-  const std::string d = Describe(ParseEngineConfig(kPaperToml, "paper_pid.toml"));
+  const std::string d = Describe(ParseEngineConfig(PaperToml(), "paper_pid.toml"));
   EXPECT_THAT(d, HasSubstr("paper_pid.toml"));
   EXPECT_THAT(d, HasSubstr("Kp = 2.0673"));
   EXPECT_THAT(d, HasSubstr("trapezoidal"));
@@ -379,7 +352,7 @@ namespace retherm::io {
 namespace {
 
 TEST(ConfigTomlPlausibilityTest, OptionalFieldsDefaultToTheBandsPhysicsAndLoadWhenGiven) {
-  const engine::EngineConfig d = ParseEngineConfig(kPaperToml);
+  const engine::EngineConfig d = ParseEngineConfig(PaperToml());
   EXPECT_EQ(d.supervisor.max_rate_c_per_ms, 12.0);
   EXPECT_EQ(d.supervisor.plausibility_margin_c, 4.0);
   EXPECT_EQ(d.supervisor.implausible_fault_count, 3);
