@@ -9,6 +9,8 @@
 #include <stdexcept>
 #include <toml++/toml.h>
 
+#include "retherm/enum_names.h"
+
 namespace retherm::io {
 namespace {
 
@@ -101,14 +103,15 @@ class Reader {
   std::string source_;
 };
 
-template <typename Enum>
+/// The value named `value` in `table` (retherm/enum_names.h), or a failure
+/// that lists the names in the table's order.
+template <typename Enum, std::size_t N>
 Enum ParseEnum(const Reader& r, const std::string& field, const std::string& value,
-               const std::vector<std::pair<const char*, Enum>>& options) {
+               const EnumName<Enum> (&table)[N]) {
+  Enum e{};
+  if (ValueOf(table, value, &e)) return e;
   std::string list;
-  for (const auto& [name, e] : options) {
-    if (value == name) return e;
-    list += (list.empty() ? "" : ", ") + std::string(name);
-  }
+  for (const EnumName<Enum>& n : table) list += (list.empty() ? "" : ", ") + std::string(n.name);
   r.Fail(field + " = \"" + value + "\" is invalid: must be one of " + list);
 }
 
@@ -140,9 +143,7 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
   r.OnlyKeys(ctl, "controller", {"ts_s", "type"});
   c.ts_s = r.Number(ctl, "controller", "ts_s");
   const std::string type = r.String(ctl, "controller", "type");
-  c.controller_type = ParseEnum<engine::ControllerType>(
-      r, "controller.type", type,
-      {{"pid", engine::ControllerType::kPid}, {"model_based", engine::ControllerType::kModelBased}});
+  c.controller_type = ParseEnum(r, "controller.type", type, engine::kControllerTypeNames);
   if (c.controller_type == engine::ControllerType::kModelBased) {
     const toml::table& mb = r.Section("model_based");
     r.OnlyKeys(mb, "model_based",
@@ -181,19 +182,11 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
   c.pid.kp_mw_per_c = r.Number(pid, "pid", "kp_mw_per_c");
   c.pid.ti_s = r.Number(pid, "pid", "ti_s");
   c.pid.td_s = r.Number(pid, "pid", "td_s");
-  c.pid.integrator = ParseEnum<control::IntegratorForm>(
-      r, "pid.integrator", r.String(pid, "pid", "integrator"),
-      {{"trapezoidal", control::IntegratorForm::kTrapezoidal},
-       {"forward_euler", control::IntegratorForm::kForwardEuler},
-       {"backward_euler", control::IntegratorForm::kBackwardEuler}});
-  c.pid.derivative = ParseEnum<control::DerivativeForm>(
-      r, "pid.derivative", r.String(pid, "pid", "derivative"),
-      {{"backward_difference", control::DerivativeForm::kBackwardDifference}});
-  c.pid.anti_windup = ParseEnum<control::AntiWindup>(
-      r, "pid.anti_windup", r.String(pid, "pid", "anti_windup"),
-      {{"integral_sum_correction", control::AntiWindup::kIntegralSumCorrection},
-       {"back_calculation", control::AntiWindup::kBackCalculation},
-       {"none", control::AntiWindup::kNone}});
+  c.pid.integrator =
+      ParseEnum(r, "pid.integrator", r.String(pid, "pid", "integrator"), control::kIntegratorFormNames);
+  c.pid.derivative =
+      ParseEnum(r, "pid.derivative", r.String(pid, "pid", "derivative"), control::kDerivativeFormNames);
+  c.pid.anti_windup = ParseEnum(r, "pid.anti_windup", r.String(pid, "pid", "anti_windup"), control::kAntiWindupNames);
   if (c.pid.anti_windup == control::AntiWindup::kBackCalculation) {
     c.pid.tt_s = r.Number(pid, "pid", "tt_s");
   } else if (pid.get("tt_s")) {

@@ -35,14 +35,7 @@ void CopyText(std::array<char, 160>* dst, const char* text) noexcept {
 
 }  // namespace
 
-const char* ToString(ControllerUsed used) {
-  switch (used) {
-    case ControllerUsed::kPid: return "pid";
-    case ControllerUsed::kModelBased: return "model_based";
-    case ControllerUsed::kModelBasedThenPid: return "model_based_then_pid";
-  }
-  return "unknown";
-}
+const char* ToString(ControllerUsed used) { return NameOf(kControllerUsedNames, used); }
 
 Engine::Engine(const EngineConfig& config)
     : config_(ValidatedCopy(config)),

@@ -40,13 +40,7 @@ void SupervisorConfig::Validate() const {
   RequireRange("supervisor.implausible_fault_count", implausible_fault_count, 1, 1000);
 }
 
-const char* ToString(ControllerType type) {
-  switch (type) {
-    case ControllerType::kPid: return "pid";
-    case ControllerType::kModelBased: return "model_based";
-  }
-  return "unknown";
-}
+const char* ToString(ControllerType type) { return NameOf(kControllerTypeNames, type); }
 
 void EngineConfig::Validate() {
   RequireRange("controller.ts_s", ts_s, 1e-4, 0.1);

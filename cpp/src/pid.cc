@@ -9,30 +9,9 @@ namespace retherm::control {
 
 using internal::RequireRange;
 
-const char* ToString(IntegratorForm form) {
-  switch (form) {
-    case IntegratorForm::kTrapezoidal: return "trapezoidal";
-    case IntegratorForm::kForwardEuler: return "forward_euler";
-    case IntegratorForm::kBackwardEuler: return "backward_euler";
-  }
-  return "unknown";
-}
-
-const char* ToString(DerivativeForm form) {
-  switch (form) {
-    case DerivativeForm::kBackwardDifference: return "backward_difference";
-  }
-  return "unknown";
-}
-
-const char* ToString(AntiWindup mode) {
-  switch (mode) {
-    case AntiWindup::kNone: return "none";
-    case AntiWindup::kIntegralSumCorrection: return "integral_sum_correction";
-    case AntiWindup::kBackCalculation: return "back_calculation";
-  }
-  return "unknown";
-}
+const char* ToString(IntegratorForm form) { return NameOf(kIntegratorFormNames, form); }
+const char* ToString(DerivativeForm form) { return NameOf(kDerivativeFormNames, form); }
+const char* ToString(AntiWindup mode) { return NameOf(kAntiWindupNames, mode); }
 
 void PidConfig::Validate() const {
   RequireRange("pid.kp_mw_per_c", kp_mw_per_c, 0.0, 1e3, true);

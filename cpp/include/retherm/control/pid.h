@@ -3,6 +3,8 @@
 #include <cstdint>
 #include <string>
 
+#include "retherm/enum_names.h"
+
 namespace retherm::control {
 
 /// Discretisation of the integral term.
@@ -34,6 +36,23 @@ enum class AntiWindup : std::int8_t {
   kBackCalculation = 2,
 };
 
+/// The names of the forms as config files spell them ([pid] integrator,
+/// derivative, anti_windup), in the order the loader lists them.
+inline constexpr EnumName<IntegratorForm> kIntegratorFormNames[] = {
+    {IntegratorForm::kTrapezoidal, "trapezoidal"},
+    {IntegratorForm::kForwardEuler, "forward_euler"},
+    {IntegratorForm::kBackwardEuler, "backward_euler"},
+};
+inline constexpr EnumName<DerivativeForm> kDerivativeFormNames[] = {
+    {DerivativeForm::kBackwardDifference, "backward_difference"},
+};
+inline constexpr EnumName<AntiWindup> kAntiWindupNames[] = {
+    {AntiWindup::kIntegralSumCorrection, "integral_sum_correction"},
+    {AntiWindup::kBackCalculation, "back_calculation"},
+    {AntiWindup::kNone, "none"},
+};
+
+/// The name in the tables above ("unknown" for a value outside the enum).
 const char* ToString(IntegratorForm form);
 const char* ToString(DerivativeForm form);
 const char* ToString(AntiWindup mode);

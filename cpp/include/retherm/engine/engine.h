@@ -11,6 +11,7 @@
 #include "retherm/engine/engine_state.h"
 #include "retherm/engine/shot.h"
 #include "retherm/engine/supervisor.h"
+#include "retherm/enum_names.h"
 #include "retherm/oa/oa_averager.h"
 #include "retherm/oa/oa_calibration.h"
 #include "retherm/oa/oa_sample.h"
@@ -42,6 +43,13 @@ enum class ControllerUsed : std::int8_t {
   kPid = 0,                 ///< the PID all along ([controller] type = "pid")
   kModelBased = 1,          ///< the model-based controller all along
   kModelBasedThenPid = 2,   ///< model-based, then the PID took over (see controller_reason)
+};
+
+/// The names of the control laws as shot results and reports spell them.
+inline constexpr EnumName<ControllerUsed> kControllerUsedNames[] = {
+    {ControllerUsed::kPid, "pid"},
+    {ControllerUsed::kModelBased, "model_based"},
+    {ControllerUsed::kModelBasedThenPid, "model_based_then_pid"},
 };
 
 const char* ToString(ControllerUsed used);

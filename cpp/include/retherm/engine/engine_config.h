@@ -5,6 +5,7 @@
 
 #include "retherm/control/model_based.h"
 #include "retherm/control/pid.h"
+#include "retherm/enum_names.h"
 #include "retherm/engine/aom_curve.h"
 #include "retherm/oa/grueneisen.h"
 
@@ -57,6 +58,12 @@ struct SupervisorConfig {
 enum class ControllerType : std::int8_t {
   kPid = 0,         ///< the PID with its reference prefilter (the paper's structure)
   kModelBased = 1,  ///< control::ModelBasedController, the PID as its fallback
+};
+
+/// The names of the types as config files spell them ([controller] type).
+inline constexpr EnumName<ControllerType> kControllerTypeNames[] = {
+    {ControllerType::kPid, "pid"},
+    {ControllerType::kModelBased, "model_based"},
 };
 
 const char* ToString(ControllerType type);
