@@ -23,7 +23,8 @@ void DefineControl(py::module_& m) {
       .value("kIntegralSumCorrection", AntiWindup::kIntegralSumCorrection)
       .value("kBackCalculation", AntiWindup::kBackCalculation);
 
-  py::class_<PidConfig>(m, "PidConfig", "Parameters of the discrete PID (see retherm/control/pid.h).")
+  py::class_<PidConfig> pid_config_py(m, "PidConfig", "Parameters of the discrete PID (see retherm/control/pid.h).");
+  Copyable(pid_config_py)
       .def(py::init<>())
       .def_readwrite("kp_mw_per_c", &PidConfig::kp_mw_per_c)
       .def_readwrite("ti_s", &PidConfig::ti_s)
@@ -55,8 +56,9 @@ void DefineControl(py::module_& m) {
       .def("integral_mw", &Pid::integral_mw)
       .def("previous_error_c", &Pid::previous_error_c);
 
-  py::class_<ModelBasedConfig>(m, "ModelBasedConfig",
-                               "Parameters of the model-based controller (see retherm/control/model_based.h).")
+  py::class_<ModelBasedConfig> model_based_config_py(
+      m, "ModelBasedConfig", "Parameters of the model-based controller (see retherm/control/model_based.h).");
+  Copyable(model_based_config_py)
       .def(py::init<>())
       .def_readwrite("tau_min_ms", &ModelBasedConfig::tau_min_ms)
       .def_readwrite("tau_max_ms", &ModelBasedConfig::tau_max_ms)

@@ -41,7 +41,8 @@ py::dict TraceToDict(const std::vector<engine::TracePoint>& trace) {
 
 void DefineEngine(py::module_& m) {
   using namespace retherm::engine;
-  py::class_<AomCurve>(m, "AomCurve", "P(v) = power_full_drive_mw * sin^2(pi/2 v).")
+  py::class_<AomCurve> aom_curve_py(m, "AomCurve", "P(v) = power_full_drive_mw * sin^2(pi/2 v).");
+  Copyable(aom_curve_py)
       .def(py::init<>())
       .def(py::init([](double p) { return AomCurve{p}; }), py::arg("power_full_drive_mw"))
       .def_readwrite("power_full_drive_mw", &AomCurve::power_full_drive_mw)
@@ -76,18 +77,21 @@ void DefineEngine(py::module_& m) {
       .value("kModelBased", ControllerUsed::kModelBased)
       .value("kModelBasedThenPid", ControllerUsed::kModelBasedThenPid);
 
-  py::class_<PrefilterConfig>(m, "PrefilterConfig")
+  py::class_<PrefilterConfig> prefilterconfig_py(m, "PrefilterConfig");
+  Copyable(prefilterconfig_py)
       .def(py::init<>())
       .def_readwrite("num", &PrefilterConfig::num)
       .def_readwrite("den", &PrefilterConfig::den)
       .def("Validate", &PrefilterConfig::Validate);
-  py::class_<LimitsConfig>(m, "LimitsConfig")
+  py::class_<LimitsConfig> limitsconfig_py(m, "LimitsConfig");
+  Copyable(limitsconfig_py)
       .def(py::init<>())
       .def_readwrite("power_max_mw", &LimitsConfig::power_max_mw)
       .def_readwrite("temperature_max_c", &LimitsConfig::temperature_max_c)
       .def_readwrite("irradiation_max_ms", &LimitsConfig::irradiation_max_ms)
       .def("Validate", &LimitsConfig::Validate);
-  py::class_<CalibrationConfig>(m, "CalibrationConfig")
+  py::class_<CalibrationConfig> calibrationconfig_py(m, "CalibrationConfig");
+  Copyable(calibrationconfig_py)
       .def(py::init<>())
       .def_readwrite("start_temperature_c", &CalibrationConfig::start_temperature_c)
       .def_readwrite("samples", &CalibrationConfig::samples)
@@ -95,12 +99,14 @@ void DefineEngine(py::module_& m) {
       .def_readwrite("grueneisen", &CalibrationConfig::grueneisen)
       .def_readwrite("average_window", &CalibrationConfig::average_window)
       .def("Validate", &CalibrationConfig::Validate);
-  py::class_<SupervisorConfig>(m, "SupervisorConfig")
+  py::class_<SupervisorConfig> supervisorconfig_py(m, "SupervisorConfig");
+  Copyable(supervisorconfig_py)
       .def(py::init<>())
       .def_readwrite("oa_timeout_ms", &SupervisorConfig::oa_timeout_ms)
       .def_readwrite("step_gap_max_ms", &SupervisorConfig::step_gap_max_ms)
       .def("Validate", &SupervisorConfig::Validate);
-  py::class_<EngineConfig>(m, "EngineConfig", "The whole engine configuration.")
+  py::class_<EngineConfig> engine_config_py(m, "EngineConfig", "The whole engine configuration.");
+  Copyable(engine_config_py)
       .def(py::init<>())
       .def_readwrite("ts_s", &EngineConfig::ts_s)
       .def_readwrite("controller_type", &EngineConfig::controller_type)

@@ -8,7 +8,8 @@ namespace retherm::bindings {
 
 void DefineOa(py::module_& m) {
   using namespace retherm::oa;
-  py::class_<GrueneisenModel>(m, "GrueneisenModel", "Gamma(T) = offset + slope_per_c * T, T in degC.")
+  py::class_<GrueneisenModel> grueneisen_py(m, "GrueneisenModel", "Gamma(T) = offset + slope_per_c * T, T in degC.");
+  Copyable(grueneisen_py)
       .def(py::init<>())
       .def(py::init([](double offset, double slope_per_c) { return GrueneisenModel{offset, slope_per_c}; }),
            py::arg("offset"), py::arg("slope_per_c"))
