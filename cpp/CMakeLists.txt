@@ -1,3 +1,16 @@
+# Warnings are errors in the project's own code: the core, the config
+# reader, the apps, the bindings and the GoogleTests (the top-level
+# CMakeLists.txt turns on -Wall -Wextra -Wpedantic for everything). Not for
+# third-party code (imported targets' headers are system headers) nor
+# lcm-gen's generated code. RETHERM_WARNINGS_AS_ERRORS=OFF to build with a
+# compiler that warns about something new.
+option(RETHERM_WARNINGS_AS_ERRORS "Treat compiler warnings in retherm's own code as errors" ON)
+function(retherm_strict_warnings target)
+  if(RETHERM_WARNINGS_AS_ERRORS)
+    target_compile_options(${target} PRIVATE -Werror)
+  endif()
+endfunction()
+
 # The core: control, OA measurement, plant model, engine state machine and the
 # simulated-time shot driver. It knows nothing of LCM, threads or files.
 add_library(retherm_core STATIC
@@ -22,8 +35,10 @@ add_library(retherm_core STATIC
 target_include_directories(retherm_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                         PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(retherm_core PUBLIC Eigen3::Eigen)
+retherm_strict_warnings(retherm_core)
 
 # The TOML config reader (files and parsing live outside the core).
 add_library(retherm_config STATIC src/config_toml.cc)
 target_include_directories(retherm_config PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(retherm_config PUBLIC retherm_core PRIVATE tomlplusplus::tomlplusplus)
+retherm_strict_warnings(retherm_config)

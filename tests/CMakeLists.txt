@@ -24,6 +24,7 @@ foreach(src ${RETHERM_GTESTS})
   target_compile_definitions(${name} PRIVATE
     RETHERM_PAPER_PID_TOML="${PROJECT_SOURCE_DIR}/config/paper_pid.toml"
     RETHERM_LCM_URLS_TXT="${CMAKE_CURRENT_SOURCE_DIR}/data/lcm_urls.txt")
+  retherm_strict_warnings(${name})
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 30 PROPERTIES LABELS gtest)
 endforeach()
 

@@ -11,6 +11,7 @@ python_add_library(_core MODULE
   WITH_SOABI)
 target_link_libraries(_core PRIVATE pybind11::headers retherm_core retherm_config)
 target_compile_definitions(_core PRIVATE RETHERM_VERSION="${PROJECT_VERSION}")
+retherm_strict_warnings(_core)
 if(SKBUILD)
   install(TARGETS _core DESTINATION retherm)
 else()
