@@ -16,7 +16,8 @@ mkdir -p "$STAMPS"
 DEB_PACKAGES=(g++ make cmake ninja-build pkg-config libeigen3-dev libgtest-dev libgmock-dev
               libtomlplusplus-dev libcli11-dev libglib2.0-0
               rt-tests     # cyclictest, the kernel's own latency figure for benchmarks/bench_loop_timing.py
-              clang libclang-rt-14-dev)  # libFuzzer and the sanitizer runtimes of `make fuzz`
+              clang libclang-rt-14-dev   # libFuzzer and the sanitizer runtimes of `make fuzz`
+              clang-format)              # the C++ style (.clang-format): tools/check_cpp_format.sh, make format
 
 missing=()
 for p in "${DEB_PACKAGES[@]}"; do
