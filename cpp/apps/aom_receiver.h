@@ -7,7 +7,6 @@
 
 #include <atomic>
 #include <cstdint>
-
 #include <lcm/lcm-cpp.hpp>
 
 #include "plant_queues.h"

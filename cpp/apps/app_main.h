@@ -3,11 +3,10 @@
 // The command-line edges both processes share: parsing with the project's
 // exit codes, and main() turning an escaped exception into status 1.
 
+#include <CLI/CLI.hpp>
 #include <cstdio>
 #include <exception>
 #include <optional>
-
-#include <CLI/CLI.hpp>
 
 namespace retherm::apps {
 

@@ -11,8 +11,8 @@
 
 namespace retherm::apps {
 
-ControlLoop::ControlLoop(engine::Engine* eng, EngineReceiver* rx, OaQueue* oa, CommandQueue* commands,
-                         Outbox* outbox, Doorbell* bell, lcm::LCM* tx, const ControlLoopOptions& options)
+ControlLoop::ControlLoop(engine::Engine* eng, EngineReceiver* rx, OaQueue* oa, CommandQueue* commands, Outbox* outbox,
+                         Doorbell* bell, lcm::LCM* tx, const ControlLoopOptions& options)
     : eng_(eng),
       rx_(rx),
       oa_(oa),
@@ -24,8 +24,7 @@ ControlLoop::ControlLoop(engine::Engine* eng, EngineReceiver* rx, OaQueue* oa, C
       status_every_(std::max<std::int64_t>(1, std::llround(1.0 / (options.status_hz * eng->config().ts_s)))),
       oa_timeout_ns_(std::llround(eng->config().supervisor.oa_timeout_ms * 1e6)),
       window_(eng->config().calibration.average_window),
-      lock_(window_, std::llround(eng->config().ts_s * 1e9), options.slack_ns, options.start_ns,
-            options.follow_probe),
+      lock_(window_, std::llround(eng->config().ts_s * 1e9), options.slack_ns, options.start_ns, options.follow_probe),
       last_state_(eng->state()),
       aom_channel_(kAomCommandChannel) {
   cmd_.source_id = options.source_id;
@@ -305,8 +304,8 @@ void ControlLoop::Report(const char* tick) const {
       "retherm-engine: stopped after %lld cycles; wake-up latency p50 %.0f us, p99 %.0f us, p99.9 %.0f us, "
       "max %.0f us, %lld missed periods; OA samples %lld (lost %lld, queue overflow %lld); "
       "OA one-way LCM latency p50 %.0f us, p99 %.0f us, max %.0f us\n",
-      static_cast<long long>(stats_.count()), stats_.QuantileUs(0.5), stats_.QuantileUs(0.99),
-      stats_.QuantileUs(0.999), stats_.max_us(), static_cast<long long>(lock_.missed_periods()),
+      static_cast<long long>(stats_.count()), stats_.QuantileUs(0.5), stats_.QuantileUs(0.99), stats_.QuantileUs(0.999),
+      stats_.max_us(), static_cast<long long>(lock_.missed_periods()),
       static_cast<long long>(eng_->oa_samples_received()), static_cast<long long>(eng_->oa_samples_lost()),
       static_cast<long long>(rx_->oa_overflow.load()), rx_->transit.QuantileUs(0.5), rx_->transit.QuantileUs(0.99),
       rx_->transit.max_us());

@@ -12,9 +12,8 @@
 #include <array>
 #include <atomic>
 #include <cstdint>
-#include <string>
-
 #include <lcm/lcm-cpp.hpp>
+#include <string>
 
 #include "doorbell.h"
 #include "engine_queues.h"
@@ -28,13 +27,13 @@
 namespace retherm::apps {
 
 struct ControlLoopOptions {
-  std::int64_t start_ns = 0;      ///< the loop's start, CLOCK_MONOTONIC
-  std::int64_t stop_ns = 0;       ///< stop by itself at this instant (0: only when told)
-  std::int64_t slack_ns = 400000; ///< backstop slack after a group's expected last pulse
-  bool follow_probe = true;       ///< false: a free-running 1 ms clock (--tick clock)
-  double status_hz = 10.0;        ///< engine status rate
-  std::int64_t source_id = 0;     ///< this engine's id in its commands and status
-  bool realtime = false;          ///< whether the thread runs SCHED_FIFO (reported in status)
+  std::int64_t start_ns = 0;       ///< the loop's start, CLOCK_MONOTONIC
+  std::int64_t stop_ns = 0;        ///< stop by itself at this instant (0: only when told)
+  std::int64_t slack_ns = 400000;  ///< backstop slack after a group's expected last pulse
+  bool follow_probe = true;        ///< false: a free-running 1 ms clock (--tick clock)
+  double status_hz = 10.0;         ///< engine status rate
+  std::int64_t source_id = 0;      ///< this engine's id in its commands and status
+  bool realtime = false;           ///< whether the thread runs SCHED_FIFO (reported in status)
 };
 
 class ControlLoop {
@@ -84,9 +83,9 @@ class ControlLoop {
 
   ProbeLock lock_;
   std::array<ReceivedSample, ProbeLock::kCapacity> taken_{};
-  LatencyStats stats_;     // wake-up latency
-  LoopTiming run_timing_;  // since start
-  LoopTiming shot_timing_; // of the current shot
+  LatencyStats stats_;      // wake-up latency
+  LoopTiming run_timing_;   // since start
+  LoopTiming shot_timing_;  // of the current shot
   std::int64_t cycle_ = 0;
   std::array<std::array<std::int64_t, 3>, kMaxStalls> stalls_{};  // {time us, wake-up latency us, periods missed}
   std::size_t stall_count_ = 0;

@@ -11,17 +11,16 @@
 // delays a control period. This file only wires them: options, set-up, run,
 // report.
 
+#include <CLI/CLI.hpp>
 #include <chrono>
 #include <cstdio>
 #include <iostream>
+#include <lcm/lcm-cpp.hpp>
 #include <memory>
 #include <optional>
 #include <random>
 #include <string>
 #include <thread>
-
-#include <CLI/CLI.hpp>
-#include <lcm/lcm-cpp.hpp>
 
 #include "app_main.h"
 #include "doorbell.h"
@@ -178,8 +177,8 @@ int Serve(const EngineOptions& opt, const engine::EngineConfig& config) {
   lo.status_hz = opt.status_hz;
   lo.source_id = rx.source_id;
   lo.realtime = rt.fifo;
-  auto loop = std::make_unique<ControlLoop>(&eng, &rx, oa_queue.get(), commands.get(), outbox.get(), &bell,
-                                            tx.get(), lo);
+  auto loop =
+      std::make_unique<ControlLoop>(&eng, &rx, oa_queue.get(), commands.get(), outbox.get(), &bell, tx.get(), lo);
   loop->Run(&g_stop);
   loop->Finish();
   publisher_stop.store(true);
@@ -200,6 +199,4 @@ int Run(int argc, char** argv) {
 }  // namespace
 }  // namespace retherm::apps
 
-int main(int argc, char** argv) {
-  return retherm::apps::GuardedMain("retherm-engine", retherm::apps::Run, argc, argv);
-}
+int main(int argc, char** argv) { return retherm::apps::GuardedMain("retherm-engine", retherm::apps::Run, argc, argv); }

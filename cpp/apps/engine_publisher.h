@@ -8,7 +8,6 @@
 
 #include <atomic>
 #include <cstdio>
-
 #include <lcm/lcm-cpp.hpp>
 
 #include "engine_queues.h"

@@ -48,12 +48,12 @@ struct StatusSnapshot {
 /// One item of the outbox: a status, a shot's result or a rejected request.
 struct Outgoing {
   enum Kind : int { kStatus, kResult, kRejected } kind = kStatus;
-  engine::ShotRecord record;  ///< kResult (its trace keeps the capacity reserved at start)
-  std::int64_t shot_id = 0;   ///< kRejected
-  double aim_c = 0.0;         ///< kRejected
-  char reason[256] = {0};     ///< kRejected
-  std::int64_t utime = 0;     ///< kResult, kRejected
-  StatusSnapshot status;      ///< kStatus
+  engine::ShotRecord record;        ///< kResult (its trace keeps the capacity reserved at start)
+  std::int64_t shot_id = 0;         ///< kRejected
+  double aim_c = 0.0;               ///< kRejected
+  char reason[256] = {0};           ///< kRejected
+  std::int64_t utime = 0;           ///< kResult, kRejected
+  StatusSnapshot status;            ///< kStatus
   retherm::loop_timing_t timing{};  ///< kResult: of the shot
 };
 

@@ -43,8 +43,7 @@ void EngineReceiver::OnShot(const retherm::shot_request_t* msg) {
   std::string why = engine::ValidateShotRequest(c.request, *config_);
   if (why.empty() && !commands_->Push(c)) why = "engine command queue full";
   if (why.empty()) return;
-  std::fprintf(stderr, "retherm-engine: shot %lld rejected: %s\n", static_cast<long long>(msg->shot_id),
-               why.c_str());
+  std::fprintf(stderr, "retherm-engine: shot %lld rejected: %s\n", static_cast<long long>(msg->shot_id), why.c_str());
   const retherm::shot_result_t m = ToRejection(msg->shot_id, msg->aim_c, why.c_str(), MonotonicUs());
   lcm_->publish(kShotResultChannel, &m);
 }

@@ -11,7 +11,6 @@
 
 #include <atomic>
 #include <cstdint>
-
 #include <lcm/lcm-cpp.hpp>
 
 #include "doorbell.h"
@@ -52,8 +51,8 @@ class EngineReceiver {
     Message m{};
     bool plausible = true;
     if constexpr (std::is_same_v<Message, retherm::engine_status_t>) {
-      plausible = rbuf != nullptr && status_layout_.Plausible(static_cast<const std::uint8_t*>(rbuf->data),
-                                                              rbuf->data_size);
+      plausible =
+          rbuf != nullptr && status_layout_.Plausible(static_cast<const std::uint8_t*>(rbuf->data), rbuf->data_size);
     }
     if (!plausible || !Decode(rbuf, &m)) {
       undecodable.fetch_add(1, std::memory_order_relaxed);
@@ -62,11 +61,11 @@ class EngineReceiver {
     (this->*Handle)(&m);
   }
 
-  std::int64_t source_id = 0;  ///< this engine's: set before subscribing
+  std::int64_t source_id = 0;                ///< this engine's: set before subscribing
   std::atomic<std::int64_t> undecodable{0};  ///< messages on our channels that did not decode
   std::atomic<std::int64_t> foreign_commands{0}, foreign_status{0}, foreign_source{0};
   std::atomic<std::int64_t> oa_overflow{0};  ///< OA samples the full queue refused
-  LatencyStats transit;  ///< OA sample one-way LCM latency; read only after the receive thread ends
+  LatencyStats transit;                      ///< OA sample one-way LCM latency; read only after the receive thread ends
 
  private:
   lcm::LCM* lcm_;

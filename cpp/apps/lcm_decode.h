@@ -11,14 +11,14 @@
 // checked against its layout (OneStringLayout), since the decoders take a
 // negative string length at face value.
 
+#include <lcm/lcm.h>
+
 #include <cstddef>
 #include <cstdint>
 #include <exception>
+#include <lcm/lcm-cpp.hpp>
 #include <string>
 #include <vector>
-
-#include <lcm/lcm-cpp.hpp>
-#include <lcm/lcm.h>
 
 namespace retherm::apps {
 
@@ -46,9 +46,9 @@ class OneStringLayout {
   bool Plausible(const std::uint8_t* data, std::size_t size) const noexcept {
     if (size < length_offset_ + 4 + tail_ + 1) return false;
     const std::uint8_t* p = data + length_offset_;
-    const std::int64_t length = static_cast<std::int32_t>((static_cast<std::uint32_t>(p[0]) << 24) |
-                                                          (static_cast<std::uint32_t>(p[1]) << 16) |
-                                                          (static_cast<std::uint32_t>(p[2]) << 8) | p[3]);
+    const std::int64_t length =
+        static_cast<std::int32_t>((static_cast<std::uint32_t>(p[0]) << 24) | (static_cast<std::uint32_t>(p[1]) << 16) |
+                                  (static_cast<std::uint32_t>(p[2]) << 8) | p[3]);
     if (length < 1) return false;  // the encoding counts the terminating NUL
     if (static_cast<std::uint64_t>(length) != size - length_offset_ - 4 - tail_) return false;
     return data[length_offset_ + 4 + static_cast<std::size_t>(length) - 1] == 0;

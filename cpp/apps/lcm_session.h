@@ -6,14 +6,13 @@
 
 #include <atomic>
 #include <chrono>
-#include <cstdint>
 #include <csignal>
+#include <cstdint>
 #include <cstdio>
+#include <lcm/lcm-cpp.hpp>
 #include <memory>
 #include <string>
 #include <thread>
-
-#include <lcm/lcm-cpp.hpp>
 
 #include "lcm_url.h"
 

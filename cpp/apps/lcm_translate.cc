@@ -49,8 +49,8 @@ retherm::shot_result_t ToShotResult(const engine::ShotRecord& r, const retherm::
   retherm::shot_result_t m{};
   m.utime = utime;
   m.shot_id = r.request.shot_id;
-  m.outcome = r.fault == engine::Fault::kNone ? retherm::shot_result_t::OUTCOME_DONE
-                                              : retherm::shot_result_t::OUTCOME_FAULT;
+  m.outcome =
+      r.fault == engine::Fault::kNone ? retherm::shot_result_t::OUTCOME_DONE : retherm::shot_result_t::OUTCOME_FAULT;
   m.aim_c = r.request.aim_c;
   m.t_rise_ms = r.metrics.t_rise_ms;
   m.overshoot_pct = r.metrics.overshoot_pct;

@@ -7,15 +7,14 @@
 // commands in between (plant_cycle.h), and publishes each OA sample. This
 // file only wires them: options, set-up, run, report.
 
+#include <CLI/CLI.hpp>
 #include <array>
 #include <cstdio>
+#include <lcm/lcm-cpp.hpp>
 #include <memory>
 #include <optional>
 #include <string>
 #include <thread>
-
-#include <CLI/CLI.hpp>
-#include <lcm/lcm-cpp.hpp>
 
 #include "aom_receiver.h"
 #include "app_main.h"
@@ -196,12 +195,13 @@ int Run(int argc, char** argv) {
   SubscribeRaw<AomReceiver, &AomReceiver::OnAom>(*lcm, kAomCommandChannel, &rx);
   std::thread receive([&] { HandleUntilStopped(*lcm, g_stop, &rx.undecodable); });
 
-  const RealtimeStatus rt = opt.no_realtime ? RealtimeStatus{false, false, "NOT real-time: --no-realtime given"}
-                                            : MakeRealtime(70, false);
-  std::printf("retherm-plant: site tau %.3g ms, kappa %.3g degC/mW, room %.3g degC, noise %.3g degC, %.0f Hz probe, "
-              "watchdog %.3g ms; %s; LCM %s\n",
-              opt.site.tau_ms, opt.site.kappa_c_per_mw, opt.site.start_temperature_c, opt.probe.noise_c, opt.rate_hz,
-              opt.laser.watchdog_ms, rt.message.c_str(), opt.url.c_str());
+  const RealtimeStatus rt =
+      opt.no_realtime ? RealtimeStatus{false, false, "NOT real-time: --no-realtime given"} : MakeRealtime(70, false);
+  std::printf(
+      "retherm-plant: site tau %.3g ms, kappa %.3g degC/mW, room %.3g degC, noise %.3g degC, %.0f Hz probe, "
+      "watchdog %.3g ms; %s; LCM %s\n",
+      opt.site.tau_ms, opt.site.kappa_c_per_mw, opt.site.start_temperature_c, opt.probe.noise_c, opt.rate_hz,
+      opt.laser.watchdog_ms, rt.message.c_str(), opt.url.c_str());
   std::fflush(stdout);
   PlantCycle cycle(plant_model.get(), opt.fault, static_cast<std::int64_t>(opt.laser.watchdog_ms * 1e3),
                    opt.drop_every);
@@ -214,6 +214,4 @@ int Run(int argc, char** argv) {
 }  // namespace
 }  // namespace retherm::apps
 
-int main(int argc, char** argv) {
-  return retherm::apps::GuardedMain("retherm-plant", retherm::apps::Run, argc, argv);
-}
+int main(int argc, char** argv) { return retherm::apps::GuardedMain("retherm-plant", retherm::apps::Run, argc, argv); }

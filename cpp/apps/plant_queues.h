@@ -11,10 +11,10 @@ namespace retherm::apps {
 
 /// One AOM command as the laser bridge received it.
 struct AomEvent {
-  std::int64_t t_us = 0;         ///< receipt, us on this host's CLOCK_MONOTONIC
-  double drive_level = 0.0;      ///< AOM drive, 0..1
-  std::int64_t source_id = 0;    ///< the sending engine
-  std::int8_t state = 0;         ///< the engine's state (aom_command_t STATE_*)
+  std::int64_t t_us = 0;       ///< receipt, us on this host's CLOCK_MONOTONIC
+  double drive_level = 0.0;    ///< AOM drive, 0..1
+  std::int64_t source_id = 0;  ///< the sending engine
+  std::int8_t state = 0;       ///< the engine's state (aom_command_t STATE_*)
 };
 
 using AomQueue = SpscQueue<AomEvent, 1024>;

@@ -37,11 +37,16 @@ inline bool ParseProbeFaultKind(const std::string& name, ProbeFaultKind* kind) {
   static const struct {
     const char* name;
     ProbeFaultKind kind;
-  } kNames[] = {{"none", ProbeFaultKind::kNone},          {"silence", ProbeFaultKind::kSilence},
-                {"nan", ProbeFaultKind::kNan},            {"inf", ProbeFaultKind::kInf},
-                {"zero_energy", ProbeFaultKind::kZeroEnergy}, {"negative", ProbeFaultKind::kNegative},
-                {"zero_amplitude", ProbeFaultKind::kZeroAmplitude}, {"spike", ProbeFaultKind::kSpike},
-                {"duplicate", ProbeFaultKind::kDuplicate}, {"back", ProbeFaultKind::kBack},
+  } kNames[] = {{"none", ProbeFaultKind::kNone},
+                {"silence", ProbeFaultKind::kSilence},
+                {"nan", ProbeFaultKind::kNan},
+                {"inf", ProbeFaultKind::kInf},
+                {"zero_energy", ProbeFaultKind::kZeroEnergy},
+                {"negative", ProbeFaultKind::kNegative},
+                {"zero_amplitude", ProbeFaultKind::kZeroAmplitude},
+                {"spike", ProbeFaultKind::kSpike},
+                {"duplicate", ProbeFaultKind::kDuplicate},
+                {"back", ProbeFaultKind::kBack},
                 {"gap", ProbeFaultKind::kGap}};
   for (const auto& n : kNames) {
     if (name == n.name) {
@@ -58,16 +63,16 @@ inline const char* ProbeFaultKindNames() {
 
 struct ProbeFaultPlan {
   ProbeFaultKind kind = ProbeFaultKind::kNone;
-  double at_ms = 20.0;      ///< after the loop start (first CONTROLLING command), ms
-  int count = 1;            ///< samples affected (silence: ignored)
-  double resume_ms = 0.0;   ///< silence only: the probe comes back after this long (0: never)
+  double at_ms = 20.0;     ///< after the loop start (first CONTROLLING command), ms
+  int count = 1;           ///< samples affected (silence: ignored)
+  double resume_ms = 0.0;  ///< silence only: the probe comes back after this long (0: never)
 };
 
 /// What to do with one outgoing sample.
 struct ProbeFaultAction {
-  bool send = true;        ///< publish it
-  bool send_twice = false; ///< publish it twice (duplicate)
-  bool injected = false;   ///< the fault acted on this sample
+  bool send = true;         ///< publish it
+  bool send_twice = false;  ///< publish it twice (duplicate)
+  bool injected = false;    ///< the fault acted on this sample
 };
 
 class ProbeFaultInjector {
@@ -99,16 +104,34 @@ class ProbeFaultInjector {
     a.injected = true;
     if (first_injected_us_ < 0) first_injected_us_ = pulse_us;
     switch (plan_.kind) {
-      case ProbeFaultKind::kNan: msg->amplitude = std::numeric_limits<double>::quiet_NaN(); break;
-      case ProbeFaultKind::kInf: msg->amplitude = std::numeric_limits<double>::infinity(); break;
-      case ProbeFaultKind::kZeroEnergy: msg->pulse_energy_uj = 0.0; break;
-      case ProbeFaultKind::kNegative: msg->amplitude = -std::fabs(msg->amplitude); break;
-      case ProbeFaultKind::kZeroAmplitude: msg->amplitude = 0.0; break;
-      case ProbeFaultKind::kSpike: msg->amplitude *= 1.6; break;
-      case ProbeFaultKind::kDuplicate: a.send_twice = true; break;
-      case ProbeFaultKind::kBack: break;  // shifted above
-      case ProbeFaultKind::kGap: a.send = false; break;
-      default: break;
+      case ProbeFaultKind::kNan:
+        msg->amplitude = std::numeric_limits<double>::quiet_NaN();
+        break;
+      case ProbeFaultKind::kInf:
+        msg->amplitude = std::numeric_limits<double>::infinity();
+        break;
+      case ProbeFaultKind::kZeroEnergy:
+        msg->pulse_energy_uj = 0.0;
+        break;
+      case ProbeFaultKind::kNegative:
+        msg->amplitude = -std::fabs(msg->amplitude);
+        break;
+      case ProbeFaultKind::kZeroAmplitude:
+        msg->amplitude = 0.0;
+        break;
+      case ProbeFaultKind::kSpike:
+        msg->amplitude *= 1.6;
+        break;
+      case ProbeFaultKind::kDuplicate:
+        a.send_twice = true;
+        break;
+      case ProbeFaultKind::kBack:
+        break;  // shifted above
+      case ProbeFaultKind::kGap:
+        a.send = false;
+        break;
+      default:
+        break;
     }
     return a;
   }

@@ -45,18 +45,22 @@ struct ReceivedSample {
 
 /// Why a control step runs.
 enum class StepTrigger : int {
-  kNone = 0,     ///< not yet due
-  kSample,       ///< the last pulse of its group arrived
-  kGroupEnded,   ///< a later group began; the group's last pulse was lost
-  kClock,        ///< backstop deadline: the group is late or lost
+  kNone = 0,    ///< not yet due
+  kSample,      ///< the last pulse of its group arrived
+  kGroupEnded,  ///< a later group began; the group's last pulse was lost
+  kClock,       ///< backstop deadline: the group is late or lost
 };
 
 inline const char* ToString(StepTrigger t) {
   switch (t) {
-    case StepTrigger::kNone: return "none";
-    case StepTrigger::kSample: return "sample";
-    case StepTrigger::kGroupEnded: return "group_ended";
-    case StepTrigger::kClock: return "clock";
+    case StepTrigger::kNone:
+      return "none";
+    case StepTrigger::kSample:
+      return "sample";
+    case StepTrigger::kGroupEnded:
+      return "group_ended";
+    case StepTrigger::kClock:
+      return "clock";
   }
   return "?";
 }
@@ -80,7 +84,9 @@ class ProbeLock {
   /// kept for comparison), each on all samples that arrived.
   ProbeLock(int window, std::int64_t period_ns, std::int64_t slack_ns, std::int64_t start_ns,
             bool follow_probe = true) noexcept
-      : window_(window < 1 ? 1 : window), period_ns_(period_ns), slack_ns_(follow_probe ? slack_ns : 0),
+      : window_(window < 1 ? 1 : window),
+        period_ns_(period_ns),
+        slack_ns_(follow_probe ? slack_ns : 0),
         follow_probe_(follow_probe) {
     anchor_group_ = 0;
     anchor_ns_ = start_ns + period_ns_ - slack_ns_;
@@ -243,9 +249,7 @@ class ProbeLock {
   }
   static int Mod(std::int64_t a, int b) noexcept { return static_cast<int>(a - Div(a, b) * b); }
 
-  std::int64_t Expected(std::int64_t group) const noexcept {
-    return anchor_ns_ + (group - anchor_group_) * period_ns_;
-  }
+  std::int64_t Expected(std::int64_t group) const noexcept { return anchor_ns_ + (group - anchor_group_) * period_ns_; }
 
   void Stage(const ReceivedSample& s, bool stale) noexcept {
     if (count_ == kCapacity) {
@@ -299,9 +303,9 @@ class ProbeLock {
   std::array<ReceivedSample, kCapacity> stage_{};
   int head_ = 0, count_ = 0;
   std::array<bool, kCapacity> stale_flag_{};  // staged under another numbering: delivered, never a trigger
-  bool far_pending_ = false;  // the last pulse had a counter far from the one followed ...
-  std::int64_t far_seq_ = 0;  // ... this one
-  std::int64_t last_step_ns_ = 0;  // when the previous step was taken (the start before the first)
+  bool far_pending_ = false;                  // the last pulse had a counter far from the one followed ...
+  std::int64_t far_seq_ = 0;                  // ... this one
+  std::int64_t last_step_ns_ = 0;             // when the previous step was taken (the start before the first)
   ReceivedSample trigger_sample_{};
   bool has_trigger_sample_ = false;
   std::int64_t missed_ = 0, resyncs_ = 0, dropped_ = 0;

@@ -63,8 +63,8 @@ inline RealtimeStatus MakeRealtime(int priority, bool lock_memory) {
                      : std::string("NOT real-time: SCHED_FIFO refused (") + std::strerror(rc) +
                            "); running under SCHED_OTHER, expect ~50 us more wake-up latency";
   if (lock_memory) {
-    s.message += s.memory_locked ? ", memory locked"
-                                 : std::string(", memory NOT locked (") + std::strerror(mlock_errno) + ")";
+    s.message +=
+        s.memory_locked ? ", memory locked" : std::string(", memory NOT locked (") + std::strerror(mlock_errno) + ")";
   }
   return s;
 }
@@ -101,7 +101,9 @@ class BasicLatencyStats {
   std::int64_t count() const { return count_; }
   double max_us() const { return max_ns_ * 1e-3; }
   /// Mean in us (0 when empty), from the exact values, not the bins.
-  double mean_us() const { return count_ > 0 ? static_cast<double>(sum_ns_) * 1e-3 / static_cast<double>(count_) : 0.0; }
+  double mean_us() const {
+    return count_ > 0 ? static_cast<double>(sum_ns_) * 1e-3 / static_cast<double>(count_) : 0.0;
+  }
   /// The q-quantile (0..1) in us, to 1 us resolution.
   double QuantileUs(double q) const noexcept {  // q clamped to [0, 1]
     if (count_ == 0) return 0.0;

@@ -3,7 +3,7 @@
 namespace retherm::apps {
 
 bool SourceArbiter::Accept(std::int64_t source_id, std::int64_t t_us) noexcept {
-  if (!has_owner_ || t_us - owner_last_us_ > watchdog_us_) {  // free, or its owner went silent
+  if (!has_owner_ || t_us - owner_last_us_ > watchdog_us_) {    // free, or its owner went silent
     if (has_other_ && other_ == source_id) has_other_ = false;  // the other source takes over
     has_owner_ = true;
     owner_ = source_id;

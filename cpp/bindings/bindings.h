@@ -18,7 +18,8 @@ void DefineConfig(py::module_& m);
 template <typename T, typename... Options>
 py::class_<T, Options...>& Copyable(py::class_<T, Options...>& c) {
   c.def("__copy__", [](const T& self) { return T(self); });
-  c.def("__deepcopy__", [](const T& self, const py::dict&) { return T(self); }, py::arg("memo"));
+  c.def(
+      "__deepcopy__", [](const T& self, const py::dict&) { return T(self); }, py::arg("memo"));
   return c;
 }
 

@@ -203,8 +203,9 @@ void DefineEngine(py::module_& m) {
       .def("StartShot", &Engine::StartShot, py::arg("request"), py::arg("now_us"))
       .def("PushOaSample", &Engine::PushOaSample, py::arg("sample"))
       .def("Step", &Engine::Step, py::arg("now_us"))
-      .def("Abort", [](Engine& e, const std::string& reason) { e.Abort(reason.c_str()); },
-           py::arg("reason") = "aborted by the operator")
+      .def(
+          "Abort", [](Engine& e, const std::string& reason) { e.Abort(reason.c_str()); },
+          py::arg("reason") = "aborted by the operator")
       .def("ReportForeignCommand", &Engine::ReportForeignCommand)
       .def("Reset", &Engine::Reset)
       .def("state", &Engine::state)

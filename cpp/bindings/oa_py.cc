@@ -11,7 +11,9 @@ void DefineOa(py::module_& m) {
   py::class_<GrueneisenModel> grueneisen_py(m, "GrueneisenModel", "Gamma(T) = offset + slope_per_c * T, T in degC.");
   Copyable(grueneisen_py)
       .def(py::init<>())
-      .def(py::init([](double offset, double slope_per_c) { return GrueneisenModel{offset, slope_per_c}; }),
+      .def(py::init([](double offset, double slope_per_c) {
+             return GrueneisenModel{offset, slope_per_c};
+           }),
            py::arg("offset"), py::arg("slope_per_c"))
       .def_readwrite("offset", &GrueneisenModel::offset)
       .def_readwrite("slope_per_c", &GrueneisenModel::slope_per_c)

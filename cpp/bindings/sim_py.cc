@@ -26,9 +26,9 @@ void DefineSim(py::module_& m) {
       .def_property_readonly("t_ms", [](const ShotSimulationResult& r) { return py::array(py::cast(r.t_ms)); })
       .def_property_readonly("true_temperature_c",
                              [](const ShotSimulationResult& r) { return py::array(py::cast(r.true_temperature_c)); })
-      .def_property_readonly("measured_temperature_c", [](const ShotSimulationResult& r) {
-        return py::array(py::cast(r.measured_temperature_c));
-      })
+      .def_property_readonly(
+          "measured_temperature_c",
+          [](const ShotSimulationResult& r) { return py::array(py::cast(r.measured_temperature_c)); })
       .def_property_readonly("power_mw", [](const ShotSimulationResult& r) { return py::array(py::cast(r.power_mw)); })
       .def_property_readonly("state", [](const ShotSimulationResult& r) { return py::array(py::cast(r.state)); });
   m.def("SimulateShot", &SimulateShot, py::arg("config"), py::arg("site"), py::arg("probe"), py::arg("request"),
@@ -43,7 +43,8 @@ void DefineSim(py::module_& m) {
           py::gil_scoped_release release;
           rows = SimulateShotMetrics(config, tau_ms, kappa_c_per_mw, aim_c, duration_ms);
         }
-        py::array_t<double> out({static_cast<py::ssize_t>(rows.size()), static_cast<py::ssize_t>(kNumShotMetricsColumns)});
+        py::array_t<double> out(
+            {static_cast<py::ssize_t>(rows.size()), static_cast<py::ssize_t>(kNumShotMetricsColumns)});
         auto o = out.mutable_unchecked<2>();
         for (size_t i = 0; i < rows.size(); ++i)
           for (int j = 0; j < kNumShotMetricsColumns; ++j) o(i, j) = rows[i][j];
@@ -65,22 +66,24 @@ void DefineSim(py::module_& m) {
           py::gil_scoped_release release;
           rows = SimulateShotBatch(config, tau_ms, kappa_c_per_mw, aim_c, seed, noise_c, duration_ms, options);
         }
-        py::array_t<double> out({static_cast<py::ssize_t>(rows.size()), static_cast<py::ssize_t>(kNumShotBatchColumns)});
+        py::array_t<double> out(
+            {static_cast<py::ssize_t>(rows.size()), static_cast<py::ssize_t>(kNumShotBatchColumns)});
         auto o = out.mutable_unchecked<2>();
         for (size_t i = 0; i < rows.size(); ++i)
           for (int j = 0; j < kNumShotBatchColumns; ++j) o(i, j) = rows[i][j];
         return out;
       },
       py::arg("config"), py::arg("tau_ms"), py::arg("kappa_c_per_mw"), py::arg("aim_c"), py::arg("seed"),
-      py::arg("noise_c"), py::arg("duration_ms"), py::arg_v("options", ShotSimulationOptions{}, "ShotSimulationOptions()"),
+      py::arg("noise_c"), py::arg("duration_ms"),
+      py::arg_v("options", ShotSimulationOptions{}, "ShotSimulationOptions()"),
       "Many shots through SimulateShot (noise, options), one row per shot; columns SHOT_BATCH_COLUMNS.");
-  m.attr("SHOT_BATCH_COLUMNS") = py::make_tuple(
-      "t99_ms", "peak_over_c", "ratio_after_t99_pct", "true_overshoot_pct", "true_t_ratio_pct", "t_rise_ms",
-      "overshoot_pct", "t_ratio_pct", "peak_power_mw", "above_limit", "fault", "controller_used", "fallback_ms",
-      "estimated_tau_ms", "estimated_kappa");
-  m.attr("SHOT_METRICS_COLUMNS") = py::make_tuple("t_rise_ms", "overshoot_pct", "t_ratio_pct", "peak_power_mw",
-                                                  "fault", "true_t_rise_ms", "true_overshoot_pct",
-                                                  "true_t_ratio_pct", "true_t95_ms");
+  m.attr("SHOT_BATCH_COLUMNS") =
+      py::make_tuple("t99_ms", "peak_over_c", "ratio_after_t99_pct", "true_overshoot_pct", "true_t_ratio_pct",
+                     "t_rise_ms", "overshoot_pct", "t_ratio_pct", "peak_power_mw", "above_limit", "fault",
+                     "controller_used", "fallback_ms", "estimated_tau_ms", "estimated_kappa");
+  m.attr("SHOT_METRICS_COLUMNS") =
+      py::make_tuple("t_rise_ms", "overshoot_pct", "t_ratio_pct", "peak_power_mw", "fault", "true_t_rise_ms",
+                     "true_overshoot_pct", "true_t_ratio_pct", "true_t95_ms");
 }
 
 }  // namespace retherm::bindings

@@ -1,5 +1,7 @@
 #include "retherm/io/config_toml.h"
 
+#include <toml++/toml.h>
+
 #include <cmath>
 #include <fstream>
 #include <iomanip>
@@ -7,7 +9,6 @@
 #include <set>
 #include <sstream>
 #include <stdexcept>
-#include <toml++/toml.h>
 
 #include "retherm/enum_names.h"
 
@@ -93,9 +94,7 @@ class Reader {
     }
   }
 
-  [[noreturn]] void Fail(const std::string& what) const {
-    throw std::invalid_argument(source_ + ": " + what);
-  }
+  [[noreturn]] void Fail(const std::string& what) const { throw std::invalid_argument(source_ + ": " + what); }
   const std::string& source() const { return source_; }
 
  private:
@@ -106,8 +105,7 @@ class Reader {
 /// The value named `value` in `table` (retherm/enum_names.h), or a failure
 /// that lists the names in the table's order.
 template <typename Enum, std::size_t N>
-Enum ParseEnum(const Reader& r, const std::string& field, const std::string& value,
-               const EnumName<Enum> (&table)[N]) {
+Enum ParseEnum(const Reader& r, const std::string& field, const std::string& value, const EnumName<Enum> (&table)[N]) {
   Enum e{};
   if (ValueOf(table, value, &e)) return e;
   std::string list;
@@ -123,13 +121,13 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
     root = toml::parse(toml_text, source);
   } catch (const toml::parse_error& e) {
     std::ostringstream s;
-    s << source << ":" << e.source().begin.line << ":" << e.source().begin.column << ": TOML syntax error: "
-      << e.description();
+    s << source << ":" << e.source().begin.line << ":" << e.source().begin.column
+      << ": TOML syntax error: " << e.description();
     throw std::invalid_argument(s.str());
   }
   Reader r(root, source);
   for (const auto& [k, v] : root) {
-    static const std::set<std::string> kSections{"controller", "pid",        "prefilter",  "limits",     "calibration",
+    static const std::set<std::string> kSections{"controller", "pid",        "prefilter",   "limits",    "calibration",
                                                  "aom",        "supervisor", "model_based", "provenance"};
     if (!kSections.count(std::string(k.str()))) {
       r.Fail("unknown section [" + std::string(k.str()) +
@@ -147,10 +145,25 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
   if (c.controller_type == engine::ControllerType::kModelBased) {
     const toml::table& mb = r.Section("model_based");
     r.OnlyKeys(mb, "model_based",
-               {"tau_min_ms", "tau_max_ms", "kappa_min_c_per_mw", "kappa_max_c_per_mw", "slope_c_per_mw_s",
-                "intercept_c_per_mw", "band_c_per_mw", "margin_rel", "n_tau", "noise_c", "noise_max_c",
-                "memory_ms", "plausibility", "prior_weight", "overshoot_margin_rel", "overshoot_margin_c", "target_bias_rel",
-                "target_bias_c", "trim_time_ms",
+               {"tau_min_ms",
+                "tau_max_ms",
+                "kappa_min_c_per_mw",
+                "kappa_max_c_per_mw",
+                "slope_c_per_mw_s",
+                "intercept_c_per_mw",
+                "band_c_per_mw",
+                "margin_rel",
+                "n_tau",
+                "noise_c",
+                "noise_max_c",
+                "memory_ms",
+                "plausibility",
+                "prior_weight",
+                "overshoot_margin_rel",
+                "overshoot_margin_c",
+                "target_bias_rel",
+                "target_bias_c",
+                "trim_time_ms",
                 "offset_max_rel"});
     control::ModelBasedConfig& m = c.model_based;
     m.tau_min_ms = r.Number(mb, "model_based", "tau_min_ms");
@@ -182,10 +195,8 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
   c.pid.kp_mw_per_c = r.Number(pid, "pid", "kp_mw_per_c");
   c.pid.ti_s = r.Number(pid, "pid", "ti_s");
   c.pid.td_s = r.Number(pid, "pid", "td_s");
-  c.pid.integrator =
-      ParseEnum(r, "pid.integrator", r.String(pid, "pid", "integrator"), control::kIntegratorFormNames);
-  c.pid.derivative =
-      ParseEnum(r, "pid.derivative", r.String(pid, "pid", "derivative"), control::kDerivativeFormNames);
+  c.pid.integrator = ParseEnum(r, "pid.integrator", r.String(pid, "pid", "integrator"), control::kIntegratorFormNames);
+  c.pid.derivative = ParseEnum(r, "pid.derivative", r.String(pid, "pid", "derivative"), control::kDerivativeFormNames);
   c.pid.anti_windup = ParseEnum(r, "pid.anti_windup", r.String(pid, "pid", "anti_windup"), control::kAntiWindupNames);
   if (c.pid.anti_windup == control::AntiWindup::kBackCalculation) {
     c.pid.tt_s = r.Number(pid, "pid", "tt_s");
@@ -222,8 +233,9 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
   c.aom.power_full_drive_mw = r.Number(aom, "aom", "power_full_drive_mw");
 
   const toml::table& sup = r.Section("supervisor");
-  r.OnlyKeys(sup, "supervisor", {"oa_timeout_ms", "step_gap_max_ms", "max_rate_c_per_ms", "plausibility_margin_c",
-                                  "implausible_fault_count"});
+  r.OnlyKeys(
+      sup, "supervisor",
+      {"oa_timeout_ms", "step_gap_max_ms", "max_rate_c_per_ms", "plausibility_margin_c", "implausible_fault_count"});
   c.supervisor.oa_timeout_ms = r.Number(sup, "supervisor", "oa_timeout_ms");
   c.supervisor.step_gap_max_ms = r.Number(sup, "supervisor", "step_gap_max_ms");
   // The plausibility fields are optional (their defaults are the physics of the band).
@@ -281,8 +293,9 @@ std::string ToToml(const EngineConfig& c) {
     s << "tt_s = " << Fmt(c.pid.tt_s) << "\n";
   }
   s << "\n[prefilter]\nnum = " << arr(c.prefilter.num) << "\nden = " << arr(c.prefilter.den) << "\n\n";
-  s << "[limits]\npower_max_mw = " << Fmt(c.limits.power_max_mw) << "\ntemperature_max_c = "
-    << Fmt(c.limits.temperature_max_c) << "\nirradiation_max_ms = " << Fmt(c.limits.irradiation_max_ms) << "\n\n";
+  s << "[limits]\npower_max_mw = " << Fmt(c.limits.power_max_mw)
+    << "\ntemperature_max_c = " << Fmt(c.limits.temperature_max_c)
+    << "\nirradiation_max_ms = " << Fmt(c.limits.irradiation_max_ms) << "\n\n";
   s << "[calibration]\nstart_temperature_c = " << Fmt(c.calibration.start_temperature_c)
     << "\nsamples = " << c.calibration.samples << "\nmax_relative_spread = " << Fmt(c.calibration.max_relative_spread)
     << "\ngrueneisen_offset = " << Fmt(c.calibration.grueneisen.offset)
@@ -297,15 +310,15 @@ std::string ToToml(const EngineConfig& c) {
   if (c.controller_type == engine::ControllerType::kModelBased) {
     const control::ModelBasedConfig& m = c.model_based;
     s << "\n[model_based]\ntau_min_ms = " << Fmt(m.tau_min_ms) << "\ntau_max_ms = " << Fmt(m.tau_max_ms)
-      << "\nkappa_min_c_per_mw = " << Fmt(m.kappa_min_c_per_mw) << "\nkappa_max_c_per_mw = " << Fmt(m.kappa_max_c_per_mw)
-      << "\nslope_c_per_mw_s = " << Fmt(m.slope_c_per_mw_s) << "\nintercept_c_per_mw = " << Fmt(m.intercept_c_per_mw)
-      << "\nband_c_per_mw = " << Fmt(m.band_c_per_mw) << "\nmargin_rel = " << Fmt(m.margin_rel)
-      << "\nn_tau = " << m.n_tau << "\nnoise_c = " << Fmt(m.noise_c)
+      << "\nkappa_min_c_per_mw = " << Fmt(m.kappa_min_c_per_mw)
+      << "\nkappa_max_c_per_mw = " << Fmt(m.kappa_max_c_per_mw) << "\nslope_c_per_mw_s = " << Fmt(m.slope_c_per_mw_s)
+      << "\nintercept_c_per_mw = " << Fmt(m.intercept_c_per_mw) << "\nband_c_per_mw = " << Fmt(m.band_c_per_mw)
+      << "\nmargin_rel = " << Fmt(m.margin_rel) << "\nn_tau = " << m.n_tau << "\nnoise_c = " << Fmt(m.noise_c)
       << "\nnoise_max_c = " << Fmt(m.noise_max_c) << "\nmemory_ms = " << Fmt(m.memory_ms)
-      << "\nplausibility = " << Fmt(m.plausibility) << "\nprior_weight = " << Fmt(m.prior_weight) << "\novershoot_margin_rel = " << Fmt(m.overshoot_margin_rel)
-      << "\novershoot_margin_c = " << Fmt(m.overshoot_margin_c)
-      << "\ntarget_bias_rel = " << Fmt(m.target_bias_rel) << "\ntarget_bias_c = " << Fmt(m.target_bias_c)
-      << "\ntrim_time_ms = " << Fmt(m.trim_time_ms)
+      << "\nplausibility = " << Fmt(m.plausibility) << "\nprior_weight = " << Fmt(m.prior_weight)
+      << "\novershoot_margin_rel = " << Fmt(m.overshoot_margin_rel)
+      << "\novershoot_margin_c = " << Fmt(m.overshoot_margin_c) << "\ntarget_bias_rel = " << Fmt(m.target_bias_rel)
+      << "\ntarget_bias_c = " << Fmt(m.target_bias_c) << "\ntrim_time_ms = " << Fmt(m.trim_time_ms)
       << "\noffset_max_rel = " << Fmt(m.offset_max_rel) << "\n";
   }
   if (!c.provenance.empty()) s << "\n" << c.provenance << "\n";
@@ -326,16 +339,16 @@ std::string Describe(const EngineConfig& c) {
       << " degC per OA sample (explained up to " << m.noise_max_c << "), memory " << m.memory_ms
       << " ms, plausibility chi2 " << m.plausibility << ", prior " << m.prior_weight << " at the widened edge\n";
     s << "                overshoot margin " << m.overshoot_margin_rel * 100.0 << " % of the rise + "
-      << m.overshoot_margin_c << " degC, approach bias " << m.target_bias_rel * 100.0 << " % + "
-      << m.target_bias_c << " degC, trim " << m.trim_time_ms << " ms, offset <= " << m.offset_max_rel * 100.0
+      << m.overshoot_margin_c << " degC, approach bias " << m.target_bias_rel * 100.0 << " % + " << m.target_bias_c
+      << " degC, trim " << m.trim_time_ms << " ms, offset <= " << m.offset_max_rel * 100.0
       << " % of the rise + 1 degC\n";
     s << "  fallback pid: Kp";
   } else {
     s << "  controller  : PID, Ts = " << c.ts_s * 1e3 << " ms\n";
     s << "  pid         : Kp";
   }
-  s << " = " << c.pid.kp_mw_per_c << " mW/degC, Ti = " << c.pid.ti_s * 1e3 << " ms ("
-    << c.pid.ti_s / 60.0 << " min), Td = " << c.pid.td_s * 1e3 << " ms (" << c.pid.td_s / 60.0 << " min)\n";
+  s << " = " << c.pid.kp_mw_per_c << " mW/degC, Ti = " << c.pid.ti_s * 1e3 << " ms (" << c.pid.ti_s / 60.0
+    << " min), Td = " << c.pid.td_s * 1e3 << " ms (" << c.pid.td_s / 60.0 << " min)\n";
   s << "                integrator " << control::ToString(c.pid.integrator) << ", derivative "
     << control::ToString(c.pid.derivative) << ", anti-windup " << control::ToString(c.pid.anti_windup);
   if (c.pid.anti_windup == control::AntiWindup::kBackCalculation) s << " (Tt = " << c.pid.tt_s * 1e3 << " ms)";
@@ -351,9 +364,9 @@ std::string Describe(const EngineConfig& c) {
     << " + " << c.calibration.grueneisen.slope_per_c << " T, mean of " << c.calibration.average_window
     << " samples per step\n";
   s << "  aom         : P = " << c.aom.power_full_drive_mw << " mW * sin^2(pi/2 v)\n";
-  s << "  supervisor  : OA timeout " << c.supervisor.oa_timeout_ms << " ms, step gap <= "
-    << c.supervisor.step_gap_max_ms << " ms; a sample changing faster than " << c.supervisor.max_rate_c_per_ms
-    << " degC/ms + " << c.supervisor.plausibility_margin_c << " degC is rejected, "
+  s << "  supervisor  : OA timeout " << c.supervisor.oa_timeout_ms
+    << " ms, step gap <= " << c.supervisor.step_gap_max_ms << " ms; a sample changing faster than "
+    << c.supervisor.max_rate_c_per_ms << " degC/ms + " << c.supervisor.plausibility_margin_c << " degC is rejected, "
     << c.supervisor.implausible_fault_count << " in 10 ms is a fault\n";
   if (!c.provenance.empty()) s << "  provenance  :\n" << c.provenance << "\n";
   return s.str();

@@ -9,10 +9,12 @@
 
 namespace retherm::control {
 
-DiscreteFilter::DiscreteFilter() : num_{1.0}, den_{1.0}, n_(0) { b_[0] = 1.0; a_[0] = 1.0; }
+DiscreteFilter::DiscreteFilter() : num_{1.0}, den_{1.0}, n_(0) {
+  b_[0] = 1.0;
+  a_[0] = 1.0;
+}
 
-DiscreteFilter::DiscreteFilter(const std::vector<double>& num, const std::vector<double>& den)
-    : num_(num), den_(den) {
+DiscreteFilter::DiscreteFilter(const std::vector<double>& num, const std::vector<double>& den) : num_(num), den_(den) {
   if (num.empty()) throw std::invalid_argument("prefilter.num is empty: must have at least one coefficient");
   if (den.empty()) throw std::invalid_argument("prefilter.den is empty: must have at least one coefficient");
   for (size_t i = 0; i < num.size(); ++i) internal::RequireFinite("prefilter.num[" + std::to_string(i) + "]", num[i]);
@@ -25,8 +27,8 @@ DiscreteFilter::DiscreteFilter(const std::vector<double>& num, const std::vector
   }
   n_ = static_cast<int>(den.size()) - 1;
   if (n_ > kMaxOrder) {
-    throw std::invalid_argument("prefilter order " + std::to_string(n_) + " is invalid: must be <= " +
-                                std::to_string(kMaxOrder));
+    throw std::invalid_argument("prefilter order " + std::to_string(n_) +
+                                " is invalid: must be <= " + std::to_string(kMaxOrder));
   }
   // Pad the numerator on the left so both are in powers z^n ... z^0, then
   // divide by z^n: H = (b0 + b1 q^-1 + ...)/(1 + a1 q^-1 + ...).
@@ -53,7 +55,10 @@ double DiscreteFilter::Step(double u) noexcept {
 
 double DiscreteFilter::DcGain() const {
   double nb = 0.0, na = 0.0;
-  for (int i = 0; i <= n_; ++i) { nb += b_[i]; na += a_[i]; }
+  for (int i = 0; i <= n_; ++i) {
+    nb += b_[i];
+    na += a_[i];
+  }
   return nb / na;
 }
 
@@ -74,7 +79,8 @@ bool DiscreteFilter::IsStable() const {
   for (int j = 0; j < n_; ++j) c(0, j) = -a_[j + 1];
   for (int i = 1; i < n_; ++i) c(i, i - 1) = 1.0;
   const Eigen::VectorXcd ev = c.eigenvalues();
-  for (int i = 0; i < n_; ++i) if (std::abs(ev[i]) >= 1.0) return false;
+  for (int i = 0; i < n_; ++i)
+    if (std::abs(ev[i]) >= 1.0) return false;
   return true;
 }
 

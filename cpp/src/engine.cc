@@ -60,10 +60,9 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   const double ts_ms = config_.ts_s * 1e3;
   const bool ok = r.shot_id > 0 && std::isfinite(r.aim_c) && std::isfinite(r.start_temperature_c) &&
                   r.aim_c > r.start_temperature_c && r.aim_c < config_.limits.temperature_max_c &&
-                  std::isfinite(r.duration_ms) && r.duration_ms >= ts_ms &&
-                  r.start_temperature_c >= 0.0 && r.start_temperature_c <= 45.0 &&
-                  std::isfinite(r.max_irradiation_ms) && r.duration_ms <= r.max_irradiation_ms &&
-                  r.max_irradiation_ms <= config_.limits.irradiation_max_ms;
+                  std::isfinite(r.duration_ms) && r.duration_ms >= ts_ms && r.start_temperature_c >= 0.0 &&
+                  r.start_temperature_c <= 45.0 && std::isfinite(r.max_irradiation_ms) &&
+                  r.duration_ms <= r.max_irradiation_ms && r.max_irradiation_ms <= config_.limits.irradiation_max_ms;
   if (!ok) return false;
 
   record_.request = r;
@@ -78,8 +77,8 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   model_based_active_ = config_.controller_type == ControllerType::kModelBased;
   record_.controller_used = model_based_active_ ? ControllerUsed::kModelBased : ControllerUsed::kPid;
   record_.fallback_ms = kNaN;
-  CopyText(&record_.controller_reason, model_based_active_ ? "model-based: every step explained by the candidate set"
-                                                           : "pid: configured");
+  CopyText(&record_.controller_reason,
+           model_based_active_ ? "model-based: every step explained by the candidate set" : "pid: configured");
   record_.estimated_tau_ms = kNaN;
   record_.estimated_kappa_c_per_mw = kNaN;
   u_prev_mw_ = 0.0;
@@ -97,7 +96,7 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   rejected_count_ = 0;
   implausible_ = false;
   sequence_ok_ = true;
-  last_seq_ = -1;      // a probe restarted between shots counts from anew
+  last_seq_ = -1;  // a probe restarted between shots counts from anew
   armed_us_ = now_us;
   previous_step_us_ = -1;
   steps_ = 0;
@@ -409,9 +408,8 @@ StepOutput Engine::StepImpl(std::int64_t now_us) noexcept {
       record_.controller_used = ControllerUsed::kModelBasedThenPid;
       record_.fallback_ms = k_ * ts_ms;
       char why[160];
-      std::snprintf(why, sizeof why, "fallback to the PID at %.0f ms: %s (J_min %.1f, offset %.2f degC)",
-                    k_ * ts_ms, control::ToString(model_based_.verdict()), mb.cost_min,
-                    model_based_.offset_c());
+      std::snprintf(why, sizeof why, "fallback to the PID at %.0f ms: %s (J_min %.1f, offset %.2f degC)", k_ * ts_ms,
+                    control::ToString(model_based_.verdict()), mb.cost_min, model_based_.offset_c());
       CopyText(&record_.controller_reason, why);
       pid_.Preset(u_prev_mw_, error_c);
       u = pid_.Step(error_c).u_mw;

@@ -13,10 +13,14 @@ using internal::RequireRange;
 
 const char* ToString(ModelBasedVerdict verdict) {
   switch (verdict) {
-    case ModelBasedVerdict::kExplained: return "explained";
-    case ModelBasedVerdict::kNoCandidate: return "no_candidate";
-    case ModelBasedVerdict::kOffsetTooLarge: return "offset_too_large";
-    case ModelBasedVerdict::kNonFinite: return "non_finite";
+    case ModelBasedVerdict::kExplained:
+      return "explained";
+    case ModelBasedVerdict::kNoCandidate:
+      return "no_candidate";
+    case ModelBasedVerdict::kOffsetTooLarge:
+      return "offset_too_large";
+    case ModelBasedVerdict::kNonFinite:
+      return "non_finite";
   }
   return "unknown";
 }

@@ -9,17 +9,21 @@ namespace retherm::oa {
 
 const char* ToString(CalibrationStatus status) {
   switch (status) {
-    case CalibrationStatus::kCollecting: return "collecting";
-    case CalibrationStatus::kComplete: return "complete";
-    case CalibrationStatus::kInvalidSample: return "invalid sample (non-finite amplitude or energy, or energy <= 0)";
-    case CalibrationStatus::kTooScattered: return "calibration samples too scattered";
-    case CalibrationStatus::kNonPositive: return "mean normalised amplitude <= 0";
+    case CalibrationStatus::kCollecting:
+      return "collecting";
+    case CalibrationStatus::kComplete:
+      return "complete";
+    case CalibrationStatus::kInvalidSample:
+      return "invalid sample (non-finite amplitude or energy, or energy <= 0)";
+    case CalibrationStatus::kTooScattered:
+      return "calibration samples too scattered";
+    case CalibrationStatus::kNonPositive:
+      return "mean normalised amplitude <= 0";
   }
   return "unknown";
 }
 
-OaCalibration::OaCalibration(const GrueneisenModel& model, int samples_required,
-                             double max_relative_spread)
+OaCalibration::OaCalibration(const GrueneisenModel& model, int samples_required, double max_relative_spread)
     : model_(model), required_(samples_required), max_spread_(max_relative_spread) {
   model_.Validate();
   internal::RequireRange("calibration.samples", samples_required, 1, 64);
@@ -37,8 +41,7 @@ void OaCalibration::Begin(double start_temperature_c) {
 
 CalibrationStatus OaCalibration::Add(const OaSample& sample) noexcept {
   if (complete_) return CalibrationStatus::kComplete;
-  if (!std::isfinite(sample.amplitude) || !std::isfinite(sample.pulse_energy_uj) ||
-      sample.pulse_energy_uj <= 0.0) {
+  if (!std::isfinite(sample.amplitude) || !std::isfinite(sample.pulse_energy_uj) || sample.pulse_energy_uj <= 0.0) {
     return CalibrationStatus::kInvalidSample;
   }
   const double s = sample.amplitude / sample.pulse_energy_uj;

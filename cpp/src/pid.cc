@@ -56,9 +56,15 @@ PidOutput Pid::Step(double error_c) noexcept {
   // Integral increment of the chosen discretisation.
   double di = 0.0;
   switch (config_.integrator) {
-    case IntegratorForm::kTrapezoidal: di = 0.5 * ki_ * (e + e_prev_c_); break;
-    case IntegratorForm::kForwardEuler: di = ki_ * e_prev_c_; break;
-    case IntegratorForm::kBackwardEuler: di = ki_ * e; break;
+    case IntegratorForm::kTrapezoidal:
+      di = 0.5 * ki_ * (e + e_prev_c_);
+      break;
+    case IntegratorForm::kForwardEuler:
+      di = ki_ * e_prev_c_;
+      break;
+    case IntegratorForm::kBackwardEuler:
+      di = ki_ * e;
+      break;
   }
   out.p_mw = config_.kp_mw_per_c * e;
   double i = i_mw_ + di + backcalc_mw_;

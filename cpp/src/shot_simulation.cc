@@ -72,8 +72,8 @@ ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plan
       double seen_c = true_c();
       if (options.probe_gain != 1.0 && loop_start >= 0) seen_c = t0_c + options.probe_gain * (seen_c - t0_c);
       const plant::OaReading r = oa.Fire(seen_c);
-      const bool deliver = pulse != options.drop_pulse &&
-                           (options.stop_pulses_at < 0 || pulse < options.stop_pulses_at);
+      const bool deliver =
+          pulse != options.drop_pulse && (options.stop_pulses_at < 0 || pulse < options.stop_pulses_at);
       if (deliver) {
         oa::OaSample s;
         s.seq = seq;
@@ -112,9 +112,9 @@ std::vector<std::array<double, kNumShotBatchColumns>> SimulateShotBatch(
     const ShotSimulationOptions& options) {
   const size_t n = tau_ms.size();
   if (kappa_c_per_mw.size() != n || aim_c.size() != n || seed.size() != n) {
-    throw std::invalid_argument("tau_ms, kappa_c_per_mw, aim_c and seed must have equal length: " +
-                                std::to_string(n) + ", " + std::to_string(kappa_c_per_mw.size()) + ", " +
-                                std::to_string(aim_c.size()) + ", " + std::to_string(seed.size()));
+    throw std::invalid_argument("tau_ms, kappa_c_per_mw, aim_c and seed must have equal length: " + std::to_string(n) +
+                                ", " + std::to_string(kappa_c_per_mw.size()) + ", " + std::to_string(aim_c.size()) +
+                                ", " + std::to_string(seed.size()));
   }
   engine::EngineConfig c = config;
   c.Validate();
@@ -177,13 +177,14 @@ std::vector<std::array<double, kNumShotBatchColumns>> SimulateShotBatch(
 }
 
 std::vector<std::array<double, kNumShotMetricsColumns>> SimulateShotMetrics(const engine::EngineConfig& config,
-                                                      const std::vector<double>& tau_ms,
-                                                      const std::vector<double>& kappa_c_per_mw,
-                                                      const std::vector<double>& aim_c, double duration_ms) {
+                                                                            const std::vector<double>& tau_ms,
+                                                                            const std::vector<double>& kappa_c_per_mw,
+                                                                            const std::vector<double>& aim_c,
+                                                                            double duration_ms) {
   if (tau_ms.size() != kappa_c_per_mw.size() || tau_ms.size() != aim_c.size()) {
-    throw std::invalid_argument("tau_ms, kappa_c_per_mw and aim_c must have equal length: |tau| = " +
-                                std::to_string(tau_ms.size()) + ", |kappa| = " +
-                                std::to_string(kappa_c_per_mw.size()) + ", |aim| = " + std::to_string(aim_c.size()));
+    throw std::invalid_argument(
+        "tau_ms, kappa_c_per_mw and aim_c must have equal length: |tau| = " + std::to_string(tau_ms.size()) +
+        ", |kappa| = " + std::to_string(kappa_c_per_mw.size()) + ", |aim| = " + std::to_string(aim_c.size()));
   }
   engine::EngineConfig c = config;
   c.Validate();
@@ -238,8 +239,15 @@ std::vector<std::array<double, kNumShotMetricsColumns>> SimulateShotMetrics(cons
     }
     const engine::ShotRecord& r = eng.record();
     const engine::ShotMetrics t = truth.Finish();
-    rows[i] = {r.metrics.t_rise_ms, r.metrics.overshoot_pct, r.metrics.t_ratio_pct, r.metrics.peak_power_mw,
-               static_cast<double>(r.fault), t.t_rise_ms, t.overshoot_pct, t.t_ratio_pct, t95_ms};
+    rows[i] = {r.metrics.t_rise_ms,
+               r.metrics.overshoot_pct,
+               r.metrics.t_ratio_pct,
+               r.metrics.peak_power_mw,
+               static_cast<double>(r.fault),
+               t.t_rise_ms,
+               t.overshoot_pct,
+               t.t_ratio_pct,
+               t95_ms};
   }
   return rows;
 }

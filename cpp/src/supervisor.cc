@@ -29,7 +29,8 @@ Fault Supervisor::Check(const SupervisorInput& in) noexcept {
   if (in.implausible) {
     std::snprintf(reason_, sizeof reason_,
                   "%d OA samples within 10 ms impossible for tissue (changing faster than physics allows, or "
-                  "colder than the start): the probe cannot be trusted", in.implausible_count);
+                  "colder than the start): the probe cannot be trusted",
+                  in.implausible_count);
     return Fault::kImplausibleSample;
   }
   const std::int64_t since_us = in.now_us - (in.last_sample_us >= in.armed_us ? in.last_sample_us : in.armed_us);
@@ -51,8 +52,8 @@ Fault Supervisor::Check(const SupervisorInput& in) noexcept {
     }
   }
   if (in.irradiation_ms > in.irradiation_cap_ms + 1e-9) {
-    std::snprintf(reason_, sizeof reason_, "irradiation time %.3f ms exceeds the shot's cap %.3f ms",
-                  in.irradiation_ms, in.irradiation_cap_ms);
+    std::snprintf(reason_, sizeof reason_, "irradiation time %.3f ms exceeds the shot's cap %.3f ms", in.irradiation_ms,
+                  in.irradiation_cap_ms);
     return Fault::kIrradiationTime;
   }
   reason_[0] = '\0';

@@ -26,14 +26,15 @@ inline void RequireFinite(const std::string& field, double v) {
 }
 
 /// lo < v < hi (open) or lo <= v <= hi (closed) per flags.
-inline void RequireRange(const std::string& field, double v, double lo, double hi,
-                         bool lo_open = false, bool hi_open = false) {
+inline void RequireRange(const std::string& field, double v, double lo, double hi, bool lo_open = false,
+                         bool hi_open = false) {
   RequireFinite(field, v);
   const bool ok_lo = lo_open ? v > lo : v >= lo;
   const bool ok_hi = hi_open ? v < hi : v <= hi;
   if (!ok_lo || !ok_hi) {
-    Invalid(field, v, std::string("in ") + (lo_open ? "(" : "[") + FormatValue(lo) + ", " +
-                          FormatValue(hi) + (hi_open ? ")" : "]"));
+    Invalid(
+        field, v,
+        std::string("in ") + (lo_open ? "(" : "[") + FormatValue(lo) + ", " + FormatValue(hi) + (hi_open ? ")" : "]"));
   }
 }
 

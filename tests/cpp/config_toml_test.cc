@@ -4,6 +4,9 @@
 
 #include "retherm/io/config_toml.h"
 
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -13,16 +16,13 @@
 #include <string>
 #include <vector>
 
-#include <gmock/gmock.h>
-#include <gtest/gtest.h>
-
 #include "retherm/engine/engine_config.h"
 
 namespace retherm::io {
 namespace {
 
-using ::testing::HasSubstr;
 using engine::EngineConfig;
+using ::testing::HasSubstr;
 
 // config/paper_pid.toml as shipped (tests/CMakeLists.txt passes its path):
 // the tests below edit it to reach each error.
@@ -154,8 +154,7 @@ TEST(ConfigTomlTest, MissingField) {
   EXPECT_THAT(ErrorOf(Edit("ti_s = 0.0055014", "")), HasSubstr("missing field pid.ti_s"));
   EXPECT_THAT(ErrorOf(Edit("den = [1.0, -1.7770, 0.7943]", "")), HasSubstr("missing field prefilter.den"));
   EXPECT_THAT(ErrorOf(Edit("samples = 9", "")), HasSubstr("missing field calibration.samples"));
-  EXPECT_THAT(ErrorOf(Edit("step_gap_max_ms = 5.0", "")),
-              HasSubstr("missing field supervisor.step_gap_max_ms"));
+  EXPECT_THAT(ErrorOf(Edit("step_gap_max_ms = 5.0", "")), HasSubstr("missing field supervisor.step_gap_max_ms"));
   // tt_s is required with back-calculation.
   EXPECT_THAT(ErrorOf(Edit("\"integral_sum_correction\"", "\"back_calculation\"")),
               HasSubstr("missing field pid.tt_s"));
@@ -170,8 +169,7 @@ TEST(ConfigTomlTest, UnknownKey) {
 }
 
 TEST(ConfigTomlTest, UnknownSection) {
-  EXPECT_THAT(ErrorOf(PaperToml() + "\n[controler]\nts_s = 0.001\n"),
-              HasSubstr("unknown section [controler]"));
+  EXPECT_THAT(ErrorOf(PaperToml() + "\n[controler]\nts_s = 0.001\n"), HasSubstr("unknown section [controler]"));
 }
 
 TEST(ConfigTomlTest, WrongType) {
@@ -203,23 +201,18 @@ TEST(ConfigTomlTest, OutOfRange) {
               HasSubstr("limits.power_max_mw = 0 is invalid"));
   EXPECT_THAT(ErrorOf(Edit("den = [1.0, -1.7770, 0.7943]", "den = [1.0, -2.1, 1.1]")),
               HasSubstr("prefilter.den has a pole on or outside the unit circle"));
-  EXPECT_THAT(ErrorOf(Edit("num = [0.0089, 0.0083]", "num = [0.1, 0.0089, 0.0083, 0.0]")),
-              HasSubstr("must be proper"));
+  EXPECT_THAT(ErrorOf(Edit("num = [0.0089, 0.0083]", "num = [0.1, 0.0089, 0.0083, 0.0]")), HasSubstr("must be proper"));
   const std::string aom = ErrorOf(Edit("power_full_drive_mw = 150.0", "power_full_drive_mw = 100.0"));
   EXPECT_THAT(aom, HasSubstr("aom.power_full_drive_mw = 100"));
   EXPECT_THAT(aom, HasSubstr("limits.power_max_mw = 120"));
   EXPECT_THAT(ErrorOf(Edit("samples = 9", "samples = 0")), HasSubstr("calibration.samples = 0 is invalid"));
-  EXPECT_THAT(ErrorOf(Edit("average_window = 3", "average_window = 9")),
-              HasSubstr("calibration.average_window"));
-  EXPECT_THAT(ErrorOf(Edit("oa_timeout_ms = 2.0", "oa_timeout_ms = 0.0")),
-              HasSubstr("supervisor.oa_timeout_ms"));
+  EXPECT_THAT(ErrorOf(Edit("average_window = 3", "average_window = 9")), HasSubstr("calibration.average_window"));
+  EXPECT_THAT(ErrorOf(Edit("oa_timeout_ms = 2.0", "oa_timeout_ms = 0.0")), HasSubstr("supervisor.oa_timeout_ms"));
   EXPECT_THAT(ErrorOf(Edit("temperature_max_c = 70.0", "temperature_max_c = 19.0")),
               HasSubstr("limits.temperature_max_c"));
   EXPECT_THAT(ErrorOf(Edit("ts_s = 0.001", "ts_s = 1.0")), HasSubstr("controller.ts_s"));
-  EXPECT_THAT(ErrorOf(Edit("step_gap_max_ms = 5.0", "step_gap_max_ms = 1.2")),
-              HasSubstr("supervisor.step_gap_max_ms"));
-  EXPECT_THAT(ErrorOf(Edit("num = [0.0089, 0.0083]", "num = [0.089, 0.083]")),
-              HasSubstr("prefilter DC gain"));
+  EXPECT_THAT(ErrorOf(Edit("step_gap_max_ms = 5.0", "step_gap_max_ms = 1.2")), HasSubstr("supervisor.step_gap_max_ms"));
+  EXPECT_THAT(ErrorOf(Edit("num = [0.0089, 0.0083]", "num = [0.089, 0.083]")), HasSubstr("prefilter DC gain"));
 }
 
 TEST(ConfigTomlTest, IntegerOutOfIntRange) {
@@ -263,9 +256,9 @@ TEST(ConfigTomlTest, OptionalTtIsReadWhenGiven) {
       Edit("anti_windup = \"integral_sum_correction\"", "anti_windup = \"back_calculation\"\ntt_s = 0.002"));
   EXPECT_EQ(c.pid.anti_windup, control::AntiWindup::kBackCalculation);
   EXPECT_EQ(c.pid.tt_s, 0.002);
-  EXPECT_THAT(ErrorOf(Edit("anti_windup = \"integral_sum_correction\"",
-                           "anti_windup = \"back_calculation\"\ntt_s = 0.0005")),
-              HasSubstr("pid.tt_s"));
+  EXPECT_THAT(
+      ErrorOf(Edit("anti_windup = \"integral_sum_correction\"", "anti_windup = \"back_calculation\"\ntt_s = 0.0005")),
+      HasSubstr("pid.tt_s"));
 }
 
 TEST(ConfigTomlTest, ToTomlRoundTripsThePaperConfig) {
@@ -310,8 +303,7 @@ TEST(ConfigTomlTest, ToTomlRoundTripsEveryField) {
 }
 
 TEST(ConfigTomlTest, ProvenanceIsKeptAndRoundTrips) {
-  const std::string text = PaperToml() +
-                           "\n[provenance]\nsource = \"paper, Sec. 3\"\nsynthesised = 2024\n";
+  const std::string text = PaperToml() + "\n[provenance]\nsource = \"paper, Sec. 3\"\nsynthesised = 2024\n";
   const EngineConfig a = ParseEngineConfig(text);
   EXPECT_THAT(a.provenance, HasSubstr("paper, Sec. 3"));
   const EngineConfig b = ParseEngineConfig(ToToml(a));
@@ -320,8 +312,7 @@ TEST(ConfigTomlTest, ProvenanceIsKeptAndRoundTrips) {
 
 TEST(ConfigTomlTest, NestedProvenanceRoundTrips) {
   // [provenance] is free-form: a sub-table must survive ToToml() too.
-  const std::string text = PaperToml() +
-                           "\n[provenance]\ntool = \"synth.py\"\n\n[provenance.fit]\nbfr_pct = 91.76\n";
+  const std::string text = PaperToml() + "\n[provenance]\ntool = \"synth.py\"\n\n[provenance.fit]\nbfr_pct = 91.76\n";
   const EngineConfig a = ParseEngineConfig(text);
   EngineConfig b;
   ASSERT_NO_THROW(b = ParseEngineConfig(ToToml(a))) << ToToml(a);
@@ -356,9 +347,10 @@ TEST(ConfigTomlPlausibilityTest, OptionalFieldsDefaultToTheBandsPhysicsAndLoadWh
   EXPECT_EQ(d.supervisor.max_rate_c_per_ms, 12.0);
   EXPECT_EQ(d.supervisor.plausibility_margin_c, 4.0);
   EXPECT_EQ(d.supervisor.implausible_fault_count, 3);
-  const engine::EngineConfig c = ParseEngineConfig(
-      Edit("step_gap_max_ms = 5.0", "step_gap_max_ms = 5.0\nmax_rate_c_per_ms = 20.0\nplausibility_margin_c = 2.5\n"
-                                    "implausible_fault_count = 5"));
+  const engine::EngineConfig c =
+      ParseEngineConfig(Edit("step_gap_max_ms = 5.0",
+                             "step_gap_max_ms = 5.0\nmax_rate_c_per_ms = 20.0\nplausibility_margin_c = 2.5\n"
+                             "implausible_fault_count = 5"));
   EXPECT_EQ(c.supervisor.max_rate_c_per_ms, 20.0);
   EXPECT_EQ(c.supervisor.plausibility_margin_c, 2.5);
   EXPECT_EQ(c.supervisor.implausible_fault_count, 5);

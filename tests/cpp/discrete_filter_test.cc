@@ -6,14 +6,14 @@
 
 #include "retherm/control/discrete_filter.h"
 
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <limits>
 #include <stdexcept>
 #include <string>
 #include <vector>
-
-#include <gmock/gmock.h>
-#include <gtest/gtest.h>
 
 namespace retherm::control {
 namespace {
@@ -66,12 +66,12 @@ TEST(DiscreteFilterTest, Stability) {
   EXPECT_TRUE(DiscreteFilter(kNum, kDen).IsStable());  // |p|^2 = 0.7943
   EXPECT_TRUE(DiscreteFilter().IsStable());
   EXPECT_TRUE(DiscreteFilter({1.0}, {1.0, -0.5}).IsStable());
-  EXPECT_FALSE(DiscreteFilter({1.0}, {1.0, -1.0}).IsStable());        // pole at z = 1
-  EXPECT_FALSE(DiscreteFilter({1.0}, {1.0, 1.0}).IsStable());         // pole at z = -1
-  EXPECT_FALSE(DiscreteFilter({1.0}, {1.0, -2.1, 1.1}).IsStable());   // poles 1 and 1.1
-  EXPECT_FALSE(DiscreteFilter({1.0}, {1.0, 0.0, 1.0}).IsStable());    // poles +-j
+  EXPECT_FALSE(DiscreteFilter({1.0}, {1.0, -1.0}).IsStable());             // pole at z = 1
+  EXPECT_FALSE(DiscreteFilter({1.0}, {1.0, 1.0}).IsStable());              // pole at z = -1
+  EXPECT_FALSE(DiscreteFilter({1.0}, {1.0, -2.1, 1.1}).IsStable());        // poles 1 and 1.1
+  EXPECT_FALSE(DiscreteFilter({1.0}, {1.0, 0.0, 1.0}).IsStable());         // poles +-j
   EXPECT_FALSE(DiscreteFilter({1.0}, {1.0, -1.7770, 1.0201}).IsStable());  // |p| = 1.01
-  EXPECT_TRUE(DiscreteFilter({1.0}, {2.0, -1.0}).IsStable());         // pole 0.5 after normalising
+  EXPECT_TRUE(DiscreteFilter({1.0}, {2.0, -1.0}).IsStable());              // pole 0.5 after normalising
 }
 
 TEST(DiscreteFilterTest, ResetToSteadyStateHoldsTheOutput) {

@@ -5,6 +5,9 @@
 
 #include "retherm/engine/engine.h"
 
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -13,9 +16,6 @@
 #include <random>
 #include <string>
 #include <vector>
-
-#include <gmock/gmock.h>
-#include <gtest/gtest.h>
 
 #include "retherm/engine/engine_config.h"
 #include "retherm/engine/shot.h"
@@ -924,7 +924,7 @@ TEST(EngineSafetyTest, ANoisyProbeOnTheFastestSiteIsNotRejected) {
   const EngineConfig c = EngineConfig::Paper();
   std::mt19937 rng(3);
   std::normal_distribution<double> noise(0.0, 1.0);  // twice the paper's probe noise, degC
-  Bench b(c, Site(7.27, 0.33));                       // the fastest heating of the band
+  Bench b(c, Site(7.27, 0.33));                      // the fastest heating of the band
   b.hook = [&](std::int64_t, oa::OaSample* s) {
     const double t = c.calibration.grueneisen.TemperatureC(s->amplitude / 1000.0);
     s->amplitude = 1000.0 * c.calibration.grueneisen.Gamma(t + noise(rng));
@@ -938,9 +938,9 @@ TEST(EngineSafetyTest, ANoisyProbeOnTheFastestSiteIsNotRejected) {
 TEST(EngineSafetyTest, TheOaTimeoutLatchesBetweenStepsTheMomentItPasses) {
   Bench b(EngineConfig::Paper(), Site(20.0, 0.553));
   ASSERT_TRUE(b.Start(Request(40.0, 100.0)));
-  for (int i = 0; i < 10; ++i) ASSERT_EQ(b.Period().state, i < 2 ? EngineState::kCalibrating
-                                                                   : EngineState::kControlling) << i;
-  const std::int64_t last = b.now_us();  // the last pulse of the last period arrived now
+  for (int i = 0; i < 10; ++i)
+    ASSERT_EQ(b.Period().state, i < 2 ? EngineState::kCalibrating : EngineState::kControlling) << i;
+  const std::int64_t last = b.now_us();                      // the last pulse of the last period arrived now
   EXPECT_FALSE(b.engine.CheckOaTimeout(last + 2000, last));  // exactly the limit: not yet
   EXPECT_EQ(b.engine.state(), EngineState::kControlling);
   // A sample received but not yet pushed to the engine counts too.
@@ -950,7 +950,7 @@ TEST(EngineSafetyTest, TheOaTimeoutLatchesBetweenStepsTheMomentItPasses) {
   EXPECT_EQ(b.engine.fault(), Fault::kOaTimeout);
   EXPECT_THAT(b.engine.fault_reason(), HasSubstr("no OA sample for 2.001 ms"));
   EXPECT_FALSE(b.engine.CheckOaTimeout(last + 3000, last));  // latched once
-  const StepOutput out = b.Period();  // the next step reports the end, laser off
+  const StepOutput out = b.Period();                         // the next step reports the end, laser off
   EXPECT_TRUE(out.shot_ended);
   EXPECT_EQ(out.power_mw, 0.0);
   ExpectLatched(&b, Fault::kOaTimeout);

@@ -4,10 +4,10 @@
 
 #include "retherm/enum_names.h"
 
+#include <gtest/gtest.h>
+
 #include <set>
 #include <string>
-
-#include <gtest/gtest.h>
 
 #include "retherm/control/pid.h"
 #include "retherm/engine/engine.h"

@@ -1,11 +1,11 @@
 // Tests of the apps' latency histogram (realtime.h).
 
-#include "realtime.h"
+#include <gtest/gtest.h>
 
 #include <cstdint>
 #include <memory>
 
-#include <gtest/gtest.h>
+#include "realtime.h"
 
 namespace retherm::apps {
 namespace {
@@ -33,9 +33,9 @@ TEST(LatencyStatsTest, QuantilesOfOneToHundredMicroseconds) {
 
 TEST(LatencyStatsTest, SkewedData) {
   auto s = std::make_unique<LatencyStats>();
-  for (int i = 0; i < 90; ++i) s->Add(12'000);    // 12 us
-  for (int i = 0; i < 9; ++i) s->Add(40'000);     // 40 us
-  s->Add(3'000'000);                              // a 3 ms stall
+  for (int i = 0; i < 90; ++i) s->Add(12'000);  // 12 us
+  for (int i = 0; i < 9; ++i) s->Add(40'000);   // 40 us
+  s->Add(3'000'000);                            // a 3 ms stall
   EXPECT_EQ(s->QuantileUs(0.5), 12.0);
   EXPECT_EQ(s->QuantileUs(0.95), 40.0);
   EXPECT_EQ(s->QuantileUs(1.0), 3000.0);
@@ -44,8 +44,8 @@ TEST(LatencyStatsTest, SkewedData) {
 
 TEST(LatencyStatsTest, OutOfRangeValuesGoToTheEndBins) {
   auto s = std::make_unique<LatencyStats>();
-  s->Add(-5000);        // negative: bin 0
-  s->Add(50'000'000);   // 50 ms: the last bin
+  s->Add(-5000);       // negative: bin 0
+  s->Add(50'000'000);  // 50 ms: the last bin
   EXPECT_EQ(s->count(), 2);
   EXPECT_EQ(s->QuantileUs(0.0), 0.0);
   EXPECT_EQ(s->QuantileUs(1.0), static_cast<double>(LatencyStats::kBins - 1));

@@ -3,15 +3,15 @@
 // runs through retherm.transport.check_lcm_url: both must give every line's
 // verdict, and each refusal must say the line's reason.
 
-#include "lcm_url.h"
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
 
 #include <fstream>
 #include <sstream>
 #include <string>
 #include <vector>
 
-#include <gmock/gmock.h>
-#include <gtest/gtest.h>
+#include "lcm_url.h"
 
 namespace retherm::apps {
 namespace {

@@ -5,13 +5,13 @@
 
 #include "retherm/control/model_based.h"
 
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
 #include <algorithm>
 #include <cmath>
 #include <random>
 #include <string>
-
-#include <gmock/gmock.h>
-#include <gtest/gtest.h>
 
 #include "retherm/control/pid.h"
 #include "retherm/engine/engine.h"
@@ -66,8 +66,8 @@ TEST(ModelBased, EstimationConvergesOnNoiseFreeDataToTheTrueSite) {
     }
     // The best tau of the log grid is a neighbour of the truth (grid ratio ~4 %),
     // and its least-squares kappa within 2 %; the hold is offset-free.
-    const double ratio = std::pow(cfg.tau_max_ms * (1 + cfg.margin_rel) * (1 + cfg.margin_rel) / cfg.tau_min_ms,
-                                  1.0 / (cfg.n_tau - 1));
+    const double ratio =
+        std::pow(cfg.tau_max_ms * (1 + cfg.margin_rel) * (1 + cfg.margin_rel) / cfg.tau_min_ms, 1.0 / (cfg.n_tau - 1));
     EXPECT_LT(std::fabs(std::log(c.candidate_tau_ms(best) / tau)), 2.0 * std::log(ratio)) << tau;
     EXPECT_NEAR(c.candidate_kappa_c_per_mw(best), kappa, 0.02 * kappa) << tau;
     EXPECT_NEAR(c.last().kappa_c_per_mw, kappa, 0.05 * kappa) << tau;
@@ -132,8 +132,8 @@ TEST(ModelBased, RunsInBandSitesWithoutFallbackOrFaultAndWithinTheLimit) {
   sim::ShotSimulationOptions opt;
   opt.calibration_noise_free = true;
   int seed = 1;
-  for (const auto& [tau, kappa] : {std::pair{7.27, 0.33}, {7.27, 0.686}, {22.0, 0.837}, {77.65, 1.506},
-                                   {77.65, 1.86}, {40.0, 1.05}}) {
+  for (const auto& [tau, kappa] :
+       {std::pair{7.27, 0.33}, {7.27, 0.686}, {22.0, 0.837}, {77.65, 1.506}, {77.65, 1.86}, {40.0, 1.05}}) {
     for (double aim : {30.0, 50.0}) {
       const sim::ShotSimulationResult r = Shoot(cfg, tau, kappa, aim, 0.5, seed++, opt);
       EXPECT_EQ(r.record.fault, engine::Fault::kNone);
@@ -183,7 +183,8 @@ TEST(ModelBased, RejectsInvalidParametersNamingTheField) {
 }
 
 TEST(Pid, PresetMakesTheNextStepReturnTheGivenCommand) {
-  for (IntegratorForm f : {IntegratorForm::kTrapezoidal, IntegratorForm::kForwardEuler, IntegratorForm::kBackwardEuler}) {
+  for (IntegratorForm f :
+       {IntegratorForm::kTrapezoidal, IntegratorForm::kForwardEuler, IntegratorForm::kBackwardEuler}) {
     PidConfig pc;
     pc.kp_mw_per_c = 2.0673;
     pc.ti_s = 0.0055;

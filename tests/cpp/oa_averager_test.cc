@@ -4,11 +4,11 @@
 
 #include "retherm/oa/oa_averager.h"
 
-#include <cmath>
-#include <stdexcept>
-
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+
+#include <cmath>
+#include <stdexcept>
 
 namespace retherm::oa {
 namespace {

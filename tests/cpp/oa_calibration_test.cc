@@ -5,13 +5,13 @@
 
 #include "retherm/oa/oa_calibration.h"
 
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <limits>
 #include <stdexcept>
 #include <string>
-
-#include <gmock/gmock.h>
-#include <gtest/gtest.h>
 
 #include "retherm/oa/grueneisen.h"
 

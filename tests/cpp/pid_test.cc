@@ -5,14 +5,14 @@
 
 #include "retherm/control/pid.h"
 
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <limits>
 #include <random>
 #include <stdexcept>
 #include <string>
-
-#include <gmock/gmock.h>
-#include <gtest/gtest.h>
 
 namespace retherm::control {
 namespace {
@@ -214,8 +214,7 @@ TEST(PidTest, BackCalculationWithoutSaturationIsPlainPid) {
   PidConfig c = PaperConfig(IntegratorForm::kTrapezoidal, AntiWindup::kBackCalculation);
   c.tt_s = 2e-3;
   Pid pid(c);
-  const double expected_i[] = {0.18788853746319117, 0.93944268731595593, 1.8788853746319119,
-                               2.7243837932162722};
+  const double expected_i[] = {0.18788853746319117, 0.93944268731595593, 1.8788853746319119, 2.7243837932162722};
   for (int k = 0; k < 4; ++k) {
     const PidOutput out = pid.Step(kErrors[k]);
     EXPECT_NEAR(out.i_mw, expected_i[k], kTol) << "k = " << k;

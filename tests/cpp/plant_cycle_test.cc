@@ -6,11 +6,11 @@
 
 #include "plant_cycle.h"
 
+#include <gtest/gtest.h>
+
 #include <cstdint>
 #include <memory>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 #include "aom_receiver.h"
 #include "retherm/aom_command_t.hpp"
@@ -23,8 +23,7 @@ constexpr std::int64_t kWatchdogUs = 5000;
 constexpr std::int64_t kA = 1001, kB = 2003;
 
 std::unique_ptr<plant::SitePlant> Plant() {
-  return std::make_unique<plant::SitePlant>(plant::ThermalSiteParams{}, plant::LaserParams{},
-                                            plant::OaProbeParams{});
+  return std::make_unique<plant::SitePlant>(plant::ThermalSiteParams{}, plant::LaserParams{}, plant::OaProbeParams{});
 }
 
 AomEvent Command(std::int64_t source_id, std::int64_t t_us, double drive_level,
@@ -59,7 +58,7 @@ TEST(PlantCycleTest, ASecondSourceHoldsTheLaserOff) {
   EXPECT_TRUE(cycle.Apply(Command(kB, 100, 1.0), 100));  // the conflict begins: reported once
   EXPECT_EQ(p->power_mw(), 0.0);
   EXPECT_FALSE(cycle.Apply(Command(kA, 1000, 1.0), 1000));
-  EXPECT_EQ(p->power_mw(), 0.0);  // the owner is held off too
+  EXPECT_EQ(p->power_mw(), 0.0);         // the owner is held off too
   EXPECT_EQ(cycle.Fire(1100, &msg), 1);  // the probe still fires
   EXPECT_EQ(cycle.arbiter().conflicts(), 1);
 }

@@ -3,14 +3,14 @@
 
 #include "probe_lock.h"
 
+#include <gtest/gtest.h>
+
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdint>
 #include <thread>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 #include "doorbell.h"
 #include "realtime.h"

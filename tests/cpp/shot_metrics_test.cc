@@ -1,12 +1,12 @@
 // Tests of ShotMetricsAccumulator (cpp/include/retherm/engine/shot.h): the
 // paper's metrics (Sec. 4) of a known sequence, computed by hand.
 
-#include "retherm/engine/shot.h"
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
 
 #include <cmath>
 
-#include <gmock/gmock.h>
-#include <gtest/gtest.h>
+#include "retherm/engine/shot.h"
 
 namespace retherm::engine {
 namespace {

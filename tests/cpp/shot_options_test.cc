@@ -2,10 +2,10 @@
 // (cpp/include/retherm/sim/shot_simulation.h): each does what it says, and
 // the defaults leave the simulation as it was.
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 #include "retherm/engine/engine_config.h"
 #include "retherm/sim/shot_simulation.h"

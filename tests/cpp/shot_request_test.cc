@@ -2,11 +2,11 @@
 // temperature of +-inf (only NaN and 0 mean the config's default), is
 // refused with a message naming the field, and the engine does not start.
 
-#include <cmath>
-#include <limits>
-
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
 
 #include "retherm/engine/engine.h"
 #include "retherm/engine/shot.h"

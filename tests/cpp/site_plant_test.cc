@@ -5,15 +5,15 @@
 
 #include "retherm/plant/site_plant.h"
 
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <cstdint>
 #include <limits>
 #include <stdexcept>
 #include <string>
 #include <vector>
-
-#include <gmock/gmock.h>
-#include <gtest/gtest.h>
 
 #include "retherm/plant/thermal_site.h"
 
@@ -66,7 +66,7 @@ TEST(SitePlantTest, HeldCommandGivesTheExactFirstOrderResponse) {
   plant.Command(1.0, 0);  // 150 mW from t = 0
   EXPECT_DOUBLE_EQ(plant.power_mw(), kFullMw);
   EXPECT_TRUE(plant.laser_on());
-  for (int n = 1; n <= 60; ++n) {  // 3 kHz pulses for 20 ms
+  for (int n = 1; n <= 60; ++n) {                  // 3 kHz pulses for 20 ms
     const std::int64_t t_us = (n * 1000 + 1) / 3;  // 333, 667, 1000, ...
     if (n % 3 == 0) plant.Command(1.0, t_us);      // re-commanded each ms (watchdog)
     const OaReading r = plant.Pulse(t_us);

@@ -5,9 +5,9 @@
 
 #include "source_arbiter.h"
 
-#include <cstdint>
-
 #include <gtest/gtest.h>
+
+#include <cstdint>
 
 namespace retherm::apps {
 namespace {
@@ -43,12 +43,12 @@ TEST(SourceArbiterTest, TheOwnerDrivesAgainOnceTheOtherIsSilentForTheWatchdogTim
   SourceArbiter a(kWatchdogUs);
   EXPECT_TRUE(a.Accept(kA, 0));
   EXPECT_FALSE(a.Accept(kB, 1000));
-  EXPECT_FALSE(a.Accept(kA, 1000 + kWatchdogUs));      // exactly the watchdog time: still active
-  EXPECT_TRUE(a.Accept(kA, 1000 + kWatchdogUs + 1));   // just beyond: B is gone
+  EXPECT_FALSE(a.Accept(kA, 1000 + kWatchdogUs));     // exactly the watchdog time: still active
+  EXPECT_TRUE(a.Accept(kA, 1000 + kWatchdogUs + 1));  // just beyond: B is gone
   EXPECT_EQ(a.owner(), kA);
   EXPECT_FALSE(a.Accept(kB, 7000));  // B comes back beside A: the laser is held off again,
   EXPECT_FALSE(a.Accept(kA, 8000));
-  EXPECT_EQ(a.conflicts(), 1);       // but the same second source is not a new conflict
+  EXPECT_EQ(a.conflicts(), 1);  // but the same second source is not a new conflict
   constexpr std::int64_t kC = 3005;
   EXPECT_FALSE(a.Accept(kC, 9000));  // another one is
   EXPECT_EQ(a.conflicts(), 2);

@@ -6,13 +6,13 @@
 
 #include "spsc_queue.h"
 
+#include <gtest/gtest.h>
+
 #include <chrono>
 #include <cstdint>
 #include <memory>
 #include <thread>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 namespace retherm::apps {
 namespace {

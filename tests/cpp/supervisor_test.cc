@@ -3,10 +3,10 @@
 
 #include "retherm/engine/supervisor.h"
 
-#include <stdexcept>
-
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+
+#include <stdexcept>
 
 namespace retherm::engine {
 namespace {

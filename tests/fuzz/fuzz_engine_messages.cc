@@ -14,9 +14,8 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
-#include <vector>
-
 #include <lcm/lcm-cpp.hpp>
+#include <vector>
 
 #include "lcm_decode.h"
 #include "probe_lock.h"

@@ -79,11 +79,11 @@ namespace retherm::control {
 /// |d| > offset_max_rel R + 1 degC (a hold that needs a larger correction than
 /// a model mismatch would).
 struct ModelBasedConfig {
-  double tau_min_ms = 7.27;            ///< band, paper Table 1
+  double tau_min_ms = 7.27;  ///< band, paper Table 1
   double tau_max_ms = 77.65;
   double kappa_min_c_per_mw = 0.33;
   double kappa_max_c_per_mw = 1.86;
-  double slope_c_per_mw_s = 17.33;     ///< paper Eq. 4: kappa = slope tau_s + intercept +- band
+  double slope_c_per_mw_s = 17.33;  ///< paper Eq. 4: kappa = slope tau_s + intercept +- band
   double intercept_c_per_mw = 0.36;
   double band_c_per_mw = 0.2;
   double margin_rel = 0.25;            ///< candidate set = band widened by this fraction
@@ -100,9 +100,9 @@ struct ModelBasedConfig {
   double trim_time_ms = 8.0;           ///< time constant of the offset trim (and of the bias decay), ms
   double offset_max_rel = 0.4;         ///< largest trim, of the rise (+ 1 degC)
   // Set by the engine from [controller], [calibration], [limits]:
-  double ts_s = 1e-3;                  ///< sample time, s
-  int oa_per_step = 3;                 ///< OA samples averaged per step
-  double power_max_mw = 120.0;         ///< command limit, mW
+  double ts_s = 1e-3;           ///< sample time, s
+  int oa_per_step = 3;          ///< OA samples averaged per step
+  double power_max_mw = 120.0;  ///< command limit, mW
 
   /// Throws std::invalid_argument naming the field, its value and the range.
   void Validate() const;
@@ -110,24 +110,24 @@ struct ModelBasedConfig {
 
 /// One step's command and what the controller believes.
 struct ModelBasedOutput {
-  double u_mw = 0.0;          ///< command, in [0, power_max_mw] (0 if not explained)
-  double track_mw = 0.0;      ///< deadbeat command on the estimate (unclamped)
-  double safe_mw = 0.0;       ///< largest command no plausible candidate overshoots with
-  double tau_ms = 0.0;        ///< weighted estimate of tau
-  double kappa_c_per_mw = 0.0;///< weighted estimate of kappa
-  double offset_c = 0.0;      ///< trim d
-  double cost_min = 0.0;      ///< J_min
-  int plausible = 0;          ///< plausible candidates
-  bool holding = false;       ///< past the first command below the limit
-  bool explained = true;      ///< false: no candidate explains (fallback)
+  double u_mw = 0.0;            ///< command, in [0, power_max_mw] (0 if not explained)
+  double track_mw = 0.0;        ///< deadbeat command on the estimate (unclamped)
+  double safe_mw = 0.0;         ///< largest command no plausible candidate overshoots with
+  double tau_ms = 0.0;          ///< weighted estimate of tau
+  double kappa_c_per_mw = 0.0;  ///< weighted estimate of kappa
+  double offset_c = 0.0;        ///< trim d
+  double cost_min = 0.0;        ///< J_min
+  int plausible = 0;            ///< plausible candidates
+  bool holding = false;         ///< past the first command below the limit
+  bool explained = true;        ///< false: no candidate explains (fallback)
 };
 
 /// Why the controller gave up.
 enum class ModelBasedVerdict : std::int8_t {
   kExplained = 0,
-  kNoCandidate = 1,       ///< J_min above the fallback threshold
-  kOffsetTooLarge = 2,    ///< |d| above offset_max_rel R + 1 degC
-  kNonFinite = 3,         ///< non-finite measurement
+  kNoCandidate = 1,     ///< J_min above the fallback threshold
+  kOffsetTooLarge = 2,  ///< |d| above offset_max_rel R + 1 degC
+  kNonFinite = 3,       ///< non-finite measurement
 };
 
 const char* ToString(ModelBasedVerdict verdict);
@@ -154,7 +154,9 @@ class ModelBasedController {
   double candidate_kappa_c_per_mw(int i) const { return kappa_[static_cast<std::size_t>(i)]; }
   double candidate_cost(int i) const { return cost_[static_cast<std::size_t>(i)]; }
   /// This step's state of candidate (tau_i, kappa*_i): its true rise at step k, degC.
-  double candidate_rise_c(int i) const { return kappa_[static_cast<std::size_t>(i)] * xt_[static_cast<std::size_t>(i)]; }
+  double candidate_rise_c(int i) const {
+    return kappa_[static_cast<std::size_t>(i)] * xt_[static_cast<std::size_t>(i)];
+  }
   /// This step's weight of tau_i (-1: not plausible).
   double candidate_weight(int i) const { return weight_[static_cast<std::size_t>(i)]; }
   ModelBasedVerdict verdict() const { return verdict_; }
@@ -177,12 +179,12 @@ class ModelBasedController {
   double UpperPlausible(std::size_t i, double limit) const noexcept;
   ModelBasedConfig config_;
   std::vector<Candidate> cand_;
-  std::vector<double> xt_;      // unit-gain true rise at step k
+  std::vector<double> xt_;         // unit-gain true rise at step k
   std::vector<double> szz_, szy_;  // forgetting sums
-  std::vector<double> kappa_;   // this step's kappa*
-  std::vector<double> cost_;    // this step's J*
-  std::vector<double> weight_;  // this step's weight, -1 if not plausible
-  std::vector<double> z_;       // this step's unit-gain predicted measurement
+  std::vector<double> kappa_;      // this step's kappa*
+  std::vector<double> cost_;       // this step's J*
+  std::vector<double> weight_;     // this step's weight, -1 if not plausible
+  std::vector<double> z_;          // this step's unit-gain predicted measurement
   double syy_ = 0.0;
   double lambda_ = 0.0, inv_var_ = 0.0, s_max_ = 1.0, trim_gain_ = 0.0;
   double rise_c_ = 0.0, margin_c_ = 0.0, bias_c_ = 0.0, bias_decay_ = 0.0;

@@ -76,9 +76,9 @@ struct PidConfig {
   IntegratorForm integrator = IntegratorForm::kTrapezoidal;
   DerivativeForm derivative = DerivativeForm::kBackwardDifference;
   AntiWindup anti_windup = AntiWindup::kIntegralSumCorrection;
-  double tt_s = 0.0;         ///< back-calculation tracking time, s (> 0 if used)
-  double u_min_mw = 0.0;     ///< lower output limit, mW
-  double u_max_mw = 120.0;   ///< upper output limit, mW
+  double tt_s = 0.0;        ///< back-calculation tracking time, s (> 0 if used)
+  double u_min_mw = 0.0;    ///< lower output limit, mW
+  double u_max_mw = 120.0;  ///< upper output limit, mW
 
   /// Throws std::invalid_argument naming the field, its value and the range.
   void Validate() const;

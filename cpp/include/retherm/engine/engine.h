@@ -20,18 +20,18 @@ namespace retherm::engine {
 
 /// The command of one control step.
 struct StepOutput {
-  double power_mw = 0.0;         ///< treatment power, always in [0, power_max_mw]
-  double drive_level = 0.0;      ///< AOM drive for power_mw, [0, 1]
+  double power_mw = 0.0;     ///< treatment power, always in [0, power_max_mw]
+  double drive_level = 0.0;  ///< AOM drive for power_mw, [0, 1]
   EngineState state = EngineState::kIdle;
-  double temperature_c = 0.0;    ///< this step's measurement (NaN before calibration)
-  double reference_c = 0.0;      ///< prefiltered reference, absolute degC (NaN if none)
-  int samples = 0;               ///< OA samples processed in this step
-  bool shot_ended = false;       ///< the shot ended (DONE or FAULT) in or since the previous step
+  double temperature_c = 0.0;  ///< this step's measurement (NaN before calibration)
+  double reference_c = 0.0;    ///< prefiltered reference, absolute degC (NaN if none)
+  int samples = 0;             ///< OA samples processed in this step
+  bool shot_ended = false;     ///< the shot ended (DONE or FAULT) in or since the previous step
 };
 
 /// One row of a shot's 1 kHz trace.
 struct TracePoint {
-  float t_ms = 0.0f;             ///< ms from loop start (negative while calibrating)
+  float t_ms = 0.0f;  ///< ms from loop start (negative while calibrating)
   float temperature_c = 0.0f;
   float reference_c = 0.0f;
   float power_mw = 0.0f;
@@ -40,9 +40,9 @@ struct TracePoint {
 
 /// Which control law ran a shot.
 enum class ControllerUsed : std::int8_t {
-  kPid = 0,                 ///< the PID all along ([controller] type = "pid")
-  kModelBased = 1,          ///< the model-based controller all along
-  kModelBasedThenPid = 2,   ///< model-based, then the PID took over (see controller_reason)
+  kPid = 0,                ///< the PID all along ([controller] type = "pid")
+  kModelBased = 1,         ///< the model-based controller all along
+  kModelBasedThenPid = 2,  ///< model-based, then the PID took over (see controller_reason)
 };
 
 /// The names of the control laws as shot results and reports spell them.
@@ -56,20 +56,20 @@ const char* ToString(ControllerUsed used);
 
 /// Everything about the current or last shot.
 struct ShotRecord {
-  ShotRequest request;           ///< with defaults resolved
-  ShotMetrics metrics;           ///< valid once ended
+  ShotRequest request;  ///< with defaults resolved
+  ShotMetrics metrics;  ///< valid once ended
   Fault fault = Fault::kNone;
-  std::array<char, 192> reason{};///< fault reason, NUL-terminated
-  std::vector<TracePoint> trace; ///< capacity reserved at construction
+  std::array<char, 192> reason{};  ///< fault reason, NUL-terminated
+  std::vector<TracePoint> trace;   ///< capacity reserved at construction
   bool trace_truncated = false;
   bool ended = false;
   double calibration_scale = 0.0;
   double calibration_spread = 0.0;
   ControllerUsed controller_used = ControllerUsed::kPid;
-  double fallback_ms = 0.0;            ///< ms from loop start when the PID took over (NaN: it did not)
+  double fallback_ms = 0.0;                   ///< ms from loop start when the PID took over (NaN: it did not)
   std::array<char, 160> controller_reason{};  ///< why the controller ran / fell back, NUL-terminated
-  double estimated_tau_ms = 0.0;       ///< model-based: last estimate of tau (NaN for the PID)
-  double estimated_kappa_c_per_mw = 0.0;  ///< model-based: last estimate of kappa (NaN for the PID)
+  double estimated_tau_ms = 0.0;              ///< model-based: last estimate of tau (NaN for the PID)
+  double estimated_kappa_c_per_mw = 0.0;      ///< model-based: last estimate of kappa (NaN for the PID)
 };
 
 /// The 1 kHz closed-loop engine: OA ingestion, per-site calibration,
@@ -182,17 +182,17 @@ class Engine {
   std::int64_t last_sample_us_ = -1;
   std::int64_t previous_step_us_ = -1;
   std::int64_t armed_us_ = 0;
-  int steps_ = 0;                  // steps since the shot started
-  int loop_start_step_ = -1;       // value of steps_ at loop start
-  int time_origin_step_ = -1;      // step of trace time 0 (loop start), -1 until known
-  int k_ = 0;                      // control step index since loop start
+  int steps_ = 0;              // steps since the shot started
+  int loop_start_step_ = -1;   // value of steps_ at loop start
+  int time_origin_step_ = -1;  // step of trace time 0 (loop start), -1 until known
+  int k_ = 0;                  // control step index since loop start
   int steps_planned_ = 0;
   double irradiation_ms_ = 0.0;
-  double rise_c_ = 0.0;            // aim - start, degC
+  double rise_c_ = 0.0;  // aim - start, degC
   double last_temperature_c_ = 0.0;
-  bool sequence_ok_ = true;        // OA seq only went up since the shot started
+  bool sequence_ok_ = true;  // OA seq only went up since the shot started
   std::int64_t sequence_from_ = 0, sequence_to_ = 0;
-  bool ended_reported_ = true;     // the end of the last shot was reported by a Step()
+  bool ended_reported_ = true;  // the end of the last shot was reported by a Step()
   std::int64_t oa_received_ = 0, oa_lost_ = 0, oa_dropped_ = 0, oa_duplicates_ = 0, oa_rejected_ = 0;
   // Plausibility: the last accepted temperature and its pulse counter, and the
   // counters of the latest rejections (a ring of implausible_fault_count).
@@ -201,7 +201,7 @@ class Engine {
   static constexpr int kRejectRing = 16;
   std::array<std::int64_t, kRejectRing> rejected_seq_{};
   int rejected_count_ = 0;
-  bool implausible_ = false;       // too many rejections: judged by Step()
+  bool implausible_ = false;  // too many rejections: judged by Step()
   /// Whether temperature `t_c` of pulse `seq` is possible for tissue given
   /// the last accepted one; updates the reference when it is.
   bool Plausible(double t_c, std::int64_t seq) noexcept;

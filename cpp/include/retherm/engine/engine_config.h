@@ -2,14 +2,13 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "retherm/control/model_based.h"
 #include "retherm/control/pid.h"
-#include "retherm/enum_names.h"
 #include "retherm/engine/aom_curve.h"
+#include "retherm/enum_names.h"
 #include "retherm/oa/grueneisen.h"
-
-#include <vector>
 
 namespace retherm::engine {
 
@@ -23,9 +22,9 @@ struct PrefilterConfig {
 
 /// [limits]: the hard safety limits.
 struct LimitsConfig {
-  double power_max_mw = 120.0;          ///< never commanded above this
-  double temperature_max_c = 70.0;      ///< measured T above this is a fault
-  double irradiation_max_ms = 1000.0;   ///< no shot irradiates longer
+  double power_max_mw = 120.0;         ///< never commanded above this
+  double temperature_max_c = 70.0;     ///< measured T above this is a fault
+  double irradiation_max_ms = 1000.0;  ///< no shot irradiates longer
   void Validate() const;
 };
 
@@ -41,8 +40,8 @@ struct CalibrationConfig {
 
 /// [supervisor]: fault detection thresholds.
 struct SupervisorConfig {
-  double oa_timeout_ms = 2.0;   ///< no OA sample for longer than this: fault
-  double step_gap_max_ms = 5.0; ///< control steps further apart than this: fault
+  double oa_timeout_ms = 2.0;    ///< no OA sample for longer than this: fault
+  double step_gap_max_ms = 5.0;  ///< control steps further apart than this: fault
   /// Plausibility of each OA temperature against the last accepted one, dt
   /// (from the pulse counters) apart: |T - T_ref| <= rate * dt + margin, and
   /// T >= T_start - margin while heated. At 120 mW the fastest site of the
@@ -71,17 +70,17 @@ const char* ToString(ControllerType type);
 /// The whole engine configuration ([controller], [pid], [prefilter],
 /// [limits], [calibration], [aom], [supervisor]).
 struct EngineConfig {
-  double ts_s = 1e-3;                  ///< [controller] sample time, s
+  double ts_s = 1e-3;                                     ///< [controller] sample time, s
   ControllerType controller_type = ControllerType::kPid;  ///< [controller] type
-  control::PidConfig pid;              ///< [pid]; its ts_s and limits follow the above (the fallback of model_based)
+  control::PidConfig pid;                 ///< [pid]; its ts_s and limits follow the above (the fallback of model_based)
   control::ModelBasedConfig model_based;  ///< [model_based]; ts_s, oa_per_step, power_max_mw follow the above
   PrefilterConfig prefilter;
   LimitsConfig limits;
   CalibrationConfig calibration;
   AomCurve aom;
   SupervisorConfig supervisor;
-  std::string source;                  ///< where it was loaded from (for messages)
-  std::string provenance;              ///< the [provenance] table as TOML text (with its header), informational
+  std::string source;      ///< where it was loaded from (for messages)
+  std::string provenance;  ///< the [provenance] table as TOML text (with its header), informational
 
   /// Copies ts_s and [0, power_max_mw] into `pid` (and ts_s, average_window,
   /// power_max_mw into `model_based`, validated only for that type), then validates every

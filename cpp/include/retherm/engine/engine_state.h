@@ -16,16 +16,16 @@ enum class EngineState : std::int8_t {
 /// Latched faults; the values equal engine_status_t's FAULT_* constants.
 enum class Fault : std::int16_t {
   kNone = 0,
-  kOaTimeout = 1,         ///< no OA sample for longer than the configured time
-  kNonFinite = 2,         ///< a non-finite or invalid OA sample or value
-  kOverTemperature = 3,   ///< measured temperature above the hard limit
-  kIrradiationTime = 4,   ///< irradiation longer than the shot's cap
-  kCalibration = 5,       ///< calibration samples unusable
-  kDeadline = 6,          ///< control step late by more than the configured gap
-  kAborted = 7,           ///< operator abort (or the engine stopped)
-  kOaSequence = 8,        ///< OA sequence number repeated or went back (two probes, or a restarted one)
-  kForeignCommand = 9,    ///< another engine commands the laser on the same transport
-  kImplausibleSample = 10,///< OA samples impossible for tissue, repeatedly (a probe that lies)
+  kOaTimeout = 1,           ///< no OA sample for longer than the configured time
+  kNonFinite = 2,           ///< a non-finite or invalid OA sample or value
+  kOverTemperature = 3,     ///< measured temperature above the hard limit
+  kIrradiationTime = 4,     ///< irradiation longer than the shot's cap
+  kCalibration = 5,         ///< calibration samples unusable
+  kDeadline = 6,            ///< control step late by more than the configured gap
+  kAborted = 7,             ///< operator abort (or the engine stopped)
+  kOaSequence = 8,          ///< OA sequence number repeated or went back (two probes, or a restarted one)
+  kForeignCommand = 9,      ///< another engine commands the laser on the same transport
+  kImplausibleSample = 10,  ///< OA samples impossible for tissue, repeatedly (a probe that lies)
 };
 
 const char* ToString(EngineState state);

@@ -10,10 +10,10 @@ namespace retherm::engine {
 /// A request to treat one site (see lcmtypes/retherm/shot_request_t.lcm).
 struct ShotRequest {
   std::int64_t shot_id = 1;
-  double aim_c = 40.0;              ///< absolute aim temperature, degC
-  double duration_ms = 100.0;       ///< closed-loop time after calibration, ms
-  double max_irradiation_ms = 0.0;  ///< cap; 0 = the config's limit
-  double start_temperature_c = 0.0; ///< 0 or NaN = the config's default
+  double aim_c = 40.0;               ///< absolute aim temperature, degC
+  double duration_ms = 100.0;        ///< closed-loop time after calibration, ms
+  double max_irradiation_ms = 0.0;   ///< cap; 0 = the config's limit
+  double start_temperature_c = 0.0;  ///< 0 or NaN = the config's default
 };
 
 /// Checks a request against the config. Returns an empty string when it is
@@ -26,13 +26,13 @@ ShotRequest ResolveShotRequest(const ShotRequest& request, const EngineConfig& c
 
 /// The paper's metrics of one shot (Sec. 4), computed online.
 struct ShotMetrics {
-  double t_rise_ms = 0.0;       ///< loop start until T first >= aim (interpolated); NaN if never
-  double overshoot_pct = 0.0;   ///< (max T - aim)/aim * 100, absolute degC
-  double t_ratio_pct = 0.0;     ///< mean T after t_rise / aim * 100; NaN if never reached
+  double t_rise_ms = 0.0;      ///< loop start until T first >= aim (interpolated); NaN if never
+  double overshoot_pct = 0.0;  ///< (max T - aim)/aim * 100, absolute degC
+  double t_ratio_pct = 0.0;    ///< mean T after t_rise / aim * 100; NaN if never reached
   double peak_temperature_c = 0.0;
   double peak_power_mw = 0.0;
-  double energy_mj = 0.0;       ///< sum of P * Ts
-  int samples = 0;              ///< controlled samples
+  double energy_mj = 0.0;  ///< sum of P * Ts
+  int samples = 0;         ///< controlled samples
 };
 
 /// Online computation of ShotMetrics; Add() is O(1) and allocation-free.

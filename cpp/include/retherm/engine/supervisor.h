@@ -9,20 +9,20 @@ namespace retherm::engine {
 
 /// What the supervisor looks at in one control step of an active shot.
 struct SupervisorInput {
-  std::int64_t now_us = 0;              ///< this step's time, us
-  std::int64_t last_sample_us = -1;     ///< receipt time of the newest OA sample, -1 if none
-  std::int64_t armed_us = 0;            ///< when the shot started (counts as a sample for the timeout)
-  std::int64_t previous_step_us = -1;   ///< the previous step's time, -1 if none
-  double max_sample_temperature_c = 0.0;///< hottest single OA temperature of this step
-  bool values_finite = true;            ///< every sample and computed value finite and valid
-  double irradiation_ms = 0.0;          ///< treatment time so far including this step, ms
-  double irradiation_cap_ms = 0.0;      ///< this shot's cap, ms
-  bool check_temperature = false;       ///< whether temperatures exist yet (after calibration)
-  bool sequence_ok = true;              ///< OA sequence numbers only went up since the shot started
-  std::int64_t sequence_from = 0;       ///< if not: the sequence number before ...
-  std::int64_t sequence_to = 0;         ///< ... and the one after
-  bool implausible = false;             ///< implausible_count samples impossible for tissue within 10 ms
-  int implausible_count = 0;            ///< (for the reason)
+  std::int64_t now_us = 0;                ///< this step's time, us
+  std::int64_t last_sample_us = -1;       ///< receipt time of the newest OA sample, -1 if none
+  std::int64_t armed_us = 0;              ///< when the shot started (counts as a sample for the timeout)
+  std::int64_t previous_step_us = -1;     ///< the previous step's time, -1 if none
+  double max_sample_temperature_c = 0.0;  ///< hottest single OA temperature of this step
+  bool values_finite = true;              ///< every sample and computed value finite and valid
+  double irradiation_ms = 0.0;            ///< treatment time so far including this step, ms
+  double irradiation_cap_ms = 0.0;        ///< this shot's cap, ms
+  bool check_temperature = false;         ///< whether temperatures exist yet (after calibration)
+  bool sequence_ok = true;                ///< OA sequence numbers only went up since the shot started
+  std::int64_t sequence_from = 0;         ///< if not: the sequence number before ...
+  std::int64_t sequence_to = 0;           ///< ... and the one after
+  bool implausible = false;               ///< implausible_count samples impossible for tissue within 10 ms
+  int implausible_count = 0;              ///< (for the reason)
 };
 
 /// The safety supervisor: decides whether a step of an active shot is a

@@ -26,8 +26,8 @@ class OaAverager {
   /// The measurement of this control step; clears the pending samples.
   struct Measurement {
     double temperature_c = 0.0;
-    int samples = 0;      ///< how many samples went into the mean
-    bool fresh = false;   ///< whether any sample arrived since the last step
+    int samples = 0;     ///< how many samples went into the mean
+    bool fresh = false;  ///< whether any sample arrived since the last step
   };
   [[nodiscard]] Measurement Take() noexcept;
 

@@ -9,11 +9,11 @@ namespace retherm::oa {
 
 /// Result of adding a sample to a calibration.
 enum class CalibrationStatus : std::int8_t {
-  kCollecting = 0,   ///< fewer than the required samples so far
-  kComplete = 1,     ///< scale available
-  kInvalidSample = 2,///< non-finite amplitude or energy, or energy <= 0
-  kTooScattered = 3, ///< relative spread of the normalised amplitudes too large
-  kNonPositive = 4,  ///< mean normalised amplitude <= 0
+  kCollecting = 0,     ///< fewer than the required samples so far
+  kComplete = 1,       ///< scale available
+  kInvalidSample = 2,  ///< non-finite amplitude or energy, or energy <= 0
+  kTooScattered = 3,   ///< relative spread of the normalised amplitudes too large
+  kNonPositive = 4,    ///< mean normalised amplitude <= 0
 };
 
 const char* ToString(CalibrationStatus status);

@@ -16,10 +16,10 @@ namespace retherm::plant {
 /// n_E ~ N(0, 1) the relative pulse-energy jitter (the probe reports E).
 struct OaProbeParams {
   oa::GrueneisenModel grueneisen;
-  double site_scale = 1000.0;          ///< transducer units per uJ per unit Gamma (> 0)
-  double pulse_energy_uj = 1.0;        ///< nominal E0, uJ (> 0)
-  double energy_jitter_rel = 0.0;      ///< std of E/E0 - 1 (>= 0, < 0.3)
-  double noise_c = 0.0;                ///< measurement noise, degC equivalent (>= 0)
+  double site_scale = 1000.0;      ///< transducer units per uJ per unit Gamma (> 0)
+  double pulse_energy_uj = 1.0;    ///< nominal E0, uJ (> 0)
+  double energy_jitter_rel = 0.0;  ///< std of E/E0 - 1 (>= 0, < 0.3)
+  double noise_c = 0.0;            ///< measurement noise, degC equivalent (>= 0)
   std::uint64_t seed = 1;
   void Validate() const;
 };

@@ -39,7 +39,7 @@ class SitePlant {
   LaserParams laser_;
   OaProbe probe_;
   double power_mw_ = 0.0;
-  std::int64_t t_us_ = -1;          // time the site is at
+  std::int64_t t_us_ = -1;  // time the site is at
   std::int64_t last_command_us_ = -1;
   std::int64_t watchdog_trips_ = 0;
   std::int64_t last_trip_us_ = -1;

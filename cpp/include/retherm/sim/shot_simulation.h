@@ -12,9 +12,9 @@ namespace retherm::sim {
 
 /// Options of a simulated shot.
 struct ShotSimulationOptions {
-  int oa_per_step = 3;            ///< OA pulses per control period (3 kHz / 1 kHz)
-  double idle_ms_before = 0.0;    ///< laser-off time before the shot request
-  double extra_ms_after = 0.0;    ///< time simulated after the shot ends
+  int oa_per_step = 3;          ///< OA pulses per control period (3 kHz / 1 kHz)
+  double idle_ms_before = 0.0;  ///< laser-off time before the shot request
+  double extra_ms_after = 0.0;  ///< time simulated after the shot ends
   /// Drop the OA pulse with this index (0-based, counted from the start), to
   /// test loss; -1 drops none.
   std::int64_t drop_pulse = -1;
@@ -42,7 +42,7 @@ struct ShotSimulationOptions {
 /// The outcome of a simulated shot: the engine's record and the true state.
 struct ShotSimulationResult {
   engine::ShotRecord record;
-  std::vector<double> t_ms;            ///< per control step, ms from loop start
+  std::vector<double> t_ms;  ///< per control step, ms from loop start
   std::vector<double> true_temperature_c;
   std::vector<double> measured_temperature_c;
   std::vector<double> power_mw;
@@ -56,29 +56,27 @@ struct ShotSimulationResult {
 /// samples of that period, and its command is applied at once and held for
 /// the next period; the site is integrated exactly between pulses.
 /// Deterministic for a given probe seed.
-ShotSimulationResult SimulateShot(const engine::EngineConfig& config,
-                                  const plant::ThermalSiteParams& site,
-                                  const plant::OaProbeParams& probe,
-                                  const engine::ShotRequest& request,
+ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plant::ThermalSiteParams& site,
+                                  const plant::OaProbeParams& probe, const engine::ShotRequest& request,
                                   const ShotSimulationOptions& options = {});
 
 /// Columns of SimulateShotBatch(), all from the true site temperature at the
 /// control instants unless marked measured.
 enum ShotBatchColumn {
-  kBatchT99Ms = 0,         ///< first instant the true rise reaches 99 % of the aim rise, ms (inf: never)
-  kBatchPeakOverC,         ///< highest true rise - aim rise, degC (negative: stayed below)
-  kBatchRatioAfterT99Pct,  ///< mean true T (absolute) from t99 to the end / aim * 100 (NaN: never)
-  kBatchTrueOvershootPct,  ///< the paper's M of the true temperature, %
-  kBatchTrueRatioPct,      ///< the paper's T_ratio of the true temperature, %
-  kBatchMeasuredRiseMs,    ///< the engine's t_rise (measured temperature), ms
+  kBatchT99Ms = 0,             ///< first instant the true rise reaches 99 % of the aim rise, ms (inf: never)
+  kBatchPeakOverC,             ///< highest true rise - aim rise, degC (negative: stayed below)
+  kBatchRatioAfterT99Pct,      ///< mean true T (absolute) from t99 to the end / aim * 100 (NaN: never)
+  kBatchTrueOvershootPct,      ///< the paper's M of the true temperature, %
+  kBatchTrueRatioPct,          ///< the paper's T_ratio of the true temperature, %
+  kBatchMeasuredRiseMs,        ///< the engine's t_rise (measured temperature), ms
   kBatchMeasuredOvershootPct,  ///< the engine's M, %
-  kBatchMeasuredRatioPct,  ///< the engine's T_ratio, %
-  kBatchPeakPowerMw,       ///< highest command, mW
-  kBatchAboveLimit,        ///< commands above limits.power_max_mw
-  kBatchFaultCode,         ///< engine::Fault as a number
-  kBatchControllerUsed,    ///< engine::ControllerUsed as a number
-  kBatchFallbackMs,        ///< when the PID took over, ms (NaN: never)
-  kBatchEstimatedTauMs,    ///< the model-based estimate at the end (NaN for the PID)
+  kBatchMeasuredRatioPct,      ///< the engine's T_ratio, %
+  kBatchPeakPowerMw,           ///< highest command, mW
+  kBatchAboveLimit,            ///< commands above limits.power_max_mw
+  kBatchFaultCode,             ///< engine::Fault as a number
+  kBatchControllerUsed,        ///< engine::ControllerUsed as a number
+  kBatchFallbackMs,            ///< when the PID took over, ms (NaN: never)
+  kBatchEstimatedTauMs,        ///< the model-based estimate at the end (NaN for the PID)
   kBatchEstimatedKappa,
   kNumShotBatchColumns
 };
@@ -87,9 +85,8 @@ enum ShotBatchColumn {
 /// shot i on site (tau_ms[i], kappa[i]) with aim aim_c[i] and probe seed
 /// seed[i], probe noise noise_c, with `options`; rows of ShotBatchColumn.
 std::vector<std::array<double, kNumShotBatchColumns>> SimulateShotBatch(
-    const engine::EngineConfig& config, const std::vector<double>& tau_ms,
-    const std::vector<double>& kappa_c_per_mw, const std::vector<double>& aim_c,
-    const std::vector<std::uint64_t>& seed, double noise_c, double duration_ms,
+    const engine::EngineConfig& config, const std::vector<double>& tau_ms, const std::vector<double>& kappa_c_per_mw,
+    const std::vector<double>& aim_c, const std::vector<std::uint64_t>& seed, double noise_c, double duration_ms,
     const ShotSimulationOptions& options = {});
 
 /// Columns of SimulateShotMetrics().
@@ -108,9 +105,10 @@ enum ShotMetricsColumn {
 
 /// The metrics of many noise-free shots at once (one per (tau, kappa, aim)
 /// triple) through one engine, for design searches; rows of ShotMetricsColumn.
-std::vector<std::array<double, kNumShotMetricsColumns>> SimulateShotMetrics(
-    const engine::EngineConfig& config, const std::vector<double>& tau_ms,
-    const std::vector<double>& kappa_c_per_mw, const std::vector<double>& aim_c,
-    double duration_ms);
+std::vector<std::array<double, kNumShotMetricsColumns>> SimulateShotMetrics(const engine::EngineConfig& config,
+                                                                            const std::vector<double>& tau_ms,
+                                                                            const std::vector<double>& kappa_c_per_mw,
+                                                                            const std::vector<double>& aim_c,
+                                                                            double duration_ms);
 
 }  // namespace retherm::sim
