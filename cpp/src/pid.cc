@@ -9,30 +9,9 @@ namespace retherm::control {
 
 using internal::RequireRange;
 
-const char* ToString(IntegratorForm form) {
-  switch (form) {
-    case IntegratorForm::kTrapezoidal: return "trapezoidal";
-    case IntegratorForm::kForwardEuler: return "forward_euler";
-    case IntegratorForm::kBackwardEuler: return "backward_euler";
-  }
-  return "unknown";
-}
-
-const char* ToString(DerivativeForm form) {
-  switch (form) {
-    case DerivativeForm::kBackwardDifference: return "backward_difference";
-  }
-  return "unknown";
-}
-
-const char* ToString(AntiWindup mode) {
-  switch (mode) {
-    case AntiWindup::kNone: return "none";
-    case AntiWindup::kIntegralSumCorrection: return "integral_sum_correction";
-    case AntiWindup::kBackCalculation: return "back_calculation";
-  }
-  return "unknown";
-}
+const char* ToString(IntegratorForm form) { return NameOf(kIntegratorFormNames, form); }
+const char* ToString(DerivativeForm form) { return NameOf(kDerivativeFormNames, form); }
+const char* ToString(AntiWindup mode) { return NameOf(kAntiWindupNames, mode); }
 
 void PidConfig::Validate() const {
   RequireRange("pid.kp_mw_per_c", kp_mw_per_c, 0.0, 1e3, true);
@@ -77,9 +56,15 @@ PidOutput Pid::Step(double error_c) noexcept {
   // Integral increment of the chosen discretisation.
   double di = 0.0;
   switch (config_.integrator) {
-    case IntegratorForm::kTrapezoidal: di = 0.5 * ki_ * (e + e_prev_c_); break;
-    case IntegratorForm::kForwardEuler: di = ki_ * e_prev_c_; break;
-    case IntegratorForm::kBackwardEuler: di = ki_ * e; break;
+    case IntegratorForm::kTrapezoidal:
+      di = 0.5 * ki_ * (e + e_prev_c_);
+      break;
+    case IntegratorForm::kForwardEuler:
+      di = ki_ * e_prev_c_;
+      break;
+    case IntegratorForm::kBackwardEuler:
+      di = ki_ * e;
+      break;
   }
   out.p_mw = config_.kp_mw_per_c * e;
   double i = i_mw_ + di + backcalc_mw_;
