@@ -26,6 +26,7 @@ test: lint ctest fuzz sanitize
 # the Python, clang-format on the C++.
 lint: setup
 	bash tools/lint_python.sh
+	bash tools/check_cpp_format.sh
 
 ctest: build
 	cd $(BUILD) && ctest --output-on-failure -j $(JOBS)

@@ -36,12 +36,18 @@ foreach(src ${RETHERM_PYTESTS})
            WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   # Suites that start the engine and the plant over LCM are labelled "lcm"
   # (the sanitizer builds run those and the GoogleTests).
+  # They run alone (RUN_SERIAL): beside a CPU-bound suite on 2 cores the
+  # SCHED_FIFO engine and the plant starve lcm-logger and the test's own
+  # client, which then drop messages (seen: shot results missing from a log).
   set(_labels pytest)
+  set(_serial FALSE)
   if(name MATCHES "_lcm$")
     list(APPEND _labels lcm)
+    set(_serial TRUE)
   endif()
   set_tests_properties(pytest.${name} PROPERTIES
     ENVIRONMENT "RETHERM_BUILD_DIR=${CMAKE_BINARY_DIR};PYTHONPATH=${PROJECT_SOURCE_DIR}/python:${RETHERM_PY_MODULE_DIR}"
     LABELS "${_labels}"
+    RUN_SERIAL ${_serial}
     TIMEOUT 600)
 endforeach()
