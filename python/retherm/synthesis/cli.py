@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from retherm import _core
+
 from .. import __version__, configs
 from ..locations import checkout
 from .errors import SynthesisError, UncertaintySetError
@@ -94,7 +96,7 @@ def build_parser(root: Path | None = None) -> argparse.ArgumentParser:
     )
     ap.add_argument(
         "--integrator",
-        choices=("trapezoidal", "forward_euler", "backward_euler"),
+        choices=tuple(_core.INTEGRATOR_FORM_NAMES),  # the engine's own name table
         default="trapezoidal",
         help="PID integrator form (default trapezoidal)",
     )

@@ -80,13 +80,8 @@ def read_pid(cfg) -> Pid:
     """The :class:`Pid` of an engine config."""
     import retherm._core as core
 
-    forms = {
-        core.IntegratorForm.kTrapezoidal: "trapezoidal",
-        core.IntegratorForm.kForwardEuler: "forward_euler",
-        core.IntegratorForm.kBackwardEuler: "backward_euler",
-    }
     p = cfg.pid
-    return Pid(p.kp_mw_per_c, p.ti_s, p.td_s, cfg.ts_s, forms[p.integrator])
+    return Pid(p.kp_mw_per_c, p.ti_s, p.td_s, cfg.ts_s, core.Name(p.integrator))
 
 
 def write_config(path, pid: Pid, prefilter, base, provenance: dict, header: str = "") -> str:

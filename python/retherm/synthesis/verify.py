@@ -277,25 +277,19 @@ def engine_config(pid: Pid, prefilter=None, base=None, anti_windup: str | None =
     copy : bool
         Work on a copy of `base` (False: modify `base` in place, for speed).
     """
+    import copy as copy_module
+
     import retherm._core as core
 
     cfg = base if base is not None else core.EngineConfig.Paper()
     if copy:
-        cfg = core.ParseEngineConfig(core.ToToml(cfg), "copy")
+        cfg = copy_module.deepcopy(cfg)
     p = cfg.pid
     p.kp_mw_per_c, p.ti_s, p.td_s = pid.kp_mw_per_c, pid.ti_s, pid.td_s
-    p.integrator = {
-        "trapezoidal": core.IntegratorForm.kTrapezoidal,
-        "forward_euler": core.IntegratorForm.kForwardEuler,
-        "backward_euler": core.IntegratorForm.kBackwardEuler,
-    }[pid.integrator]
-    p.derivative = core.DerivativeForm.kBackwardDifference
+    p.integrator = core.INTEGRATOR_FORM_NAMES[pid.integrator]  # the engine's own name tables
+    p.derivative = core.DERIVATIVE_FORM_NAMES[pid.derivative]
     if anti_windup is not None:
-        p.anti_windup = {
-            "integral_sum_correction": core.AntiWindup.kIntegralSumCorrection,
-            "back_calculation": core.AntiWindup.kBackCalculation,
-            "none": core.AntiWindup.kNone,
-        }[anti_windup]
+        p.anti_windup = core.ANTI_WINDUP_NAMES[anti_windup]
     cfg.pid = p
     cfg.ts_s = pid.ts_s
     if prefilter is not None:
