@@ -8,6 +8,12 @@ option(RETHERM_WARNINGS_AS_ERRORS "Treat compiler warnings in retherm's own code
 function(retherm_strict_warnings target)
   if(RETHERM_WARNINGS_AS_ERRORS)
     target_compile_options(${target} PRIVATE -Werror)
+    # GCC 12's -Wmaybe-uninitialized fires inside libstdc++ (std::function in
+    # <regex>) when the sanitizers are on (make sanitize): a known false
+    # positive of the analysis, kept a warning, not an error.
+    if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+      target_compile_options(${target} PRIVATE -Wno-error=maybe-uninitialized)
+    endif()
   endif()
 endfunction()
 
