@@ -98,9 +98,9 @@ def test_campaign_over_lcm_treats_every_aim_on_every_site_and_records_it(build_d
     # identification from the campaign's own logs: every shot it kept is a data set of a known site. Noise-free,
     # BJ recovers the site up to the timing the 1 kHz model does not have (the command reaches the laser ~0.1 ms
     # after the step; the probe's own clock): the PID's shots excite the site over tens of ms and give kappa to
-    # a few % and tau to a few % (5.6 % seen at tau 13 ms); the model-based controller's 2-3 ms pulse at full power, then a hold, leaves tau to that
-    # pulse and its timing (seen over LCM: tau 5-25 % off, kappa within 8.5 %; in the lock-step simulation both
-    # are exact): tau is not judged on those shots
+    # a few % and tau to a few % (5.6 % seen at tau 13 ms); the model-based controller's 2-3 ms pulse at full
+    # power, then a hold, leaves tau to that pulse and its timing (seen over LCM: tau 5-25 % off, kappa within
+    # 8.5 %; in the lock-step simulation both are exact): tau is not judged on those shots
     ident = identify_campaign_logs(out, ("bj",))
     fitted = {f.shot_id for f in ident.fits}
     assert fitted <= {s.shot_id for s in camp.shots}
