@@ -49,11 +49,11 @@ SAN_FLAGS = -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DRETHERM_BUILD_PYTHON=OF
 sanitize: build
 	cmake -S . -B build-asan $(SAN_FLAGS) -DRETHERM_SANITIZE=address,undefined > /dev/null
 	cmake --build build-asan -j $(JOBS)
-	cd build-asan && ASAN_OPTIONS=detect_leaks=1:abort_on_error=0 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+	cd build-asan && RETHERM_SANITIZED=address ASAN_OPTIONS=detect_leaks=1:abort_on_error=0 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
 	  ctest -L "gtest|lcm" --output-on-failure -j $(JOBS)
 	cmake -S . -B build-tsan $(SAN_FLAGS) -DRETHERM_SANITIZE=thread > /dev/null
 	cmake --build build-tsan -j $(JOBS)
-	cd build-tsan && TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1 \
+	cd build-tsan && RETHERM_SANITIZED=thread TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1 \
 	  ctest -L "gtest|lcm" --output-on-failure -j $(JOBS)
 
 demo: build

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import lcm
 import numpy as np
@@ -77,7 +78,8 @@ def test_campaign_over_lcm_treats_every_aim_on_every_site_and_records_it(build_d
 
     # the paper's PID beside the lock-step simulation of the same sites (noise-free): the step is locked to the
     # probe, the command reaches the laser ~0.1 ms later (LCM both ways), a host stall can add more
-    shots = camp.of("paper_pid")
+    shots = camp.of("paper_pid") if not os.environ.get("RETHERM_SANITIZED") else []  # an instrumented engine
+    # (make sanitize: ASan/TSan slow every step) is judged on safety and recording, not on its timing
     sims = run_sim(
         configs[0].read_text(),
         "paper_pid",
@@ -106,7 +108,7 @@ def test_campaign_over_lcm_treats_every_aim_on_every_site_and_records_it(build_d
     assert fitted <= {s.shot_id for s in camp.shots}
     # the reader leaves out a DONE shot a host stall slipped (sysid.lcmlog.stall), nothing else
     assert len(fitted) == len(camp.shots) - sum(ident.skipped[c].get("stalled", 0) for c in ident.skipped)
-    for f in ident.fits:
+    for f in ident.fits if not os.environ.get("RETHERM_SANITIZED") else []:  # accuracy: not of an instrumented run
         pid = f.config == "paper_pid"
         assert abs(f.kappa_rel_err) < (0.05 if pid else 0.15), f
         if pid:  # seen over LCM: up to 5.6 % at the fastest site (tau 13 ms), where 0.1 ms of delay weighs most
