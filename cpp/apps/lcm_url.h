@@ -9,13 +9,29 @@
 // The same rule, with the same messages, is retherm.transport.check_lcm_url
 // in Python; tests/data/lcm_urls.txt lists the URLs both are tested against.
 
-#include <regex>
+#include <cstddef>
 #include <string>
 #include <vector>
 
 namespace retherm::apps {
 
 inline constexpr const char* kDefaultLcmUrl = "udpm://239.255.76.67:7667?ttl=0";
+
+namespace internal {
+
+/// Reads 1 to `max_digits` ASCII digits of `s` from `*pos` into `*out`,
+/// followed by the character `end`, and moves `*pos` past it; false (and
+/// nothing moved) otherwise.
+inline bool ReadNumber(const std::string& s, std::size_t* pos, std::size_t max_digits, char end, std::string* out) {
+  std::size_t i = *pos;
+  while (i < s.size() && i - *pos < max_digits && s[i] >= '0' && s[i] <= '9') ++i;
+  if (i == *pos || i >= s.size() || s[i] != end) return false;
+  *out = s.substr(*pos, i - *pos);
+  *pos = i + 1;
+  return true;
+}
+
+}  // namespace internal
 
 /// Empty if `url` is allowed, else why not.
 ///
@@ -35,23 +51,26 @@ inline std::string CheckLcmUrl(const std::string& url, bool allow_memq = false) 
       return quoted + " is not allowed: it contains a space, a control character or a non-ASCII character";
     }
   }
-  static const std::regex kUdpm(R"(^udpm://239\.255\.([0-9]{1,3})\.([0-9]{1,3}):([0-9]{1,5})\?(.*)$)");
-  std::smatch m;
-  if (!std::regex_match(url, m, kUdpm)) {
+  // udpm://239.255.X.Y:PORT?OPTIONS: X and Y 1 to 3 digits, PORT 1 to 5.
+  static const std::string kPrefix = "udpm://239.255.";
+  std::string x, y, port;
+  std::size_t pos = kPrefix.size();
+  if (url.compare(0, kPrefix.size(), kPrefix) != 0 || !internal::ReadNumber(url, &pos, 3, '.', &x) ||
+      !internal::ReadNumber(url, &pos, 3, ':', &y) || !internal::ReadNumber(url, &pos, 5, '?', &port)) {
     return quoted + " is not allowed: must be udpm://239.255.X.Y:PORT?ttl=0 (multicast that stays on this host)";
   }
-  for (int i = 1; i <= 3; ++i) {
-    if (m[i].length() > 1 && m[i].str()[0] == '0') {
+  for (const std::string* n : {&x, &y, &port}) {
+    if (n->size() > 1 && (*n)[0] == '0') {
       return quoted + " has an invalid group address or port: numbers must be decimal without leading zeros";
     }
   }
-  if (std::stoi(m[1]) > 255 || std::stoi(m[2]) > 255 || std::stoi(m[3]) > 65535 || std::stoi(m[3]) == 0) {
+  if (std::stoi(x) > 255 || std::stoi(y) > 255 || std::stoi(port) > 65535 || std::stoi(port) == 0) {
     return quoted + " has an invalid group address or port";
   }
   // The options, split as LCM splits them: a ttl must be given, every ttl
   // must be exactly 0, and no key may repeat.
   bool ttl_seen = false;
-  const std::string opts = m[4].str();
+  const std::string opts = url.substr(pos);
   std::vector<std::string> keys;
   std::size_t start = 0;
   while (start <= opts.size()) {
