@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "channels.h"
+#include "lcm_decode.h"
 #include "lcm_url.h"
 
 namespace retherm::apps {
@@ -27,9 +28,14 @@ using ::testing::HasSubstr;
 
 constexpr std::int64_t kSourceId = 4321;
 
+/// The AOM commands sent, decoded as the apps decode (subscribed through
+/// SubscribeRaw: UBSan reports LCM's typed C++ trampoline as a member call on
+/// a null object).
 struct AomInbox {
-  void OnMessage(const lcm::ReceiveBuffer*, const std::string&, const retherm::aom_command_t* m) {
-    commands.push_back(*m);
+  void OnRaw(const lcm::ReceiveBuffer* rbuf) {
+    retherm::aom_command_t m{};
+    EXPECT_TRUE(Decode(rbuf, &m));
+    commands.push_back(m);
   }
   std::vector<retherm::aom_command_t> commands;
 };
@@ -44,7 +50,7 @@ class EngineLoopTest : public ::testing::Test {
     EXPECT_EQ(CheckLcmUrl("memq://", /*allow_memq=*/true), "");
     lcm_ = std::make_unique<lcm::LCM>("memq://");
     tx_ = std::make_unique<lcm::LCM>("memq://");
-    tx_->subscribe(kAomCommandChannel, &AomInbox::OnMessage, &aom_);
+    SubscribeRaw<AomInbox, &AomInbox::OnRaw>(*tx_, kAomCommandChannel, &aom_);
     rx_ = std::make_unique<EngineReceiver>(lcm_.get(), &eng_.config(), oa_.get(), &bell_, commands_.get());
     rx_->source_id = kSourceId;
     const std::size_t capacity = eng_.record().trace.capacity();

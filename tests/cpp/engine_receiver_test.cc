@@ -39,13 +39,17 @@ std::unique_ptr<lcm::LCM> TestLcm() {
   return lcm;
 }
 
-/// Collects what is published on one channel, decoded.
+/// Collects what is published on one channel, decoded as the apps decode
+/// (subscribed through SubscribeRaw: UBSan reports LCM's typed C++
+/// trampoline as a member call on a null object).
 template <typename Message>
 struct Inbox {
-  void OnMessage(const lcm::ReceiveBuffer* rbuf, const std::string&, const Message* m) {
-    (void)rbuf;
-    messages.push_back(*m);
+  void OnRaw(const lcm::ReceiveBuffer* rbuf) {
+    Message m{};
+    EXPECT_TRUE(Decode(rbuf, &m));
+    messages.push_back(m);
   }
+  void Subscribe(lcm::LCM& lcm, const char* channel) { SubscribeRaw<Inbox, &Inbox::OnRaw>(lcm, channel, this); }
   std::vector<Message> messages;
 };
 
@@ -71,13 +75,13 @@ class EngineReceiverTest : public ::testing::Test {
         commands_(std::make_unique<CommandQueue>()),
         rx_(lcm_.get(), &config_, oa_.get(), &bell_, commands_.get()) {
     rx_.source_id = kOurs;
-    lcm_->subscribe(kShotResultChannel, &Inbox<retherm::shot_result_t>::OnMessage, &results_);
+    results_.Subscribe(*lcm_, kShotResultChannel);
   }
 
   static retherm::oa_sample_t Sample(std::int64_t seq, double amplitude = 500.0) {
     retherm::oa_sample_t m{};
     m.seq = seq;
-    m.utime = 1000 + seq * 333;
+    m.utime = seq >= 0 && seq < 1'000'000 ? 1000 + seq * 333 : 1000;  // no overflow for the implausible ones
     m.amplitude = amplitude;
     m.pulse_energy_uj = 1.0;
     return m;
@@ -256,8 +260,8 @@ TEST(EnginePublisherTest, DrainsTheOutboxOntoItsChannelsAndLogsEachShot) {
   std::unique_ptr<lcm::LCM> lcm = TestLcm();
   Inbox<retherm::shot_result_t> results;
   Inbox<retherm::engine_status_t> statuses;
-  lcm->subscribe(kShotResultChannel, &Inbox<retherm::shot_result_t>::OnMessage, &results);
-  lcm->subscribe(kEngineStatusChannel, &Inbox<retherm::engine_status_t>::OnMessage, &statuses);
+  results.Subscribe(*lcm, kShotResultChannel);
+  statuses.Subscribe(*lcm, kEngineStatusChannel);
   auto outbox = std::make_unique<Outbox>();
   Outgoing* o = outbox->BeginPush();
   o->kind = Outgoing::kStatus;
