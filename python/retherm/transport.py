@@ -48,8 +48,6 @@ OUTCOME_NAMES = _names(shot_result_t, "OUTCOME_", lower=False)
 CONTROLLER_NAMES = _names(shot_result_t, "CONTROLLER_")
 FAULT_NAMES = _names(engine_status_t, "FAULT_")
 
-_UDPM = re.compile(r"^udpm://239\.255\.(\d{1,3})\.(\d{1,3}):(\d{1,5})\?(.*)$")
-
 
 def loop_timing_dict(t) -> dict:
     """The fields of a ``loop_timing_t`` (engine status or shot result) as a dict."""

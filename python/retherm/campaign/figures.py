@@ -149,3 +149,24 @@ def shot_figures(
 def no_figures() -> ShotFigures:
     """All NaN: a shot that faulted before its loop started."""
     return ShotFigures(*([math.nan] * len(FIGURE_COLUMNS)))
+
+
+def trace_figures(
+    trace: dict,
+    aim_c: float,
+    start_c: float,
+    tau_ms: float,
+    kappa_c_per_mw: float,
+    power_max_mw: float,
+    temperature_c=None,
+) -> ShotFigures:
+    """:func:`shot_figures` of a trace dict (t_ms, temperature_c, power_mw, state), or of another
+    temperature on its steps (a simulation's true one); all NaN when the trace has no loop (a
+    rejected shot, or one that faulted while calibrating)."""
+    try:
+        temp = trace["temperature_c"] if temperature_c is None else temperature_c
+        return shot_figures(
+            trace["t_ms"], temp, trace["power_mw"], trace["state"], aim_c, start_c, tau_ms, kappa_c_per_mw, power_max_mw
+        )
+    except (ValueError, KeyError):
+        return no_figures()

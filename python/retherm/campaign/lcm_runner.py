@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from retherm.aom_command_t import aom_command_t
-from retherm.campaign.figures import no_figures, shot_figures
+from retherm.campaign.figures import trace_figures
 from retherm.campaign.shot import CampaignShot
 from retherm.campaign.sites import Site
 from retherm.processes import ProcessGroup
@@ -123,20 +123,7 @@ def run_lcm(
 
 def _shot(label, index, site, aim, start_c, seed, res, power_max_mw, attempts, stalls) -> CampaignShot:
     tr = res.trace
-    try:
-        fig = shot_figures(
-            tr["t_ms"],
-            tr["temperature_c"],
-            tr["power_mw"],
-            tr["state"],
-            aim,
-            start_c,
-            site.tau_ms,
-            site.kappa_c_per_mw,
-            power_max_mw,
-        )
-    except (ValueError, KeyError):  # rejected, or faulted before the loop started
-        fig = no_figures()
+    fig = trace_figures(tr, aim, start_c, site.tau_ms, site.kappa_c_per_mw, power_max_mw)
     return CampaignShot(
         config=label,
         site_index=index,

@@ -14,7 +14,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from retherm import _core
-from retherm.campaign.figures import no_figures, shot_figures
+from retherm.campaign.figures import trace_figures
 from retherm.campaign.shot import CampaignShot
 from retherm.campaign.sites import Site
 from retherm.transport import CONTROLLER_NAMES, FAULT_NAMES
@@ -35,31 +35,8 @@ def _one(
     true_c = np.asarray(r.true_temperature_c, dtype=np.float32)
     fault = int(r.record.fault)
     limit = cfg.limits.power_max_mw
-    try:
-        fig = shot_figures(
-            trace["t_ms"],
-            trace["temperature_c"],
-            trace["power_mw"],
-            trace["state"],
-            aim_c,
-            start_c,
-            site.tau_ms,
-            site.kappa_c_per_mw,
-            limit,
-        )
-        true_fig = shot_figures(
-            trace["t_ms"],
-            true_c,
-            trace["power_mw"],
-            trace["state"],
-            aim_c,
-            start_c,
-            site.tau_ms,
-            site.kappa_c_per_mw,
-            limit,
-        )
-    except ValueError:  # the loop never started
-        fig, true_fig = no_figures(), no_figures()
+    fig = trace_figures(trace, aim_c, start_c, site.tau_ms, site.kappa_c_per_mw, limit)
+    true_fig = trace_figures(trace, aim_c, start_c, site.tau_ms, site.kappa_c_per_mw, limit, temperature_c=true_c)
     return CampaignShot(
         config=label,
         site_index=index,
