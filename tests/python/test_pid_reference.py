@@ -15,15 +15,15 @@ def reference_pid(errors, kp, ti, td, ts, form, aw, u_min, u_max, tt=1.0):
     e_prev, i, bc = 0.0, 0.0, 0.0
     out = []
     for e in errors:
-        if form == "trapezoidal":
+        if form == rt.IntegratorForm.kTrapezoidal:
             di = kp * ts / ti * 0.5 * (e + e_prev)
-        elif form == "forward_euler":
+        elif form == rt.IntegratorForm.kForwardEuler:
             di = kp * ts / ti * e_prev
         else:
             di = kp * ts / ti * e
         p = kp * e
         i = i + di + bc
-        if aw == "isc":
+        if aw == rt.AntiWindup.kIntegralSumCorrection:
             if p + i > u_max:
                 i = u_max - p
             if p + i < u_min:
@@ -31,18 +31,15 @@ def reference_pid(errors, kp, ti, td, ts, form, aw, u_min, u_max, tt=1.0):
         d = kp * td / ts * (e - e_prev)
         v = p + i + d
         u = min(max(v, u_min), u_max)
-        bc = ts / tt * (u - v) if aw == "bc" else 0.0
+        bc = ts / tt * (u - v) if aw == rt.AntiWindup.kBackCalculation else 0.0
         out.append((p, i, d, v, u))
         e_prev = e
     return np.array(out)
 
 
-FORMS = {
-    "trapezoidal": rt.IntegratorForm.kTrapezoidal,
-    "forward_euler": rt.IntegratorForm.kForwardEuler,
-    "backward_euler": rt.IntegratorForm.kBackwardEuler,
-}
-AW = {"isc": rt.AntiWindup.kIntegralSumCorrection, "bc": rt.AntiWindup.kBackCalculation, "none": rt.AntiWindup.kNone}
+# Every form and anti-windup the engine has, by its config name (the engine's own tables).
+FORMS = dict(rt.INTEGRATOR_FORM_NAMES)
+AW = dict(rt.ANTI_WINDUP_NAMES)
 
 
 @pytest.mark.parametrize("form", list(FORMS))
@@ -58,13 +55,15 @@ def test_cpp_pid_equals_python_reference(form, aw):
     cfg.u_min_mw, cfg.u_max_mw = 0.0, 120.0
     pid = rt.Pid(cfg)
     got = np.array([[o.p_mw, o.i_mw, o.d_mw, o.unclamped_mw, o.u_mw] for o in (pid.Step(e) for e in errors)])
-    want = reference_pid(errors, cfg.kp_mw_per_c, cfg.ti_s, cfg.td_s, cfg.ts_s, form, aw, 0.0, 120.0, cfg.tt_s)
+    want = reference_pid(
+        errors, cfg.kp_mw_per_c, cfg.ti_s, cfg.td_s, cfg.ts_s, FORMS[form], AW[aw], 0.0, 120.0, cfg.tt_s
+    )
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
     assert got[:, 4].max() <= 120.0 and got[:, 4].min() >= 0.0
     # The sequence really exercised the limits (without anti-windup the
     # integral winds up and the lower one is never reached).
     assert (got[:, 3] > 120.0).any()
-    assert aw == "none" or (got[:, 3] < 0.0).any()
+    assert AW[aw] == rt.AntiWindup.kNone or (got[:, 3] < 0.0).any()
 
 
 def test_trapezoidal_derivative_form_matches_the_transfer_function():

@@ -97,8 +97,8 @@ def build_parser(root: Path | None = None) -> argparse.ArgumentParser:
     ap.add_argument(
         "--integrator",
         choices=tuple(_core.INTEGRATOR_FORM_NAMES),  # the engine's own name table
-        default="trapezoidal",
-        help="PID integrator form (default trapezoidal)",
+        default=_core.Name(_core.IntegratorForm.kTrapezoidal),
+        help="PID integrator form (default %(default)s, the paper's)",
     )
     ap.add_argument(
         "--channels", choices=("d", "rd"), default="d", help="performance channel: d -> z (default) or [r, d] -> z"

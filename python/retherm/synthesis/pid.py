@@ -20,18 +20,26 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from retherm import paper
+from retherm import _core, paper
 
 from .uncertainty import TS_S
 
-__all__ = ["INTEGRATOR_FORMS", "Pid", "PAPER_PID"]
+__all__ = ["INTEGRATOR_FORMS", "DERIVATIVE_FORM", "Pid", "PAPER_PID"]
 
-#: integrator forms and their numerator ``N(z)`` in ``I(z) = N(z) / (z - 1)`` (descending)
-INTEGRATOR_FORMS = {
-    "trapezoidal": np.array([0.5, 0.5]),
-    "forward_euler": np.array([0.0, 1.0]),
-    "backward_euler": np.array([1.0, 0.0]),
+# The numerator N(z) of I(z) = N(z) / (z - 1) (descending powers) of each of
+# the engine's integrator forms: the maths is here, the names are the engine's.
+_NUMERATORS = {
+    _core.IntegratorForm.kTrapezoidal: (0.5, 0.5),
+    _core.IntegratorForm.kForwardEuler: (0.0, 1.0),
+    _core.IntegratorForm.kBackwardEuler: (1.0, 0.0),
 }
+
+#: the engine's integrator form names (its config spelling) and their numerator ``N(z)``;
+#: a form the engine gains without a numerator here fails at import, not in a synthesis
+INTEGRATOR_FORMS = {name: np.array(_NUMERATORS[form]) for name, form in _core.INTEGRATOR_FORM_NAMES.items()}
+
+#: the engine's only derivative form, by its config name
+DERIVATIVE_FORM = _core.Name(_core.DerivativeForm.kBackwardDifference)
 
 
 @dataclass(frozen=True)
@@ -51,21 +59,21 @@ class Pid:
     integrator : str
         One of :data:`INTEGRATOR_FORMS`.
     derivative : str
-        ``"backward_difference"`` (the only form the engine has).
+        :data:`DERIVATIVE_FORM` (the only form the engine has).
     """
 
     kp_mw_per_c: float
     ti_s: float
     td_s: float
     ts_s: float = TS_S
-    integrator: str = "trapezoidal"
-    derivative: str = "backward_difference"
+    integrator: str = _core.Name(_core.IntegratorForm.kTrapezoidal)
+    derivative: str = DERIVATIVE_FORM
 
     def __post_init__(self):
         if self.integrator not in INTEGRATOR_FORMS:
             raise ValueError(f"integrator must be one of {sorted(INTEGRATOR_FORMS)}, got {self.integrator!r}")
-        if self.derivative != "backward_difference":
-            raise ValueError(f"derivative must be 'backward_difference', got {self.derivative!r}")
+        if self.derivative != DERIVATIVE_FORM:
+            raise ValueError(f"derivative must be {DERIVATIVE_FORM!r}, got {self.derivative!r}")
         if not self.ti_s > 0:
             raise ValueError(f"ti_s must be > 0, got {self.ti_s}")
 
