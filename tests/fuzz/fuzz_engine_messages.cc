@@ -1,7 +1,7 @@
 // libFuzzer target: arbitrary packets on every channel the engine and the
-// plant listen to, through the same decoding (lcm_decode.h), probe lock
-// (probe_lock.h) and core entry points as the apps' handlers, on a simulated
-// clock with a shot running. Any crash, hang, sanitizer report, non-finite
+// plant listen to, through the same decoding (lcm_decode.h), translation
+// (lcm_translate.h), probe lock (probe_lock.h) and core entry points as the
+// apps' handlers, on a simulated clock with a shot running. Any crash, hang, sanitizer report, non-finite
 // command or command above the power limit is a finding.
 //
 // Input: records of [channel: 1 byte][length: 2 bytes, little endian][payload];
@@ -15,9 +15,11 @@
 #include <cstdlib>
 #include <cstring>
 #include <lcm/lcm-cpp.hpp>
+#include <optional>
 #include <vector>
 
 #include "lcm_decode.h"
+#include "lcm_translate.h"
 #include "probe_lock.h"
 #include "retherm/aom_command_t.hpp"
 #include "retherm/engine/engine.h"
@@ -83,13 +85,7 @@ struct Harness {
       case 0: {
         retherm::oa_sample_t m{};
         if (!Decode(&rb, &m) || !ProbeLock::PlausibleSeq(m.seq)) return;  // as the engine's receiver
-        ReceivedSample r;
-        r.receipt_ns = now_ns;
-        r.probe_us = m.utime;
-        r.sample.seq = m.seq;
-        r.sample.amplitude = m.amplitude;
-        r.sample.pulse_energy_uj = m.pulse_energy_uj;
-        r.sample.receipt_us = now_ns / 1000;
+        const ReceivedSample r = retherm::apps::ToReceivedSample(m, now_ns);
         (void)ProbeLock::Rings(m.seq, last_seq, config.calibration.average_window);
         last_seq = m.seq;
         lock.Add(r);
@@ -98,12 +94,7 @@ struct Harness {
       case 1: {
         retherm::shot_request_t m{};
         if (!Decode(&rb, &m)) return;
-        engine::ShotRequest r;
-        r.shot_id = m.shot_id;
-        r.aim_c = m.aim_c;
-        r.duration_ms = m.duration_ms;
-        r.max_irradiation_ms = m.max_irradiation_ms;
-        r.start_temperature_c = m.start_temperature_c;
+        const engine::ShotRequest r = retherm::apps::ToShotRequest(m);
         // As the app: only a request the edge accepts reaches the engine, and
         // the engine, when it starts it, holds the resolved request.
         if (engine::ValidateShotRequest(r, eng.config()).empty() && eng.StartShot(r, now_ns / 1000)) {
@@ -117,8 +108,9 @@ struct Harness {
       case 2: {
         retherm::engine_command_t m{};
         if (!Decode(&rb, &m)) return;
-        if (m.command == retherm::engine_command_t::COMMAND_ABORT) eng.Abort();
-        if (m.command == retherm::engine_command_t::COMMAND_RESET) (void)eng.Reset();
+        const std::optional<retherm::apps::Command> c = retherm::apps::ToCommand(m);
+        if (c && c->kind == retherm::apps::Command::kAbort) eng.Abort();
+        if (c && c->kind == retherm::apps::Command::kReset) (void)eng.Reset();
         break;
       }
       case 3: {
