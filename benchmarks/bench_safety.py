@@ -4,8 +4,11 @@ injected --repeat times into the real engine and plant over LCM (the plant's
 --inject modes, or SIGKILL/SIGSTOP of a process) during a shot of the paper's
 PID with the shipped config, and the traffic recorded (retherm.recorder)
 gives the time from the fault to the first 0 mW AOM command in FAULT (or, for
-a dead engine, to the plant's watchdog). Prints median and worst per row
-against the deadline, and writes JSON with --out. Asserts nothing (exit 0
+a dead engine, to the plant's watchdog). A run gives no figure when its shot
+had faulted before the injection (a host stall of this VM), or when this
+process's recording lost OA pulses in the 50 ms before the fault (a loaded
+host drops datagrams; the last recorded pulse is then not the probe's last).
+Prints median and worst per row against the deadline, and writes JSON with --out. Asserts nothing (exit 0
 when it measured, 1 when a run failed to produce its figure, 2 on bad usage).
 
     .venv/bin/python benchmarks/bench_safety.py --repeat 10
@@ -56,6 +59,14 @@ ROWS = {
 }
 
 
+def recording_lost_samples(traffic, t_us: int, window_us: int = 50_000) -> bool:
+    """Whether the recorded OA pulses of the `window_us` up to `t_us` have a gap in
+    their sequence numbers: the probe publishes every pulse, so a gap is a pulse
+    this process did not receive (a loaded host drops UDP datagrams)."""
+    seqs = sorted(seq for u, seq, *_ in traffic.oa if t_us - window_us <= u <= t_us)
+    return any(b - a != 1 for a, b in zip(seqs, seqs[1:]))
+
+
 def one(logs: Path, url: str, config: str, row, client: EngineClient, rec: TrafficRecorder):
     """(detection time in us or None, no emission after the fault). The client
     and the recorder serve every run (pylcm cannot close an LCM instance; a
@@ -70,8 +81,10 @@ def one(logs: Path, url: str, config: str, row, client: EngineClient, rec: Traff
         client.spin(0.15)
         source = client.status.source_id
         sid = client.request_shot(40.0, 100.0)
+        signalled_us = None
         if plant_sig or engine_sig:
             client.spin(0.03)
+            signalled_us = time.clock_gettime_ns(time.CLOCK_MONOTONIC) // 1000  # the stamps' clock
             os.kill((plant if plant_sig else engine).popen.pid, plant_sig or engine_sig)
             if engine_sig == signal.SIGSTOP:
                 time.sleep(0.05)
@@ -95,8 +108,14 @@ def one(logs: Path, url: str, config: str, row, client: EngineClient, rec: Traff
         return None, False
     clean = emitted_after(traffic, off, source) == 0.0
     if origin == "last":
+        m = INJECTED.search(text.get("plant", ""))
+        began_us = int(m[1]) if m else signalled_us  # when the probe fell silent, or the plant was signalled
+        if began_us is not None and 0 <= off < began_us:  # the shot faulted before: a host stall
+            return None, clean
         last = last_oa_before(traffic, off)
-        return (off - last if last else None), clean
+        if last is None or recording_lost_samples(traffic, last):
+            return None, clean  # the recorder missed pulses before the fault: its last one is not the probe's
+        return off - last, clean
     m = INJECTED.search(text.get("plant", ""))
     if not m or int(m[1]) < 0:
         return None, clean
