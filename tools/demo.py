@@ -388,6 +388,33 @@ def stage_campaign(args, run: Run) -> tuple[int, Path]:
     return rc, report_dir
 
 
+def campaign_failures(report_dir: Path, run: Run) -> int:
+    """1 when a campaign shot ended in a fault that host stalls do not cause, or
+    commanded above its limit; 0 when every shot that did not end DONE faulted on
+    a host stall in each of the campaign's attempts (each is added to the notes)."""
+    from retherm.campaign.store import load_campaign
+
+    camp = load_campaign(report_dir, traces=False)
+    limits = {
+        label: retherm.LoadEngineConfigFile(str(report_dir / "configs" / f"{label}.toml")).limits.power_max_mw
+        for label in {s.config for s in camp.shots}
+    }
+    worse = 0
+    for s in camp.shots:
+        if s.figures.peak_power_mw > limits[s.config]:
+            worse += 1
+        elif s.outcome != "DONE":
+            if s.outcome == "FAULT" and s.fault in TIMING_FAULTS:
+                run.notes.append(
+                    f"campaign {s.config}, site {s.site.name} ({s.site.tau_ms:.2f} ms,"
+                    f" {s.site.kappa_c_per_mw:.3f}, {s.aim_c:.0f} degC): every attempt faulted on a host stall"
+                    f" ({s.fault})"
+                )
+            else:
+                worse += 1
+    return 1 if worse else 0
+
+
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
     if args.lcm_url is None:
@@ -407,6 +434,8 @@ def main(argv=None) -> int:
         print(f"demo: {e}", file=sys.stderr)
         return 1
     campaign_rc, report_dir = stage_campaign(args, run) if args.campaign_sites > 0 else (0, None)
+    if campaign_rc == 1:
+        campaign_rc = campaign_failures(report_dir, run)
     for n in run.notes:
         print(f"note: {n}")
     if run.notes:
