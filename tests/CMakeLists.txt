@@ -6,7 +6,8 @@ include(GoogleTest)
 
 # Tests of the apps' units (cpp/apps) link retherm_apps, and LCM with it;
 # they are left out of a build without the apps.
-set(RETHERM_APP_GTESTS engine_loop_test engine_receiver_test lcm_translate_test plant_cycle_test source_arbiter_test)
+set(RETHERM_APP_GTESTS engine_loop_test engine_publisher_test engine_receiver_test lcm_translate_test plant_cycle_test
+    source_arbiter_test telemetry_test)
 file(GLOB RETHERM_GTESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/*_test.cc)
 foreach(src ${RETHERM_GTESTS})
   get_filename_component(name ${src} NAME_WE)

@@ -26,6 +26,7 @@ add_library(retherm_apps STATIC
   lcm_translate.cc
   plant_cycle.cc
   source_arbiter.cc
+  telemetry.cc
 )
 target_link_libraries(retherm_apps PUBLIC retherm_app_support)
 retherm_strict_warnings(retherm_apps)

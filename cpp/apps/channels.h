@@ -8,4 +8,5 @@ inline constexpr const char* kShotRequestChannel = "RETHERM_SHOT_REQUEST";
 inline constexpr const char* kShotResultChannel = "RETHERM_SHOT_RESULT";
 inline constexpr const char* kEngineStatusChannel = "RETHERM_ENGINE_STATUS";
 inline constexpr const char* kEngineCommandChannel = "RETHERM_ENGINE_COMMAND";
+inline constexpr const char* kEngineTelemetryChannel = "RETHERM_ENGINE_TELEMETRY";
 }  // namespace retherm::apps

@@ -12,7 +12,7 @@
 namespace retherm::apps {
 
 ControlLoop::ControlLoop(engine::Engine* eng, EngineReceiver* rx, OaQueue* oa, CommandQueue* commands, Outbox* outbox,
-                         Doorbell* bell, lcm::LCM* tx, const ControlLoopOptions& options)
+                         Doorbell* bell, lcm::LCM* tx, const ControlLoopOptions& options, TelemetryTap* telemetry)
     : eng_(eng),
       rx_(rx),
       oa_(oa),
@@ -20,6 +20,7 @@ ControlLoop::ControlLoop(engine::Engine* eng, EngineReceiver* rx, OaQueue* oa, C
       outbox_(outbox),
       bell_(bell),
       tx_(tx),
+      telemetry_(telemetry),
       options_(options),
       status_every_(std::max<std::int64_t>(1, std::llround(1.0 / (options.status_hz * eng->config().ts_s)))),
       oa_timeout_ns_(std::llround(eng->config().supervisor.oa_timeout_ms * 1e6)),
@@ -112,6 +113,9 @@ std::int64_t ControlLoop::RunStep(StepTrigger trigger) {
   PublishAom(out.power_mw, out.drive_level, out.state, publish_ns / 1000);
   RecordTiming(trigger, n, out.state == engine::EngineState::kControlling, control_ns, publish_ns);
 
+  // The step's trace rows before the result: the publisher sends a shot's
+  // telemetry before its result.
+  if (telemetry_) telemetry_->Follow(eng_->record(), eng_->state());
   if (out.shot_ended) PushResult(now_us);
   if (start_shot) StartShot(request, woke_ns, now_us);
   if (eng_->state() != last_state_ || cycle_ % status_every_ == 0) PushStatus(now_us);
@@ -192,6 +196,7 @@ void ControlLoop::StartShot(const engine::ShotRequest& request, std::int64_t wok
     result_pending_ = false;
   }
   if (eng_->StartShot(request, now_us)) {
+    if (telemetry_) telemetry_->Begin(eng_->record().request.shot_id);
     shot_timing_.Reset();
     shot_started_ns_ = woke_ns;
   } else {
@@ -270,7 +275,9 @@ void ControlLoop::Finish() {
   // A shot still running ends as a fault with its result; then a last status.
   if (eng_->state() == engine::EngineState::kCalibrating || eng_->state() == engine::EngineState::kControlling) {
     eng_->Abort("engine stopped during the shot");
-    if (eng_->Step(MonotonicUs()).shot_ended) PushResult(MonotonicUs());
+    const bool ended = eng_->Step(MonotonicUs()).shot_ended;
+    if (telemetry_) telemetry_->Follow(eng_->record(), eng_->state());
+    if (ended) PushResult(MonotonicUs());
   }
   for (int i = 0; i < 100 && result_pending_; ++i) {  // up to 100 ms for the outbox to drain
     std::this_thread::sleep_for(std::chrono::milliseconds(1));

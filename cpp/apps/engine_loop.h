@@ -5,9 +5,10 @@
 // arrived; a backstop deadline phase-locked to the probe otherwise,
 // probe_lock.h), runs the core Engine on the samples of that step, publishes
 // the AOM command on its own LCM instance, and leaves results and status in
-// the outbox for the publisher thread. An invalid sample or a silent probe
-// turns the laser off between steps. Run() neither allocates, throws nor
-// does I/O other than the AOM command's send.
+// the outbox for the publisher thread, and the shot's new trace rows in the
+// telemetry queue (telemetry.h). An invalid sample or a silent probe turns
+// the laser off between steps. Run() neither allocates, throws nor does I/O
+// other than the AOM command's send.
 
 #include <array>
 #include <atomic>
@@ -23,6 +24,7 @@
 #include "realtime.h"
 #include "retherm/aom_command_t.hpp"
 #include "retherm/engine/engine.h"
+#include "telemetry.h"
 
 namespace retherm::apps {
 
@@ -38,9 +40,10 @@ struct ControlLoopOptions {
 
 class ControlLoop {
  public:
-  /// None of the pointers is owned; `tx` is the control thread's own LCM.
+  /// None of the pointers is owned; `tx` is the control thread's own LCM;
+  /// `telemetry` may be nullptr (no telemetry).
   ControlLoop(engine::Engine* eng, EngineReceiver* rx, OaQueue* oa, CommandQueue* commands, Outbox* outbox,
-              Doorbell* bell, lcm::LCM* tx, const ControlLoopOptions& options);
+              Doorbell* bell, lcm::LCM* tx, const ControlLoopOptions& options, TelemetryTap* telemetry = nullptr);
 
   /// Steps until `*stop` is set (or options.stop_ns passes, which sets it).
   void Run(std::atomic<bool>* stop);
@@ -76,6 +79,7 @@ class ControlLoop {
   Outbox* outbox_;
   Doorbell* bell_;
   lcm::LCM* tx_;
+  TelemetryTap* telemetry_;
   ControlLoopOptions options_;
   std::int64_t status_every_;
   std::int64_t oa_timeout_ns_;

@@ -7,8 +7,9 @@
 // memory locked where allowed; engine_loop.h) sleeps until then or until a
 // 1 ms backstop deadline phase-locked to the probe (probe_lock.h), runs the
 // core Engine and publishes the AOM command; a publisher thread
-// (engine_publisher.h) sends results and status, so that encoding them never
-// delays a control period. This file only wires them: options, set-up, run,
+// (engine_publisher.h) sends results, status and the running shot's
+// telemetry (telemetry.h), so that encoding them never delays a control
+// period. This file only wires them: options, set-up, run,
 // report.
 
 #include <CLI/CLI.hpp>
@@ -33,6 +34,7 @@
 #include "realtime.h"
 #include "retherm/engine/engine.h"
 #include "retherm/io/config_toml.h"
+#include "telemetry.h"
 
 namespace retherm::apps {
 namespace {
@@ -44,6 +46,7 @@ struct EngineOptions {
   bool no_realtime = false;
   int priority = 80;
   double status_hz = 10.0;
+  double telemetry_hz = 50.0;
   double run_s = 0.0;
   std::string tick = "probe";
   double slack_us = 400.0;  // beyond the next group's first pulse (333 us): that one reports a lost last pulse
@@ -64,6 +67,10 @@ std::optional<int> ParseOptions(int argc, char** argv, EngineOptions* o) {
   app.add_flag("--no-realtime", o->no_realtime, "do not ask for SCHED_FIFO or locked memory");
   app.add_option("--status-hz", o->status_hz, "engine status rate, Hz")
       ->check(CLI::Range(0.1, 100.0))
+      ->capture_default_str();
+  app.add_option("--telemetry-hz", o->telemetry_hz,
+                 "rate of the running shot's trace batches on RETHERM_ENGINE_TELEMETRY, Hz")
+      ->check(CLI::Range(1.0, 1000.0))
       ->capture_default_str();
   app.add_option("--run-s", o->run_s, "stop by itself after this many seconds (0: run until signalled)")
       ->check(CLI::Range(0.0, 1e7));
@@ -142,6 +149,8 @@ int Serve(const EngineOptions& opt, const engine::EngineConfig& config) {
   auto oa_queue = std::make_unique<OaQueue>();
   auto commands = std::make_unique<CommandQueue>();
   auto outbox = std::make_unique<Outbox>();
+  auto telemetry_queue = std::make_unique<TelemetryQueue>();
+  TelemetryTap tap(telemetry_queue.get());
   const std::size_t trace_capacity = eng.record().trace.capacity();
   outbox->InitSlots([&](Outgoing& o) { o.record.trace.reserve(trace_capacity); });
   Doorbell bell;
@@ -166,7 +175,11 @@ int Serve(const EngineOptions& opt, const engine::EngineConfig& config) {
     return 1;
   }
   std::atomic<bool> publisher_stop{false};
-  std::thread publisher([&] { RunPublisher(outbox.get(), lcm.get(), &publisher_stop); });
+  TelemetrySource telemetry;
+  telemetry.tap = &tap;
+  telemetry.period_ns = std::llround(1e9 / opt.telemetry_hz);
+  telemetry.source_id = rx.source_id;
+  std::thread publisher([&] { RunPublisher(outbox.get(), lcm.get(), &publisher_stop, telemetry); });
 
   const RealtimeStatus rt = ControlThreadRealtime(opt);  // the control thread is this one
   ControlLoopOptions lo;
@@ -178,7 +191,7 @@ int Serve(const EngineOptions& opt, const engine::EngineConfig& config) {
   lo.source_id = rx.source_id;
   lo.realtime = rt.fifo;
   auto loop =
-      std::make_unique<ControlLoop>(&eng, &rx, oa_queue.get(), commands.get(), outbox.get(), &bell, tx.get(), lo);
+      std::make_unique<ControlLoop>(&eng, &rx, oa_queue.get(), commands.get(), outbox.get(), &bell, tx.get(), lo, &tap);
   loop->Run(&g_stop);
   loop->Finish();
   publisher_stop.store(true);

@@ -1,5 +1,6 @@
 #include "engine_publisher.h"
 
+#include <algorithm>
 #include <chrono>
 #include <thread>
 
@@ -25,9 +26,26 @@ void PrintShotLine(const Outgoing& o, std::FILE* log) {
 
 }  // namespace
 
-int DrainOutbox(Outbox* outbox, lcm::LCM* lcm, std::FILE* log) {
+int PublishTelemetry(const TelemetrySource& telemetry, lcm::LCM* lcm, std::int64_t now_us) {
+  if (telemetry.tap == nullptr) return 0;
+  int published = 0;
+  retherm::engine_telemetry_t m{};
+  m.source_id = telemetry.source_id;
+  while (telemetry.tap->Take(&m) > 0) {
+    m.utime = now_us;
+    lcm->publish(kEngineTelemetryChannel, &m);
+    ++published;
+  }
+  return published;
+}
+
+int DrainOutbox(Outbox* outbox, lcm::LCM* lcm, std::FILE* log, const TelemetrySource* telemetry) {
   int published = 0;
   while (const Outgoing* o = outbox->Front()) {
+    if (o->kind != Outgoing::kStatus && telemetry != nullptr) {
+      // Every row of the shot was queued before its result (engine_loop.cc).
+      PublishTelemetry(*telemetry, lcm, MonotonicUs());
+    }
     if (o->kind == Outgoing::kStatus) {
       const retherm::engine_status_t m = ToEngineStatus(o->status);
       lcm->publish(kEngineStatusChannel, &m);
@@ -42,13 +60,20 @@ int DrainOutbox(Outbox* outbox, lcm::LCM* lcm, std::FILE* log) {
   return published;
 }
 
-void RunPublisher(Outbox* outbox, lcm::LCM* lcm, const std::atomic<bool>* stop) {
-  MakeTimeShared();  // results and status are not time-critical
+void RunPublisher(Outbox* outbox, lcm::LCM* lcm, const std::atomic<bool>* stop, const TelemetrySource& telemetry) {
+  MakeTimeShared();  // results, status and telemetry are not time-critical
+  std::int64_t telemetry_due_ns = MonotonicNs();
   while (true) {
     // Read the flag before draining: everything pushed before it was set is
     // then seen by this drain, so the last status is never left behind.
     const bool stopping = stop->load();
-    const bool did = DrainOutbox(outbox, lcm, stdout) > 0;
+    bool did = false;
+    const std::int64_t now_ns = MonotonicNs();
+    if (now_ns >= telemetry_due_ns || stopping) {
+      did = PublishTelemetry(telemetry, lcm, now_ns / 1000) > 0;
+      telemetry_due_ns = std::max(telemetry_due_ns + telemetry.period_ns, now_ns);
+    }
+    did = DrainOutbox(outbox, lcm, stdout, &telemetry) > 0 || did;
     if (stopping && !did) break;
     std::this_thread::sleep_for(std::chrono::milliseconds(1));
   }

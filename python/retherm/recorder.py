@@ -1,5 +1,5 @@
 """Record the traffic between engine and plant (OA samples, AOM commands,
-shot results) in a background thread, with the senders' own time stamps, to
+shot results, the engine's telemetry) in a background thread, with the senders' own time stamps, to
 measure from outside what the processes did: when the last OA sample was
 published, when the laser was commanded off, whether anything was emitted
 after a fault.
@@ -11,14 +11,16 @@ host, so times from the two processes compare directly.
 from __future__ import annotations
 
 import threading
+import time
 from dataclasses import dataclass, field
 
 import lcm
 
 from retherm.aom_command_t import aom_command_t
+from retherm.engine_telemetry_t import engine_telemetry_t
 from retherm.oa_sample_t import oa_sample_t
 from retherm.shot_result_t import shot_result_t
-from retherm.transport import AOM_COMMAND, OA_SAMPLE, SHOT_RESULT, check_lcm_url
+from retherm.transport import AOM_COMMAND, ENGINE_TELEMETRY, OA_SAMPLE, SHOT_RESULT, check_lcm_url
 
 STATE_FAULT = aom_command_t.STATE_FAULT
 
@@ -27,12 +29,16 @@ STATE_FAULT = aom_command_t.STATE_FAULT
 class Traffic:
     """What was heard: (utime_us, seq, amplitude, pulse_energy_uj) per OA
     sample; (utime_us, seq, source_id, power_mw, state) per AOM command;
-    shot results as decoded messages."""
+    shot results as decoded messages, and when each arrived
+    (``result_arrivals``: (time.monotonic() s, shot_id)); the engine's
+    telemetry batches as (time.monotonic() s at arrival, decoded message)."""
 
     oa: list = field(default_factory=list)
     aom: list = field(default_factory=list)
     results: list = field(default_factory=list)
     undecodable: int = 0
+    result_arrivals: list = field(default_factory=list)
+    telemetry: list = field(default_factory=list)
 
 
 class TrafficRecorder:
@@ -45,6 +51,7 @@ class TrafficRecorder:
         self._lc.subscribe(OA_SAMPLE, self._on_oa)
         self._lc.subscribe(AOM_COMMAND, self._on_aom)
         self._lc.subscribe(SHOT_RESULT, self._on_result)
+        self._lc.subscribe(ENGINE_TELEMETRY, self._on_telemetry)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="traffic-recorder", daemon=True)
         self._lock = threading.Lock()
@@ -89,6 +96,13 @@ class TrafficRecorder:
         if m is not None:
             with self._lock:
                 self.traffic.results.append(m)
+                self.traffic.result_arrivals.append((time.monotonic(), m.shot_id))
+
+    def _on_telemetry(self, _channel, data):
+        m = self._decode(engine_telemetry_t, data)
+        if m is not None:
+            with self._lock:
+                self.traffic.telemetry.append((time.monotonic(), m))
 
     def clear(self) -> None:
         """Forget what was heard so far (one recorder can serve many runs:
@@ -100,7 +114,9 @@ class TrafficRecorder:
         """A copy of what was heard so far."""
         with self._lock:
             t = self.traffic
-            return Traffic(list(t.oa), list(t.aom), list(t.results), t.undecodable)
+            return Traffic(
+                list(t.oa), list(t.aom), list(t.results), t.undecodable, list(t.result_arrivals), list(t.telemetry)
+            )
 
 
 def first_off_after(traffic: Traffic, t_us: int, source_id: int | None = None):

@@ -30,6 +30,8 @@ SHOT_REQUEST = "RETHERM_SHOT_REQUEST"
 SHOT_RESULT = "RETHERM_SHOT_RESULT"
 ENGINE_STATUS = "RETHERM_ENGINE_STATUS"
 ENGINE_COMMAND = "RETHERM_ENGINE_COMMAND"
+#: the running shot's trace rows, in batches (engine_telemetry_t), ~50 Hz
+ENGINE_TELEMETRY = "RETHERM_ENGINE_TELEMETRY"
 
 
 def _names(cls, prefix: str, lower: bool = True) -> dict[int, str]:

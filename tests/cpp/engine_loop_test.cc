@@ -58,7 +58,7 @@ class EngineLoopTest : public ::testing::Test {
   }
 
   /// Runs the loop on a free-running clock for `run_ms` (0: one step), then Finish().
-  void RunFor(double run_ms) {
+  void RunFor(double run_ms, TelemetryTap* telemetry = nullptr) {
     ControlLoopOptions o;
     o.start_ns = MonotonicNs();
     o.stop_ns = o.start_ns + static_cast<std::int64_t>(run_ms * 1e6);
@@ -66,7 +66,7 @@ class EngineLoopTest : public ::testing::Test {
     o.status_hz = 100.0;  // every 10 steps
     o.source_id = kSourceId;
     loop_ = std::make_unique<ControlLoop>(&eng_, rx_.get(), oa_.get(), commands_.get(), outbox_.get(), &bell_,
-                                          tx_.get(), o);
+                                          tx_.get(), o, telemetry);
     std::atomic<bool> stop{false};
     loop_->Run(&stop);
     EXPECT_TRUE(stop.load());
@@ -161,6 +161,28 @@ TEST_F(EngineLoopTest, ASilentProbeFaultsTheShotAndTheLaserStaysOff) {
   EXPECT_NE(results[0]->record.fault, engine::Fault::kNone);
   for (const retherm::aom_command_t& c : aom_.commands) EXPECT_EQ(c.power_mw, 0.0);
   EXPECT_EQ(eng_.state(), engine::EngineState::kFault);
+}
+
+TEST_F(EngineLoopTest, TheTelemetryOfAShotIsItsResultsTraceQueuedBeforeTheResult) {
+  auto queue = std::make_unique<TelemetryQueue>();
+  TelemetryTap tap(queue.get());
+  PushShot(9);
+  RunFor(40.0, &tap);  // calibrating on a silent probe until the OA timeout faults the shot
+  const std::vector<const Outgoing*> results = Items(Outgoing::kResult);
+  ASSERT_EQ(results.size(), 1u);
+  const std::vector<engine::TracePoint>& trace = results[0]->record.trace;
+  ASSERT_GE(trace.size(), 2u);
+  retherm::engine_telemetry_t m{};
+  ASSERT_EQ(tap.Take(&m), static_cast<std::int32_t>(trace.size()));
+  EXPECT_EQ(m.shot_id, 9);
+  EXPECT_EQ(m.first_index, 0);
+  for (std::size_t i = 0; i < trace.size(); ++i) {
+    EXPECT_EQ(m.t_ms[i], trace[i].t_ms) << "the calibration rows leave with their final time";
+    EXPECT_EQ(m.power_mw[i], 0.0f);
+    EXPECT_EQ(m.state[i], static_cast<std::int8_t>(trace[i].state));
+  }
+  EXPECT_EQ(tap.Take(&m), 0);
+  EXPECT_EQ(tap.dropped(), 0);
 }
 
 }  // namespace
