@@ -32,6 +32,8 @@ ENGINE_STATUS = "RETHERM_ENGINE_STATUS"
 ENGINE_COMMAND = "RETHERM_ENGINE_COMMAND"
 #: the running shot's trace rows, in batches (engine_telemetry_t), ~50 Hz
 ENGINE_TELEMETRY = "RETHERM_ENGINE_TELEMETRY"
+#: a campaign's progress (campaign_progress_t), published by retherm.campaign over LCM
+CAMPAIGN_PROGRESS = "RETHERM_CAMPAIGN_PROGRESS"
 
 
 def _names(cls, prefix: str, lower: bool = True) -> dict[int, str]:

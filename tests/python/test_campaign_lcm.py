@@ -14,8 +14,9 @@ from retherm.campaign import cli, report
 from retherm.campaign.log_identification import identify_campaign_logs
 from retherm.campaign.sim_runner import run_sim
 from retherm.campaign.store import load_campaign
+from retherm.campaign_progress_t import campaign_progress_t
 from retherm.shot_result_t import shot_result_t
-from retherm.transport import AOM_COMMAND, SHOT_RESULT
+from retherm.transport import AOM_COMMAND, CAMPAIGN_PROGRESS, SHOT_RESULT
 
 pytestmark = pytest.mark.lcm
 
@@ -55,8 +56,8 @@ def test_campaign_over_lcm_treats_every_aim_on_every_site_and_records_it(build_d
     assert meta["mode"] == "lcm" and set(meta["engine"]) == {"paper_pid", "model_based"}
 
     # every result and AOM command in the recording; the campaign's traces are the results the engine published
-    for label in ("paper_pid", "model_based"):
-        results, max_power = {}, 0.0
+    for n_config, label in enumerate(("paper_pid", "model_based")):
+        results, max_power, progress = {}, 0.0, []
         log = lcm.EventLog(str(out / "lcm" / f"{label}.lcmlog"), "r")
         for ev in log:
             if ev.channel == SHOT_RESULT:
@@ -64,8 +65,16 @@ def test_campaign_over_lcm_treats_every_aim_on_every_site_and_records_it(build_d
                 results[m.shot_id] = m
             elif ev.channel == AOM_COMMAND:
                 max_power = max(max_power, aom_command_t.decode(ev.data).power_mw)
+            elif ev.channel == CAMPAIGN_PROGRESS:
+                progress.append(campaign_progress_t.decode(ev.data))
         log.close()
         assert max_power <= 120.0
+        # the campaign's progress for a console: a start and an end per shot, counted over every config
+        assert [(p.config, p.shots_done, p.shots_total, p.label) for p in progress] == [
+            (label, done, 8, "campaign") for k in range(4) for done in (4 * n_config + k, 4 * n_config + k + 1)
+        ]
+        assert {(p.site_index, p.aim_c) for p in progress} == {(i, a) for i in (0, 1) for a in (30.0, 50.0)}
+        assert progress[-1].faults == 0 and not progress[-1].finished
         done = [m for m in results.values() if m.outcome == shot_result_t.OUTCOME_DONE]
         shots = camp.of(label)
         assert len(done) == len(shots)

@@ -33,6 +33,7 @@ from pathlib import Path
 
 from retherm import _core, configs
 from retherm.campaign import lcm_runner, provenance, sim_runner, sites, stats
+from retherm.campaign.progress import ProgressPublisher
 from retherm.campaign.store import Campaign, write_campaign
 from retherm.locations import checkout, output_root
 from retherm.transport import DEFAULT_LCM_URL, check_lcm_url
@@ -269,27 +270,32 @@ def _run_lcm(args: argparse.Namespace, plan: Plan, camp: Campaign, bar) -> None:
     from retherm.transport import EngineClient
 
     client = EngineClient(plan.url)
+    announce = ProgressPublisher(client.lc, plan.out.name, plan.n_shots)  # for a console on the same URL
     jobs = [(i, s, plan.aims, args.seed * 1000 + i + 1) for i, s in enumerate(plan.sites)]
     camp.meta["engine"] = {}
-    for run in plan.configs:
-        if bar:
-            bar.set_description(run.label)
-        shots, summary = lcm_runner.run_lcm(
-            run.path,
-            run.label,
-            jobs,
-            args.noise_c,
-            args.duration_ms,
-            args.start_c,
-            run.cfg.limits.power_max_mw,
-            plan.url,
-            plan.out,
-            client,
-            args.attempts,
-            bar.update if bar else None,
-        )
-        camp.shots += shots
-        camp.meta["engine"][run.label] = summary
+    try:
+        for run in plan.configs:
+            if bar:
+                bar.set_description(run.label)
+            shots, summary = lcm_runner.run_lcm(
+                run.path,
+                run.label,
+                jobs,
+                args.noise_c,
+                args.duration_ms,
+                args.start_c,
+                run.cfg.limits.power_max_mw,
+                plan.url,
+                plan.out,
+                client,
+                args.attempts,
+                bar.update if bar else None,
+                announce,
+            )
+            camp.shots += shots
+            camp.meta["engine"][run.label] = summary
+    finally:
+        announce.finish()
 
 
 def _run(args: argparse.Namespace, plan: Plan, camp: Campaign) -> int:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from retherm.aom_command_t import aom_command_t
 from retherm.campaign.figures import trace_figures
+from retherm.campaign.progress import ProgressPublisher
 from retherm.campaign.shot import CampaignShot
 from retherm.campaign.sites import Site
 from retherm.processes import ProcessGroup
@@ -57,12 +58,15 @@ def run_lcm(
     client: EngineClient,
     attempts: int = 6,
     progress=None,
+    announce: ProgressPublisher | None = None,
 ) -> tuple[list[CampaignShot], dict]:
     """Treat every (site index, site, aims, plant seed) of `jobs` with the engine on `config_path`.
 
     The traffic is recorded to ``out_dir/lcm/<label>.lcmlog``, the processes'
-    output to ``out_dir/logs/<label>/``. Returns the shots and a summary of the
-    engine's loop (its last status).
+    output to ``out_dir/logs/<label>/``; `progress` is called with 1 per shot
+    treated, `announce` (if given) told of each shot's start and end on the
+    transport. Returns the shots and a summary of the engine's loop (its last
+    status).
     """
     log_path = out_dir / "lcm" / f"{label}.lcmlog"
     log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -86,6 +90,8 @@ def run_lcm(
             client.spin(0.2)  # the probe is firing
             cool_s = COOL_TAUS * site.tau_ms * 1e-3
             for aim in aims:
+                if announce:
+                    announce.starting(label, index, site.name, aim)
                 stalls: list[str] = []
                 for attempt in range(attempts):
                     _ready(client, group)
@@ -105,6 +111,8 @@ def run_lcm(
                     client.reset()
                 if progress:
                     progress(1)
+                if announce:
+                    announce.shot_done(res.outcome, attempt + 1)
             group.stop(plant)
         status = client.wait_for_status(2.0)
         summary = {
