@@ -77,3 +77,14 @@ def shot_metrics(t_ms, temperature_c, aim_c: float, fit_order: int = 7) -> ShotM
     else:
         m_fit = np.nan
     return ShotMetrics(float(t_rise), m, ratio, m_fit, float(np.max(y)))
+
+
+def fit_overshoot_pct(t_ms, temperature_c, aim_c: float) -> float:
+    """M_fit of a shot's trace (:func:`shot_metrics`), NaN when it has none: no
+    finite sample from loop start on (a fault while calibrating), or no aim."""
+    if not (np.size(t_ms) and aim_c > 0):
+        return float("nan")
+    try:
+        return shot_metrics(t_ms, temperature_c, aim_c).m_fit_pct
+    except ValueError:
+        return float("nan")

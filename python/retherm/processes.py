@@ -141,7 +141,8 @@ class ProcessGroup:
             self.log_dir.mkdir(parents=True, exist_ok=True)
         self.children: list[Child] = []
 
-    def start(self, name: str, argv: list[str]) -> Child:
+    def start(self, name: str, argv: list[str], env: dict[str, str] | None = None) -> Child:
+        """Start `argv` as child `name` (`env`: variables added to this process's environment)."""
         log_path = self.log_dir / f"{name}.log" if self.log_dir else None
         out = open(log_path, "a") if log_path else None  # noqa: SIM115 - closed with the child; earlier runs kept
         if out:
@@ -154,6 +155,7 @@ class ProcessGroup:
             stdin=subprocess.DEVNULL,
             start_new_session=True,
             preexec_fn=_die_with_parent,
+            env={**os.environ, **env} if env else None,
         )
         if out:
             out.close()
@@ -195,6 +197,15 @@ class ProcessGroup:
             *(extra or []),
         ]
         return self.start(name, argv)
+
+    def start_console(self, url: str = DEFAULT_LCM_URL, port: int = 8765, token: str | None = None) -> Child:
+        """The operator console (retherm.console) on `url`, listening on 127.0.0.1:`port`, with
+        `token` as its access token (else it makes one and prints it)."""
+        check_lcm_url(url)
+        argv = [sys.executable, "-m", "retherm.console.cli", "--lcm-url", url, "--port", port]
+        from retherm.console.cli import TOKEN_ENV  # light: the console's server is imported by the child only
+
+        return self.start("console", argv, env={TOKEN_ENV: token} if token else None)
 
     def start_logger(self, path: Path, url: str = DEFAULT_LCM_URL) -> Child:
         check_lcm_url(url)

@@ -9,6 +9,7 @@ in degC (empty while calibrating).
 from __future__ import annotations
 
 import csv
+import io
 import math
 from pathlib import Path
 
@@ -26,25 +27,35 @@ def _fmt(v: float) -> str:
     return f"{v:.9g}"  # inf is written as inf
 
 
+def _write_rows(f, trace: dict) -> None:
+    w = csv.writer(f)
+    w.writerow(TRACE_COLUMNS)
+    for i in range(len(trace["t_ms"])):
+        w.writerow(
+            [
+                _fmt(float(trace["t_ms"][i])),
+                _fmt(float(trace["temperature_c"][i])),
+                _fmt(float(trace["power_mw"][i])),
+                STATE_NAMES.get(int(trace["state"][i]), str(int(trace["state"][i]))),
+                _fmt(float(trace["reference_c"][i])),
+            ]
+        )
+
+
 def write_trace_csv(path: Path | str, trace: dict) -> Path:
     """Write a trace dict (arrays t_ms, temperature_c, power_mw, state, reference_c)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    n = len(trace["t_ms"])
     with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(TRACE_COLUMNS)
-        for i in range(n):
-            w.writerow(
-                [
-                    _fmt(float(trace["t_ms"][i])),
-                    _fmt(float(trace["temperature_c"][i])),
-                    _fmt(float(trace["power_mw"][i])),
-                    STATE_NAMES.get(int(trace["state"][i]), str(int(trace["state"][i]))),
-                    _fmt(float(trace["reference_c"][i])),
-                ]
-            )
+        _write_rows(f, trace)
     return path
+
+
+def trace_csv_text(trace: dict) -> str:
+    """The CSV that :func:`write_trace_csv` writes, as text (e.g. for a download)."""
+    f = io.StringIO(newline="")
+    _write_rows(f, trace)
+    return f.getvalue()
 
 
 def read_trace_csv(path: Path | str) -> dict:

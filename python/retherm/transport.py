@@ -307,8 +307,7 @@ class EngineClient:
         """Request a shot and wait for its result."""
         sid = self.request_shot(aim_c, duration_ms, max_irradiation_ms, start_temperature_c, shot_id)
         m = self.wait_result(sid, timeout_s + (duration_ms + 10.0) * 1e-3)
-        self._waiting.discard(sid)
-        self._results.pop(sid, None)
+        self.forget(sid)
         if m is None:
             raise TransportError(
                 f"no result for shot {sid} within {timeout_s} s: is retherm-engine running on {self.url}?"
@@ -318,3 +317,10 @@ class EngineClient:
     def result(self, shot_id: int):
         """The raw result of an expected shot, if it has arrived."""
         return self._results.get(shot_id)
+
+    def forget(self, shot_id: int) -> None:
+        """Stop expecting the result of `shot_id` (and drop it if it arrived):
+        a long-running client that requests shots without :meth:`shot` calls
+        this once it has handled the result."""
+        self._waiting.discard(shot_id)
+        self._results.pop(shot_id, None)

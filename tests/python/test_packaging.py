@@ -24,6 +24,7 @@ TOOLS = {
     "synth": "retherm.synthesis.cli",
     "campaign": "retherm.campaign.cli",
     "report": "retherm.campaign.report",
+    "console": "retherm.console.cli",
 }
 
 

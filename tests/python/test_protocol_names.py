@@ -29,3 +29,16 @@ def test_every_core_state_has_the_message_constant_of_its_name():
 def test_controller_names_cover_every_value():
     assert sorted(CONTROLLER_NAMES) == [0, 1, 2]
     assert CONTROLLER_NAMES[0] == "pid"
+
+
+def test_the_python_channel_names_are_the_engines():
+    """cpp/apps/channels.h names every channel the engine and the plant use; transport.py the same."""
+    from pathlib import Path
+
+    from retherm import transport
+
+    header = (Path(__file__).resolve().parents[2] / "cpp" / "apps" / "channels.h").read_text()
+    cpp = dict(re.findall(r'k(\w+)Channel = "(RETHERM_\w+)"', header))
+    assert len(cpp) == 7, cpp
+    for camel, name in cpp.items():
+        assert getattr(transport, snake("k" + camel).upper()) == name, camel

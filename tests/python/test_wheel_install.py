@@ -42,6 +42,7 @@ SCRIPTS = (
     "retherm-synth",
     "retherm-campaign",
     "retherm-report",
+    "retherm-console",
     "retherm-engine",
     "retherm-plant",
 )
@@ -157,6 +158,8 @@ def test_the_installed_package_stands_alone(installed, venv, outside):
     assert Path(installed["configs"]) == pkg / "configs"
     assert sorted(p.name for p in (REPO / "config").glob("*.toml")) == installed["config_names"]
     assert (pkg / "py.typed").is_file() and "class EngineConfig" in (pkg / "_core.pyi").read_text()
+    for asset in ("index.html", "console.js", "console.css"):  # the console's page, package data
+        assert (pkg / "console" / "static" / asset).is_file(), asset
     for name in installed["config_names"]:  # the installed engine accepts every shipped config
         r = _run(venv, outside, "retherm-engine", "--config", pkg / "configs" / name, "--check")
         assert r.returncode == 0, f"{name}: {r.stdout}{r.stderr}"

@@ -1,5 +1,10 @@
-"""Start the engine and a simulated plant over LCM (and lcm-logger if asked),
-run until Ctrl-C (or --run-s), then stop them all cleanly.
+"""Start the engine and a simulated plant over LCM (and lcm-logger, and the
+operator console, if asked), run until Ctrl-C (or --run-s), then stop them all
+cleanly.
+
+With --console, the operator console (retherm.console) serves the engine on
+http://127.0.0.1:PORT/ (--console-port, default 8765); the URL to open, with
+its access token, is printed once it listens.
 
 The executables are found as retherm.processes.executable says: --bin-dir,
 else $RETHERM_BIN_DIR, else $RETHERM_BUILD_DIR; else those installed with the
@@ -13,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import signal
+import socket
 import sys
 import time
 from pathlib import Path
@@ -33,6 +39,8 @@ def main(argv=None) -> int:
     ap.add_argument("--lcm-url", default=DEFAULT_LCM_URL, help=f"LCM URL (default {DEFAULT_LCM_URL})")
     ap.add_argument("--log", metavar="DIR", help="record all LCM traffic (lcm-logger) and the processes' output here")
     ap.add_argument("--no-plant", action="store_true", help="start the engine only (for real hardware bridges)")
+    ap.add_argument("--console", action="store_true", help="also start the operator console (a web page)")
+    ap.add_argument("--console-port", type=int, default=8765, help="the console's TCP port on 127.0.0.1 (default 8765)")
     ap.add_argument("--run-s", type=float, default=0.0, help="stop by itself after this many seconds (0: Ctrl-C)")
     ap.add_argument(
         "--bin-dir",
@@ -45,6 +53,8 @@ def main(argv=None) -> int:
         check_lcm_url(args.lcm_url)
     except ValueError as e:
         ap.error(str(e))
+    if not 1 <= args.console_port <= 65535:
+        ap.error(f"--console-port {args.console_port} is not a TCP port: must be in [1, 65535]")
 
     stop = {"flag": False}
 
@@ -66,6 +76,7 @@ def main(argv=None) -> int:
             if not args.no_plant:
                 group.start_plant(args.tau_ms, args.kappa, args.lcm_url, args.noise_c, args.seed, args.room_c)
             EngineClient(args.lcm_url).wait_for_status(5.0)
+            console_url = _start_console(group, args.lcm_url, args.console_port) if args.console else None
         except (FileNotFoundError, FileExistsError, TransportError) as e:
             print(f"launch: {e}", file=sys.stderr)
             for c in group.dead():
@@ -73,6 +84,8 @@ def main(argv=None) -> int:
             return 1
         names = ", ".join(c.name for c in group.children)
         print(f"launch: running {names} on {args.lcm_url}; Ctrl-C to stop", flush=True)
+        if console_url:
+            print(f"launch: console at {console_url}", flush=True)
         end = time.monotonic() + args.run_s if args.run_s > 0 else None
         while not stop["flag"] and (end is None or time.monotonic() < end):
             dead = group.dead()
@@ -86,6 +99,29 @@ def main(argv=None) -> int:
         codes = group.close()
     print("launch: stopped " + ", ".join(f"{k} ({v})" for k, v in codes.items()))
     return 0 if all(v == 0 for v in codes.values()) else 1
+
+
+def _start_console(group: ProcessGroup, url: str, port: int, timeout_s: float = 15.0) -> str:
+    """Start the console and wait until it listens; the URL to open (with its access token)."""
+    from retherm.console.access import new_token
+
+    with socket.socket() as probe:  # a port already taken is said so, not mistaken for the console listening
+        try:
+            probe.bind(("127.0.0.1", port))
+        except OSError as e:
+            raise TransportError(f"the console cannot listen on 127.0.0.1:{port}: {e}") from e
+    token = new_token()
+    child = group.start_console(url, port, token)
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if child.popen.poll() is not None:
+            raise TransportError(f"the console exited with status {child.popen.returncode} (is port {port} in use?)")
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=0.2):
+                return f"http://127.0.0.1:{port}/?token={token}"
+        except OSError:
+            time.sleep(0.1)
+    raise TransportError(f"the console did not listen on 127.0.0.1:{port} within {timeout_s:g} s")
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ import math
 import sys
 
 from retherm.aom_command_t import aom_command_t
-from retherm.metrics import shot_metrics
+from retherm.metrics import fit_overshoot_pct
 from retherm.trace_io import write_trace_csv
 from retherm.transport import DEFAULT_LCM_URL, FAULT_NAMES, EngineClient, TransportError, check_lcm_url
 
@@ -64,10 +64,7 @@ def main(argv=None) -> int:
         print(f"  t_rise       {_f(out.t_rise_ms, 'ms')}")
         print(f"  M            {_f(out.overshoot_pct, '%')}")
         if out.trace["t_ms"].size and out.aim_c > 0:
-            try:
-                m_fit = shot_metrics(out.trace["t_ms"], out.trace["temperature_c"], out.aim_c).m_fit_pct
-            except ValueError:  # no sample from loop start on (a fault during calibration)
-                m_fit = float("nan")
+            m_fit = fit_overshoot_pct(out.trace["t_ms"], out.trace["temperature_c"], out.aim_c)
             print(f"  M_fit        {_f(m_fit, '%')}  (7th-order polynomial fit, as the paper)")
         print(f"  T_ratio      {_f(out.t_ratio_pct, '%')}")
         print(f"  peak T       {_f(out.peak_temperature_c, 'degC')}")

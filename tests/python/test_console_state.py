@@ -1,0 +1,156 @@
+"""What the console knows of the engine (retherm.console.state), on the events its bridge makes of
+real messages: the link is lost after lost_after_s without a status and nothing stale is shown then;
+the OA rate from successive statuses; the live shot from telemetry batches, replaced by the whole
+trace and its marks when the result comes; the shot table and its CSV; the fan-out to pages."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+
+import numpy as np
+import pytest
+from conftest import shot_result_message
+from retherm.console.bridge import ResultEvent, StatusEvent, TelemetryEvent, json_floats
+from retherm.console.hub import DROPPED, Hub, encode
+from retherm.console.shots import ShotRow, ShotTable, peak_time_ms
+from retherm.console.state import ConsoleState
+from retherm.engine_status_t import engine_status_t
+from retherm.shot_result_t import shot_result_t
+from retherm.trace_io import read_trace_csv
+from retherm.transport import ShotOutcome
+
+
+def status(utime_us: int, oa_samples: int, state: int = 0, fault: int = 0, reason: str = "") -> engine_status_t:
+    m = engine_status_t()
+    m.utime, m.oa_samples, m.state, m.fault, m.fault_reason = utime_us, oa_samples, state, fault, reason
+    m.latency_p50_us, m.latency_p99_us, m.latency_max_us = 8.0, 90.0, math.nan
+    return m
+
+
+def trace(n: int = 20) -> dict:
+    t = np.arange(n, dtype=float) - 3
+    temp = np.where(t < 0, np.nan, 20.0 + 2.0 * np.maximum(t, 0))
+    temp[10] = 60.0  # the peak, at t = 7 ms
+    return {
+        "t_ms": t,
+        "temperature_c": temp,
+        "reference_c": np.where(t < 0, np.nan, 21.0),
+        "power_mw": np.where(t < 0, 0.0, 30.0),
+        "state": np.where(t < 0, 1, 2),
+    }
+
+
+def result_event(shot_id: int, outcome=shot_result_t.OUTCOME_DONE, tr=None, reason="") -> ResultEvent:
+    m = shot_result_message(shot_id, outcome, tr, reason=reason)
+    return ResultEvent(ShotRow.from_outcome(ShotOutcome.from_message(m), received_unix_s=1.5e9))
+
+
+def telemetry(shot_id: int, tr: dict, lo: int, hi: int) -> TelemetryEvent:
+    cols = {c: json_floats(tr[c][lo:hi]) for c in ("t_ms", "temperature_c", "reference_c", "power_mw")}
+    return TelemetryEvent(shot_id, lo, state=[int(v) for v in tr["state"][lo:hi]], dropped=0, **cols)
+
+
+def test_the_engine_is_lost_after_lost_after_s_without_a_status_and_nothing_stale_is_kept():
+    st = ConsoleState(lost_after_s=0.5)
+    assert st.snapshot(0.0)["link"]["reason"] == "no engine status heard yet"
+    [msg] = st.handle(StatusEvent(status(1_000_000, 0), 10.0, 0.0, 0), now=10.0)
+    assert msg["type"] == "status" and msg["link"]["connected"] and msg["status"]["state"] == "IDLE"
+    assert msg["status"]["latency_max_us"] is None  # no NaN in JSON
+    assert st.check_link(10.5) == []  # 0.5 s: not yet
+    [lost] = st.check_link(10.51)
+    assert lost == {
+        "type": "link",
+        "link": {
+            "connected": False,
+            "status_age_s": pytest.approx(0.51),
+            "reason": "no engine status for 0.5 s (limit 0.5 s)",
+        },
+    }
+    assert st.status is None and st.snapshot(10.6)["status"] is None
+    assert st.check_link(11.0) == []  # said once
+    st.handle(StatusEvent(status(2_000_000, 10), 11.0, 0.0, 0), now=11.0)
+    assert st.link.connected and st.status["oa_rate_hz"] is None  # no rate across a loss
+
+
+def test_the_oa_rate_comes_from_successive_statuses():
+    st = ConsoleState()
+    st.handle(StatusEvent(status(1_000_000, 3000), 1.0, 0.0, 0), now=1.0)
+    [m] = st.handle(StatusEvent(status(1_100_000, 3300), 1.1, 0.0, 0), now=1.1)
+    assert m["status"]["oa_rate_hz"] == pytest.approx(3000.0)
+    [m] = st.handle(StatusEvent(status(1_100_000, 3300, state=4), 1.1, 0.0, 4), now=1.1)  # a state change
+    assert m["status"]["oa_rate_hz"] == pytest.approx(3000.0) and m["status"]["laser_state"] == "FAULT"
+
+
+def test_the_live_shot_grows_by_batches_then_the_result_makes_it_whole_with_its_marks():
+    st = ConsoleState()
+    tr = trace()
+    [m] = st.handle(telemetry(5, tr, 0, 8), now=1.0)
+    assert m["type"] == "telemetry" and m["first_index"] == 0 and m["temperature_c"][0] is None
+    st.handle(telemetry(5, tr, 8, 12), now=1.02)
+    assert st.live["shot_id"] == 5 and len(st.live["t_ms"]) == 12 and not st.live["ended"]
+    [res] = st.handle(result_event(5, tr=tr), now=1.1)
+    assert res["type"] == "result" and res["shot"]["shot_id"] == 5 and res["shot"]["outcome"] == "DONE"
+    live = res["trace"]
+    assert live["ended"] and len(live["t_ms"]) == 20  # the result's trace, whole
+    assert live["marks"] == {
+        "aim_c": 40.0,
+        "t_rise_ms": 31.25,
+        "peak_t_ms": 7.0,
+        "peak_temperature_c": 43.0,
+        "overshoot_pct": 7.5,
+    }
+    st.handle(telemetry(6, tr, 0, 3), now=2.0)  # the next shot replaces it
+    assert st.live["shot_id"] == 6 and len(st.live["t_ms"]) == 3
+    json.loads(encode(st.snapshot(2.0)))  # all of it is JSON
+
+
+def test_a_rejection_is_a_row_with_its_reason_and_leaves_the_drawing_alone():
+    st = ConsoleState()
+    st.handle(telemetry(5, trace(), 0, 8), now=1.0)
+    [m] = st.handle(
+        result_event(9, shot_result_t.OUTCOME_REJECTED, reason="shot.aim_c = 85 is invalid: must be in (20, 70)"),
+        now=1.1,
+    )
+    assert m["trace"] is None and st.live["shot_id"] == 5
+    row = m["shot"]
+    assert row["outcome"] == "REJECTED" and row["reason"] == "shot.aim_c = 85 is invalid: must be in (20, 70)"
+    assert row["csv"] is None and row["rows"] == 0 and row["m_fit_pct"] is None
+
+
+def test_the_table_keeps_the_newest_and_a_row_downloads_as_the_trace_csv(tmp_path):
+    table = ShotTable(capacity=2)
+    for sid in (1, 2, 3):
+        table.add(result_event(sid, tr=trace()).row)
+    assert [r.shot_id for r in table.rows()] == [2, 3] and table.get(1) is None
+    row = table.get(3)
+    assert row.as_json()["csv"] == "/api/shots/3.csv" and math.isfinite(row.m_fit_pct)
+    path = tmp_path / "shot_3.csv"
+    path.write_text(row.csv_text())
+    back = read_trace_csv(path)
+    assert np.array_equal(back["t_ms"], trace()["t_ms"])
+    assert np.array_equal(back["temperature_c"], trace()["temperature_c"], equal_nan=True)
+    assert list(back["state"][:4]) == ["CALIBRATING"] * 3 + ["CONTROLLING"]
+
+
+def test_the_peak_time_is_taken_from_loop_start_on():
+    assert peak_time_ms([-2, -1, 0, 1, 2], [99, 99, 20, 25, 22]) == 1.0
+    assert math.isnan(peak_time_ms([-2, -1], [20.0, 21.0]))
+
+
+def test_a_page_that_falls_behind_is_dropped_not_waited_for():
+    async def run():
+        hub = Hub(queue_size=4)
+        slow, fast = hub.join(), hub.join()
+        for i in range(3):
+            hub.broadcast({"type": "link", "i": i})
+            await fast.get()
+        assert len(hub) == 2 and slow.qsize() == 3
+        hub.broadcast({"type": "link", "i": 3})  # the slow page's queue is full: it is dropped
+        assert len(hub) == 1 and hub.dropped_pages == 1
+        assert [slow.get_nowait() for _ in range(4)][-1] is DROPPED
+        with pytest.raises(ValueError):  # NaN is never sent as JSON
+            hub.broadcast({"x": math.nan})
+
+    asyncio.run(run())
