@@ -46,6 +46,13 @@ foreach(src ${RETHERM_PYTESTS})
     list(APPEND _labels lcm)
     set(_serial TRUE)
   endif()
+  # The browser tests (headless Chromium against the engine and plant over LCM) run alone too, but are
+  # not rerun by the sanitizer builds (label "browser", not "lcm"): the instrumented engine's side of
+  # what they show, the telemetry, is test_telemetry_lcm's.
+  if(name MATCHES "_browser$")
+    list(APPEND _labels browser)
+    set(_serial TRUE)
+  endif()
   set_tests_properties(pytest.${name} PROPERTIES
     ENVIRONMENT "RETHERM_BUILD_DIR=${CMAKE_BINARY_DIR};PYTHONPATH=${PROJECT_SOURCE_DIR}/python:${RETHERM_PY_MODULE_DIR}"
     LABELS "${_labels}"

@@ -17,7 +17,9 @@ DEB_PACKAGES=(g++ make cmake ninja-build pkg-config libeigen3-dev libgtest-dev l
               libtomlplusplus-dev libcli11-dev libglib2.0-0
               rt-tests     # cyclictest, the kernel's own latency figure for benchmarks/bench_loop_timing.py
               clang libclang-rt-14-dev   # libFuzzer and the sanitizer runtimes of `make fuzz`
-              clang-format)              # the C++ style (.clang-format): tools/check_cpp_format.sh, make format
+              clang-format               # the C++ style (.clang-format): tools/check_cpp_format.sh, make format
+              chromium chromium-driver)  # the console's browser test (Selenium drives headless Chromium; Playwright
+                                         # would download a browser of its own, which this project does not)
 
 missing=()
 for p in "${DEB_PACKAGES[@]}"; do

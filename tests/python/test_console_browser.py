@@ -1,0 +1,408 @@
+"""The operator console in a real browser: headless Chromium (Debian's chromium and chromedriver,
+driven by Selenium) opens the page that ``tools/launch.py --console`` serves, against the real engine
+and plant over LCM (udpm, ttl=0, a test-only group and port).
+
+In order, on one launch and one browser: the page, its script and the API are refused without the
+token; with it the page shows the engine live; a shot is drawn as it runs and ends as a row of the
+table with the aim, t_rise and overshoot marked; its
+CSV downloads and tools/identify.py identifies the plant's site from it; the engine's rejection
+reason is shown for an aim out of its range, and the page's own check refuses an aim no engine
+takes; ABORT during a shot (the screenshot of the docs is taken just before) latches FAULT
+"aborted" with the AOM commands at 0 mW from then on;
+RESET asks for a confirmation; an engine that stops answering is shown lost at once, then back.
+
+Named without _lcm: RUN_SERIAL like the process suites (tests/CMakeLists.txt: label "browser"), but
+not rerun by the sanitizer builds, which check the engine's side of this (the telemetry) in
+test_telemetry_lcm. RETHERM_CONSOLE_SCREENSHOT=docs/console.png writes the screenshot there too.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from conftest import HOST_STALL_FAULTS, REPO, write_test_config
+from retherm.recorder import TrafficRecorder, emitted_after, first_off_after
+
+pytestmark = pytest.mark.lcm
+webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is installed by make setup")
+from selenium.common.exceptions import TimeoutException  # noqa: E402
+from selenium.webdriver.common.by import By  # noqa: E402
+from selenium.webdriver.support.ui import WebDriverWait  # noqa: E402
+
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+CHROMEDRIVER = shutil.which("chromedriver") or "/usr/bin/chromedriver"
+WINDOW = (1400, 1000)
+TAU_MS, KAPPA = 20.0, 0.553  # the plant's site
+SCREENSHOT_ENV = "RETHERM_CONSOLE_SCREENSHOT"
+TEMPERATURE_RGB = (0xD9, 0x2D, 0x20)  # console.css --t, the measured temperature's line
+AIM_RGB = (0x12, 0xB7, 0x6A)  # --a, the aim's mark
+
+
+class Lines:
+    """A child's output, read by a thread."""
+
+    def __init__(self, popen: subprocess.Popen):
+        self.lines: list[str] = []
+        self.thread = threading.Thread(target=lambda: self.lines.extend(popen.stdout), daemon=True)
+        self.thread.start()
+
+    def wait_for(self, pattern: str, timeout_s: float) -> re.Match | None:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            for line in list(self.lines):
+                m = re.search(pattern, line)
+                if m:
+                    return m
+            time.sleep(0.05)
+        return None
+
+    def text(self) -> str:
+        return "".join(self.lines)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def child_pid(parent: int, exe_name: str) -> int:
+    for task in Path(f"/proc/{parent}/task").iterdir():
+        for kid in (task / "children").read_text().split():
+            if os.path.basename(os.path.realpath(f"/proc/{kid}/exe")) == exe_name:
+                return int(kid)
+    raise LookupError(f"no child {exe_name} of {parent}")
+
+
+@pytest.fixture(scope="module")
+def launched(build_dir, tmp_path_factory):
+    """tools/launch.py --console: engine, plant and console; the URL it printed, the traffic heard."""
+    from conftest import random_lcm_url
+
+    d = tmp_path_factory.mktemp("console")
+    url = random_lcm_url()
+    cfg = write_test_config(d / "config_test.toml")
+    argv = [sys.executable, str(REPO / "tools" / "launch.py"), "--config", str(cfg), "--lcm-url", url]
+    argv += ["--tau-ms", str(TAU_MS), "--kappa", str(KAPPA), "--console", "--console-port", str(free_port())]
+    t0 = time.monotonic()
+    launch = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=d)
+    out = Lines(launch)
+    try:
+        m = out.wait_for(r"launch: console at (http://127\.0\.0\.1:\d+/\?token=[\w-]+)", 30)
+        assert m, out.text()
+        print(f"launch --console ready in {time.monotonic() - t0:.1f} s")
+        yield {"url": m.group(1), "launch": launch, "out": out, "lcm_url": url, "dir": d}
+    finally:
+        launch.send_signal(signal.SIGINT)
+        try:
+            launch.wait(timeout=30)
+        finally:
+            out.thread.join(timeout=10)
+            launch.stdout.close()
+
+
+@pytest.fixture(scope="module")
+def browser(launched):
+    downloads = launched["dir"] / "downloads"
+    downloads.mkdir()
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = CHROMIUM
+    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--no-first-run"):
+        opts.add_argument(a)
+    opts.add_argument(f"--window-size={WINDOW[0]},{WINDOW[1]}")
+    opts.add_argument(f"--user-data-dir={launched['dir'] / 'profile'}")  # a fresh profile
+    opts.add_experimental_option(
+        "prefs", {"download.default_directory": str(downloads), "download.prompt_for_download": False}
+    )
+    t0 = time.monotonic()
+    driver = webdriver.Chrome(options=opts, service=webdriver.ChromeService(executable_path=CHROMEDRIVER))
+    print(f"chromium up in {time.monotonic() - t0:.1f} s")
+    driver.downloads = downloads
+    try:
+        yield driver
+    finally:
+        driver.quit()
+
+
+def base(launched) -> str:
+    return launched["url"].split("/?")[0]
+
+
+def text_of(driver, element_id: str) -> str:
+    return driver.find_element(By.ID, element_id).text
+
+
+def wait_text(driver, element_id: str, pattern: str, timeout_s: float = 10.0) -> str:
+    """Wait until the element's text matches `pattern`; the text."""
+    try:
+        WebDriverWait(driver, timeout_s, poll_frequency=0.02).until(
+            lambda d: re.search(pattern, text_of(d, element_id))
+        )
+    except TimeoutException:
+        pytest.fail(f"#{element_id} never matched {pattern!r}: {text_of(driver, element_id)!r}")
+    return text_of(driver, element_id)
+
+
+def fill_and_fire(driver, aim_c, duration_ms, max_irradiation_ms=0) -> None:
+    for element_id, value in (("aim", aim_c), ("duration", duration_ms), ("max-irradiation", max_irradiation_ms)):
+        el = driver.find_element(By.ID, element_id)
+        el.clear()
+        el.send_keys(str(value))
+    driver.find_element(By.ID, "fire").click()
+
+
+def requested_shot(driver) -> int:
+    """The id of the shot the page just requested (its message, or already the engine's answer)."""
+    msg = wait_text(driver, "form-msg", r"[Ss]hot \d+|Not sent")
+    m = re.search(r"[Ss]hot (\d+)", msg)
+    assert m, msg
+    return int(m.group(1))
+
+
+def row(driver, shot_id: int, timeout_s: float = 10.0):
+    """The table's row of `shot_id` once the engine's result made it (outcome, cells)."""
+    sel = f'#shots tr[data-shot-id="{shot_id}"]'
+    WebDriverWait(driver, timeout_s, poll_frequency=0.02).until(lambda d: d.find_elements(By.CSS_SELECTOR, sel))
+    tr = driver.find_element(By.CSS_SELECTOR, sel)
+    return tr.get_attribute("data-outcome"), [td.text for td in tr.find_elements(By.TAG_NAME, "td")]
+
+
+def canvas(driver) -> dict:
+    return driver.execute_script("const c = document.getElementById('plot'); return {...c.dataset};")
+
+
+def pixels_like(driver, rgb, tolerance=40) -> int:
+    """How many pixels of the plot's canvas are of colour `rgb`: what was drawn, not what was meant to be."""
+    return driver.execute_script(
+        """const [r, g, b, tol] = arguments; const c = document.getElementById('plot');
+        const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data; let n = 0;
+        for (let i = 0; i < d.length; i += 4)
+          if (d[i + 3] > 0 && Math.abs(d[i] - r) + Math.abs(d[i + 1] - g) + Math.abs(d[i + 2] - b) < tol) n++;
+        return n;""",
+        *rgb,
+        tolerance,
+    )
+
+
+def running(driver, shot_id: int, rows: int, timeout_s: float = 10.0) -> dict | None:
+    """The plot while shot `shot_id` runs with at least `rows` of its rows drawn; None if the shot
+    ended first (its row in the table), e.g. after a host stall."""
+    sid, done = str(shot_id), f'#shots tr[data-shot-id="{shot_id}"]'
+    seen = {}
+
+    def ready(d):
+        c = canvas(d)
+        if c["shot"] == sid and c["ended"] == "0" and int(c["points"]) >= rows:
+            seen.update(c)
+            return True
+        return bool(d.find_elements(By.CSS_SELECTOR, done))
+
+    WebDriverWait(driver, timeout_s, poll_frequency=0.02).until(ready)
+    return seen or None
+
+
+def screenshot(driver, path: Path) -> None:
+    """A screenshot of the page to `path`, checked to be a PNG of the window that is not blank."""
+    from PIL import Image
+
+    driver.save_screenshot(str(path))
+    viewport = tuple(driver.execute_script("return [innerWidth * devicePixelRatio, innerHeight * devicePixelRatio]"))
+    with Image.open(path) as img:
+        assert img.format == "PNG" and img.size == viewport, (img.format, img.size, viewport)
+        colours = img.convert("RGB").getcolors(maxcolors=1 << 20)
+    assert colours is not None and len(colours) > 100, "a blank screenshot"
+    assert max(n for n, _ in colours) < 0.9 * viewport[0] * viewport[1], "a blank screenshot"
+
+
+def reset_from_the_page(driver) -> None:
+    driver.find_element(By.ID, "reset").click()
+    driver.find_element(By.ID, "reset-confirm").click()
+    wait_text(driver, "state", r"^IDLE$")
+
+
+def test_without_the_token_the_page_its_script_and_the_api_are_refused(launched, browser):
+    b = base(launched)
+    for path, status in (("/", 401), ("/static/console.js", 401), ("/api/state", 401), ("/?token=wrong", 403)):
+        browser.get(b + path)
+        body = browser.find_element(By.TAG_NAME, "body").text
+        assert body.startswith(f"{status} "), (path, body)
+        assert ("access token required" if status == 401 else "wrong access token") in body
+    assert not browser.find_elements(By.ID, "abort")  # no console was served
+
+
+def test_with_the_token_the_page_shows_the_engine_live(launched, browser):
+    browser.get(launched["url"])
+    assert browser.current_url == base(launched) + "/", "the token leaves the address bar"
+    wait_text(browser, "link", r"^ENGINE CONNECTED$")
+    assert wait_text(browser, "state", r"^(IDLE|DONE)$")
+    assert text_of(browser, "realtime") in ("yes", "NO")
+    assert re.fullmatch(r"\d+ / \d+ / \d+ µs", text_of(browser, "latency")), text_of(browser, "latency")
+    assert re.fullmatch(r"\d+", text_of(browser, "missed"))
+    rate = wait_text(browser, "oa-rate", r"^\d+ Hz$")
+    assert int(rate.split()[0]) > 0
+    assert re.fullmatch(r"\d+ \(duplicates \d+, rejected \d+\)", text_of(browser, "oa-lost"))
+    assert text_of(browser, "laser") == "0.0 mW (IDLE)"
+    assert browser.find_element(By.ID, "abort").is_displayed()
+
+
+def test_a_shot_is_drawn_as_it_runs_and_becomes_a_row_with_its_marks(launched, browser, tmp_path):
+    attempts = []
+    for _attempt in range(3):  # a host stall of this VM can fault a healthy shot, or stall the browser: again
+        fill_and_fire(browser, 40, 600)
+        shot_id = requested_shot(browser)
+        # during the shot: the trace drawn row by row, at the full 1 kHz
+        during = running(browser, shot_id, rows=150)
+        if during:
+            drawn = pixels_like(browser, TEMPERATURE_RGB)
+            screenshot(browser, tmp_path / "console.png")
+        outcome, cells = row(browser, shot_id)
+        attempts.append((outcome, cells[10], during))
+        if during and outcome == "DONE":
+            break
+        if outcome != "DONE" and not any(f in cells[10] for f in HOST_STALL_FAULTS):
+            break
+        if outcome != "DONE":
+            reset_from_the_page(browser)
+    assert during and outcome == "DONE", attempts
+    assert during["ended"] == "0" and 150 <= int(during["points"]) < 603, during  # not the end's whole trace
+    assert drawn > 200, "no temperature line on the canvas during the shot"
+
+    # the end: the whole trace (3 calibration rows + 601), the aim, t_rise and the overshoot marked
+    WebDriverWait(browser, 5).until(lambda d: canvas(d)["ended"] == "1")
+    assert int(canvas(browser)["points"]) >= 603
+    assert pixels_like(browser, AIM_RGB) > 100, "the aim is not marked"
+    shot_no, _when, out, aim, t_rise, m, m_fit, t_ratio, peak_p, energy, reason, csv = cells
+    assert (shot_no, out, aim, reason, csv) == (str(shot_id), "DONE", "40.0", "", "CSV")
+    assert 15.0 < float(t_rise) < 60.0 and 0.0 <= float(m) < 20.0 and 0.0 <= float(m_fit) < 20.0
+    assert 95.0 < float(t_ratio) < 105.0 and 0.0 < float(peak_p) <= 120.0 and float(energy) > 0.0
+    assert re.fullmatch(rf"Shot {shot_id} DONE: t_rise \d+\.\d ms, M \d+\.\d\d %", text_of(browser, "form-msg"))
+
+
+def test_a_shots_csv_downloads_and_identify_reads_it(launched, browser, tmp_path):
+    browser.find_elements(By.CSS_SELECTOR, "#shots a.csv")[0].click()  # the newest row: the shot above
+    end = time.monotonic() + 10
+    while time.monotonic() < end and not list(browser.downloads.glob("shot_*.csv")):
+        time.sleep(0.05)
+    [csv] = list(browser.downloads.glob("shot_*.csv"))
+    assert csv.read_text().startswith("t_ms,temperature_c,power_mw,state,reference_c")
+    out = tmp_path / "models.json"
+    r = subprocess.run(
+        [sys.executable, str(REPO / "tools" / "identify.py"), str(browser.downloads), "--out", str(out)]
+        + ["--no-progress"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stdout + r.stderr
+    [ds] = json.loads(out.read_text())["datasets"]
+    model = ds["models"][ds["chosen"]]
+    # the plant's site, up to the ~0.1 ms the command takes to reach it (as test_campaign_lcm judges PID shots)
+    assert ds["name"] == csv.name and model["tau_ms"] == pytest.approx(TAU_MS, rel=0.10), model
+    assert model["kappa"] == pytest.approx(KAPPA, rel=0.05), model
+
+
+def test_an_aim_out_of_range_shows_the_engines_reason_or_the_pages_own(launched, browser):
+    fill_and_fire(browser, 85, 100)  # within the console's bounds, beyond the config's 70 degC
+    shot_id = requested_shot(browser)
+    msg = wait_text(browser, "form-msg", "rejected")
+    assert msg == f"The engine rejected shot {shot_id}: shot.aim_c = 85 is invalid: must be in (20, 70)", msg
+    outcome, cells = row(browser, shot_id)
+    assert outcome == "REJECTED" and "shot.aim_c = 85 is invalid" in cells[10] and cells[11] == ""
+    rows = len(browser.find_elements(By.CSS_SELECTOR, "#shots tbody tr"))
+    fill_and_fire(browser, 150, 100)  # no engine treats that: the page says so and sends nothing
+    assert text_of(browser, "form-msg") == (
+        "aim_c = 150 is out of range: must be in (0, 100) degC (absolute; the config limits it)"
+    )
+    assert "invalid" in browser.find_element(By.ID, "aim").get_attribute("class")
+    time.sleep(0.3)
+    assert len(browser.find_elements(By.CSS_SELECTOR, "#shots tbody tr")) == rows
+
+
+def test_abort_during_a_shot_latches_fault_with_the_laser_off_and_reset_asks_first(launched, browser, tmp_path):
+    tries, pictured, outcome, cells = [], False, None, [""] * 12
+    with TrafficRecorder(launched["lcm_url"]) as rec:  # the AOM commands, as the laser bridge hears them
+        for _attempt in range(4):  # a host stall can fault the shot first, or make it end before the click
+            fill_and_fire(browser, 45, 1000)
+            shot_id = requested_shot(browser)
+            if not running(browser, shot_id, rows=100 if pictured else 250):
+                tries.append(row(browser, shot_id))
+                reset_from_the_page(browser)
+                continue
+            if not pictured:  # the screenshot of the docs: during a shot, with the shots above in the table
+                t0 = time.monotonic()
+                screenshot(browser, tmp_path / "console.png")
+                tries.append(f"screenshot in {time.monotonic() - t0:.2f} s")
+                pictured = True
+                if os.environ.get(SCREENSHOT_ENV):
+                    shutil.copyfile(tmp_path / "console.png", os.environ[SCREENSHOT_ENV])
+            clicked_us = int(time.monotonic() * 1e6)  # CLOCK_MONOTONIC, as the engine's stamps
+            browser.find_element(By.ID, "abort").click()  # Selenium's click takes 0.2-0.5 s on a busy VM
+            outcome, cells = row(browser, shot_id)
+            tries.append((outcome, cells[10]))
+            if outcome == "FAULT" and cells[10] == "aborted: aborted by the operator":
+                break
+            reset_from_the_page(browser)
+        assert outcome == "FAULT" and cells[10] == "aborted: aborted by the operator", tries
+        wait_text(browser, "state", r"^FAULT$", 5)
+        assert text_of(browser, "fault") == "aborted"
+        assert text_of(browser, "fault-reason") == "aborted by the operator"
+        wait_text(browser, "laser", r"^0\.0 mW \(FAULT\)$")
+        time.sleep(0.3)  # AOM commands of the latched fault
+        heard = rec.snapshot()
+    print("abort:", tries)
+
+    off_us = first_off_after(heard, clicked_us)
+    assert off_us is not None, "no AOM command FAULT at 0 mW after the click"
+    assert off_us - clicked_us < 1_000_000, "the laser went off more than 1 s after ABORT"
+    assert any(p > 0 for u, _, _, p, _ in heard.aom if clicked_us - 500_000 < u < off_us), "the shot was not lasing"
+    assert emitted_after(heard, off_us) == 0.0  # latched: 0 mW in every command since
+
+    # RESET asks first: cancelled, the fault stays; confirmed, the engine is IDLE
+    browser.find_element(By.ID, "reset").click()
+    assert "aborted by the operator" in text_of(browser, "reset-what")
+    browser.find_element(By.ID, "reset-cancel").click()
+    time.sleep(0.3)
+    assert text_of(browser, "state") == "FAULT"
+    reset_from_the_page(browser)
+    assert text_of(browser, "fault") == "none"
+
+
+def test_an_engine_that_stops_answering_is_shown_lost_at_once_then_back(launched, browser):
+    engine = child_pid(launched["launch"].pid, "retherm-engine")
+    wait_text(browser, "link", r"^ENGINE CONNECTED$")
+    stopped = time.monotonic()
+    os.kill(engine, signal.SIGSTOP)
+    try:
+        wait_text(browser, "link", r"^ENGINE LOST$", 5)
+        lost_s = time.monotonic() - stopped
+        assert text_of(browser, "state") == "ENGINE LOST"  # never a stale IDLE
+        assert text_of(browser, "laser") == "—" and not browser.find_element(By.ID, "fire").is_enabled()
+        assert re.search(r"no engine status for \d\.\d s \(limit 0\.5 s\)", text_of(browser, "link-reason"))
+    finally:
+        os.kill(engine, signal.SIGCONT)
+    # 0.5 s of silence (the console's --lost-after-s) and the last status's period (0.1 s), plus the way
+    # to the page; a host stall of this VM can add some
+    print(f"engine shown lost {lost_s:.2f} s after it stopped")
+    assert lost_s < 1.5, lost_s
+    wait_text(browser, "link", r"^ENGINE CONNECTED$", 5)
+    assert wait_text(browser, "state", r"^(IDLE|DONE)$")
+
+
+def test_launch_stops_the_console_with_the_engine_and_the_plant(launched, browser):
+    launch = launched["launch"]
+    launch.send_signal(signal.SIGINT)
+    assert launch.wait(timeout=30) == 0, launched["out"].text()
+    launched["out"].thread.join(timeout=10)
+    assert "launch: stopped console (0), plant (0), engine (0)" in launched["out"].text()
+    wait_text(browser, "link", r"^CONSOLE DISCONNECTED$", 5)  # the page knows
