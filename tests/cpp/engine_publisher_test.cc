@@ -17,6 +17,7 @@
 #include "channels.h"
 #include "lcm_decode.h"
 #include "lcm_url.h"
+#include "retherm/engine_status_t.hpp"
 #include "retherm/engine_telemetry_t.hpp"
 #include "retherm/shot_result_t.hpp"
 
@@ -25,36 +26,18 @@ namespace {
 
 constexpr std::int64_t kSourceId = 99;
 
-/// What arrived, in order: one letter per message (T telemetry, R result, S status).
-struct Heard {
-  std::string order;
-  std::vector<retherm::engine_telemetry_t> telemetry;
-  std::vector<retherm::shot_result_t> results;
-};
-
-struct TelemetryInbox {
+/// The messages of one type that arrived, each also noted by `letter` in the shared `order`.
+template <typename Message>
+struct Inbox {
   void OnRaw(const lcm::ReceiveBuffer* rbuf) {
-    retherm::engine_telemetry_t m{};
+    Message m{};
     EXPECT_TRUE(Decode(rbuf, &m));
-    heard->telemetry.push_back(m);
-    heard->order += 'T';
+    messages.push_back(m);
+    *order += letter;
   }
-  Heard* heard;
-};
-
-struct ResultInbox {
-  void OnRaw(const lcm::ReceiveBuffer* rbuf) {
-    retherm::shot_result_t m{};
-    EXPECT_TRUE(Decode(rbuf, &m));
-    heard->results.push_back(m);
-    heard->order += 'R';
-  }
-  Heard* heard;
-};
-
-struct StatusInbox {
-  void OnRaw(const lcm::ReceiveBuffer*) { heard->order += 'S'; }
-  Heard* heard;
+  char letter;
+  std::string* order;
+  std::vector<Message> messages;
 };
 
 class EnginePublisherTest : public ::testing::Test {
@@ -62,9 +45,12 @@ class EnginePublisherTest : public ::testing::Test {
   EnginePublisherTest() : outbox_(std::make_unique<Outbox>()), queue_(std::make_unique<TelemetryQueue>()) {
     EXPECT_EQ(CheckLcmUrl("memq://", /*allow_memq=*/true), "");
     lcm_ = std::make_unique<lcm::LCM>("memq://");
-    SubscribeRaw<TelemetryInbox, &TelemetryInbox::OnRaw>(*lcm_, kEngineTelemetryChannel, &telemetry_inbox_);
-    SubscribeRaw<ResultInbox, &ResultInbox::OnRaw>(*lcm_, kShotResultChannel, &result_inbox_);
-    SubscribeRaw<StatusInbox, &StatusInbox::OnRaw>(*lcm_, kEngineStatusChannel, &status_inbox_);
+    using TelemetryInbox = Inbox<retherm::engine_telemetry_t>;
+    using ResultInbox = Inbox<retherm::shot_result_t>;
+    using StatusInbox = Inbox<retherm::engine_status_t>;
+    SubscribeRaw<TelemetryInbox, &TelemetryInbox::OnRaw>(*lcm_, kEngineTelemetryChannel, &telemetry_);
+    SubscribeRaw<ResultInbox, &ResultInbox::OnRaw>(*lcm_, kShotResultChannel, &results_);
+    SubscribeRaw<StatusInbox, &StatusInbox::OnRaw>(*lcm_, kEngineStatusChannel, &status_);
     source_.tap = &tap_;
     source_.source_id = kSourceId;
   }
@@ -110,10 +96,10 @@ class EnginePublisherTest : public ::testing::Test {
   TelemetryTap tap_{queue_.get()};
   TelemetrySource source_;
   std::unique_ptr<lcm::LCM> lcm_;
-  Heard heard_;
-  TelemetryInbox telemetry_inbox_{&heard_};
-  ResultInbox result_inbox_{&heard_};
-  StatusInbox status_inbox_{&heard_};
+  std::string order_;  // one letter per message as it arrived: T telemetry, R result, S status
+  Inbox<retherm::engine_telemetry_t> telemetry_{'T', &order_, {}};
+  Inbox<retherm::shot_result_t> results_{'R', &order_, {}};
+  Inbox<retherm::engine_status_t> status_{'S', &order_, {}};
 };
 
 TEST_F(EnginePublisherTest, AShotsTelemetryIsPublishedBeforeItsResult) {
@@ -121,21 +107,21 @@ TEST_F(EnginePublisherTest, AShotsTelemetryIsPublishedBeforeItsResult) {
   FinishShot(5, 40);
   EXPECT_EQ(DrainOutbox(outbox_.get(), lcm_.get(), nullptr, &source_), 2);
   Dispatch();
-  EXPECT_EQ(heard_.order, "STR");  // the status does not wait; the rows come before the result
-  ASSERT_EQ(heard_.telemetry.size(), 1u);
-  const retherm::engine_telemetry_t& m = heard_.telemetry[0];
+  EXPECT_EQ(order_, "STR");  // the status does not wait; the rows come before the result
+  ASSERT_EQ(telemetry_.messages.size(), 1u);
+  const retherm::engine_telemetry_t& m = telemetry_.messages[0];
   EXPECT_EQ(m.shot_id, 5);
   EXPECT_EQ(m.source_id, kSourceId);
   EXPECT_EQ(m.first_index, 0);
   EXPECT_EQ(m.n, 40);
   EXPECT_GT(m.utime, 0);
-  ASSERT_EQ(heard_.results.size(), 1u);
-  ASSERT_EQ(heard_.results[0].n, 40);
+  ASSERT_EQ(results_.messages.size(), 1u);
+  ASSERT_EQ(results_.messages[0].n, 40);
   for (int i = 0; i < 40; ++i) {
-    EXPECT_EQ(m.t_ms[i], heard_.results[0].t_ms[i]);
-    EXPECT_EQ(m.temperature_c[i], heard_.results[0].temperature_c[i]);
-    EXPECT_EQ(m.power_mw[i], heard_.results[0].power_mw[i]);
-    EXPECT_EQ(m.state[i], heard_.results[0].state[i]);
+    EXPECT_EQ(m.t_ms[i], results_.messages[0].t_ms[i]);
+    EXPECT_EQ(m.temperature_c[i], results_.messages[0].temperature_c[i]);
+    EXPECT_EQ(m.power_mw[i], results_.messages[0].power_mw[i]);
+    EXPECT_EQ(m.state[i], results_.messages[0].state[i]);
   }
 }
 
@@ -143,11 +129,11 @@ TEST_F(EnginePublisherTest, LongTracesGoInSeveralBatchesOfConsecutiveRows) {
   FinishShot(6, TelemetryTap::kMaxBatchRows + 20);
   EXPECT_EQ(PublishTelemetry(source_, lcm_.get(), 1234), 2);
   Dispatch();
-  ASSERT_EQ(heard_.telemetry.size(), 2u);
-  EXPECT_EQ(heard_.telemetry[0].n, TelemetryTap::kMaxBatchRows);
-  EXPECT_EQ(heard_.telemetry[1].first_index, TelemetryTap::kMaxBatchRows);
-  EXPECT_EQ(heard_.telemetry[1].n, 20);
-  EXPECT_EQ(heard_.telemetry[1].utime, 1234);
+  ASSERT_EQ(telemetry_.messages.size(), 2u);
+  EXPECT_EQ(telemetry_.messages[0].n, TelemetryTap::kMaxBatchRows);
+  EXPECT_EQ(telemetry_.messages[1].first_index, TelemetryTap::kMaxBatchRows);
+  EXPECT_EQ(telemetry_.messages[1].n, 20);
+  EXPECT_EQ(telemetry_.messages[1].utime, 1234);
   EXPECT_EQ(PublishTelemetry(source_, lcm_.get(), 1235), 0);  // nothing left
 }
 
@@ -157,7 +143,7 @@ TEST_F(EnginePublisherTest, WithoutATapNoTelemetryIsPublished) {
   EXPECT_EQ(DrainOutbox(outbox_.get(), lcm_.get(), nullptr, &none), 1);
   EXPECT_EQ(DrainOutbox(outbox_.get(), lcm_.get(), nullptr), 0);
   Dispatch();
-  EXPECT_EQ(heard_.order, "R");
+  EXPECT_EQ(order_, "R");
 }
 
 TEST_F(EnginePublisherTest, ThePublisherLoopSendsEverythingQueuedBeforeTheStop) {
@@ -167,8 +153,8 @@ TEST_F(EnginePublisherTest, ThePublisherLoopSendsEverythingQueuedBeforeTheStop) 
   std::atomic<bool> stop{true};
   RunPublisher(outbox_.get(), lcm_.get(), &stop, source_);
   Dispatch();
-  EXPECT_EQ(heard_.order, "TRS");
-  EXPECT_EQ(heard_.telemetry.at(0).n, 30);
+  EXPECT_EQ(order_, "TRS");
+  EXPECT_EQ(telemetry_.messages.at(0).n, 30);
 }
 
 }  // namespace
