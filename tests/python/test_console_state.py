@@ -12,7 +12,8 @@ import math
 import numpy as np
 import pytest
 from conftest import shot_result_message
-from retherm.console.bridge import ResultEvent, StatusEvent, TelemetryEvent, json_floats
+from retherm.campaign_progress_t import campaign_progress_t
+from retherm.console.bridge import ProgressEvent, ResultEvent, StatusEvent, TelemetryEvent, json_floats
 from retherm.console.hub import DROPPED, Hub, encode
 from retherm.console.shots import ShotRow, ShotTable, peak_time_ms
 from retherm.console.state import ConsoleState
@@ -154,3 +155,27 @@ def test_a_page_that_falls_behind_is_dropped_not_waited_for():
             hub.broadcast({"x": math.nan})
 
     asyncio.run(run())
+
+
+def test_a_campaigns_progress_is_passed_on_and_kept_for_pages_that_connect_later():
+    st = ConsoleState()
+    p = campaign_progress_t()
+    p.label, p.config, p.site, p.site_index, p.aim_c = "20261220-campaign", "paper_pid", "s03", 3, math.nan
+    p.shots_done, p.shots_total, p.faults, p.repeats = 7, 40, 1, 2
+    [m] = st.handle(ProgressEvent(p), now=1.0)
+    assert m == {
+        "type": "progress",
+        "progress": {
+            "label": "20261220-campaign",
+            "config": "paper_pid",
+            "shots_done": 7,
+            "shots_total": 40,
+            "site": "s03",
+            "site_index": 3,
+            "aim_c": None,
+            "faults": 1,
+            "repeats": 2,
+            "finished": False,
+        },
+    }
+    assert st.snapshot(2.0)["progress"] == m["progress"]
