@@ -34,7 +34,7 @@ def test_campaign_log_identify_synth_campaign(build_dir, lcm_url, tmp_path):
                 "--sites",
                 "2",
                 "--aims",
-                "35,50",
+                "35,42,50",
                 "--noise-c",
                 "0.3",
                 "--seed",
@@ -60,7 +60,10 @@ def test_campaign_log_identify_synth_campaign(build_dir, lcm_url, tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
     doc = json.loads(models.read_text())
     sets = [s for s in doc["datasets"] if s.get("models")]
-    assert len(sets) >= 3  # 4 shots; a shot a host stall slipped may be skipped (sysid.lcmlog)
+    # 6 shots; a shot a host stall slipped may be skipped (sysid.lcmlog), a model may be flagged, and the
+    # synthesis needs the correlation of at least 3 unflagged models (4 shots left too little margin)
+    assert len(sets) >= 4
+    assert doc["correlation"]["slope_per_s"] is not None, doc["correlation"]
     # each data set is a shot of a known site: BJ on the closed-loop shot recovers it (docs/sysid.md: median
     # errors ~1 % at 0.5 degC; the OA scale calibrated from 9 noisy pulses spreads kappa by a few %)
     camp = load_campaign(first, traces=False)
