@@ -86,6 +86,10 @@ def test_the_token_in_the_url_becomes_a_strict_cookie_and_leaves_the_address(cli
     csp = page.headers["content-security-policy"]
     assert "script-src 'self'" in csp and "connect-src 'self'" in csp and "frame-ancestors 'none'" in csp
     assert client.get("/static/console.js").status_code == 200
+    for path in ("/static/index.html", "/static/console.js", "/static/console.css"):  # the same headers on each
+        r = client.get(path)
+        assert r.status_code == 200 and r.headers["content-security-policy"] == csp, path
+        assert r.headers["x-content-type-options"] == "nosniff"
     # the cookie opens the WebSocket too (given by hand: TestClient's WebSockets are on another host)
     with client.websocket_connect("/ws", headers={"Cookie": f"{COOKIE}={token}"}) as ws:
         assert ws.receive_json()["type"] == "snapshot"

@@ -57,6 +57,16 @@ PAGE_HEADERS = {
 }
 
 
+class PageFiles(StaticFiles):
+    """The page's files (package data) with the page's security headers on every one,
+    index.html reached under /static/ included."""
+
+    def file_response(self, *args, **kwargs) -> Response:
+        response = super().file_response(*args, **kwargs)
+        response.headers.update(PAGE_HEADERS)
+        return response
+
+
 class Console:
     """The running console: the bridge to the engine, what it knows, the pages."""
 
@@ -222,7 +232,7 @@ def create_app(
             Route("/api/shots", api_shots),
             Route("/api/shots/{shot_id:int}.csv", api_shot_csv),
             WebSocketRoute("/ws", ws_endpoint),
-            Mount("/static", StaticFiles(packages=[("retherm.console", "static")]), name="static"),
+            Mount("/static", PageFiles(packages=[("retherm.console", "static")]), name="static"),
         ],
         middleware=[
             Middleware(TrustedHostMiddleware, allowed_hosts=list(allowed_hosts)),
