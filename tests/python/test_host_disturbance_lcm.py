@@ -12,7 +12,9 @@ messages, injected into the real engine and plant over LCM (udpm, ttl=0):
 
 Both compare against reference shots of the same processes on the same site,
 noise-free. A host stall of this VM can still disturb one shot: a comparison
-gets up to 3 attempts (a retry, never a looser tolerance)."""
+gets up to 5 attempts (a retry, never a looser tolerance): under a loaded
+CI host both the reference shot and the disturbed one can be hit (seen: 3
+attempts in a row, M off by 0.6-1.7 points in the reference shots too)."""
 
 from __future__ import annotations
 
@@ -22,8 +24,10 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import shot_despite_host_stalls
+from retherm import _core
 from retherm.processes import ProcessGroup
 from retherm.transport import EngineClient, ShotOutcome
 
@@ -37,6 +41,7 @@ RISE_TOL_MS, M_TOL_PCT, RATIO_TOL_PCT = 0.5, 0.5, 0.3
 # (DONE, every step, no fault, the limit), not on its timing: its slower steps
 # spread the shots' metrics beyond those tolerances on a loaded host.
 SANITIZED = bool(os.environ.get("RETHERM_SANITIZED"))
+ATTEMPTS = 5
 
 
 def start(group, url, config):
@@ -75,9 +80,16 @@ def differences(out, ref):
         a, b = getattr(out, name), getattr(ref, name)
         if not abs(a - b) <= tol:
             found.append(f"{name} {a:.3f} against {b:.3f} without the disturbance")
-    if len(out.trace["t_ms"]) != len(ref.trace["t_ms"]):
-        found.append(f"{len(out.trace['t_ms'])} steps against {len(ref.trace['t_ms'])}")
+    # The calibration takes 3-5 steps, as its 9 samples arrive; what must not change is the shot.
+    controlled, controlled_ref = controlled_steps(out), controlled_steps(ref)
+    if controlled != controlled_ref or controlled != round(DURATION_MS):
+        found.append(f"{controlled} controlled steps against {controlled_ref} (planned {DURATION_MS:.0f})")
     return "; ".join(found)
+
+
+def controlled_steps(out) -> int:
+    """The shot's steps in CONTROLLING (the 1 ms steps of the planned duration)."""
+    return int(np.count_nonzero(out.trace["state"] == int(_core.EngineState.kControlling)))
 
 
 def cpu_seconds(pid: int) -> float:
@@ -90,7 +102,7 @@ def test_two_busy_processes_change_nothing_but_timing(build_dir, lcm_url, tmp_pa
     with ProcessGroup(tmp_path) as group:
         client = start(group, lcm_url, config)
         loaded, problems, shares = [], [], []
-        for _ in range(3):  # each attempt: a reference shot without the load, then one with it
+        for _ in range(ATTEMPTS):  # each attempt: a reference shot without the load, then one with it
             ref = reference_shot(client)
             busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
             try:
@@ -154,7 +166,7 @@ def test_wall_clock_jump_during_a_shot_changes_nothing(build_dir, lcm_url, tmp_p
     with ProcessGroup(tmp_path) as group:
         client = start(group, lcm_url, config)
         problems, wall = [], []
-        for attempt in range(3):  # each attempt: a reference shot, then one with the jump
+        for attempt in range(ATTEMPTS):  # each attempt: a reference shot, then one with the jump
             ref = reference_shot(client)
             sid = 9000 + attempt  # explicit: the client's default shot id is taken from the wall clock
             statuses_before = client.status.utime
