@@ -70,18 +70,31 @@ def write_test_config(path: Path, source: str = "paper_pid.toml", source_dir: Pa
 HOST_STALL_FAULTS = ("oa_timeout", "deadline")
 
 
-def shot_despite_host_stalls(client, aim_c, duration_ms, attempts=3, outcomes=None, **kw):
-    """client.shot(...), repeated (after a RESET) while a host stall faulted it;
-    every attempt's outcome is appended to `outcomes` if given."""
+def stalled(out) -> bool:
+    """Whether a shot's own timing shows a host stall: more than 3 steps on the
+    backstop clock, or an averaged sample over 1.5 ms old at its step (an idle
+    host gives 0-1 and ~0.9 ms)."""
+    t = out.timing or {}
+    return t.get("steps_on_clock", 0) > 3 or t.get("sample_age_max_us", 0.0) > 1500.0
+
+
+def shot_despite_host_stalls(client, aim_c, duration_ms, attempts=3, outcomes=None, repeat_stalled=False, **kw):
+    """client.shot(...), repeated (after a RESET) while a host stall faulted it,
+    and with `repeat_stalled` also while its timing shows a stall (`stalled`:
+    a test that compares the shot's figures with the simulation); the site
+    cools for 0.2 s (8 tau of a 25 ms site) before a repeat. Every attempt's
+    outcome is appended to `outcomes` if given."""
     import time
 
     for i in range(attempts):
         out = client.shot(aim_c, duration_ms=duration_ms, **kw)
         if outcomes is not None:
             outcomes.append(out)
-        if not (out.outcome == "FAULT" and out.fault in HOST_STALL_FAULTS) or i == attempts - 1:
+        faulted = out.outcome == "FAULT" and out.fault in HOST_STALL_FAULTS
+        if not (faulted or (repeat_stalled and out.outcome == "DONE" and stalled(out))) or i == attempts - 1:
             return out
-        client.reset()
+        if faulted:
+            client.reset()
         time.sleep(0.2)
     return out
 

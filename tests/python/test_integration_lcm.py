@@ -33,7 +33,7 @@ def start(group, url, config="config/paper_pid.toml", tau=20.0, kappa=0.553, pla
 def test_shot_end_to_end(build_dir, lcm_url, tmp_path, config):
     with ProcessGroup(tmp_path) as group:
         client = start(group, lcm_url, config)
-        out = shot_despite_host_stalls(client, 40.0, 150.0, shot_id=7)
+        out = shot_despite_host_stalls(client, 40.0, 150.0, attempts=5, repeat_stalled=True, shot_id=7)
         client.spin(0.05)
         status = client.status
         codes = group.close()
@@ -43,9 +43,10 @@ def test_shot_end_to_end(build_dir, lcm_url, tmp_path, config):
     sim = simulate_shot(None, 20.0, 0.553, 40.0, duration_ms=150.0)
     # The step is locked to the probe, but the command reaches the laser some
     # 0.1 ms after the step (LCM both ways), which the lock-step simulation
-    # does not have; a host stall can add more.
-    assert out.t_rise_ms == pytest.approx(sim.engine_metrics.t_rise_ms, abs=2.0)
-    assert out.overshoot_pct == pytest.approx(sim.engine_metrics.overshoot_pct, abs=2.0)
+    # does not have; a host stall can add more (seen: 2.7 ms early), so a shot
+    # whose timing shows one is repeated above.
+    assert out.t_rise_ms == pytest.approx(sim.engine_metrics.t_rise_ms, abs=2.0), out.timing
+    assert out.overshoot_pct == pytest.approx(sim.engine_metrics.overshoot_pct, abs=2.0), out.timing
     assert 0.0 <= out.peak_power_mw <= 120.0
     assert client.max_power_mw <= 120.0 and not client.nonfinite_power
     tr = out.trace

@@ -9,12 +9,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 import retherm._core as core
-from conftest import shot_despite_host_stalls
+from conftest import shot_despite_host_stalls, stalled
 from retherm.processes import ProcessGroup
 from retherm.simulation import simulate_shot
 from retherm.transport import EngineClient
 
 pytestmark = pytest.mark.lcm
+
+# A loaded host can stall several shots in a row (seen: 3, with a measured peak 2.4 degC over the
+# hold's limit in the last): each attempt is a fresh pair of processes.
+ATTEMPTS = 5
 
 
 def first_at(t_ms, temperature_c, level_c):
@@ -38,9 +42,9 @@ def test_model_based_shot_over_lcm(build_dir, lcm_url, tmp_path):
     sim = simulate_shot(cfg, tau, kappa, aim, duration_ms=150.0)
     # A host stall (this VM stalls for up to 100 ms) holds the commands back
     # and the plant's watchdog turns the laser off: the shot is repeated when
-    # its own timing shows one (steps on the backstop or a sample over 1.5 ms
-    # old), never judged more leniently.
-    for attempt in range(3):
+    # its own timing shows one (conftest.stalled: steps on the backstop or a
+    # sample over 1.5 ms old), never judged more leniently.
+    for attempt in range(ATTEMPTS):
         d = tmp_path / f"a{attempt}"
         with ProcessGroup(d) as group:
             group.start_engine(config, lcm_url, extra=["--status-hz", "50"])
@@ -51,8 +55,7 @@ def test_model_based_shot_over_lcm(build_dir, lcm_url, tmp_path):
             out = shot_despite_host_stalls(client, aim, 150.0, shot_id=11)
             client.spin(0.05)
             codes = group.close()
-        stalled = out.timing.get("steps_on_clock", 0) > 3 or out.timing.get("sample_age_max_us", 0) > 1500
-        if not stalled or attempt == 2:
+        if not stalled(out) or attempt == ATTEMPTS - 1:
             break
     tmp_path = d
     assert codes == {"plant": 0, "engine": 0}, [p.read_text() for p in tmp_path.glob("*.log")]
@@ -69,7 +72,7 @@ def test_model_based_shot_over_lcm(build_dir, lcm_url, tmp_path):
     # The hold: the measured mean from 40 ms on within 1 % of the rise of the aim.
     hold = tr["temperature_c"][tr["t_ms"] >= 40.0]
     assert abs(np.mean(hold) - aim) < 0.01 * rise
-    assert np.nanmax(tr["temperature_c"]) < aim + 0.05 * rise + 1.0  # noise 0.5 / sqrt(3) included
+    assert np.nanmax(tr["temperature_c"]) < aim + 0.05 * rise + 1.0, out.timing  # noise 0.5 / sqrt(3) included
     # The result says which controller ran, and what it learned of the site.
     assert out.controller == "model_based", out.controller_reason
     assert np.isnan(out.fallback_ms)
