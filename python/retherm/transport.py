@@ -35,6 +35,10 @@ ENGINE_TELEMETRY = "RETHERM_ENGINE_TELEMETRY"
 #: a campaign's progress (campaign_progress_t), published by retherm.campaign over LCM
 CAMPAIGN_PROGRESS = "RETHERM_CAMPAIGN_PROGRESS"
 
+#: the longest shot a config allows ([limits] irradiation_max_ms, at most 10 s): what a client
+#: waits for on top of its timeout; a longer request is REJECTED by the engine at once
+MAX_WAIT_SHOT_MS = 10000.0
+
 
 def _names(cls, prefix: str, lower: bool = True) -> dict[int, str]:
     """value -> name of the generated message's constants PREFIX_*: the
@@ -279,6 +283,8 @@ class EngineClient:
         req = shot_request_t()
         req.utime = int(time.time() * 1e6)
         req.shot_id = shot_id if shot_id is not None else int(time.time() * 1e3) % (1 << 40) + 1
+        if not -(1 << 63) <= req.shot_id < (1 << 63):  # the engine judges the value; the wire holds an int64
+            raise ValueError(f"shot_id = {req.shot_id} does not fit the message's int64")
         req.aim_c = float(aim_c)
         req.duration_ms = float(duration_ms)
         req.max_irradiation_ms = float(max_irradiation_ms)
@@ -306,7 +312,10 @@ class EngineClient:
     ) -> ShotOutcome:
         """Request a shot and wait for its result."""
         sid = self.request_shot(aim_c, duration_ms, max_irradiation_ms, start_temperature_c, shot_id)
-        m = self.wait_result(sid, timeout_s + (duration_ms + 10.0) * 1e-3)
+        # The shot's own time on top of the timeout; a duration the engine will refuse
+        # (non-finite, negative, beyond any irradiation cap) adds nothing: its REJECTED comes at once.
+        shot_s = duration_ms * 1e-3 if math.isfinite(duration_ms) and 0.0 <= duration_ms <= MAX_WAIT_SHOT_MS else 0.0
+        m = self.wait_result(sid, timeout_s + shot_s + 0.01)
         self.forget(sid)
         if m is None:
             raise TransportError(

@@ -3,10 +3,12 @@
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -166,11 +168,40 @@ def test_shot_tool_end_to_end_and_without_engine(build_dir, lcm_url, tmp_path, c
             text=True,
             timeout=30,
         )
+        first = csv.read_text()
+
+        def tool(*extra, aim="35"):
+            argv = [sys.executable, "tools/shot.py", "--aim-c", aim, "--duration-ms", "80", "--lcm-url", lcm_url]
+            return subprocess.run([*argv, *extra], capture_output=True, text=True, timeout=30)
+
+        # An --out that cannot take the trace is refused before the shot is requested.
+        again = tool("--out", str(csv))
+        into_dir = tool("--out", str(tmp_path))
+        # With --overwrite and a stdout closed before the result (| true), the trace is written all the same.
+        piped = subprocess.run(
+            ["bash", "-c", 'python "$@" | true; exit "${PIPESTATUS[0]}"', "bash", "tools/shot.py", "--aim-c", "36"]
+            + ["--duration-ms", "80", "--lcm-url", lcm_url, "--out", str(csv), "--overwrite"],
+            capture_output=True,
+            text=True,
+            timeout=30,
+            env={**os.environ, "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}"},
+        )
+        second = csv.read_text()
+        # A duration the engine refuses comes back REJECTED with its reason (exit 1), not "no answer".
+        nan = tool("--duration-ms", "nan")
+        time.sleep(0.1)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "DONE" in r.stdout and "t_rise" in r.stdout
-    head = csv.read_text().splitlines()
+    head = first.splitlines()
     assert head[0] == "t_ms,temperature_c,power_mw,state,reference_c"
     assert len(head) > 80
+    assert again.returncode == 2 and "exists (give --overwrite" in again.stderr, again.stderr
+    assert into_dir.returncode == 2 and "is a directory" in into_dir.stderr, into_dir.stderr
+    assert csv.read_text() == second and second.splitlines()[0] == head[0] and second != first
+    assert piped.returncode == 0 and "Traceback" not in piped.stderr, piped.stderr
+    assert nan.returncode == 1 and "REJECTED" in nan.stdout and "duration" in nan.stdout, nan.stdout + nan.stderr
+    log = (tmp_path / "engine.log").read_text()
+    assert len(re.findall(r"shot \d+ DONE", log)) == 2, log  # the two refused --out never reached the engine
     r = subprocess.run(
         [sys.executable, "tools/shot.py", "--aim-c", "35", "--timeout-s", "0.3", "--lcm-url", lcm_url],
         capture_output=True,

@@ -2,15 +2,19 @@
 metrics, and optionally write the 1 kHz trace to CSV.
 
 Exit status: 0 shot DONE, 1 shot ended in FAULT or was REJECTED (or the engine
-is in a latched FAULT and --reset was not given), 2 bad usage, 3 no answer
-from the engine (is it running?), 4 the trace could not be written.
+is in a latched FAULT and --reset was not given), 2 bad usage (checked before
+the shot is requested: an --out that exists, is a directory or cannot be
+created is refused then, not after the laser has fired), 3 no answer from the
+engine (is it running?), 4 the trace could not be written.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
+from pathlib import Path
 
 from retherm.aom_command_t import aom_command_t
 from retherm.metrics import fit_overshoot_pct
@@ -30,6 +34,7 @@ def main(argv=None) -> int:
     ap.add_argument("--start-c", type=float, default=0.0, help="known site temperature (default: the config's)")
     ap.add_argument("--shot-id", type=int, default=None, help="shot id (default: from the clock)")
     ap.add_argument("--out", metavar="CSV", help="write the trace here (t_ms,temperature_c,power_mw,state,reference_c)")
+    ap.add_argument("--overwrite", action="store_true", help="replace an existing --out file (default: refuse it)")
     ap.add_argument("--reset", action="store_true", help="send RESET first (clears a latched fault)")
     ap.add_argument("--timeout-s", type=float, default=5.0, help="how long to wait for the result")
     ap.add_argument("--lcm-url", default=DEFAULT_LCM_URL, help=f"LCM URL (default {DEFAULT_LCM_URL})")
@@ -38,6 +43,14 @@ def main(argv=None) -> int:
         check_lcm_url(args.lcm_url)
     except ValueError as e:
         ap.error(str(e))
+    if not (math.isfinite(args.timeout_s) and args.timeout_s > 0.0):
+        ap.error(f"--timeout-s {args.timeout_s}: must be a finite number of seconds > 0")
+    if args.shot_id is not None and not -(1 << 63) <= args.shot_id < (1 << 63):
+        ap.error(f"--shot-id {args.shot_id}: does not fit the message's int64 (the engine takes ids >= 1)")
+    if args.out is not None:
+        problem = _out_problem(args.out, args.overwrite)
+        if problem:
+            ap.error(f"--out {args.out!r}: {problem}")
 
     client = EngineClient(args.lcm_url)
     try:
@@ -58,40 +71,68 @@ def main(argv=None) -> int:
     except TransportError as e:
         print(f"shot: {e}", file=sys.stderr)
         return 3
-    print(f"shot {out.shot_id}: {out.outcome}" + (f" ({out.fault}: {out.reason})" if out.reason else ""))
-    if out.outcome != "REJECTED":
-        print(f"  aim          {out.aim_c:.2f} degC")
-        print(f"  t_rise       {_f(out.t_rise_ms, 'ms')}")
-        print(f"  M            {_f(out.overshoot_pct, '%')}")
-        if out.trace["t_ms"].size and out.aim_c > 0:
-            m_fit = fit_overshoot_pct(out.trace["t_ms"], out.trace["temperature_c"], out.aim_c)
-            print(f"  M_fit        {_f(m_fit, '%')}  (7th-order polynomial fit, as the paper)")
-        print(f"  T_ratio      {_f(out.t_ratio_pct, '%')}")
-        print(f"  peak T       {_f(out.peak_temperature_c, 'degC')}")
-        print(f"  peak power   {_f(out.peak_power_mw, 'mW')}")
-        print(f"  energy       {_f(out.energy_mj, 'mJ')}")
-        print(f"  controller   {out.controller}" + (f" ({out.controller_reason})" if out.controller_reason else ""))
-        if out.controller != "pid":
-            print(
-                f"  site est.    tau {_f(out.estimated_tau_ms, 'ms')},"
-                f" kappa {_f(out.estimated_kappa_c_per_mw, 'degC/mW')}"
-            )
-        t = out.timing
-        if t:
-            print(
-                f"  loop         {t['steps_on_sample']} steps on the probe's pulse,"
-                f" {t['steps_on_lost_pulse']} on a lost pulse, {t['steps_on_clock']} on the backstop;"
-                f" sample age {t['sample_age_mean_us']:.0f} us mean;"
-                f" pulse -> command p99 {t['sample_to_command_p99_us']:.0f} us"
-            )
-    if args.out and out.outcome != "REJECTED":
+    written = None
+    if args.out and out.outcome != "REJECTED":  # the trace first: a closed stdout must not lose it
         try:
-            path = write_trace_csv(args.out, out.trace)
+            written = write_trace_csv(args.out, out.trace)
         except OSError as e:
             print(f"shot: cannot write the trace to {args.out}: {e}", file=sys.stderr)
             return 4
-        print(f"  trace        {path} ({len(out.trace['t_ms'])} rows)")
+    try:
+        _print_outcome(out, written)
+    except BrokenPipeError:  # stdout closed (e.g. | head): the figures are in the trace and the engine's log
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return 0 if out.outcome == "DONE" else 1
+
+
+def _out_problem(out: str, overwrite: bool) -> str:
+    """Why the trace could not be written to `out` ('' if it can): checked before the shot."""
+    if not out:
+        return "empty path"
+    path = Path(out)
+    if path.is_dir():
+        return "is a directory (give a file name)"
+    if path.exists() and not overwrite:
+        return "exists (give --overwrite to replace it)"
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:  # the directories write_trace_csv would create
+        parent = parent.parent
+    if not parent.is_dir():
+        return f"{parent} is not a directory"
+    if not os.access(parent, os.W_OK | os.X_OK):
+        return f"{parent} is not writable"
+    return ""
+
+
+def _print_outcome(out, written) -> None:
+    print(f"shot {out.shot_id}: {out.outcome}" + (f" ({out.fault}: {out.reason})" if out.reason else ""))
+    if out.outcome == "REJECTED":
+        return
+    print(f"  aim          {out.aim_c:.2f} degC")
+    print(f"  t_rise       {_f(out.t_rise_ms, 'ms')}")
+    print(f"  M            {_f(out.overshoot_pct, '%')}")
+    if out.trace["t_ms"].size and out.aim_c > 0:
+        m_fit = fit_overshoot_pct(out.trace["t_ms"], out.trace["temperature_c"], out.aim_c)
+        print(f"  M_fit        {_f(m_fit, '%')}  (7th-order polynomial fit, as the paper)")
+    print(f"  T_ratio      {_f(out.t_ratio_pct, '%')}")
+    print(f"  peak T       {_f(out.peak_temperature_c, 'degC')}")
+    print(f"  peak power   {_f(out.peak_power_mw, 'mW')}")
+    print(f"  energy       {_f(out.energy_mj, 'mJ')}")
+    print(f"  controller   {out.controller}" + (f" ({out.controller_reason})" if out.controller_reason else ""))
+    if out.controller != "pid":
+        print(
+            f"  site est.    tau {_f(out.estimated_tau_ms, 'ms')}, kappa {_f(out.estimated_kappa_c_per_mw, 'degC/mW')}"
+        )
+    t = out.timing
+    if t:
+        print(
+            f"  loop         {t['steps_on_sample']} steps on the probe's pulse,"
+            f" {t['steps_on_lost_pulse']} on a lost pulse, {t['steps_on_clock']} on the backstop;"
+            f" sample age {t['sample_age_mean_us']:.0f} us mean;"
+            f" pulse -> command p99 {t['sample_to_command_p99_us']:.0f} us"
+        )
+    if written is not None:
+        print(f"  trace        {written} ({len(out.trace['t_ms'])} rows)")
 
 
 if __name__ == "__main__":
