@@ -159,3 +159,47 @@ def test_reads_the_traces_of_shot_py_and_recovers_the_site(tmp_path):
     # exact up to the trace's precision (float32 in the engine, 6 digits in the CSV)
     assert m.tau_ms == pytest.approx(20.0, rel=1e-4)
     assert m.kappa == pytest.approx(0.7, rel=1e-4)
+
+
+def _usage_error(ident, argv, capsys) -> str:
+    """identify's message for a command line it refuses as bad usage (exit 2)."""
+    with pytest.raises(SystemExit) as exc:
+        ident.main(argv)
+    assert exc.value.code == 2
+    return capsys.readouterr().err
+
+
+def test_identify_refuses_outputs_that_would_lose_data_before_fitting(data_dir, tmp_path, capsys):
+    ident = _load_tool("identify")
+    site = sorted(data_dir.glob("site_*.csv"))[0]
+    before = site.read_text()
+    err = _usage_error(ident, [str(data_dir), "--out", str(site), "--no-progress"], capsys)
+    assert "is one of the input data sets" in err and site.read_text() == before
+    notes = tmp_path / "notes.json"
+    notes.write_text('{"mine": 1}')
+    err = _usage_error(ident, [str(data_dir), "--out", str(notes), "--no-progress"], capsys)
+    assert "not a models file identify wrote" in err and notes.read_text() == '{"mine": 1}'
+    assert "is a directory" in _usage_error(ident, [str(data_dir), "--out", str(tmp_path)], capsys)
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    err = _usage_error(ident, [str(data_dir), "--out", str(tmp_path / "m.json"), "--plots", str(a_file)], capsys)
+    assert "--plots" in err and "not a directory" in err
+    assert "cannot be created" in _usage_error(ident, [str(data_dir), "--out", str(a_file / "m.json")], capsys)
+    for bad in ("nan", "-1"):
+        assert "--max-tau-rel-std" in _usage_error(ident, [str(data_dir), "--max-tau-rel-std", bad], capsys)
+    assert "--pattern" in _usage_error(ident, [str(data_dir), "--pattern", "/etc/*"], capsys)
+    # A models file identify wrote is replaced by a rerun (nothing is lost that the rerun does not give back),
+    # through a temporary file that does not stay behind.
+    out = tmp_path / "models.json"
+    assert ident.main([str(data_dir), "--out", str(out), "--no-progress", "--structures", "arx"]) == 0
+    assert ident.main([str(data_dir), "--out", str(out), "--no-progress", "--structures", "arx"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file", "models.json", "notes.json"]
+
+
+def test_a_csv_cell_beyond_the_field_limit_skips_that_file_only(data_dir, tmp_path):
+    d = tmp_path / "big"
+    d.mkdir()
+    (d / "a_huge.csv").write_text("t_ms,power_mw,delta_t_c\n0,0," + "1" * 200_000 + "\n")
+    (d / sorted(data_dir.glob("site_*.csv"))[0].name).write_text(sorted(data_dir.glob("site_*.csv"))[0].read_text())
+    datasets, errors = sid.read_directory(d)
+    assert len(datasets) == 1 and "a_huge.csv" in errors and "cannot read file" in errors["a_huge.csv"]

@@ -23,7 +23,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import sys
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -145,6 +148,13 @@ def _check(ap: argparse.ArgumentParser, args: argparse.Namespace) -> Request:
         ap.error(f"--select must be 'best', 'aic' or one of {structures}")
     if not 0 < args.band_coverage <= 1:
         ap.error("--band-coverage must be in (0, 1]")
+    if not (math.isfinite(args.max_tau_rel_std) and args.max_tau_rel_std > 0):
+        ap.error(f"--max-tau-rel-std {args.max_tau_rel_std}: must be a finite ratio > 0")
+    if args.pattern and (Path(args.pattern).is_absolute() or ".." in Path(args.pattern).parts):
+        ap.error(f"--pattern {args.pattern!r}: must be a file glob inside DIR (e.g. 'site_*.csv')")
+    problem = _output_problem(args)
+    if problem:
+        ap.error(problem)
     try:
         columns = _columns(args.columns)
     except ValueError as exc:
@@ -157,6 +167,53 @@ def _check(ap: argparse.ArgumentParser, args: argparse.Namespace) -> Request:
     except ValueError as exc:
         ap.error(str(exc))
     return Request(structures, orders, columns)
+
+
+def _output_problem(args: argparse.Namespace) -> str:
+    """Why --out or --plots cannot take what identify writes ('' if they can): checked before any
+    fitting, so that nothing is computed for nothing and no input is written over."""
+    out = args.out
+    if out.is_dir():
+        return f"--out {out}: is a directory (give the JSON file's name)"
+    inputs = [Path(p) for p in args.lcm_log or []]
+    if args.dir is not None and args.dir.is_dir():
+        inputs += [p for p in args.dir.glob(args.pattern or "*.csv") if p.is_file()]
+    if out.exists() and any(out.resolve() == p.resolve() for p in inputs):
+        return f"--out {out}: is one of the input data sets (give another file)"
+    if out.exists() and not _is_models_file(out):
+        return f"--out {out}: exists and is not a models file identify wrote (give another file)"
+    parent = out.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+        return f"--out {out}: cannot be created ({parent} is not a writable directory)"
+    if args.plots is not None and args.plots.exists() and not args.plots.is_dir():
+        return f"--plots {args.plots}: exists and is not a directory"
+    return ""
+
+
+def _is_models_file(path: Path) -> bool:
+    """Whether `path` is a JSON document with the keys identify writes (replacing it loses nothing
+    that a rerun does not give back)."""
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return isinstance(doc, dict) and {"datasets", "summary"} <= doc.keys()
+
+
+def _write_json(path: Path, doc: dict) -> None:
+    """Write through a temporary file in the same directory and rename: a reader (or a crash) never
+    sees half a file; the temporary file is removed if the write fails."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(json.dumps(doc, indent=1, allow_nan=False, default=_jsonable))
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def _read(args: argparse.Namespace, req: Request) -> Inputs | None:
@@ -242,14 +299,21 @@ def main(argv: list[str] | None = None) -> int:
     doc = res.to_dict()
     if inputs.logs is not None:
         doc["lcm_logs"] = inputs.logs.to_dict()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(doc, indent=1, allow_nan=False, default=_jsonable))
+    try:
+        _write_json(args.out, doc)
+    except OSError as exc:
+        print(f"identify: cannot write {args.out}: {exc}", file=sys.stderr)
+        return 1
     _print_summary(doc, args.select)
     if args.plots:
         from retherm.sysid import plots
 
-        for p in plots.write_all(res, inputs.datasets, args.plots):
-            print(f"wrote {p}")
+        try:
+            for p in plots.write_all(res, inputs.datasets, args.plots):
+                print(f"wrote {p}")
+        except OSError as exc:
+            print(f"identify: cannot write the plots to {args.plots}: {exc} ({args.out} is written)", file=sys.stderr)
+            return 1
     print(f"wrote {args.out} ({len(res.chosen_models)} models, {len(res.failed)} failed)")
     return 1 if res.failed else 0
 

@@ -162,7 +162,7 @@ def read_csv(path: str | Path, columns: dict[str, str] | None = None, ts_s: floa
     try:
         with path.open(newline="") as fh:
             rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
-    except (OSError, UnicodeDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:  # csv.Error: e.g. a cell beyond the field limit
         raise DataFormatError(f"{name}: cannot read file ({exc})") from exc
     if not rows:
         raise DataFormatError(f"{name}: empty file, expected a header t_ms,power_mw,delta_t_c")
