@@ -117,3 +117,54 @@ def test_engine_binary_checks_the_shipped_config(name):
         pytest.skip("engine binary or config not built yet")
     r = subprocess.run([str(engine), "--config", str(path), "--check"], capture_output=True, text=True, timeout=30)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def _main(capsys, *args) -> tuple[int, str, str]:
+    """synth's main in this process (its imports are paid once): exit status, stdout, stderr."""
+    from retherm.synthesis.cli import main
+
+    try:
+        rc = main(list(args))
+    except SystemExit as exc:  # argparse's usage errors
+        rc = exc.code
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+@pytest.mark.parametrize(
+    ("weights", "message"),
+    [
+        ("ws_num = [nan, 1.0]", "finite and non-empty"),
+        ("ws_num = []", "finite and non-empty"),
+        ("wk_num = [0.0, 0.0]", "wk_num is zero"),
+        ("ws_num = 5", "weights.ws_num = 5: must be an array of numbers"),
+        ('wr_den = [1.0, "x"]', "must be an array of numbers"),
+        ("wk_den = [true, 0.5]", "must be an array of numbers"),
+    ],
+)
+def test_cli_refuses_bad_weights_naming_the_key(tmp_path, capsys, weights, message):
+    w = tmp_path / "w.toml"
+    w.write_text(f"[weights]\n{weights}\n")
+    rc, _, err = _main(capsys, "--paper-ranges", "--quiet", "--weights", str(w), "--out", str(tmp_path / "c.toml"))
+    assert rc == 2 and message in err and str(w) in err, err
+    assert not (tmp_path / "c.toml").exists()
+
+
+def test_cli_refuses_bad_options_and_outputs_before_the_synthesis(tmp_path, capsys):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("keep")
+    out = str(tmp_path / "c.toml")
+    for argv, message in (
+        (["--seed", "-1"], "--seed -1: must be >= 0"),
+        (["--objective", "time", "--gamma-max", "-1"], "--gamma-max -1.0: must be > 0"),
+        (["--objective", "time", "--gamma-max", "nan"], "--gamma-max nan"),
+        (["--objective", "model_based", "--noise-c", "nan"], "--noise-c nan"),
+        (["--out", str(tmp_path)], "is a directory"),
+        (["--out", str(a_file / "c.toml")], "cannot be created"),
+        (["--plots", str(a_file)], "--plots"),
+        (["--json", str(tmp_path)], "--json"),
+    ):
+        rc, stdout, err = _main(capsys, "--paper-ranges", "--quiet", "--out", out, *argv)
+        assert rc == 2 and message in err, (argv, err)
+        assert "synthesis:" not in stdout, argv  # refused before any synthesis ran
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"] and a_file.read_text() == "keep"

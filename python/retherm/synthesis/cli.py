@@ -17,6 +17,8 @@ import argparse
 import datetime as _dt
 import hashlib
 import json
+import math
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -323,6 +325,8 @@ def _acceptance(args, paper: DesignEvaluation, mine: DesignEvaluation) -> list[s
     """Why the design is not accepted (empty: accepted)."""
     problems = []
     g_mine, g_paper = mine.gamma_ab13dd, paper.gamma_ab13dd
+    if not math.isfinite(g_mine):
+        problems.append(f"worst-case gamma {g_mine} is not finite")
     if not mine.robustly_stable:
         problems.append("not robustly stable over the band")
     if args.objective == "hinf" or args.gamma_max is None:
@@ -437,17 +441,19 @@ def _write_design(args, inp: Inputs, syn: Synthesis, verdict: Verdict, root: Pat
         f"worst-case gamma {verdict.gamma:.6f} (paper PID {verdict.gamma_paper:.6f}) over "
         f"{inp.uset.describe()}\nDo not edit by hand: rerun tools/synth.py."
     )
+    out = rejected_path(inp.out) if verdict.problems else inp.out
     try:
-        write_config(inp.out, syn.pid, syn.prefilter, inp.base, _provenance(args, inp, syn, verdict, root), header)
+        write_config(out, syn.pid, syn.prefilter, inp.base, _provenance(args, inp, syn, verdict, root), header)
     except (SynthesisError, OSError) as exc:
-        print(f"synth.py: cannot write {inp.out}: {exc}", file=sys.stderr)
+        print(f"synth.py: cannot write {out}: {exc}", file=sys.stderr)
         return False
-    print(f"wrote {inp.out}")
+    print(f"wrote {out}" + (f" (not accepted: {inp.out} is left as it was)" if verdict.problems else ""))
     return True
 
 
 def _write_json(path: Path, inp: Inputs, syn: Synthesis, verdict: Verdict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
+    from .configio import write_atomically
+
     doc = {
         "tool": TOOL,
         "uncertainty": inp.uset.to_dict(),
@@ -455,7 +461,37 @@ def _write_json(path: Path, inp: Inputs, syn: Synthesis, verdict: Verdict) -> No
         "synthesis": syn.to_dict(),
         "problems": verdict.problems,
     }
-    path.write_text(json.dumps(doc, indent=1, default=float))
+    write_atomically(path, json.dumps(doc, indent=1, default=float))
+
+
+def _usage_problem(args) -> str:
+    """What is wrong with the numeric options argparse cannot judge ('' if nothing)."""
+    if args.seed < 0:
+        return f"--seed {args.seed}: must be >= 0"
+    if args.gamma_max is not None and not args.gamma_max > 0:  # inf: no bound; nan and <= 0 are no bound at all
+        return f"--gamma-max {args.gamma_max}: must be > 0 ('inf' for no bound)"
+    if args.objective == "model_based" and not (math.isfinite(args.noise_c) and args.noise_c > 0):
+        return f"--noise-c {args.noise_c}: must be a finite noise level > 0 degC"
+    return ""
+
+
+def _output_problem(path: Path | None, option: str) -> str:
+    """Why a file cannot be written at `path` ('' if it can, or if no path is given)."""
+    if path is None:
+        return ""
+    if path.is_dir():
+        return f"{option} {path}: is a directory (give the file's name)"
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+        return f"{option} {path}: cannot be created ({parent} is not a writable directory)"
+    return ""
+
+
+def rejected_path(out: Path) -> Path:
+    """Where a design that fails its acceptance is written: beside `out`, never over it."""
+    return out.with_name(f"{out.stem}.rejected{out.suffix or '.toml'}")
 
 
 def main(argv=None, root: Path | None = None) -> int:
@@ -468,10 +504,19 @@ def main(argv=None, root: Path | None = None) -> int:
         ap.print_usage(sys.stderr)
         print("synth.py: error: --starts >= 1, --time-starts >= 1, 0 < --tol < 1, --maxfev >= 10", file=sys.stderr)
         return 2
+    usage = _usage_problem(args)
+    if usage:
+        ap.error(usage)
     try:
         inp = _inputs(args, root, in_checkout)
     except (UncertaintySetError, ValueError, OSError) as exc:
         print(f"synth.py: error: {exc}", file=sys.stderr)
+        return 2
+    problem = _output_problem(inp.out, "--out") or _output_problem(args.json, "--json")
+    if args.plots is not None and args.plots.exists() and not args.plots.is_dir():
+        problem = problem or f"--plots {args.plots}: exists and is not a directory"
+    if problem:  # before the synthesis: minutes are not spent on a design that cannot be written
+        print(f"synth.py: error: {problem}", file=sys.stderr)
         return 2
     if args.objective == "model_based":
         return _model_based(args, inp, root)
@@ -535,13 +580,14 @@ def _model_based(args, inp: Inputs, root: Path) -> int:
         "base_sha256": hashlib.sha256(inp.base_path.read_bytes()).hexdigest(),
         **fig,
     }
-    try:
-        write_model_based_config(inp.out, cfg, prov, header)
-    except (SynthesisError, OSError) as exc:
-        print(f"synth.py: cannot write {inp.out}: {exc}", file=sys.stderr)
-        return 2
-    print(f"wrote {inp.out}")
     ok = fig["faults"] == 0 and fig["fallbacks"] == 0
+    out = inp.out if ok else rejected_path(inp.out)
+    try:
+        write_model_based_config(out, cfg, prov, header)
+    except (SynthesisError, OSError) as exc:
+        print(f"synth.py: cannot write {out}: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {out}" + ("" if ok else f" (not accepted: {inp.out} is left as it was)"))
     if not ok:
         print("synth.py: acceptance failed: faults or fallbacks on in-band sites", file=sys.stderr)
     return 0 if ok else 1

@@ -116,8 +116,12 @@ def write_atomically(path: Path, text: str) -> None:
     """Write `text` to `path` through a temporary file in the same folder, so
     that a reader never sees half a config (mode 0644)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:  # the temporary file does not stay behind
+        Path(tmp).unlink(missing_ok=True)
+        raise

@@ -71,6 +71,10 @@ class Weights:
     def __post_init__(self):
         for name in ("ws", "wk", "wr"):
             num, den = _arr(getattr(self, name + "_num")), _arr(getattr(self, name + "_den"))
+            if not (num.size and den.size and np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
+                raise UncertaintySetError(f"weight {name}: {name}_num {num}, {name}_den {den}: finite and non-empty")
+            if not np.any(num != 0):
+                raise UncertaintySetError(f"weight {name}: {name}_num is zero")
             if den[0] == 0 or len(num) > len(den):
                 raise UncertaintySetError(f"weight {name}: improper or zero leading denominator")
             if np.any(np.abs(np.roots(den)) >= 1.0):
@@ -90,7 +94,15 @@ class Weights:
         unknown = set(sec) - allowed
         if unknown:
             raise UncertaintySetError(f"{path}: unknown weight keys {sorted(unknown)}")
-        return cls(**{k: tuple(float(v) for v in sec[k]) for k in sec}, source=str(path))
+        coeffs = {}
+        for k, v in sec.items():
+            if not (isinstance(v, list) and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
+                raise UncertaintySetError(f"{path}: weights.{k} = {v!r}: must be an array of numbers")
+            coeffs[k] = tuple(float(x) for x in v)
+        try:
+            return cls(**coeffs, source=str(path))
+        except UncertaintySetError as exc:
+            raise UncertaintySetError(f"{path}: {exc}") from exc
 
     def response(self, z):
         """``(W_S, W_K, W_R)`` at complex points `z`."""
