@@ -18,6 +18,7 @@ from pathlib import Path
 
 from retherm.aom_command_t import aom_command_t
 from retherm.metrics import fit_overshoot_pct
+from retherm.outputs import file_problem
 from retherm.trace_io import write_trace_csv
 from retherm.transport import DEFAULT_LCM_URL, FAULT_NAMES, EngineClient, TransportError, check_lcm_url
 
@@ -50,7 +51,7 @@ def main(argv=None) -> int:
     if args.out is not None:
         problem = _out_problem(args.out, args.overwrite)
         if problem:
-            ap.error(f"--out {args.out!r}: {problem}")
+            ap.error(problem)
 
     client = EngineClient(args.lcm_url)
     try:
@@ -87,21 +88,9 @@ def main(argv=None) -> int:
 
 def _out_problem(out: str, overwrite: bool) -> str:
     """Why the trace could not be written to `out` ('' if it can): checked before the shot."""
-    if not out:
-        return "empty path"
-    path = Path(out)
-    if path.is_dir():
-        return "is a directory (give a file name)"
-    if path.exists() and not overwrite:
-        return "exists (give --overwrite to replace it)"
-    parent = path.parent
-    while not parent.exists() and parent != parent.parent:  # the directories write_trace_csv would create
-        parent = parent.parent
-    if not parent.is_dir():
-        return f"{parent} is not a directory"
-    if not os.access(parent, os.W_OK | os.X_OK):
-        return f"{parent} is not writable"
-    return ""
+    if out and Path(out).exists() and not Path(out).is_dir() and not overwrite:
+        return f"--out {out}: exists (give --overwrite to replace it)"
+    return file_problem(out, "--out")
 
 
 def _print_outcome(out, written) -> None:

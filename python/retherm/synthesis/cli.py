@@ -18,7 +18,6 @@ import datetime as _dt
 import hashlib
 import json
 import math
-import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -29,6 +28,7 @@ from retherm import _core
 
 from .. import __version__, configs
 from ..locations import checkout
+from ..outputs import file_problem
 from .errors import SynthesisError, UncertaintySetError
 from .pid import PAPER_PID, Pid
 from .uncertainty import UncertaintySet
@@ -475,20 +475,6 @@ def _usage_problem(args) -> str:
     return ""
 
 
-def _output_problem(path: Path | None, option: str) -> str:
-    """Why a file cannot be written at `path` ('' if it can, or if no path is given)."""
-    if path is None:
-        return ""
-    if path.is_dir():
-        return f"{option} {path}: is a directory (give the file's name)"
-    parent = path.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
-        return f"{option} {path}: cannot be created ({parent} is not a writable directory)"
-    return ""
-
-
 def rejected_path(out: Path) -> Path:
     """Where a design that fails its acceptance is written: beside `out`, never over it."""
     return out.with_name(f"{out.stem}.rejected{out.suffix or '.toml'}")
@@ -512,7 +498,7 @@ def main(argv=None, root: Path | None = None) -> int:
     except (UncertaintySetError, ValueError, OSError) as exc:
         print(f"synth.py: error: {exc}", file=sys.stderr)
         return 2
-    problem = _output_problem(inp.out, "--out") or _output_problem(args.json, "--json")
+    problem = file_problem(inp.out, "--out") or (file_problem(args.json, "--json") if args.json else "")
     if args.plots is not None and args.plots.exists() and not args.plots.is_dir():
         problem = problem or f"--plots {args.plots}: exists and is not a directory"
     if problem:  # before the synthesis: minutes are not spent on a design that cannot be written

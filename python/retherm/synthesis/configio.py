@@ -15,10 +15,9 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
+from ..outputs import write_text_atomically
 from .errors import SynthesisError
 from .pid import Pid
 from .verify import engine_config
@@ -113,15 +112,5 @@ def write_config(path, pid: Pid, prefilter, base, provenance: dict, header: str 
 
 
 def write_atomically(path: Path, text: str) -> None:
-    """Write `text` to `path` through a temporary file in the same folder, so
-    that a reader never sees half a config (mode 0644)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:  # the temporary file does not stay behind
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write `text` to `path` so that a reader never sees half a config (mode 0644)."""
+    write_text_atomically(path, text)

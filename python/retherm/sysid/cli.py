@@ -24,14 +24,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import retherm.sysid as sid
+from retherm.outputs import file_problem, write_text_atomically
 from retherm.sysid.polynomial import Orders
 
 if TYPE_CHECKING:
@@ -174,7 +173,7 @@ def _output_problem(args: argparse.Namespace) -> str:
     fitting, so that nothing is computed for nothing and no input is written over."""
     out = args.out
     if out.is_dir():
-        return f"--out {out}: is a directory (give the JSON file's name)"
+        return file_problem(out, "--out")
     inputs = [Path(p) for p in args.lcm_log or []]
     if args.dir is not None and args.dir.is_dir():
         inputs += [p for p in args.dir.glob(args.pattern or "*.csv") if p.is_file()]
@@ -182,11 +181,8 @@ def _output_problem(args: argparse.Namespace) -> str:
         return f"--out {out}: is one of the input data sets (give another file)"
     if out.exists() and not _is_models_file(out):
         return f"--out {out}: exists and is not a models file identify wrote (give another file)"
-    parent = out.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
-        return f"--out {out}: cannot be created ({parent} is not a writable directory)"
+    if file_problem(out, "--out"):
+        return file_problem(out, "--out")
     if args.plots is not None and args.plots.exists() and not args.plots.is_dir():
         return f"--plots {args.plots}: exists and is not a directory"
     return ""
@@ -200,20 +196,6 @@ def _is_models_file(path: Path) -> bool:
     except (OSError, UnicodeDecodeError, ValueError):
         return False
     return isinstance(doc, dict) and {"datasets", "summary"} <= doc.keys()
-
-
-def _write_json(path: Path, doc: dict) -> None:
-    """Write through a temporary file in the same directory and rename: a reader (or a crash) never
-    sees half a file; the temporary file is removed if the write fails."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(json.dumps(doc, indent=1, allow_nan=False, default=_jsonable))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _read(args: argparse.Namespace, req: Request) -> Inputs | None:
@@ -300,7 +282,7 @@ def main(argv: list[str] | None = None) -> int:
     if inputs.logs is not None:
         doc["lcm_logs"] = inputs.logs.to_dict()
     try:
-        _write_json(args.out, doc)
+        write_text_atomically(args.out, json.dumps(doc, indent=1, allow_nan=False, default=_jsonable))
     except OSError as exc:
         print(f"identify: cannot write {args.out}: {exc}", file=sys.stderr)
         return 1
