@@ -277,7 +277,8 @@ def stage_paper(args, run: Run) -> None:
 def stage_identification(args, run: Run) -> None:
     stage(2, f"identification: {args.sets} synthetic data sets, Box-Jenkins on each")
     data = run.out / "data"
-    run_tool("retherm.cli.gen_data", ["--sets", args.sets, "--seed", args.seed, "--out", data], "gen_data.py")
+    gen = ["--sets", args.sets, "--seed", args.seed, "--out", data, "--replace"]  # a rerun replaces the sets whole
+    run_tool("retherm.cli.gen_data", gen, "gen_data.py")
     run.models = run.out / "models.json"
     r = run_tool(
         "retherm.sysid.cli",

@@ -21,6 +21,8 @@ from retherm.transport import EngineClient
 
 pytestmark = pytest.mark.lcm
 
+ROOT_CONFIG = Path(__file__).resolve().parents[2] / "config"
+
 
 def start(group, url, config="config/paper_pid.toml", tau=20.0, kappa=0.553, plant=True):
     group.start_engine(config, url, extra=["--status-hz", "50"])
@@ -145,6 +147,24 @@ def test_launch_starts_and_stops_everything(build_dir, lcm_url, tmp_path):
     assert log.stat().st_size > 1000
     left = subprocess.run(["pgrep", "-f", lcm_url.split("?")[0]], capture_output=True, text=True)
     assert left.stdout.strip() == "", "processes left behind: " + left.stdout
+
+
+def test_launch_refuses_a_bad_config_or_site_as_bad_usage(build_dir, lcm_url, tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text((ROOT_CONFIG / "paper_pid.toml").read_text().replace("power_max_mw = 120.0", "power_max_mw = nan"))
+
+    def launch(*argv):
+        cmd = [sys.executable, "tools/launch.py", "--lcm-url", lcm_url, "--run-s", "1.0", *argv]
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=30)
+
+    t0 = time.monotonic()
+    r = launch("--config", str(bad))
+    assert r.returncode == 2 and "limits.power_max_mw" in r.stderr and str(bad) in r.stderr, r.stderr
+    assert "running" not in r.stdout and time.monotonic() - t0 < 5.0  # refused before anything started
+    r = launch("--tau-ms", "nan")
+    assert r.returncode == 2 and "tau" in r.stderr, r.stderr
+    r = launch("--run-s", "nan")
+    assert r.returncode == 2 and "--run-s nan" in r.stderr
 
 
 def test_shot_tool_end_to_end_and_without_engine(build_dir, lcm_url, tmp_path, config):

@@ -203,3 +203,21 @@ def test_a_csv_cell_beyond_the_field_limit_skips_that_file_only(data_dir, tmp_pa
     (d / sorted(data_dir.glob("site_*.csv"))[0].name).write_text(sorted(data_dir.glob("site_*.csv"))[0].read_text())
     datasets, errors = sid.read_directory(d)
     assert len(datasets) == 1 and "a_huge.csv" in errors and "cannot read file" in errors["a_huge.csv"]
+
+
+def test_gen_data_refuses_bad_options_and_never_mixes_two_generations(tmp_path, capsys):
+    gen = _load_tool("gen_data")
+    out = tmp_path / "sets"
+    for bad, message in ((["--seed", "-1"], "--seed -1: must be"), (["--noise-std", "nan"], "--noise-std nan: must")):
+        assert message in _usage_error(gen, ["--sets", "2", "--out", str(out), *bad], capsys)
+    assert not out.exists()
+    assert gen.main(["--sets", "5", "--seed", "1", "--out", str(out)]) == 0
+    first = (out / "site_0000.csv").read_text()
+    err = _usage_error(gen, ["--sets", "2", "--seed", "7", "--out", str(out)], capsys)
+    assert "holds an earlier generation (6 files)" in err and (out / "site_0000.csv").read_text() == first
+    assert gen.main(["--sets", "2", "--seed", "7", "--out", str(out), "--replace"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["site_0000.csv", "site_0001.csv", "truth.csv"]
+    assert (out / "site_0000.csv").read_text() != first
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    assert "is not a directory" in _usage_error(gen, ["--sets", "2", "--out", str(a_file)], capsys)

@@ -10,11 +10,15 @@ Examples
 --------
     python tools/gen_data.py --sets 528 --seed 1 --out out/sysid_data
     python tools/gen_data.py --sets 20 --seed 2 --out /tmp/clean --no-noise
+
+Exit status: 0 written, 2 bad usage (among it an --out that holds an earlier
+generation: its sets are replaced whole with --replace, never mixed).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -33,6 +37,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, required=True, help="output directory (created)")
     ap.add_argument("--no-noise", action="store_true", help="noise-free records")
     ap.add_argument(
+        "--replace", action="store_true", help="remove an earlier generation in --out first (default: refuse it)"
+    )
+    ap.add_argument(
         "--noise-std",
         type=float,
         default=None,
@@ -41,10 +48,19 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.sets < 1:
         ap.error("--sets must be >= 1")
-    if args.noise_std is not None and args.noise_std < 0:
-        ap.error("--noise-std must be >= 0")
+    if args.seed < 0:
+        ap.error(f"--seed {args.seed}: must be >= 0")
+    if args.noise_std is not None and not (math.isfinite(args.noise_std) and args.noise_std >= 0):
+        ap.error(f"--noise-std {args.noise_std}: must be a finite standard deviation >= 0 degC")
+    if args.out.exists() and not args.out.is_dir():
+        ap.error(f"--out {args.out}: exists and is not a directory")
+    earlier = sorted(args.out.glob("site_*.csv")) + sorted(args.out.glob("truth.csv")) if args.out.is_dir() else []
+    if earlier and not args.replace:
+        ap.error(f"--out {args.out}: holds an earlier generation ({len(earlier)} files); --replace replaces it whole")
     try:
         args.out.mkdir(parents=True, exist_ok=True)
+        for p in earlier:  # the whole earlier set goes: a directory never mixes two generations
+            p.unlink()
     except OSError as exc:
         print(f"gen_data: cannot create {args.out}: {exc}", file=sys.stderr)
         return 2

@@ -11,20 +11,23 @@ else $RETHERM_BIN_DIR, else $RETHERM_BUILD_DIR; else those installed with the
 package, the checkout's build/, PATH.
 
 Exit status: 0 after a clean stop, 1 if a process died or failed to start,
-2 on bad usage.
+2 on bad usage (the config is checked by the engine, --check, before anything
+starts; a site value the plant refuses is bad usage too).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import socket
+import subprocess
 import sys
 import time
 from pathlib import Path
 
 from retherm import configs
-from retherm.processes import BIN_DIR_ENV, ProcessGroup
+from retherm.processes import BIN_DIR_ENV, ProcessGroup, executable
 from retherm.transport import DEFAULT_LCM_URL, EngineClient, TransportError, check_lcm_url
 
 
@@ -55,6 +58,13 @@ def main(argv=None) -> int:
         ap.error(str(e))
     if not 1 <= args.console_port <= 65535:
         ap.error(f"--console-port {args.console_port} is not a TCP port: must be in [1, 65535]")
+    if not (math.isfinite(args.run_s) and args.run_s >= 0):
+        ap.error(f"--run-s {args.run_s}: must be a finite number of seconds >= 0 (0: until Ctrl-C)")
+    config = args.config or configs.config_path(configs.PAPER_PID)
+    refused = _config_refused(config, args.bin_dir)
+    if refused:
+        print(f"launch: {refused}", file=sys.stderr)
+        return 2
 
     stop = {"flag": False}
 
@@ -67,7 +77,6 @@ def main(argv=None) -> int:
     log_dir = Path(args.log) if args.log else None
     with ProcessGroup(log_dir, args.bin_dir) as group:
         try:
-            config = args.config or configs.config_path(configs.PAPER_PID)
             if log_dir:
                 # one log per run, never overwriting an earlier one
                 stamp = time.strftime("%Y%m%d-%H%M%S")
@@ -79,9 +88,10 @@ def main(argv=None) -> int:
             console_url = _start_console(group, args.lcm_url, args.console_port) if args.console else None
         except (FileNotFoundError, FileExistsError, TransportError) as e:
             print(f"launch: {e}", file=sys.stderr)
-            for c in group.dead():
+            dead = group.dead()
+            for c in dead:
                 print(f"launch: {c.name} exited with status {c.popen.returncode}", file=sys.stderr)
-            return 1
+            return 2 if any(c.popen.returncode == 2 for c in dead) else 1  # 2: a child refused its arguments
         names = ", ".join(c.name for c in group.children)
         print(f"launch: running {names} on {args.lcm_url}; Ctrl-C to stop", flush=True)
         if console_url:
@@ -94,11 +104,23 @@ def main(argv=None) -> int:
                     print(
                         f"launch: {c.name} exited with status {c.popen.returncode}; stopping the rest", file=sys.stderr
                     )
-                return 1
+                return 2 if any(c.popen.returncode == 2 for c in dead) else 1  # 2: it refused its arguments
             time.sleep(0.1)
         codes = group.close()
     print("launch: stopped " + ", ".join(f"{k} ({v})" for k, v in codes.items()))
     return 0 if all(v == 0 for v in codes.values()) else 1
+
+
+def _config_refused(config, bin_dir) -> str:
+    """The engine's reason for refusing `config` (its --check), '' if it loads; nothing is started."""
+    try:
+        engine = executable("retherm-engine", bin_dir)
+    except FileNotFoundError:
+        return ""  # said by the start that follows, with where it was looked for
+    r = subprocess.run([str(engine), "--config", str(config), "--check"], capture_output=True, text=True, timeout=30)
+    if r.returncode == 0:
+        return ""
+    return f"the engine refuses {config}: {(r.stderr or r.stdout).strip()}"
 
 
 def _start_console(group: ProcessGroup, url: str, port: int, timeout_s: float = 15.0) -> str:
