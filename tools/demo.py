@@ -52,7 +52,7 @@ from retherm.paper import REPRODUCTION_PID  # noqa: E402
 from retherm.processes import ProcessGroup, executable  # noqa: E402
 from retherm.simulation import PAPER_CASES, simulate_shot  # noqa: E402
 from retherm.trace_io import write_trace_csv  # noqa: E402
-from retherm.transport import DEFAULT_LCM_URL, EngineClient, TransportError  # noqa: E402
+from retherm.transport import DEFAULT_LCM_URL, EngineClient, TransportError, check_lcm_url  # noqa: E402
 
 # Paper, Table 2 (experiments, mean over all aims).
 PAPER_TABLE2 = {k: mean for k, (mean, _std) in paper.TABLE2.items()}
@@ -416,12 +416,39 @@ def campaign_failures(report_dir: Path, run: Run) -> int:
     return 1 if worse else 0
 
 
+def usage_problem(args) -> str:
+    """What is wrong with the command line ('' if nothing): URL, numbers, the time design's config."""
+    try:
+        check_lcm_url(args.lcm_url)
+    except ValueError as e:
+        return str(e)
+    if not (math.isfinite(args.duration_ms) and args.duration_ms > 0):
+        return f"--duration-ms {args.duration_ms}: must be a finite time > 0 ms"
+    if args.sets < 4:
+        return f"--sets {args.sets}: the correlation of the identified models needs at least 4 sets"
+    if args.seed < 0 or args.campaign_sites < 0:
+        return "--seed and --campaign-sites must be >= 0"
+    if args.time_config is not None:
+        try:
+            retherm.LoadEngineConfigFile(str(args.time_config))
+        except (ValueError, OSError) as e:
+            return f"--time-config {args.time_config}: {e}"
+    return ""
+
+
 def main(argv=None) -> int:
-    args = parser().parse_args(argv)
+    ap = parser()
+    args = ap.parse_args(argv)
     if args.lcm_url is None:
         args.lcm_url = f"udpm://239.255.76.67:{random.SystemRandom().randint(20000, 60000)}?ttl=0"
+    usage = usage_problem(args)
+    if usage:  # before the first stage, not minutes into the run
+        ap.error(usage)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        ap.error(f"--out {out}: cannot be created ({e})")
     try:
         paper_path = configs.config_path(configs.PAPER_PID)
         executable("retherm-engine")
