@@ -134,7 +134,7 @@ def test_sites_from_truth_and_models_files(tmp_path):
     assert [(s.name, s.tau_ms) for s in sites.model_sites(models)] == [("a", 12.0)]  # flagged and non-BJ left out
     bad = tmp_path / "bad.csv"
     bad.write_text("name,tau_ms,kappa\nx,-1,0.5\n")
-    with pytest.raises(sites.SiteSourceError, match=r"bad.csv, line 2.*finite > 0"):
+    with pytest.raises(sites.SiteSourceError, match=r"bad.csv, line 2 \(site .x.\): tau_ms out of the plant.s range"):
         sites.truth_sites(bad)
     with pytest.raises(sites.SiteSourceError, match="not a models file"):
         sites.model_sites(truth)

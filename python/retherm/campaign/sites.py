@@ -8,13 +8,12 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from retherm import paper
+from retherm import _core, paper
 
 
 class SiteSourceError(ValueError):
@@ -28,10 +27,33 @@ class Site:
     kappa_c_per_mw: float
 
 
-def _check(name: str, tau_ms: float, kappa: float, where: str) -> Site:
-    if not (math.isfinite(tau_ms) and tau_ms > 0 and math.isfinite(kappa) and kappa > 0):
-        raise SiteSourceError(f"{where}: site {name!r} has tau_ms {tau_ms} and kappa {kappa}; both must be finite > 0")
-    return Site(name, float(tau_ms), float(kappa))
+#: the fields of a site in the plant's validation (retherm._core.ThermalSiteParams) and in a truth or models file
+_FIELDS = {"site.tau_ms": "tau_ms", "site.kappa_c_per_mw": "kappa"}
+
+
+def _number(value, field: str, where: str) -> float:
+    """`value` of `field` as a float: a number, or the text of one; else a SiteSourceError naming where."""
+    if isinstance(value, (str, int, float)) and not isinstance(value, bool):
+        try:
+            return float(value)
+        except (ValueError, OverflowError):
+            pass
+    raise SiteSourceError(
+        f"{where}: {field} " + ("has no value" if value is None else f"{value!r:.40} is not a number")
+    )
+
+
+def _check(name: str, tau_ms, kappa, where: str) -> Site:
+    """The site, checked against the plant's own ranges (ThermalSiteParams::Validate, the C++ the plant runs)."""
+    where = f"{where} (site {name!r})"
+    site = Site(name, _number(tau_ms, "tau_ms", where), _number(kappa, "kappa", where))
+    try:
+        _core.ThermalSiteParams(site.tau_ms, site.kappa_c_per_mw).Validate()
+    except ValueError as exc:
+        msg = str(exc)
+        field = next((f for key, f in _FIELDS.items() if msg.startswith(key + " ")), "site")
+        raise SiteSourceError(f"{where}: {field} out of the plant's range ({msg})") from None
+    return site
 
 
 def paper_band_sites(n: int, seed: int) -> list[Site]:
@@ -67,20 +89,26 @@ def _pick(sites: list[Site], n: int | None, seed: int) -> list[Site]:
 def truth_sites(path: Path | str, n: int | None = None, seed: int = 0) -> list[Site]:
     """Sites of a truth file (``tools/gen_data.py``'s truth.csv: name,tau_ms,kappa,...); n of them at random."""
     path = Path(path)
-    try:
-        with open(path, newline="") as f:
-            rows = list(csv.DictReader(f))
-    except OSError as exc:
-        raise SiteSourceError(f"{path}: cannot read truth file: {exc}") from exc
-    if not rows or not {"tau_ms", "kappa"} <= set(rows[0]):
-        raise SiteSourceError(f"{path}: a truth file needs the columns tau_ms and kappa (and optionally name)")
     sites = []
-    for i, r in enumerate(rows):
-        name = (r.get("name") or f"row{i + 1}").removesuffix(".csv")
-        try:
-            sites.append(_check(name, float(r["tau_ms"]), float(r["kappa"]), f"{path}, line {i + 2}"))
-        except ValueError as exc:
-            raise SiteSourceError(f"{path}, line {i + 2}: {exc}") from exc
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as f:
+            reader = csv.DictReader(f)
+            if not {"tau_ms", "kappa"} <= set(reader.fieldnames or ()):
+                raise SiteSourceError(f"{path}: a truth file needs the columns tau_ms and kappa (and optionally name)")
+            for r in reader:
+                where = f"{path}, line {reader.line_num}"
+                if None in r:
+                    raise SiteSourceError(f"{where}: more fields than the header's {len(reader.fieldnames)}")
+                name = (r.get("name") or f"row{len(sites) + 1}").removesuffix(".csv")
+                sites.append(_check(name, r["tau_ms"], r["kappa"], where))
+    except OSError as exc:
+        raise SiteSourceError(f"{path}: cannot read truth file: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise SiteSourceError(f"{path}: not UTF-8 text ({exc})") from None
+    except csv.Error as exc:
+        raise SiteSourceError(f"{path}, line {reader.line_num + 1}: not CSV ({exc})") from None
+    if not sites:
+        raise SiteSourceError(f"{path}: a truth file with no rows of sites")
     return _pick(sites, n, seed)
 
 
@@ -90,16 +118,31 @@ def model_sites(path: Path | str, n: int | None = None, seed: int = 0, structure
     flagged models (poorly determined tau) are left out; n of them at random."""
     path = Path(path)
     try:
-        doc = json.loads(path.read_text())
-        sets = doc["datasets"]
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise SiteSourceError(f"{path}: not a models file of tools/identify.py ({exc})") from exc
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise SiteSourceError(f"{path}: cannot read models file: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise SiteSourceError(f"{path}: not UTF-8 text ({exc})") from None
+    except ValueError as exc:
+        raise SiteSourceError(f"{path}: not a models file of tools/identify.py (not JSON: {exc})") from None
+    sets = doc.get("datasets") if isinstance(doc, dict) else None
+    if not isinstance(sets, list):
+        raise SiteSourceError(f"{path}: not a models file of tools/identify.py (needs a list 'datasets')")
     sites = []
-    for s in sets:
-        m = (s.get("models") or {}).get(structure)
+    for i, s in enumerate(sets):
+        where = f"{path}, datasets[{i}]"
+        if not isinstance(s, dict):
+            raise SiteSourceError(f"{where}: a data set must be an object, got {s!r:.40}")
+        models = s.get("models") or {}
+        if not isinstance(models, dict):
+            raise SiteSourceError(f"{where}: 'models' must be an object of structure: model, got {models!r:.40}")
+        m = models.get(structure)
+        if m is not None and not isinstance(m, dict):
+            raise SiteSourceError(f"{where}: models.{structure} must be an object, got {m!r:.40}")
         if not m or m.get("flags"):
             continue
-        sites.append(_check(str(s.get("name", "?")).removesuffix(".csv"), m["tau_ms"], m["kappa"], str(path)))
+        name = str(s.get("name", f"dataset{i}")).removesuffix(".csv")
+        sites.append(_check(name, m.get("tau_ms"), m.get("kappa"), f"{where}, models.{structure}"))
     if not sites:
         raise SiteSourceError(f"{path}: no unflagged {structure} model to draw sites from")
     return _pick(sites, n, seed)
