@@ -90,11 +90,51 @@ def test_a_bad_models_file_is_named_with_its_data_set_and_key(tmp_path, capsys, 
     assert message in refused(tmp_path, capsys, "--models", models_file(tmp_path, datasets))
 
 
-@pytest.mark.parametrize("option", ["--truth", "--models"])
+@pytest.mark.parametrize("option", ["--truth", "--models", "--config"])
 def test_a_file_that_is_not_utf8_is_named(tmp_path, capsys, option):
     path = tmp_path / "latin1.txt"
     path.write_bytes(b"name,tau_ms,kappa\nsit\xe9,20,0.5\n")
     assert f"{path}: not UTF-8 text" in refused(tmp_path, capsys, option, str(path))
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--noise-c", "nan"], "--noise-c nan: probe.noise_c = nan is invalid: must be a finite number"),
+        (["--noise-c", "inf"], "--noise-c inf: probe.noise_c = inf is invalid"),
+        (["--noise-c", "25"], "--noise-c 25.0: probe.noise_c = 25 is invalid: must be in [0, 20]"),
+        (["--start-c", "nan"], "--start-c nan: site.start_temperature_c = nan is invalid"),
+        (["--start-c", "-20"], "--start-c -20.0: site.start_temperature_c = -20 is invalid: must be in [-10, 60]"),
+        (["--duration-ms", "nan"], "--duration-ms must be a finite number > 0, got nan"),
+        (["--workers", "0"], "--workers must be >= 1, got 0"),
+        (["--workers", "-2"], "--workers must be >= 1, got -2"),
+        (["--seed", "-1"], "--seed must be in [0, 4294967295], got -1"),
+        (["--attempts", "0"], "--attempts must be >= 1, got 0"),
+    ],
+)
+def test_a_bad_option_is_named(tmp_path, capsys, argv, message):
+    assert message in refused(tmp_path, capsys, "--sites", "1", *argv)
+
+
+def test_out_is_never_a_file_nor_a_directory_of_other_files(tmp_path, capsys):
+    afile = tmp_path / "afile"
+    afile.write_text("keep me")
+    assert f"--out {afile} exists and is not a directory" in refused(
+        tmp_path, capsys, "--sites", "1", "--out", str(afile)
+    )
+    assert "cannot create --out" in refused(tmp_path, capsys, "--sites", "1", "--out", str(afile / "sub"))
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "shots.csv").write_text("my data")
+    (other / "report.md").write_text("my report")
+    err = refused(tmp_path, capsys, "--sites", "1", "--out", str(other))
+    assert f"--out {other} holds other files and no campaign.json" in err
+    assert afile.read_text() == "keep me"
+    assert (other / "shots.csv").read_text() == "my data" and (other / "report.md").read_text() == "my report"
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert campaign(tmp_path, "--sites", "1", "--out", str(empty)) == 0  # a new or empty directory is fine
+    assert (empty / "campaign.json").exists()
 
 
 def test_the_tool_prints_one_line_and_no_traceback(tmp_path):

@@ -24,6 +24,7 @@ Examples
 from __future__ import annotations
 
 import argparse
+import math
 import random
 import sys
 import time
@@ -171,13 +172,57 @@ def _command(argv: list[str] | None) -> str:
 def _load_configs(paths: list[Path]) -> list[ConfigRun]:
     runs = []
     for label, p in zip(_labels(paths), paths):
-        text = p.read_text()
+        try:
+            text = p.read_text(encoding="utf-8")
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"{p}: not UTF-8 text ({exc})") from None
         runs.append(ConfigRun(label, p, text, _core.ParseEngineConfig(text, str(p))))
     return runs
 
 
+#: --seed's range: the probe seeds derived from it (seed x 1000003 + ...) stay within the plant's uint64
+SEED_MAX = 2**32 - 1
+
+
+def _check_options(args: argparse.Namespace) -> None:
+    """The numeric options, each named when wrong; the probe's and the site's with the plant's own C++ ranges."""
+    if args.sites is not None and args.sites < 1:
+        raise ValueError(f"--sites must be >= 1, got {args.sites}")
+    if not 0 <= args.seed <= SEED_MAX:
+        raise ValueError(f"--seed must be in [0, {SEED_MAX}], got {args.seed}")
+    if not (math.isfinite(args.duration_ms) and args.duration_ms > 0):
+        raise ValueError(f"--duration-ms must be a finite number > 0, got {args.duration_ms}")
+    if args.attempts < 1:
+        raise ValueError(f"--attempts must be >= 1, got {args.attempts}")
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    probe = _core.OaProbeParams()
+    probe.noise_c = args.noise_c
+    site = _core.ThermalSiteParams()
+    site.start_temperature_c = args.start_c
+    for option, params in (("--noise-c", probe), ("--start-c", site)):
+        try:
+            params.Validate()
+        except ValueError as exc:
+            raise ValueError(f"{option} {getattr(args, option[2:].replace('-', '_'))}: {exc}") from None
+
+
+def _check_out(out: Path) -> None:
+    """--out is new, or an empty directory: never a file, nor a directory of other files to overwrite."""
+    if not out.exists():
+        return
+    if not out.is_dir():
+        raise ValueError(f"--out {out} exists and is not a directory; choose another --out")
+    if (out / "campaign.json").exists():
+        raise ValueError(f"{out} already holds a campaign; choose another --out")
+    if any(out.iterdir()):
+        raise ValueError(
+            f"--out {out} holds other files and no campaign.json: not writing into it; choose another --out"
+        )
+
+
 def _plan(args: argparse.Namespace) -> Plan:
-    """Check the command line against the engine's own rules.
+    """Check the command line against the engine's and the plant's own rules.
 
     Raises
     ------
@@ -185,10 +230,7 @@ def _plan(args: argparse.Namespace) -> Plan:
         With the message to print (exit status 2).
     """
     aims = _aims(args.aims)
-    if args.sites is not None and args.sites < 1:
-        raise ValueError(f"--sites must be >= 1, got {args.sites}")
-    if args.noise_c < 0 or args.duration_ms <= 0 or args.attempts < 1:
-        raise ValueError("--noise-c must be >= 0, --duration-ms > 0 and --attempts >= 1")
+    _check_options(args)
     if any(a <= args.start_c for a in aims):
         raise ValueError(f"every aim must be above the start temperature {args.start_c} degC: {aims}")
     runs = _load_configs(args.config or default_configs())
@@ -197,11 +239,12 @@ def _plan(args: argparse.Namespace) -> Plan:
             why = _core.ValidateShotRequest(_core.ShotRequest(1, a, args.duration_ms, 0.0, args.start_c), run.cfg)
             if why:
                 raise ValueError(f"{run.label}: the engine would reject the shot at {a:g} degC: {why}")
-    chosen = _draw_sites(args)
+    chosen = _draw_sites(args)  # every site checked against the plant's ranges as it is read
     url = args.lcm_url or f"udpm://239.255.76.69:{random.SystemRandom().randint(20000, 60000)}?ttl=0"
     if not args.sim:
         check_lcm_url(url)
     out = args.out or output_root() / "reports" / datetime.now().strftime("%Y%m%d-%H%M%S")
+    _check_out(out)
     return Plan(runs, aims, chosen, url, out)
 
 
@@ -346,10 +389,11 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, ValueError, RuntimeError) as exc:
         print(f"campaign: {exc}", file=sys.stderr)
         return 2
-    if (plan.out / "campaign.json").exists():
-        print(f"campaign: {plan.out} already holds a campaign; choose another --out", file=sys.stderr)
+    try:
+        plan.out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f"campaign: cannot create --out {plan.out}: {exc}", file=sys.stderr)
         return 2
-    plan.out.mkdir(parents=True, exist_ok=True)
     camp = Campaign(_metadata(args, plan, argv))
     (plan.out / "configs").mkdir(exist_ok=True)
     for run in plan.configs:  # the configs as run, beside the results (their sha256 is in campaign.json)
