@@ -133,3 +133,16 @@ def shot_result_message(
         setattr(m, key, [float(v) for v in trace[key]] if m.n else [])
     m.state = [int(v) for v in trace["state"]] if m.n else []
     return m
+
+
+def campaign_plan_with_a_bad_site(argv: list[str]):
+    """tools/campaign.py's checked plan of 2 sites of the paper's band at 40 degC (`argv` adds the mode, --out and
+    the configs), then a site out of the plant's range as if it had passed the checks: a failure mid-run, of the
+    real plant (it exits) or of the engine's own code in simulation. (args, plan, argv) for cli.run_plan."""
+    from retherm.campaign import cli, sites
+
+    argv = ["--sites", "2", "--aims", "40", "--no-progress", "--no-report", *argv]
+    args = cli.parser().parse_args(argv)
+    plan = cli._plan(args)
+    plan.sites.append(sites.Site("bad", 20000.0, 0.5))
+    return args, plan, argv

@@ -8,7 +8,7 @@ import os
 import lcm
 import numpy as np
 import pytest
-from conftest import write_test_config
+from conftest import campaign_plan_with_a_bad_site, write_test_config
 from retherm.aom_command_t import aom_command_t
 from retherm.campaign import cli, report
 from retherm.campaign.log_identification import identify_campaign_logs
@@ -130,3 +130,31 @@ def test_campaign_over_lcm_treats_every_aim_on_every_site_and_records_it(build_d
     bj_paper = next(r for r in ident.summary() if r["config"] == "paper_pid")
     assert f"| paper_pid | BJ | {bj_paper['shots']} |" in text
     assert "http://" not in html.read_text() and html.read_text().count("data:image/png;base64,") >= 5
+
+
+def test_a_plant_failing_mid_campaign_leaves_every_shot_treated_written(build_dir, lcm_url, tmp_path, capsys):
+    out = tmp_path / "campaign"
+    config = relaxed(tmp_path, "paper_pid.toml")
+    argv = ["--lcm-url", lcm_url, "--out", str(out), "--noise-c", "0", "--duration-ms", "60", "--config", str(config)]
+    args, plan, argv = campaign_plan_with_a_bad_site(argv)
+    assert cli.run_plan(args, plan, argv) == 3  # the plant of the third site exits on its range
+    err = capsys.readouterr().err
+    assert "plant_bad exited during the campaign" in err and "writing the 2 shots treated so far" in err
+    camp = load_campaign(out)
+    assert [s.site.name for s in camp.shots] == ["band001", "band002"]
+    meta = json.loads((out / "campaign.json").read_text())
+    assert (meta["status"], meta["shots"], meta["shots_planned"]) == ("failed", 2, 3)
+    assert "plant_bad exited" in meta["error"]
+    # the shots in shots.csv are the results the engine published, as lcm-logger recorded them
+    log = lcm.EventLog(str(out / "lcm" / "paper_pid.lcmlog"), "r")
+    results = [shot_result_t.decode(ev.data) for ev in log if ev.channel == SHOT_RESULT]
+    log.close()
+    assert sorted(m.shot_id for m in results) == sorted({s.shot_id for s in camp.shots} | stalled_ids(camp))
+    for s in camp.shots:
+        m = next(m for m in results if m.shot_id == s.shot_id)
+        assert np.array_equal(np.asarray(m.power_mw, dtype=np.float32), s.trace["power_mw"])
+
+
+def stalled_ids(camp) -> set[int]:
+    """The shot ids of the attempts a host stall stopped (repeated; their shot ids precede the kept one)."""
+    return {s.shot_id - k for s in camp.shots for k in range(1, s.attempts)}

@@ -3,11 +3,17 @@
 from __future__ import annotations
 
 import json
+import re
+import signal
+import subprocess
+import sys
 
 import numpy as np
 import pytest
+from conftest import campaign_plan_with_a_bad_site
 from retherm import _core
 from retherm.campaign import cli, sites, stats
+from retherm.campaign.shot import CampaignError
 from retherm.campaign.sim_runner import run_sim
 from retherm.campaign.store import CampaignFormatError, load_campaign
 from retherm.processes import REPO
@@ -219,3 +225,97 @@ def test_a_campaign_keeps_its_configs_and_refuses_broken_traces(tmp_path):
     (out / "campaign.json").write_text("{}")
     with pytest.raises(CampaignFormatError, match="campaign.json: needs a list 'configs'"):
         load_campaign(out)
+
+
+def test_a_campaign_that_fails_mid_run_writes_every_shot_simulated_and_says_so(tmp_path, capsys):
+    out = tmp_path / "c"
+    args, plan, argv = campaign_plan_with_a_bad_site(
+        ["--sim", "--out", str(out), "--config", str(PAPER), "--config", str(MODEL_BASED)]
+    )
+    assert cli.run_plan(args, plan, argv) == 3
+    assert "campaign: paper_pid: the simulated shot at site bad at 40 degC failed" in capsys.readouterr().err
+    camp = load_campaign(out)
+    assert [(s.config, s.site.name) for s in camp.shots] == [("paper_pid", "band001"), ("paper_pid", "band002")]
+    assert all(s.outcome == "DONE" and len(s.trace["t_ms"]) == 203 for s in camp.shots)
+    meta = json.loads((out / "campaign.json").read_text())
+    assert (meta["status"], meta["shots"], meta["shots_planned"]) == ("failed", 2, 6)
+    assert "site.tau_ms = 20000 is invalid" in meta["error"]
+    assert meta["stats"][0]["shots"] == 2
+
+
+def test_a_complete_campaign_says_so(tmp_path):
+    out = tmp_path / "c"
+    assert cli.main(["--sim", "--sites", "1", "--aims", "40", "--out", str(out), "--no-progress", "--no-report"]) == 0
+    meta = json.loads((out / "campaign.json").read_text())
+    assert (meta["status"], meta["error"], meta["shots"], meta["shots_planned"]) == ("complete", None, 2, 2)
+
+
+def pool_jobs(bad_at: int | None = None) -> list:
+    band = sites.paper_band_sites(250, seed=6)
+    if bad_at is not None:
+        band[bad_at] = sites.Site("bad", 0.01, 0.5)
+    return [(i, s, 40.0, 1 + i) for i, s in enumerate(band)]  # 250 shots: the pool path, 5 chunks of 50
+
+
+def test_a_shot_failing_in_a_worker_keeps_every_shot_the_workers_simulated(tmp_path):
+    got = []
+    with pytest.raises(CampaignError, match="mb: the simulated shot at site bad at 40 degC failed"):
+        run_sim(MODEL_BASED.read_text(), "mb", pool_jobs(bad_at=120), 0.5, 50.0, 20.0, workers=2, into=got)
+    seeds = sorted(s.seed for s in got)
+    assert len(seeds) == len(set(seeds))
+    # the chunks before, the 20 shots of the failing chunk before its bad site, and the later chunks a worker
+    # had started (they finish as the pool shuts down): whole, never the bad site
+    assert set(range(1, 121)) <= set(seeds) and 121 not in seeds
+    later = set(seeds) - set(range(1, 121))
+    assert later in [set(range(151, 151 + 50 * n)) for n in range(3)], sorted(later)
+
+
+class Interrupt:
+    """A progress callback that is a Ctrl-C after `after` calls (as the user's, between two chunks)."""
+
+    def __init__(self, after: int):
+        self.left = after
+
+    def __call__(self, n: int) -> None:
+        self.left -= 1
+        if self.left == 0:
+            raise KeyboardInterrupt
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_an_interrupted_run_keeps_every_shot_simulated(workers):
+    got = []
+    with pytest.raises(KeyboardInterrupt):
+        run_sim(MODEL_BASED.read_text(), "mb", pool_jobs(), 0.5, 50.0, 20.0, workers, Interrupt(3), into=got)
+    seeds = sorted(s.seed for s in got)
+    if workers == 1:
+        assert seeds == list(range(1, 16))  # 3 chunks of 250 // 50 = 5 shots
+    else:  # 3 chunks of 50 taken, and those the workers were running when it came
+        assert seeds == list(range(1, len(seeds) + 1)) and len(seeds) in (150, 200, 250)
+
+
+def test_ctrl_c_writes_the_shots_treated_so_far_and_records_the_interruption(tmp_path):
+    out = tmp_path / "c"
+    argv = ["--sim", "--sites", "2000", "--aims", "30,40,50", "--workers", "1", "--out", str(out), "--no-report"]
+    p = subprocess.Popen(
+        [sys.executable, str(REPO / "tools" / "campaign.py"), *argv, "--config", str(PAPER)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    seen = b""
+    try:  # the progress bar on stderr: Ctrl-C once shots are done
+        while not re.search(rb" ([1-9]\d*)/6000 ", seen):
+            chunk = p.stderr.read1(4096)
+            assert chunk, seen.decode(errors="replace")
+            seen += chunk
+        p.send_signal(signal.SIGINT)
+        stdout, stderr = p.communicate(timeout=120)
+    finally:
+        p.kill()
+    assert p.returncode == 130, (seen + stderr).decode(errors="replace")
+    assert b"interrupted (SIGINT); writing the" in stderr and b"Traceback" not in stderr
+    meta = json.loads((out / "campaign.json").read_text())
+    camp = load_campaign(out)
+    assert meta["status"] == "interrupted" and meta["shots_planned"] == 6000
+    assert 0 < len(camp.shots) == meta["shots"] < 6000 and all(s.outcome == "DONE" for s in camp.shots)
+    assert b"campaign stopped (interrupted) after" in stdout

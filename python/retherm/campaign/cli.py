@@ -11,7 +11,8 @@ the paper's and the worst case over sites per config, and builds the report
 Exit status: 0 every shot ended DONE (shots a host stall stopped are repeated
 and counted), 1 a shot ended in another fault or was rejected (the campaign
 still completes and reports it), 2 bad usage or input, 3 the engine or a plant
-failed.
+failed, 130 interrupted (3 and 130: every shot treated before is written, and
+campaign.json's "status" says how the campaign ended).
 
 Examples
 --------
@@ -128,7 +129,8 @@ def parser() -> argparse.ArgumentParser:
         "--out",
         type=Path,
         default=None,
-        help="output directory (default reports/<date-time>: the checkout's, else under the current directory)",
+        help="output directory, new or empty (default reports/<date-time>: the checkout's, else under the current"
+        " directory)",
     )
     ap.add_argument("--no-report", action="store_true", help="do not build report.md / report.html")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -297,7 +299,7 @@ def _run_sim(args: argparse.Namespace, plan: Plan, camp: Campaign, bar) -> None:
     for run in plan.configs:
         if bar:
             bar.set_description(run.label)
-        camp.shots += sim_runner.run_sim(
+        sim_runner.run_sim(
             run.text,
             run.label,
             jobs,
@@ -306,6 +308,7 @@ def _run_sim(args: argparse.Namespace, plan: Plan, camp: Campaign, bar) -> None:
             args.start_c,
             args.workers,
             bar.update if bar else None,
+            into=camp.shots,
         )
 
 
@@ -320,7 +323,7 @@ def _run_lcm(args: argparse.Namespace, plan: Plan, camp: Campaign, bar) -> None:
         for run in plan.configs:
             if bar:
                 bar.set_description(run.label)
-            shots, summary = lcm_runner.run_lcm(
+            _, summary = lcm_runner.run_lcm(
                 run.path,
                 run.label,
                 jobs,
@@ -334,15 +337,19 @@ def _run_lcm(args: argparse.Namespace, plan: Plan, camp: Campaign, bar) -> None:
                 args.attempts,
                 bar.update if bar else None,
                 announce,
+                into=camp.shots,
             )
-            camp.shots += shots
             camp.meta["engine"][run.label] = summary
     finally:
         announce.finish()
 
 
 def _run(args: argparse.Namespace, plan: Plan, camp: Campaign) -> int:
-    """Treat every shot; 0, or 3 (the engine or a plant failed) or 130 (interrupted)."""
+    """Treat every shot into camp.shots; 0, or 3 (the engine or a plant failed) or 130 (interrupted).
+
+    However the campaign stops, camp.shots holds every shot treated so far and
+    campaign.json's "status" (complete, failed, interrupted) and "error" say how.
+    """
     bar = None
     if not args.no_progress:
         from tqdm.auto import tqdm
@@ -351,15 +358,18 @@ def _run(args: argparse.Namespace, plan: Plan, camp: Campaign) -> int:
     rc = 0
     try:
         (_run_sim if args.sim else _run_lcm)(args, plan, camp, bar)
+        camp.meta.update(status="complete", error=None)
     except lcm_runner.CampaignError as exc:
-        print(f"campaign: {exc}", file=sys.stderr)
+        camp.meta.update(status="failed", error=str(exc))
         rc = 3
     except KeyboardInterrupt:
-        print("campaign: interrupted; writing the shots treated so far", file=sys.stderr)
+        camp.meta.update(status="interrupted", error="interrupted (SIGINT)")
         rc = 130
     finally:
         if bar:
             bar.close()
+    if rc:
+        print(f"campaign: {camp.meta['error']}; writing the {len(camp.shots)} shots treated so far", file=sys.stderr)
     return rc
 
 
@@ -373,12 +383,31 @@ def _print_results(args: argparse.Namespace, plan: Plan, camp: Campaign, summary
     print(stats.format_table2(summary))
     print("\nWorst case over sites and aims (t99/bnd: time to 99 % of the rise over the 120 mW bound):")
     print(stats.format_worst(summary))
+    if meta["status"] != "complete":
+        print(
+            f"campaign stopped ({meta['status']}) after {meta['shots']} of {meta['shots_planned']} shots:"
+            f" {meta['error']}"
+        )
     if not args.no_report:
         from retherm.campaign import report
 
         md, html = report.write_report(plan.out)
         print(f"\nreport: {md}\n        {html}")
     print(f"campaign data: {plan.out}/shots.csv, {plan.out}/campaign.json, {plan.out}/traces/")
+
+
+def _write(plan: Plan, camp: Campaign, wall_s: float) -> list[stats.ConfigStats]:
+    """campaign.json, shots.csv and traces/ of the shots treated (all, or so far); the statistics per config."""
+    camp.meta["wall_s"] = round(wall_s, 2)
+    camp.meta["shots"] = len(camp.shots)
+    summary = [
+        stats.config_stats(camp.of(run.label), run.cfg.limits.power_max_mw)
+        for run in plan.configs
+        if camp.of(run.label)
+    ]
+    camp.meta["stats"] = [asdict(st) for st in summary]
+    write_campaign(plan.out, camp)
+    return summary
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -389,6 +418,11 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, ValueError, RuntimeError) as exc:
         print(f"campaign: {exc}", file=sys.stderr)
         return 2
+    return run_plan(args, plan, argv)
+
+
+def run_plan(args: argparse.Namespace, plan: Plan, argv: list[str] | None = None) -> int:
+    """Treat the shots of a checked plan, write every shot treated (whatever stops the campaign) and report."""
     try:
         plan.out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -398,17 +432,13 @@ def main(argv: list[str] | None = None) -> int:
     (plan.out / "configs").mkdir(exist_ok=True)
     for run in plan.configs:  # the configs as run, beside the results (their sha256 is in campaign.json)
         (plan.out / "configs" / f"{run.label}.toml").write_text(run.text)
+    # until _run says otherwise: an error it does not expect (its traceback follows) still leaves the shots written
+    camp.meta.update(status="failed", error="an unexpected error (see its traceback)", shots_planned=plan.n_shots)
     t0 = time.monotonic()
-    rc = _run(args, plan, camp)
-    camp.meta["wall_s"] = round(time.monotonic() - t0, 2)
-    camp.meta["shots"] = len(camp.shots)
-    summary = [
-        stats.config_stats(camp.of(run.label), run.cfg.limits.power_max_mw)
-        for run in plan.configs
-        if camp.of(run.label)
-    ]
-    camp.meta["stats"] = [asdict(st) for st in summary]
-    write_campaign(plan.out, camp)
+    try:
+        rc = _run(args, plan, camp)
+    finally:
+        summary = _write(plan, camp, time.monotonic() - t0)
     _print_results(args, plan, camp, summary)
     if rc:
         return rc

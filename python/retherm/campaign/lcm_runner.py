@@ -17,7 +17,7 @@ from pathlib import Path
 from retherm.aom_command_t import aom_command_t
 from retherm.campaign.figures import trace_figures
 from retherm.campaign.progress import ProgressPublisher
-from retherm.campaign.shot import CampaignShot
+from retherm.campaign.shot import CampaignError, CampaignShot
 from retherm.campaign.sites import Site
 from retherm.processes import ProcessGroup
 from retherm.transport import EngineClient, TransportError
@@ -25,10 +25,6 @@ from retherm.transport import EngineClient, TransportError
 # Faults a host stall of a VM without a real-time kernel causes on a healthy shot.
 HOST_STALL_FAULTS = ("oa_timeout", "deadline")
 COOL_TAUS = 8.0  # the heat of a shot decays to e^-8 = 0.03 % before the next
-
-
-class CampaignError(RuntimeError):
-    """The engine or a plant died, or the engine stopped answering."""
 
 
 def _ready(client: EngineClient, group: ProcessGroup, timeout_s: float = 2.0) -> None:
@@ -59,18 +55,22 @@ def run_lcm(
     attempts: int = 6,
     progress=None,
     announce: ProgressPublisher | None = None,
+    into: list[CampaignShot] | None = None,
 ) -> tuple[list[CampaignShot], dict]:
     """Treat every (site index, site, aims, plant seed) of `jobs` with the engine on `config_path`.
 
     The traffic is recorded to ``out_dir/lcm/<label>.lcmlog``, the processes'
     output to ``out_dir/logs/<label>/``; `progress` is called with 1 per shot
     treated, `announce` (if given) told of each shot's start and end on the
-    transport. Returns the shots and a summary of the engine's loop (its last
-    status).
+    transport. Each shot is appended to `into` (default a new list) as soon as
+    its result is in, so that a CampaignError or KeyboardInterrupt later leaves
+    every shot the engine treated there (a shot a host stall stopped and that
+    was to be repeated is kept as it ended). Returns the shots and a summary
+    of the engine's loop (its last status).
     """
     log_path = out_dir / "lcm" / f"{label}.lcmlog"
     log_path.parent.mkdir(parents=True, exist_ok=True)
-    shots: list[CampaignShot] = []
+    shots: list[CampaignShot] = [] if into is None else into
     shot_id = int(time.time()) % 100000 * 10000
     with ProcessGroup(out_dir / "logs" / label) as group:
         group.start_logger(log_path, url)
@@ -92,27 +92,35 @@ def run_lcm(
             for aim in aims:
                 if announce:
                     announce.starting(label, index, site.name, aim)
-                stalls: list[str] = []
-                for attempt in range(attempts):
-                    _ready(client, group)
-                    shot_id += 1
-                    try:
-                        res = client.shot(aim, duration_ms, shot_id=shot_id, start_temperature_c=start_c, timeout_s=5.0)
-                    except TransportError as exc:
-                        raise CampaignError(f"{label}: shot {shot_id} at {site.name}: {exc}") from exc
-                    client.spin(cool_s)
-                    if res.outcome == "FAULT" and res.fault in HOST_STALL_FAULTS and attempt < attempts - 1:
-                        stalls.append(res.reason)
-                        client.reset()
-                        continue
-                    break
-                shots.append(_shot(label, index, site, aim, start_c, seed, res, power_max_mw, attempt + 1, stalls))
-                if res.outcome == "FAULT":
-                    client.reset()
+                res, stalls = None, []
+                try:
+                    for _ in range(attempts):
+                        if res is not None:  # the last attempt a host stall stopped: its heat decays, RESET, again
+                            client.spin(cool_s)
+                            client.reset()
+                        _ready(client, group)
+                        shot_id += 1
+                        try:
+                            new = client.shot(
+                                aim, duration_ms, shot_id=shot_id, start_temperature_c=start_c, timeout_s=5.0
+                            )
+                        except TransportError as exc:
+                            raise CampaignError(f"{label}: shot {shot_id} at {site.name}: {exc}") from exc
+                        if res is not None:
+                            stalls.append(res.reason)
+                        res = new
+                        if not (res.outcome == "FAULT" and res.fault in HOST_STALL_FAULTS):
+                            break
+                finally:  # the last result in, whatever stops the campaign now
+                    if res is not None:
+                        shots.append(_shot(label, index, site, aim, start_c, seed, res, power_max_mw, stalls))
                 if progress:
                     progress(1)
                 if announce:
-                    announce.shot_done(res.outcome, attempt + 1)
+                    announce.shot_done(res.outcome, len(stalls) + 1)
+                client.spin(cool_s)
+                if res.outcome == "FAULT":
+                    client.reset()
             group.stop(plant)
         status = client.wait_for_status(2.0)
         summary = {
@@ -129,7 +137,7 @@ def run_lcm(
     return shots, summary
 
 
-def _shot(label, index, site, aim, start_c, seed, res, power_max_mw, attempts, stalls) -> CampaignShot:
+def _shot(label, index, site, aim, start_c, seed, res, power_max_mw, stalls) -> CampaignShot:
     tr = res.trace
     fig = trace_figures(tr, aim, start_c, site.tau_ms, site.kappa_c_per_mw, power_max_mw)
     return CampaignShot(
@@ -144,7 +152,7 @@ def _shot(label, index, site, aim, start_c, seed, res, power_max_mw, attempts, s
         reason=res.reason,
         controller=res.controller,
         figures=fig,
-        attempts=attempts,
+        attempts=len(stalls) + 1,
         stall_faults=stalls,
         shot_id=res.shot_id,
         trace={k: tr[k] for k in ("t_ms", "temperature_c", "power_mw", "state") if k in tr},

@@ -1262,6 +1262,12 @@ def build_report(campaign_dir: Path | str, models: Path | None = None) -> tuple[
             lim = cf.cfg.limits.power_max_mw
         limits[cf.entry["label"]] = float(lim) if lim is not None else math.inf
     st_by = {label: stats.config_stats(camp.of(label), limits[label]) for label in camp.configs() if camp.of(label)}
+    if meta.get("status") in ("failed", "interrupted"):
+        notes.append(
+            f"**The campaign stopped ({meta['status']}) after {len(camp.shots)} of"
+            f" {meta.get('shots_planned', '?')} planned shots** ({meta.get('error')}): everything here is of the"
+            " shots treated before it stopped."
+        )
     empty = [label for label in camp.configs() if not camp.of(label)]
     if empty:
         notes.append(f"No shots of {', '.join(empty)} (the campaign stopped before them).")

@@ -13,6 +13,10 @@ from retherm.campaign.sites import Site
 TRACE_KEYS = ("t_ms", "temperature_c", "power_mw", "state")
 
 
+class CampaignError(RuntimeError):
+    """The engine or a plant died, the engine stopped answering, or a simulated shot failed."""
+
+
 @dataclass
 class CampaignShot:
     """A shot of a campaign.

@@ -10,12 +10,13 @@ from __future__ import annotations
 import math
 import os
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
 
 from retherm import _core
 from retherm.campaign.figures import trace_figures
-from retherm.campaign.shot import CampaignShot
+from retherm.campaign.shot import CampaignError, CampaignShot
 from retherm.campaign.sites import Site
 from retherm.transport import CONTROLLER_NAMES, FAULT_NAMES
 
@@ -55,13 +56,27 @@ def _one(
     )
 
 
-def _chunk(args) -> list[CampaignShot]:
+def _chunk(args, out: list[CampaignShot] | None = None) -> list[CampaignShot]:
+    """The shots of one chunk, each appended to `out` (default a new list) as it is simulated.
+
+    A shot the engine's code refuses raises a CampaignError; in a worker process (no `out`) the shots of
+    the chunk simulated before it travel back with the error, as its ``shots``.
+    """
     toml_text, label, jobs, noise_c, duration_ms, start_c = args
+    own = out is None
+    out = [] if own else out
     cfg = _core.ParseEngineConfig(toml_text, label)
     probe = _core.OaProbeParams()
     probe.grueneisen = cfg.calibration.grueneisen
     probe.noise_c = noise_c
-    return [_one(cfg, probe, label, i, site, aim, seed, duration_ms, start_c) for i, site, aim, seed in jobs]
+    for i, site, aim, seed in jobs:
+        try:
+            out.append(_one(cfg, probe, label, i, site, aim, seed, duration_ms, start_c))
+        except (ValueError, RuntimeError) as exc:
+            err = CampaignError(f"{label}: the simulated shot at site {site.name} at {aim:g} degC failed: {exc}")
+            err.shots = out if own else []
+            raise err from None
+    return out
 
 
 def run_sim(
@@ -73,27 +88,49 @@ def run_sim(
     start_c: float,
     workers: int | None = None,
     progress=None,
+    into: list[CampaignShot] | None = None,
 ) -> list[CampaignShot]:
     """Simulate `jobs` (site index, site, aim, probe seed) with the config `toml_text`.
 
     workers: processes (default: every CPU; 1 runs in this process).
     progress: called with the number of shots finished since the last call.
+    into: the list the shots are appended to as they finish (default a new
+    one; returned): a CampaignError (a shot failed) or KeyboardInterrupt leaves
+    every shot simulated before it there, those of chunks that other workers
+    finished as well (then not in the order of `jobs`).
     """
+    out: list[CampaignShot] = [] if into is None else into
     workers = workers or os.cpu_count() or 1
     if workers == 1 or len(jobs) < 200:
-        out = []
         step = max(1, len(jobs) // 50)
         for k in range(0, len(jobs), step):
-            out += _chunk((toml_text, label, jobs[k : k + step], noise_c, duration_ms, start_c))
+            _chunk((toml_text, label, jobs[k : k + step], noise_c, duration_ms, start_c), out)
             if progress:
                 progress(len(jobs[k : k + step]))
         return out
     size = max(50, math.ceil(len(jobs) / (workers * 8)))
     chunks = [(toml_text, label, jobs[k : k + size], noise_c, duration_ms, start_c) for k in range(0, len(jobs), size)]
-    out = []
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        for part in pool.map(_chunk, chunks):
-            out += part
-            if progress:
-                progress(len(part))
+    futures = []
+    taken = 0
+    try:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = [pool.submit(_chunk, c) for c in chunks]
+            try:
+                for fut in futures:
+                    part = fut.result()
+                    out += part
+                    taken += 1
+                    if progress:
+                        progress(len(part))
+            except BaseException:
+                for fut in futures:
+                    fut.cancel()  # those not started; the running ones finish as the pool shuts down
+                raise
+    except BrokenProcessPool as exc:
+        raise CampaignError(f"{label}: a simulation worker process died ({exc})") from None
+    finally:  # a chunk failed or the run was interrupted: what the workers finished is kept
+        for fut in futures[taken:]:
+            if fut.done() and not fut.cancelled():
+                exc = fut.exception()
+                out += fut.result() if exc is None else getattr(exc, "shots", [])
     return out
