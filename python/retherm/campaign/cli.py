@@ -11,7 +11,8 @@ the paper's and the worst case over sites per config, and builds the report
 Exit status: 0 every shot ended DONE (shots a host stall stopped are repeated
 and counted), 1 a shot ended in another fault or was rejected (the campaign
 still completes and reports it), 2 bad usage or input, 3 the engine or a plant
-failed.
+failed, 130 interrupted (3 and 130: every shot treated before is written, and
+campaign.json's "status" says how the campaign ended).
 
 Examples
 --------
@@ -24,6 +25,7 @@ Examples
 from __future__ import annotations
 
 import argparse
+import math
 import random
 import sys
 import time
@@ -127,7 +129,8 @@ def parser() -> argparse.ArgumentParser:
         "--out",
         type=Path,
         default=None,
-        help="output directory (default reports/<date-time>: the checkout's, else under the current directory)",
+        help="output directory, new or empty (default reports/<date-time>: the checkout's, else under the current"
+        " directory)",
     )
     ap.add_argument("--no-report", action="store_true", help="do not build report.md / report.html")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -171,13 +174,57 @@ def _command(argv: list[str] | None) -> str:
 def _load_configs(paths: list[Path]) -> list[ConfigRun]:
     runs = []
     for label, p in zip(_labels(paths), paths):
-        text = p.read_text()
+        try:
+            text = p.read_text(encoding="utf-8")
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"{p}: not UTF-8 text ({exc})") from None
         runs.append(ConfigRun(label, p, text, _core.ParseEngineConfig(text, str(p))))
     return runs
 
 
+#: --seed's range: the probe seeds derived from it (seed x 1000003 + ...) stay within the plant's uint64
+SEED_MAX = 2**32 - 1
+
+
+def _check_options(args: argparse.Namespace) -> None:
+    """The numeric options, each named when wrong; the probe's and the site's with the plant's own C++ ranges."""
+    if args.sites is not None and args.sites < 1:
+        raise ValueError(f"--sites must be >= 1, got {args.sites}")
+    if not 0 <= args.seed <= SEED_MAX:
+        raise ValueError(f"--seed must be in [0, {SEED_MAX}], got {args.seed}")
+    if not (math.isfinite(args.duration_ms) and args.duration_ms > 0):
+        raise ValueError(f"--duration-ms must be a finite number > 0, got {args.duration_ms}")
+    if args.attempts < 1:
+        raise ValueError(f"--attempts must be >= 1, got {args.attempts}")
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    probe = _core.OaProbeParams()
+    probe.noise_c = args.noise_c
+    site = _core.ThermalSiteParams()
+    site.start_temperature_c = args.start_c
+    for option, params in (("--noise-c", probe), ("--start-c", site)):
+        try:
+            params.Validate()
+        except ValueError as exc:
+            raise ValueError(f"{option} {getattr(args, option[2:].replace('-', '_'))}: {exc}") from None
+
+
+def _check_out(out: Path) -> None:
+    """--out is new, or an empty directory: never a file, nor a directory of other files to overwrite."""
+    if not out.exists():
+        return
+    if not out.is_dir():
+        raise ValueError(f"--out {out} exists and is not a directory; choose another --out")
+    if (out / "campaign.json").exists():
+        raise ValueError(f"{out} already holds a campaign; choose another --out")
+    if any(out.iterdir()):
+        raise ValueError(
+            f"--out {out} holds other files and no campaign.json: not writing into it; choose another --out"
+        )
+
+
 def _plan(args: argparse.Namespace) -> Plan:
-    """Check the command line against the engine's own rules.
+    """Check the command line against the engine's and the plant's own rules.
 
     Raises
     ------
@@ -185,10 +232,7 @@ def _plan(args: argparse.Namespace) -> Plan:
         With the message to print (exit status 2).
     """
     aims = _aims(args.aims)
-    if args.sites is not None and args.sites < 1:
-        raise ValueError(f"--sites must be >= 1, got {args.sites}")
-    if args.noise_c < 0 or args.duration_ms <= 0 or args.attempts < 1:
-        raise ValueError("--noise-c must be >= 0, --duration-ms > 0 and --attempts >= 1")
+    _check_options(args)
     if any(a <= args.start_c for a in aims):
         raise ValueError(f"every aim must be above the start temperature {args.start_c} degC: {aims}")
     runs = _load_configs(args.config or default_configs())
@@ -197,11 +241,12 @@ def _plan(args: argparse.Namespace) -> Plan:
             why = _core.ValidateShotRequest(_core.ShotRequest(1, a, args.duration_ms, 0.0, args.start_c), run.cfg)
             if why:
                 raise ValueError(f"{run.label}: the engine would reject the shot at {a:g} degC: {why}")
-    chosen = _draw_sites(args)
+    chosen = _draw_sites(args)  # every site checked against the plant's ranges as it is read
     url = args.lcm_url or f"udpm://239.255.76.69:{random.SystemRandom().randint(20000, 60000)}?ttl=0"
     if not args.sim:
         check_lcm_url(url)
     out = args.out or output_root() / "reports" / datetime.now().strftime("%Y%m%d-%H%M%S")
+    _check_out(out)
     return Plan(runs, aims, chosen, url, out)
 
 
@@ -254,7 +299,7 @@ def _run_sim(args: argparse.Namespace, plan: Plan, camp: Campaign, bar) -> None:
     for run in plan.configs:
         if bar:
             bar.set_description(run.label)
-        camp.shots += sim_runner.run_sim(
+        sim_runner.run_sim(
             run.text,
             run.label,
             jobs,
@@ -263,6 +308,7 @@ def _run_sim(args: argparse.Namespace, plan: Plan, camp: Campaign, bar) -> None:
             args.start_c,
             args.workers,
             bar.update if bar else None,
+            into=camp.shots,
         )
 
 
@@ -277,7 +323,7 @@ def _run_lcm(args: argparse.Namespace, plan: Plan, camp: Campaign, bar) -> None:
         for run in plan.configs:
             if bar:
                 bar.set_description(run.label)
-            shots, summary = lcm_runner.run_lcm(
+            _, summary = lcm_runner.run_lcm(
                 run.path,
                 run.label,
                 jobs,
@@ -291,15 +337,19 @@ def _run_lcm(args: argparse.Namespace, plan: Plan, camp: Campaign, bar) -> None:
                 args.attempts,
                 bar.update if bar else None,
                 announce,
+                into=camp.shots,
             )
-            camp.shots += shots
             camp.meta["engine"][run.label] = summary
     finally:
         announce.finish()
 
 
 def _run(args: argparse.Namespace, plan: Plan, camp: Campaign) -> int:
-    """Treat every shot; 0, or 3 (the engine or a plant failed) or 130 (interrupted)."""
+    """Treat every shot into camp.shots; 0, or 3 (the engine or a plant failed) or 130 (interrupted).
+
+    However the campaign stops, camp.shots holds every shot treated so far and
+    campaign.json's "status" (complete, failed, interrupted) and "error" say how.
+    """
     bar = None
     if not args.no_progress:
         from tqdm.auto import tqdm
@@ -308,15 +358,18 @@ def _run(args: argparse.Namespace, plan: Plan, camp: Campaign) -> int:
     rc = 0
     try:
         (_run_sim if args.sim else _run_lcm)(args, plan, camp, bar)
+        camp.meta.update(status="complete", error=None)
     except lcm_runner.CampaignError as exc:
-        print(f"campaign: {exc}", file=sys.stderr)
+        camp.meta.update(status="failed", error=str(exc))
         rc = 3
     except KeyboardInterrupt:
-        print("campaign: interrupted; writing the shots treated so far", file=sys.stderr)
+        camp.meta.update(status="interrupted", error="interrupted (SIGINT)")
         rc = 130
     finally:
         if bar:
             bar.close()
+    if rc:
+        print(f"campaign: {camp.meta['error']}; writing the {len(camp.shots)} shots treated so far", file=sys.stderr)
     return rc
 
 
@@ -330,12 +383,31 @@ def _print_results(args: argparse.Namespace, plan: Plan, camp: Campaign, summary
     print(stats.format_table2(summary))
     print("\nWorst case over sites and aims (t99/bnd: time to 99 % of the rise over the 120 mW bound):")
     print(stats.format_worst(summary))
+    if meta["status"] != "complete":
+        print(
+            f"campaign stopped ({meta['status']}) after {meta['shots']} of {meta['shots_planned']} shots:"
+            f" {meta['error']}"
+        )
     if not args.no_report:
         from retherm.campaign import report
 
         md, html = report.write_report(plan.out)
         print(f"\nreport: {md}\n        {html}")
     print(f"campaign data: {plan.out}/shots.csv, {plan.out}/campaign.json, {plan.out}/traces/")
+
+
+def _write(plan: Plan, camp: Campaign, wall_s: float) -> list[stats.ConfigStats]:
+    """campaign.json, shots.csv and traces/ of the shots treated (all, or so far); the statistics per config."""
+    camp.meta["wall_s"] = round(wall_s, 2)
+    camp.meta["shots"] = len(camp.shots)
+    summary = [
+        stats.config_stats(camp.of(run.label), run.cfg.limits.power_max_mw)
+        for run in plan.configs
+        if camp.of(run.label)
+    ]
+    camp.meta["stats"] = [asdict(st) for st in summary]
+    write_campaign(plan.out, camp)
+    return summary
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -346,25 +418,27 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, ValueError, RuntimeError) as exc:
         print(f"campaign: {exc}", file=sys.stderr)
         return 2
-    if (plan.out / "campaign.json").exists():
-        print(f"campaign: {plan.out} already holds a campaign; choose another --out", file=sys.stderr)
+    return run_plan(args, plan, argv)
+
+
+def run_plan(args: argparse.Namespace, plan: Plan, argv: list[str] | None = None) -> int:
+    """Treat the shots of a checked plan, write every shot treated (whatever stops the campaign) and report."""
+    try:
+        plan.out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f"campaign: cannot create --out {plan.out}: {exc}", file=sys.stderr)
         return 2
-    plan.out.mkdir(parents=True, exist_ok=True)
     camp = Campaign(_metadata(args, plan, argv))
     (plan.out / "configs").mkdir(exist_ok=True)
     for run in plan.configs:  # the configs as run, beside the results (their sha256 is in campaign.json)
         (plan.out / "configs" / f"{run.label}.toml").write_text(run.text)
+    # until _run says otherwise: an error it does not expect (its traceback follows) still leaves the shots written
+    camp.meta.update(status="failed", error="an unexpected error (see its traceback)", shots_planned=plan.n_shots)
     t0 = time.monotonic()
-    rc = _run(args, plan, camp)
-    camp.meta["wall_s"] = round(time.monotonic() - t0, 2)
-    camp.meta["shots"] = len(camp.shots)
-    summary = [
-        stats.config_stats(camp.of(run.label), run.cfg.limits.power_max_mw)
-        for run in plan.configs
-        if camp.of(run.label)
-    ]
-    camp.meta["stats"] = [asdict(st) for st in summary]
-    write_campaign(plan.out, camp)
+    try:
+        rc = _run(args, plan, camp)
+    finally:
+        summary = _write(plan, camp, time.monotonic() - t0)
     _print_results(args, plan, camp, summary)
     if rc:
         return rc
