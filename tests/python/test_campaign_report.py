@@ -283,6 +283,49 @@ def _hand_made_campaign(d: Path) -> Campaign:
     return camp
 
 
+@pytest.mark.parametrize(
+    ("key", "value", "named"),
+    [
+        ("machine", "abc", "machine = 'abc' must be a JSON dict"),
+        ("versions", [1], "versions = [1] must be a JSON dict"),
+        ("engine", "abc", "engine = 'abc' must be a JSON dict"),
+        ("noise_c", True, "noise_c = True must be a number"),
+        ("configs.power_max_mw", "abc", "configs[0].power_max_mw = 'abc' must be a number"),
+    ],
+)
+def test_a_campaign_json_of_wrong_types_is_refused_naming_the_key(sim_dir, tmp_path, key, value, named, capsys):
+    d = tmp_path / "typed"
+    shutil.copytree(sim_dir, d)
+    meta = json.loads((d / "campaign.json").read_text())
+    if key.startswith("configs."):
+        meta["configs"][0][key.split(".")[1]] = value
+    else:
+        meta[key] = value
+    (d / "campaign.json").write_text(json.dumps(meta))
+    assert report.main([str(d)]) == 2
+    err = capsys.readouterr().err
+    assert named in err and "campaign.json" in err, err
+
+
+def test_traces_of_the_wrong_shape_and_an_unwritable_report_are_named(sim_dir, tmp_path, capsys):
+    d = tmp_path / "shape"
+    shutil.copytree(sim_dir, d)
+    npz = sorted((d / "traces").glob("*.npz"))[0]
+    with np.load(npz) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["power_mw"] = arrays["power_mw"][:, :-3]  # shorter than state
+    np.savez_compressed(npz, **arrays)
+    assert report.main([str(d)]) == 2
+    assert "power_mw" in capsys.readouterr().err
+    w = tmp_path / "unwritable"
+    shutil.copytree(sim_dir, w)
+    (w / "report.md").unlink()
+    (w / "report.md").mkdir()  # a directory where the report goes
+    assert report.main([str(w)]) == 2
+    assert "cannot write the report" in capsys.readouterr().err
+    assert not [p.name for p in w.iterdir() if p.name.endswith(".tmp")]
+
+
 def test_report_of_hand_made_lcm_data(tmp_path):
     d = tmp_path / "hand"
     _hand_made_campaign(d)

@@ -33,7 +33,6 @@ import math
 import os
 import re
 import sys
-import tempfile
 import time
 import zipfile
 from dataclasses import dataclass, field, replace
@@ -48,6 +47,7 @@ from retherm.campaign.provenance import sha256_file
 from retherm.campaign.shot import CampaignShot
 from retherm.campaign.store import Campaign, CampaignFormatError, load_campaign
 from retherm.locations import checkout, output_root
+from retherm.outputs import write_text_atomically
 
 try:
     import tomllib
@@ -392,6 +392,9 @@ def load_identification(path: Path | str) -> Identification:
                 v = m.get(key)
                 return float(v) if v is not None else math.nan
 
+            if not all(math.isfinite(val(k)) for k in ("tau_ms", "kappa")):
+                name = s.get("name", "?")
+                raise ValueError(f"data set {name!r}: its {chosen} model has no finite tau_ms and kappa")
             models.append(
                 SimpleNamespace(
                     name=s.get("name", "?"),
@@ -1644,14 +1647,6 @@ def _notes(doc: Doc, camp: Campaign, st_by: dict, limits: dict, notes: list[str]
         )
 
 
-def _write_atomically(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
-
-
 def write_report(campaign_dir: Path | str, models: Path | None = None) -> tuple[Path, Path]:
     """Write ``report.md`` (figures in ``figures/``) and the self-contained ``report.html`` of a campaign.
 
@@ -1672,8 +1667,8 @@ def write_report(campaign_dir: Path | str, models: Path | None = None) -> tuple[
     cdir = Path(campaign_dir)
     doc, _camp = build_report(cdir, models)
     md, page = cdir / "report.md", cdir / "report.html"
-    _write_atomically(md, render_md(doc, cdir))
-    _write_atomically(page, render_html(doc, f"Treatment campaign {cdir.resolve().name}"))
+    write_text_atomically(md, render_md(doc, cdir))
+    write_text_atomically(page, render_html(doc, f"Treatment campaign {cdir.resolve().name}"))
     return md, page
 
 
@@ -1696,6 +1691,9 @@ def main(argv: list[str] | None = None) -> int:
         md, page = write_report(args.dir, args.models)
     except (CampaignFormatError, ReportInputError) as exc:
         print(f"report: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # e.g. DIR/figures a file, DIR/report.md a directory, a read-only DIR
+        print(f"report: cannot write the report in {args.dir}: {exc}", file=sys.stderr)
         return 2
     print(f"report: {md}\n        {page} ({time.perf_counter() - t0:.1f} s)")
     return 0

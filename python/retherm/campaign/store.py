@@ -120,6 +120,61 @@ def _f(row: dict, key: str) -> float:
     return float(v) if v != "" else math.nan
 
 
+#: the types of campaign.json's keys that readers use (a key may be absent or null: older campaigns)
+META_TYPES = {
+    "command": str,
+    "date": str,
+    "mode": str,
+    "lcm_url": str,
+    "seed": int,
+    "aims_c": list,
+    "noise_c": (int, float),
+    "duration_ms": (int, float),
+    "start_c": (int, float),
+    "site_source": str,
+    "models": str,
+    "models_sha256": str,
+    "sites": list,
+    "versions": dict,
+    "git": str,
+    "machine": dict,
+    "engine": dict,
+    "status": str,
+    "error": str,
+    "shots_planned": int,
+    "wall_s": (int, float),
+    "shots": int,
+    "stats": list,
+}
+#: the types of the keys of each configs[] entry
+CONFIG_ENTRY_TYPES = {
+    "label": str,
+    "path": str,
+    "copy": str,
+    "sha256": str,
+    "controller": str,
+    "power_max_mw": (int, float),
+}
+
+
+def _check_meta_types(meta: dict, where: Path) -> None:
+    """Every key a reader uses has its type (bool is not a number), else a CampaignFormatError naming it."""
+
+    def check(key: str, value, want, name: str) -> None:
+        if value is None:
+            return
+        numeric = want in ((int, float), int)
+        if not isinstance(value, want) or (numeric and isinstance(value, bool)):
+            names = "a number" if numeric else f"a JSON {want.__name__}"
+            raise CampaignFormatError(f"{where}: {name} = {value!r} must be {names}")
+
+    for key, want in META_TYPES.items():
+        check(key, meta.get(key), want, key)
+    for i, entry in enumerate(meta["configs"]):
+        for key, want in CONFIG_ENTRY_TYPES.items():
+            check(key, entry.get(key), want, f"configs[{i}].{key}")
+
+
 def load_campaign(path: Path | str, traces: bool = True) -> Campaign:
     """Read a campaign directory written by :func:`write_campaign`."""
     path = Path(path)
@@ -139,6 +194,7 @@ def load_campaign(path: Path | str, traces: bool = True) -> Campaign:
         raise CampaignFormatError(f"{path / 'campaign.json'}: needs a list 'configs' of entries with a 'label'")
     if missing:
         raise CampaignFormatError(f"{path / 'shots.csv'}: missing columns {missing}")
+    _check_meta_types(meta, path / "campaign.json")
     camp = Campaign(meta)
     for line, r in enumerate(rows, start=2):
         try:
@@ -181,6 +237,10 @@ def load_campaign(path: Path | str, traces: bool = True) -> Campaign:
                 raise CampaignFormatError(f"{f}: missing trace arrays {missing}")
             if z["t_ms"].shape[0] != len(shots):
                 raise CampaignFormatError(f"{f}: {z['t_ms'].shape[0]} traces for {len(shots)} shots of {label}")
+            arrays = [k for k in (*TRACE_KEYS, "true_temperature_c") if k in z]
+            odd = [k for k in arrays if z[k].ndim != 2 or z[k].shape != z["t_ms"].shape]
+            if odd:
+                raise CampaignFormatError(f"{f}: trace arrays {odd} are not shaped as t_ms {z['t_ms'].shape}")
             for i, s in enumerate(shots):
                 keep = z["state"][i] >= 0
                 s.trace = {k: z[k][i][keep] for k in TRACE_KEYS}
