@@ -165,6 +165,8 @@ def test_launch_refuses_a_bad_config_or_site_as_bad_usage(build_dir, lcm_url, tm
     assert r.returncode == 2 and "tau" in r.stderr, r.stderr
     r = launch("--run-s", "nan")
     assert r.returncode == 2 and "--run-s nan" in r.stderr
+    r = launch("--log", str(bad))  # a file where the recordings go
+    assert r.returncode == 2 and "--log" in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 
 def test_shot_tool_end_to_end_and_without_engine(build_dir, lcm_url, tmp_path, config):

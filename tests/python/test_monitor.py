@@ -126,6 +126,10 @@ def test_monitor_tool_usage_and_timeout(tmp_path):
     assert r.returncode == 2 and "is not allowed" in r.stderr
     r = tool("--shots", "0")
     assert r.returncode == 2 and "--shots must be at least 1" in r.stderr
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    r = tool("--out", str(blocker / "traces"), "--timeout-s", "0.2")  # refused at start, not at the first shot
+    assert r.returncode == 2 and "cannot be created" in r.stderr, r.stderr
     url = random_lcm_url()
     r = tool("--lcm-url", url, "--shots", "1", "--timeout-s", "0.3")  # nobody publishes there
     assert r.returncode == 3, r.stdout + r.stderr

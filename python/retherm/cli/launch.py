@@ -60,6 +60,8 @@ def main(argv=None) -> int:
         ap.error(f"--console-port {args.console_port} is not a TCP port: must be in [1, 65535]")
     if not (math.isfinite(args.run_s) and args.run_s >= 0):
         ap.error(f"--run-s {args.run_s}: must be a finite number of seconds >= 0 (0: until Ctrl-C)")
+    if args.log and Path(args.log).exists() and not Path(args.log).is_dir():
+        ap.error(f"--log {args.log}: exists and is not a directory")
     config = args.config or configs.config_path(configs.PAPER_PID)
     refused = _config_refused(config, args.bin_dir)
     if refused:

@@ -57,6 +57,11 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--timeout-s must be positive, got {args.timeout_s}")
     if args.out is not None and args.out.exists() and not args.out.is_dir():
         ap.error(f"--out {args.out} exists and is not a directory")
+    if args.out is not None:  # created now: a directory that cannot be is said before the first shot, not at it
+        try:
+            args.out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            ap.error(f"--out {args.out}: cannot be created ({exc})")
 
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):
