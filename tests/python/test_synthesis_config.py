@@ -168,3 +168,20 @@ def test_cli_refuses_bad_options_and_outputs_before_the_synthesis(tmp_path, caps
         assert rc == 2 and message in err, (argv, err)
         assert "synthesis:" not in stdout, argv  # refused before any synthesis ran
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"] and a_file.read_text() == "keep"
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        ("true", "is True, not a finite number"),
+        ('"12"', "is '12', not a finite number"),
+        ("NaN", "is nan, not a finite number"),
+        ("1e6", "must be in (0, 100]"),
+    ],
+)
+def test_a_models_file_value_is_a_finite_number_the_plant_accepts(tmp_path, capsys, value, message):
+    m = tmp_path / "models.json"
+    band = '"correlation": {"slope_per_s": 17.33, "intercept": 0.36, "band": 0.2}'
+    m.write_text(f'{{"summary": {{"tau_ms": {{"min": 7.27, "max": 77.65}}, "kappa": {{"min": 0.33, "max": {value}}}}}, {band}}}')
+    rc, _, err = _main(capsys, "--models", str(m), "--quiet", "--out", str(tmp_path / "c.toml"))
+    assert rc == 2 and "summary.kappa.max" in err and message in err, err

@@ -29,12 +29,13 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from retherm import paper
+from retherm import _core, paper
 from retherm.plant_model import sampled_plant_coefficients
 
 from .errors import UncertaintySetError
@@ -103,8 +104,10 @@ class UncertaintySet:
             self.intercept,
             self.band,
         )
-        if not all(np.isfinite(v) for v in vals):
-            raise UncertaintySetError(f"{self.source}: non-finite value in {vals}")
+        names = ("tau_min_ms", "tau_max_ms", "kappa_min", "kappa_max", "slope_per_s", "intercept", "band")
+        bad = [f"{n} = {v}" for n, v in zip(names, vals) if not np.isfinite(v)]
+        if bad:
+            raise UncertaintySetError(f"{self.source}: not finite: {', '.join(bad)}")
         if not 0.0 < self.tau_min_ms <= self.tau_max_ms:
             raise UncertaintySetError(
                 f"{self.source}: need 0 < tau_min_ms <= tau_max_ms, got [{self.tau_min_ms}, {self.tau_max_ms}]"
@@ -166,12 +169,18 @@ class UncertaintySet:
                 if not isinstance(node, dict) or k not in node:
                     raise UncertaintySetError(f"{path}: missing key '{'.'.join(keys[: i + 1])}'")
                 node = node[k]
-            try:
-                val = float(node)
-            except (TypeError, ValueError):
-                raise UncertaintySetError(f"{path}: key '{'.'.join(keys)}' is {node!r}, not a number") from None
-            return val
+            if isinstance(node, bool) or not isinstance(node, (int, float)) or not math.isfinite(node):
+                raise UncertaintySetError(f"{path}: key '{'.'.join(keys)}' is {node!r}, not a finite number")
+            return float(node)
 
+        for key in ("tau_ms", "kappa"):  # the band's edges must be sites the plant (and a real eye) can be
+            for end in ("min", "max"):
+                site = _core.ThermalSiteParams()
+                setattr(site, "tau_ms" if key == "tau_ms" else "kappa_c_per_mw", get("summary", key, end))
+                try:
+                    site.Validate()
+                except ValueError as exc:
+                    raise UncertaintySetError(f"{path}: key 'summary.{key}.{end}': {exc}") from None
         return cls(
             tau_min_ms=get("summary", "tau_ms", "min"),
             tau_max_ms=get("summary", "tau_ms", "max"),
