@@ -181,7 +181,8 @@ def test_cli_refuses_bad_options_and_outputs_before_the_synthesis(tmp_path, caps
 )
 def test_a_models_file_value_is_a_finite_number_the_plant_accepts(tmp_path, capsys, value, message):
     m = tmp_path / "models.json"
+    summary = '"summary": {"tau_ms": {"min": 7.27, "max": 77.65}, "kappa": {"min": 0.33, "max": VALUE}}'
     band = '"correlation": {"slope_per_s": 17.33, "intercept": 0.36, "band": 0.2}'
-    m.write_text(f'{{"summary": {{"tau_ms": {{"min": 7.27, "max": 77.65}}, "kappa": {{"min": 0.33, "max": {value}}}}}, {band}}}')
+    m.write_text("{" + summary.replace("VALUE", value) + ", " + band + "}")
     rc, _, err = _main(capsys, "--models", str(m), "--quiet", "--out", str(tmp_path / "c.toml"))
     assert rc == 2 and "summary.kappa.max" in err and message in err, err
