@@ -30,6 +30,7 @@
 #include "engine_queues.h"
 #include "engine_receiver.h"
 #include "lcm_session.h"
+#include "option_checks.h"
 #include "protocol_checks.h"
 #include "realtime.h"
 #include "retherm/engine/engine.h"
@@ -66,14 +67,14 @@ std::optional<int> ParseOptions(int argc, char** argv, EngineOptions* o) {
       ->capture_default_str();
   app.add_flag("--no-realtime", o->no_realtime, "do not ask for SCHED_FIFO or locked memory");
   app.add_option("--status-hz", o->status_hz, "engine status rate, Hz")
-      ->check(CLI::Range(0.1, 100.0))
+      ->check(FiniteRange(0.1, 100.0))
       ->capture_default_str();
   app.add_option("--telemetry-hz", o->telemetry_hz,
                  "rate of the running shot's trace batches on RETHERM_ENGINE_TELEMETRY, Hz")
-      ->check(CLI::Range(1.0, 1000.0))
+      ->check(FiniteRange(1.0, 1000.0))
       ->capture_default_str();
   app.add_option("--run-s", o->run_s, "stop by itself after this many seconds (0: run until signalled)")
-      ->check(CLI::Range(0.0, 1e7));
+      ->check(FiniteRange(0.0, 1e7));
   app.add_option("--tick", o->tick,
                  "what runs a control step: 'probe' (the last OA pulse of each millisecond, a 1 ms clock as "
                  "backstop) or 'clock' (a free-running 1 ms clock, for comparison)")
@@ -82,7 +83,7 @@ std::optional<int> ParseOptions(int argc, char** argv, EngineOptions* o) {
   app.add_option("--lock-slack-us", o->slack_us,
                  "backstop: a step runs on what arrived this long after the expected arrival of the "
                  "millisecond's last OA pulse, us")
-      ->check(CLI::Range(20.0, 900.0))
+      ->check(FiniteRange(20.0, 900.0))
       ->capture_default_str();
   return ParseCommandLine(app, argc, argv);
 }

@@ -15,12 +15,14 @@
 #include <optional>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "aom_receiver.h"
 #include "app_main.h"
 #include "channels.h"
 #include "lcm_decode.h"
 #include "lcm_session.h"
+#include "option_checks.h"
 #include "plant_cycle.h"
 #include "plant_queues.h"
 #include "probe_fault.h"
@@ -44,25 +46,50 @@ struct PlantOptions {
   ProbeFaultPlan fault;
 };
 
+/// A model option: a field of the core's parameters, which validates it and
+/// gives its range (its message names `field`: "site.tau_ms = 0 is invalid:
+/// must be in [0.1, 10000]").
+struct ModelOption {
+  const char* name;
+  const char* field;
+  double* value;
+  const char* help;
+};
+
+std::vector<ModelOption> ModelOptions(PlantOptions* o) {
+  return {
+      {"--tau-ms", "site.tau_ms", &o->site.tau_ms, "thermal time constant, ms"},
+      {"--kappa", "site.kappa_c_per_mw", &o->site.kappa_c_per_mw, "static gain, degC per mW"},
+      {"--room-c", "site.start_temperature_c", &o->site.start_temperature_c, "start (room) temperature, degC"},
+      {"--noise-c", "probe.noise_c", &o->probe.noise_c, "OA measurement noise, degC equivalent (std)"},
+      {"--energy-jitter", "probe.energy_jitter_rel", &o->probe.energy_jitter_rel,
+       "relative std of the probe pulse energy"},
+      {"--pulse-energy-uj", "probe.pulse_energy_uj", &o->probe.pulse_energy_uj, "nominal probe pulse energy, uJ"},
+      {"--site-scale", "probe.site_scale", &o->probe.site_scale, "OA amplitude per uJ per unit Grueneisen coefficient"},
+      {"--aom-full-mw", "aom.power_full_drive_mw", &o->laser.aom.power_full_drive_mw,
+       "laser power at full AOM drive, mW"},
+      {"--watchdog-ms", "laser.watchdog_ms", &o->laser.watchdog_ms,
+       "laser off after this long without an AOM command, ms"},
+  };
+}
+
 void AddPlantModelOptions(CLI::App& app, PlantOptions* o) {
-  app.add_option("--tau-ms", o->site.tau_ms, "thermal time constant, ms")->capture_default_str();
-  app.add_option("--kappa", o->site.kappa_c_per_mw, "static gain, degC per mW")->capture_default_str();
-  app.add_option("--room-c", o->site.start_temperature_c, "start (room) temperature, degC")->capture_default_str();
-  app.add_option("--noise-c", o->probe.noise_c, "OA measurement noise, degC equivalent (std)")->capture_default_str();
-  app.add_option("--energy-jitter", o->probe.energy_jitter_rel, "relative std of the probe pulse energy")
-      ->capture_default_str();
-  app.add_option("--pulse-energy-uj", o->probe.pulse_energy_uj, "nominal probe pulse energy, uJ")
-      ->capture_default_str();
-  app.add_option("--site-scale", o->probe.site_scale, "OA amplitude per uJ per unit Grueneisen coefficient")
-      ->capture_default_str();
-  app.add_option("--seed", o->probe.seed, "noise seed")->capture_default_str();
-  app.add_option("--aom-full-mw", o->laser.aom.power_full_drive_mw, "laser power at full AOM drive, mW")
-      ->capture_default_str();
-  app.add_option("--watchdog-ms", o->laser.watchdog_ms, "laser off after this long without an AOM command, ms")
-      ->capture_default_str();
+  for (const ModelOption& m : ModelOptions(o)) {
+    app.add_option(m.name, *m.value, m.help)->check(Finite())->capture_default_str();
+  }
+  app.add_option("--seed", o->probe.seed, "noise seed")->check(UnsignedInteger())->capture_default_str();
   app.add_option("--rate-hz", o->rate_hz, "OA probe pulse rate, Hz")
-      ->check(CLI::Range(100.0, 20000.0))
+      ->check(FiniteRange(100.0, 20000.0))
       ->capture_default_str();
+}
+
+/// The core's refusal of a model parameter, with the option that set it
+/// ("--tau-ms: site.tau_ms = 0 is invalid: ...").
+std::string ModelError(PlantOptions* o, const std::string& what) {
+  for (const ModelOption& m : ModelOptions(o)) {
+    if (what.rfind(std::string(m.field) + " ", 0) == 0) return std::string(m.name) + ": " + what;
+  }
+  return what;
 }
 
 void AddTestOptions(CLI::App& app, PlantOptions* o) {
@@ -73,13 +100,13 @@ void AddTestOptions(CLI::App& app, PlantOptions* o) {
                  std::string("inject a probe fault during the shot, for safety tests: ") + ProbeFaultKindNames())
       ->capture_default_str();
   app.add_option("--inject-at-ms", o->fault.at_ms, "when, after the loop start (first CONTROLLING command), ms")
-      ->check(CLI::Range(0.0, 1e6))
+      ->check(FiniteRange(0.0, 1e6))
       ->capture_default_str();
   app.add_option("--inject-count", o->fault.count, "samples affected (not for silence)")
       ->check(CLI::Range(1, 1000000))
       ->capture_default_str();
   app.add_option("--inject-resume-ms", o->fault.resume_ms, "silence: the probe comes back after this long (0: never)")
-      ->check(CLI::Range(0.0, 1e6));
+      ->check(FiniteRange(0.0, 1e6));
 }
 
 std::optional<int> ParseOptions(int argc, char** argv, PlantOptions* o) {
@@ -91,7 +118,7 @@ std::optional<int> ParseOptions(int argc, char** argv, PlantOptions* o) {
   AddPlantModelOptions(app, o);
   app.add_option("--lcm-url", o->url, "LCM URL (udpm on 239.255.x.y with ttl=0 only)")->capture_default_str();
   app.add_option("--run-s", o->run_s, "stop by itself after this many seconds (0: run until signalled)")
-      ->check(CLI::Range(0.0, 1e7));
+      ->check(FiniteRange(0.0, 1e7));
   app.add_flag("--no-realtime", o->no_realtime, "do not ask for SCHED_FIFO");
   AddTestOptions(app, o);
   if (const std::optional<int> rc = ParseCommandLine(app, argc, argv)) return rc;
@@ -179,7 +206,7 @@ int Run(int argc, char** argv) {
   try {
     plant_model = std::make_unique<plant::SitePlant>(opt.site, opt.laser, opt.probe);
   } catch (const std::invalid_argument& e) {
-    std::fprintf(stderr, "retherm-plant: %s\n", e.what());
+    std::fprintf(stderr, "retherm-plant: %s\n", ModelError(&opt, e.what()).c_str());
     return 2;
   }
   int exit_code = 0;
