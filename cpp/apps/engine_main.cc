@@ -60,8 +60,11 @@ std::optional<int> ParseOptions(int argc, char** argv, EngineOptions* o) {
       "averaged OA temperature and publishes the AOM command every millisecond on RETHERM_AOM_COMMAND.\n"
       "Exit status: 0 after Ctrl-C/SIGTERM (or a valid --check), 1 on a runtime error, 2 on a bad config or usage."};
   app.add_option("--config", o->config_path, "controller config (TOML), e.g. config/paper_pid.toml")->required();
-  app.add_option("--lcm-url", o->url, "LCM URL (udpm on 239.255.x.y with ttl=0 only)")->capture_default_str();
-  app.add_flag("--check", o->check, "validate the config, print it with units, and exit (0 valid, 2 invalid)");
+  app.add_option("--lcm-url", o->url, "LCM URL (udpm on 239.255.x.y with ttl=0 only)")
+      ->check(AllowedLcmUrl())
+      ->capture_default_str();
+  app.add_flag("--check", o->check,
+               "validate the command line and the config, print the config with units, and exit (0 valid, 2 invalid)");
   app.add_option("--priority", o->priority, "SCHED_FIFO priority of the control thread")
       ->check(CLI::Range(1, 99))
       ->capture_default_str();

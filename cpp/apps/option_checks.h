@@ -5,7 +5,8 @@
 // false for NaN, so "--status-hz nan" passed a [0.1, 100] range; and an
 // unsigned option reads "-1" as 2^64 - 1. A refused value is a CLI11
 // ValidationError ("--option: ..."), hence exit status 2 through
-// ParseCommandLine().
+// ParseCommandLine(). The --lcm-url check is the transport policy of
+// lcm_url.h, so that a refused URL stops the command line, --check included.
 
 #include <CLI/CLI.hpp>
 #include <cmath>
@@ -13,6 +14,8 @@
 #include <cstdio>
 #include <limits>
 #include <string>
+
+#include "lcm_url.h"
 
 namespace retherm::apps {
 
@@ -65,6 +68,12 @@ inline CLI::Validator UnsignedInteger() {
         return {};
       },
       "");
+}
+
+/// The --lcm-url option: the transport policy of lcm_url.h, checked while the
+/// command line is parsed (so that --check refuses it too).
+inline CLI::Validator AllowedLcmUrl() {
+  return CLI::Validator([](std::string& input) { return CheckLcmUrl(input); }, "");
 }
 
 }  // namespace retherm::apps

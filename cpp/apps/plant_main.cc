@@ -116,7 +116,9 @@ std::optional<int> ParseOptions(int argc, char** argv, PlantOptions* o) {
       "(laser off after --watchdog-ms without one) and publishes OA samples on RETHERM_OA_SAMPLE.\n"
       "Exit status: 0 after Ctrl-C/SIGTERM or --run-s, 1 on a runtime error, 2 on bad usage."};
   AddPlantModelOptions(app, o);
-  app.add_option("--lcm-url", o->url, "LCM URL (udpm on 239.255.x.y with ttl=0 only)")->capture_default_str();
+  app.add_option("--lcm-url", o->url, "LCM URL (udpm on 239.255.x.y with ttl=0 only)")
+      ->check(AllowedLcmUrl())
+      ->capture_default_str();
   app.add_option("--run-s", o->run_s, "stop by itself after this many seconds (0: run until signalled)")
       ->check(FiniteRange(0.0, 1e7));
   app.add_flag("--no-realtime", o->no_realtime, "do not ask for SCHED_FIFO");
