@@ -3,12 +3,13 @@
 #include <toml++/toml.h>
 
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <iomanip>
-#include <limits>
 #include <set>
 #include <sstream>
 #include <stdexcept>
+#include <system_error>
 
 #include "retherm/enum_names.h"
 
@@ -47,16 +48,18 @@ class Reader {
     Fail(field + " must be a number");
   }
 
-  int Integer(const toml::table& t, const std::string& section, const std::string& key) {
+  /// The integer field `key`, which must be in [lo, hi] (the field's own
+  /// range, checked here on the 64-bit value TOML holds, so that a value
+  /// beyond int is refused with that range rather than int's).
+  int Integer(const toml::table& t, const std::string& section, const std::string& key, int lo, int hi) {
     const toml::node* n = t.get(key);
     const std::string field = section + "." + key;
     if (!n) Fail("missing field " + field);
     if (!n->is_integer()) Fail(field + " must be an integer");
     const int64_t v = *n->value<int64_t>();
-    if (v < std::numeric_limits<int>::min() || v > std::numeric_limits<int>::max()) {
-      Fail(field + " = " + std::to_string(v) + " is invalid: must be in [" +
-           std::to_string(std::numeric_limits<int>::min()) + ", " + std::to_string(std::numeric_limits<int>::max()) +
-           "]");
+    if (v < lo || v > hi) {
+      Fail(field + " = " + std::to_string(v) + " is invalid: must be in [" + std::to_string(lo) + ", " +
+           std::to_string(hi) + "]");
     }
     return static_cast<int>(v);
   }
@@ -174,7 +177,8 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
     m.intercept_c_per_mw = r.Number(mb, "model_based", "intercept_c_per_mw");
     m.band_c_per_mw = r.Number(mb, "model_based", "band_c_per_mw");
     m.margin_rel = r.Number(mb, "model_based", "margin_rel");
-    m.n_tau = r.Integer(mb, "model_based", "n_tau");
+    m.n_tau =
+        r.Integer(mb, "model_based", "n_tau", control::ModelBasedConfig::kNTauMin, control::ModelBasedConfig::kNTauMax);
     m.noise_c = r.Number(mb, "model_based", "noise_c");
     m.noise_max_c = r.Number(mb, "model_based", "noise_max_c");
     m.memory_ms = r.Number(mb, "model_based", "memory_ms");
@@ -220,11 +224,14 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
              {"start_temperature_c", "samples", "max_relative_spread", "grueneisen_offset", "grueneisen_slope_per_c",
               "average_window"});
   c.calibration.start_temperature_c = r.Number(cal, "calibration", "start_temperature_c");
-  c.calibration.samples = r.Integer(cal, "calibration", "samples");
+  c.calibration.samples = r.Integer(cal, "calibration", "samples", engine::CalibrationConfig::kSamplesMin,
+                                    engine::CalibrationConfig::kSamplesMax);
   c.calibration.max_relative_spread = r.Number(cal, "calibration", "max_relative_spread");
   c.calibration.grueneisen.offset = r.Number(cal, "calibration", "grueneisen_offset");
   c.calibration.grueneisen.slope_per_c = r.Number(cal, "calibration", "grueneisen_slope_per_c");
-  c.calibration.average_window = r.Integer(cal, "calibration", "average_window");
+  c.calibration.average_window =
+      r.Integer(cal, "calibration", "average_window", engine::CalibrationConfig::kAverageWindowMin,
+                engine::CalibrationConfig::kAverageWindowMax);
 
   const toml::table& aom = r.Section("aom");
   r.OnlyKeys(aom, "aom", {"curve", "power_full_drive_mw"});
@@ -246,7 +253,9 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
     c.supervisor.plausibility_margin_c = r.Number(sup, "supervisor", "plausibility_margin_c");
   }
   if (sup.contains("implausible_fault_count")) {
-    c.supervisor.implausible_fault_count = r.Integer(sup, "supervisor", "implausible_fault_count");
+    c.supervisor.implausible_fault_count =
+        r.Integer(sup, "supervisor", "implausible_fault_count", engine::SupervisorConfig::kImplausibleFaultCountMin,
+                  engine::SupervisorConfig::kImplausibleFaultCountMax);
   }
 
   if (const toml::node* prov = root.get("provenance")) {
@@ -269,6 +278,12 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
 }
 
 EngineConfig LoadEngineConfigFile(const std::string& path) {
+  // An ifstream opens a directory and reads it as empty text, which would be
+  // reported as its first missing section.
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) {
+    throw std::invalid_argument(path + ": is a directory, not a config file");
+  }
   std::ifstream f(path, std::ios::binary);
   if (!f) throw std::invalid_argument(path + ": cannot open the config file");
   std::ostringstream s;

@@ -26,9 +26,9 @@ void LimitsConfig::Validate() const {
 
 void CalibrationConfig::Validate() const {
   RequireRange("calibration.start_temperature_c", start_temperature_c, 0.0, 45.0);
-  RequireRange("calibration.samples", samples, 1, 64);
+  RequireRange("calibration.samples", samples, kSamplesMin, kSamplesMax);
   RequireRange("calibration.max_relative_spread", max_relative_spread, 0.0, 10.0, true);
-  RequireRange("calibration.average_window", average_window, 1, 8);
+  RequireRange("calibration.average_window", average_window, kAverageWindowMin, kAverageWindowMax);
   grueneisen.Validate();
 }
 
@@ -37,7 +37,8 @@ void SupervisorConfig::Validate() const {
   RequireRange("supervisor.step_gap_max_ms", step_gap_max_ms, 1.0, 1000.0);
   RequireRange("supervisor.max_rate_c_per_ms", max_rate_c_per_ms, 0.1, 1000.0);
   RequireRange("supervisor.plausibility_margin_c", plausibility_margin_c, 0.1, 100.0);
-  RequireRange("supervisor.implausible_fault_count", implausible_fault_count, 1, 1000);
+  RequireRange("supervisor.implausible_fault_count", implausible_fault_count, kImplausibleFaultCountMin,
+               kImplausibleFaultCountMax);
 }
 
 const char* ToString(ControllerType type) { return NameOf(kControllerTypeNames, type); }

@@ -34,7 +34,7 @@ void ModelBasedConfig::Validate() const {
   RequireRange("model_based.intercept_c_per_mw", intercept_c_per_mw, -100.0, 100.0);
   RequireRange("model_based.band_c_per_mw", band_c_per_mw, 0.0, 100.0);
   RequireRange("model_based.margin_rel", margin_rel, 0.0, 0.9);
-  RequireRange("model_based.n_tau", n_tau, 1, 1000);
+  RequireRange("model_based.n_tau", n_tau, kNTauMin, kNTauMax);
   RequireRange("model_based.noise_c", noise_c, 0.0, 20.0, true);
   RequireRange("model_based.noise_max_c", noise_max_c, noise_c, 50.0);
   RequireRange("model_based.memory_ms", memory_ms, 1.0, 1e4);

@@ -216,10 +216,30 @@ TEST(ConfigTomlTest, OutOfRange) {
 }
 
 TEST(ConfigTomlTest, IntegerOutOfIntRange) {
-  // 2^32 + 9 must not wrap around to a valid 9 samples.
-  EXPECT_THAT(ErrorOf(Edit("samples = 9", "samples = 4294967305")), HasSubstr("calibration.samples"));
+  // 2^32 + 9 must not wrap around to a valid 9 samples, and the message gives
+  // the field's own range (not int's) with the value as written.
+  EXPECT_THAT(ErrorOf(Edit("samples = 9", "samples = 4294967305")),
+              HasSubstr("calibration.samples = 4294967305 is invalid: must be in [1, 64]"));
+  EXPECT_THAT(ErrorOf(Edit("samples = 9", "samples = -9223372036854775808")),
+              HasSubstr("calibration.samples = -9223372036854775808 is invalid: must be in [1, 64]"));
   EXPECT_THAT(ErrorOf(Edit("average_window = 3", "average_window = 4294967299")),
-              HasSubstr("calibration.average_window"));
+              HasSubstr("calibration.average_window = 4294967299 is invalid: must be in [1, 8]"));
+  EXPECT_THAT(ErrorOf(Edit("step_gap_max_ms = 5.0", "step_gap_max_ms = 5.0\nimplausible_fault_count = 4294967296")),
+              HasSubstr("supervisor.implausible_fault_count = 4294967296 is invalid: must be in [1, 1000]"));
+  EngineConfig mb = ParseEngineConfig(PaperToml());
+  mb.controller_type = engine::ControllerType::kModelBased;
+  std::string text = ToToml(mb);
+  const size_t at = text.find("n_tau = 64");
+  ASSERT_NE(at, std::string::npos) << text;
+  text.replace(at, 10, "n_tau = 9223372036854775807");
+  EXPECT_THAT(ErrorOf(text), HasSubstr("model_based.n_tau = 9223372036854775807 is invalid: must be in [1, 1000]"));
+}
+
+TEST(ConfigTomlTest, IntegerInsideIntButOutsideItsRangeGivesTheSameMessage) {
+  EXPECT_THAT(ErrorOf(Edit("samples = 9", "samples = 65")),
+              HasSubstr("calibration.samples = 65 is invalid: must be in [1, 64]"));
+  EXPECT_THAT(ErrorOf(Edit("average_window = 3", "average_window = 0")),
+              HasSubstr("calibration.average_window = 0 is invalid: must be in [1, 8]"));
 }
 
 TEST(ConfigTomlTest, BadEnumStrings) {
@@ -325,6 +345,16 @@ TEST(ConfigTomlTest, LoadFileNamesTheFile) {
     FAIL() << "no exception";
   } catch (const std::invalid_argument& e) {
     EXPECT_THAT(e.what(), HasSubstr("/nonexistent/retherm/paper_pid.toml"));
+  }
+}
+
+TEST(ConfigTomlTest, LoadFileRefusesADirectoryByName) {
+  const std::string dir = ::testing::TempDir();
+  try {
+    (void)LoadEngineConfigFile(dir);
+    FAIL() << "no exception";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_THAT(e.what(), HasSubstr(dir + ": is a directory, not a config file"));
   }
 }
 

@@ -103,6 +103,9 @@ struct ModelBasedConfig {
   double ts_s = 1e-3;           ///< sample time, s
   int oa_per_step = 3;          ///< OA samples averaged per step
   double power_max_mw = 120.0;  ///< command limit, mW
+  // The range of n_tau (Validate() and the TOML reader refuse others).
+  static constexpr int kNTauMin = 1;
+  static constexpr int kNTauMax = 1000;
 
   /// Throws std::invalid_argument naming the field, its value and the range.
   void Validate() const;

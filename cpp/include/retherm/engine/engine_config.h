@@ -35,6 +35,11 @@ struct CalibrationConfig {
   double max_relative_spread = 0.2;   ///< std/mean of normalised amplitudes
   oa::GrueneisenModel grueneisen;     ///< Gamma(T) = offset + slope_per_c T
   int average_window = 3;             ///< OA samples averaged per control step
+  // The integer fields' ranges (Validate() and the TOML reader refuse others).
+  static constexpr int kSamplesMin = 1;
+  static constexpr int kSamplesMax = 64;
+  static constexpr int kAverageWindowMin = 1;
+  static constexpr int kAverageWindowMax = 8;
   void Validate() const;
 };
 
@@ -50,6 +55,8 @@ struct SupervisorConfig {
   double plausibility_margin_c = 4.0;
   /// This many rejected samples within 10 ms is a fault (a probe that lies).
   int implausible_fault_count = 3;
+  static constexpr int kImplausibleFaultCountMin = 1;  ///< its range
+  static constexpr int kImplausibleFaultCountMax = 1000;
   void Validate() const;
 };
 
