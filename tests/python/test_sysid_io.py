@@ -191,6 +191,7 @@ def test_identify_refuses_outputs_that_would_lose_data_before_fitting(data_dir, 
     # A models file identify wrote is replaced by a rerun (nothing is lost that the rerun does not give back),
     # through a temporary file that does not stay behind.
     out = tmp_path / "models.json"
+    out.touch()  # an empty file (e.g. a NamedTemporaryFile) holds nothing to lose
     assert ident.main([str(data_dir), "--out", str(out), "--no-progress", "--structures", "arx"]) == 0
     assert ident.main([str(data_dir), "--out", str(out), "--no-progress", "--structures", "arx"]) == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file", "models.json", "notes.json"]

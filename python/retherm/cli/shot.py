@@ -88,7 +88,7 @@ def main(argv=None) -> int:
 
 def _out_problem(out: str, overwrite: bool) -> str:
     """Why the trace could not be written to `out` ('' if it can): checked before the shot."""
-    if out and Path(out).exists() and not Path(out).is_dir() and not overwrite:
+    if out and Path(out).is_file() and Path(out).stat().st_size > 0 and not overwrite:  # an empty file: nothing lost
         return f"--out {out}: exists (give --overwrite to replace it)"
     return file_problem(out, "--out")
 

@@ -179,7 +179,7 @@ def _output_problem(args: argparse.Namespace) -> str:
         inputs += [p for p in args.dir.glob(args.pattern or "*.csv") if p.is_file()]
     if out.exists() and any(out.resolve() == p.resolve() for p in inputs):
         return f"--out {out}: is one of the input data sets (give another file)"
-    if out.exists() and not _is_models_file(out):
+    if out.exists() and out.stat().st_size > 0 and not _is_models_file(out):  # an empty file holds nothing to lose
         return f"--out {out}: exists and is not a models file identify wrote (give another file)"
     if file_problem(out, "--out"):
         return file_problem(out, "--out")
