@@ -64,6 +64,45 @@ def write_test_config(path: Path, source: str = "paper_pid.toml", source_dir: Pa
     return path
 
 
+# This VM's host stalls in bursts: for a minute or two, several times a second by more than
+# 0.5 ms (docs/performance.md: 597 such stalls in one 30 s run on an idle machine, against 48
+# in the next). A process test started inside a burst has every shot hit, whatever it repeats.
+# So each test over LCM first waits, up to QUIET_WAIT_S, for a quiet host: QUIET_PROBE_MS
+# sleeps of 1 ms of which at most QUIET_LATE_MAX wake more than 1 ms late. Nothing is judged
+# more leniently; a host that never calms is said and the test runs anyway.
+QUIET_PROBE_MS, QUIET_LATE_MAX, QUIET_WAIT_S = 250, 1, 60.0
+
+
+def host_late_wakeups(n: int = QUIET_PROBE_MS) -> int:
+    """How many of `n` 1 ms sleeps of this process woke more than 1 ms late."""
+    import time
+
+    late = 0
+    for _ in range(n):
+        t0 = time.monotonic()
+        time.sleep(1e-3)
+        late += time.monotonic() - t0 > 2e-3
+    return late
+
+
+@pytest.fixture(autouse=True)
+def quiet_host(request):
+    """Before a test over LCM (marked lcm): wait for the host to be quiet (see QUIET_PROBE_MS)."""
+    if request.node.get_closest_marker("lcm") is None:
+        yield
+        return
+    import time
+
+    end = time.monotonic() + QUIET_WAIT_S
+    late = host_late_wakeups()
+    while late > QUIET_LATE_MAX and time.monotonic() < end:
+        time.sleep(1.0)
+        late = host_late_wakeups()
+    if late > QUIET_LATE_MAX:
+        print(f"the host stayed noisy for {QUIET_WAIT_S:g} s ({late} of {QUIET_PROBE_MS} 1 ms sleeps woke late)")
+    yield
+
+
 # Faults that a host stall of this VM can cause on a healthy shot (the probe
 # silent beyond the OA timeout, or the loop late): a test that needs a shot to
 # finish repeats it then, rather than loosening what it checks.
