@@ -171,7 +171,8 @@ TEST_F(EngineLoopTest, TheTelemetryOfAShotIsItsResultsTraceQueuedBeforeTheResult
   const std::vector<const Outgoing*> results = Items(Outgoing::kResult);
   ASSERT_EQ(results.size(), 1u);
   const std::vector<engine::TracePoint>& trace = results[0]->record.trace;
-  ASSERT_GE(trace.size(), 2u);
+  // 1-3 rows: the steps before the 2 ms timeout, fewer when the host delays this thread (seen in CI: 1).
+  ASSERT_GE(trace.size(), 1u);
   retherm::engine_telemetry_t m{};
   ASSERT_EQ(tap.Take(&m), static_cast<std::int32_t>(trace.size()));
   EXPECT_EQ(m.shot_id, 9);

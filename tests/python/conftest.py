@@ -68,9 +68,12 @@ def write_test_config(path: Path, source: str = "paper_pid.toml", source_dir: Pa
 # 0.5 ms (docs/performance.md: 597 such stalls in one 30 s run on an idle machine, against 48
 # in the next). A process test started inside a burst has every shot hit, whatever it repeats.
 # So each test over LCM first waits, up to QUIET_WAIT_S, for a quiet host: QUIET_PROBE_MS
-# sleeps of 1 ms of which at most QUIET_LATE_MAX wake more than 1 ms late. Nothing is judged
-# more leniently; a host that never calms is said and the test runs anyway.
-QUIET_PROBE_MS, QUIET_LATE_MAX, QUIET_WAIT_S = 250, 1, 60.0
+# sleeps of 1 ms of which at most QUIET_LATE_MAX wake more than 1 ms late. The waits of one
+# pytest process (one ctest suite) add up to QUIET_BUDGET_S at most, so that a host noisy
+# all along makes make test slower by minutes, never by hours. Nothing is judged more
+# leniently; a host that does not calm is said and the test runs anyway.
+QUIET_PROBE_MS, QUIET_LATE_MAX, QUIET_WAIT_S, QUIET_BUDGET_S = 250, 1, 10.0, 30.0
+_quiet_waited_s = [0.0]
 
 
 def host_late_wakeups(n: int = QUIET_PROBE_MS) -> int:
@@ -93,13 +96,15 @@ def quiet_host(request):
         return
     import time
 
-    end = time.monotonic() + QUIET_WAIT_S
+    t0 = time.monotonic()
+    end = t0 + min(QUIET_WAIT_S, max(0.0, QUIET_BUDGET_S - _quiet_waited_s[0]))
     late = host_late_wakeups()
     while late > QUIET_LATE_MAX and time.monotonic() < end:
         time.sleep(1.0)
         late = host_late_wakeups()
+    _quiet_waited_s[0] += time.monotonic() - t0
     if late > QUIET_LATE_MAX:
-        print(f"the host stayed noisy for {QUIET_WAIT_S:g} s ({late} of {QUIET_PROBE_MS} 1 ms sleeps woke late)")
+        print(f"the host stayed noisy ({late} of {QUIET_PROBE_MS} 1 ms sleeps woke late); the test runs anyway")
     yield
 
 
