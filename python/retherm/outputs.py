@@ -14,7 +14,7 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["file_problem", "write_text_atomically"]
+__all__ = ["dir_problem", "file_problem", "write_text_atomically"]
 
 
 def file_problem(path: Path | str, option: str) -> str:
@@ -32,6 +32,14 @@ def file_problem(path: Path | str, option: str) -> str:
     if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
         return f"{option} {path}: cannot be created ({parent} is not a writable directory)"
     return ""
+
+
+def dir_problem(path: Path | str | None, option: str) -> str:
+    """Why `path` cannot be the output directory of `option` ('' if it can, or if none is given):
+    it exists and is not a directory."""
+    if path is None or not Path(path).exists() or Path(path).is_dir():
+        return ""
+    return f"{option} {path}: exists and is not a directory"
 
 
 def write_text_atomically(path: Path | str, text: str, mode: int = 0o644) -> Path:

@@ -22,6 +22,7 @@ import math
 import sys
 from pathlib import Path
 
+from retherm.outputs import dir_problem
 from retherm.sysid import synthetic
 from retherm.sysid.io import write_csv
 
@@ -52,8 +53,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--seed {args.seed}: must be >= 0")
     if args.noise_std is not None and not (math.isfinite(args.noise_std) and args.noise_std >= 0):
         ap.error(f"--noise-std {args.noise_std}: must be a finite standard deviation >= 0 degC")
-    if args.out.exists() and not args.out.is_dir():
-        ap.error(f"--out {args.out}: exists and is not a directory")
+    if dir_problem(args.out, "--out"):
+        ap.error(dir_problem(args.out, "--out"))
     earlier = sorted(args.out.glob("site_*.csv")) + sorted(args.out.glob("truth.csv")) if args.out.is_dir() else []
     if earlier and not args.replace:
         ap.error(f"--out {args.out}: holds an earlier generation ({len(earlier)} files); --replace replaces it whole")

@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 from retherm import configs
+from retherm.outputs import dir_problem
 from retherm.processes import BIN_DIR_ENV, ProcessGroup, executable
 from retherm.transport import DEFAULT_LCM_URL, EngineClient, TransportError, check_lcm_url
 
@@ -60,8 +61,8 @@ def main(argv=None) -> int:
         ap.error(f"--console-port {args.console_port} is not a TCP port: must be in [1, 65535]")
     if not (math.isfinite(args.run_s) and args.run_s >= 0):
         ap.error(f"--run-s {args.run_s}: must be a finite number of seconds >= 0 (0: until Ctrl-C)")
-    if args.log and Path(args.log).exists() and not Path(args.log).is_dir():
-        ap.error(f"--log {args.log}: exists and is not a directory")
+    if dir_problem(args.log, "--log"):
+        ap.error(dir_problem(args.log, "--log"))
     config = args.config or configs.config_path(configs.PAPER_PID)
     refused = _config_refused(config, args.bin_dir)
     if refused:

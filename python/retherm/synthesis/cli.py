@@ -28,7 +28,7 @@ from retherm import _core
 
 from .. import __version__, configs
 from ..locations import checkout
-from ..outputs import file_problem
+from ..outputs import dir_problem, file_problem
 from .errors import SynthesisError, UncertaintySetError
 from .pid import PAPER_PID, Pid
 from .uncertainty import UncertaintySet
@@ -498,9 +498,11 @@ def main(argv=None, root: Path | None = None) -> int:
     except (UncertaintySetError, ValueError, OSError) as exc:
         print(f"synth.py: error: {exc}", file=sys.stderr)
         return 2
-    problem = file_problem(inp.out, "--out") or (file_problem(args.json, "--json") if args.json else "")
-    if args.plots is not None and args.plots.exists() and not args.plots.is_dir():
-        problem = problem or f"--plots {args.plots}: exists and is not a directory"
+    problem = (
+        file_problem(inp.out, "--out")
+        or (file_problem(args.json, "--json") if args.json else "")
+        or dir_problem(args.plots, "--plots")
+    )
     if problem:  # before the synthesis: minutes are not spent on a design that cannot be written
         print(f"synth.py: error: {problem}", file=sys.stderr)
         return 2

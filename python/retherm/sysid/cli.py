@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import retherm.sysid as sid
-from retherm.outputs import file_problem, write_text_atomically
+from retherm.outputs import dir_problem, file_problem, write_text_atomically
 from retherm.sysid.polynomial import Orders
 
 if TYPE_CHECKING:
@@ -181,11 +181,7 @@ def _output_problem(args: argparse.Namespace) -> str:
         return f"--out {out}: is one of the input data sets (give another file)"
     if out.exists() and out.stat().st_size > 0 and not _is_models_file(out):  # an empty file holds nothing to lose
         return f"--out {out}: exists and is not a models file identify wrote (give another file)"
-    if file_problem(out, "--out"):
-        return file_problem(out, "--out")
-    if args.plots is not None and args.plots.exists() and not args.plots.is_dir():
-        return f"--plots {args.plots}: exists and is not a directory"
-    return ""
+    return file_problem(out, "--out") or dir_problem(args.plots, "--plots")
 
 
 def _is_models_file(path: Path) -> bool:
