@@ -21,6 +21,7 @@ endfunction()
 # simulated-time shot driver. It knows nothing of LCM, threads or files.
 add_library(retherm_core STATIC
   src/aom_curve.cc
+  src/dead_time.cc
   src/discrete_filter.cc
   src/engine.cc
   src/engine_config.cc

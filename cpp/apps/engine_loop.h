@@ -20,13 +20,17 @@
 #include "engine_queues.h"
 #include "engine_receiver.h"
 #include "loop_timing.h"
-#include "probe_lock.h"
 #include "realtime.h"
 #include "retherm/aom_command_t.hpp"
 #include "retherm/engine/engine.h"
+#include "retherm/engine/probe_lock.h"
 #include "telemetry.h"
 
 namespace retherm::apps {
+
+using engine::ProbeLock;
+using engine::ReceivedSample;
+using engine::StepTrigger;
 
 struct ControlLoopOptions {
   std::int64_t start_ns = 0;       ///< the loop's start, CLOCK_MONOTONIC

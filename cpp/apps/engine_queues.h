@@ -14,12 +14,16 @@
 #include <cstdint>
 #include <cstring>
 
-#include "probe_lock.h"
 #include "retherm/engine/engine.h"
+#include "retherm/engine/probe_lock.h"
 #include "retherm/loop_timing_t.hpp"
 #include "spsc_queue.h"
 
 namespace retherm::apps {
+
+using engine::ProbeLock;
+using engine::ReceivedSample;
+using engine::StepTrigger;
 
 /// An operator's request, decoded by the receive thread.
 struct Command {

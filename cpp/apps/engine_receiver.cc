@@ -5,10 +5,14 @@
 
 #include "channels.h"
 #include "lcm_translate.h"
-#include "probe_lock.h"
+#include "retherm/engine/probe_lock.h"
 #include "retherm/engine/shot.h"
 
 namespace retherm::apps {
+
+using engine::ProbeLock;
+using engine::ReceivedSample;
+using engine::StepTrigger;
 
 void EngineReceiver::SubscribeAll(lcm::LCM& lcm) {
   using R = EngineReceiver;

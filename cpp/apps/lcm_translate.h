@@ -11,9 +11,9 @@
 
 #include "engine_queues.h"
 #include "plant_queues.h"
-#include "probe_lock.h"
 #include "retherm/aom_command_t.hpp"
 #include "retherm/engine/engine.h"
+#include "retherm/engine/probe_lock.h"
 #include "retherm/engine_command_t.hpp"
 #include "retherm/engine_status_t.hpp"
 #include "retherm/loop_timing_t.hpp"
@@ -22,6 +22,10 @@
 #include "retherm/shot_result_t.hpp"
 
 namespace retherm::apps {
+
+using engine::ProbeLock;
+using engine::ReceivedSample;
+using engine::StepTrigger;
 
 /// `now_ns` minus a sender's microsecond stamp, in ns; a stamp that cannot
 /// be on this host's monotonic clock (it would overflow) gives INT64_MAX.

@@ -7,11 +7,15 @@
 
 #include <cstdint>
 
-#include "probe_lock.h"
 #include "realtime.h"
+#include "retherm/engine/probe_lock.h"
 #include "retherm/loop_timing_t.hpp"
 
 namespace retherm::apps {
+
+using engine::ProbeLock;
+using engine::ReceivedSample;
+using engine::StepTrigger;
 
 class LoopTiming {
  public:

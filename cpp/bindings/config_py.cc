@@ -45,6 +45,7 @@ void DefineConfig(py::module_& m) {
   m.attr("ANTI_WINDUP_NAMES") = NameTable(control::kAntiWindupNames);
   m.attr("CONTROLLER_TYPE_NAMES") = NameTable(engine::kControllerTypeNames);
   m.attr("CONTROLLER_USED_NAMES") = NameTable(engine::kControllerUsedNames);
+  m.attr("DEAD_TIME_POLICY_NAMES") = NameTable(control::kDeadTimePolicyNames);
   DefineName(m, control::kIntegratorFormNames);
   DefineName(m, control::kDerivativeFormNames);
   DefineName(m, control::kAntiWindupNames);

@@ -56,6 +56,9 @@ void DefineControl(py::module_& m) {
       .def("integral_mw", &Pid::integral_mw)
       .def("previous_error_c", &Pid::previous_error_c);
 
+  py::enum_<DeadTimePolicy>(m, "DeadTimePolicy")
+      .value("kPid", DeadTimePolicy::kPid)
+      .value("kReject", DeadTimePolicy::kReject);
   py::class_<ModelBasedConfig> model_based_config_py(
       m, "ModelBasedConfig", "Parameters of the model-based controller (see retherm/control/model_based.h).");
   Copyable(model_based_config_py)
@@ -80,6 +83,9 @@ void DefineControl(py::module_& m) {
       .def_readwrite("target_bias_c", &ModelBasedConfig::target_bias_c)
       .def_readwrite("trim_time_ms", &ModelBasedConfig::trim_time_ms)
       .def_readwrite("offset_max_rel", &ModelBasedConfig::offset_max_rel)
+      .def_readwrite("max_dead_time_us", &ModelBasedConfig::max_dead_time_us)
+      .def_readwrite("dead_time_margin_us", &ModelBasedConfig::dead_time_margin_us)
+      .def_readwrite("dead_time_policy", &ModelBasedConfig::dead_time_policy)
       .def_readwrite("ts_s", &ModelBasedConfig::ts_s)
       .def_readwrite("oa_per_step", &ModelBasedConfig::oa_per_step)
       .def_readwrite("power_max_mw", &ModelBasedConfig::power_max_mw)
@@ -104,7 +110,12 @@ void DefineControl(py::module_& m) {
   py::class_<ModelBasedController>(m, "ModelBasedController", "The multiple-model controller of one site.")
       .def(py::init<const ModelBasedConfig&>(), py::arg("config"))
       .def("Begin", &ModelBasedController::Begin, py::arg("rise_c"))
-      .def("Step", &ModelBasedController::Step, py::arg("measured_rise_c"))
+      .def("SetDeadTime", &ModelBasedController::SetDeadTime, py::arg("nominal_us"), py::arg("lo_us"), py::arg("hi_us"))
+      .def("Step", &ModelBasedController::Step, py::arg("measured_rise_c"),
+           py::arg_v("previous_dead_time_us", ModelBasedController::kUnknownDeadTime, "nan"))
+      .def("dead_time_nominal_us", &ModelBasedController::dead_time_nominal_us)
+      .def("dead_time_lo_us", &ModelBasedController::dead_time_lo_us)
+      .def("dead_time_hi_us", &ModelBasedController::dead_time_hi_us)
       .def("config", &ModelBasedController::config)
       .def("candidates", &ModelBasedController::candidates)
       .def("candidate_tau_ms", &ModelBasedController::candidate_tau_ms, py::arg("i"))

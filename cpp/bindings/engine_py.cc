@@ -75,7 +75,32 @@ void DefineEngine(py::module_& m) {
   py::enum_<ControllerUsed>(m, "ControllerUsed")
       .value("kPid", ControllerUsed::kPid)
       .value("kModelBased", ControllerUsed::kModelBased)
-      .value("kModelBasedThenPid", ControllerUsed::kModelBasedThenPid);
+      .value("kModelBasedThenPid", ControllerUsed::kModelBasedThenPid)
+      .value("kPidDeadTime", ControllerUsed::kPidDeadTime);
+  py::class_<DeadTimeEstimate>(m, "DeadTimeEstimate", "What the engine knows of the loop's dead time (dead_time.h).")
+      .def(py::init<>())
+      .def_readonly("observations", &DeadTimeEstimate::observations)
+      .def_readonly("mean_us", &DeadTimeEstimate::mean_us)
+      .def_readonly("p50_us", &DeadTimeEstimate::p50_us)
+      .def_readonly("p99_us", &DeadTimeEstimate::p99_us)
+      .def_readonly("min_us", &DeadTimeEstimate::min_us)
+      .def_readonly("max_us", &DeadTimeEstimate::max_us)
+      .def_readonly("last_us", &DeadTimeEstimate::last_us)
+      .def_readonly("total", &DeadTimeEstimate::total)
+      .def_readonly("refused", &DeadTimeEstimate::refused);
+  py::class_<DeadTimeEstimator>(m, "DeadTimeEstimator", "Running estimate of the dead time (dead_time.h).")
+      .def(py::init<>())
+      .def("Reset", &DeadTimeEstimator::Reset)
+      .def("Add", &DeadTimeEstimator::Add, py::arg("dead_time_us"), py::arg("now_us"))
+      .def("Estimate", &DeadTimeEstimator::Estimate);
+  py::class_<DeadTimePlan>(m, "DeadTimePlan")
+      .def(py::init<>())
+      .def_readonly("valid", &DeadTimePlan::valid)
+      .def_readonly("nominal_us", &DeadTimePlan::nominal_us)
+      .def_readonly("lo_us", &DeadTimePlan::lo_us)
+      .def_readonly("hi_us", &DeadTimePlan::hi_us);
+  m.def("PlanFor", &PlanFor, py::arg("e"), py::arg("margin_us"), py::arg("min_observations"), py::arg("max_age_us"),
+        py::arg("now_us"));
 
   py::class_<PrefilterConfig> prefilterconfig_py(m, "PrefilterConfig");
   Copyable(prefilterconfig_py)
@@ -196,11 +221,20 @@ void DefineEngine(py::module_& m) {
       .def_property_readonly("controller_reason",
                              [](const ShotRecord& r) { return std::string(r.controller_reason.data()); })
       .def_readonly("estimated_tau_ms", &ShotRecord::estimated_tau_ms)
-      .def_readonly("estimated_kappa_c_per_mw", &ShotRecord::estimated_kappa_c_per_mw);
+      .def_readonly("estimated_kappa_c_per_mw", &ShotRecord::estimated_kappa_c_per_mw)
+      .def_readonly("dead_time_at_start", &ShotRecord::dead_time_at_start)
+      .def_readonly("dead_time_at_end", &ShotRecord::dead_time_at_end)
+      .def_readonly("planned_dead_time_us", &ShotRecord::planned_dead_time_us)
+      .def_readonly("planned_dead_time_lo_us", &ShotRecord::planned_dead_time_lo_us)
+      .def_readonly("planned_dead_time_hi_us", &ShotRecord::planned_dead_time_hi_us);
 
   py::class_<Engine>(m, "Engine", "The 1 kHz closed-loop engine, driven by the caller's clock.")
       .def(py::init<const EngineConfig&>(), py::arg("config"))
       .def("StartShot", &Engine::StartShot, py::arg("request"), py::arg("now_us"))
+      .def("start_refusal", &Engine::start_refusal)
+      .def("ObserveDeadTime", &Engine::ObserveDeadTime, py::arg("dead_time_us"), py::arg("now_us"),
+           py::arg("step_index") = -1)
+      .def("dead_time", &Engine::dead_time)
       .def("PushOaSample", &Engine::PushOaSample, py::arg("sample"))
       .def("Step", &Engine::Step, py::arg("now_us"))
       .def(

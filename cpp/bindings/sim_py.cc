@@ -8,6 +8,13 @@ namespace retherm::bindings {
 
 void DefineSim(py::module_& m) {
   using namespace retherm::sim;
+  py::enum_<JitterKind>(m, "JitterKind")
+      .value("kUniform", JitterKind::kUniform)
+      .value("kExponential", JitterKind::kExponential);
+  py::enum_<StallKind>(m, "StallKind")
+      .value("kEngine", StallKind::kEngine)
+      .value("kSamples", StallKind::kSamples)
+      .value("kEither", StallKind::kEither);
   py::class_<ShotSimulationOptions>(m, "ShotSimulationOptions")
       .def(py::init<>())
       .def_readwrite("oa_per_step", &ShotSimulationOptions::oa_per_step)
@@ -20,7 +27,22 @@ void DefineSim(py::module_& m) {
       .def_readwrite("slow_mode_tau_factor", &ShotSimulationOptions::slow_mode_tau_factor)
       .def_readwrite("power_scale", &ShotSimulationOptions::power_scale)
       .def_readwrite("kappa_drift_rel", &ShotSimulationOptions::kappa_drift_rel)
-      .def_readwrite("probe_gain", &ShotSimulationOptions::probe_gain);
+      .def_readwrite("probe_gain", &ShotSimulationOptions::probe_gain)
+      .def_readwrite("sample_latency_us", &ShotSimulationOptions::sample_latency_us)
+      .def_readwrite("sample_jitter_us", &ShotSimulationOptions::sample_jitter_us)
+      .def_readwrite("actuation_delay_us", &ShotSimulationOptions::actuation_delay_us)
+      .def_readwrite("actuation_jitter_us", &ShotSimulationOptions::actuation_jitter_us)
+      .def_readwrite("jitter_kind", &ShotSimulationOptions::jitter_kind)
+      .def_readwrite("pulse_loss", &ShotSimulationOptions::pulse_loss)
+      .def_readwrite("stall_rate_hz", &ShotSimulationOptions::stall_rate_hz)
+      .def_readwrite("stall_min_ms", &ShotSimulationOptions::stall_min_ms)
+      .def_readwrite("stall_max_ms", &ShotSimulationOptions::stall_max_ms)
+      .def_readwrite("stall_kind", &ShotSimulationOptions::stall_kind)
+      .def_readwrite("timing_seed", &ShotSimulationOptions::timing_seed)
+      .def_readwrite("watchdog_ms", &ShotSimulationOptions::watchdog_ms)
+      .def_readwrite("report_dead_time", &ShotSimulationOptions::report_dead_time)
+      .def_readwrite("reported_dead_time_error_us", &ShotSimulationOptions::reported_dead_time_error_us)
+      .def_readwrite("backstop_slack_us", &ShotSimulationOptions::backstop_slack_us);
   py::class_<ShotSimulationResult>(m, "ShotSimulationResult")
       .def_readonly("record", &ShotSimulationResult::record)
       .def_property_readonly("t_ms", [](const ShotSimulationResult& r) { return py::array(py::cast(r.t_ms)); })
@@ -30,7 +52,15 @@ void DefineSim(py::module_& m) {
           "measured_temperature_c",
           [](const ShotSimulationResult& r) { return py::array(py::cast(r.measured_temperature_c)); })
       .def_property_readonly("power_mw", [](const ShotSimulationResult& r) { return py::array(py::cast(r.power_mw)); })
-      .def_property_readonly("state", [](const ShotSimulationResult& r) { return py::array(py::cast(r.state)); });
+      .def_property_readonly("state", [](const ShotSimulationResult& r) { return py::array(py::cast(r.state)); })
+      .def_readonly("true_peak_c", &ShotSimulationResult::true_peak_c)
+      .def_property_readonly("dead_time_us",
+                             [](const ShotSimulationResult& r) { return py::array(py::cast(r.dead_time_us)); })
+      .def_property_readonly("step_ms", [](const ShotSimulationResult& r) { return py::array(py::cast(r.step_ms)); })
+      .def_readonly("refused", &ShotSimulationResult::refused)
+      .def_readonly("stalls", &ShotSimulationResult::stalls)
+      .def_readonly("lost_pulses", &ShotSimulationResult::lost_pulses)
+      .def_readonly("watchdog_trips", &ShotSimulationResult::watchdog_trips);
   m.def("SimulateShot", &SimulateShot, py::arg("config"), py::arg("site"), py::arg("probe"), py::arg("request"),
         py::arg_v("options", ShotSimulationOptions{}, "ShotSimulationOptions()"),
         "One shot through the engine code on a simulated site, in simulated time.");
@@ -77,10 +107,10 @@ void DefineSim(py::module_& m) {
       py::arg("noise_c"), py::arg("duration_ms"),
       py::arg_v("options", ShotSimulationOptions{}, "ShotSimulationOptions()"),
       "Many shots through SimulateShot (noise, options), one row per shot; columns SHOT_BATCH_COLUMNS.");
-  m.attr("SHOT_BATCH_COLUMNS") =
-      py::make_tuple("t99_ms", "peak_over_c", "ratio_after_t99_pct", "true_overshoot_pct", "true_t_ratio_pct",
-                     "t_rise_ms", "overshoot_pct", "t_ratio_pct", "peak_power_mw", "above_limit", "fault",
-                     "controller_used", "fallback_ms", "estimated_tau_ms", "estimated_kappa");
+  m.attr("SHOT_BATCH_COLUMNS") = py::make_tuple(
+      "t99_ms", "peak_over_c", "ratio_after_t99_pct", "true_overshoot_pct", "true_t_ratio_pct", "t_rise_ms",
+      "overshoot_pct", "t_ratio_pct", "peak_power_mw", "above_limit", "fault", "controller_used", "fallback_ms",
+      "estimated_tau_ms", "estimated_kappa", "dead_time_mean_us", "planned_dead_time_hi_us", "refused");
   m.attr("SHOT_METRICS_COLUMNS") =
       py::make_tuple("t_rise_ms", "overshoot_pct", "t_ratio_pct", "peak_power_mw", "fault", "true_t_rise_ms",
                      "true_overshoot_pct", "true_t_ratio_pct", "true_t95_ms");

@@ -167,7 +167,10 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
                 "target_bias_rel",
                 "target_bias_c",
                 "trim_time_ms",
-                "offset_max_rel"});
+                "offset_max_rel",
+                "max_dead_time_us",
+                "dead_time_margin_us",
+                "dead_time_policy"});
     control::ModelBasedConfig& m = c.model_based;
     m.tau_min_ms = r.Number(mb, "model_based", "tau_min_ms");
     m.tau_max_ms = r.Number(mb, "model_based", "tau_max_ms");
@@ -190,6 +193,16 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
     m.target_bias_c = r.Number(mb, "model_based", "target_bias_c");
     m.trim_time_ms = r.Number(mb, "model_based", "trim_time_ms");
     m.offset_max_rel = r.Number(mb, "model_based", "offset_max_rel");
+    // The dead-time fields are optional (configs written before they existed keep their meaning
+    // with the defaults: plan with the measured dead time, the PID above 600 us).
+    if (mb.contains("max_dead_time_us")) m.max_dead_time_us = r.Number(mb, "model_based", "max_dead_time_us");
+    if (mb.contains("dead_time_margin_us")) {
+      m.dead_time_margin_us = r.Number(mb, "model_based", "dead_time_margin_us");
+    }
+    if (mb.contains("dead_time_policy")) {
+      m.dead_time_policy = ParseEnum(r, "model_based.dead_time_policy", r.String(mb, "model_based", "dead_time_policy"),
+                                     control::kDeadTimePolicyNames);
+    }
   } else if (root.get("model_based")) {
     r.Fail("[model_based] is given but controller.type = \"" + type + "\": set type = \"model_based\" or remove it");
   }
@@ -334,7 +347,9 @@ std::string ToToml(const EngineConfig& c) {
       << "\novershoot_margin_rel = " << Fmt(m.overshoot_margin_rel)
       << "\novershoot_margin_c = " << Fmt(m.overshoot_margin_c) << "\ntarget_bias_rel = " << Fmt(m.target_bias_rel)
       << "\ntarget_bias_c = " << Fmt(m.target_bias_c) << "\ntrim_time_ms = " << Fmt(m.trim_time_ms)
-      << "\noffset_max_rel = " << Fmt(m.offset_max_rel) << "\n";
+      << "\noffset_max_rel = " << Fmt(m.offset_max_rel) << "\nmax_dead_time_us = " << Fmt(m.max_dead_time_us)
+      << "\ndead_time_margin_us = " << Fmt(m.dead_time_margin_us) << "\ndead_time_policy = \""
+      << control::ToString(m.dead_time_policy) << "\"\n";
   }
   if (!c.provenance.empty()) s << "\n" << c.provenance << "\n";
   return s.str();
@@ -357,6 +372,10 @@ std::string Describe(const EngineConfig& c) {
       << m.overshoot_margin_c << " degC, approach bias " << m.target_bias_rel * 100.0 << " % + " << m.target_bias_c
       << " degC, trim " << m.trim_time_ms << " ms, offset <= " << m.offset_max_rel * 100.0
       << " % of the rise + 1 degC\n";
+    s << "                dead time: planned with the measured one (p99 + " << m.dead_time_margin_us << " us); above "
+      << m.max_dead_time_us << " us or unmeasured: "
+      << (m.dead_time_policy == control::DeadTimePolicy::kPid ? "the PID runs the shot" : "the shot is rejected")
+      << "\n";
     s << "  fallback pid: Kp";
   } else {
     s << "  controller  : PID, Ts = " << c.ts_s * 1e3 << " ms\n";

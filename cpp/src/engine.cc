@@ -26,6 +26,8 @@ control::ModelBasedConfig ModelBasedFor(const EngineConfig& c) {
   m.oa_per_step = c.calibration.average_window;
   m.power_max_mw = c.limits.power_max_mw;
   m.trim_time_ms = std::max(m.trim_time_ms, c.ts_s * 1e3);
+  m.max_dead_time_us = 0.0;  // valid at any sample time
+  m.dead_time_margin_us = 0.0;
   return m;
 }
 
@@ -63,7 +65,17 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
                   std::isfinite(r.duration_ms) && r.duration_ms >= ts_ms && r.start_temperature_c >= 0.0 &&
                   r.start_temperature_c <= 45.0 && std::isfinite(r.max_irradiation_ms) &&
                   r.duration_ms <= r.max_irradiation_ms && r.max_irradiation_ms <= config_.limits.irradiation_max_ms;
+  refusal_[0] = '\0';
   if (!ok) return false;
+  DeadTimePlan plan;
+  char dead_time_why[160] = "";
+  const bool model_based = config_.controller_type == ControllerType::kModelBased;
+  const bool plan_ok = !model_based || DeadTimeAllows(now_us, &plan, dead_time_why, sizeof dead_time_why);
+  if (!plan_ok && config_.model_based.dead_time_policy == control::DeadTimePolicy::kReject) {
+    std::snprintf(refusal_.data(), refusal_.size(), "%s: shot refused (model_based.dead_time_policy = \"reject\")",
+                  dead_time_why);
+    return false;
+  }
 
   record_.request = r;
   record_.metrics = ShotMetrics{};
@@ -74,14 +86,30 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   record_.ended = false;
   record_.calibration_scale = 0.0;
   record_.calibration_spread = 0.0;
-  model_based_active_ = config_.controller_type == ControllerType::kModelBased;
-  record_.controller_used = model_based_active_ ? ControllerUsed::kModelBased : ControllerUsed::kPid;
+  model_based_active_ = model_based && plan_ok;
+  record_.controller_used = model_based_active_ ? ControllerUsed::kModelBased
+                            : model_based       ? ControllerUsed::kPidDeadTime
+                                                : ControllerUsed::kPid;
   record_.fallback_ms = kNaN;
-  CopyText(&record_.controller_reason,
-           model_based_active_ ? "model-based: every step explained by the candidate set" : "pid: configured");
+  if (model_based_active_) {
+    CopyText(&record_.controller_reason, "model-based: every step explained by the candidate set");
+  } else if (model_based) {
+    char why[160];
+    std::snprintf(why, sizeof why, "%s: the PID runs the shot", dead_time_why);
+    CopyText(&record_.controller_reason, why);
+  } else {
+    CopyText(&record_.controller_reason, "pid: configured");
+  }
   record_.estimated_tau_ms = kNaN;
   record_.estimated_kappa_c_per_mw = kNaN;
+  record_.dead_time_at_start = dead_time_.Estimate();
+  record_.dead_time_at_end = record_.dead_time_at_start;
+  record_.planned_dead_time_us = model_based_active_ ? plan.nominal_us : kNaN;
+  record_.planned_dead_time_lo_us = model_based_active_ ? plan.lo_us : kNaN;
+  record_.planned_dead_time_hi_us = model_based_active_ ? plan.hi_us : kNaN;
+  if (model_based_active_) model_based_.SetDeadTime(plan.nominal_us, plan.lo_us, plan.hi_us);
   u_prev_mw_ = 0.0;
+  controlled_step_ = -1;
 
   pid_.Reset();
   model_based_.Begin(r.aim_c - r.start_temperature_c);
@@ -111,6 +139,59 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   ended_reported_ = false;
   state_ = EngineState::kCalibrating;
   return true;
+}
+
+void Engine::ObserveDeadTime(double dead_time_us, std::int64_t now_us, std::int64_t step_index) noexcept {
+  dead_time_.Add(dead_time_us, now_us);
+  if (step_index >= 0 && step_index == controlled_step_ && std::isfinite(dead_time_us)) {
+    controlled_dead_time_us_ = dead_time_us;
+  }
+}
+
+bool Engine::DeadTimeAllows(std::int64_t now_us, DeadTimePlan* plan, char* why, std::size_t why_size) const noexcept {
+  const control::ModelBasedConfig& m = config_.model_based;
+  const DeadTimeEstimate e = dead_time_.Estimate();
+  *plan = PlanFor(e, m.dead_time_margin_us, kDeadTimeMinObservations, kDeadTimeMaxAgeUs, now_us);
+  if (!plan->valid) {
+    if (e.observations < kDeadTimeMinObservations) {
+      std::snprintf(why, why_size, "dead time not measured (%d of %d laser-monitor reports)", e.observations,
+                    kDeadTimeMinObservations);
+    } else {
+      std::snprintf(why, why_size, "dead time not measured (no laser-monitor report for %.0f ms)",
+                    (now_us - e.last_us) * 1e-3);
+    }
+    return false;
+  }
+  if (plan->hi_us > m.max_dead_time_us) {
+    std::snprintf(why, why_size, "dead time %.0f us (p99 %.0f + margin %.0f) above model_based.max_dead_time_us %.0f",
+                  plan->hi_us, e.p99_us, m.dead_time_margin_us, m.max_dead_time_us);
+    return false;
+  }
+  return true;
+}
+
+bool Engine::FollowDeadTime(std::int64_t now_us, char* why, std::size_t why_size) noexcept {
+  DeadTimePlan plan;
+  if (!DeadTimeAllows(now_us, &plan, why, why_size)) return false;
+  // Wider than planned (by more than a histogram bin): plan with the union from now on.
+  const double lo = record_.planned_dead_time_lo_us, hi = record_.planned_dead_time_hi_us;
+  if (plan.hi_us > hi + DeadTimeEstimator::kBinUs || plan.lo_us < lo - DeadTimeEstimator::kBinUs) {
+    record_.planned_dead_time_lo_us = std::min(lo, plan.lo_us);
+    record_.planned_dead_time_hi_us = std::max(hi, plan.hi_us);
+    model_based_.SetDeadTime(record_.planned_dead_time_us, record_.planned_dead_time_lo_us,
+                             record_.planned_dead_time_hi_us);
+  }
+  return true;
+}
+
+void Engine::FallBackToPid(const char* why, double error_c) noexcept {
+  model_based_active_ = false;
+  record_.controller_used = ControllerUsed::kModelBasedThenPid;
+  record_.fallback_ms = k_ * config_.ts_s * 1e3;
+  char text[160];
+  std::snprintf(text, sizeof text, "fallback to the PID at %.0f ms: %s", k_ * config_.ts_s * 1e3, why);
+  CopyText(&record_.controller_reason, text);
+  pid_.Preset(u_prev_mw_, error_c);
 }
 
 void Engine::PushOaSample(const oa::OaSample& sample) noexcept {
@@ -243,6 +324,7 @@ void Engine::SetTimeOrigin(int step) noexcept {
 
 void Engine::EndShot() noexcept {
   record_.metrics = metrics_.Finish();
+  record_.dead_time_at_end = dead_time_.Estimate();
   if (time_origin_step_ < 0) SetTimeOrigin(steps_);  // ended before the loop started
   record_.ended = true;
   if (state_ != EngineState::kFault) state_ = EngineState::kDone;
@@ -283,6 +365,7 @@ bool Engine::Reset() noexcept {
 
 StepOutput Engine::Step(std::int64_t now_us) noexcept {
   StepOutput out = StepImpl(now_us);
+  out.step_index = step_index_++;
   // Report each shot's end exactly once, also one that Abort() ended between steps.
   out.shot_ended = record_.ended && !ended_reported_;
   if (out.shot_ended) ended_reported_ = true;
@@ -395,23 +478,25 @@ StepOutput Engine::StepImpl(std::int64_t now_us) noexcept {
   const double error_c = reference_rise_c - (m.temperature_c - t0);
   double u = 0.0;
   double shown_reference_c = t0 + reference_rise_c;
-  if (model_based_active_) {
-    const control::ModelBasedOutput mb = model_based_.Step(m.temperature_c - t0);
+  char why[140];
+  if (model_based_active_ && !FollowDeadTime(now_us, why, sizeof why)) {
+    FallBackToPid(why, error_c);  // bumpless: the PID continues from the previous command
+    u = pid_.Step(error_c).u_mw;
+  } else if (model_based_active_) {
+    // The previous command's reported switch instant (NaN if its report has not come).
+    const double previous_us = controlled_step_ == step_index_ - 1 ? controlled_dead_time_us_ : kNaN;
+    const control::ModelBasedOutput mb = model_based_.Step(m.temperature_c - t0, previous_us);
+    controlled_step_ = step_index_;  // this step's index (Step() numbers it after StepImpl())
+    controlled_dead_time_us_ = kNaN;
     if (mb.explained) {
       u = mb.u_mw;
       shown_reference_c = t0 + rise_c_;
       record_.estimated_tau_ms = mb.tau_ms;
       record_.estimated_kappa_c_per_mw = mb.kappa_c_per_mw;
     } else {
-      // Bumpless: the PID continues from the previous command.
-      model_based_active_ = false;
-      record_.controller_used = ControllerUsed::kModelBasedThenPid;
-      record_.fallback_ms = k_ * ts_ms;
-      char why[160];
-      std::snprintf(why, sizeof why, "fallback to the PID at %.0f ms: %s (J_min %.1f, offset %.2f degC)", k_ * ts_ms,
-                    control::ToString(model_based_.verdict()), mb.cost_min, model_based_.offset_c());
-      CopyText(&record_.controller_reason, why);
-      pid_.Preset(u_prev_mw_, error_c);
+      std::snprintf(why, sizeof why, "%s (J_min %.1f, offset %.2f degC)", control::ToString(model_based_.verdict()),
+                    mb.cost_min, model_based_.offset_c());
+      FallBackToPid(why, error_c);  // bumpless: the PID continues from the previous command
       u = pid_.Step(error_c).u_mw;
     }
   } else {

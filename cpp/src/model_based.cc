@@ -25,6 +25,8 @@ const char* ToString(ModelBasedVerdict verdict) {
   return "unknown";
 }
 
+const char* ToString(DeadTimePolicy policy) { return NameOf(kDeadTimePolicyNames, policy); }
+
 void ModelBasedConfig::Validate() const {
   RequireRange("model_based.tau_min_ms", tau_min_ms, 0.1, 1e4);
   RequireRange("model_based.tau_max_ms", tau_max_ms, tau_min_ms, 1e4);
@@ -47,6 +49,9 @@ void ModelBasedConfig::Validate() const {
   RequireRange("model_based.trim_time_ms", trim_time_ms, ts_s * 1e3, 1e4);
   RequireRange("model_based.offset_max_rel", offset_max_rel, 0.0, 10.0, true);
   RequireRange("controller.ts_s", ts_s, 1e-5, 1.0);
+  // The plan's model is exact for dead times below one period.
+  RequireRange("model_based.max_dead_time_us", max_dead_time_us, 0.0, 0.9 * ts_s * 1e6);
+  RequireRange("model_based.dead_time_margin_us", dead_time_margin_us, 0.0, 0.5 * ts_s * 1e6);
   RequireRange("calibration.average_window (model_based oa_per_step)", oa_per_step, 1, 16);
   RequireRange("limits.power_max_mw (model_based)", power_max_mw, 0.0, 1e4, true);
   // The band must hold a gain at every time constant.
@@ -87,6 +92,7 @@ ModelBasedController::ModelBasedController(const ModelBasedConfig& config) : con
     cd.c = mean / c.oa_per_step;
     cand_.push_back(cd);
   }
+  for (Candidate& cd : cand_) Coefficients(&cd);
   const size_t n = cand_.size();
   xt_.assign(n, 0.0);
   szz_.assign(n, 0.0);
@@ -95,6 +101,7 @@ ModelBasedController::ModelBasedController(const ModelBasedConfig& config) : con
   cost_.assign(n, 0.0);
   weight_.assign(n, -1.0);
   z_.assign(n, 0.0);
+  dx_.assign(n, 0.0);
   lambda_ = std::exp(-ts_ms / c.memory_ms);
   const double sigma_y = c.noise_c / std::sqrt(static_cast<double>(c.oa_per_step));
   inv_var_ = 1.0 / (sigma_y * sigma_y);
@@ -102,6 +109,45 @@ ModelBasedController::ModelBasedController(const ModelBasedConfig& config) : con
   trim_gain_ = ts_ms / c.trim_time_ms;
   bias_decay_ = std::exp(-ts_ms / c.trim_time_ms);
   Begin(1.0);
+}
+
+void ModelBasedController::Coefficients(Candidate* cd) const noexcept {
+  const double ts_us = config_.ts_s * 1e6;
+  const double tau_us = cd->tau_ms * 1e3;
+  auto e = [tau_us](double s_us) { return std::exp(-s_us / tau_us); };
+  const double d = d_nom_us_, lo = d_lo_us_, hi = d_hi_us_;
+  const double ed = e(ts_us - d);
+  cd->bp = ed - cd->a;
+  cd->bc = 1.0 - ed;
+  const int n = config_.oa_per_step;
+  double p = 0.0;
+  for (int m = 1; m <= n; ++m) {
+    const double t = m * ts_us / n;
+    p += t <= d ? 1.0 - e(t) : e(t - d) - e(t);
+  }
+  cd->p = p / n;
+  cd->q = 1.0 - cd->c - cd->p;
+  cd->e_tr = e(ts_us + d);
+  const double w = hi - lo;
+  // (s, E) = (lo, Ts + lo), (lo, Ts + hi), (hi, Ts + lo), (hi, Ts + hi).
+  cd->e_end = {e(ts_us + lo), e(ts_us + hi), e(ts_us + lo), e(ts_us + hi)};
+  cd->e_run = {cd->a, e(ts_us + w), e(ts_us - w), cd->a};
+  cd->ex_lo = e(ts_us - lo) - ed;
+  cd->ex_hi = e(ts_us - hi) - ed;
+}
+
+void ModelBasedController::SetDeadTime(double nominal_us, double lo_us, double hi_us) noexcept {
+  const double top = 0.95 * config_.ts_s * 1e6;
+  auto clamp = [top](double v) { return std::isfinite(v) ? std::clamp(v, 0.0, top) : 0.0; };
+  const double nom = clamp(nominal_us);
+  const double lo = std::min(clamp(lo_us), nom);
+  const double hi = std::max(clamp(hi_us), nom);
+  if (nom == d_nom_us_ && lo == d_lo_us_ && hi == d_hi_us_) return;
+  d_nom_us_ = nom;
+  d_lo_us_ = lo;
+  d_hi_us_ = hi;
+  corners_ = hi > lo ? 4 : 1;
+  for (Candidate& cd : cand_) Coefficients(&cd);
 }
 
 double ModelBasedController::Cost(std::size_t i, double k) const noexcept {
@@ -141,12 +187,14 @@ void ModelBasedController::Begin(double rise_c) noexcept {
   std::fill(szz_.begin(), szz_.end(), 0.0);
   std::fill(szy_.begin(), szy_.end(), 0.0);
   std::fill(weight_.begin(), weight_.end(), -1.0);
+  std::fill(dx_.begin(), dx_.end(), 0.0);
   for (size_t i = 0; i < cand_.size(); ++i) {
     kappa_[i] = 0.5 * (cand_[i].lo + cand_[i].hi);
     cost_[i] = 0.0;
   }
   syy_ = 0.0;
   u_prev_ = 0.0;
+  u_prev2_ = 0.0;
   offset_c_ = 0.0;
   n_eff_ = 0.0;
   holding_ = false;
@@ -155,7 +203,7 @@ void ModelBasedController::Begin(double rise_c) noexcept {
   last_ = ModelBasedOutput{};
 }
 
-ModelBasedOutput ModelBasedController::Step(double y) noexcept {
+ModelBasedOutput ModelBasedController::Step(double y, double previous_dead_time_us) noexcept {
   ModelBasedOutput out;
   if (verdict_ == ModelBasedVerdict::kExplained && !std::isfinite(y)) verdict_ = ModelBasedVerdict::kNonFinite;
   if (verdict_ != ModelBasedVerdict::kExplained || rise_c_ <= 0.0) {
@@ -169,15 +217,38 @@ ModelBasedOutput ModelBasedController::Step(double y) noexcept {
   syy_ = lambda_ * syy_ + yd * yd;
 
   // 1. Unit-gain prediction of this measurement per tau, the least-squares
-  //    kappa and its cost; advance the unit-gain state to step k.
+  //    kappa and its cost; advance the unit-gain state to step k, with the
+  //    previous command's reported switch instant when there is one.
+  const double ts_us = config_.ts_s * 1e6;
+  const bool reported = std::isfinite(previous_dead_time_us);
+  const double s_us = reported ? std::clamp(previous_dead_time_us, 0.0, 0.95 * ts_us) : d_nom_us_;
+  const bool exact = reported && std::fabs(s_us - d_nom_us_) > 0.5;  // else the nominal coefficients are exact
+  const double du = u_prev2_ - u_prev_;
+  const int per = config_.oa_per_step;
   double j_min = std::numeric_limits<double>::infinity();
   for (size_t i = 0; i < n; ++i) {
     const Candidate& cd = cand_[i];
-    const double z = cd.c * xt_[i] + (1.0 - cd.c) * u_prev_;
+    double p = cd.p, q = cd.q, bp = cd.bp, bc = cd.bc;
+    if (exact && du != 0.0) {
+      const double tau_us = cd.tau_ms * 1e3;
+      const double es = std::exp(-(ts_us - s_us) / tau_us);
+      bp = es - cd.a;
+      bc = 1.0 - es;
+      p = 0.0;
+      for (int m = 1; m <= per; ++m) {
+        const double t = m * ts_us / per;
+        const double em = std::exp(-t / tau_us);
+        p += t <= s_us ? 1.0 - em : std::exp(-(t - s_us) / tau_us) - em;
+      }
+      p /= per;
+      q = 1.0 - cd.c - p;
+    }
+    const double z = cd.c * xt_[i] + p * u_prev2_ + q * u_prev_;
     z_[i] = z;
     szz_[i] = lambda_ * szz_[i] + z * z;
     szy_[i] = lambda_ * szy_[i] + z * yd;
-    xt_[i] = cd.a * xt_[i] + (1.0 - cd.a) * u_prev_;
+    xt_[i] = cd.a * xt_[i] + bp * u_prev2_ + bc * u_prev_;
+    dx_[i] = cd.a * dx_[i] + (reported ? 0.0 : std::max({0.0, cd.ex_lo * du, cd.ex_hi * du}));
     double k = 0.5 * (cd.lo_b + cd.hi_b);
     if (szz_[i] > 1e-12) {
       // The minimiser of the fit plus the prior, in closed form on its piece.
@@ -219,7 +290,7 @@ ModelBasedOutput ModelBasedController::Step(double y) noexcept {
     const Candidate& cd = cand_[i];
     const double k = kappa_[i];
     sw += w;
-    sa += w * k * cd.a * xt_[i];
+    sa += w * k * (cd.e_tr * xt_[i] + (cd.a - cd.e_tr) * u_prev_);
     sb += w * k * (1.0 - cd.a);
     sy += w * k * z_[i];
     st += w * cd.tau_ms;
@@ -245,7 +316,12 @@ ModelBasedOutput ModelBasedController::Step(double y) noexcept {
     if (weight_[i] < 0.0) continue;
     const Candidate& cd = cand_[i];
     const double k_up = UpperPlausible(i, j_min + width);
-    safe = std::min(safe, (top - cd.a * k_up * xt_[i]) / ((1.0 - cd.a) * k_up));
+    const double x = xt_[i] + dx_[i];
+    const double room = top / k_up;
+    for (int j = 0; j < corners_; ++j) {
+      const double ee = cd.e_end[static_cast<std::size_t>(j)], er = cd.e_run[static_cast<std::size_t>(j)];
+      safe = std::min(safe, (room - ee * x - (er - ee) * u_prev_) / (1.0 - er));
+    }
   }
   const double track = (rise_c_ + bias_c_ - offset_c_ - sa / sw) / (sb / sw);
   double u = std::min(track, safe);
@@ -262,6 +338,7 @@ ModelBasedOutput ModelBasedController::Step(double y) noexcept {
   out.plausible = plausible;
   out.holding = holding_;
   out.explained = true;
+  u_prev2_ = u_prev_;
   u_prev_ = u;
   ++k_;
   last_ = out;

@@ -2,106 +2,379 @@
 
 #include <algorithm>
 #include <cmath>
+#include <deque>
 #include <limits>
+#include <random>
 #include <stdexcept>
 #include <string>
+#include <utility>
 
+#include "retherm/engine/probe_lock.h"
 #include "validation.h"
 
 namespace retherm::sim {
+
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+/// One random stream per kind of draw, so that changing one option (say the
+/// loss) does not change the draws of another (the jitters).
+std::mt19937_64 Stream(std::uint64_t seed, std::uint64_t which) {
+  std::seed_seq seq{seed, which, std::uint64_t{0x5245544845524dULL}};
+  return std::mt19937_64(seq);
+}
+
+/// A delay's jitter, us.
+double Jitter(std::mt19937_64* rng, double scale_us, JitterKind kind) {
+  if (!(scale_us > 0.0)) return 0.0;
+  if (kind == JitterKind::kExponential) {
+    return std::min(10.0 * scale_us, std::exponential_distribution<double>(1.0 / scale_us)(*rng));
+  }
+  return std::uniform_real_distribution<double>(0.0, scale_us)(*rng);
+}
+
+struct Stall {
+  double start_s, end_s;
+  bool engine;  // else the samples' transport
+};
+
+/// The stalls of a Poisson process over [0, horizon_s].
+std::vector<Stall> DrawStalls(const ShotSimulationOptions& o, double horizon_s) {
+  std::vector<Stall> out;
+  if (!(o.stall_rate_hz > 0.0)) return out;
+  std::mt19937_64 rng = Stream(o.timing_seed, 4);
+  std::exponential_distribution<double> gap(o.stall_rate_hz);
+  std::uniform_real_distribution<double> len(o.stall_min_ms * 1e-3, o.stall_max_ms * 1e-3);
+  std::bernoulli_distribution coin(0.5);
+  for (double t = gap(rng); t < horizon_s; t += gap(rng)) {
+    const double d = len(rng);
+    const bool engine = o.stall_kind == StallKind::kEngine || (o.stall_kind == StallKind::kEither && coin(rng));
+    out.push_back({t, t + d, engine});
+    t += d;
+  }
+  return out;
+}
+
+/// The end of the stall (of the kinds asked for) that holds `t_s`, or `t_s`.
+double AfterStalls(const std::vector<Stall>& stalls, double t_s, bool engine_only) {
+  for (const Stall& st : stalls) {
+    if ((!engine_only || st.engine) && t_s >= st.start_s && t_s < st.end_s) t_s = st.end_s;
+  }
+  return t_s;
+}
+
+void CheckOptions(const ShotSimulationOptions& o) {
+  if (o.oa_per_step < 1 || o.oa_per_step > 16) {
+    throw std::invalid_argument("oa_per_step = " + std::to_string(o.oa_per_step) + " is invalid: must be in [1, 16]");
+  }
+  internal::RequireRange("options.slow_mode_fraction", o.slow_mode_fraction, 0.0, 1.0, false, true);
+  internal::RequireRange("options.slow_mode_tau_factor", o.slow_mode_tau_factor, 1.0, 1000.0);
+  internal::RequireRange("options.power_scale", o.power_scale, 0.0, 10.0, true);
+  internal::RequireRange("options.kappa_drift_rel", o.kappa_drift_rel, -0.9, 10.0);
+  internal::RequireRange("options.probe_gain", o.probe_gain, 0.0, 10.0, true);
+  internal::RequireRange("options.sample_latency_us", o.sample_latency_us, 0.0, 1e5);
+  internal::RequireRange("options.sample_jitter_us", o.sample_jitter_us, 0.0, 1e5);
+  internal::RequireRange("options.actuation_delay_us", o.actuation_delay_us, 0.0, 1e5);
+  internal::RequireRange("options.actuation_jitter_us", o.actuation_jitter_us, 0.0, 1e5);
+  internal::RequireRange("options.pulse_loss", o.pulse_loss, 0.0, 1.0, false, true);
+  internal::RequireRange("options.stall_rate_hz", o.stall_rate_hz, 0.0, 1000.0);
+  internal::RequireRange("options.stall_min_ms", o.stall_min_ms, 0.0, 1000.0);
+  internal::RequireRange("options.stall_max_ms", o.stall_max_ms, o.stall_min_ms, 1000.0);
+  internal::RequireRange("options.watchdog_ms", o.watchdog_ms, 0.0, 1e4);
+  internal::RequireRange("options.backstop_slack_us", o.backstop_slack_us, 0.0, 1e5);
+  internal::RequireRange("options.reported_dead_time_error_us", o.reported_dead_time_error_us, -1e5, 1e5);
+}
+
+/// The simulated site, laser and probe: the site integrated exactly from
+/// event to event with the power the laser applies (the command held until
+/// the next one, or off at the watchdog).
+class SimulatedPlant {
+ public:
+  SimulatedPlant(const plant::ThermalSiteParams& site, const ShotSimulationOptions& o, double duration_ms)
+      : o_(o),
+        f_(o.slow_mode_fraction),
+        duration_s_(duration_ms * 1e-3),
+        fast_(Fast(site, f_)),
+        slow_(Slow(site, f_, o.slow_mode_tau_factor)) {}
+
+  /// Advances to `t_s`; returns the true temperature then.
+  double AdvanceTo(double t_s) {
+    if (t_s <= t_s_) return Temperature();
+    if (power_mw_ > 0.0 && o_.watchdog_ms > 0.0 && t_s > applied_s_ + o_.watchdog_ms * 1e-3) {
+      const double off_s = applied_s_ + o_.watchdog_ms * 1e-3;
+      Integrate(std::max(off_s, t_s_));
+      power_mw_ = 0.0;
+      ++watchdog_trips_;
+    }
+    Integrate(t_s);
+    return Temperature();
+  }
+
+  /// A command applied at `t_s` (after AdvanceTo(t_s)).
+  void Apply(double power_mw, double t_s) {
+    (void)AdvanceTo(t_s);
+    power_mw_ = power_mw;
+    applied_s_ = t_s;
+  }
+
+  void StartLoop(double t_s) { loop_start_s_ = t_s; }
+  double Temperature() const { return f_ > 0.0 ? fast_.temperature_c() + slow_.rise_c() : fast_.temperature_c(); }
+  double peak_c() const { return peak_c_; }
+  int watchdog_trips() const { return watchdog_trips_; }
+
+ private:
+  static plant::ThermalSite Fast(const plant::ThermalSiteParams& site, double f) {
+    plant::ThermalSiteParams p = site;
+    if (f > 0.0) p.kappa_c_per_mw = site.kappa_c_per_mw * (1.0 - f);
+    return plant::ThermalSite(p);
+  }
+  // The fast mode carries (1 - f) of the gain, the slow one f at r tau (none if f = 0).
+  static plant::ThermalSite Slow(const plant::ThermalSiteParams& site, double f, double r) {
+    plant::ThermalSiteParams p = site;
+    p.kappa_c_per_mw = site.kappa_c_per_mw * (f > 0.0 ? f : 1.0);
+    p.tau_ms = f > 0.0 ? site.tau_ms * r : site.tau_ms;
+    p.start_temperature_c = 0.0;
+    return plant::ThermalSite(p);
+  }
+
+  // One segment [t_s_, t_s] at the held power: the AOM's scale and the
+  // gain's drift (from loop start, evaluated at the segment's start).
+  void Integrate(double t_s) {
+    const double dt = t_s - t_s_;
+    if (!(dt > 0.0)) return;
+    double delivered = power_mw_ * o_.power_scale;
+    if (o_.kappa_drift_rel != 0.0 && loop_start_s_ >= 0.0 && t_s_ >= loop_start_s_) {
+      delivered *= 1.0 + o_.kappa_drift_rel * std::min((t_s_ - loop_start_s_) / duration_s_, 1.0);
+    }
+    fast_.Advance(delivered, dt);
+    if (f_ > 0.0) slow_.Advance(delivered, dt);
+    t_s_ = t_s;
+    if (loop_start_s_ >= 0.0) peak_c_ = std::max(peak_c_, Temperature());
+  }
+
+  const ShotSimulationOptions& o_;
+  double f_, duration_s_;
+  plant::ThermalSite fast_, slow_;
+  double t_s_ = 0.0, power_mw_ = 0.0, applied_s_ = 0.0, loop_start_s_ = -1.0;
+  double peak_c_ = -std::numeric_limits<double>::infinity();
+  int watchdog_trips_ = 0;
+};
+
+/// A sample on its way to the engine.
+struct InFlight {
+  double arrive_s;
+  engine::ReceivedSample sample;
+};
+
+/// A command on its way to the laser.
+struct Command {
+  double apply_s;
+  double power_mw;
+};
+
+}  // namespace
 
 ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plant::ThermalSiteParams& site,
                                   const plant::OaProbeParams& probe, const engine::ShotRequest& request,
                                   const ShotSimulationOptions& options) {
   engine::Engine eng(config);
-  if (options.oa_per_step < 1 || options.oa_per_step > 16) {
-    throw std::invalid_argument("oa_per_step = " + std::to_string(options.oa_per_step) +
-                                " is invalid: must be in [1, 16]");
-  }
-  internal::RequireRange("options.slow_mode_fraction", options.slow_mode_fraction, 0.0, 1.0, false, true);
-  internal::RequireRange("options.slow_mode_tau_factor", options.slow_mode_tau_factor, 1.0, 1000.0);
-  internal::RequireRange("options.power_scale", options.power_scale, 0.0, 10.0, true);
-  internal::RequireRange("options.kappa_drift_rel", options.kappa_drift_rel, -0.9, 10.0);
-  internal::RequireRange("options.probe_gain", options.probe_gain, 0.0, 10.0, true);
-  // The fast mode carries (1 - f) of the gain, the slow one f (none if f = 0).
-  const double f = options.slow_mode_fraction;
-  plant::ThermalSiteParams fast = site;
-  if (f > 0.0) fast.kappa_c_per_mw = site.kappa_c_per_mw * (1.0 - f);
-  plant::ThermalSite thermal(fast);
-  plant::ThermalSiteParams slow_p = site;
-  slow_p.kappa_c_per_mw = site.kappa_c_per_mw * (f > 0.0 ? f : 1.0);
-  slow_p.tau_ms = f > 0.0 ? site.tau_ms * options.slow_mode_tau_factor : site.tau_ms;
-  slow_p.start_temperature_c = 0.0;
-  plant::ThermalSite slow(slow_p);
-  auto true_c = [&]() { return f > 0.0 ? thermal.temperature_c() + slow.rise_c() : thermal.temperature_c(); };
-  plant::OaProbe oa(probe);
-  if (options.calibration_noise_free) oa.SetNoiseC(0.0);
+  const ShotSimulationOptions& o = options;
+  CheckOptions(o);
   const std::string why = engine::ValidateShotRequest(request, eng.config());
   if (!why.empty()) throw std::invalid_argument(why);
+  plant::OaProbe oa(probe);
+  if (o.calibration_noise_free) oa.SetNoiseC(0.0);
 
-  const double ts_s = eng.config().ts_s;
-  const std::int64_t ts_us = std::llround(ts_s * 1e6);
-  const double h_s = ts_s / options.oa_per_step;
-  const int idle_steps = static_cast<int>(std::lround(options.idle_ms_before * 1e-3 / ts_s));
-  const int extra_steps = static_cast<int>(std::lround(options.extra_ms_after * 1e-3 / ts_s));
-  const engine::ShotRequest resolved = engine::ResolveShotRequest(request, eng.config());
+  const engine::EngineConfig& c = eng.config();
+  const double ts_s = c.ts_s;
+  const std::int64_t ts_ns = std::llround(ts_s * 1e9);
+  const int per = o.oa_per_step;
+  const double h_s = ts_s / per;
+  const int idle_steps = static_cast<int>(std::lround(o.idle_ms_before * 1e-3 / ts_s));
+  const int extra_steps = static_cast<int>(std::lround(o.extra_ms_after * 1e-3 / ts_s));
+  const engine::ShotRequest resolved = engine::ResolveShotRequest(request, c);
   const int max_steps = idle_steps + static_cast<int>(std::ceil(resolved.max_irradiation_ms * 1e-3 / ts_s)) +
-                        config.calibration.samples + 64 + extra_steps;
+                        c.calibration.samples + 64 + extra_steps;
   const double t0_c = site.start_temperature_c;
+  const double horizon_s = (max_steps + 20) * ts_s;
+  const std::vector<Stall> stalls = DrawStalls(o, horizon_s);
+
+  std::mt19937_64 rng_sample = Stream(o.timing_seed, 1), rng_command = Stream(o.timing_seed, 2),
+                  rng_loss = Stream(o.timing_seed, 3), rng_prime = Stream(o.timing_seed, 5);
+  std::bernoulli_distribution lost(o.pulse_loss);
+  SimulatedPlant plant(site, o, resolved.duration_ms);
+  engine::ProbeLock lock(per, ts_ns, std::llround(o.backstop_slack_us * 1e3), 0, true);
+  std::vector<engine::ReceivedSample> taken(engine::ProbeLock::kCapacity);
+  std::deque<InFlight> in_flight;
+  std::deque<Command> commands;  // sent, not yet applied
+  struct Report {
+    double arrive_s, dead_time_us;
+    std::int64_t step_index;
+  };
+  std::deque<Report> reports;        // of the laser's power monitor, on their way
+  std::vector<double> pulse_true_c;  // true temperature at each pulse, by seq
+  auto us = [](double t_s) { return static_cast<std::int64_t>(std::llround(t_s * 1e6)); };
+
+  // An engine that has been running against this bridge: a full window of reports.
+  if (o.report_dead_time) {
+    for (int i = 0; i < engine::DeadTimeEstimator::kWindow; ++i) {
+      const double d = o.sample_latency_us + Jitter(&rng_prime, o.sample_jitter_us, o.jitter_kind) +
+                       o.actuation_delay_us + Jitter(&rng_prime, o.actuation_jitter_us, o.jitter_kind);
+      eng.ObserveDeadTime(d + o.reported_dead_time_error_us, 0);
+    }
+  }
 
   ShotSimulationResult res;
-  res.t_ms.reserve(max_steps);
-  double power_mw = 0.0;  // held command
-  std::int64_t pulse = 0, seq = 0;
-  int ended_at = -1;
-  int loop_start = -1;
-  for (int n = 1; n <= max_steps; ++n) {
-    if (n == idle_steps + 1 && !eng.StartShot(resolved, (n - 1) * ts_us)) {
-      throw std::logic_error("engine refused a validated shot request");
+  res.stalls = static_cast<int>(stalls.size());
+  res.t_ms.reserve(static_cast<size_t>(max_steps));
+  std::int64_t next_pulse = 0;  // seq of the next pulse to fire (fires at (seq + 1) h)
+  double last_arrival_s = -1.0, last_apply_s = 0.0, shot_started_s = 0.0, checked_timeout_s = -1.0;
+  int steps = 0, loop_start_step = -1, ended_step = -1;
+  bool shot_requested = false;
+
+  auto send = [&](double power_mw, double at_s) {
+    double apply = at_s + (o.actuation_delay_us + Jitter(&rng_command, o.actuation_jitter_us, o.jitter_kind)) * 1e-6;
+    apply = std::max(apply, last_apply_s);  // in the order sent
+    last_apply_s = apply;
+    commands.push_back({apply, power_mw});
+    return apply;
+  };
+  auto start_shot = [&](double at_s) {
+    shot_requested = true;
+    if (!eng.StartShot(resolved, us(at_s))) {
+      if (eng.start_refusal()[0] == '\0') throw std::logic_error("engine refused a validated shot request");
+      res.refused = eng.start_refusal();
+      return false;
     }
-    // The power the site receives in this period (the same as commanded by default).
-    double delivered_mw = power_mw;
-    if (options.power_scale != 1.0) delivered_mw *= options.power_scale;
-    if (options.kappa_drift_rel != 0.0 && loop_start >= 0) {
-      const double t_ms = (n - 1 - loop_start) * ts_s * 1e3;  // period start, from loop start
-      delivered_mw *= 1.0 + options.kappa_drift_rel * std::min(t_ms / resolved.duration_ms, 1.0);
+    shot_started_s = at_s;
+    return true;
+  };
+  if (idle_steps == 0 && !start_shot(0.0)) {
+    res.true_peak_c = kNaN;
+    res.record = eng.record();
+    return res;
+  }
+
+  while (steps < max_steps) {
+    // The engine's next wake-up: its backstop deadline or its OA timeout,
+    // held until the end of an engine stall; earlier if a sample makes a
+    // step due on arrival.
+    const bool active =
+        eng.state() == engine::EngineState::kCalibrating || eng.state() == engine::EngineState::kControlling;
+    double wake_s = lock.deadline_ns() * 1e-9;
+    // (2 us after the limit: the engine judges on whole microseconds.)
+    const double timeout_s = std::max(last_arrival_s, shot_started_s) + c.supervisor.oa_timeout_ms * 1e-3 + 2e-6;
+    const bool watch = active && timeout_s > checked_timeout_s;
+    if (watch) wake_s = std::min(wake_s, timeout_s);
+    wake_s = AfterStalls(stalls, wake_s, true);
+    const double fire_s = (next_pulse + 1) * h_s;
+    const double arrive_s = in_flight.empty() ? std::numeric_limits<double>::infinity() : in_flight.front().arrive_s;
+    const double apply_s = commands.empty() ? std::numeric_limits<double>::infinity() : commands.front().apply_s;
+
+    if (apply_s <= fire_s && apply_s <= arrive_s && apply_s <= wake_s) {  // the laser applies a command
+      plant.Apply(commands.front().power_mw, apply_s);
+      commands.pop_front();
+      continue;
     }
-    for (int m = 1; m <= options.oa_per_step; ++m) {
-      thermal.Advance(delivered_mw, h_s);
-      if (f > 0.0) slow.Advance(delivered_mw, h_s);
-      double seen_c = true_c();
-      if (options.probe_gain != 1.0 && loop_start >= 0) seen_c = t0_c + options.probe_gain * (seen_c - t0_c);
+    if (fire_s <= arrive_s && fire_s <= wake_s) {  // the probe fires
+      double seen_c = plant.AdvanceTo(fire_s);
+      pulse_true_c.push_back(seen_c);
+      if (o.probe_gain != 1.0 && loop_start_step >= 0) seen_c = t0_c + o.probe_gain * (seen_c - t0_c);
       const plant::OaReading r = oa.Fire(seen_c);
-      const bool deliver =
-          pulse != options.drop_pulse && (options.stop_pulses_at < 0 || pulse < options.stop_pulses_at);
-      if (deliver) {
-        oa::OaSample s;
-        s.seq = seq;
-        s.amplitude = r.amplitude;
-        s.pulse_energy_uj = r.pulse_energy_uj;
-        s.receipt_us = (n - 1) * ts_us + std::llround(m * h_s * 1e6);
-        eng.PushOaSample(s);
+      const std::int64_t seq = next_pulse++;
+      const bool dropped = seq == o.drop_pulse || (o.stop_pulses_at >= 0 && seq >= o.stop_pulses_at);
+      const bool gone = o.pulse_loss > 0.0 && lost(rng_loss);
+      double at = fire_s + (o.sample_latency_us + Jitter(&rng_sample, o.sample_jitter_us, o.jitter_kind)) * 1e-6;
+      if (dropped || gone) {
+        ++res.lost_pulses;
+        continue;
       }
-      ++seq;
-      ++pulse;
+      at = AfterStalls(stalls, at, false);
+      if (!in_flight.empty()) at = std::max(at, in_flight.back().arrive_s);  // in the order fired
+      InFlight f;
+      f.arrive_s = at;
+      f.sample.sample.seq = seq;
+      f.sample.sample.amplitude = r.amplitude;
+      f.sample.sample.pulse_energy_uj = r.pulse_energy_uj;
+      f.sample.probe_us = us(fire_s);
+      in_flight.push_back(f);
+      continue;
+    }
+    double now_s = wake_s;
+    if (arrive_s <= wake_s) {  // a sample reaches the engine
+      InFlight f = in_flight.front();
+      in_flight.pop_front();
+      f.sample.sample.receipt_us = us(f.arrive_s);
+      f.sample.receipt_ns = std::llround(f.arrive_s * 1e9);
+      lock.Add(f.sample);
+      last_arrival_s = std::max(last_arrival_s, f.arrive_s);
+      now_s = f.arrive_s;
+    }
+    const std::int64_t now_ns = std::llround(now_s * 1e9);
+    const engine::StepTrigger trigger = lock.Due(now_ns);
+    if (trigger == engine::StepTrigger::kNone) {
+      if (watch && now_s >= timeout_s) {
+        checked_timeout_s = timeout_s;
+        if (eng.CheckOaTimeout(us(now_s), us(last_arrival_s))) {
+          (void)send(0.0, now_s);  // the laser off now; the next step reports the shot's end
+        }
+      }
+      continue;
+    }
+
+    // One control step at now_s.
+    const int n = lock.Take(trigger, now_ns, taken.data());
+    for (int i = 0; i < n; ++i) eng.PushOaSample(taken[static_cast<size_t>(i)].sample);
+    while (!reports.empty() && reports.front().arrive_s <= now_s) {
+      eng.ObserveDeadTime(reports.front().dead_time_us, us(now_s), reports.front().step_index);
+      reports.pop_front();
     }
     const engine::EngineState before = eng.state();
-    const engine::StepOutput out = eng.Step(n * ts_us);
-    if (before == engine::EngineState::kCalibrating && out.state == engine::EngineState::kControlling) {
-      loop_start = n;
-      if (options.calibration_noise_free) oa.SetNoiseC(probe.noise_c);
+    const engine::StepOutput out = eng.Step(us(now_s));
+    const double applied_s = send(out.power_mw, now_s);
+    // The step's instant: the probe's stamp of its newest sample (its group's last pulse).
+    const bool on_sample = lock.has_trigger_sample();
+    std::int64_t newest = -1;
+    for (int i = 0; i < n; ++i) newest = std::max(newest, taken[static_cast<size_t>(i)].sample.seq);
+    const double d_us = on_sample ? (applied_s - lock.trigger_sample().probe_us * 1e-6) * 1e6 : kNaN;
+    if (on_sample && o.report_dead_time) {
+      // The bridge reports at its next pulse after applying; the report travels as a sample does.
+      const double next_pulse_s = (std::floor(applied_s / h_s) + 1.0) * h_s;
+      reports.push_back(
+          {next_pulse_s + o.sample_latency_us * 1e-6, d_us + o.reported_dead_time_error_us, out.step_index});
     }
-    power_mw = out.power_mw;
-    res.true_temperature_c.push_back(true_c());
+    if (before == engine::EngineState::kCalibrating && out.state == engine::EngineState::kControlling) {
+      loop_start_step = steps;
+      plant.StartLoop(now_s);
+      if (o.calibration_noise_free) oa.SetNoiseC(probe.noise_c);
+    }
+    const double true_c = newest >= 0 && newest < static_cast<std::int64_t>(pulse_true_c.size())
+                              ? pulse_true_c[static_cast<size_t>(newest)]
+                              : plant.AdvanceTo(now_s);
+    res.true_temperature_c.push_back(true_c);
     res.measured_temperature_c.push_back(out.temperature_c);
     res.power_mw.push_back(out.power_mw);
     res.state.push_back(static_cast<int>(out.state));
-    res.t_ms.push_back(n * ts_s * 1e3);
-    if (out.shot_ended && ended_at < 0) ended_at = n;
-    if (ended_at >= 0 && n >= ended_at + extra_steps) break;
+    res.dead_time_us.push_back(d_us);
+    res.step_ms.push_back(now_s * 1e3);
+    res.t_ms.push_back(steps * ts_s * 1e3);
+    if (out.shot_ended && ended_step < 0) ended_step = steps;
+    ++steps;
+    if (!shot_requested && steps == idle_steps && !start_shot(now_s)) break;
+    if (ended_step >= 0 && steps > ended_step + extra_steps) break;
   }
-  const double offset_ms = (loop_start >= 0 ? loop_start : (ended_at >= 0 ? ended_at : 0)) * ts_s * 1e3;
-  for (double& t : res.t_ms) t -= offset_ms;
+  // The commands still on their way (the last one switches the laser off).
+  while (!commands.empty()) {
+    plant.Apply(commands.front().power_mw, commands.front().apply_s);
+    commands.pop_front();
+  }
+  const int origin = loop_start_step >= 0 ? loop_start_step : (ended_step >= 0 ? ended_step : 0);
+  const double origin_ms = origin * ts_s * 1e3, origin_step_ms = origin < steps ? res.step_ms[origin] : 0.0;
+  for (double& t : res.t_ms) t -= origin_ms;
+  for (double& t : res.step_ms) t -= origin_step_ms;
+  res.true_peak_c = loop_start_step >= 0 ? plant.peak_c() : kNaN;
+  res.watchdog_trips = plant.watchdog_trips();
   res.record = eng.record();
   return res;
 }
@@ -157,6 +430,20 @@ std::vector<std::array<double, kNumShotBatchColumns>> SimulateShotBatch(
     }
     const engine::ShotMetrics tm = truth.Finish();
     const engine::ShotRecord& rec = r.record;
+    if (!r.refused.empty()) {
+      rows[i].fill(nan);
+      rows[i][kBatchRefused] = 1.0;
+      continue;
+    }
+    if (std::isfinite(r.true_peak_c)) peak = std::max(peak, r.true_peak_c - start_c);  // between the instants too
+    double dead_sum = 0.0;
+    int dead_n = 0;
+    for (size_t k = 0; k < r.dead_time_us.size(); ++k) {
+      if (r.state[k] == static_cast<int>(engine::EngineState::kControlling) && std::isfinite(r.dead_time_us[k])) {
+        dead_sum += r.dead_time_us[k];
+        ++dead_n;
+      }
+    }
     rows[i] = {t99,
                peak - rise,
                n_after > 0 ? sum_after / n_after / aim_c[i] * 100.0 : nan,
@@ -171,7 +458,10 @@ std::vector<std::array<double, kNumShotBatchColumns>> SimulateShotBatch(
                static_cast<double>(rec.controller_used),
                rec.fallback_ms,
                rec.estimated_tau_ms,
-               rec.estimated_kappa_c_per_mw};
+               rec.estimated_kappa_c_per_mw,
+               dead_n > 0 ? dead_sum / dead_n : nan,
+               rec.planned_dead_time_hi_us,
+               0.0};
   }
   return rows;
 }
@@ -189,9 +479,10 @@ std::vector<std::array<double, kNumShotMetricsColumns>> SimulateShotMetrics(cons
   engine::EngineConfig c = config;
   c.Validate();
   engine::Engine eng(c);
+  for (int i = 0; i < engine::DeadTimeEstimator::kWindow; ++i) eng.ObserveDeadTime(0.0, 0);
   const double ts_s = c.ts_s;
   const std::int64_t ts_us = std::llround(ts_s * 1e6);
-  const int per = 3;
+  const int per = c.calibration.average_window;  // OA pulses per period: one step averages one period's
   const double h_s = ts_s / per;
   std::vector<std::array<double, kNumShotMetricsColumns>> rows(tau_ms.size());
   engine::ShotMetricsAccumulator truth;
@@ -229,6 +520,7 @@ std::vector<std::array<double, kNumShotMetricsColumns>> SimulateShotMetrics(cons
         eng.PushOaSample(s);
       }
       const engine::StepOutput out = eng.Step(n * ts_us);
+      eng.ObserveDeadTime(0.0, n * ts_us);  // lock-step: the laser applies each command at once, and says so
       if (out.state == engine::EngineState::kControlling) {
         truth.Add(thermal.temperature_c(), out.power_mw);
         if (!std::isfinite(t95_ms) && thermal.temperature_c() >= level_c) t95_ms = k * ts_s * 1e3;

@@ -1,7 +1,7 @@
 // Tests of the control tick locked to the OA probe (probe_lock.h) and of the
 // futex doorbell that wakes the control thread (doorbell.h).
 
-#include "probe_lock.h"
+#include "retherm/engine/probe_lock.h"
 
 #include <gtest/gtest.h>
 
@@ -16,6 +16,10 @@
 #include "realtime.h"
 
 namespace retherm::apps {
+
+using engine::ProbeLock;
+using engine::ReceivedSample;
+using engine::StepTrigger;
 namespace {
 
 constexpr std::int64_t kPeriodNs = 1000000;  // 1 ms control period

@@ -20,9 +20,9 @@
 
 #include "lcm_decode.h"
 #include "lcm_translate.h"
-#include "probe_lock.h"
 #include "retherm/aom_command_t.hpp"
 #include "retherm/engine/engine.h"
+#include "retherm/engine/probe_lock.h"
 #include "retherm/engine_command_t.hpp"
 #include "retherm/engine_status_t.hpp"
 #include "retherm/oa_sample_t.hpp"
@@ -33,9 +33,9 @@ namespace {
 
 using retherm::apps::Decode;
 using retherm::apps::OneStringLayout;
-using retherm::apps::ProbeLock;
-using retherm::apps::ReceivedSample;
-using retherm::apps::StepTrigger;
+using retherm::engine::ProbeLock;
+using retherm::engine::ReceivedSample;
+using retherm::engine::StepTrigger;
 namespace engine = retherm::engine;
 
 // A broken invariant: say which, then abort (libFuzzer keeps the input).

@@ -1,10 +1,29 @@
 #pragma once
 
+#include <array>
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <vector>
 
+#include "retherm/enum_names.h"
+
 namespace retherm::control {
+
+/// What the engine does when the loop's dead time is above
+/// ModelBasedConfig::max_dead_time_us, or not measured, at a shot's request.
+enum class DeadTimePolicy : std::int8_t {
+  kPid = 0,     ///< the shot runs on the PID (the reason says why)
+  kReject = 1,  ///< the shot is refused (REJECTED, with the reason)
+};
+
+/// The names of the policies as config files spell them ([model_based] dead_time_policy).
+inline constexpr EnumName<DeadTimePolicy> kDeadTimePolicyNames[] = {
+    {DeadTimePolicy::kPid, "pid"},
+    {DeadTimePolicy::kReject, "reject"},
+};
+
+const char* ToString(DeadTimePolicy policy);
 
 /// Parameters of the model-based (multiple-model) controller.
 ///
@@ -72,6 +91,35 @@ namespace retherm::control {
 /// keeps the hold offset-free under a mismatch the fit cannot absorb (a gain
 /// outside the widened band, a second slow mode).
 ///
+/// Dead time (SetDeadTime(), default 0, the lock-step convention above): the
+/// command decided at step k acts from t_k + d until t_{k+1} + d, t_k the
+/// instant of the newest sample of y(k). With e(s) = exp(-s/tau) and h = Ts/n,
+///
+///   x(k+1) = a x(k) + (e(Ts - d) - a) kappa u(k-1) + (1 - e(Ts - d)) kappa u(k),
+///   y(k+1) = c x(k) + p kappa u(k-1) + q kappa u(k),
+///   p = mean_m [m h <= d ? 1 - e(m h) : e(m h - d) - e(m h)],  q = 1 - c - p,
+///
+/// exact for d < Ts; the fit and u_track (which then brings the estimate to
+/// R + beta at t_{k+1} + d) use the nominal d. The bound u_safe holds for every
+/// dead time in [d_lo, d_hi], drawn anew at each step: the switch from u(k-1)
+/// to u(k) at t_k + s and the end of u(k) at t_k + E, s in [d_lo, d_hi] and
+/// E in [Ts + d_lo, Ts + d_hi], the site's rise at t_k + E is
+///
+///   kappa (e(E) x(k) + (e(E - s) - e(E)) u(k-1) + (1 - e(E - s)) u(k)),
+///
+/// monotone in s and in E (a first-order site under a held input moves
+/// monotonically towards kappa u), so its largest value over the box is at
+/// one of the four corners and u_safe is the smallest of the four linear
+/// bounds. The rise is largest at a switch instant, so bounding every
+/// interval's end bounds the whole trajectory. When the laser bridge has
+/// reported when it applied the previous command (Step()'s
+/// `previous_dead_time_us`), the model takes that switch instant instead of
+/// the nominal one, and x(k) is exact; when it has not, x(k) is uncertain by
+/// that switch: the bound then uses x(k) + delta(k), delta(k) = a delta(k-1) +
+/// max(0, max_{s in {d_lo, d_hi}} (e(Ts - s) - e(Ts - d)) (u(k-2) - u(k-1))),
+/// the largest excess of any switch time in the interval over the nominal
+/// one (delta decays with the site; a reported switch adds nothing to it).
+///
 /// Safety: the controller gives up (explained() false, the engine falls back
 /// to its PID) when J_min exceeds (noise_max_c/noise_c)^2 (n_eff + 5 sqrt(2
 /// n_eff)) (no candidate explains the measurements at any tolerated noise
@@ -99,6 +147,12 @@ struct ModelBasedConfig {
   double target_bias_c = 0.1;          ///< approach bias, degC
   double trim_time_ms = 8.0;           ///< time constant of the offset trim (and of the bias decay), ms
   double offset_max_rel = 0.4;         ///< largest trim, of the rise (+ 1 degC)
+  /// The engine runs this controller only while the dead time it plans with
+  /// (the estimate's p99 + dead_time_margin_us) is at most this, us; above
+  /// it, dead_time_policy decides.
+  double max_dead_time_us = 600.0;
+  double dead_time_margin_us = 10.0;  ///< added to the estimate's p99 (and taken off its minimum), us
+  DeadTimePolicy dead_time_policy = DeadTimePolicy::kPid;
   // Set by the engine from [controller], [calibration], [limits]:
   double ts_s = 1e-3;           ///< sample time, s
   int oa_per_step = 3;          ///< OA samples averaged per step
@@ -145,10 +199,22 @@ class ModelBasedController {
   /// A new shot with aim rise `rise_c` (> 0) over the start temperature.
   void Begin(double rise_c) noexcept;
 
+  /// The dead time to plan with, us: the nominal (the model's) and the
+  /// interval [lo, hi] the safety bound holds for (see above). Clamped to
+  /// [0, 0.95 Ts], lo <= nominal <= hi. Takes effect from the next Step();
+  /// kept across Begin(). Recomputes the candidates' coefficients (64 x 9
+  /// exponentials), allocation-free.
+  void SetDeadTime(double nominal_us, double lo_us, double hi_us) noexcept;
+
   /// One sample: measured rise y(k) over the start temperature, degC; the
-  /// returned command is assumed applied at once and held for Ts. After a
-  /// verdict other than kExplained, returns u = 0 and explained = false.
-  [[nodiscard]] ModelBasedOutput Step(double measured_rise_c) noexcept;
+  /// returned command is meant to act from t_k + d until t_{k+1} + d (d the
+  /// dead time of SetDeadTime(), 0 by default: at once, held for Ts).
+  /// `previous_dead_time_us`: when the previous command was applied, us after
+  /// t_{k-1}, as the laser bridge reported it (NaN: not reported; the plan
+  /// then holds for any instant in [d_lo, d_hi]). After a verdict other than
+  /// kExplained, returns u = 0 and explained = false.
+  [[nodiscard]] ModelBasedOutput Step(double measured_rise_c, double previous_dead_time_us = kUnknownDeadTime) noexcept;
+  static constexpr double kUnknownDeadTime = std::numeric_limits<double>::quiet_NaN();
 
   const ModelBasedConfig& config() const { return config_; }
   int candidates() const { return static_cast<int>(cand_.size()); }
@@ -163,6 +229,9 @@ class ModelBasedController {
   /// This step's weight of tau_i (-1: not plausible).
   double candidate_weight(int i) const { return weight_[static_cast<std::size_t>(i)]; }
   ModelBasedVerdict verdict() const { return verdict_; }
+  double dead_time_nominal_us() const { return d_nom_us_; }
+  double dead_time_lo_us() const { return d_lo_us_; }
+  double dead_time_hi_us() const { return d_hi_us_; }
   int steps() const { return k_; }
   double offset_c() const { return offset_c_; }
   const ModelBasedOutput& last() const { return last_; }
@@ -174,7 +243,15 @@ class ModelBasedController {
     double lo, hi;      // widened band of kappa at tau
     double lo_b, hi_b;  // the band itself
     double p_lo, p_hi;  // prior curvature outside the band, per kappa^2
+    // Dead-time coefficients (SetDeadTime()): at the nominal d,
+    double bp, bc;  // x(k+1) = a x + bp u(k-1) + bc u(k)
+    double p, q;    // y(k+1) = c x + p u(k-1) + q u(k)
+    double e_tr;    // e(Ts + d): the tracking prediction at t_{k+1} + d
+    // the four corners (s, E) of the safety bound: e(E) and e(E - s),
+    std::array<double, 4> e_end, e_run;
+    double ex_lo, ex_hi;  // e(Ts - s) - e(Ts - d) at s = d_lo, d_hi (the envelope delta)
   };
+  void Coefficients(Candidate* cd) const noexcept;
   /// J_i(kappa) with the prior: the fit's cost plus prior_weight ((kappa - hi_b)/(margin hi_b))^2 above
   /// the band (and likewise below), 0 inside it.
   double Cost(std::size_t i, double kappa) const noexcept;
@@ -188,10 +265,13 @@ class ModelBasedController {
   std::vector<double> cost_;       // this step's J*
   std::vector<double> weight_;     // this step's weight, -1 if not plausible
   std::vector<double> z_;          // this step's unit-gain predicted measurement
+  std::vector<double> dx_;         // unit-gain envelope delta of the state (dead-time uncertainty)
   double syy_ = 0.0;
   double lambda_ = 0.0, inv_var_ = 0.0, s_max_ = 1.0, trim_gain_ = 0.0;
   double rise_c_ = 0.0, margin_c_ = 0.0, bias_c_ = 0.0, bias_decay_ = 0.0;
-  double u_prev_ = 0.0, offset_c_ = 0.0, n_eff_ = 0.0;
+  double u_prev_ = 0.0, u_prev2_ = 0.0, offset_c_ = 0.0, n_eff_ = 0.0;
+  double d_nom_us_ = 0.0, d_lo_us_ = 0.0, d_hi_us_ = 0.0;
+  int corners_ = 1;  // distinct corners of the bound (1 when d_lo == d_hi)
   bool holding_ = false;
   int k_ = 0;
   ModelBasedVerdict verdict_ = ModelBasedVerdict::kExplained;

@@ -7,6 +7,7 @@
 #include "retherm/control/discrete_filter.h"
 #include "retherm/control/model_based.h"
 #include "retherm/control/pid.h"
+#include "retherm/engine/dead_time.h"
 #include "retherm/engine/engine_config.h"
 #include "retherm/engine/engine_state.h"
 #include "retherm/engine/shot.h"
@@ -23,10 +24,11 @@ struct StepOutput {
   double power_mw = 0.0;     ///< treatment power, always in [0, power_max_mw]
   double drive_level = 0.0;  ///< AOM drive for power_mw, [0, 1]
   EngineState state = EngineState::kIdle;
-  double temperature_c = 0.0;  ///< this step's measurement (NaN before calibration)
-  double reference_c = 0.0;    ///< prefiltered reference, absolute degC (NaN if none)
-  int samples = 0;             ///< OA samples processed in this step
-  bool shot_ended = false;     ///< the shot ended (DONE or FAULT) in or since the previous step
+  double temperature_c = 0.0;   ///< this step's measurement (NaN before calibration)
+  double reference_c = 0.0;     ///< prefiltered reference, absolute degC (NaN if none)
+  int samples = 0;              ///< OA samples processed in this step
+  bool shot_ended = false;      ///< the shot ended (DONE or FAULT) in or since the previous step
+  std::int64_t step_index = 0;  ///< this step's number, counted over the engine's life (ObserveDeadTime())
 };
 
 /// One row of a shot's 1 kHz trace.
@@ -43,6 +45,7 @@ enum class ControllerUsed : std::int8_t {
   kPid = 0,                ///< the PID all along ([controller] type = "pid")
   kModelBased = 1,         ///< the model-based controller all along
   kModelBasedThenPid = 2,  ///< model-based, then the PID took over (see controller_reason)
+  kPidDeadTime = 3,        ///< model-based configured, but the dead time was above its bound (or not measured)
 };
 
 /// The names of the control laws as shot results and reports spell them.
@@ -50,6 +53,7 @@ inline constexpr EnumName<ControllerUsed> kControllerUsedNames[] = {
     {ControllerUsed::kPid, "pid"},
     {ControllerUsed::kModelBased, "model_based"},
     {ControllerUsed::kModelBasedThenPid, "model_based_then_pid"},
+    {ControllerUsed::kPidDeadTime, "pid_dead_time"},
 };
 
 const char* ToString(ControllerUsed used);
@@ -70,6 +74,14 @@ struct ShotRecord {
   std::array<char, 160> controller_reason{};  ///< why the controller ran / fell back, NUL-terminated
   double estimated_tau_ms = 0.0;              ///< model-based: last estimate of tau (NaN for the PID)
   double estimated_kappa_c_per_mw = 0.0;      ///< model-based: last estimate of kappa (NaN for the PID)
+  /// The loop's dead time as the engine knew it when the shot started and when it ended.
+  DeadTimeEstimate dead_time_at_start;
+  DeadTimeEstimate dead_time_at_end;
+  /// What the model-based controller planned with, us: the nominal and the
+  /// interval its safety bound held for (NaN when it did not run).
+  double planned_dead_time_us = 0.0;
+  double planned_dead_time_lo_us = 0.0;
+  double planned_dead_time_hi_us = 0.0;
 };
 
 /// The 1 kHz closed-loop engine: OA ingestion, per-site calibration,
@@ -96,10 +108,34 @@ class Engine {
   /// Validates a copy of `config` (throws std::invalid_argument).
   explicit Engine(const EngineConfig& config);
 
+  /// Observations of a dead time below this many, or none for this long,
+  /// are no measurement: the model-based controller does not run.
+  static constexpr int kDeadTimeMinObservations = 32;
+  static constexpr std::int64_t kDeadTimeMaxAgeUs = 200000;
+
   /// Start a shot. `request` must have passed ValidateShotRequest(); the
   /// engine re-checks the essentials and returns false (and does nothing)
-  /// if the request is unusable or the engine is not IDLE or DONE.
+  /// if the request is unusable or the engine is not IDLE or DONE, or when
+  /// the config runs the model-based controller, the dead time is above
+  /// model_based.max_dead_time_us (or not measured) and its policy is
+  /// kReject: start_refusal() then says why.
   [[nodiscard]] bool StartShot(const ShotRequest& request, std::int64_t now_us) noexcept;
+
+  /// Why the last StartShot() that returned false refused the shot, when it
+  /// was not the request or the state: the dead time (else empty).
+  const char* start_refusal() const { return refusal_.data(); }
+
+  /// One observation of the loop's dead time (see dead_time.h), made at
+  /// `now_us`: the instant the laser applied the command of step
+  /// `step_index` (StepOutput::step_index; -1: not known) minus the probe's
+  /// stamp of the newest sample that step averaged, us. Fed by the transport
+  /// from the laser bridge's reports (or by the simulation). The observation
+  /// of the previous step's command also tells the model-based controller
+  /// when that command took over.
+  void ObserveDeadTime(double dead_time_us, std::int64_t now_us, std::int64_t step_index = -1) noexcept;
+
+  /// The running estimate of the dead time.
+  DeadTimeEstimate dead_time() const noexcept { return dead_time_.Estimate(); }
 
   /// Queue one received OA sample for the next Step(). A sample whose
   /// sequence number repeats the previous one is a duplicate: dropped and
@@ -167,7 +203,20 @@ class Engine {
   control::Pid pid_;
   control::ModelBasedController model_based_;
   bool model_based_active_ = false;  // this shot is (still) run by model_based_
-  double u_prev_mw_ = 0.0;           // previous command
+  DeadTimeEstimator dead_time_;
+  std::int64_t step_index_ = 0;           // Step() calls so far
+  std::int64_t controlled_step_ = -1;     // index of the last step the model-based controller commanded
+  double controlled_dead_time_us_ = 0.0;  // its reported dead time (NaN: not yet)
+  std::array<char, 192> refusal_{};
+  /// The model-based controller's dead-time plan for a shot starting at
+  /// `now_us`; false (and `why` filled) when it must not run.
+  bool DeadTimeAllows(std::int64_t now_us, DeadTimePlan* plan, char* why, std::size_t why_size) const noexcept;
+  /// Mid-shot: whether the model-based controller may go on with the dead
+  /// time measured now (it follows a wider estimate); false fills `why`.
+  bool FollowDeadTime(std::int64_t now_us, char* why, std::size_t why_size) noexcept;
+  /// Bumpless hand-over to the PID within the shot, with the reason.
+  void FallBackToPid(const char* why, double error_c) noexcept;
+  double u_prev_mw_ = 0.0;  // previous command
   control::DiscreteFilter prefilter_;
   oa::OaCalibration calibration_;
   oa::OaAverager averager_;

@@ -2,6 +2,7 @@
 
 #include <array>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "retherm/engine/engine.h"
@@ -9,6 +10,19 @@
 #include "retherm/plant/thermal_site.h"
 
 namespace retherm::sim {
+
+/// How the jitter of a delay is drawn, per step or per sample.
+enum class JitterKind : std::int8_t {
+  kUniform = 0,      ///< uniform on [0, jitter]
+  kExponential = 1,  ///< exponential with mean `jitter` (a loaded host's long tail), capped at 10x
+};
+
+/// What a host stall holds up.
+enum class StallKind : std::int8_t {
+  kEngine = 0,   ///< the engine process: its steps wait and the samples it receives meanwhile arrive at the end
+  kSamples = 1,  ///< the probe's transport: the samples fired meanwhile arrive in a burst at the end
+  kEither = 2,   ///< each stall one of the two, at random
+};
 
 /// Options of a simulated shot.
 struct ShotSimulationOptions {
@@ -37,6 +51,48 @@ struct ShotSimulationOptions {
   /// Multiply every measured temperature rise (OA temperature - start) by
   /// this factor from loop start on: a probe that lies (1: honest).
   double probe_gain = 1.0;
+
+  // The loop's timing. All zero: the lock-step convention of the design
+  // model (and of the paper's identified model): each OA sample reaches the
+  // engine the instant it fires, the engine steps on the last sample of each
+  // period and the laser applies its command at once.
+
+  /// OA sample transit, probe -> engine, us: the shortest, plus a jitter
+  /// drawn per sample (`jitter_kind`). Samples arrive in the order they fired.
+  double sample_latency_us = 0.0;
+  double sample_jitter_us = 0.0;
+  /// Actuation delay, engine step -> laser applies the command, us (the
+  /// command's transit and the laser bridge's own delay): the shortest, plus
+  /// a jitter drawn per command. Commands apply in the order they were sent.
+  double actuation_delay_us = 0.0;
+  double actuation_jitter_us = 0.0;
+  JitterKind jitter_kind = JitterKind::kUniform;
+  /// Each OA pulse is lost in transit with this probability.
+  double pulse_loss = 0.0;
+  /// Host stalls: a Poisson process of this rate (per second of simulated
+  /// time), each stall lasting a duration uniform on [stall_min_ms,
+  /// stall_max_ms], holding up what `stall_kind` says.
+  double stall_rate_hz = 0.0;
+  double stall_min_ms = 1.0;
+  double stall_max_ms = 10.0;
+  StallKind stall_kind = StallKind::kEither;
+  /// Seeds the draws of the timing (jitters, losses, stalls).
+  std::uint64_t timing_seed = 1;
+  /// The laser's own watchdog: off after this long without a new command, ms
+  /// (as retherm-plant's --watchdog-ms; only a stall can trip it).
+  double watchdog_ms = 5.0;
+  /// The laser bridge reports when it applied each command (its power
+  /// monitor), so the engine measures the dead time; false: it learns nothing
+  /// (a bridge without a monitor). The engine starts the shot with a full
+  /// window of such reports, as one that has been running against this bridge.
+  bool report_dead_time = true;
+  /// The bridge's report is this far off, us (what the engine is told minus
+  /// what happened): e.g. -400 with a 400 us actuation delay tells the engine
+  /// the lock-step timing its plan then wrongly assumes. 0: the truth.
+  double reported_dead_time_error_us = 0.0;
+  /// The backstop of a step whose last sample is lost: its expected arrival
+  /// plus this slack, us (the engine app's --slack-us).
+  double backstop_slack_us = 400.0;
 };
 
 /// The outcome of a simulated shot: the engine's record and the true state.
@@ -47,15 +103,37 @@ struct ShotSimulationResult {
   std::vector<double> measured_temperature_c;
   std::vector<double> power_mw;
   std::vector<int> state;
+  /// The highest true temperature from loop start until the end of the
+  /// simulation, exact (the site is tracked through every command and pulse,
+  /// between which it moves monotonically): with a dead time the peak falls
+  /// between the control instants. NaN when the loop never started.
+  double true_peak_c = 0.0;
+  /// Per step: the dead time of its command (probe stamp of the step's newest
+  /// sample -> applied), us; NaN for a step whose last sample was lost.
+  std::vector<double> dead_time_us;
+  /// Per step: when it ran, ms from loop start (its nominal instant is t_ms).
+  std::vector<double> step_ms;
+  /// Why the engine refused to start the shot (Engine::start_refusal(), the
+  /// dead-time policy "reject"); empty when it started.
+  std::string refused;
+  int stalls = 0;          ///< host stalls that began during the simulation
+  int lost_pulses = 0;     ///< OA pulses lost in transit (pulse_loss) or dropped (drop_pulse, stop_pulses_at)
+  int watchdog_trips = 0;  ///< times the laser's watchdog switched it off
 };
 
 /// Runs one shot through exactly the engine code on a simulated site, in
-/// simulated time, with the timing convention of the paper's identified
-/// model: the OA probe fires `oa_per_step` times per period (at the end of
-/// each third of it), the engine steps at the end of each period on the
-/// samples of that period, and its command is applied at once and held for
-/// the next period; the site is integrated exactly between pulses.
-/// Deterministic for a given probe seed.
+/// simulated time. The OA probe fires `oa_per_step` times per period (at the
+/// end of each n-th of it); each sample reaches the engine after its transit;
+/// the engine's steps are scheduled by the engine app's own probe lock
+/// (engine/probe_lock.h: on the last sample of each period, on a later
+/// period's sample when it was lost, or on the backstop deadline), its OA
+/// timeout is watched between steps as the app does, and each command
+/// reaches the laser after the actuation delay and holds until the next one
+/// (or the laser's watchdog). The site is integrated exactly from event to
+/// event. The laser bridge's reports of each applied command feed the
+/// engine's dead-time estimate. With the default options this is the timing
+/// convention of the paper's identified model (lock-step). Deterministic for
+/// a given probe seed and timing seed.
 ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plant::ThermalSiteParams& site,
                                   const plant::OaProbeParams& probe, const engine::ShotRequest& request,
                                   const ShotSimulationOptions& options = {});
@@ -64,7 +142,7 @@ ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plan
 /// control instants unless marked measured.
 enum ShotBatchColumn {
   kBatchT99Ms = 0,             ///< first instant the true rise reaches 99 % of the aim rise, ms (inf: never)
-  kBatchPeakOverC,             ///< highest true rise - aim rise, degC (negative: stayed below)
+  kBatchPeakOverC,             ///< highest true rise - aim rise, degC, exact (ShotSimulationResult::true_peak_c)
   kBatchRatioAfterT99Pct,      ///< mean true T (absolute) from t99 to the end / aim * 100 (NaN: never)
   kBatchTrueOvershootPct,      ///< the paper's M of the true temperature, %
   kBatchTrueRatioPct,          ///< the paper's T_ratio of the true temperature, %
@@ -78,6 +156,9 @@ enum ShotBatchColumn {
   kBatchFallbackMs,            ///< when the PID took over, ms (NaN: never)
   kBatchEstimatedTauMs,        ///< the model-based estimate at the end (NaN for the PID)
   kBatchEstimatedKappa,
+  kBatchDeadTimeMeanUs,       ///< mean dead time of the shot's commands, us
+  kBatchPlannedDeadTimeHiUs,  ///< the upper dead time the model-based controller planned with (NaN: it did not run)
+  kBatchRefused,              ///< 1 when the engine refused to start the shot (the dead-time policy), else 0
   kNumShotBatchColumns
 };
 
@@ -104,7 +185,9 @@ enum ShotMetricsColumn {
 };
 
 /// The metrics of many noise-free shots at once (one per (tau, kappa, aim)
-/// triple) through one engine, for design searches; rows of ShotMetricsColumn.
+/// triple) through one engine, for design searches, in lock-step (no dead
+/// time, the laser reporting each command applied at once; the config's
+/// averaging window of pulses per period); rows of ShotMetricsColumn.
 std::vector<std::array<double, kNumShotMetricsColumns>> SimulateShotMetrics(const engine::EngineConfig& config,
                                                                             const std::vector<double>& tau_ms,
                                                                             const std::vector<double>& kappa_c_per_mw,

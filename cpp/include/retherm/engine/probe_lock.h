@@ -25,7 +25,8 @@
 // backstop runs free at one step per period.
 //
 // Pure logic: no clock, thread or transport; the caller passes times on
-// CLOCK_MONOTONIC in ns. Add(), Due() and Take() neither allocate nor throw.
+// CLOCK_MONOTONIC in ns (the engine app's control thread, and the
+// simulation's loop in simulated time, sim/shot_simulation.h). Add(), Due() and Take() neither allocate nor throw.
 
 #include <algorithm>
 #include <array>
@@ -34,7 +35,7 @@
 
 #include "retherm/oa/oa_sample.h"
 
-namespace retherm::apps {
+namespace retherm::engine {
 
 /// One OA sample as the receive thread got it.
 struct ReceivedSample {
@@ -311,4 +312,4 @@ class ProbeLock {
   std::int64_t missed_ = 0, resyncs_ = 0, dropped_ = 0;
 };
 
-}  // namespace retherm::apps
+}  // namespace retherm::engine
