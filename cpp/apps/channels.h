@@ -9,4 +9,6 @@ inline constexpr const char* kShotResultChannel = "RETHERM_SHOT_RESULT";
 inline constexpr const char* kEngineStatusChannel = "RETHERM_ENGINE_STATUS";
 inline constexpr const char* kEngineCommandChannel = "RETHERM_ENGINE_COMMAND";
 inline constexpr const char* kEngineTelemetryChannel = "RETHERM_ENGINE_TELEMETRY";
+inline constexpr const char* kLaserMonitorChannel = "RETHERM_LASER_MONITOR";
+inline constexpr const char* kPlantTruthChannel = "RETHERM_PLANT_TRUTH";
 }  // namespace retherm::apps

@@ -49,6 +49,7 @@ StepTrigger ControlLoop::WaitForStep(const std::atomic<bool>& stop) {
     const std::uint32_t rung = bell_->Peek();
     DrainSamples();
     const std::int64_t now_ns = MonotonicNs();
+    DrainMonitor(now_ns / 1000);
     const StepTrigger trigger = lock_.Due(now_ns);
     if (trigger != StepTrigger::kNone) return trigger;
     if (stop.load()) return StepTrigger::kNone;
@@ -86,6 +87,21 @@ void ControlLoop::DrainSamples() {
   }
 }
 
+void ControlLoop::DrainMonitor(std::int64_t now_us) {
+  if (monitor_ == nullptr) return;
+  MonitorReport r;
+  while (monitor_->Pop(&r)) {
+    const LedgerEntry& e = ledger_[static_cast<std::size_t>(r.seq) % kLedger];
+    if (r.seq < 0 || e.seq != r.seq) continue;  // too old, or not a command of ours
+    const std::int64_t actuation_us = r.applied_us - e.published_us;
+    if (actuation_us > -1000000 && actuation_us < 1000000) actuation_.Add(actuation_us * 1000);
+    if (e.reference_us < 0) continue;  // a step not on a sample: no step instant to time from
+    const std::int64_t d_us = r.applied_us - e.reference_us;
+    if (d_us <= -1000000 || d_us >= 1000000) continue;  // not this host's clock
+    eng_->ObserveDeadTime(static_cast<double>(d_us), now_us, e.step_index);
+  }
+}
+
 // One control step; returns when it woke, ns.
 std::int64_t ControlLoop::RunStep(StepTrigger trigger) {
   const std::int64_t woke_ns = MonotonicNs();
@@ -107,10 +123,16 @@ std::int64_t ControlLoop::RunStep(StepTrigger trigger) {
   }
 
   const std::int64_t control_ns = MonotonicNs();  // the control instant
+  DrainMonitor(control_ns / 1000);                // the previous command's report, if it came
   const engine::StepOutput out = eng_->Step(control_ns / 1000);
   cmd_.shot_id = eng_->state() == engine::EngineState::kIdle ? 0 : eng_->record().request.shot_id;
   const std::int64_t publish_ns = MonotonicNs();
-  PublishAom(out.power_mw, out.drive_level, out.state, publish_ns / 1000);
+  const std::int64_t seq = PublishAom(out.power_mw, out.drive_level, out.state, publish_ns / 1000);
+  LedgerEntry& entry = ledger_[static_cast<std::size_t>(seq) % kLedger];
+  entry.seq = seq;
+  entry.step_index = out.step_index;
+  entry.reference_us = lock_.has_trigger_sample() ? lock_.trigger_sample().probe_us : -1;
+  entry.published_us = publish_ns / 1000;
   RecordTiming(trigger, n, out.state == engine::EngineState::kControlling, control_ns, publish_ns);
 
   // The step's trace rows before the result: the publisher sends a shot's
@@ -199,18 +221,27 @@ void ControlLoop::StartShot(const engine::ShotRequest& request, std::int64_t wok
     if (telemetry_) telemetry_->Begin(eng_->record().request.shot_id);
     shot_timing_.Reset();
     shot_started_ns_ = woke_ns;
+  } else if (eng_->start_refusal()[0] != '\0') {
+    Reject(request, now_us, eng_->start_refusal());  // the dead-time policy refused it
   } else {
     RejectBusy(request, now_us);
   }
 }
 
-void ControlLoop::PublishAom(double power_mw, double drive_level, engine::EngineState state, std::int64_t utime) {
-  SetAomCommand(aom_seq_++, cmd_.shot_id, power_mw, drive_level, state, utime, &cmd_);
+std::int64_t ControlLoop::PublishAom(double power_mw, double drive_level, engine::EngineState state,
+                                     std::int64_t utime) {
+  const std::int64_t seq = aom_seq_++;
+  SetAomCommand(seq, cmd_.shot_id, power_mw, drive_level, state, utime, &cmd_);
   const int len = cmd_.encode(buf_.data(), 0, static_cast<int>(buf_.size()));
   if (len > 0) tx_->publish(aom_channel_, buf_.data(), static_cast<unsigned int>(len));
+  return seq;
 }
 
-void ControlLoop::PublishOffNow() { PublishAom(0.0, 0.0, eng_->state(), MonotonicUs()); }
+void ControlLoop::PublishOffNow() {
+  const std::int64_t now_us = MonotonicUs();
+  const std::int64_t seq = PublishAom(0.0, 0.0, eng_->state(), now_us);
+  ledger_[static_cast<std::size_t>(seq) % kLedger] = LedgerEntry{seq, -1, -1, now_us};  // not a step's
+}
 
 void ControlLoop::PushResult(std::int64_t now_us) {
   Outgoing* o = outbox_->BeginPush();
@@ -251,10 +282,18 @@ void ControlLoop::PushStatus(std::int64_t now_us) {
   s.source_id = options_.source_id;
   s.realtime = options_.realtime;
   s.timing = run_timing_.Summary();
+  s.dead_time = eng_->dead_time();
   outbox_->CommitPush();
 }
 
 void ControlLoop::RejectBusy(const engine::ShotRequest& request, std::int64_t now_us) {
+  char why[256];
+  std::snprintf(why, sizeof why, "engine busy or faulted (state %s%s%s); send RESET first",
+                engine::ToString(eng_->state()), eng_->fault_reason()[0] ? ": " : "", eng_->fault_reason());
+  Reject(request, now_us, why);
+}
+
+void ControlLoop::Reject(const engine::ShotRequest& request, std::int64_t now_us, const char* why) {
   Outgoing* o = outbox_->BeginPush();
   if (!o) {
     ++results_dropped_;
@@ -264,8 +303,7 @@ void ControlLoop::RejectBusy(const engine::ShotRequest& request, std::int64_t no
   o->shot_id = request.shot_id;
   o->aim_c = request.aim_c;
   o->utime = now_us;
-  std::snprintf(o->reason, sizeof o->reason, "engine busy or faulted (state %s%s%s); send RESET first",
-                engine::ToString(eng_->state()), eng_->fault_reason()[0] ? ": " : "", eng_->fault_reason());
+  CopyReason(o->reason, sizeof o->reason, why);
   outbox_->CommitPush();
 }
 
@@ -302,6 +340,13 @@ void ControlLoop::Report(const char* tick) const {
       static_cast<long long>(tm.steps_on_clock), tm.sample_age_mean_us, tm.sample_age_p50_us, tm.sample_age_p99_us,
       tm.sample_age_max_us, tm.sample_to_command_p50_us, tm.sample_to_command_p99_us, tm.sample_to_command_max_us,
       tm.arrival_to_command_p50_us, tm.arrival_to_command_p99_us, tm.arrival_to_command_max_us);
+  const engine::DeadTimeEstimate dt = eng_->dead_time();
+  std::printf(
+      "retherm-engine: dead time (probe stamp of a step's last sample -> laser applied its command, from %lld "
+      "laser-monitor reports): last %d mean %.0f us, p50 %.0f us, p99 %.0f us, max %.0f us; command publication -> "
+      "applied p50 %.0f us, p99 %.0f us\n",
+      static_cast<long long>(dt.total), dt.observations, dt.mean_us, dt.p50_us, dt.p99_us, dt.max_us,
+      actuation_.QuantileUs(0.5), actuation_.QuantileUs(0.99));
   for (std::size_t i = 0; i < stall_count_; ++i) {
     std::printf("retherm-engine: stall at %lld us (CLOCK_MONOTONIC): wake-up %lld us late, %lld periods missed\n",
                 static_cast<long long>(stalls_[i][0]), static_cast<long long>(stalls_[i][1]),

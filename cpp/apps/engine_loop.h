@@ -49,6 +49,10 @@ class ControlLoop {
   ControlLoop(engine::Engine* eng, EngineReceiver* rx, OaQueue* oa, CommandQueue* commands, Outbox* outbox,
               Doorbell* bell, lcm::LCM* tx, const ControlLoopOptions& options, TelemetryTap* telemetry = nullptr);
 
+  /// The queue of laser-monitor reports the receiver fills (rx->monitor);
+  /// without one the engine never learns the dead time.
+  void set_monitor_queue(MonitorQueue* q) { monitor_ = q; }
+
   /// Steps until `*stop` is set (or options.stop_ns passes, which sets it).
   void Run(std::atomic<bool>* stop);
 
@@ -65,16 +69,21 @@ class ControlLoop {
 
   StepTrigger WaitForStep(const std::atomic<bool>& stop);
   void DrainSamples();
+  /// The laser bridge's reports of our commands, matched with the steps that
+  /// sent them: the loop's dead time (engine/dead_time.h).
+  void DrainMonitor(std::int64_t now_us);
   std::int64_t RunStep(StepTrigger trigger);
   void CountWakeUp(StepTrigger trigger, std::int64_t woke_ns, std::int64_t deadline_ns);
   bool TakeCommands(std::int64_t now_us, engine::ShotRequest* request);
   void RecordTiming(StepTrigger trigger, int n, bool in_shot, std::int64_t control_ns, std::int64_t publish_ns);
   void StartShot(const engine::ShotRequest& request, std::int64_t woke_ns, std::int64_t now_us);
-  void PublishAom(double power_mw, double drive_level, engine::EngineState state, std::int64_t utime);
+  /// Publishes an AOM command; returns its seq.
+  std::int64_t PublishAom(double power_mw, double drive_level, engine::EngineState state, std::int64_t utime);
   void PublishOffNow();
   void PushResult(std::int64_t now_us);
   void PushStatus(std::int64_t now_us);
   void RejectBusy(const engine::ShotRequest& request, std::int64_t now_us);
+  void Reject(const engine::ShotRequest& request, std::int64_t now_us, const char* why);
 
   engine::Engine* eng_;
   EngineReceiver* rx_;
@@ -103,6 +112,17 @@ class ControlLoop {
   std::int64_t results_dropped_ = 0;
   std::int64_t foreign_seen_ = 0;
   bool result_pending_ = false;  // a shot's end that found the outbox full
+
+  /// What each recent command was, by its seq modulo kLedger: its step and
+  /// the probe's stamp of that step's last sample (-1: a step not on a
+  /// sample), for the dead time of the laser monitor's report.
+  static constexpr std::size_t kLedger = 256;
+  struct LedgerEntry {
+    std::int64_t seq = -1, step_index = -1, reference_us = -1, published_us = 0;
+  };
+  std::array<LedgerEntry, kLedger> ledger_{};
+  MonitorQueue* monitor_ = nullptr;
+  LatencyStats actuation_;  // command publication -> applied by the laser
 
   std::int64_t aom_seq_ = 0;
   retherm::aom_command_t cmd_{};

@@ -158,8 +158,10 @@ int Serve(const EngineOptions& opt, const engine::EngineConfig& config) {
   const std::size_t trace_capacity = eng.record().trace.capacity();
   outbox->InitSlots([&](Outgoing& o) { o.record.trace.reserve(trace_capacity); });
   Doorbell bell;
+  auto monitor = std::make_unique<MonitorQueue>();
   EngineReceiver rx(lcm.get(), &eng.config(), oa_queue.get(), &bell, commands.get());
   rx.source_id = RandomSourceId();
+  rx.monitor = monitor.get();
   // The receive path is real-time just below the control thread: a starved
   // receiver looks like a silent probe (OA timeout) on a loaded machine. LCM's
   // udpm transport starts its own socket-reading thread at the first
@@ -196,6 +198,7 @@ int Serve(const EngineOptions& opt, const engine::EngineConfig& config) {
   lo.realtime = rt.fifo;
   auto loop =
       std::make_unique<ControlLoop>(&eng, &rx, oa_queue.get(), commands.get(), outbox.get(), &bell, tx.get(), lo, &tap);
+  loop->set_monitor_queue(monitor.get());
   loop->Run(&g_stop);
   loop->Finish();
   publisher_stop.store(true);

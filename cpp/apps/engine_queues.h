@@ -31,6 +31,12 @@ struct Command {
   engine::ShotRequest request;  ///< kShot only, validated against the config
 };
 
+/// A laser-monitor report of one of our commands, decoded by the receive thread.
+struct MonitorReport {
+  std::int64_t seq = 0;         ///< the command's counter (aom_command_t seq)
+  std::int64_t applied_us = 0;  ///< when the laser applied it, us on CLOCK_MONOTONIC
+};
+
 /// The engine's status at one step, as engine_status_t carries it.
 struct StatusSnapshot {
   std::int64_t utime = 0;
@@ -47,6 +53,7 @@ struct StatusSnapshot {
   std::int64_t source_id = 0;
   bool realtime = false;
   retherm::loop_timing_t timing{};
+  engine::DeadTimeEstimate dead_time{};
 };
 
 /// One item of the outbox: a status, a shot's result or a rejected request.
@@ -63,6 +70,7 @@ struct Outgoing {
 
 using OaQueue = SpscQueue<ReceivedSample, 512>;
 using CommandQueue = SpscQueue<Command, 16>;
+using MonitorQueue = SpscQueue<MonitorReport, 256>;
 using Outbox = SpscQueue<Outgoing, 8>;
 
 /// Status snapshots leave this many outbox slots free, for results and rejections.

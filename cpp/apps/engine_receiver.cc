@@ -21,6 +21,16 @@ void EngineReceiver::SubscribeAll(lcm::LCM& lcm) {
   SubscribeRaw<R, &R::OnRaw<retherm::engine_command_t, &R::OnCommand>>(lcm, kEngineCommandChannel, this);
   SubscribeRaw<R, &R::OnRaw<retherm::aom_command_t, &R::OnAom>>(lcm, kAomCommandChannel, this);
   SubscribeRaw<R, &R::OnRaw<retherm::engine_status_t, &R::OnStatus>>(lcm, kEngineStatusChannel, this);
+  SubscribeRaw<R, &R::OnRaw<retherm::laser_monitor_t, &R::OnMonitor>>(lcm, kLaserMonitorChannel, this);
+}
+
+void EngineReceiver::OnMonitor(const retherm::laser_monitor_t* msg) {
+  if (msg->source_id != source_id || monitor == nullptr) return;  // another engine's command: not ours to time
+  if (!monitor->Push(MonitorReport{msg->command_seq, msg->applied_utime})) {
+    monitor_overflow.fetch_add(1, std::memory_order_relaxed);
+    return;
+  }
+  monitor_reports.fetch_add(1, std::memory_order_relaxed);
 }
 
 void EngineReceiver::OnOaAt(const retherm::oa_sample_t* msg, std::int64_t receipt_ns) {

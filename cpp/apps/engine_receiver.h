@@ -21,6 +21,7 @@
 #include "retherm/engine/engine_config.h"
 #include "retherm/engine_command_t.hpp"
 #include "retherm/engine_status_t.hpp"
+#include "retherm/laser_monitor_t.hpp"
 #include "retherm/oa_sample_t.hpp"
 #include "retherm/shot_request_t.hpp"
 
@@ -44,6 +45,8 @@ class EngineReceiver {
   /// AOM commands and status messages of other engines (another source_id).
   void OnAom(const retherm::aom_command_t* msg);
   void OnStatus(const retherm::engine_status_t* msg);
+  /// The laser bridge's report of a command it applied: ours go to `monitor`.
+  void OnMonitor(const retherm::laser_monitor_t* msg);
 
   /// The LCM handler of every channel: decodes, then hands the message on.
   template <typename Message, void (EngineReceiver::*Handle)(const Message*)>
@@ -61,7 +64,9 @@ class EngineReceiver {
     (this->*Handle)(&m);
   }
 
-  std::int64_t source_id = 0;                ///< this engine's: set before subscribing
+  std::int64_t source_id = 0;       ///< this engine's: set before subscribing
+  MonitorQueue* monitor = nullptr;  ///< where our commands' laser-monitor reports go (none: dropped)
+  std::atomic<std::int64_t> monitor_reports{0}, monitor_overflow{0};
   std::atomic<std::int64_t> undecodable{0};  ///< messages on our channels that did not decode
   std::atomic<std::int64_t> foreign_commands{0}, foreign_status{0}, foreign_source{0};
   std::atomic<std::int64_t> oa_overflow{0};  ///< OA samples the full queue refused

@@ -44,6 +44,21 @@ std::optional<Command> ToCommand(const retherm::engine_command_t& m) noexcept {
   return c;
 }
 
+retherm::dead_time_t ToDeadTime(const engine::DeadTimeEstimate& e) noexcept {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  retherm::dead_time_t m{};
+  m.observations = e.observations;
+  m.total = e.total;
+  const bool any = e.observations > 0;
+  m.mean_us = any ? e.mean_us : nan;
+  m.p50_us = any ? e.p50_us : nan;
+  m.p99_us = any ? e.p99_us : nan;
+  m.min_us = any ? e.min_us : nan;
+  m.max_us = any ? e.max_us : nan;
+  m.planned_us = m.planned_lo_us = m.planned_hi_us = nan;
+  return m;
+}
+
 retherm::shot_result_t ToShotResult(const engine::ShotRecord& r, const retherm::loop_timing_t& timing,
                                     std::int64_t utime) {
   retherm::shot_result_t m{};
@@ -66,6 +81,10 @@ retherm::shot_result_t ToShotResult(const engine::ShotRecord& r, const retherm::
   m.estimated_tau_ms = r.estimated_tau_ms;
   m.estimated_kappa_c_per_mw = r.estimated_kappa_c_per_mw;
   m.timing = timing;
+  m.dead_time = ToDeadTime(r.dead_time_at_end);
+  m.dead_time.planned_us = r.planned_dead_time_us;
+  m.dead_time.planned_lo_us = r.planned_dead_time_lo_us;
+  m.dead_time.planned_hi_us = r.planned_dead_time_hi_us;
   if (r.trace_truncated) m.reason += std::string(m.reason.empty() ? "" : "; ") + "trace truncated";
   m.n = static_cast<int32_t>(r.trace.size());
   m.t_ms.reserve(r.trace.size());
@@ -96,6 +115,7 @@ retherm::shot_result_t ToRejection(std::int64_t shot_id, double aim_c, const cha
   m.reason = reason;
   m.controller_used = 0;
   m.fallback_ms = m.estimated_tau_ms = m.estimated_kappa_c_per_mw = nan;
+  m.dead_time = ToDeadTime(engine::DeadTimeEstimate{});
   m.n = 0;
   return m;
 }
@@ -126,6 +146,7 @@ retherm::engine_status_t ToEngineStatus(const StatusSnapshot& s) {
   m.source_id = s.source_id;
   m.realtime = s.realtime;
   m.timing = s.timing;
+  m.dead_time = ToDeadTime(s.dead_time);
   return m;
 }
 
@@ -140,7 +161,7 @@ void SetAomCommand(std::int64_t seq, std::int64_t shot_id, double power_mw, doub
 }
 
 AomEvent ToAomEvent(const retherm::aom_command_t& m, std::int64_t receipt_us) noexcept {
-  return AomEvent{receipt_us, m.drive_level, m.source_id, m.state};
+  return AomEvent{receipt_us, m.drive_level, m.source_id, m.state, m.seq, m.utime};
 }
 
 }  // namespace retherm::apps

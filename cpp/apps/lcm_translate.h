@@ -12,6 +12,7 @@
 #include "engine_queues.h"
 #include "plant_queues.h"
 #include "retherm/aom_command_t.hpp"
+#include "retherm/dead_time_t.hpp"
 #include "retherm/engine/engine.h"
 #include "retherm/engine/probe_lock.h"
 #include "retherm/engine_command_t.hpp"
@@ -40,6 +41,10 @@ engine::ShotRequest ToShotRequest(const retherm::shot_request_t& m) noexcept;
 
 /// The operator command (kAbort or kReset); nothing for an unknown code.
 std::optional<Command> ToCommand(const retherm::engine_command_t& m) noexcept;
+
+/// The dead-time estimate as dead_time_t carries it (NaN figures when there
+/// is no observation; planned_*: NaN, the caller sets them).
+retherm::dead_time_t ToDeadTime(const engine::DeadTimeEstimate& e) noexcept;
 
 /// The result of a finished shot: metrics, fault, controller, timing and
 /// the 1 kHz trace ("trace truncated" is appended to the reason when it was).

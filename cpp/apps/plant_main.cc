@@ -8,9 +8,12 @@
 // file only wires them: options, set-up, run, report.
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <lcm/lcm-cpp.hpp>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <string>
@@ -27,8 +30,10 @@
 #include "plant_queues.h"
 #include "probe_fault.h"
 #include "realtime.h"
+#include "retherm/laser_monitor_t.hpp"
 #include "retherm/oa_sample_t.hpp"
 #include "retherm/plant/site_plant.h"
+#include "retherm/plant_truth_t.hpp"
 
 namespace retherm::apps {
 namespace {
@@ -44,6 +49,9 @@ struct PlantOptions {
   std::int64_t drop_every = 0;
   std::string inject = "none";
   ProbeFaultPlan fault;
+  ActuationDelay actuation;
+  double probe_latency_us = 0.0;
+  bool no_truth = false;
 };
 
 /// A model option: a field of the core's parameters, which validates it and
@@ -109,6 +117,23 @@ void AddTestOptions(CLI::App& app, PlantOptions* o) {
       ->check(FiniteRange(0.0, 1e6));
 }
 
+void AddTimingOptions(CLI::App& app, PlantOptions* o) {
+  app.add_option("--actuation-delay-us", o->actuation.delay_us,
+                 "the laser bridge applies each AOM command this long after it arrives, us (a slower bridge)")
+      ->check(FiniteRange(0.0, 100000.0))
+      ->capture_default_str();
+  app.add_option("--actuation-jitter-us", o->actuation.jitter_us,
+                 "plus a delay uniform on [0, this] per command, us (seeded by --seed)")
+      ->check(FiniteRange(0.0, 100000.0))
+      ->capture_default_str();
+  app.add_option("--probe-latency-us", o->probe_latency_us,
+                 "publish each OA sample this long after its pulse fired (its stamp stays the pulse's), us")
+      ->check(FiniteRange(0.0, 100000.0))
+      ->capture_default_str();
+  app.add_flag("--no-truth", o->no_truth,
+               "do not publish the site's true state on RETHERM_PLANT_TRUTH (published by default, 1 kHz)");
+}
+
 std::optional<int> ParseOptions(int argc, char** argv, PlantOptions* o) {
   CLI::App app{
       "retherm-plant: a simulated retinal site, treatment laser and OA probe. Integrates\n"
@@ -123,7 +148,9 @@ std::optional<int> ParseOptions(int argc, char** argv, PlantOptions* o) {
       ->check(FiniteRange(0.0, 1e7));
   app.add_flag("--no-realtime", o->no_realtime, "do not ask for SCHED_FIFO");
   AddTestOptions(app, o);
+  AddTimingOptions(app, o);
   if (const std::optional<int> rc = ParseCommandLine(app, argc, argv)) return rc;
+  o->actuation.seed = o->probe.seed ^ 0x5A5A5A5AULL;
   if (!ParseProbeFaultKind(o->inject, &o->fault.kind)) {
     std::fprintf(stderr, "retherm-plant: --inject %s is not one of: none, %s\n", o->inject.c_str(),
                  ProbeFaultKindNames());
@@ -132,22 +159,119 @@ std::optional<int> ParseOptions(int argc, char** argv, PlantOptions* o) {
   return std::nullopt;
 }
 
+/// What the probe thread publishes besides the samples: the laser monitor's
+/// report of each applied command, and the site's true state once per
+/// millisecond (built once: no allocation per pulse).
+class PlantPublisher {
+ public:
+  PlantPublisher(lcm::LCM* lcm, const PlantOptions& o)
+      : lcm_(lcm),
+        truth_every_(std::max<std::int64_t>(1, std::llround(o.rate_hz / 1000.0))),
+        truth_(!o.no_truth),
+        latency_ns_(std::llround(o.probe_latency_us * 1e3)) {}
+
+  void Monitor(PlantCycle* cycle, const plant::SitePlant& plant, std::int64_t now_us) {
+    const int n = cycle->TakeApplied(applied_.data());
+    for (int i = 0; i < n; ++i) {
+      const AppliedCommand& a = applied_[static_cast<std::size_t>(i)];
+      monitor_.utime = now_us;
+      monitor_.source_id = a.source_id;
+      monitor_.command_seq = a.seq;
+      monitor_.command_utime = a.utime;
+      monitor_.applied_utime = a.applied_us;
+      monitor_.power_mw = a.power_mw;
+      monitor_.watchdog_trips = plant.watchdog_trips();
+      Send(monitor_channel_, monitor_);
+      if (a.utime > a.applied_us - 1000000 && a.utime < a.applied_us + 1000000) {
+        applied_age_.Add((a.applied_us - a.utime) * 1000);
+      }
+    }
+  }
+
+  void Truth(plant::SitePlant* plant, const retherm::oa_sample_t& pulse, std::int64_t now_us) {
+    if (!truth_ || pulse.seq % truth_every_ != truth_every_ - 1) return;
+    truth_msg_.utime = now_us;
+    truth_msg_.pulse_seq = pulse.seq;
+    truth_msg_.temperature_c = plant->temperature_c();
+    truth_msg_.max_temperature_c = plant->TakePeakC();
+    truth_msg_.power_mw = plant->power_mw();
+    Send(truth_channel_, truth_msg_);
+  }
+
+  /// A sample to send `sends` times: now, or after the probe latency.
+  void Sample(const retherm::oa_sample_t& msg, int sends, std::int64_t now_ns) {
+    if (sends <= 0) return;
+    if (latency_ns_ <= 0) {
+      for (int i = 0; i < sends; ++i) Send(oa_channel_, msg);
+      return;
+    }
+    if (count_ == kLate) SendLate(std::numeric_limits<std::int64_t>::max(), 1);  // full: the oldest goes now
+    late_[static_cast<std::size_t>((head_ + count_) % kLate)] = {now_ns + latency_ns_, sends, msg};
+    ++count_;
+  }
+
+  /// Sends the delayed samples due by `now_ns` (at most `limit`).
+  void SendLate(std::int64_t now_ns, int limit = kLate) {
+    while (count_ > 0 && limit-- > 0 && late_[static_cast<std::size_t>(head_)].due_ns <= now_ns) {
+      const Late& l = late_[static_cast<std::size_t>(head_)];
+      for (int i = 0; i < l.sends; ++i) Send(oa_channel_, l.msg);
+      head_ = (head_ + 1) % kLate;
+      --count_;
+    }
+  }
+  /// When the next delayed sample is due, ns (INT64_MAX: none).
+  std::int64_t next_late_ns() const {
+    return count_ > 0 ? late_[static_cast<std::size_t>(head_)].due_ns : std::numeric_limits<std::int64_t>::max();
+  }
+  const LatencyStats& applied_age() const { return applied_age_; }
+
+ private:
+  static constexpr int kLate = 256;
+  struct Late {
+    std::int64_t due_ns;
+    int sends;
+    retherm::oa_sample_t msg;
+  };
+  template <typename Message>
+  void Send(const std::string& channel, const Message& m) {
+    const int n = m.encode(buf_.data(), 0, static_cast<int>(buf_.size()));
+    if (n > 0) lcm_->publish(channel, buf_.data(), static_cast<unsigned int>(n));
+  }
+
+  lcm::LCM* lcm_;
+  std::int64_t truth_every_;
+  bool truth_;
+  std::int64_t latency_ns_;
+  std::array<uint8_t, 256> buf_{};
+  std::array<AppliedCommand, PlantCycle::kApplied> applied_{};
+  std::array<Late, kLate> late_{};
+  int head_ = 0, count_ = 0;
+  retherm::laser_monitor_t monitor_{};
+  retherm::plant_truth_t truth_msg_{};
+  LatencyStats applied_age_;  // AOM command publication -> applied by the laser
+  const std::string oa_channel_ = kOaSampleChannel;
+  const std::string monitor_channel_ = kLaserMonitorChannel;
+  const std::string truth_channel_ = kPlantTruthChannel;
+};
+
 /// Fires the probe every period on absolute deadlines until `g_stop` (or
 /// --run-s, which sets it); returns the pulse latency (wake-up lateness).
+/// Between pulses it wakes to publish samples delayed by --probe-latency-us.
 std::unique_ptr<LatencyStats> RunProbe(const PlantOptions& o, AomQueue* queue, PlantCycle* cycle,
-                                       const plant::SitePlant& plant, lcm::LCM* lcm) {
+                                       plant::SitePlant* plant, lcm::LCM* lcm, PlantPublisher* out) {
   auto stats = std::make_unique<LatencyStats>();
   const std::int64_t period_ns = std::llround(1e9 / o.rate_hz);
   const std::int64_t start_ns = MonotonicNs();
   const std::int64_t stop_ns = o.run_s > 0 ? start_ns + static_cast<std::int64_t>(o.run_s * 1e9) : 0;
   std::int64_t next_ns = start_ns + period_ns;
   std::int64_t watchdog_reported = 0;
-  std::array<uint8_t, 128> buf{};
   retherm::oa_sample_t msg{};
-  const std::string oa_channel = kOaSampleChannel;  // built once: no allocation per pulse
+  (void)lcm;
   while (!g_stop.load()) {
-    SleepUntilNs(next_ns);
-    const std::int64_t now_ns = MonotonicNs();
+    SleepUntilNs(std::min(next_ns, out->next_late_ns()));
+    std::int64_t now_ns = MonotonicNs();
+    out->SendLate(now_ns);
+    if (now_ns < next_ns) continue;  // woke for a delayed sample only
     stats->Add(now_ns - next_ns);
     if (now_ns - next_ns > period_ns) next_ns += (now_ns - next_ns) / period_ns * period_ns;
     const std::int64_t now_us = now_ns / 1000;
@@ -160,12 +284,13 @@ std::unique_ptr<LatencyStats> RunProbe(const PlantOptions& o, AomQueue* queue, P
       }
     }
     const int sends = cycle->Fire(now_us, &msg);
-    const int n = msg.encode(buf.data(), 0, static_cast<int>(buf.size()));
-    for (int i = 0; n > 0 && i < sends; ++i) lcm->publish(oa_channel, buf.data(), static_cast<unsigned int>(n));
-    if (plant.watchdog_trips() > watchdog_reported) {
-      watchdog_reported = plant.watchdog_trips();
+    out->Monitor(cycle, *plant, now_us);  // before the sample: the engine knows the command took over
+    out->Truth(plant, msg, now_us);
+    out->Sample(msg, sends, now_ns);
+    if (plant->watchdog_trips() > watchdog_reported) {
+      watchdog_reported = plant->watchdog_trips();
       std::printf("retherm-plant: watchdog: no AOM command for %.3g ms, laser off at %lld us\n", o.laser.watchdog_ms,
-                  static_cast<long long>(plant.last_watchdog_trip_us()));
+                  static_cast<long long>(plant->last_watchdog_trip_us()));
       std::fflush(stdout);
     }
     next_ns += period_ns;
@@ -175,7 +300,7 @@ std::unique_ptr<LatencyStats> RunProbe(const PlantOptions& o, AomQueue* queue, P
 }
 
 void Report(const PlantOptions& o, const PlantCycle& cycle, const plant::SitePlant& plant, const AomReceiver& rx,
-            const LatencyStats& stats) {
+            const LatencyStats& stats, const PlantPublisher& out) {
   const ProbeFaultInjector& injector = cycle.injector();
   if (o.fault.kind != ProbeFaultKind::kNone) {
     std::printf("retherm-plant: injected %s: armed at %lld us, first injected sample at %lld us, %d samples\n",
@@ -194,11 +319,17 @@ void Report(const PlantOptions& o, const PlantCycle& cycle, const plant::SitePla
       "retherm-plant: stopped after %lld OA pulses, %lld AOM commands, %lld watchdog trips, "
       "%lld command-source conflicts; "
       "max temperature %.2f degC; pulse latency p50 %.0f us, p99 %.0f us; "
-      "AOM command age when applied (engine publication -> laser) p50 %.0f us, p99 %.0f us, max %.0f us\n",
+      "AOM command age on arrival (engine publication -> bridge) p50 %.0f us, p99 %.0f us, max %.0f us; "
+      "when applied (engine publication -> laser) p50 %.0f us, p99 %.0f us, max %.0f us\n",
       static_cast<long long>(cycle.pulses()), static_cast<long long>(rx.received.load()),
       static_cast<long long>(plant.watchdog_trips()), static_cast<long long>(cycle.arbiter().conflicts()),
       cycle.max_temperature_c(), stats.QuantileUs(0.5), stats.QuantileUs(0.99), rx.transit.QuantileUs(0.5),
-      rx.transit.QuantileUs(0.99), rx.transit.max_us());
+      rx.transit.QuantileUs(0.99), rx.transit.max_us(), out.applied_age().QuantileUs(0.5),
+      out.applied_age().QuantileUs(0.99), out.applied_age().max_us());
+  if (cycle.monitor_overflow() > 0) {
+    std::printf("retherm-plant: %lld laser-monitor reports lost (more than %d commands between two pulses)\n",
+                static_cast<long long>(cycle.monitor_overflow()), PlantCycle::kApplied);
+  }
 }
 
 int Run(int argc, char** argv) {
@@ -228,15 +359,18 @@ int Run(int argc, char** argv) {
       opt.no_realtime ? RealtimeStatus{false, false, "NOT real-time: --no-realtime given"} : MakeRealtime(70, false);
   std::printf(
       "retherm-plant: site tau %.3g ms, kappa %.3g degC/mW, room %.3g degC, noise %.3g degC, %.0f Hz probe, "
-      "watchdog %.3g ms; %s; LCM %s\n",
+      "watchdog %.3g ms, actuation delay %.0f us (+ up to %.0f), probe latency %.0f us; %s; LCM %s\n",
       opt.site.tau_ms, opt.site.kappa_c_per_mw, opt.site.start_temperature_c, opt.probe.noise_c, opt.rate_hz,
-      opt.laser.watchdog_ms, rt.message.c_str(), opt.url.c_str());
+      opt.laser.watchdog_ms, opt.actuation.delay_us, opt.actuation.jitter_us, opt.probe_latency_us, rt.message.c_str(),
+      opt.url.c_str());
   std::fflush(stdout);
-  PlantCycle cycle(plant_model.get(), opt.fault, static_cast<std::int64_t>(opt.laser.watchdog_ms * 1e3),
-                   opt.drop_every);
-  const std::unique_ptr<LatencyStats> stats = RunProbe(opt, queue.get(), &cycle, *plant_model, lcm.get());
+  PlantCycle cycle(plant_model.get(), opt.fault, static_cast<std::int64_t>(opt.laser.watchdog_ms * 1e3), opt.drop_every,
+                   opt.actuation);
+  auto publisher = std::make_unique<PlantPublisher>(lcm.get(), opt);
+  const std::unique_ptr<LatencyStats> stats =
+      RunProbe(opt, queue.get(), &cycle, plant_model.get(), lcm.get(), publisher.get());
   receive.join();
-  Report(opt, cycle, *plant_model, rx, *stats);
+  Report(opt, cycle, *plant_model, rx, *stats, *publisher);
   return 0;
 }
 

@@ -15,6 +15,8 @@ struct AomEvent {
   double drive_level = 0.0;    ///< AOM drive, 0..1
   std::int64_t source_id = 0;  ///< the sending engine
   std::int8_t state = 0;       ///< the engine's state (aom_command_t STATE_*)
+  std::int64_t seq = 0;        ///< the command's counter (aom_command_t seq)
+  std::int64_t utime = 0;      ///< its publication stamp (aom_command_t utime), us
 };
 
 using AomQueue = SpscQueue<AomEvent, 1024>;

@@ -42,5 +42,6 @@ static_assert(V(Fault::kImplausibleSample) == engine_status_t::FAULT_IMPLAUSIBLE
 static_assert(V(ControllerUsed::kPid) == shot_result_t::CONTROLLER_PID);
 static_assert(V(ControllerUsed::kModelBased) == shot_result_t::CONTROLLER_MODEL_BASED);
 static_assert(V(ControllerUsed::kModelBasedThenPid) == shot_result_t::CONTROLLER_MODEL_BASED_THEN_PID);
+static_assert(V(ControllerUsed::kPidDeadTime) == shot_result_t::CONTROLLER_PID_DEAD_TIME);
 
 }  // namespace retherm::apps::protocol

@@ -25,6 +25,7 @@ except ImportError as e:  # pragma: no cover - only in an unbuilt checkout
 # Generated messages that nest another find it as ``retherm.<type>`` (as in the
 # package __init__ that lcm-gen writes): bind the nested types here.
 try:
+    from retherm.dead_time_t import dead_time_t  # noqa: F401
     from retherm.loop_timing_t import loop_timing_t  # noqa: F401
 except ImportError:  # pragma: no cover - built without the LCM apps
     pass

@@ -34,6 +34,10 @@ ENGINE_COMMAND = "RETHERM_ENGINE_COMMAND"
 ENGINE_TELEMETRY = "RETHERM_ENGINE_TELEMETRY"
 #: a campaign's progress (campaign_progress_t), published by retherm.campaign over LCM
 CAMPAIGN_PROGRESS = "RETHERM_CAMPAIGN_PROGRESS"
+#: the laser bridge's report of each AOM command it applied (laser_monitor_t): the engine's dead time
+LASER_MONITOR = "RETHERM_LASER_MONITOR"
+#: the simulated site's true state (plant_truth_t), 1 kHz, published by retherm-plant only
+PLANT_TRUTH = "RETHERM_PLANT_TRUTH"
 
 #: the longest shot a config allows ([limits] irradiation_max_ms, at most 10 s): what a client
 #: waits for on top of its timeout; a longer request is REJECTED by the engine at once
@@ -60,6 +64,10 @@ FAULT_NAMES = _names(engine_status_t, "FAULT_")
 def loop_timing_dict(t) -> dict:
     """The fields of a ``loop_timing_t`` (engine status or shot result) as a dict."""
     return {name: getattr(t, name) for name in t.__slots__}
+
+
+#: the same for a ``dead_time_t`` (the loop's dead time, us, and what the model-based controller planned with)
+dead_time_dict = loop_timing_dict
 
 
 class TransportError(RuntimeError):
@@ -152,8 +160,9 @@ class ShotOutcome:
     reason: str
     trace: dict = field(default_factory=dict)
     timing: dict = field(default_factory=dict)  # loop_timing_t of the shot: how its steps met the probe
+    dead_time: dict = field(default_factory=dict)  # dead_time_t: the loop's dead time, what the plan assumed
     utime: int = 0  # the end of the shot (rejection: its receipt), us on the engine's CLOCK_MONOTONIC
-    controller: str = "pid"  # which controller ran: pid, model_based, model_based_then_pid
+    controller: str = "pid"  # which controller ran: pid, model_based, model_based_then_pid, pid_dead_time
     controller_reason: str = ""
     fallback_ms: float = math.nan  # when the PID took over (NaN: it did not)
     estimated_tau_ms: float = math.nan
@@ -183,6 +192,7 @@ class ShotOutcome:
                 "state": np.asarray(m.state, dtype=int),
             },
             timing=loop_timing_dict(m.timing),
+            dead_time=dead_time_dict(m.dead_time),
             utime=m.utime,
             controller=CONTROLLER_NAMES.get(m.controller_used, str(m.controller_used)),
             controller_reason=m.controller_reason,

@@ -30,6 +30,9 @@ PLANT_FLOAT_OPTIONS = [
     ("--run-s", 0.0, 1e7),
     ("--inject-at-ms", 0.0, 1e6),
     ("--inject-resume-ms", 0.0, 1e6),
+    ("--actuation-delay-us", 0.0, 1e5),
+    ("--actuation-jitter-us", 0.0, 1e5),
+    ("--probe-latency-us", 0.0, 1e5),
 ]
 # (option, field, a value outside the field's range, the range as the core
 # writes it): the plant's model options, whose range the core's validation of

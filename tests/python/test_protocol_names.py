@@ -27,8 +27,10 @@ def test_every_core_state_has_the_message_constant_of_its_name():
 
 
 def test_controller_names_cover_every_value():
-    assert sorted(CONTROLLER_NAMES) == [0, 1, 2]
+    assert sorted(CONTROLLER_NAMES) == [0, 1, 2, 3]
     assert CONTROLLER_NAMES[0] == "pid"
+    # The message's names are the core's (kControllerUsedNames), value for value.
+    assert {int(v): name for name, v in core.CONTROLLER_USED_NAMES.items()} == CONTROLLER_NAMES
 
 
 def test_the_python_channel_names_are_the_engines():
@@ -39,6 +41,6 @@ def test_the_python_channel_names_are_the_engines():
 
     header = (Path(__file__).resolve().parents[2] / "cpp" / "apps" / "channels.h").read_text()
     cpp = dict(re.findall(r'k(\w+)Channel = "(RETHERM_\w+)"', header))
-    assert len(cpp) == 7, cpp
+    assert len(cpp) == 9, cpp
     for camel, name in cpp.items():
         assert getattr(transport, snake("k" + camel).upper()) == name, camel

@@ -126,6 +126,16 @@ def build_parser(root: Path | None = None) -> argparse.ArgumentParser:
         default=3,
         help="time objective: starts of the chosen design, the paper's and random perturbations of it (default 3)",
     )
+    ap.add_argument(
+        "--dead-time-us",
+        type=float,
+        nargs="+",
+        default=[150.0, 400.0],
+        metavar="US",
+        help="loop dead times (us, from a step's newest OA sample to the laser applying its command: what"
+        " the engine reports as dead_time) at which gamma, robust stability and the margins of both PIDs"
+        " are evaluated again, so a lab sees what its bridge costs (default 150 400; each in [0, Ts))",
+    )
     ap.add_argument("--json", type=Path, default=None, help="write all figures as JSON")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
     return ap
@@ -348,8 +358,8 @@ def _verify(args, inp: Inputs, syn: Synthesis, t0: float) -> Verdict:
     """The paper's PID and the design through the same evaluation, and the acceptance."""
     from .report import evaluate_design
 
-    bar = _progress(args, 8, "verification")
-    common = dict(progress=bar, channels=args.channels)
+    bar = _progress(args, 8 + 2 * len(args.dead_time_us), "verification")
+    common = dict(progress=bar, channels=args.channels, dead_times_us=tuple(args.dead_time_us))
     paper = evaluate_design(
         "paper PID",
         _paper_pid(args, inp),
@@ -472,6 +482,9 @@ def _usage_problem(args) -> str:
         return f"--gamma-max {args.gamma_max}: must be > 0 ('inf' for no bound)"
     if args.objective == "model_based" and not (math.isfinite(args.noise_c) and args.noise_c > 0):
         return f"--noise-c {args.noise_c}: must be a finite noise level > 0 degC"
+    for d in args.dead_time_us:  # the plant model's fractional delay holds within one period
+        if not 0.0 <= d < 1000.0:
+            return f"--dead-time-us {d}: must be a dead time in [0, 1000) us (one 1 ms period)"
     return ""
 
 

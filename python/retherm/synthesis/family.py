@@ -1,6 +1,8 @@
 """The closed loops of one PID over many scenario plants, evaluated in batch.
 
-For scenario plants ``G_i(z) = (b0 z + b1) / (z^2 + a1 z)`` and the PID
+For scenario plants ``G_i(z) = (b0 z + b1) / (z^2 + a1 z)`` (with a loop dead
+time ``d``, the fractional delay ``kappa (n0 z^2 + n1 z + n2) / (z^2 (z - a))`` of
+:func:`retherm.plant_model.sampled_plant_polynomials`) and the PID
 ``K(z)``, this module evaluates on the unit circle (vectorised over
 scenarios and frequencies)
 
@@ -15,8 +17,8 @@ scenarios and frequencies)
   ``dT = dm c^T``, ``d(K S) = S^2 dK`` and ``dS = -G S^2 dK``.  At a simple
   peak the frequency is stationary, so this is the gradient of the peak.
 
-The closed-loop poles are the roots of ``(z^2 + a1 z) z (z - 1) + (b0 z +
-b1) n_K(z)`` (companion matrices, batched) and the fixed poles of the weights.
+The closed-loop poles are the roots of ``den_G(z) z (z - 1) + num_G(z) n_K(z)``
+(companion matrices, batched) and the fixed poles of the weights.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import numpy as np
 
 from .hinfnorm import peak_gains
 from .pid import Pid
-from .uncertainty import TS_S, plant_coefficients, plant_tf
+from .uncertainty import TS_S, plant_coefficients, plant_polynomials, plant_tf
 from .weights import PAPER_WEIGHTS, Weights, closed_loop
 
 __all__ = ["LoopFamily"]
@@ -53,6 +55,9 @@ class LoopFamily:
         pole angles and the zoom keep the global peak exact).
     iterations : int
         Zoom steps of the peak refinement.
+    dead_time_us : float
+        The loop's dead time (from a step's newest sample to the laser applying
+        its command), us, in ``[0, Ts)``: what a lab's bridge costs.
     """
 
     def __init__(
@@ -66,8 +71,10 @@ class LoopFamily:
         oa_per_step: int = 3,
         grid=None,
         iterations: int = 16,
+        dead_time_us: float = 0.0,
     ):
         self.grid, self.iterations = grid, iterations
+        self.dead_time_us = float(dead_time_us)
         if channels not in ("d", "rd"):
             raise ValueError(f"channels must be 'd' or 'rd', got {channels!r}")
         if disturbance not in ("output", "input"):
@@ -78,8 +85,17 @@ class LoopFamily:
             raise ValueError("tau_ms and kappa must have the same length")
         self.weights, self.channels, self.disturbance = weights, channels, disturbance
         self.ts_s, self.oa_per_step = ts_s, oa_per_step
-        b0, b1, a1 = plant_coefficients(self.tau_ms, self.kappa, ts_s, oa_per_step)
-        self.b0, self.b1, self.a1 = b0[:, None], b1[:, None], a1[:, None]
+        if self.dead_time_us == 0.0:
+            b0, b1, a1 = plant_coefficients(self.tau_ms, self.kappa, ts_s, oa_per_step)
+            num = np.stack([b0, b1], axis=1)
+            den = np.stack([np.ones_like(a1), a1, np.zeros_like(a1)], axis=1)
+        else:
+            polys = [
+                plant_polynomials(t, k, ts_s, oa_per_step, self.dead_time_us) for t, k in zip(self.tau_ms, self.kappa)
+            ]
+            num = np.array([p[0] for p in polys]).reshape(len(polys), -1)
+            den = np.array([p[1] for p in polys]).reshape(len(polys), -1)
+        self.num, self.den = num, den  # (n_s, degree + 1), descending powers of z
         self._weight_poles = np.concatenate(
             [np.roots(weights.ws_den), np.roots(weights.wk_den)]
             + ([np.roots(weights.wr_den)] if channels == "rd" else [])
@@ -89,9 +105,21 @@ class LoopFamily:
         return self.tau_ms.size
 
     # -- frequency responses -------------------------------------------------------------
+    @staticmethod
+    def _polyval(coeffs, z):
+        """Per scenario ``coeffs[i]`` (descending) at ``z[i, :]``."""
+        out = np.zeros_like(z)
+        for j in range(coeffs.shape[1]):
+            out = out * z + coeffs[:, j : j + 1]
+        return out
+
+    def plant_response(self, z):
+        """``G_i(z)`` for ``z`` of shape (n_s, k)."""
+        return self._polyval(self.num, z) / self._polyval(self.den, z)
+
     def _parts(self, pid: Pid, w, need_grad: bool):
         z = np.exp(1j * np.maximum(w, _W_FLOOR))
-        g = (self.b0 * z + self.b1) / (z * (z + self.a1))
+        g = self.plant_response(z)
         k, dk = pid.response(z)
         ws, wk, wr = self.weights.response(z)
         s = 1.0 / (1.0 + g * k)
@@ -123,22 +151,32 @@ class LoopFamily:
     def sensitivity(self, pid: Pid, w):
         """``S(e^{jw})`` and ``K S(e^{jw})`` for ``w`` of shape (n_s, k)."""
         z = np.exp(1j * np.maximum(np.asarray(w, dtype=float), _W_FLOOR))
-        g = (self.b0 * z + self.b1) / (z * (z + self.a1))
+        g = self.plant_response(z)
         k, _ = pid.response(z)
         s = 1.0 / (1.0 + g * k)
         return s, k * s
 
     # -- poles -----------------------------------------------------------------------------
     def loop_poles(self, pid: Pid):
-        """Closed-loop poles of the feedback loop, (n_s, 4)."""
-        num, _ = pid.tf_coefficients()
-        n0, n1, n2 = num
-        b0, b1, a1 = self.b0[:, 0], self.b1[:, 0], self.a1[:, 0]
-        one = np.ones_like(b0)
-        coeffs = np.stack([one, a1 - 1.0 + b0 * n0, -a1 + b0 * n1 + b1 * n0, b0 * n2 + b1 * n1, b1 * n2], axis=1)
-        comp = np.zeros((b0.size, 4, 4))
-        comp[:, 0, :] = -coeffs[:, 1:]
-        comp[:, 1, 0] = comp[:, 2, 1] = comp[:, 3, 2] = 1.0
+        """Closed-loop poles of the feedback loop, (n_s, order): the roots of
+        ``den_G(z) den_K(z) + num_G(z) num_K(z)`` (batched companion matrices)."""
+        num_k, den_k = pid.tf_coefficients()
+        n = self.den.shape[1] + den_k.size - 1  # coefficients of the characteristic polynomial
+        coeffs = np.zeros((len(self), n))
+        for j, c in enumerate(den_k):  # den_G * den_K
+            coeffs[:, j : j + self.den.shape[1]] += c * self.den
+        off = n - (self.num.shape[1] + num_k.size - 1)
+        for j, c in enumerate(num_k):  # + num_G * num_K, aligned at the lowest power
+            coeffs[:, off + j : off + j + self.num.shape[1]] += c * self.num
+        # the plant's denominator ends in z^m (pure delays) and den_K in z: drop common roots at 0 only when
+        # the whole polynomial ends in zeros (a root at z = 0 is stable and adds nothing to the radius)
+        while coeffs.shape[1] > 2 and np.all(coeffs[:, -1] == 0.0):
+            coeffs = coeffs[:, :-1]
+        order = coeffs.shape[1] - 1
+        comp = np.zeros((len(self), order, order))
+        comp[:, 0, :] = -coeffs[:, 1:] / coeffs[:, :1]
+        for j in range(1, order):
+            comp[:, j, j - 1] = 1.0
         return np.linalg.eigvals(comp)
 
     def spectral_radius(self, pid: Pid):
@@ -199,7 +237,7 @@ class LoopFamily:
     # -- exact reference -------------------------------------------------------------------
     def state_space(self, i: int, pid: Pid):
         """``T_zw`` of scenario `i` as a python-control state-space system (for ab13dd)."""
-        g = plant_tf(self.tau_ms[i], self.kappa[i], self.ts_s, self.oa_per_step)
+        g = plant_tf(self.tau_ms[i], self.kappa[i], self.ts_s, self.oa_per_step, self.dead_time_us)
         return closed_loop(g, pid, self.weights, self.disturbance, self.channels)
 
     def subset(self, idx) -> LoopFamily:
@@ -215,4 +253,5 @@ class LoopFamily:
             self.oa_per_step,
             self.grid,
             self.iterations,
+            self.dead_time_us,
         )

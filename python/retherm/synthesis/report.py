@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 
 from .family import LoopFamily
 from .hinfnorm import hinfnorm_slicot
@@ -30,6 +30,39 @@ class WorstPlant:
         if self.w_rad_s is not None:
             out["w_rad_s"] = self.w_rad_s
         return out
+
+
+@dataclass
+class DeadTimeFigures:
+    """A design's robustness with the loop's dead time in the plant (a fractional delay).
+
+    Attributes
+    ----------
+    dead_time_us : float
+        From a step's newest OA sample to the laser applying its command, us
+        (the engine measures it: ``dead_time`` of its status and shot results).
+    gamma : float
+        Worst case over the band on the tuned channel, at ``worst_plant``.
+    robustly_stable, kappa_gain_margin
+        Exact robust stability over the band and the upward kappa margin.
+    phase_margin_deg, delay_margin_ms, ms : float
+        The worst classical margins over the margin grid; the delay margin is
+        what is left beyond the dead time.
+    """
+
+    dead_time_us: float
+    gamma: float
+    worst_plant: WorstPlant
+    robustly_stable: bool
+    kappa_gain_margin: float
+    phase_margin_deg: float
+    delay_margin_ms: float
+    ms: float
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["worst_plant"] = self.worst_plant.to_dict()
+        return d
 
 
 @dataclass
@@ -68,6 +101,7 @@ class DesignEvaluation:
     gamma_ab13dd: float = math.inf
     gamma_ab13dd_w_rad_s: float | None = None
     gamma_rel_diff: float | None = None
+    dead_time: list[DeadTimeFigures] = field(default_factory=list)
 
     def to_dict(self) -> dict:
         """JSON-ready dictionary (the ``results`` of ``synth --json``)."""
@@ -99,6 +133,7 @@ class DesignEvaluation:
                 "kappa_gain_margin_tau_ms": self.kappa_gain_margin_tau_ms,
                 "margins": self.margins.to_dict(),
                 "time": self.time.to_dict(),
+                "dead_time": [d.to_dict() for d in self.dead_time],
             }
         )
         return out
@@ -116,6 +151,7 @@ def evaluate_design(
     margin_grid=(25, 5),
     progress=None,
     channels: str = "d",
+    dead_times_us=(150.0, 400.0),
 ) -> DesignEvaluation:
     """Every figure of one controller: H-infinity, stability, margins, shots.
 
@@ -132,6 +168,9 @@ def evaluate_design(
         The performance channel of the index ``gamma`` (and of its ab13dd
         check): the one the design was tuned on. Both channels are reported
         as ``gamma_d`` and ``gamma_rd``.
+    dead_times_us : sequence of float
+        Loop dead times (us) at which gamma, robust stability and the margins
+        are evaluated again (:class:`DeadTimeFigures`): what a bridge costs.
 
     Returns
     -------
@@ -159,6 +198,24 @@ def evaluate_design(
     rs = robust_stability(pid, uset)
     step("margins")
     mg = margins(pid, uset, *margin_grid)
+    dead = []
+    for d_us in dead_times_us:
+        step(f"dead time {d_us:g} us")
+        wd = worst_case(pid, uset, weights, channels, disturbance, dead_time_us=d_us)
+        rsd = robust_stability(pid, uset, dead_time_us=d_us)
+        mgd = margins(pid, uset, *margin_grid, dead_time_us=d_us)
+        dead.append(
+            DeadTimeFigures(
+                float(d_us),
+                wd.gamma,
+                WorstPlant(wd.tau_ms, wd.kappa, wd.w_rad_per_sample / pid.ts_s),
+                rsd.stable,
+                rsd.gain_margin_up,
+                mgd.phase_margin_deg,
+                mgd.delay_margin_ms,
+                mgd.ms,
+            )
+        )
     step("closed-loop shots")
     cfg = engine_config(pid, prefilter, base)
     return DesignEvaluation(
@@ -176,6 +233,7 @@ def evaluate_design(
         kappa_gain_margin_tau_ms=rs.tau_at_up_ms,
         margins=mg,
         time=time_domain(cfg, uset, *shot_grid),
+        dead_time=dead,
         **ab13dd,
     )
 
@@ -185,6 +243,26 @@ def _f(v, fmt):
         return format(v, fmt) if math.isfinite(v) else ("inf" if v > 0 else "-inf")
     except (TypeError, ValueError):
         return str(v)
+
+
+def _dead_time_rows(i: int, dead_time_us: float) -> list:
+    """The table's rows of the design's i-th dead time."""
+
+    def fig(r):
+        return r.dead_time[i]
+
+    def stable(r):
+        return f"{'yes' if fig(r).robustly_stable else 'NO'} / {_f(fig(r).kappa_gain_margin, '.3f')}"
+
+    def phase_delay(r):
+        return f"{_f(fig(r).phase_margin_deg, '.2f')} / {_f(fig(r).delay_margin_ms, '.3f')}"
+
+    return [
+        (f"with dead time {dead_time_us:g} us: gamma", lambda r: _f(fig(r).gamma, ".4f")),
+        ("  robustly stable / kappa GM", stable),
+        ("  PM (deg) / delay margin left (ms)", phase_delay),
+        ("  Ms", lambda r: _f(fig(r).ms, ".3f")),
+    ]
 
 
 def format_table(results: list[DesignEvaluation]) -> str:
@@ -218,6 +296,8 @@ def format_table(results: list[DesignEvaluation]) -> str:
         ("peak power (mW)", lambda r: _f(r.time.peak_power_mw, ".1f")),
         ("faults / shots", lambda r: f"{r.time.faults}/{r.time.n_shots}"),
     ]
+    for i, d in enumerate(results[0].dead_time if results else []):
+        rows += _dead_time_rows(i, d.dead_time_us)
     w0 = max(len(n) for n, _ in rows) + 2
     cols = [[fn(r) for _, fn in rows] for r in results]
     widths = [max(len(r.label), *(len(c) for c in col)) + 2 for r, col in zip(results, cols)]

@@ -64,6 +64,7 @@ def worst_case(
     n_tau: int = 60,
     n_kappa: int = 9,
     n_refine: int = 4,
+    dead_time_us: float = 0.0,
 ) -> WorstCase:
     """Search the continuous uncertainty set for the plant with the highest norm.
 
@@ -75,8 +76,10 @@ def worst_case(
         The dense batched grid (log tau x band offset).
     n_refine : int
         Highest grid points refined by L-BFGS-B.
+    dead_time_us : float
+        The loop's dead time in the plant model (a fractional delay), us.
     """
-    kw = dict(weights=weights, channels=channels, disturbance=disturbance)
+    kw = dict(weights=weights, channels=channels, disturbance=disturbance, dead_time_us=dead_time_us)
     tau = np.geomspace(uset.tau_min_ms, uset.tau_max_ms, n_tau)
     s = np.linspace(0.0, 1.0, n_kappa)
     tt, ss = (a.ravel() for a in np.meshgrid(tau, s, indexing="ij"))

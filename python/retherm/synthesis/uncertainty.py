@@ -36,11 +36,11 @@ from pathlib import Path
 import numpy as np
 
 from retherm import _core, paper
-from retherm.plant_model import sampled_plant_coefficients
+from retherm.plant_model import sampled_plant_coefficients, sampled_plant_polynomials
 
 from .errors import UncertaintySetError
 
-__all__ = ["TS_S", "UncertaintySet", "plant_coefficients", "plant_tf"]
+__all__ = ["TS_S", "UncertaintySet", "plant_coefficients", "plant_polynomials", "plant_tf"]
 
 #: the engine's sample time, s
 TS_S = 1e-3
@@ -58,12 +58,27 @@ def plant_coefficients(tau_ms, kappa_c_per_mw, ts_s: float = TS_S, oa_per_step: 
         raise UncertaintySetError(str(e)) from e
 
 
-def plant_tf(tau_ms: float, kappa_c_per_mw: float, ts_s: float = TS_S, oa_per_step: int = 3):
-    """The sampled plant as a python-control transfer function (dt in s)."""
+def plant_polynomials(
+    tau_ms: float, kappa_c_per_mw: float, ts_s: float = TS_S, oa_per_step: int = 3, dead_time_us: float = 0.0
+):
+    """``(num, den)`` of the sampled plant in z, with a dead time (a fractional delay).
+
+    See :func:`retherm.plant_model.sampled_plant_polynomials`; raises
+    :class:`UncertaintySetError` for a time constant that is not > 0 or a dead
+    time outside ``[0, Ts)``.
+    """
+    try:
+        return sampled_plant_polynomials(tau_ms, kappa_c_per_mw, ts_s, oa_per_step, dead_time_us)
+    except ValueError as e:
+        raise UncertaintySetError(str(e)) from e
+
+
+def plant_tf(tau_ms: float, kappa_c_per_mw: float, ts_s: float = TS_S, oa_per_step: int = 3, dead_time_us: float = 0.0):
+    """The sampled plant as a python-control transfer function (dt in s), with a dead time."""
     import control
 
-    b0, b1, a1 = (float(v) for v in plant_coefficients(tau_ms, kappa_c_per_mw, ts_s, oa_per_step))
-    return control.tf([b0, b1], [1.0, a1, 0.0], ts_s)
+    num, den = plant_polynomials(tau_ms, kappa_c_per_mw, ts_s, oa_per_step, dead_time_us)
+    return control.tf(num, den, ts_s)
 
 
 @dataclass(frozen=True)

@@ -26,11 +26,11 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from scipy.optimize import minimize_scalar
+from scipy.optimize import brentq, minimize_scalar
 
 from .family import LoopFamily
 from .pid import Pid
-from .uncertainty import TS_S, UncertaintySet, plant_coefficients
+from .uncertainty import TS_S, UncertaintySet, plant_polynomials
 
 __all__ = [
     "critical_gains",
@@ -45,7 +45,43 @@ __all__ = [
 ]
 
 
-def critical_gains(pid: Pid, tau_ms: float, ts_s: float = TS_S, oa_per_step: int = 3, tol: float = 1e-7) -> np.ndarray:
+def _loop_polynomials(pid: Pid, tau_ms: float, kappa: float, ts_s: float, oa_per_step: int, dead_time_us: float):
+    """``D = den_G den_K`` and ``N = num_G num_K`` of the loop ``L = N / D``, descending powers of z."""
+    num_g, den_g = plant_polynomials(tau_ms, kappa, ts_s, oa_per_step, dead_time_us)
+    num_k, den_k = pid.tf_coefficients()
+    return np.polymul(den_g, den_k), np.polymul(num_g, num_k)
+
+
+def _zeros_on_circle(roots, f, loose: float = 1e-2) -> np.ndarray:
+    """The angles in [0, pi] of the zeros of the real function `f(w)` on the unit
+    circle next to the angles of `roots` (the roots of a polynomial whose
+    unit-circle roots they are).
+
+    ``np.roots`` puts a unit-circle root up to ~1e-3 off the circle when the
+    polynomial is badly conditioned (a dead time's tiny last coefficient gives
+    a root near 0 and its reciprocal near infinity): each root within `loose`
+    of the circle is a candidate, and the zero of `f` is solved for (brentq) in
+    a small bracket around its angle; a candidate whose bracket holds no sign
+    change is not on the circle.
+    """
+    out = []
+    for r in roots[np.abs(np.abs(roots) - 1.0) < loose]:
+        w0 = float(abs(np.angle(r)))
+        h = max(1e-9, 0.02 * min(w0, np.pi - w0), 4.0 * abs(abs(r) - 1.0))
+        a, b = max(0.0, w0 - h), min(np.pi, w0 + h)
+        fa, fb = f(a), f(b)
+        if not (np.isfinite(fa) and np.isfinite(fb)):
+            continue
+        if fa == 0.0 or fb == 0.0:
+            out.append(a if fa == 0.0 else b)
+        elif np.sign(fa) != np.sign(fb):
+            out.append(brentq(f, a, b, xtol=1e-15, rtol=1e-15, maxiter=200))
+    return np.unique(np.round(np.array(out), 12))
+
+
+def critical_gains(
+    pid: Pid, tau_ms: float, ts_s: float = TS_S, oa_per_step: int = 3, tol: float = 1e-7, dead_time_us: float = 0.0
+) -> np.ndarray:
     """The kappa > 0 at which a closed-loop pole lies on the unit circle, sorted.
 
     Parameters
@@ -54,16 +90,26 @@ def critical_gains(pid: Pid, tau_ms: float, ts_s: float = TS_S, oa_per_step: int
     tau_ms : float
     tol : float
         Distance from the unit circle within which a root of ``R`` counts.
+    dead_time_us : float
+        The loop's dead time, us (a fractional delay, ``[0, Ts)``).
     """
-    b0, b1, a1 = (float(v) for v in plant_coefficients(tau_ms, 1.0, ts_s, oa_per_step))
-    num_k, den_k = pid.tf_coefficients()
-    d = np.polymul([1.0, a1, 0.0], den_k)  # degree 4
-    n1 = np.polymul([b0, b1], num_k)  # degree 3
+    d, n1 = _loop_polynomials(pid, tau_ms, 1.0, ts_s, oa_per_step, dead_time_us)
     n1 = np.r_[np.zeros(len(d) - 1 - len(n1)), n1] if len(n1) < len(d) - 1 else n1
-    # on |z| = 1: conj(N1(z)) = z^-3 N1rev(z), conj(D(z)) = z^-4 Drev(z)
-    r = np.polysub(np.polymul(np.r_[d, 0.0], n1[::-1]), np.polymul(d[::-1], n1))
+    # on |z| = 1: conj(N1(z)) = z^-m N1rev(z), conj(D(z)) = z^-n Drev(z) (n, m their degrees), so
+    # Im(D conj(N1)) = 0 iff z^(n-m) D N1rev - Drev N1 = 0
+    shift = (len(d) - 1) - (len(n1) - 1)
+    r = np.polysub(np.polymul(np.r_[d, np.zeros(shift)], n1[::-1]), np.polymul(d[::-1], n1))
     roots = np.roots(np.trim_zeros(r, "f")) if np.any(r) else np.array([])
-    roots = roots[np.abs(np.abs(roots) - 1.0) < tol * 1e3]
+    if dead_time_us == 0.0:  # the polynomial is well conditioned: its roots are exact
+        roots = roots[np.abs(np.abs(roots) - 1.0) < tol * 1e3]
+    else:
+
+        def im(w):
+            z = np.exp(1j * w)
+            return float(np.imag(np.polyval(d, z) * np.conj(np.polyval(n1, z))))
+
+        w = _zeros_on_circle(roots, im)
+        roots = np.r_[np.exp(1j * w), np.exp(-1j * w[(w > 0) & (w < np.pi)])]
     gains = []
     for z in roots:
         nz = np.polyval(n1, z)
@@ -102,9 +148,9 @@ class RobustStability:
     worst_radius: float
 
 
-def _band_ratio(pid, uset, tau_ms, ts_s, oa):
+def _band_ratio(pid, uset, tau_ms, ts_s, oa, dead_time_us=0.0):
     lo, hi = uset.kappa_limits(tau_ms)
-    crit = critical_gains(pid, tau_ms, ts_s, oa)
+    crit = critical_gains(pid, tau_ms, ts_s, oa, dead_time_us=dead_time_us)
     above = crit[crit > hi]
     below = crit[crit < lo]
     inside = crit[(crit >= lo) & (crit <= hi)]
@@ -114,13 +160,20 @@ def _band_ratio(pid, uset, tau_ms, ts_s, oa):
 
 
 def robust_stability(
-    pid: Pid, uset: UncertaintySet, n_tau: int = 400, ts_s: float = TS_S, oa_per_step: int = 3
+    pid: Pid,
+    uset: UncertaintySet,
+    n_tau: int = 400,
+    ts_s: float = TS_S,
+    oa_per_step: int = 3,
+    dead_time_us: float = 0.0,
 ) -> RobustStability:
-    """Exact robust stability over the band by critical gains per tau (see module doc)."""
+    """Exact robust stability over the band by critical gains per tau (see module doc),
+    with the loop's dead time `dead_time_us` (a fractional delay)."""
     taus = np.geomspace(uset.tau_min_ms, uset.tau_max_ms, n_tau)
     ups, downs, inside = [], [], 0
+    dt = dead_time_us
     for t in taus:
-        u, d, n_in = _band_ratio(pid, uset, t, ts_s, oa_per_step)
+        u, d, n_in = _band_ratio(pid, uset, t, ts_s, oa_per_step, dt)
         ups.append(u)
         downs.append(d)
         inside += n_in
@@ -132,7 +185,7 @@ def robust_stability(
         hi_t = np.log(taus[min(i + 1, n_tau - 1)])
         if hi_t > lo_t:
             res = minimize_scalar(
-                lambda v: _band_ratio(pid, uset, np.exp(v), ts_s, oa_per_step)[0],
+                lambda v: _band_ratio(pid, uset, np.exp(v), ts_s, oa_per_step, dt)[0],
                 bounds=(lo_t, hi_t),
                 method="bounded",
                 options={"xatol": 1e-9},
@@ -140,10 +193,10 @@ def robust_stability(
             if res.fun < up:
                 up, tau_up = float(res.fun), float(np.exp(res.x))
     # one stable point per tau (the band's middle) closes the argument
-    fam = LoopFamily(taus, uset.kappa(taus, 0.5), ts_s=ts_s, oa_per_step=oa_per_step)
+    fam = LoopFamily(taus, uset.kappa(taus, 0.5), ts_s=ts_s, oa_per_step=oa_per_step, dead_time_us=dt)
     rad_mid = fam.spectral_radius(pid)
     tg, kg = uset.grid(60, 9)
-    rad = LoopFamily(tg, kg, ts_s=ts_s, oa_per_step=oa_per_step).spectral_radius(pid)
+    rad = LoopFamily(tg, kg, ts_s=ts_s, oa_per_step=oa_per_step, dead_time_us=dt).spectral_radius(pid)
     stable = bool(inside == 0 and np.all(rad_mid < 1.0) and np.all(rad < 1.0))
     return RobustStability(stable, up, float(np.min(downs)), tau_up, float(max(rad.max(), rad_mid.max())))
 
@@ -179,7 +232,15 @@ class Margins:
         return asdict(self)
 
 
-def loop_crossovers(pid: Pid, tau_ms: float, kappa: float, ts_s: float = TS_S, oa_per_step: int = 3, tol: float = 1e-6):
+def loop_crossovers(
+    pid: Pid,
+    tau_ms: float,
+    kappa: float,
+    ts_s: float = TS_S,
+    oa_per_step: int = 3,
+    tol: float = 1e-6,
+    dead_time_us: float = 0.0,
+):
     """Gain-crossover frequencies and phase margins of ``L = G K``, exact.
 
     ``|L(e^{jw})| = 1`` iff ``|N|^2 = |D|^2`` on the unit circle, i.e. ``z`` is a
@@ -193,16 +254,21 @@ def loop_crossovers(pid: Pid, tau_ms: float, kappa: float, ts_s: float = TS_S, o
     pm_deg : ndarray
         ``180 + arg L`` at each, wrapped to (-180, 180].
     """
-    b0, b1, a1 = (float(v) for v in plant_coefficients(tau_ms, kappa, ts_s, oa_per_step))
-    num_k, den_k = pid.tf_coefficients()
-    d = np.polymul([1.0, a1, 0.0], den_k)
-    n = np.polymul([b0, b1], num_k)
+    d, n = _loop_polynomials(pid, tau_ms, kappa, ts_s, oa_per_step, dead_time_us)
     n = np.r_[np.zeros(len(d) - len(n)), n]
     q = np.polysub(np.polymul(n, n[::-1]), np.polymul(d, d[::-1]))
     q = np.trim_zeros(q, "f")
     roots = np.roots(q) if q.size > 1 else np.array([])
-    roots = roots[(np.abs(np.abs(roots) - 1.0) < tol) & (np.imag(roots) >= -tol)]
-    w = np.unique(np.round(np.abs(np.angle(roots)), 10))
+    if dead_time_us == 0.0:  # the polynomial is well conditioned: its roots are exact
+        roots = roots[(np.abs(np.abs(roots) - 1.0) < tol) & (np.imag(roots) >= -tol)]
+        w = np.unique(np.round(np.abs(np.angle(roots)), 10))
+    else:
+
+        def gap(w):
+            z = np.exp(1j * w)
+            return float(abs(np.polyval(n, z)) ** 2 - abs(np.polyval(d, z)) ** 2)
+
+        w = _zeros_on_circle(roots[np.imag(roots) >= -1e-2], gap)
     w = w[w > 0]
     z = np.exp(1j * w)
     lz = np.polyval(n, z) / np.polyval(d, z)
@@ -211,7 +277,13 @@ def loop_crossovers(pid: Pid, tau_ms: float, kappa: float, ts_s: float = TS_S, o
 
 
 def margins(
-    pid: Pid, uset: UncertaintySet, n_tau: int = 25, n_kappa: int = 5, ts_s: float = TS_S, oa_per_step: int = 3
+    pid: Pid,
+    uset: UncertaintySet,
+    n_tau: int = 25,
+    n_kappa: int = 5,
+    ts_s: float = TS_S,
+    oa_per_step: int = 3,
+    dead_time_us: float = 0.0,
 ) -> Margins:
     """Gain, phase and delay margins and Ms over a (log tau x band offset) grid.
 
@@ -219,17 +291,20 @@ def margins(
     critical gain (:func:`critical_gains`); the phase margin the smallest
     ``180 + arg L`` over the gain crossovers (:func:`loop_crossovers`); the
     delay margin the smallest extra loop delay ``PM / w_c`` that destabilises.
+    All with the loop's dead time `dead_time_us` in the plant (a fractional
+    delay): the delay margin is then what is left beyond it.
     """
     tau, kap = uset.grid(n_tau, n_kappa)
     gms, pms, dms, wcs = [], [], [], []
     crit_cache = {}
+    dt = dead_time_us
     for t, k in zip(tau, kap):
         if t not in crit_cache:
-            crit_cache[t] = critical_gains(pid, t, ts_s, oa_per_step)
+            crit_cache[t] = critical_gains(pid, t, ts_s, oa_per_step, dead_time_us=dt)
         crit = crit_cache[t]
         up = crit[crit > k]
         gms.append(up.min() / k if up.size else np.inf)
-        w_c, pm = loop_crossovers(pid, t, k, ts_s, oa_per_step)
+        w_c, pm = loop_crossovers(pid, t, k, ts_s, oa_per_step, dead_time_us=dt)
         if w_c.size:
             j = int(np.argmin(pm))
             pms.append(pm[j])
@@ -240,7 +315,7 @@ def margins(
             dms.append(np.inf)
             wcs.append(np.nan)
     gms, pms, dms, wcs = (np.array(v) for v in (gms, pms, dms, wcs))
-    fam = LoopFamily(tau, kap, ts_s=ts_s, oa_per_step=oa_per_step)
+    fam = LoopFamily(tau, kap, ts_s=ts_s, oa_per_step=oa_per_step, dead_time_us=dt)
     ms, mks = fam.sensitivity_peaks(pid)
 
     def at(arr, fn):

@@ -1,5 +1,6 @@
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 
 #include "retherm/plant/laser.h"
@@ -31,6 +32,17 @@ class SitePlant {
   /// The instant the watchdog last switched the laser off, us (-1: never).
   std::int64_t last_watchdog_trip_us() const { return last_trip_us_; }
   bool laser_on() const { return power_mw_ > 0.0; }
+  /// The highest temperature since the last call (or construction), exact:
+  /// the site moves monotonically between events, so the largest value is at
+  /// one of them. Starts again from the present temperature.
+  /// The highest temperature so far, exact (as TakePeakC(), never reset).
+  double max_temperature_c() const { return std::max(max_c_, peak_c_); }
+  double TakePeakC() noexcept {
+    const double p = peak_c_;
+    max_c_ = std::max(max_c_, p);
+    peak_c_ = site_.temperature_c();
+    return p;
+  }
 
  private:
   void AdvanceTo(std::int64_t now_us) noexcept;
@@ -43,6 +55,7 @@ class SitePlant {
   std::int64_t last_command_us_ = -1;
   std::int64_t watchdog_trips_ = 0;
   std::int64_t last_trip_us_ = -1;
+  double peak_c_, max_c_;
 };
 
 }  // namespace retherm::plant
