@@ -91,9 +91,8 @@ def run_tool(module: str, argv: list, what: str) -> subprocess.CompletedProcess:
 def shots_over_lcm(config_path: Path, url: str, duration_ms: float, out: Path, label: str, notes: list):
     """One engine with `config_path`; a plant per site; one shot per site."""
     rows = []
-    with ProcessGroup(out / "logs" / label) as group:
+    with ProcessGroup(out / "logs" / label) as group, EngineClient(url) as client:
         group.start_engine(config_path, url)
-        client = EngineClient(url)
         client.wait_for_status(5.0)
         for i, (tau, kappa, aim) in enumerate(SITES):
             plant = group.start_plant(tau, kappa, url, seed=i + 1, name=f"plant{i + 1}")

@@ -49,6 +49,7 @@ retherm::dead_time_t ToDeadTime(const engine::DeadTimeEstimate& e) noexcept {
   retherm::dead_time_t m{};
   m.observations = e.observations;
   m.total = e.total;
+  m.late = e.late;
   const bool any = e.observations > 0;
   m.mean_us = any ? e.mean_us : nan;
   m.p50_us = any ? e.p50_us : nan;

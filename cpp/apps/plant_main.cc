@@ -51,7 +51,7 @@ struct PlantOptions {
   ProbeFaultPlan fault;
   ActuationDelay actuation;
   double probe_latency_us = 0.0;
-  bool no_truth = false;
+  bool publish_truth = false;
 };
 
 /// A model option: a field of the core's parameters, which validates it and
@@ -130,8 +130,9 @@ void AddTimingOptions(CLI::App& app, PlantOptions* o) {
                  "publish each OA sample this long after its pulse fired (its stamp stays the pulse's), us")
       ->check(FiniteRange(0.0, 100000.0))
       ->capture_default_str();
-  app.add_flag("--no-truth", o->no_truth,
-               "do not publish the site's true state on RETHERM_PLANT_TRUTH (published by default, 1 kHz)");
+  app.add_flag("--publish-truth", o->publish_truth,
+               "publish the site's true state on RETHERM_PLANT_TRUTH at 1 kHz (plant_truth_t: the true temperature "
+               "and its exact peak), for tests and benchmarks that judge shots by what the tissue saw");
 }
 
 std::optional<int> ParseOptions(int argc, char** argv, PlantOptions* o) {
@@ -167,7 +168,7 @@ class PlantPublisher {
   PlantPublisher(lcm::LCM* lcm, const PlantOptions& o)
       : lcm_(lcm),
         truth_every_(std::max<std::int64_t>(1, std::llround(o.rate_hz / 1000.0))),
-        truth_(!o.no_truth),
+        truth_(o.publish_truth),
         latency_ns_(std::llround(o.probe_latency_us * 1e3)) {}
 
   void Monitor(PlantCycle* cycle, const plant::SitePlant& plant, std::int64_t now_us) {

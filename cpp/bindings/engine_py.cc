@@ -87,7 +87,8 @@ void DefineEngine(py::module_& m) {
       .def_readonly("max_us", &DeadTimeEstimate::max_us)
       .def_readonly("last_us", &DeadTimeEstimate::last_us)
       .def_readonly("total", &DeadTimeEstimate::total)
-      .def_readonly("refused", &DeadTimeEstimate::refused);
+      .def_readonly("refused", &DeadTimeEstimate::refused)
+      .def_readonly("late", &DeadTimeEstimate::late);
   py::class_<DeadTimeEstimator>(m, "DeadTimeEstimator", "Running estimate of the dead time (dead_time.h).")
       .def(py::init<>())
       .def("Reset", &DeadTimeEstimator::Reset)

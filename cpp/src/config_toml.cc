@@ -194,7 +194,7 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
     m.trim_time_ms = r.Number(mb, "model_based", "trim_time_ms");
     m.offset_max_rel = r.Number(mb, "model_based", "offset_max_rel");
     // The dead-time fields are optional (configs written before they existed keep their meaning
-    // with the defaults: plan with the measured dead time, the PID above 600 us).
+    // with the defaults: plan with the measured dead time, the PID above 850 us).
     if (mb.contains("max_dead_time_us")) m.max_dead_time_us = r.Number(mb, "model_based", "max_dead_time_us");
     if (mb.contains("dead_time_margin_us")) {
       m.dead_time_margin_us = r.Number(mb, "model_based", "dead_time_margin_us");

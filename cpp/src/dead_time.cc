@@ -49,7 +49,6 @@ DeadTimeEstimate DeadTimeEstimator::Estimate() const noexcept {
   e.total = total_;
   e.refused = refused_;
   if (count_ == 0) return e;
-  e.mean_us = sum_ / count_;
   double lo = ring_[0], hi = ring_[0];
   // The ring's filled slots: all of them once full, else [0, count_).
   for (int i = 0; i < count_; ++i) {
@@ -58,21 +57,40 @@ DeadTimeEstimate DeadTimeEstimator::Estimate() const noexcept {
   }
   e.min_us = lo;
   e.max_us = hi;
-  // Quantiles: the upper edge of the first bin whose cumulative count
-  // reaches the level, capped by the largest observation (the last bin
-  // holds everything from 2 ms on, so a quantile there reads 2 ms or more).
+  // The median from the histogram, then the regular observations (up to
+  // median + kLateUs): their count, mean and 99th percentile. Quantiles are
+  // the upper edge of the first bin whose cumulative count reaches the
+  // level, capped by the largest observation (the last bin holds everything
+  // from 2 ms on, so a quantile there reads 2 ms or more).
   const int need50 = (count_ + 1) / 2;
-  const int need99 = static_cast<int>(std::ceil(0.99 * count_));
-  int cum = 0;
-  bool have50 = false;
+  int cum = 0, b50 = kBins - 1;
   for (int b = 0; b < kBins; ++b) {
     cum += bins_[static_cast<std::size_t>(b)];
-    if (!have50 && cum >= need50) {
-      e.p50_us = std::min((b + 1) * kBinUs, hi);
-      have50 = true;
+    if (cum >= need50) {
+      b50 = b;
+      break;
     }
+  }
+  e.p50_us = std::min((b50 + 1) * kBinUs, hi);
+  const double cut_us = e.p50_us + DeadTimeEstimate::kLateUs;
+  double sum = 0.0, top = lo;
+  int regular = 0;
+  for (int i = 0; i < count_; ++i) {
+    const double v = ring_[static_cast<std::size_t>(i)];
+    if (v > cut_us) continue;
+    sum += v;
+    top = std::max(top, v);
+    ++regular;
+  }
+  e.late = count_ - regular;
+  e.mean_us = regular > 0 ? sum / regular : sum_ / count_;
+  const int need99 = static_cast<int>(std::ceil(0.99 * regular));
+  cum = 0;
+  e.p99_us = regular > 0 ? top : hi;
+  for (int b = 0; b < kBins && regular > 0; ++b) {
+    cum += bins_[static_cast<std::size_t>(b)];
     if (cum >= need99) {
-      e.p99_us = std::min((b + 1) * kBinUs, hi);
+      e.p99_us = std::min((b + 1) * kBinUs, top);
       break;
     }
   }
@@ -82,7 +100,8 @@ DeadTimeEstimate DeadTimeEstimator::Estimate() const noexcept {
 DeadTimePlan PlanFor(const DeadTimeEstimate& e, double margin_us, int min_observations, std::int64_t max_age_us,
                      std::int64_t now_us) noexcept {
   DeadTimePlan p;
-  p.valid = e.observations >= std::max(1, min_observations) && e.last_us >= 0 && now_us - e.last_us <= max_age_us;
+  p.valid = e.observations >= std::max(1, min_observations) && e.last_us >= 0 && now_us - e.last_us <= max_age_us &&
+            e.late <= DeadTimeEstimate::kLateShareMax * e.observations;
   if (e.observations == 0) return p;
   const double m = std::max(0.0, margin_us);
   p.nominal_us = e.mean_us;

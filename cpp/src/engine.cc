@@ -153,7 +153,10 @@ bool Engine::DeadTimeAllows(std::int64_t now_us, DeadTimePlan* plan, char* why, 
   const DeadTimeEstimate e = dead_time_.Estimate();
   *plan = PlanFor(e, m.dead_time_margin_us, kDeadTimeMinObservations, kDeadTimeMaxAgeUs, now_us);
   if (!plan->valid) {
-    if (e.observations < kDeadTimeMinObservations) {
+    if (e.late > DeadTimeEstimate::kLateShareMax * e.observations) {
+      std::snprintf(why, why_size, "dead time irregular: %d of the last %d commands over %.0f us late (host stalls)",
+                    e.late, e.observations, DeadTimeEstimate::kLateUs);
+    } else if (e.observations < kDeadTimeMinObservations) {
       std::snprintf(why, why_size, "dead time not measured (%d of %d laser-monitor reports)", e.observations,
                     kDeadTimeMinObservations);
     } else {

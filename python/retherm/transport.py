@@ -19,6 +19,7 @@ import lcm
 from retherm.aom_command_t import aom_command_t
 from retherm.engine_command_t import engine_command_t
 from retherm.engine_status_t import engine_status_t
+from retherm.plant_truth_t import plant_truth_t
 from retherm.shot_request_t import shot_request_t
 from retherm.shot_result_t import shot_result_t
 
@@ -36,7 +37,7 @@ ENGINE_TELEMETRY = "RETHERM_ENGINE_TELEMETRY"
 CAMPAIGN_PROGRESS = "RETHERM_CAMPAIGN_PROGRESS"
 #: the laser bridge's report of each AOM command it applied (laser_monitor_t): the engine's dead time
 LASER_MONITOR = "RETHERM_LASER_MONITOR"
-#: the simulated site's true state (plant_truth_t), 1 kHz, published by retherm-plant only
+#: the simulated site's true state (plant_truth_t), 1 kHz, published by retherm-plant --publish-truth only
 PLANT_TRUTH = "RETHERM_PLANT_TRUTH"
 
 #: the longest shot a config allows ([limits] irradiation_max_ms, at most 10 s): what a client
@@ -217,9 +218,30 @@ class EngineClient:
         self.aom_commands = 0
         self.last_aom: aom_command_t | None = None  # the last AOM command heard
         self.undecodable = 0
-        self.lc.subscribe(SHOT_RESULT, self._on_result)
-        self.lc.subscribe(ENGINE_STATUS, self._on_status)
-        self.lc.subscribe(AOM_COMMAND, self._on_aom)
+        self.truth: plant_truth_t | None = None  # the simulated plant's last true state (RETHERM_PLANT_TRUTH)
+        self.truth_max_c = -math.inf  # the highest true temperature since truth_reset(), exact
+        self._subscriptions = [
+            self.lc.subscribe(SHOT_RESULT, self._on_result),
+            self.lc.subscribe(ENGINE_STATUS, self._on_status),
+            self.lc.subscribe(AOM_COMMAND, self._on_aom),
+            self.lc.subscribe(PLANT_TRUTH, self._on_truth),
+        ]
+
+    def close(self) -> None:
+        """Stop listening: unsubscribe and release the LCM instance (its socket and thread)."""
+        for sub in self._subscriptions:
+            try:
+                self.lc.unsubscribe(sub)
+            except Exception:  # noqa: BLE001 - already gone
+                pass
+        self._subscriptions = []
+        self.lc = None
+
+    def __enter__(self) -> EngineClient:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def _decode(self, cls, data):
         m = decode_exactly(cls, data)
@@ -236,6 +258,17 @@ class EngineClient:
         m = self._decode(engine_status_t, data)
         if m is not None:
             self.status = m
+
+    def _on_truth(self, _channel, data):
+        m = self._decode(plant_truth_t, data)
+        if m is None:
+            return
+        self.truth = m
+        self.truth_max_c = max(self.truth_max_c, m.max_temperature_c)
+
+    def truth_reset(self) -> None:
+        """Start a new exact peak of the true temperature (see :attr:`truth_max_c`)."""
+        self.truth_max_c = -math.inf
 
     def _on_aom(self, _channel, data):
         m = self._decode(aom_command_t, data)

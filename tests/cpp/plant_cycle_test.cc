@@ -185,5 +185,79 @@ TEST(AomReceiverTest, CountsWhatDoesNotDecodeAndWhatDoesNotFit) {
   EXPECT_EQ(rx.received.load(), static_cast<std::int64_t>(AomQueue::kCapacity + 1));
 }
 
+TEST(PlantCycleTest, TheActuationDelayAppliesEachCommandLaterInOrderAndReportsIt) {
+  auto p = Plant();
+  ActuationDelay delay;
+  delay.delay_us = 400.0;
+  PlantCycle cycle(p.get(), ProbeFaultPlan{}, kWatchdogUs, 0, delay);
+  retherm::oa_sample_t msg{};
+  AomEvent e = Command(kA, 1000, 1.0);
+  e.seq = 17;
+  e.utime = 950;
+  cycle.Apply(e, 1000);
+  EXPECT_EQ(p->power_mw(), 0.0);  // not yet: it takes effect at 1400 us
+  AppliedCommand applied[PlantCycle::kApplied];
+  EXPECT_EQ(cycle.TakeApplied(applied), 0);
+  (void)cycle.Fire(1333, &msg);
+  EXPECT_EQ(p->power_mw(), 0.0);
+  (void)cycle.Fire(1666, &msg);  // the pulse after 1400 us: applied then, integrated from 1400 us
+  EXPECT_GT(p->power_mw(), 0.0);
+  ASSERT_EQ(cycle.TakeApplied(applied), 1);
+  EXPECT_EQ(applied[0].seq, 17);
+  EXPECT_EQ(applied[0].utime, 950);
+  EXPECT_EQ(applied[0].source_id, kA);
+  EXPECT_EQ(applied[0].applied_us, 1400);
+  EXPECT_DOUBLE_EQ(applied[0].power_mw, p->power_mw());
+  EXPECT_EQ(cycle.TakeApplied(applied), 0);  // taken once
+  // The same site with the command at 1400 us exactly: the same temperature at 1666 us.
+  auto q = Plant();
+  q->Command(1.0, 1400);
+  (void)q->Pulse(1666);
+  EXPECT_DOUBLE_EQ(p->temperature_c(), q->temperature_c());
+  // Two commands: the second, sent later, never takes effect before the first.
+  AomEvent off = Command(kA, 2000, 0.0);
+  off.seq = 18;
+  cycle.Apply(off, 2000);
+  (void)cycle.Fire(2333, &msg);
+  EXPECT_GT(p->power_mw(), 0.0);
+  (void)cycle.Fire(2666, &msg);
+  EXPECT_EQ(p->power_mw(), 0.0);
+  ASSERT_EQ(cycle.TakeApplied(applied), 1);
+  EXPECT_EQ(applied[0].applied_us, 2400);
+}
+
+TEST(PlantCycleTest, WithoutADelayACommandTakesEffectOnArrival) {
+  auto p = Plant();
+  PlantCycle cycle(p.get(), ProbeFaultPlan{}, kWatchdogUs, 0);
+  AomEvent e = Command(kA, 500, 1.0);
+  e.seq = 3;
+  cycle.Apply(e, 600);
+  EXPECT_GT(p->power_mw(), 0.0);
+  AppliedCommand applied[PlantCycle::kApplied];
+  ASSERT_EQ(cycle.TakeApplied(applied), 1);
+  EXPECT_EQ(applied[0].applied_us, 500);
+  // A second source's command is held off and reported with no power.
+  AomEvent other = Command(kB, 700, 1.0);
+  other.seq = 1;
+  cycle.Apply(other, 700);
+  ASSERT_EQ(cycle.TakeApplied(applied), 1);
+  EXPECT_EQ(applied[0].source_id, kB);
+  EXPECT_EQ(applied[0].power_mw, 0.0);
+}
+
+TEST(SitePlantTest, ThePeakBetweenEventsIsExact) {
+  auto p = Plant();
+  p->Command(1.0, 0);
+  (void)p->Pulse(1000);
+  p->Command(0.0, 1200);  // the peak: when the heating command is replaced
+  (void)p->Pulse(2000);
+  auto q = Plant();
+  q->Command(1.0, 0);
+  (void)q->Pulse(1200);
+  EXPECT_DOUBLE_EQ(p->TakePeakC(), q->temperature_c());
+  EXPECT_DOUBLE_EQ(p->TakePeakC(), p->temperature_c());  // from now on: the present temperature
+  EXPECT_DOUBLE_EQ(p->max_temperature_c(), q->temperature_c());
+}
+
 }  // namespace
 }  // namespace retherm::apps

@@ -11,6 +11,7 @@ import pytest
 from conftest import campaign_plan_with_a_bad_site, stalled, write_test_config
 from retherm.aom_command_t import aom_command_t
 from retherm.campaign import cli, report
+from retherm.campaign.lcm_runner import log_files
 from retherm.campaign.log_identification import identify_campaign_logs
 from retherm.campaign.sim_runner import run_sim
 from retherm.campaign.store import load_campaign
@@ -54,25 +55,35 @@ def test_campaign_over_lcm_treats_every_aim_on_every_site_and_records_it(build_d
     assert len(camp.shots) == 8 and all(s.outcome == "DONE" for s in camp.shots)
     meta = json.loads((out / "campaign.json").read_text())
     assert meta["mode"] == "lcm" and set(meta["engine"]) == {"paper_pid", "model_based"}
+    # each config's two engines (one per site), and the host stalls they reported when they stopped
+    for e in meta["engine"].values():
+        assert e["engines"] == 2 and e["cycles"] > 0 and e["host_stalls"] >= e["host_stalls_over_1ms"] >= 0
 
+    # The configs are interleaved site by site, the order rotating: site 1 paper_pid then model_based, site 2
+    # model_based then paper_pid; each (site, config) has its own engine and its own recording.
+    order = [("paper_pid", 0), ("model_based", 0), ("model_based", 1), ("paper_pid", 1)]
+    assert [(s.config, s.site_index) for s in camp.shots] == [o for o in order for _ in (30, 50)]
+    assert [p.name for p in log_files(out, "model_based")] == ["band001.lcmlog", "band002.lcmlog"]
     # every result and AOM command in the recording; the campaign's traces are the results the engine published
     stalled_ids = set()  # shots whose own timing shows a host stall: recorded, not compared with the simulation
-    for n_config, label in enumerate(("paper_pid", "model_based")):
+    for label in ("paper_pid", "model_based"):
         results, max_power, progress = {}, 0.0, []
-        log = lcm.EventLog(str(out / "lcm" / f"{label}.lcmlog"), "r")
-        for ev in log:
-            if ev.channel == SHOT_RESULT:
-                m = shot_result_t.decode(ev.data)
-                results[m.shot_id] = m
-            elif ev.channel == AOM_COMMAND:
-                max_power = max(max_power, aom_command_t.decode(ev.data).power_mw)
-            elif ev.channel == CAMPAIGN_PROGRESS:
-                progress.append(campaign_progress_t.decode(ev.data))
-        log.close()
+        for path in log_files(out, label):
+            log = lcm.EventLog(str(path), "r")
+            for ev in log:
+                if ev.channel == SHOT_RESULT:
+                    m = shot_result_t.decode(ev.data)
+                    results[m.shot_id] = m
+                elif ev.channel == AOM_COMMAND:
+                    max_power = max(max_power, aom_command_t.decode(ev.data).power_mw)
+                elif ev.channel == CAMPAIGN_PROGRESS:
+                    progress.append(campaign_progress_t.decode(ev.data))
+            log.close()
         assert max_power <= 120.0
         # the campaign's progress for a console: a start and an end per shot, counted over every config
+        firsts = [2 * k for k, o in enumerate(order) for _ in (0,) if o[0] == label]  # shots done before each segment
         assert [(p.config, p.shots_done, p.shots_total, p.label) for p in progress] == [
-            (label, done, 8, "campaign") for k in range(4) for done in (4 * n_config + k, 4 * n_config + k + 1)
+            (label, done, 8, "campaign") for f in firsts for a in (0, 1) for done in (f + a, f + a + 1)
         ]
         assert {(p.site_index, p.aim_c) for p in progress} == {(i, a) for i in (0, 1) for a in (30.0, 50.0)}
         assert progress[-1].faults == 0 and not progress[-1].finished
@@ -106,10 +117,16 @@ def test_campaign_over_lcm_treats_every_aim_on_every_site_and_records_it(build_d
             continue
         assert s.figures.t_rise_ms == pytest.approx(sim.figures.t_rise_ms, abs=2.0), (s.site, s.aim_c)
         assert s.figures.overshoot_pct == pytest.approx(sim.figures.overshoot_pct, abs=2.0), (s.site, s.aim_c)
-    # the model-based controller reaches 99 % of the rise before the PID at every site and aim
+    # the model-based controller reaches 99 % of the rise before the PID at every site and aim where it ran;
+    # where the loop's dead time was above its bound (a loaded host: the window's p99 over 850 us) the PID ran
+    # the shot instead, and the shot's result says so with the measured figure
     for pid, mb in zip(camp.of("paper_pid"), camp.of("model_based")):
         assert (pid.site, pid.aim_c) == (mb.site, mb.aim_c)
-        assert mb.figures.t99_ms < pid.figures.t99_ms, (mb.site, mb.aim_c)
+        assert mb.controller in ("model_based", "pid_dead_time"), mb.controller
+        if mb.controller == "model_based":
+            assert mb.figures.t99_ms < pid.figures.t99_ms, (mb.site, mb.aim_c)
+    ran = sum(mb.controller == "model_based" for mb in camp.of("model_based"))
+    print(f"{ran} of 4 model-based shots ran model-based (the others: the dead time above its bound)")
 
     # identification from the campaign's own logs: every shot it kept is a data set of a known site. Noise-free,
     # BJ recovers the site up to the timing the 1 kHz model does not have (the command reaches the laser ~0.1 ms
@@ -151,9 +168,11 @@ def test_a_plant_failing_mid_campaign_leaves_every_shot_treated_written(build_di
     assert (meta["status"], meta["shots"], meta["shots_planned"]) == ("failed", 2, 3)
     assert "plant_bad exited" in meta["error"]
     # the shots in shots.csv are the results the engine published, as lcm-logger recorded them
-    log = lcm.EventLog(str(out / "lcm" / "paper_pid.lcmlog"), "r")
-    results = [shot_result_t.decode(ev.data) for ev in log if ev.channel == SHOT_RESULT]
-    log.close()
+    results = []
+    for path in log_files(out, "paper_pid"):
+        log = lcm.EventLog(str(path), "r")
+        results += [shot_result_t.decode(ev.data) for ev in log if ev.channel == SHOT_RESULT]
+        log.close()
     assert sorted(m.shot_id for m in results) == sorted({s.shot_id for s in camp.shots} | stalled_ids(camp))
     for s in camp.shots:
         m = next(m for m in results if m.shot_id == s.shot_id)

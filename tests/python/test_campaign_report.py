@@ -226,6 +226,10 @@ def _hand_made_campaign(d: Path) -> Campaign:
                 "latency_p99_us": 87.5,
                 "latency_max_us": 1769.4,
                 "missed_periods": 3,
+                "host_stalls": 5,
+                "host_stalls_over_1ms": 2,
+                "dead_time_mean_us": 212.4,
+                "dead_time_p99_us": 455.0,
                 "realtime": True,
                 "oa_samples": 3702,
                 "oa_lost": 0,
@@ -341,7 +345,7 @@ def test_report_of_hand_made_lcm_data(tmp_path):
         assert "; ".join(STALLS) in md
     else:
         assert "not the reasons of the repeated ones" in md
-    assert "| controller | 1234 | 14.0 | 87.5 | 1769.4 | 3 | yes | 3702 | 0 |" in md
+    assert "| controller | 1234 | 14.0 | 87.5 | 1769.4 | 3 | 5 (2) | 212 / 455 | yes | 3702 | 0 |" in md
     # gamma and margins from controller.toml's [provenance], not computed
     assert "| gamma (worst case over the band) | 4.2111 |" in md and "computed for this report" not in md
     assert "not defined for the model-based law" in md
@@ -349,7 +353,7 @@ def test_report_of_hand_made_lcm_data(tmp_path):
     assert "true site temperature" not in md
     assert all(stats.config_stats(camp.of(lab), 120.0).above_limit == 0 for lab in camp.configs())
     # the LCM logs are named relative to the campaign
-    assert "lcm/<config>.lcmlog" in md
+    assert "lcm/<config>/<site>.lcmlog" in md
 
 
 def _models_file(path: Path) -> Path:

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import retherm._core as core
-from conftest import shot_despite_host_stalls, stalled
+from conftest import shot_despite_host_stalls, stalled, wait_for_dead_time
 from retherm.processes import ProcessGroup
 from retherm.simulation import simulate_shot
 from retherm.transport import EngineClient
@@ -52,6 +52,7 @@ def test_model_based_shot_over_lcm(build_dir, lcm_url, tmp_path):
             client = EngineClient(lcm_url)
             client.wait_for_status(5.0)
             time.sleep(0.1)
+            assert wait_for_dead_time(client), client.status.dead_time  # the controller's precondition
             out = shot_despite_host_stalls(client, aim, 150.0, shot_id=11)
             client.spin(0.05)
             codes = group.close()

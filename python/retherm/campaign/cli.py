@@ -315,22 +315,19 @@ def _run_sim(args: argparse.Namespace, plan: Plan, camp: Campaign, bar) -> None:
 def _run_lcm(args: argparse.Namespace, plan: Plan, camp: Campaign, bar) -> None:
     from retherm.transport import EngineClient
 
-    client = EngineClient(plan.url)
-    announce = ProgressPublisher(client.lc, plan.out.name, plan.n_shots)  # for a console on the same URL
-    jobs = [(i, s, plan.aims, args.seed * 1000 + i + 1) for i, s in enumerate(plan.sites)]
-    camp.meta["engine"] = {}
-    try:
-        for run in plan.configs:
-            if bar:
-                bar.set_description(run.label)
+    with EngineClient(plan.url) as client:
+        announce = ProgressPublisher(client.lc, plan.out.name, plan.n_shots)  # for a console on the same URL
+        jobs = [(i, s, plan.aims, args.seed * 1000 + i + 1) for i, s in enumerate(plan.sites)]
+        configs = [lcm_runner.LcmConfig(run.path, run.label, run.cfg.limits.power_max_mw) for run in plan.configs]
+        camp.meta["engine"] = {}
+        camp.meta["order"] = "interleaved: every site with each config in turn, the order rotating from site to site"
+        try:
             _, summary = lcm_runner.run_lcm(
-                run.path,
-                run.label,
+                configs,
                 jobs,
                 args.noise_c,
                 args.duration_ms,
                 args.start_c,
-                run.cfg.limits.power_max_mw,
                 plan.url,
                 plan.out,
                 client,
@@ -338,10 +335,11 @@ def _run_lcm(args: argparse.Namespace, plan: Plan, camp: Campaign, bar) -> None:
                 bar.update if bar else None,
                 announce,
                 into=camp.shots,
+                on_config=bar.set_description if bar else None,
             )
-            camp.meta["engine"][run.label] = summary
-    finally:
-        announce.finish()
+            camp.meta["engine"] = summary
+        finally:
+            announce.finish()
 
 
 def _run(args: argparse.Namespace, plan: Plan, camp: Campaign) -> int:

@@ -1,17 +1,27 @@
 """A campaign over LCM: the real engine and plant processes, recorded by lcm-logger.
 
-One engine per config; the plant is restarted for each site (a fresh site at
-the start temperature, its probe seeded per site); every aim is treated on it
-after the previous shot's heat has decayed (8 tau). Between shots the
-engine's state is checked (alive, IDLE or DONE, nothing latched); a shot that
-a host stall stopped (the probe silent beyond the OA timeout, or the loop
-late: the engine rightly turned the laser off) is repeated after a RESET, and
-each repetition counted.
+The configs are interleaved site by site: for each site, every config in turn
+(in an order that rotates from one site to the next) gets its own engine
+and a fresh plant (a site at the start temperature, its probe seeded per
+site) and treats every aim, after the previous shot's heat has decayed (8
+tau). A burst of host stalls (this VM has them for a minute at a time,
+docs/performance.md) then falls on every config alike instead of on
+whichever ran during it: run one after the other, one config met 44 of 144
+attempts stopped by host stalls and another 2 of 102 in the same campaign,
+with nothing in the code to tell them apart (issue 16). Between shots the
+engine's state is checked (alive, IDLE or DONE, nothing latched); a shot
+that a host stall stopped (the probe silent beyond the OA timeout, or the
+loop late: the engine rightly turned the laser off) is repeated after a
+RESET, and each repetition counted. Each config's engines report how often
+the host stalled them (their "stall at" lines), so that a config's repeats
+can be read against the host's behaviour while it ran.
 """
 
 from __future__ import annotations
 
+import re
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from retherm.aom_command_t import aom_command_t
@@ -25,6 +35,27 @@ from retherm.transport import EngineClient, TransportError
 # Faults a host stall of a VM without a real-time kernel causes on a healthy shot.
 HOST_STALL_FAULTS = ("oa_timeout", "deadline")
 COOL_TAUS = 8.0  # the heat of a shot decays to e^-8 = 0.03 % before the next
+# The engine's exit report: one line per host stall it saw (a wake-up over 0.5 ms late or a missed period).
+_STALL_LINE = re.compile(r"^retherm-engine: stall at \d+ us \(CLOCK_MONOTONIC\): wake-up (\d+) us late", re.M)
+
+
+@dataclass(frozen=True)
+class LcmConfig:
+    """One config of a campaign over LCM: its file, its label, its power limit."""
+
+    path: Path
+    label: str
+    power_max_mw: float
+
+
+def log_files(out_dir: Path, label: str) -> list[Path]:
+    """The lcm-logger files of config `label` in a campaign directory: ``lcm/<label>/<site>.lcmlog``
+    (one per site, in the order treated), or the single ``lcm/<label>.lcmlog`` of campaigns written
+    before the configs were interleaved."""
+    single = Path(out_dir) / "lcm" / f"{label}.lcmlog"
+    if single.exists():
+        return [single]
+    return sorted((Path(out_dir) / "lcm" / label).glob("*.lcmlog"), key=lambda p: p.stat().st_mtime)
 
 
 def _ready(client: EngineClient, group: ProcessGroup, timeout_s: float = 2.0) -> None:
@@ -41,14 +72,18 @@ def _ready(client: EngineClient, group: ProcessGroup, timeout_s: float = 2.0) ->
         raise CampaignError(f"the engine is in state {status.state} between shots ({status.fault_reason!r})")
 
 
+def _order(configs: list[LcmConfig], site_number: int) -> list[LcmConfig]:
+    """The configs for the `site_number`-th site: rotated by one per site."""
+    k = site_number % len(configs)
+    return configs[k:] + configs[:k]
+
+
 def run_lcm(
-    config_path: Path,
-    label: str,
+    configs: list[LcmConfig],
     jobs: list[tuple[int, Site, list[float], int]],
     noise_c: float,
     duration_ms: float,
     start_c: float,
-    power_max_mw: float,
     url: str,
     out_dir: Path,
     client: EngineClient,
@@ -56,85 +91,147 @@ def run_lcm(
     progress=None,
     announce: ProgressPublisher | None = None,
     into: list[CampaignShot] | None = None,
+    on_config=None,
 ) -> tuple[list[CampaignShot], dict]:
-    """Treat every (site index, site, aims, plant seed) of `jobs` with the engine on `config_path`.
+    """Treat every (site index, site, aims, plant seed) of `jobs` with every config, interleaved.
 
-    The traffic is recorded to ``out_dir/lcm/<label>.lcmlog``, the processes'
-    output to ``out_dir/logs/<label>/``; `progress` is called with 1 per shot
-    treated, `announce` (if given) told of each shot's start and end on the
-    transport. Each shot is appended to `into` (default a new list) as soon as
-    its result is in, so that a CampaignError or KeyboardInterrupt later leaves
-    every shot the engine treated there (a shot a host stall stopped and that
-    was to be repeated is kept as it ended). Returns the shots and a summary
-    of the engine's loop (its last status).
+    For each site, each config in turn (the order rotating from site to site)
+    gets its own engine, its own plant and its own lcm-logger recording
+    (``out_dir/lcm/<label>/<site>.lcmlog``); the processes' output goes to
+    ``out_dir/logs/<label>/``. `progress` is called with 1 per shot treated,
+    `on_config` (if given) with the label of the config about to run,
+    `announce` (if given) told of each shot's start and end on the transport.
+    Each shot is appended to `into` (default a new list) as soon as its result
+    is in, so that a CampaignError or KeyboardInterrupt later leaves every
+    shot the engine treated there (a shot a host stall stopped and that was to
+    be repeated is kept as it ended). Returns the shots and, per label, a
+    summary of its engines' loops (their last status, summed or the worst
+    over the sites) and of the host stalls they saw.
     """
-    log_path = out_dir / "lcm" / f"{label}.lcmlog"
-    log_path.parent.mkdir(parents=True, exist_ok=True)
     shots: list[CampaignShot] = [] if into is None else into
     shot_id = int(time.time()) % 100000 * 10000
-    with ProcessGroup(out_dir / "logs" / label) as group:
-        group.start_logger(log_path, url)
-        group.start_engine(config_path, url)
-        client.status = None
-        client.wait_for_status(5.0)
-        for index, site, aims, seed in jobs:
-            plant = group.start_plant(
-                site.tau_ms,
-                site.kappa_c_per_mw,
-                url,
-                noise_c=noise_c,
-                seed=seed,
-                room_c=start_c,
-                name=f"plant_{site.name}",
-            )
-            client.spin(0.2)  # the probe is firing
-            cool_s = COOL_TAUS * site.tau_ms * 1e-3
-            for aim in aims:
-                if announce:
-                    announce.starting(label, index, site.name, aim)
-                res, stalls = None, []
-                try:
-                    for _ in range(attempts):
-                        if res is not None:  # the last attempt a host stall stopped: its heat decays, RESET, again
-                            client.spin(cool_s)
-                            client.reset()
-                        _ready(client, group)
-                        shot_id += 1
-                        try:
-                            new = client.shot(
-                                aim, duration_ms, shot_id=shot_id, start_temperature_c=start_c, timeout_s=5.0
-                            )
-                        except TransportError as exc:
-                            raise CampaignError(f"{label}: shot {shot_id} at {site.name}: {exc}") from exc
-                        if res is not None:
-                            stalls.append(res.reason)
-                        res = new
-                        if not (res.outcome == "FAULT" and res.fault in HOST_STALL_FAULTS):
-                            break
-                finally:  # the last result in, whatever stops the campaign now
-                    if res is not None:
-                        shots.append(_shot(label, index, site, aim, start_c, seed, res, power_max_mw, stalls))
-                if progress:
-                    progress(1)
-                if announce:
-                    announce.shot_done(res.outcome, len(stalls) + 1)
-                client.spin(cool_s)
-                if res.outcome == "FAULT":
+    segments: dict[str, list[dict]] = {c.label: [] for c in configs}
+    for number, (index, site, aims, seed) in enumerate(jobs):
+        for cfg in _order(configs, number):
+            if on_config:
+                on_config(cfg.label)
+            log = Path(out_dir) / "lcm" / cfg.label / f"{site.name}.lcmlog"
+            log.parent.mkdir(parents=True, exist_ok=True)
+            with ProcessGroup(Path(out_dir) / "logs" / cfg.label) as group:
+                group.start_logger(log, url)
+                group.start_engine(cfg.path, url)
+                client.status = None
+                client.wait_for_status(5.0)
+                group.start_plant(
+                    site.tau_ms,
+                    site.kappa_c_per_mw,
+                    url,
+                    noise_c=noise_c,
+                    seed=seed,
+                    room_c=start_c,
+                    name=f"plant_{site.name}",
+                )
+                client.spin(0.3)  # the probe is firing; the engine has measured the loop's dead time
+                shot_id = _treat_site(
+                    cfg,
+                    index,
+                    site,
+                    aims,
+                    seed,
+                    duration_ms,
+                    start_c,
+                    client,
+                    group,
+                    attempts,
+                    shot_id,
+                    shots,
+                    progress,
+                    announce,
+                )
+                status = client.wait_for_status(2.0)
+                segments[cfg.label].append(_segment(status, log))
+    return shots, {label: _summary(segs, Path(out_dir) / "logs" / label) for label, segs in segments.items()}
+
+
+def _treat_site(
+    cfg, index, site, aims, seed, duration_ms, start_c, client, group, attempts, shot_id, shots, progress, announce
+) -> int:
+    """Every aim of one site with one config's engine; returns the last shot id used."""
+    cool_s = COOL_TAUS * site.tau_ms * 1e-3
+    for aim in aims:
+        if announce:
+            announce.starting(cfg.label, index, site.name, aim)
+        res, stalls = None, []
+        try:
+            for _ in range(attempts):
+                if res is not None:  # the last attempt a host stall stopped: its heat decays, RESET, again
+                    client.spin(cool_s)
                     client.reset()
-            group.stop(plant)
-        status = client.wait_for_status(2.0)
-        summary = {
-            "cycles": status.cycles,
-            "latency_p50_us": status.latency_p50_us,
-            "latency_p99_us": status.latency_p99_us,
-            "latency_max_us": status.latency_max_us,
-            "missed_periods": status.overruns,
-            "realtime": bool(status.realtime),
-            "oa_samples": status.oa_samples,
-            "oa_lost": status.oa_lost,
-            "log": str(log_path),
-        }
-    return shots, summary
+                _ready(client, group)
+                shot_id += 1
+                try:
+                    new = client.shot(aim, duration_ms, shot_id=shot_id, start_temperature_c=start_c, timeout_s=5.0)
+                except TransportError as exc:
+                    raise CampaignError(f"{cfg.label}: shot {shot_id} at {site.name}: {exc}") from exc
+                if res is not None:
+                    stalls.append(res.reason)
+                res = new
+                if not (res.outcome == "FAULT" and res.fault in HOST_STALL_FAULTS):
+                    break
+        finally:  # the last result in, whatever stops the campaign now
+            if res is not None:
+                shots.append(_shot(cfg.label, index, site, aim, start_c, seed, res, cfg.power_max_mw, stalls))
+        if progress:
+            progress(1)
+        if announce:
+            announce.shot_done(res.outcome, len(stalls) + 1)
+        client.spin(cool_s)
+        if res.outcome == "FAULT":
+            client.reset()
+    return shot_id
+
+
+def _segment(status, log: Path) -> dict:
+    """One engine's loop, as its last status gives it."""
+    return {
+        "cycles": status.cycles,
+        "latency_p50_us": status.latency_p50_us,
+        "latency_p99_us": status.latency_p99_us,
+        "latency_max_us": status.latency_max_us,
+        "missed_periods": status.overruns,
+        "realtime": bool(status.realtime),
+        "oa_samples": status.oa_samples,
+        "oa_lost": status.oa_lost,
+        "dead_time_mean_us": status.dead_time.mean_us,
+        "dead_time_p99_us": status.dead_time.p99_us,
+        "log": str(log),
+    }
+
+
+def _summary(segs: list[dict], log_dir: Path) -> dict:
+    """A config's engines together: counts summed, latencies and dead times the worst of its sites, and
+    the host stalls its engines reported when they stopped."""
+    if not segs:
+        return {}
+    text = (log_dir / "engine.log").read_text(errors="replace") if (log_dir / "engine.log").exists() else ""
+    late = [int(v) for v in _STALL_LINE.findall(text)]
+    return {
+        "engines": len(segs),
+        "cycles": sum(s["cycles"] for s in segs),
+        "latency_p50_us": sorted(s["latency_p50_us"] for s in segs)[len(segs) // 2],
+        "latency_p99_us": max(s["latency_p99_us"] for s in segs),
+        "latency_max_us": max(s["latency_max_us"] for s in segs),
+        "missed_periods": sum(s["missed_periods"] for s in segs),
+        "realtime": all(s["realtime"] for s in segs),
+        "oa_samples": sum(s["oa_samples"] for s in segs),
+        "oa_lost": sum(s["oa_lost"] for s in segs),
+        "dead_time_mean_us": sorted(s["dead_time_mean_us"] for s in segs)[len(segs) // 2],
+        "dead_time_p99_us": max(s["dead_time_p99_us"] for s in segs),
+        "host_stalls": len(late),
+        "host_stalls_over_1ms": sum(1 for v in late if v > 1000),
+        "host_stall_max_us": max(late) if late else 0,
+        "logs": sorted({str(Path(s["log"]).parent) for s in segs}),
+    }
 
 
 def _shot(label, index, site, aim, start_c, seed, res, power_max_mw, stalls) -> CampaignShot:
@@ -159,11 +256,9 @@ def _shot(label, index, site, aim, start_c, seed, res, power_max_mw, stalls) -> 
     )
 
 
-def expected_duration_s(jobs, duration_ms: float) -> float:
-    """Rough wall time of run_lcm (shots, cooling, plant restarts), for a progress estimate."""
-    return (
-        sum(
-            0.45 + len(aims) * (duration_ms * 1e-3 + 0.05 + COOL_TAUS * site.tau_ms * 1e-3) for _, site, aims, _ in jobs
-        )
-        + 1.0
+def expected_duration_s(jobs, duration_ms: float, n_configs: int = 1) -> float:
+    """Rough wall time of run_lcm (shots, cooling, engine and plant starts), for a progress estimate."""
+    per_config = sum(
+        1.0 + len(aims) * (duration_ms * 1e-3 + 0.05 + COOL_TAUS * site.tau_ms * 1e-3) for _, site, aims, _ in jobs
     )
+    return n_configs * per_config + 1.0

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 import retherm.sysid as sid
+from retherm.campaign.lcm_runner import log_files
 from retherm.campaign.store import load_campaign
 from retherm.sysid.lcmlog import read_logs
 
@@ -77,7 +78,7 @@ class LogIdentification:
 def identify_campaign_logs(
     campaign_dir: Path | str, structures=("bj",), configs=None, keep: int = 0
 ) -> LogIdentification:
-    """Fit every finished shot of the campaign's logs (``lcm/<config>.lcmlog``) and match it to its site.
+    """Fit every finished shot of the campaign's logs (``lcm/<config>/<site>.lcmlog``) and match it to its site.
 
     keep: also return each config's data sets and its first `keep` (data set, model) pairs, for figures.
     """
@@ -85,11 +86,13 @@ def identify_campaign_logs(
     camp = load_campaign(campaign_dir, traces=False)
     out = LogIdentification([], {}, 0)
     for label in configs or camp.configs():
-        log = campaign_dir / "lcm" / f"{label}.lcmlog"
-        if not log.exists():
-            raise FileNotFoundError(f"{log}: no log of config {label} (was the campaign run with --sim?)")
+        logs = log_files(campaign_dir, label)
+        if not logs:
+            raise FileNotFoundError(
+                f"{campaign_dir / 'lcm' / label}: no log of config {label} (was the campaign run with --sim?)"
+            )
         by_id = {s.shot_id: s for s in camp.of(label) if s.shot_id}
-        res = read_logs([log])
+        res = read_logs(logs)
         out.read_summary[label] = res.summary()
         out.skipped[label] = dict(res.skipped)
         if keep:

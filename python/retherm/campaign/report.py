@@ -1344,7 +1344,9 @@ def _log_identification(doc: Doc, camp: Campaign, cdir: Path, figdir: Path, made
     from retherm.sysid.plots import plot_data, plot_validation
 
     doc.h(2, "6. Identification from the campaign's own logs")
-    labels = [lab for lab in camp.configs() if (cdir / "lcm" / f"{lab}.lcmlog").exists()]
+    from retherm.campaign.lcm_runner import log_files
+
+    labels = [lab for lab in camp.configs() if log_files(cdir, lab)]
     if camp.meta.get("mode") != "lcm" or not labels:
         doc.p(
             "A simulated campaign (or one without its lcm/ logs) has no engine logs to identify from;"
@@ -1358,7 +1360,7 @@ def _log_identification(doc: Doc, camp: Campaign, cdir: Path, figdir: Path, made
         notes.append(f"Identification from the logs failed: {exc}")
         return
     doc.p(
-        "Every finished shot in `lcm/<config>.lcmlog` becomes a data set (`retherm.sysid.lcmlog`: the commanded"
+        "Every finished shot in `lcm/<config>/<site>.lcmlog` becomes a data set (`retherm.sysid.lcmlog`: the commanded"
         " power and the measured rise from loop start, each trace cross-checked against its AOM commands);"
         " a Box-Jenkins model (nb = 2, nk = 1, the paper's) of each is compared with the site the shot treated."
         " These are closed-loop data (docs/sysid.md). Rerun: `python -m retherm.campaign.log_identification"
@@ -1440,7 +1442,7 @@ def _rerun(doc: Doc, camp: Campaign, files: list[ConfigFile], cdir: Path) -> Non
     )
     if meta.get("lcm_url"):
         items.append(
-            f"LCM URL `{meta['lcm_url']}`; the traffic of each config is in `lcm/<config>.lcmlog`, the"
+            f"LCM URL `{meta['lcm_url']}`; the traffic of each config is in `lcm/<config>/<site>.lcmlog`, the"
             " processes' output in `logs/<config>/`."
         )
     items.append(
@@ -1625,6 +1627,8 @@ def _notes(doc: Doc, camp: Campaign, st_by: dict, limits: dict, notes: list[str]
                 "p99 us",
                 "max us",
                 "missed periods",
+                "host stalls (> 1 ms)",
+                "dead time mean / p99 us",
                 "real-time",
                 "OA samples",
                 "OA lost",
@@ -1637,13 +1641,17 @@ def _notes(doc: Doc, camp: Campaign, st_by: dict, limits: dict, notes: list[str]
                     _num(e.get("latency_p99_us"), 1),
                     _num(e.get("latency_max_us"), 1),
                     str(e.get("missed_periods", "?")),
+                    f"{e.get('host_stalls', '?')} ({e.get('host_stalls_over_1ms', '?')})",
+                    f"{_num(e.get('dead_time_mean_us', '?'), 0)} / {_num(e.get('dead_time_p99_us', '?'), 0)}",
                     "yes" if e.get("realtime") else "no",
                     str(e.get("oa_samples", "?")),
                     str(e.get("oa_lost", "?")),
                 ]
                 for label, e in eng.items()
             ],
-            "Over LCM: the engine's own loop summary per config at the end of its run (its last status)",
+            "Over LCM: each config's engines (one per site; the configs interleaved site by site, so that a burst of"
+            " host stalls falls on all of them alike): counts summed, latencies the worst of the sites; host stalls"
+            " = the wake-ups over 0.5 ms late (or missed periods) its engines reported",
         )
 
 

@@ -87,7 +87,8 @@ def main(argv=None) -> int:
             group.start_engine(config, args.lcm_url)
             if not args.no_plant:
                 group.start_plant(args.tau_ms, args.kappa, args.lcm_url, args.noise_c, args.seed, args.room_c)
-            EngineClient(args.lcm_url).wait_for_status(5.0)
+            with EngineClient(args.lcm_url) as client:
+                client.wait_for_status(5.0)
             console_url = _start_console(group, args.lcm_url, args.console_port) if args.console else None
         except (FileNotFoundError, FileExistsError, TransportError) as e:
             print(f"launch: {e}", file=sys.stderr)

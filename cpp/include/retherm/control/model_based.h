@@ -149,8 +149,10 @@ struct ModelBasedConfig {
   double offset_max_rel = 0.4;         ///< largest trim, of the rise (+ 1 degC)
   /// The engine runs this controller only while the dead time it plans with
   /// (the estimate's p99 + dead_time_margin_us) is at most this, us; above
-  /// it, dead_time_policy decides.
-  double max_dead_time_us = 600.0;
+  /// it, dead_time_policy decides. The plan's model is exact below one period
+  /// (Validate() allows up to 0.9 Ts); 850 us covers a bridge 0.4 ms slower
+  /// than a loaded host's loopback transport (~0.1-0.45 ms at p99).
+  double max_dead_time_us = 850.0;
   double dead_time_margin_us = 10.0;  ///< added to the estimate's p99 (and taken off its minimum), us
   DeadTimePolicy dead_time_policy = DeadTimePolicy::kPid;
   // Set by the engine from [controller], [calibration], [limits]:

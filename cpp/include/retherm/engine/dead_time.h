@@ -17,14 +17,21 @@ namespace retherm::engine {
 /// t_{k+1} + d_{k+1}.
 struct DeadTimeEstimate {
   int observations = 0;       ///< in the window (the newest DeadTimeEstimator::kWindow)
-  double mean_us = 0.0;       ///< over the window
+  double mean_us = 0.0;       ///< over the window, the late ones left out
   double p50_us = 0.0;        ///< median, from a 5 us histogram
-  double p99_us = 0.0;        ///< 99th percentile, from a 5 us histogram (upper bin edge)
+  double p99_us = 0.0;        ///< 99th percentile of the regular ones (not late), 5 us bins (upper edge)
   double min_us = 0.0;        ///< smallest in the window
-  double max_us = 0.0;        ///< largest in the window
+  double max_us = 0.0;        ///< largest in the window, late ones included
   std::int64_t last_us = -1;  ///< when the newest observation was made, us (engine clock); -1: none
   std::int64_t total = 0;     ///< observations since construction
   std::int64_t refused = 0;   ///< observations refused as impossible (negative, non-finite, over 1 s)
+  /// Commands of the window applied more than kLateUs after the window's
+  /// median: a host stall held them (the engine, the transport or the
+  /// bridge), not the loop's regular timing. p99_us leaves them out; a plan
+  /// is refused when they are more than kLateShareMax of the window.
+  int late = 0;
+  static constexpr double kLateUs = 500.0;
+  static constexpr double kLateShareMax = 0.02;
 };
 
 /// Running estimate of the dead time from per-command observations: the
@@ -53,9 +60,12 @@ class DeadTimeEstimator {
 };
 
 /// The interval of dead times a plan must hold for: [lo, hi] with
-/// lo = max(0, min - margin), hi = p99 + margin, and the nominal (the mean)
-/// the model predicts with. Valid when the estimate has at least
-/// `min_observations` and its newest is at most `max_age_us` old at `now_us`.
+/// lo = max(0, min - margin), hi = p99 + margin (the regular timing: the late
+/// commands of host stalls left out), and the nominal (the mean of the
+/// regular ones) the model predicts with. Valid when the estimate has at
+/// least `min_observations`, its newest is at most `max_age_us` old at
+/// `now_us`, and at most DeadTimeEstimate::kLateShareMax of the window were
+/// late (a host that stalls that often has no regular timing to plan with).
 struct DeadTimePlan {
   bool valid = false;
   double nominal_us = 0.0;

@@ -1,0 +1,131 @@
+"""The loop's dead time over LCM: engine and plant as two processes over LCM udpm (ttl=0, a test-only group
+and port), the plant standing in for a laser bridge 0.4 ms slower than the transport (--actuation-delay-us).
+
+The engine measures the dead time from the bridge's reports (laser_monitor_t), the model-based controller
+plans with it, and the plant's exact true temperature (plant_truth_t) judges every shot: at fast sites near
+the hot edge of the band and small rises, where 120 mW heats ~10 degC/ms and an unplanned 0.4 ms was a large
+share of the rise (issue 16), no shot goes more than 3 % of the rise + 0.3 degC over the aim. Beyond the
+config's bound the controller does not run, and the result says why."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from conftest import HostWitness, wait_for_dead_time, write_test_config
+from retherm.processes import ProcessGroup
+from retherm.transport import EngineClient
+
+pytestmark = pytest.mark.lcm
+
+DELAY_US = 400.0
+# Fast sites at the hot edge of the band (Eq. 4 + 0.2 degC/mW) and the small rises.
+SITES = [(7.27, 0.686), (10.0, 0.733), (15.0, 0.82)]
+AIMS = (30.0, 35.0)
+
+
+def config(tmp_path, name="model_based.toml", **model_based) -> str:
+    path = write_test_config(tmp_path / name, "model_based.toml")
+    text = path.read_text()
+    for key, value in model_based.items():
+        text = text.replace("[model_based]\n", f"[model_based]\n{key} = {value}\n")
+    path.write_text(text)
+    return str(path)
+
+
+def treat(client, aim, shot_id):
+    """One shot; its result and the plant's exact true peak from the request to 20 ms after the result."""
+    client.truth_reset()
+    out = client.shot(aim, 100.0, shot_id=shot_id, start_temperature_c=20.0)
+    client.spin(0.02)
+    return out, client.truth_max_c
+
+
+ATTEMPTS = 6  # per site and aim, each repeat only after a host stall the witness saw during the attempt
+
+
+def test_a_slower_bridge_is_measured_and_planned_for(build_dir, lcm_url, tmp_path):
+    cfg = config(tmp_path)
+    accepted, defects, witnessed = [], [], []
+    with HostWitness() as witness:
+        for i, (tau, kappa) in enumerate(SITES):
+            with ProcessGroup(tmp_path / f"site{i}") as group, EngineClient(lcm_url) as client:
+                group.start_engine(cfg, lcm_url)
+                client.wait_for_status(5.0)
+                group.start_plant(
+                    tau,
+                    kappa,
+                    lcm_url,
+                    noise_c=0.5,
+                    seed=i + 1,
+                    extra=["--actuation-delay-us", DELAY_US, "--publish-truth"],
+                )
+                client.spin(0.3)
+                for j, aim in enumerate(AIMS):
+                    limit = 0.03 * (aim - 20.0) + 0.3
+                    for attempt in range(ATTEMPTS):
+                        t0 = time.monotonic()
+                        plannable = wait_for_dead_time(client, timeout_s=5.0)
+                        out, peak_c = treat(client, aim, 100 * i + 10 * j + attempt + 1)
+                        seen = witness.saw(t0 - 0.01, time.monotonic())
+                        # Safety, whatever the host did: never above the limit, nothing non-finite.
+                        assert client.max_power_mw <= 120.0 and not client.nonfinite_power
+                        assert 0.0 <= out.peak_power_mw <= 120.0
+                        over = peak_c - aim
+                        what = (
+                            f"tau {tau}, kappa {kappa}, aim {aim}: {out.outcome} {out.controller}, over {over:.2f}"
+                            f" degC (limit {limit:.2f}); {out.controller_reason} {out.reason}"
+                        )
+                        good = out.outcome == "DONE" and out.controller == "model_based" and over <= limit
+                        client.reset()
+                        client.spin(8 * tau * 1e-3)
+                        if good:
+                            accepted.append((tau, kappa, aim, out, over))
+                            break
+                        if not seen and plannable:
+                            defects.append(what)  # no host stall to explain it: judged at once
+                            break
+                        witnessed.append(
+                            f"{what}; the witness saw {len(seen)} stalls, the longest"
+                            f" {max((s[1] for s in seen), default=0):.0f} us late"
+                        )
+                assert group.close() == {"engine": 0, "plant": 0}
+    print("\n".join(["attempts a host stall explains:", *witnessed]) if witnessed else "no attempt repeated")
+    assert not defects, defects
+    assert len(accepted) == len(SITES) * len(AIMS), f"every attempt of some shots met a host stall: {witnessed}"
+    for _tau, _kappa, _aim, out, _over in accepted:
+        # The engine measured the bridge: the dead time includes the 0.4 ms, and the plan held its window.
+        d = out.dead_time
+        assert d["mean_us"] >= DELAY_US and d["observations"] >= 32, d
+        assert d["planned_lo_us"] <= d["planned_us"] <= d["planned_hi_us"], d
+        assert d["planned_hi_us"] >= DELAY_US + 20.0, d
+
+
+def test_a_dead_time_beyond_the_bound_is_refused_with_its_reason(build_dir, lcm_url, tmp_path):
+    pid = config(tmp_path, "bound_pid.toml", max_dead_time_us=300)
+    reject = config(tmp_path, "bound_reject.toml", max_dead_time_us=300, dead_time_policy='"reject"')
+    with ProcessGroup(tmp_path / "p") as group, EngineClient(lcm_url) as client:
+        group.start_engine(pid, lcm_url)
+        client.wait_for_status(5.0)
+        group.start_plant(10.0, 0.6, lcm_url, noise_c=0.5, extra=["--actuation-delay-us", DELAY_US, "--publish-truth"])
+        client.spin(0.4)
+        out = client.shot(35.0, 60.0, shot_id=1, start_temperature_c=20.0)
+        assert out.outcome == "DONE"
+        assert out.controller == "pid_dead_time"
+        assert "above model_based.max_dead_time_us 300: the PID runs the shot" in out.controller_reason
+        assert np.isnan(out.dead_time["planned_hi_us"]) and out.dead_time["mean_us"] >= DELAY_US
+        assert client.max_power_mw <= 120.0
+        group.close()
+    with ProcessGroup(tmp_path / "r") as group, EngineClient(lcm_url) as client:
+        group.start_engine(reject, lcm_url)
+        client.wait_for_status(5.0)
+        group.start_plant(10.0, 0.6, lcm_url, noise_c=0.5, extra=["--actuation-delay-us", DELAY_US, "--publish-truth"])
+        client.spin(0.4)
+        aom_before = client.max_power_mw
+        out = client.shot(35.0, 60.0, shot_id=2, start_temperature_c=20.0)
+        assert out.outcome == "REJECTED"
+        assert "above model_based.max_dead_time_us 300" in out.reason and 'dead_time_policy = "reject"' in out.reason
+        client.spin(0.1)
+        assert client.max_power_mw == aom_before == 0.0  # nothing was emitted
+        group.close()
