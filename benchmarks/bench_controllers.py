@@ -28,7 +28,17 @@ For the robustness cases the goal is peak over <= 5 % + 0.5 degC, T_ratio
 tables and writes figures to ``--plots``; asserts nothing (docs/model_based.md
 quotes its output).
 
+The loop's timing (``--dead-time-us``, several allowed: each case is run at
+each): the command of a step reaches the site that long after the step's
+newest sample (the laser bridge's actuation delay; the engine measures it from
+the bridge's reports and the model-based controller plans with it), plus
+``--jitter-us`` drawn per command and per sample. The standard cases are 0,
+150 and 400 us. The bound is then the time to 99 % with 120 mW from the dead
+time on, and the peak over the aim the exact one, between the control instants
+too.
+
     .venv/bin/python benchmarks/bench_controllers.py --case all --plots out/bench_controllers
+    .venv/bin/python benchmarks/bench_controllers.py --case nominal --dead-time-us 0 150 400
 """
 
 from __future__ import annotations
@@ -76,19 +86,20 @@ def outside_sites(uset: UncertaintySet, n_tau: int, n_kappa: int):
     return np.r_[tau, tau, t_ends], np.r_[1.2 * hi, 0.8 * lo, k_ends]
 
 
-def bound_ms(tau_ms, kappa, rise_c, p_max_mw: float = P_MAX_MW):
-    """First control instant at which 120 mW from loop start covers 99 % of the rise."""
-    a = np.exp(-1.0 / np.asarray(tau_ms))
+def bound_ms(tau_ms, kappa, rise_c, p_max_mw: float = P_MAX_MW, dead_time_us: float = 0.0):
+    """First control instant at which 120 mW from loop start (reaching the site `dead_time_us` later) covers
+    99 % of the rise."""
     frac = 0.99 * np.asarray(rise_c) / (p_max_mw * np.asarray(kappa))
     with np.errstate(invalid="ignore", divide="ignore"):
-        k = np.ceil(np.log(1.0 - frac) / np.log(a) - 1e-9)
+        k = np.ceil(dead_time_us * 1e-3 - np.asarray(tau_ms) * np.log(1.0 - frac) - 1e-9)
     return np.where(frac < 1.0, k, np.inf)
 
 
-def case_options(case: str, noisy_calibration: bool):
-    """(ShotSimulationOptions, noise_c) of a case."""
+def case_options(case: str, noisy_calibration: bool, dead_time_us: float = 0.0, jitter_us: float = 0.0):
+    """(ShotSimulationOptions, noise_c) of a case, with the loop's actuation delay and jitter."""
     o = core.ShotSimulationOptions()
     o.calibration_noise_free = not noisy_calibration
+    o.actuation_delay_us, o.actuation_jitter_us, o.sample_jitter_us = dead_time_us, jitter_us, jitter_us
     noise = 0.5
     if case == "slow_mode":
         o.slow_mode_fraction, o.slow_mode_tau_factor = 0.2, 10.0
@@ -105,8 +116,8 @@ def case_options(case: str, noisy_calibration: bool):
     return o, noise
 
 
-def run_case(case, configs, uset, args):
-    """Rows of every controller on the case's shots; returns dict label -> figures."""
+def run_case(case, configs, uset, args, dead_time_us: float = 0.0):
+    """Rows of every controller on the case's shots at one dead time; returns dict label -> figures."""
     if case == "outside":
         tau, kappa = outside_sites(uset, args.n_tau, args.n_kappa)
     else:
@@ -115,10 +126,12 @@ def run_case(case, configs, uset, args):
     tt = np.repeat(tau, len(AIMS) * args.seeds)
     kk = np.repeat(kappa, len(AIMS) * args.seeds)
     aa = np.tile(np.repeat(np.asarray(AIMS), args.seeds), n_site)
-    ss = np.tile(np.arange(1, args.seeds + 1), n_site * len(AIMS)).astype(np.uint64)
-    opt, noise = case_options(case, args.noisy_calibration)
+    # A noise seed of its own per shot: with seeds 1..10 at every site, the same ten noise sequences ran
+    # everywhere and an unlucky one showed at many sites at once (or nowhere); these are independent.
+    ss = (np.arange(len(tt)) + 1 + args.seed_base).astype(np.uint64)
+    opt, noise = case_options(case, args.noisy_calibration, dead_time_us, args.jitter_us)
     rise = aa - START_C
-    bound = bound_ms(tt, kk, rise)
+    bound = bound_ms(tt, kk, rise, dead_time_us=dead_time_us + args.jitter_us / 2)  # the mean dead time
     out = {}
     for label, cfg in configs:
         t0 = time.perf_counter()
@@ -153,7 +166,11 @@ def run_case(case, configs, uset, args):
             "above_limit": int(np.sum(r[:, col("above_limit")])),
             "faults": int(np.sum(r[:, col("fault")] != 0)),
             "fallbacks": int(np.sum(used == int(core.ControllerUsed.kModelBasedThenPid))),
+            "pid_dead_time": int(np.sum(used == int(core.ControllerUsed.kPidDeadTime))),
             "peak_power_mw": float(np.max(r[:, col("peak_power_mw")])),
+            "dead_time_us": dead_time_us,
+            "dead_time_mean_us": float(np.nanmean(r[:, col("dead_time_mean_us")])),
+            "rule_share_pct": float(np.mean(slack <= 0) * 100.0),
         }
         # site by site for the figure: worst over seeds and aims of t99 / bound
         f["_site_t99"] = t99.reshape(n_site, len(AIMS), args.seeds).max(axis=2)
@@ -198,7 +215,7 @@ def fmt(v, w=7, p=1):
     return f"{v:{w}.{p}f}" if math.isfinite(v) else f"{'inf':>{w}}"
 
 
-def print_table(case, res, args):
+def print_table(case, res, args, dead_time_us: float = 0.0):
     goal = (
         "goal: t99 <= 20 ms and <= 1.3 bound + 2 ms; over <= 3 % rise + 0.3 degC; T_ratio 100 +- 1 %"
         if case == "nominal"
@@ -206,21 +223,23 @@ def print_table(case, res, args):
     )
     first = next(iter(res.values()))
     print(
-        f"\n== {case}: {first['shots']} shots ({first['sites']} sites x {len(AIMS)} aims x {args.seeds} seeds),"
-        f" calibration {'noisy' if args.noisy_calibration else 'noise-free'}; {goal}"
+        f"\n== {case}, dead time {dead_time_us:g} us (+ up to {args.jitter_us:g} jitter; measured mean"
+        f" {first['dead_time_mean_us']:.0f} us): {first['shots']} shots ({first['sites']} sites x {len(AIMS)} aims x"
+        f" {args.seeds} seeds), calibration {'noisy' if args.noisy_calibration else 'noise-free'}; {goal}"
     )
     print(
-        f"  {'controller':<12} {'worst t99':>9} {'median':>6} {'never':>5} {'>1.3b+2':>7} {'slack':>6}"
+        f"  {'controller':<12} {'worst t99':>9} {'median':>6} {'never':>5} {'>1.3b+2':>7} {'ok %':>5} {'slack':>6}"
         f" {'over degC':>9} {'%rise':>6} {'/limit':>6} {'viol':>5} {'T_ratio %':>13} {'M %':>6}"
         f" {'>Pmax':>5} {'fault':>5} {'fallbk':>6} {'s':>5}"
     )
     for label, f in res.items():
         print(
             f"  {label:<12} {fmt(f['worst_t99_ms'], 9)} {fmt(f['median_t99_ms'], 6)} {f['never']:>5}"
-            f" {f['over_bound_rule']:>7} {fmt(f['worst_slack_ms'], 6)} {fmt(f['worst_over_c'], 9, 2)}"
+            f" {f['over_bound_rule']:>7} {f['rule_share_pct']:5.1f} {fmt(f['worst_slack_ms'], 6)}"
+            f" {fmt(f['worst_over_c'], 9, 2)}"
             f" {fmt(f['worst_over_pct_rise'], 6)} {fmt(f['worst_over_ratio'], 6, 2)} {f['over_violations']:>5}"
             f" {f['ratio_pct'][0]:6.2f}-{f['ratio_pct'][1]:<6.2f} {fmt(f['worst_M_pct'], 6)}"
-            f" {f['above_limit']:>5} {f['faults']:>5} {f['fallbacks']:>6} {f['seconds']:5.1f}"
+            f" {f['above_limit']:>5} {f['faults']:>5} {f['fallbacks'] + f['pid_dead_time']:>6} {f['seconds']:5.1f}"
         )
     for label, f in res.items():
         print(
@@ -267,7 +286,8 @@ def plot_case(case, res, path: Path):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--case", nargs="+", default=["nominal"], choices=(*CASES, "all"))
-    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--seeds", type=int, default=10, help="noise realisations per site and aim (default 10)")
+    ap.add_argument("--seed-base", type=int, default=0, help="offset of the shots' noise seeds (default 0)")
     ap.add_argument("--random-sites", type=int, default=200)
     ap.add_argument("--n-tau", type=int, default=41)
     ap.add_argument("--n-kappa", type=int, default=7)
@@ -276,6 +296,16 @@ def main(argv=None) -> int:
         "--noisy-calibration",
         action="store_true",
         help="noise on the calibration samples too (the calibration's own error included)",
+    )
+    ap.add_argument(
+        "--dead-time-us",
+        type=float,
+        nargs="+",
+        default=[0.0],
+        help="actuation delay(s), us: each case is run at each (standard: 0 150 400; default 0, lock-step)",
+    )
+    ap.add_argument(
+        "--jitter-us", type=float, default=0.0, help="plus a delay uniform on [0, this] per command and per sample"
     )
     ap.add_argument("--controllers", nargs="+", default=None, help="subset of the labels (default all four)")
     ap.add_argument("--plots", type=Path, default=None, help="directory for the figures")
@@ -293,13 +323,15 @@ def main(argv=None) -> int:
     if "nominal" in cases:
         paper_sites(configs, args)
     for case in cases:
-        res = run_case(case, configs, uset, args)
-        print_table(case, res, args)
-        if args.plots is not None:
-            args.plots.mkdir(parents=True, exist_ok=True)
-            plot_case(case, res, args.plots / f"t99_vs_bound_{case}.png")
-        everything[case] = {lbl: {k: v for k, v in f.items() if not k.startswith("_")} for lbl, f in res.items()}
-        sys.stdout.flush()
+        for d in args.dead_time_us:
+            res = run_case(case, configs, uset, args, d)
+            print_table(case, res, args, d)
+            name = case if d == 0.0 and args.jitter_us == 0.0 else f"{case}_{d:g}us"
+            if args.plots is not None:
+                args.plots.mkdir(parents=True, exist_ok=True)
+                plot_case(name, res, args.plots / f"t99_vs_bound_{name}.png")
+            everything[name] = {lbl: {k: v for k, v in f.items() if not k.startswith("_")} for lbl, f in res.items()}
+            sys.stdout.flush()
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(everything, indent=1))

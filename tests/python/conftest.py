@@ -108,72 +108,7 @@ def quiet_host(request):
     yield
 
 
-# The witness: a process of its own (a thread of the test process would wait for the GIL and report the
-# test's own Python as stalls), SCHED_FIFO when allowed as the engine's control thread, sleeping 1 ms at a
-# time and printing each wake-up more than LATE_US late with its CLOCK_MONOTONIC instant.
-_WITNESS = """
-import os, sys, time
-late_us = float(sys.argv[1])
-try:
-    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
-    print("realtime", flush=True)
-except (OSError, AttributeError):
-    print("not realtime", flush=True)
-while True:
-    t0 = time.monotonic()
-    time.sleep(1e-3)
-    late = (time.monotonic() - t0 - 1e-3) * 1e6
-    if late > late_us:
-        print(f"{t0:.6f} {late:.0f}", flush=True)
-"""
-
-
-class HostWitness:
-    """A witness of host stalls independent of the engine and of the test's own process: a child process
-    (SCHED_FIFO when allowed) that sleeps 1 ms at a time and reports every wake-up more than `late_us`
-    late, on CLOCK_MONOTONIC. A timing figure of a shot may be measured again only when the witness saw a
-    stall during that shot (`saw`); a safety assertion never is.
-
-    Use as a context manager; `stalls` is the list of (monotonic s, lateness us) seen so far."""
-
-    def __init__(self, late_us: float = 500.0):
-        self.late_us = late_us
-        self.stalls: list[tuple[float, float]] = []
-        self.realtime = False
-        self._proc = None
-        self._reader = None
-
-    def __enter__(self) -> HostWitness:
-        import subprocess
-        import sys
-        import threading
-
-        self._proc = subprocess.Popen(
-            [sys.executable, "-c", _WITNESS, str(self.late_us)], stdout=subprocess.PIPE, text=True, bufsize=1
-        )
-        self.realtime = self._proc.stdout.readline().strip() == "realtime"
-
-        def read():
-            for line in self._proc.stdout:
-                t, late = line.split()
-                self.stalls.append((float(t), float(late)))
-
-        self._reader = threading.Thread(target=read, daemon=True)
-        self._reader.start()
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self._proc.kill()
-        self._proc.wait()
-        self._reader.join(1.0)
-
-    def saw(self, t0: float, t1: float) -> list[tuple[float, float]]:
-        """The stalls the witness saw between monotonic instants `t0` and `t1` (its reports may trail by a
-        few ms: call after the shot's result is in)."""
-        import time
-
-        time.sleep(0.005)
-        return [s for s in self.stalls if t0 <= s[0] <= t1]
+from retherm.witness import HostWitness  # noqa: E402,F401 - the tests' independent witness of host stalls
 
 
 def wait_for_dead_time(client, max_us: float = 850.0, margin_us: float = 10.0, timeout_s: float = 10.0) -> bool:

@@ -40,13 +40,23 @@ class ModelBasedDesign:
         The candidate set is the band widened by this fraction.
     n_tau : int
         Candidate time constants (log-spaced).
+    plausibility : float
+        Chi-square distance to the best candidate within which a candidate is plausible. 8 (it was 6):
+        with a noise seed of its own per shot, 6 let 72 of 24350 simulated shots go over 3 % of the rise +
+        0.3 degC (one early 3-4 sigma sample drops the true site out of the set); 8, 13
+        (docs/model_based.md).
+    calibration_samples : int
+        OA samples the site is calibrated on, laser off ([calibration] samples; the base config's 9, 3 ms,
+        put the true temperature 0.25-0.41 degC off at 30-50 degC, as much as the whole overshoot
+        limit at 30 degC). 36 (12 ms) halves that; over LCM, where the calibration is always noisy, it
+        took the shots over the limit from 6.4 % to 0.4 % in simulation (docs/model_based.md).
     """
 
     noise_c: float = 0.5
     noise_max_c: float = 1.5
     margin_rel: float = 0.25
     n_tau: int = 64
-    plausibility: float = 6.0
+    plausibility: float = 8.0
     prior_weight: float = 12.0
     overshoot_margin_rel: float = 0.02
     overshoot_margin_c: float = 0.2
@@ -55,6 +65,7 @@ class ModelBasedDesign:
     target_bias_c: float = 0.1
     trim_time_ms: float = 8.0
     offset_max_rel: float = 0.4
+    calibration_samples: int = 36
 
 
 def model_based_config(uset: UncertaintySet, base, design: ModelBasedDesign = ModelBasedDesign()):
@@ -99,6 +110,9 @@ def model_based_config(uset: UncertaintySet, base, design: ModelBasedDesign = Mo
     ):
         setattr(mb, name, getattr(design, name))
     cfg.model_based = mb
+    cal = cfg.calibration
+    cal.samples = design.calibration_samples
+    cfg.calibration = cal
     cfg.Validate()
     return cfg
 

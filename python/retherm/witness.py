@@ -1,0 +1,85 @@
+"""An independent witness of host stalls.
+
+A process of its own (a thread of the caller's would wait for the GIL and report the caller's own Python as
+stalls), SCHED_FIFO when allowed, like the engine's control thread, sleeping 1 ms at a time and reporting each
+wake-up later than a threshold with its CLOCK_MONOTONIC instant. The engine's own timing report is no evidence
+of the host's guilt (an engine regression looks exactly like a stall there); this is. Tests may measure a
+timing figure again only after the witness saw a stall during the attempt; benchmarks say which of their
+shots a stall the witness saw may explain.
+
+>>> with HostWitness() as w:  # doctest: +SKIP
+...     t0 = time.monotonic(); run_a_shot(); late = w.saw(t0, time.monotonic())
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+import time
+
+__all__ = ["HostWitness"]
+
+# The witness process: sleeps 1 ms at a time, prints each wake-up more than argv[1] us late.
+_WITNESS = """
+import os, sys, time
+late_us = float(sys.argv[1])
+try:
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+    print("realtime", flush=True)
+except (OSError, AttributeError):
+    print("not realtime", flush=True)
+while True:
+    t0 = time.monotonic()
+    time.sleep(1e-3)
+    late = (time.monotonic() - t0 - 1e-3) * 1e6
+    if late > late_us:
+        print(f"{t0:.6f} {late:.0f}", flush=True)
+"""
+
+
+class HostWitness:
+    """A witness of host stalls independent of the engine and of the test's own process: a child process
+    (SCHED_FIFO when allowed) that sleeps 1 ms at a time and reports every wake-up more than `late_us`
+    late, on CLOCK_MONOTONIC. `saw(t0, t1)`: the stalls it saw between two monotonic instants.
+
+    Use as a context manager; `stalls` is the list of (monotonic s, lateness us) seen so far."""
+
+    def __init__(self, late_us: float = 500.0):
+        self.late_us = late_us
+        self.stalls: list[tuple[float, float]] = []
+        self.realtime = False
+        self._proc = None
+        self._reader = None
+
+    def __enter__(self) -> HostWitness:
+        from retherm.processes import _die_with_parent  # the witness never outlives its caller
+
+        self._proc = subprocess.Popen(
+            [sys.executable, "-c", _WITNESS, str(self.late_us)],
+            stdout=subprocess.PIPE,
+            text=True,
+            bufsize=1,
+            preexec_fn=_die_with_parent,
+        )
+        self.realtime = self._proc.stdout.readline().strip() == "realtime"
+
+        def read():
+            for line in self._proc.stdout:
+                t, late = line.split()
+                self.stalls.append((float(t), float(late)))
+
+        self._reader = threading.Thread(target=read, daemon=True)
+        self._reader.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._proc.kill()
+        self._proc.wait()
+        self._reader.join(1.0)
+
+    def saw(self, t0: float, t1: float) -> list[tuple[float, float]]:
+        """The stalls the witness saw between monotonic instants `t0` and `t1` (its reports may trail by a
+        few ms: call after the shot's result is in)."""
+        time.sleep(0.005)
+        return [s for s in self.stalls if t0 <= s[0] <= t1]
