@@ -36,7 +36,7 @@ import retherm._core as core
 from retherm.processes import ProcessGroup
 from retherm.simulation import PAPER_CASES
 from retherm.synthesis import UncertaintySet
-from retherm.transport import EngineClient, PLANT_TRUTH
+from retherm.transport import PLANT_TRUTH, EngineClient
 from retherm.witness import HostWitness
 
 ROOT = Path(__file__).resolve().parents[1]
