@@ -110,6 +110,9 @@ def test_a_file_that_is_not_utf8_is_named(tmp_path, capsys, option):
         (["--workers", "-2"], "--workers must be >= 1, got -2"),
         (["--seed", "-1"], "--seed must be in [0, 4294967295], got -1"),
         (["--attempts", "0"], "--attempts must be >= 1, got 0"),
+        (["--actuation-delay-us", "nan"], "--actuation-delay-us must be a finite number in [0, 100000] us, got nan"),
+        (["--actuation-delay-us", "-1"], "--actuation-delay-us must be a finite number in [0, 100000] us, got -1.0"),
+        (["--actuation-jitter-us", "inf"], "--actuation-jitter-us must be a finite number in [0, 100000] us"),
     ],
 )
 def test_a_bad_option_is_named(tmp_path, capsys, argv, message):

@@ -87,8 +87,12 @@ def test_campaign_cli_sim_writes_a_directory_that_reads_back(tmp_path):
     a, b = camp.of("paper_pid"), camp.of("model_based")
     # the same sites, aims and probe seeds for every config
     assert [(s.site, s.aim_c, s.seed) for s in a] == [(s.site, s.aim_c, s.seed) for s in b]
+    # the 1 kHz trace: the calibration's steps (9 samples for the paper's PID, 36 for the model-based
+    # controller, 3 a step) and 200 controlled ones
+    rows = {"paper_pid": 3 + 200, "model_based": 12 + 200}
     for s in camp.shots:
-        assert s.outcome == "DONE" and len(s.trace["t_ms"]) == 203 and s.true_temperature_c is not None
+        assert s.outcome == "DONE" and s.true_temperature_c is not None
+        assert len(s.trace["t_ms"]) == rows[s.config], s.config
         assert np.nanmax(s.trace["power_mw"]) <= 120.0
     # the stats in campaign.json are those of the shots read back
     st = stats.config_stats(a, 120.0)
@@ -319,3 +323,23 @@ def test_ctrl_c_writes_the_shots_treated_so_far_and_records_the_interruption(tmp
     assert meta["status"] == "interrupted" and meta["shots_planned"] == 6000
     assert 0 < len(camp.shots) == meta["shots"] < 6000 and all(s.outcome == "DONE" for s in camp.shots)
     assert b"campaign stopped (interrupted) after" in stdout
+
+
+def test_a_campaign_in_simulation_has_the_loops_dead_time(tmp_path):
+    """--actuation-delay-us: the simulation's bridge applies each command that much later (the PID then
+    rises later and overshoots more), and campaign.json says so."""
+    out = {}
+    for d in (0, 400):
+        path = tmp_path / f"d{d}"
+        argv = ["--sim", "--sites", "3", "--aims", "30", "--actuation-delay-us", str(d), "--workers", "1"]
+        assert (
+            cli.main([*argv, "--config", "config/paper_pid.toml", "--out", str(path), "--no-progress", "--no-report"])
+            == 0
+        )
+        meta = json.loads((path / "campaign.json").read_text())
+        assert meta["actuation_delay_us"] == d and meta["actuation_jitter_us"] == 0.0
+        out[d] = load_campaign(path).shots
+    for a, b in zip(out[0], out[400]):
+        assert a.site == b.site
+        assert b.true_figures.overshoot_pct > a.true_figures.overshoot_pct
+        assert not np.array_equal(a.trace["power_mw"], b.trace["power_mw"])

@@ -114,6 +114,19 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--seed", type=int, default=1, help="seed of the sites and the probe noise (default 1)")
     ap.add_argument("--duration-ms", type=float, default=200.0, help="closed-loop time per shot (default 200)")
     ap.add_argument("--start-c", type=float, default=20.0, help="site temperature before each shot (default 20)")
+    ap.add_argument(
+        "--actuation-delay-us",
+        type=float,
+        default=0.0,
+        help="the laser bridge applies each command this long after the step, us: over LCM the plant's"
+        " --actuation-delay-us (on top of the transport), in --sim the simulation's (default 0)",
+    )
+    ap.add_argument(
+        "--actuation-jitter-us",
+        type=float,
+        default=0.0,
+        help="plus a delay uniform on [0, this] per command, us (default 0)",
+    )
     ap.add_argument("--sim", action="store_true", help="simulate through the bindings instead of over LCM")
     ap.add_argument("--workers", type=int, default=None, help="--sim: worker processes (default: every CPU)")
     ap.add_argument(
@@ -198,6 +211,10 @@ def _check_options(args: argparse.Namespace) -> None:
         raise ValueError(f"--attempts must be >= 1, got {args.attempts}")
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    for option in ("--actuation-delay-us", "--actuation-jitter-us"):  # the plant's and the simulation's range
+        v = getattr(args, option[2:].replace("-", "_"))
+        if not (math.isfinite(v) and 0.0 <= v <= 1e5):
+            raise ValueError(f"{option} must be a finite number in [0, 100000] us, got {v}")
     probe = _core.OaProbeParams()
     probe.noise_c = args.noise_c
     site = _core.ThermalSiteParams()
@@ -267,6 +284,8 @@ def _metadata(args: argparse.Namespace, plan: Plan, argv: list[str] | None) -> d
         "seed": args.seed,
         "aims_c": plan.aims,
         "noise_c": args.noise_c,
+        "actuation_delay_us": args.actuation_delay_us,
+        "actuation_jitter_us": args.actuation_jitter_us,
         "duration_ms": args.duration_ms,
         "start_c": args.start_c,
         "site_source": _site_source(args),
@@ -309,6 +328,8 @@ def _run_sim(args: argparse.Namespace, plan: Plan, camp: Campaign, bar) -> None:
             args.workers,
             bar.update if bar else None,
             into=camp.shots,
+            actuation_delay_us=args.actuation_delay_us,
+            actuation_jitter_us=args.actuation_jitter_us,
         )
 
 
@@ -336,6 +357,12 @@ def _run_lcm(args: argparse.Namespace, plan: Plan, camp: Campaign, bar) -> None:
                 announce,
                 into=camp.shots,
                 on_config=bar.set_description if bar else None,
+                plant_extra=[
+                    "--actuation-delay-us",
+                    args.actuation_delay_us,
+                    "--actuation-jitter-us",
+                    args.actuation_jitter_us,
+                ],
             )
             camp.meta["engine"] = summary
         finally:

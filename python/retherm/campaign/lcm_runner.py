@@ -92,6 +92,7 @@ def run_lcm(
     announce: ProgressPublisher | None = None,
     into: list[CampaignShot] | None = None,
     on_config=None,
+    plant_extra: list | None = None,
 ) -> tuple[list[CampaignShot], dict]:
     """Treat every (site index, site, aims, plant seed) of `jobs` with every config, interleaved.
 
@@ -99,7 +100,8 @@ def run_lcm(
     gets its own engine, its own plant and its own lcm-logger recording
     (``out_dir/lcm/<label>/<site>.lcmlog``); the processes' output goes to
     ``out_dir/logs/<label>/``. `progress` is called with 1 per shot treated,
-    `on_config` (if given) with the label of the config about to run,
+    `on_config` (if given) with the label of the config about to run, `plant_extra` given to every
+    plant (its options, e.g. ``--actuation-delay-us``),
     `announce` (if given) told of each shot's start and end on the transport.
     Each shot is appended to `into` (default a new list) as soon as its result
     is in, so that a CampaignError or KeyboardInterrupt later leaves every
@@ -129,6 +131,7 @@ def run_lcm(
                     noise_c=noise_c,
                     seed=seed,
                     room_c=start_c,
+                    extra=plant_extra,
                     name=f"plant_{site.name}",
                 )
                 client.spin(0.3)  # the probe is firing; the engine has measured the loop's dead time

@@ -21,12 +21,29 @@ from retherm.campaign.sites import Site
 from retherm.transport import CONTROLLER_NAMES, FAULT_NAMES
 
 
+def _options(actuation_delay_us: float, actuation_jitter_us: float, seed: int):
+    """The loop's timing of a simulated shot: the bridge's delay and jitter (0: lock-step), seeded per shot."""
+    o = _core.ShotSimulationOptions()
+    o.actuation_delay_us, o.actuation_jitter_us, o.timing_seed = actuation_delay_us, actuation_jitter_us, seed
+    return o
+
+
 def _one(
-    cfg, probe, label: str, index: int, site: Site, aim_c: float, seed: int, duration_ms: float, start_c: float
+    cfg,
+    probe,
+    label: str,
+    index: int,
+    site: Site,
+    aim_c: float,
+    seed: int,
+    duration_ms: float,
+    start_c: float,
+    timing: tuple[float, float] = (0.0, 0.0),
 ) -> CampaignShot:
     probe.seed = seed
     req = _core.ShotRequest(1, aim_c, duration_ms, 0.0, start_c)
-    r = _core.SimulateShot(cfg, _core.ThermalSiteParams(site.tau_ms, site.kappa_c_per_mw, start_c), probe, req)
+    site_params = _core.ThermalSiteParams(site.tau_ms, site.kappa_c_per_mw, start_c)
+    r = _core.SimulateShot(cfg, site_params, probe, req, _options(*timing, seed))
     trace = {
         "t_ms": np.asarray(r.t_ms, dtype=np.float32),
         "temperature_c": np.asarray(r.measured_temperature_c, dtype=np.float32),
@@ -62,7 +79,7 @@ def _chunk(args, out: list[CampaignShot] | None = None) -> list[CampaignShot]:
     A shot the engine's code refuses raises a CampaignError; in a worker process (no `out`) the shots of
     the chunk simulated before it travel back with the error, as its ``shots``.
     """
-    toml_text, label, jobs, noise_c, duration_ms, start_c = args
+    toml_text, label, jobs, noise_c, duration_ms, start_c, timing = args
     own = out is None
     out = [] if own else out
     cfg = _core.ParseEngineConfig(toml_text, label)
@@ -71,7 +88,7 @@ def _chunk(args, out: list[CampaignShot] | None = None) -> list[CampaignShot]:
     probe.noise_c = noise_c
     for i, site, aim, seed in jobs:
         try:
-            out.append(_one(cfg, probe, label, i, site, aim, seed, duration_ms, start_c))
+            out.append(_one(cfg, probe, label, i, site, aim, seed, duration_ms, start_c, timing))
         except (ValueError, RuntimeError) as exc:
             err = CampaignError(f"{label}: the simulated shot at site {site.name} at {aim:g} degC failed: {exc}")
             err.shots = out if own else []
@@ -89,8 +106,13 @@ def run_sim(
     workers: int | None = None,
     progress=None,
     into: list[CampaignShot] | None = None,
+    actuation_delay_us: float = 0.0,
+    actuation_jitter_us: float = 0.0,
 ) -> list[CampaignShot]:
     """Simulate `jobs` (site index, site, aim, probe seed) with the config `toml_text`.
+
+    actuation_delay_us, actuation_jitter_us: the laser bridge's delay (and a jitter uniform on [0, it])
+    from the engine's step to the command taking effect (ShotSimulationOptions; 0: lock-step).
 
     workers: processes (default: every CPU; 1 runs in this process).
     progress: called with the number of shots finished since the last call.
@@ -100,16 +122,19 @@ def run_sim(
     finished as well (then not in the order of `jobs`).
     """
     out: list[CampaignShot] = [] if into is None else into
+    timing = (float(actuation_delay_us), float(actuation_jitter_us))
     workers = workers or os.cpu_count() or 1
     if workers == 1 or len(jobs) < 200:
         step = max(1, len(jobs) // 50)
         for k in range(0, len(jobs), step):
-            _chunk((toml_text, label, jobs[k : k + step], noise_c, duration_ms, start_c), out)
+            _chunk((toml_text, label, jobs[k : k + step], noise_c, duration_ms, start_c, timing), out)
             if progress:
                 progress(len(jobs[k : k + step]))
         return out
     size = max(50, math.ceil(len(jobs) / (workers * 8)))
-    chunks = [(toml_text, label, jobs[k : k + size], noise_c, duration_ms, start_c) for k in range(0, len(jobs), size)]
+    chunks = [
+        (toml_text, label, jobs[k : k + size], noise_c, duration_ms, start_c, timing) for k in range(0, len(jobs), size)
+    ]
     futures = []
     taken = 0
     try:

@@ -120,6 +120,17 @@ def _print_outcome(out, written) -> None:
             f" sample age {t['sample_age_mean_us']:.0f} us mean;"
             f" pulse -> command p99 {t['sample_to_command_p99_us']:.0f} us"
         )
+    d = out.dead_time
+    if d and d.get("observations", 0) > 0:
+        planned = (
+            f"; planned with {d['planned_us']:.0f} us in [{d['planned_lo_us']:.0f}, {d['planned_hi_us']:.0f}]"
+            if d["planned_us"] == d["planned_us"]  # not NaN: the model-based controller planned with it
+            else ""
+        )
+        print(
+            f"  dead time    {d['mean_us']:.0f} us mean, p99 {d['p99_us']:.0f} us, max {d['max_us']:.0f} us"
+            f" (sample -> laser, the last {d['observations']} commands, {d['late']} late){planned}"
+        )
     if written is not None:
         print(f"  trace        {written} ({len(out.trace['t_ms'])} rows)")
 
