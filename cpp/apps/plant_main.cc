@@ -259,7 +259,7 @@ class PlantPublisher {
 /// --run-s, which sets it); returns the pulse latency (wake-up lateness).
 /// Between pulses it wakes to publish samples delayed by --probe-latency-us.
 std::unique_ptr<LatencyStats> RunProbe(const PlantOptions& o, AomQueue* queue, PlantCycle* cycle,
-                                       plant::SitePlant* plant, lcm::LCM* lcm, PlantPublisher* out) {
+                                       plant::SitePlant* plant, PlantPublisher* out) {
   auto stats = std::make_unique<LatencyStats>();
   const std::int64_t period_ns = std::llround(1e9 / o.rate_hz);
   const std::int64_t start_ns = MonotonicNs();
@@ -267,7 +267,6 @@ std::unique_ptr<LatencyStats> RunProbe(const PlantOptions& o, AomQueue* queue, P
   std::int64_t next_ns = start_ns + period_ns;
   std::int64_t watchdog_reported = 0;
   retherm::oa_sample_t msg{};
-  (void)lcm;
   while (!g_stop.load()) {
     SleepUntilNs(std::min(next_ns, out->next_late_ns()));
     std::int64_t now_ns = MonotonicNs();
@@ -368,8 +367,7 @@ int Run(int argc, char** argv) {
   PlantCycle cycle(plant_model.get(), opt.fault, static_cast<std::int64_t>(opt.laser.watchdog_ms * 1e3), opt.drop_every,
                    opt.actuation);
   auto publisher = std::make_unique<PlantPublisher>(lcm.get(), opt);
-  const std::unique_ptr<LatencyStats> stats =
-      RunProbe(opt, queue.get(), &cycle, plant_model.get(), lcm.get(), publisher.get());
+  const std::unique_ptr<LatencyStats> stats = RunProbe(opt, queue.get(), &cycle, plant_model.get(), publisher.get());
   receive.join();
   Report(opt, cycle, *plant_model, rx, *stats, *publisher);
   return 0;

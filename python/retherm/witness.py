@@ -77,6 +77,7 @@ class HostWitness:
         self._proc.kill()
         self._proc.wait()
         self._reader.join(1.0)
+        self._proc.stdout.close()
 
     def saw(self, t0: float, t1: float) -> list[tuple[float, float]]:
         """The stalls the witness saw between monotonic instants `t0` and `t1` (its reports may trail by a

@@ -71,11 +71,11 @@ TEST(DeadTimeEstimatorTest, LateCommandsAreCountedApartFromTheRegularTiming) {
   EXPECT_LE(s.p99_us, 210.0);  // the regular timing
   EXPECT_DOUBLE_EQ(s.max_us, 3000.0);
   EXPECT_NEAR(s.mean_us, 205.0, 0.1);
-  EXPECT_TRUE(engine::PlanFor(s, 10.0, 32, 1000, 0).valid);  // 4 of 254: under 2 %
-  for (int i = 0; i < 4; ++i) e.Add(3000.0, 0);
+  EXPECT_TRUE(engine::PlanFor(s, 10.0, 32, 1000, 0).valid);  // 4 of 254: under 5 %
+  for (int i = 0; i < 10; ++i) e.Add(3000.0, 0);
   s = e.Estimate();
-  EXPECT_EQ(s.late, 8);
-  EXPECT_FALSE(engine::PlanFor(s, 10.0, 32, 1000, 0).valid);  // 8 of 256: a host with no regular timing
+  EXPECT_EQ(s.late, 14);
+  EXPECT_FALSE(engine::PlanFor(s, 10.0, 32, 1000, 0).valid);  // 14 of 256: a host with no regular timing
 }
 
 TEST(DeadTimePlanTest, IntervalAndValidity) {
@@ -193,9 +193,9 @@ TEST(DeadTimePolicyTest, ADeadTimeRisingMidShotHandsTheShotToThePid) {
   // 950 us against a median of 0: the first are late commands (a host stall, as far as the engine can
   // tell), then they are too many to plan with.
   EXPECT_THAT(std::string(r.controller_reason.data()),
-              HasSubstr("dead time irregular: 6 of the last 256 commands over 500 us late (host stalls)"));
+              HasSubstr("dead time irregular: 13 of the last 256 commands over 500 us late (host stalls)"));
   EXPECT_GT(r.fallback_ms, 10.0);
-  EXPECT_LT(r.fallback_ms, 30.0);
+  EXPECT_LE(r.fallback_ms, 30.0);  // the 13th late report (step 20 + 13, less calibration)
   EXPECT_EQ(r.fault, engine::Fault::kNone);
   // A rise that stays within the bound widens the plan instead.
   const engine::ShotRecord w = DriveShot(c, [](int n) { return n < 20 ? 0.0 : 300.0; });

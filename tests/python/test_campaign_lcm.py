@@ -118,11 +118,11 @@ def test_campaign_over_lcm_treats_every_aim_on_every_site_and_records_it(build_d
         assert s.figures.t_rise_ms == pytest.approx(sim.figures.t_rise_ms, abs=2.0), (s.site, s.aim_c)
         assert s.figures.overshoot_pct == pytest.approx(sim.figures.overshoot_pct, abs=2.0), (s.site, s.aim_c)
     # the model-based controller reaches 99 % of the rise before the PID at every site and aim where it ran;
-    # where the loop's dead time was above its bound (a loaded host: the window's p99 over 850 us) the PID ran
-    # the shot instead, and the shot's result says so with the measured figure
+    # where the loop's dead time was above its bound or irregular (a loaded host: the window's p99 over 850 us,
+    # or over 5 % of its commands a stall's) the PID ran the shot or took it over, and the result says why
     for pid, mb in zip(camp.of("paper_pid"), camp.of("model_based")):
         assert (pid.site, pid.aim_c) == (mb.site, mb.aim_c)
-        assert mb.controller in ("model_based", "pid_dead_time"), mb.controller
+        assert mb.controller in ("model_based", "pid_dead_time", "model_based_then_pid"), mb.controller
         if mb.controller == "model_based":
             assert mb.figures.t99_ms < pid.figures.t99_ms, (mb.site, mb.aim_c)
     ran = sum(mb.controller == "model_based" for mb in camp.of("model_based"))

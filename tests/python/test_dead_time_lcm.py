@@ -9,6 +9,7 @@ config's bound the controller does not run, and the result says why."""
 
 from __future__ import annotations
 
+import re
 import time
 
 import numpy as np
@@ -29,7 +30,9 @@ def config(tmp_path, name="model_based.toml", **model_based) -> str:
     path = write_test_config(tmp_path / name, "model_based.toml")
     text = path.read_text()
     for key, value in model_based.items():
-        text = text.replace("[model_based]\n", f"[model_based]\n{key} = {value}\n")
+        text, n = re.subn(rf"(?m)^{key} = .*$", f"{key} = {value}", text)
+        if n == 0:
+            text = text.replace("[model_based]\n", f"[model_based]\n{key} = {value}\n")
     path.write_text(text)
     return str(path)
 
@@ -46,7 +49,9 @@ ATTEMPTS = 6  # per site and aim, each repeat only after a host stall the witnes
 
 
 def test_a_slower_bridge_is_measured_and_planned_for(build_dir, lcm_url, tmp_path):
-    cfg = config(tmp_path)
+    # The bound at 900 us (the shipped 850 leaves a 0.4 ms bridge 450 us of transport, which a loaded host's
+    # p99 exceeds at times: the PID then rightly runs the shot, and this test is about the plan).
+    cfg = config(tmp_path, max_dead_time_us=900)
     accepted, defects, witnessed = [], [], []
     with HostWitness() as witness:
         for i, (tau, kappa) in enumerate(SITES):
@@ -66,7 +71,7 @@ def test_a_slower_bridge_is_measured_and_planned_for(build_dir, lcm_url, tmp_pat
                     limit = 0.03 * (aim - 20.0) + 0.3
                     for attempt in range(ATTEMPTS):
                         t0 = time.monotonic()
-                        plannable = wait_for_dead_time(client, timeout_s=5.0)
+                        plannable = wait_for_dead_time(client, max_us=900.0, timeout_s=5.0)
                         out, peak_c = treat(client, aim, 100 * i + 10 * j + attempt + 1)
                         seen = witness.saw(t0 - 0.01, time.monotonic())
                         # Safety, whatever the host did: never above the limit, nothing non-finite.

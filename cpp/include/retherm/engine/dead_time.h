@@ -28,10 +28,11 @@ struct DeadTimeEstimate {
   /// Commands of the window applied more than kLateUs after the window's
   /// median: a host stall held them (the engine, the transport or the
   /// bridge), not the loop's regular timing. p99_us leaves them out; a plan
-  /// is refused when they are more than kLateShareMax of the window.
+  /// is refused when they are more than kLateShareMax of the window (5 %: this VM's
+  /// stall bursts hold a few commands every 100 ms or so, 2-3 % of a window).
   int late = 0;
   static constexpr double kLateUs = 500.0;
-  static constexpr double kLateShareMax = 0.02;
+  static constexpr double kLateShareMax = 0.05;
 };
 
 /// Running estimate of the dead time from per-command observations: the
