@@ -174,8 +174,25 @@ bool Engine::DeadTimeAllows(std::int64_t now_us, DeadTimePlan* plan, char* why, 
 }
 
 bool Engine::FollowDeadTime(std::int64_t now_us, char* why, std::size_t why_size) noexcept {
-  DeadTimePlan plan;
-  if (!DeadTimeAllows(now_us, &plan, why, why_size)) return false;
+  // Mid-shot the admission bound (max_dead_time_us) no longer decides: handing a fast shot to the PID
+  // would trade a plan that is a few us short for one that has no dead time at all (the PID overshoots
+  // fast hot sites by tens of % of the rise). The plan follows a wider estimate up to the model's limit;
+  // only a dead time beyond that, or no measurement any more, stops the controller. Late commands (a
+  // host stall) are the stall's, not the plan's: they do not stop it either.
+  const control::ModelBasedConfig& m = config_.model_based;
+  const DeadTimeEstimate e = dead_time_.Estimate();
+  const DeadTimePlan plan = PlanFor(e, m.dead_time_margin_us, kDeadTimeMinObservations, kDeadTimeMaxAgeUs, now_us);
+  const double cap_us = control::ModelBasedController::kMaxDeadTimeRel * config_.ts_s * 1e6;
+  if (e.last_us < 0 || now_us - e.last_us > kDeadTimeMaxAgeUs) {
+    std::snprintf(why, why_size, "dead time no longer measured (no laser-monitor report for %.0f ms)",
+                  (now_us - e.last_us) * 1e-3);
+    return false;
+  }
+  if (plan.hi_us > cap_us) {
+    std::snprintf(why, why_size, "dead time %.0f us (p99 %.0f + margin %.0f) beyond the model's %.0f us", plan.hi_us,
+                  e.p99_us, m.dead_time_margin_us, cap_us);
+    return false;
+  }
   // Wider than planned (by more than a histogram bin): plan with the union from now on.
   const double lo = record_.planned_dead_time_lo_us, hi = record_.planned_dead_time_hi_us;
   if (plan.hi_us > hi + DeadTimeEstimator::kBinUs || plan.lo_us < lo - DeadTimeEstimator::kBinUs) {

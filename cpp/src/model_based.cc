@@ -137,7 +137,7 @@ void ModelBasedController::Coefficients(Candidate* cd) const noexcept {
 }
 
 void ModelBasedController::SetDeadTime(double nominal_us, double lo_us, double hi_us) noexcept {
-  const double top = 0.95 * config_.ts_s * 1e6;
+  const double top = kMaxDeadTimeRel * config_.ts_s * 1e6;
   auto clamp = [top](double v) { return std::isfinite(v) ? std::clamp(v, 0.0, top) : 0.0; };
   const double nom = clamp(nominal_us);
   const double lo = std::min(clamp(lo_us), nom);
@@ -221,7 +221,7 @@ ModelBasedOutput ModelBasedController::Step(double y, double previous_dead_time_
   //    previous command's reported switch instant when there is one.
   const double ts_us = config_.ts_s * 1e6;
   const bool reported = std::isfinite(previous_dead_time_us);
-  const double s_us = reported ? std::clamp(previous_dead_time_us, 0.0, 0.95 * ts_us) : d_nom_us_;
+  const double s_us = reported ? std::clamp(previous_dead_time_us, 0.0, kMaxDeadTimeRel * ts_us) : d_nom_us_;
   const bool exact = reported && std::fabs(s_us - d_nom_us_) > 0.5;  // else the nominal coefficients are exact
   const double du = u_prev2_ - u_prev_;
   const int per = config_.oa_per_step;

@@ -20,12 +20,15 @@ import time
 
 __all__ = ["HostWitness"]
 
-# The witness process: sleeps 1 ms at a time, prints each wake-up more than argv[1] us late.
+# The witness process: sleeps 1 ms at a time, prints each wake-up more than argv[1] us late; SCHED_FIFO at
+# priority argv[2], above the engine's threads (80, 79) and the plant's (70, 69): a witness below them
+# reports their own work as stalls (seen: hundreds a shot at priority 50), above them only what holds
+# up the whole host. Its 1 ms wake-ups take a few us from the engine.
 _WITNESS = """
 import os, sys, time
 late_us = float(sys.argv[1])
 try:
-    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(sys.argv[2])))
     print("realtime", flush=True)
 except (OSError, AttributeError):
     print("not realtime", flush=True)
@@ -40,13 +43,14 @@ while True:
 
 class HostWitness:
     """A witness of host stalls independent of the engine and of the test's own process: a child process
-    (SCHED_FIFO when allowed) that sleeps 1 ms at a time and reports every wake-up more than `late_us`
-    late, on CLOCK_MONOTONIC. `saw(t0, t1)`: the stalls it saw between two monotonic instants.
+    (SCHED_FIFO at `priority` when allowed, above the engine's and the plant's threads) that sleeps 1 ms at
+    a time and reports every wake-up more than `late_us` late, on CLOCK_MONOTONIC. `saw(t0, t1)`: the stalls it saw between two monotonic instants.
 
     Use as a context manager; `stalls` is the list of (monotonic s, lateness us) seen so far."""
 
-    def __init__(self, late_us: float = 500.0):
+    def __init__(self, late_us: float = 500.0, priority: int = 90):
         self.late_us = late_us
+        self.priority = priority
         self.stalls: list[tuple[float, float]] = []
         self.realtime = False
         self._proc = None
@@ -56,7 +60,7 @@ class HostWitness:
         from retherm.processes import _die_with_parent  # the witness never outlives its caller
 
         self._proc = subprocess.Popen(
-            [sys.executable, "-c", _WITNESS, str(self.late_us)],
+            [sys.executable, "-c", _WITNESS, str(self.late_us), str(self.priority)],
             stdout=subprocess.PIPE,
             text=True,
             bufsize=1,

@@ -157,17 +157,19 @@ TEST(DeadTimePolicyTest, WithinTheBoundTheControllerPlansWithTheMeasurement) {
 // A shot through the engine alone on a noise-free first-order site in lock-step, the laser
 // reporting each command's dead time as `report_us(step)` (the step counted from the request).
 template <typename Report>
-engine::ShotRecord DriveShot(const engine::EngineConfig& c, Report report_us) {
+engine::ShotRecord DriveShot(const engine::EngineConfig& c, Report report_us, double duration_ms = 50.0) {
   engine::Engine eng(c);
   Observe(&eng, report_us(0), engine::DeadTimeEstimator::kWindow, 0);
   plant::ThermalSiteParams sp;
   sp.tau_ms = 20.0;
   sp.kappa_c_per_mw = 0.55;
   plant::ThermalSite site(sp);
-  if (!eng.StartShot(Request(), 0)) return eng.record();
+  engine::ShotRequest req = Request();
+  req.duration_ms = duration_ms;
+  if (!eng.StartShot(req, 0)) return eng.record();
   double power = 0.0;
   std::int64_t seq = 0;
-  for (int n = 1; n < 200; ++n) {
+  for (int n = 1; n < 400; ++n) {
     for (int m = 1; m <= 3; ++m) {
       site.Advance(power, 1e-3 / 3);
       oa::OaSample s;
@@ -185,24 +187,28 @@ engine::ShotRecord DriveShot(const engine::EngineConfig& c, Report report_us) {
   return eng.record();
 }
 
-TEST(DeadTimePolicyTest, ADeadTimeRisingMidShotHandsTheShotToThePid) {
+TEST(DeadTimePolicyTest, ADeadTimeRisingMidShotHandsTheShotToThePidOnlyBeyondTheModel) {
   const engine::EngineConfig c = ModelBased();
-  // 0 us, then 950 us from the 20th step on: above 850 once it is the window's p99.
-  const engine::ShotRecord r = DriveShot(c, [](int n) { return n < 20 ? 0.0 : 950.0; });
+  // 0 us, then 990 us from the 20th step on: first late commands (a host stall, as far as the engine can
+  // tell: they do not stop the plan), then, once they are the window's median, a dead time beyond the
+  // model's 950 us: the PID takes the shot over.
+  const engine::ShotRecord r = DriveShot(c, [](int n) { return n < 20 ? 0.0 : 990.0; }, 250.0);
   EXPECT_EQ(r.controller_used, engine::ControllerUsed::kModelBasedThenPid);
-  // 950 us against a median of 0: the first are late commands (a host stall, as far as the engine can
-  // tell), then they are too many to plan with.
   EXPECT_THAT(std::string(r.controller_reason.data()),
-              HasSubstr("dead time irregular: 13 of the last 256 commands over 500 us late (host stalls)"));
-  EXPECT_GT(r.fallback_ms, 10.0);
-  EXPECT_LE(r.fallback_ms, 30.0);  // the 13th late report (step 20 + 13, less calibration)
+              HasSubstr("dead time 1000 us (p99 990 + margin 10) beyond the model's 950 us"));
+  EXPECT_GT(r.fallback_ms, 100.0);  // when the 990s became the median, 128 reports after the 20th step
+  EXPECT_LT(r.fallback_ms, 160.0);
   EXPECT_EQ(r.fault, engine::Fault::kNone);
-  // A rise that stays within the bound widens the plan instead.
+  // A rise above the admission bound (850) but within the model widens the plan instead: handing a fast
+  // shot to the PID would be the larger risk.
   const engine::ShotRecord w = DriveShot(c, [](int n) { return n < 20 ? 0.0 : 300.0; });
   EXPECT_EQ(w.controller_used, engine::ControllerUsed::kModelBased);
   EXPECT_DOUBLE_EQ(w.planned_dead_time_lo_us, 0.0);
   EXPECT_DOUBLE_EQ(w.planned_dead_time_hi_us, 310.0);
   EXPECT_DOUBLE_EQ(w.planned_dead_time_us, 0.0);  // the nominal of the start
+  const engine::ShotRecord h = DriveShot(c, [](int n) { return n < 20 ? 400.0 : 880.0; }, 250.0);
+  EXPECT_EQ(h.controller_used, engine::ControllerUsed::kModelBased) << h.controller_reason.data();
+  EXPECT_DOUBLE_EQ(h.planned_dead_time_hi_us, 890.0);
 }
 
 TEST(DeadTimePolicyTest, TheDeadTimeTheBridgeReportsDecides) {

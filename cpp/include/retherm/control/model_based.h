@@ -203,7 +203,7 @@ class ModelBasedController {
 
   /// The dead time to plan with, us: the nominal (the model's) and the
   /// interval [lo, hi] the safety bound holds for (see above). Clamped to
-  /// [0, 0.95 Ts], lo <= nominal <= hi. Takes effect from the next Step();
+  /// [0, kMaxDeadTimeRel Ts], lo <= nominal <= hi. Takes effect from the next Step();
   /// kept across Begin(). Recomputes the candidates' coefficients (64 x 9
   /// exponentials), allocation-free.
   void SetDeadTime(double nominal_us, double lo_us, double hi_us) noexcept;
@@ -217,6 +217,8 @@ class ModelBasedController {
   /// kExplained, returns u = 0 and explained = false.
   [[nodiscard]] ModelBasedOutput Step(double measured_rise_c, double previous_dead_time_us = kUnknownDeadTime) noexcept;
   static constexpr double kUnknownDeadTime = std::numeric_limits<double>::quiet_NaN();
+  /// The largest dead time the model holds for, of Ts (SetDeadTime() clamps to it).
+  static constexpr double kMaxDeadTimeRel = 0.95;
 
   const ModelBasedConfig& config() const { return config_; }
   int candidates() const { return static_cast<int>(cand_.size()); }

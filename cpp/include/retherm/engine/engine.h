@@ -212,7 +212,9 @@ class Engine {
   /// `now_us`; false (and `why` filled) when it must not run.
   bool DeadTimeAllows(std::int64_t now_us, DeadTimePlan* plan, char* why, std::size_t why_size) const noexcept;
   /// Mid-shot: whether the model-based controller may go on with the dead
-  /// time measured now (it follows a wider estimate); false fills `why`.
+  /// time measured now: it follows a wider estimate up to the model's limit
+  /// (kMaxDeadTimeRel Ts), the admission bound aside; false (a dead time
+  /// beyond that limit, or no report for kDeadTimeMaxAgeUs) fills `why`.
   bool FollowDeadTime(std::int64_t now_us, char* why, std::size_t why_size) noexcept;
   /// Bumpless hand-over to the PID within the shot, with the reason.
   void FallBackToPid(const char* why, double error_c) noexcept;
