@@ -44,7 +44,8 @@ while True:
 class HostWitness:
     """A witness of host stalls independent of the engine and of the test's own process: a child process
     (SCHED_FIFO at `priority` when allowed, above the engine's and the plant's threads) that sleeps 1 ms at
-    a time and reports every wake-up more than `late_us` late, on CLOCK_MONOTONIC. `saw(t0, t1)`: the stalls it saw between two monotonic instants.
+    a time and reports every wake-up more than `late_us` late, on CLOCK_MONOTONIC. `saw(t0, t1)`: the
+    stalls it saw between two monotonic instants.
 
     Use as a context manager; `stalls` is the list of (monotonic s, lateness us) seen so far."""
 

@@ -192,7 +192,8 @@ TEST(DeadTimePolicyTest, ADeadTimeRisingMidShotHandsTheShotToThePidOnlyBeyondThe
   // 0 us, then 990 us from the 20th step on: first late commands (a host stall, as far as the engine can
   // tell: they do not stop the plan), then, once they are the window's median, a dead time beyond the
   // model's 950 us: the PID takes the shot over.
-  const engine::ShotRecord r = DriveShot(c, [](int n) { return n < 20 ? 0.0 : 990.0; }, 250.0);
+  const engine::ShotRecord r = DriveShot(
+      c, [](int n) { return n < 20 ? 0.0 : 990.0; }, 250.0);
   EXPECT_EQ(r.controller_used, engine::ControllerUsed::kModelBasedThenPid);
   EXPECT_THAT(std::string(r.controller_reason.data()),
               HasSubstr("dead time 1000 us (p99 990 + margin 10) beyond the model's 950 us"));
@@ -206,7 +207,8 @@ TEST(DeadTimePolicyTest, ADeadTimeRisingMidShotHandsTheShotToThePidOnlyBeyondThe
   EXPECT_DOUBLE_EQ(w.planned_dead_time_lo_us, 0.0);
   EXPECT_DOUBLE_EQ(w.planned_dead_time_hi_us, 310.0);
   EXPECT_DOUBLE_EQ(w.planned_dead_time_us, 0.0);  // the nominal of the start
-  const engine::ShotRecord h = DriveShot(c, [](int n) { return n < 20 ? 400.0 : 880.0; }, 250.0);
+  const engine::ShotRecord h = DriveShot(
+      c, [](int n) { return n < 20 ? 400.0 : 880.0; }, 250.0);
   EXPECT_EQ(h.controller_used, engine::ControllerUsed::kModelBased) << h.controller_reason.data();
   EXPECT_DOUBLE_EQ(h.planned_dead_time_hi_us, 890.0);
 }
