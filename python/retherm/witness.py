@@ -23,10 +23,14 @@ __all__ = ["HostWitness"]
 # The witness process: sleeps 1 ms at a time, prints each wake-up more than argv[1] us late; SCHED_FIFO at
 # priority argv[2], above the engine's threads (80, 79) and the plant's (70, 69): a witness below them
 # reports their own work as stalls (seen: hundreds a shot at priority 50), above them only what holds
-# up the whole host. Its 1 ms wake-ups take a few us from the engine.
+# up the host. One per CPU (argv[3]), as cyclictest -a: on a VM one virtual CPU stalls while the other
+# runs on, and a single witness on the running one would see nothing. Its wake-ups take a few us.
 _WITNESS = """
 import os, sys, time
 late_us = float(sys.argv[1])
+cpu = int(sys.argv[3])
+if cpu >= 0:
+    os.sched_setaffinity(0, {cpu})
 try:
     os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(sys.argv[2])))
     print("realtime", flush=True)
@@ -43,8 +47,8 @@ while True:
 
 class HostWitness:
     """A witness of host stalls independent of the engine and of the test's own process: a child process
-    (SCHED_FIFO at `priority` when allowed, above the engine's and the plant's threads) that sleeps 1 ms at
-    a time and reports every wake-up more than `late_us` late, on CLOCK_MONOTONIC. `saw(t0, t1)`: the
+    per CPU (SCHED_FIFO at `priority` when allowed, above the engine's and the plant's threads) that
+    sleeps 1 ms at a time and reports every wake-up more than `late_us` late, on CLOCK_MONOTONIC. `saw(t0, t1)`: the
     stalls it saw between two monotonic instants.
 
     Use as a context manager; `stalls` is the list of (monotonic s, lateness us) seen so far."""
@@ -54,35 +58,45 @@ class HostWitness:
         self.priority = priority
         self.stalls: list[tuple[float, float]] = []
         self.realtime = False
-        self._proc = None
-        self._reader = None
+        self._procs = []
+        self._readers = []
 
     def __enter__(self) -> HostWitness:
+        import os
+
         from retherm.processes import _die_with_parent  # the witness never outlives its caller
 
-        self._proc = subprocess.Popen(
-            [sys.executable, "-c", _WITNESS, str(self.late_us), str(self.priority)],
-            stdout=subprocess.PIPE,
-            text=True,
-            bufsize=1,
-            preexec_fn=_die_with_parent,
-        )
-        self.realtime = self._proc.stdout.readline().strip() == "realtime"
+        cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else [-1]
+        self._procs = [
+            subprocess.Popen(
+                [sys.executable, "-c", _WITNESS, str(self.late_us), str(self.priority), str(cpu)],
+                stdout=subprocess.PIPE,
+                text=True,
+                bufsize=1,
+                preexec_fn=_die_with_parent,
+            )
+            for cpu in cpus
+        ]
+        self.realtime = all(p.stdout.readline().strip() == "realtime" for p in self._procs)
 
-        def read():
-            for line in self._proc.stdout:
+        def read(proc):
+            for line in proc.stdout:
                 t, late = line.split()
                 self.stalls.append((float(t), float(late)))
 
-        self._reader = threading.Thread(target=read, daemon=True)
-        self._reader.start()
+        self._readers = [threading.Thread(target=read, args=(p,), daemon=True) for p in self._procs]
+        for r in self._readers:
+            r.start()
         return self
 
     def __exit__(self, *exc) -> None:
-        self._proc.kill()
-        self._proc.wait()
-        self._reader.join(1.0)
-        self._proc.stdout.close()
+        for p in self._procs:
+            p.kill()
+            p.wait()
+        for r in self._readers:
+            r.join(1.0)
+        for p in self._procs:
+            p.stdout.close()
 
     def saw(self, t0: float, t1: float) -> list[tuple[float, float]]:
         """The stalls the witness saw between monotonic instants `t0` and `t1` (its reports may trail by a
