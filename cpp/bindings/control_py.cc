@@ -131,11 +131,15 @@ void DefineControl(py::module_& m) {
   m.def(
       "ModelBasedStepTimesNs",
       [](const ModelBasedConfig& config, double tau_ms, double kappa_c_per_mw, double rise_c, int shots, int steps,
-         double noise_c, std::uint64_t seed) {
-        // Closed loop on the exact 1 kHz model; each Step() timed alone with steady_clock.
+         double noise_c, std::uint64_t seed, double dead_time_us) {
+        // Closed loop on the exact 1 kHz model; each Step() timed alone with steady_clock. With a dead
+        // time, the plan holds for +-50 us around it and every step is told a previous switch instant
+        // off the nominal one: each step then recomputes its coefficients (the worst case of the cost).
         ModelBasedController c(config);
         std::mt19937_64 rng(seed);
         std::normal_distribution<double> n(0.0, 1.0);
+        std::uniform_real_distribution<double> jitter(-50.0, 50.0);
+        if (dead_time_us > 0.0) c.SetDeadTime(dead_time_us, std::max(0.0, dead_time_us - 50.0), dead_time_us + 50.0);
         std::vector<double> ns;
         ns.reserve(static_cast<size_t>(shots) * static_cast<size_t>(steps));
         const double a3 = std::exp(-config.ts_s * 1e3 / (config.oa_per_step * tau_ms));
@@ -146,7 +150,9 @@ void DefineControl(py::module_& m) {
             double x = 0.0, y = 0.0;
             for (int k = 0; k < steps; ++k) {
               const auto t0 = std::chrono::steady_clock::now();
-              const ModelBasedOutput o = c.Step(y);
+              const double reported =
+                  dead_time_us > 0.0 ? dead_time_us + jitter(rng) : ModelBasedController::kUnknownDeadTime;
+              const ModelBasedOutput o = c.Step(y, reported);
               const auto t1 = std::chrono::steady_clock::now();
               ns.push_back(std::chrono::duration<double, std::nano>(t1 - t0).count());
               double sum = 0.0;
@@ -161,7 +167,7 @@ void DefineControl(py::module_& m) {
         return ns;
       },
       py::arg("config"), py::arg("tau_ms"), py::arg("kappa_c_per_mw"), py::arg("rise_c"), py::arg("shots"),
-      py::arg("steps"), py::arg("noise_c"), py::arg("seed") = 1,
+      py::arg("steps"), py::arg("noise_c"), py::arg("seed") = 1, py::arg("dead_time_us") = 0.0,
       "Benchmark helper: the time of each ModelBasedController.Step() in closed loop, ns (timed in C++).");
 
   py::class_<DiscreteFilter>(m, "DiscreteFilter", "SISO discrete transfer function in z (descending powers).")

@@ -58,6 +58,7 @@ def test_campaign_over_lcm_treats_every_aim_on_every_site_and_records_it(build_d
     # each config's two engines (one per site), and the host stalls they reported when they stopped
     for e in meta["engine"].values():
         assert e["engines"] == 2 and e["cycles"] > 0 and e["host_stalls"] >= e["host_stalls_over_1ms"] >= 0
+        assert len(e["host_stalls_per_engine"]) == 2 and sum(e["host_stalls_per_engine"]) == e["host_stalls"]
 
     # The configs are interleaved site by site, the order rotating: site 1 paper_pid then model_based, site 2
     # model_based then paper_pid; each (site, config) has its own engine and its own recording.

@@ -218,6 +218,9 @@ def _summary(segs: list[dict], log_dir: Path) -> dict:
         return {}
     text = (log_dir / "engine.log").read_text(errors="replace") if (log_dir / "engine.log").exists() else ""
     late = [int(v) for v in _STALL_LINE.findall(text)]
+    # Per engine (one per site, each run's output begins with ProcessGroup's "--- date: argv" line): a burst
+    # of host stalls shows as one engine with hundreds (the engine reports 256 at most) and the rest with 1-2.
+    per_engine = [len(_STALL_LINE.findall(part)) for part in re.split(r"(?m)^--- ", text)[1:]]
     return {
         "engines": len(segs),
         "cycles": sum(s["cycles"] for s in segs),
@@ -233,6 +236,7 @@ def _summary(segs: list[dict], log_dir: Path) -> dict:
         "host_stalls": len(late),
         "host_stalls_over_1ms": sum(1 for v in late if v > 1000),
         "host_stall_max_us": max(late) if late else 0,
+        "host_stalls_per_engine": per_engine,
         "logs": sorted({str(Path(s["log"]).parent) for s in segs}),
     }
 
