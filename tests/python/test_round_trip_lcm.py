@@ -10,6 +10,7 @@ import sys
 import pytest
 from conftest import write_test_config
 from retherm.campaign import cli
+from retherm.campaign.lcm_runner import log_files
 from retherm.campaign.provenance import sha256_file
 from retherm.campaign.store import load_campaign
 from retherm.processes import REPO
@@ -54,9 +55,9 @@ def test_campaign_log_identify_synth_campaign(build_dir, lcm_url, tmp_path):
     truth = {s["name"]: s for s in json.loads((first / "campaign.json").read_text())["sites"]}
 
     models = tmp_path / "models.json"
-    r = run(
-        "identify.py", "--lcm-log", first / "lcm" / "base.lcmlog", "--out", models, "--select", "bj", "--no-progress"
-    )
+    logs = log_files(first, "base")  # one lcm-logger file per site (the configs are interleaved site by site)
+    assert len(logs) == 2, logs
+    r = run("identify.py", "--lcm-log", *logs, "--out", models, "--select", "bj", "--no-progress")
     assert r.returncode == 0, r.stdout + r.stderr
     doc = json.loads(models.read_text())
     sets = [s for s in doc["datasets"] if s.get("models")]
@@ -70,8 +71,7 @@ def test_campaign_log_identify_synth_campaign(build_dir, lcm_url, tmp_path):
     by_id = {}
     for s in sets:
         bj = s["models"]["bj"]
-        shot = s["metadata"]["shot_id"]
-        by_id[shot] = (bj["tau_ms"], bj["kappa"])
+        by_id[s["name"]] = (bj["tau_ms"], bj["kappa"])  # <site>.lcmlog:shot<id>: each engine counts from 1
     assert len(by_id) == len(sets)
     taus = sorted(t["tau_ms"] for t in truth.values())
     for tau, kappa in by_id.values():
