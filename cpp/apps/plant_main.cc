@@ -273,7 +273,11 @@ std::unique_ptr<LatencyStats> RunProbe(const PlantOptions& o, AomQueue* queue, P
     out->SendLate(now_ns);
     if (now_ns < next_ns) continue;  // woke for a delayed sample only
     stats->Add(now_ns - next_ns);
-    if (now_ns - next_ns > period_ns) next_ns += (now_ns - next_ns) / period_ns * period_ns;
+    if (now_ns - next_ns > period_ns) {  // held by the host past whole periods: those pulses are gone
+      const std::int64_t missed = (now_ns - next_ns) / period_ns;
+      cycle->MissPulses(missed);
+      next_ns += missed * period_ns;
+    }
     const std::int64_t now_us = now_ns / 1000;
     AomEvent e;
     while (queue->Pop(&e)) {
@@ -310,6 +314,10 @@ void Report(const PlantOptions& o, const PlantCycle& cycle, const plant::SitePla
   if (cycle.dropped_pulses() > 0) {
     std::printf("retherm-plant: %lld probe pulses not published (--drop-every %lld)\n",
                 static_cast<long long>(cycle.dropped_pulses()), static_cast<long long>(o.drop_every));
+  }
+  if (cycle.missed_pulses() > 0) {
+    std::printf("retherm-plant: %lld probe pulses missed while the host held the plant (counted, not published)\n",
+                static_cast<long long>(cycle.missed_pulses()));
   }
   if (rx.undecodable.load() > 0) {
     std::printf("retherm-plant: %lld messages on %s did not decode (dropped)\n",

@@ -68,7 +68,7 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   refusal_[0] = '\0';
   if (!ok) return false;
   DeadTimePlan plan;
-  char dead_time_why[160] = "";
+  char dead_time_why[128] = "";  // fits refusal_ and controller_reason with the text around it
   const bool model_based = config_.controller_type == ControllerType::kModelBased;
   const bool plan_ok = !model_based || DeadTimeAllows(now_us, &plan, dead_time_why, sizeof dead_time_why);
   if (!plan_ok && config_.model_based.dead_time_policy == control::DeadTimePolicy::kReject) {

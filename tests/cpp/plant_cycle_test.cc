@@ -49,6 +49,25 @@ TEST(PlantCycleTest, PulsesAreNumberedAndStampedAndTheLaserHeats) {
   EXPECT_GT(p->power_mw(), 0.0);
 }
 
+// A plant the host held for 3.7 ms misses 11 pulses of the 3 kHz laser: its next sample is numbered as the
+// probe's counter would number it, so the engine sees the time that passed (and counts them lost) instead
+// of a site that heated 3.7 ms' worth in one third of a millisecond.
+TEST(PlantCycleTest, PulsesMissedWhileHeldAdvanceTheSequence) {
+  auto p = Plant();
+  PlantCycle cycle(p.get(), ProbeFaultPlan{}, kWatchdogUs, 0);
+  retherm::oa_sample_t msg{};
+  ASSERT_EQ(cycle.Fire(kPulseUs, &msg), 1);
+  EXPECT_EQ(msg.seq, 0);
+  cycle.MissPulses(11);
+  cycle.MissPulses(0);
+  cycle.MissPulses(-3);  // nothing
+  ASSERT_EQ(cycle.Fire(13 * kPulseUs, &msg), 1);
+  EXPECT_EQ(msg.seq, 12);
+  EXPECT_EQ(cycle.missed_pulses(), 11);
+  EXPECT_EQ(cycle.pulses(), 13);
+  EXPECT_EQ(cycle.dropped_pulses(), 0);
+}
+
 TEST(PlantCycleTest, ASecondSourceHoldsTheLaserOff) {
   auto p = Plant();
   PlantCycle cycle(p.get(), ProbeFaultPlan{}, kWatchdogUs, 0);
