@@ -42,10 +42,12 @@ add_compile_options(-Wall -Wextra -Wpedantic)
 
 # Sanitizer builds (make sanitize): RETHERM_SANITIZE=address,undefined or thread,
 # for the core, the apps and the GoogleTests (not the Python module, which would
-# need the sanitizer runtime preloaded into the interpreter).
+# need the sanitizer runtime preloaded into the interpreter). The optimisation and
+# debug level are the build type's (make sanitize: -O1 -g1, line tables for the
+# reports' stack traces, a third of -O2 -g's compile time).
 set(RETHERM_SANITIZE "" CACHE STRING "Build with -fsanitize=<this> (e.g. address,undefined or thread)")
 if(RETHERM_SANITIZE)
-  add_compile_options(-fsanitize=${RETHERM_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all -g)
+  add_compile_options(-fsanitize=${RETHERM_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)
   add_link_options(-fsanitize=${RETHERM_SANITIZE})
 endif()
 

@@ -152,6 +152,14 @@ bool Engine::DeadTimeAllows(std::int64_t now_us, DeadTimePlan* plan, char* why, 
   const control::ModelBasedConfig& m = config_.model_based;
   const DeadTimeEstimate e = dead_time_.Estimate();
   *plan = PlanFor(e, m.dead_time_margin_us, kDeadTimeMinObservations, kDeadTimeMaxAgeUs, now_us);
+  const bool measured =
+      e.observations >= kDeadTimeMinObservations && e.last_us >= 0 && now_us - e.last_us <= kDeadTimeMaxAgeUs;
+  if (!plan->valid && measured && e.p99_us + m.dead_time_margin_us > m.max_dead_time_us) {
+    // Above the bound even without a host stall's late commands: that is the reason, whatever the stall.
+    std::snprintf(why, why_size, "dead time %.0f us (p99 %.0f + margin %.0f) above model_based.max_dead_time_us %.0f",
+                  e.p99_us + m.dead_time_margin_us, e.p99_us, m.dead_time_margin_us, m.max_dead_time_us);
+    return false;
+  }
   if (!plan->valid) {
     if (e.late > DeadTimeEstimate::kLateShareMax * e.observations) {
       std::snprintf(why, why_size, "dead time irregular: %d of the last %d commands over %.0f us late (host stalls)",

@@ -1,8 +1,9 @@
 """Record the traffic between engine and plant (OA samples, AOM commands,
-shot results, the engine's telemetry) in a background thread, with the senders' own time stamps, to
-measure from outside what the processes did: when the last OA sample was
-published, when the laser was commanded off, whether anything was emitted
-after a fault.
+shot results, the engine's telemetry, the operator's commands) in a
+background thread, with the senders' own time stamps, to measure from
+outside what the processes did: when the last OA sample was published,
+when the laser was commanded off, whether anything was emitted after a
+fault.
 
 All engine and plant time stamps are CLOCK_MONOTONIC microseconds of this
 host, so times from the two processes compare directly.
@@ -17,10 +18,11 @@ from dataclasses import dataclass, field
 import lcm
 
 from retherm.aom_command_t import aom_command_t
+from retherm.engine_command_t import engine_command_t
 from retherm.engine_telemetry_t import engine_telemetry_t
 from retherm.oa_sample_t import oa_sample_t
 from retherm.shot_result_t import shot_result_t
-from retherm.transport import AOM_COMMAND, ENGINE_TELEMETRY, OA_SAMPLE, SHOT_RESULT, check_lcm_url
+from retherm.transport import AOM_COMMAND, ENGINE_COMMAND, ENGINE_TELEMETRY, OA_SAMPLE, SHOT_RESULT, check_lcm_url
 
 STATE_FAULT = aom_command_t.STATE_FAULT
 
@@ -31,7 +33,8 @@ class Traffic:
     sample; (utime_us, seq, source_id, power_mw, state) per AOM command;
     shot results as decoded messages, and when each arrived
     (``result_arrivals``: (time.monotonic() s, shot_id)); the engine's
-    telemetry batches as (time.monotonic() s at arrival, decoded message)."""
+    telemetry batches as (time.monotonic() s at arrival, decoded message); the operator's engine commands
+    (ABORT, RESET) as (CLOCK_MONOTONIC us at arrival, command): their own stamp is wall-clock time."""
 
     oa: list = field(default_factory=list)
     aom: list = field(default_factory=list)
@@ -39,6 +42,7 @@ class Traffic:
     undecodable: int = 0
     result_arrivals: list = field(default_factory=list)
     telemetry: list = field(default_factory=list)
+    commands: list = field(default_factory=list)
 
 
 class TrafficRecorder:
@@ -52,6 +56,7 @@ class TrafficRecorder:
         self._lc.subscribe(AOM_COMMAND, self._on_aom)
         self._lc.subscribe(SHOT_RESULT, self._on_result)
         self._lc.subscribe(ENGINE_TELEMETRY, self._on_telemetry)
+        self._lc.subscribe(ENGINE_COMMAND, self._on_command)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="traffic-recorder", daemon=True)
         self._lock = threading.Lock()
@@ -104,6 +109,12 @@ class TrafficRecorder:
             with self._lock:
                 self.traffic.telemetry.append((time.monotonic(), m))
 
+    def _on_command(self, _channel, data):
+        m = self._decode(engine_command_t, data)
+        if m is not None:
+            with self._lock:
+                self.traffic.commands.append((int(time.monotonic() * 1e6), m.command))
+
     def clear(self) -> None:
         """Forget what was heard so far (one recorder can serve many runs:
         pylcm has no close(), so LCM instances are better reused)."""
@@ -115,7 +126,13 @@ class TrafficRecorder:
         with self._lock:
             t = self.traffic
             return Traffic(
-                list(t.oa), list(t.aom), list(t.results), t.undecodable, list(t.result_arrivals), list(t.telemetry)
+                list(t.oa),
+                list(t.aom),
+                list(t.results),
+                t.undecodable,
+                list(t.result_arrivals),
+                list(t.telemetry),
+                list(t.commands),
             )
 
 

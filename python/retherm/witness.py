@@ -98,6 +98,20 @@ class HostWitness:
         for p in self._procs:
             p.stdout.close()
 
+    def wait_quiet(self, quiet_s: float = 1.0, timeout_s: float = 20.0) -> bool:
+        """Wait until the witness has seen no stall for `quiet_s` (at most `timeout_s`): this VM stalls in
+        bursts of a minute or two, and an attempt started inside one is stalled again. Returns whether the
+        host calmed."""
+        end = time.monotonic() + timeout_s
+        while True:
+            now = time.monotonic()
+            last = max((t for t, _ in self.stalls), default=-1e9)
+            if now - last >= quiet_s:
+                return True
+            if now >= end:
+                return False
+            time.sleep(min(0.1, end - now))
+
     def saw(self, t0: float, t1: float) -> list[tuple[float, float]]:
         """The stalls the witness saw between monotonic instants `t0` and `t1` (its reports may trail by a
         few ms: call after the shot's result is in)."""

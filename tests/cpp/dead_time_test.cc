@@ -143,6 +143,22 @@ TEST(DeadTimePolicyTest, AboveTheBoundThePidRunsOrTheShotIsRefused) {
   EXPECT_THAT(std::string(stale.start_refusal()), HasSubstr("no laser-monitor report for 300 ms"));
 }
 
+// A host stall's late commands and a dead time above the bound: the bound is the reason (it holds without
+// the stall); late commands alone make the measurement irregular.
+TEST(DeadTimePolicyTest, AboveTheBoundIsTheReasonEvenWhenAStallMadeTheWindowIrregular) {
+  engine::Engine both(ModelBased(control::DeadTimePolicy::kReject, 300.0));
+  Observe(&both, 350.0, 200, 0);
+  for (int i = 0; i < 40; ++i) both.ObserveDeadTime(350.0 + 2000.0, 0);  // 40 of 240 late: irregular
+  EXPECT_FALSE(both.StartShot(Request(), 1000));
+  EXPECT_THAT(std::string(both.start_refusal()),
+              HasSubstr("dead time 360 us (p99 350 + margin 10) above model_based.max_dead_time_us 300"));
+  engine::Engine late(ModelBased(control::DeadTimePolicy::kReject, 850.0));
+  Observe(&late, 350.0, 200, 0);
+  for (int i = 0; i < 40; ++i) late.ObserveDeadTime(350.0 + 2000.0, 0);
+  EXPECT_FALSE(late.StartShot(Request(), 1000));
+  EXPECT_THAT(std::string(late.start_refusal()), HasSubstr("dead time irregular: 40 of the last 240 commands"));
+}
+
 TEST(DeadTimePolicyTest, WithinTheBoundTheControllerPlansWithTheMeasurement) {
   engine::Engine eng(ModelBased());
   for (int i = 0; i < 64; ++i) eng.ObserveDeadTime(i % 2 ? 300.0 : 200.0, 0);

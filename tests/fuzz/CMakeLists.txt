@@ -1,8 +1,16 @@
-# libFuzzer targets (clang only): configured by `make fuzz` in build-fuzz with
-# CXX=clang++ and RETHERM_SANITIZE=fuzzer-no-link,address,undefined, so the
-# core is instrumented for coverage and checked by the sanitizers.
+# libFuzzer targets (clang only), built with RETHERM_BUILD_FUZZ=ON in the ASan + UBSan tree of
+# `make sanitize` (CXX=clang++, RETHERM_SANITIZE=address,undefined): the code they reach (the core, the
+# config reader, the message translation) is instrumented for coverage (-fsanitize=fuzzer-no-link; the
+# GoogleTests and the apps of the same tree link it and never call the fuzzer), and checked by the sanitizers.
+if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  message(FATAL_ERROR "RETHERM_BUILD_FUZZ needs clang (libFuzzer): configure with CXX=clang++")
+endif()
+foreach(lib retherm_core retherm_config)
+  target_compile_options(${lib} PRIVATE -fsanitize=fuzzer-no-link)
+endforeach()
 foreach(target fuzz_engine_messages fuzz_config)
   add_executable(${target} ${target}.cc)
+  target_compile_options(${target} PRIVATE -fsanitize=fuzzer-no-link)
   target_link_options(${target} PRIVATE -fsanitize=fuzzer)
 endforeach()
 target_include_directories(fuzz_engine_messages PRIVATE ${PROJECT_SOURCE_DIR}/cpp/apps)

@@ -66,49 +66,47 @@ def write_test_config(path: Path, source: str = "paper_pid.toml", source_dir: Pa
 
 # This VM's host stalls in bursts: for a minute or two, several times a second by more than
 # 0.5 ms (docs/performance.md: 597 such stalls in one 30 s run on an idle machine, against 48
-# in the next). A process test started inside a burst has every shot hit, whatever it repeats.
-# So each test over LCM first waits, up to QUIET_WAIT_S, for a quiet host: QUIET_PROBE_MS
-# sleeps of 1 ms of which at most QUIET_LATE_MAX wake more than 1 ms late. The waits of one
-# pytest process (one ctest suite) add up to QUIET_BUDGET_S at most, so that a host noisy
-# all along makes make test slower by minutes, never by hours. Nothing is judged more
-# leniently; a host that does not calm is said and the test runs anyway.
-QUIET_PROBE_MS, QUIET_LATE_MAX, QUIET_WAIT_S, QUIET_BUDGET_S = 250, 1, 10.0, 30.0
+# in the next). A process test started inside a burst has every shot hit. So each test over
+# LCM first waits, up to QUIET_WAIT_S, until the session's witness has seen no stall for
+# QUIET_S. The waits of one pytest process (one ctest suite) add up to QUIET_BUDGET_S at most,
+# so that a host noisy all along makes make test slower by minutes, never by hours. Nothing is
+# judged more leniently; a host that does not calm is said and the test runs anyway.
+QUIET_S, QUIET_WAIT_S, QUIET_BUDGET_S = 0.5, 10.0, 30.0
 _quiet_waited_s = [0.0]
-
-
-def host_late_wakeups(n: int = QUIET_PROBE_MS) -> int:
-    """How many of `n` 1 ms sleeps of this process woke more than 1 ms late."""
-    import time
-
-    late = 0
-    for _ in range(n):
-        t0 = time.monotonic()
-        time.sleep(1e-3)
-        late += time.monotonic() - t0 > 2e-3
-    return late
 
 
 @pytest.fixture(autouse=True)
 def quiet_host(request):
-    """Before a test over LCM (marked lcm): wait for the host to be quiet (see QUIET_PROBE_MS)."""
+    """Before a test over LCM (marked lcm): start the session's witness and wait for a quiet host."""
     if request.node.get_closest_marker("lcm") is None:
         yield
         return
     import time
 
+    w = request.getfixturevalue("witness")
     t0 = time.monotonic()
-    end = t0 + min(QUIET_WAIT_S, max(0.0, QUIET_BUDGET_S - _quiet_waited_s[0]))
-    late = host_late_wakeups()
-    while late > QUIET_LATE_MAX and time.monotonic() < end:
-        time.sleep(1.0)
-        late = host_late_wakeups()
+    if not w.wait_quiet(QUIET_S, min(QUIET_WAIT_S, max(0.0, QUIET_BUDGET_S - _quiet_waited_s[0]))):
+        print(f"the host stayed noisy (the witness saw {len(w.saw(t0, time.monotonic()))} stalls); the test runs")
     _quiet_waited_s[0] += time.monotonic() - t0
-    if late > QUIET_LATE_MAX:
-        print(f"the host stayed noisy ({late} of {QUIET_PROBE_MS} 1 ms sleeps woke late); the test runs anyway")
     yield
 
 
-from retherm.witness import HostWitness  # noqa: E402,F401 - the tests' independent witness of host stalls
+from retherm.witness import HostWitness  # noqa: E402 - the tests' independent witness of host stalls
+from witnessed import HOST_STALL_FAULTS, record  # noqa: E402,F401 - the repeat rule (tests/python/witnessed.py)
+
+_session_witness: list = []
+
+
+@pytest.fixture(scope="session")
+def witness():
+    """The pytest process's host-stall witness (retherm.witness.HostWitness: one SCHED_FIFO sleeper per CPU),
+    running from the first test that asks for it to the end of the session: the evidence the repeat rule
+    (witnessed.measure) asks for. It must run real-time where the engine does (as root)."""
+    with HostWitness() as w:
+        if os.geteuid() == 0:
+            assert w.realtime, "the witness could not run SCHED_FIFO as root"
+        _session_witness.append(w)
+        yield w
 
 
 def wait_for_dead_time(client, max_us: float = 850.0, margin_us: float = 10.0, timeout_s: float = 10.0) -> bool:
@@ -126,41 +124,6 @@ def wait_for_dead_time(client, max_us: float = 850.0, margin_us: float = 10.0, t
             return True
         client.spin(0.1)
     return False
-
-
-# Faults that a host stall of this VM can cause on a healthy shot (the probe
-# silent beyond the OA timeout, or the loop late): a test that needs a shot to
-# finish repeats it then, rather than loosening what it checks.
-HOST_STALL_FAULTS = ("oa_timeout", "deadline")
-
-
-def stalled(out) -> bool:
-    """Whether a shot's own timing shows a host stall: more than 3 steps on the
-    backstop clock, or an averaged sample over 1.5 ms old at its step (an idle
-    host gives 0-1 and ~0.9 ms)."""
-    t = out.timing or {}
-    return t.get("steps_on_clock", 0) > 3 or t.get("sample_age_max_us", 0.0) > 1500.0
-
-
-def shot_despite_host_stalls(client, aim_c, duration_ms, attempts=3, outcomes=None, repeat_stalled=False, **kw):
-    """client.shot(...), repeated (after a RESET) while a host stall faulted it,
-    and with `repeat_stalled` also while its timing shows a stall (`stalled`:
-    a test that compares the shot's figures with the simulation); the site
-    cools for 0.2 s (8 tau of a 25 ms site) before a repeat. Every attempt's
-    outcome is appended to `outcomes` if given."""
-    import time
-
-    for i in range(attempts):
-        out = client.shot(aim_c, duration_ms=duration_ms, **kw)
-        if outcomes is not None:
-            outcomes.append(out)
-        faulted = out.outcome == "FAULT" and out.fault in HOST_STALL_FAULTS
-        if not (faulted or (repeat_stalled and out.outcome == "DONE" and stalled(out))) or i == attempts - 1:
-            return out
-        if faulted:
-            client.reset()
-        time.sleep(0.2)
-    return out
 
 
 def shot_result_message(
@@ -210,3 +173,48 @@ def campaign_plan_with_a_bad_site(argv: list[str]):
     plan = cli._plan(args)
     plan.sites.append(sites.Site("bad", 20000.0, 0.5))
     return args, plan, argv
+
+
+# --- What a run did, for the summary of make test (tools/test_summary.py) and for CI -----------------------
+# Every skip is recorded with its reason; with RETHERM_NO_SKIPS=1 (.ci/run: root and the full set-up, where
+# every test can run) a skip fails the run. The counts of each pytest process go to $RETHERM_TEST_EVENTS.
+NO_SKIPS_ENV = "RETHERM_NO_SKIPS"
+_outcomes = {"passed": 0, "failed": 0, "skipped": 0}
+_skips: list[tuple[str, str]] = []
+
+
+def _skip_reason(report) -> str:
+    longrepr = report.longrepr
+    if isinstance(longrepr, tuple) and len(longrepr) == 3:
+        return str(longrepr[2]).removeprefix("Skipped: ")
+    return str(longrepr)
+
+
+def pytest_runtest_logreport(report):
+    if report.skipped and report.when in ("setup", "call"):
+        _outcomes["skipped"] += 1
+        _skips.append((report.nodeid, _skip_reason(report)))
+    elif report.failed:
+        _outcomes["failed"] += 1
+    elif report.passed and report.when == "call":
+        _outcomes["passed"] += 1
+
+
+def pytest_collectreport(report):
+    if report.skipped:  # a whole module skipped (pytest.importorskip at import)
+        _outcomes["skipped"] += 1
+        _skips.append((report.nodeid, _skip_reason(report)))
+    elif report.failed:
+        _outcomes["failed"] += 1
+
+
+def pytest_sessionfinish(session, exitstatus):
+    import json
+
+    for nodeid, reason in _skips:
+        record("skip", test=nodeid, reason=reason)
+    stalls = [len(w.stalls) for w in _session_witness]
+    record("session", test="", suite=[str(a) for a in session.config.args], **_outcomes, witness_stalls=sum(stalls))
+    if _skips and os.environ.get(NO_SKIPS_ENV) == "1":
+        print(f"\n{NO_SKIPS_ENV}=1: no test may skip here:", json.dumps(_skips, indent=1))
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED

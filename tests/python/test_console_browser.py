@@ -32,7 +32,9 @@ from pathlib import Path
 
 import pytest
 from conftest import HOST_STALL_FAULTS, REPO, write_test_config
+from retherm.engine_command_t import engine_command_t
 from retherm.recorder import TrafficRecorder, emitted_after, first_off_after
+from witnessed import measure
 
 pytestmark = pytest.mark.lcm
 webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is installed by make setup")
@@ -256,25 +258,34 @@ def test_with_the_token_the_page_shows_the_engine_live(launched, browser):
     assert browser.find_element(By.ID, "abort").is_displayed()
 
 
-def test_a_shot_is_drawn_as_it_runs_and_becomes_a_row_with_its_marks(launched, browser, tmp_path):
-    attempts = []
-    for _attempt in range(3):  # a host stall of this VM can fault a healthy shot, or stall the browser: again
+def test_a_shot_is_drawn_as_it_runs_and_becomes_a_row_with_its_marks(launched, browser, tmp_path, witness):
+    def run(_i):
         fill_and_fire(browser, 40, 600)
         shot_id = requested_shot(browser)
         # during the shot: the trace drawn row by row, at the full 1 kHz
         during = running(browser, shot_id, rows=150)
+        drawn = 0
         if during:
             drawn = pixels_like(browser, TEMPERATURE_RGB)
             screenshot(browser, tmp_path / "console.png")
         outcome, cells = row(browser, shot_id)
-        attempts.append((outcome, cells[10], during))
-        if during and outcome == "DONE":
-            break
-        if outcome != "DONE" and not any(f in cells[10] for f in HOST_STALL_FAULTS):
-            break
-        if outcome != "DONE":
+        return shot_id, during, drawn, outcome, cells
+
+    def safety(a):  # a healthy shot: DONE, or a host stall's fault
+        _, _, _, outcome, cells = a
+        assert outcome == "DONE" or (outcome == "FAULT" and any(f in cells[10] for f in HOST_STALL_FAULTS)), cells
+
+    def figures(a):  # the page drew the shot while it ran (the browser in time), and it ended DONE
+        _, during, _, outcome, cells = a
+        assert during, "the shot ended before the page had drawn 150 of its rows"
+        assert outcome == "DONE", cells
+        return a
+
+    def between(a):
+        if a[3] != "DONE":
             reset_from_the_page(browser)
-    assert during and outcome == "DONE", attempts
+
+    shot_id, during, drawn, outcome, cells = measure(witness, run, figures, safety, between=between)
     assert during["ended"] == "0" and 150 <= int(during["points"]) < 603, during  # not the end's whole trace
     assert drawn > 200, "no temperature line on the canvas during the shot"
 
@@ -329,38 +340,65 @@ def test_an_aim_out_of_range_shows_the_engines_reason_or_the_pages_own(launched,
     assert len(browser.find_elements(By.CSS_SELECTOR, "#shots tbody tr")) == rows
 
 
-def test_abort_during_a_shot_latches_fault_with_the_laser_off_and_reset_asks_first(launched, browser, tmp_path):
-    tries, pictured, outcome, cells = [], False, None, [""] * 12
-    with TrafficRecorder(launched["lcm_url"]) as rec:  # the AOM commands, as the laser bridge hears them
-        for _attempt in range(4):  # a host stall can fault the shot first, or make it end before the click
+def test_abort_during_a_shot_latches_fault_with_the_laser_off_and_reset_asks_first(
+    launched, browser, tmp_path, witness
+):
+    pictured = []
+    with TrafficRecorder(launched["lcm_url"]) as rec:  # the AOM and operator commands, as the bridge hears them
+
+        def run(_i):
+            rec.clear()
             fill_and_fire(browser, 45, 1000)
             shot_id = requested_shot(browser)
+            t0 = time.monotonic()
             if not running(browser, shot_id, rows=100 if pictured else 250):
-                tries.append(row(browser, shot_id))
-                reset_from_the_page(browser)
-                continue
+                return shot_id, None, row(browser, shot_id), rec.snapshot(), t0
             if not pictured:  # the screenshot of the docs: during a shot, with the shots above in the table
-                t0 = time.monotonic()
                 screenshot(browser, tmp_path / "console.png")
-                tries.append(f"screenshot in {time.monotonic() - t0:.2f} s")
-                pictured = True
+                pictured.append(True)
                 if os.environ.get(SCREENSHOT_ENV):
                     shutil.copyfile(tmp_path / "console.png", os.environ[SCREENSHOT_ENV])
             clicked_us = int(time.monotonic() * 1e6)  # CLOCK_MONOTONIC, as the engine's stamps
             browser.find_element(By.ID, "abort").click()  # Selenium's click takes 0.2-0.5 s on a busy VM
-            outcome, cells = row(browser, shot_id)
-            tries.append((outcome, cells[10]))
-            if outcome == "FAULT" and cells[10] == "aborted: aborted by the operator":
-                break
+            outcome_cells = row(browser, shot_id)
+            time.sleep(0.3)  # AOM commands after the end of the shot
+            return shot_id, clicked_us, outcome_cells, rec.snapshot(), t0
+
+        def safety(a):
+            """Whatever the host did: nothing emitted once the ABORT reached the bus (a shot that ended DONE
+            must have ended before it); a fault is latched at 0 mW."""
+            _, clicked_us, (outcome, cells), heard, _ = a
+            aborts = [u for u, c in heard.commands if c == engine_command_t.COMMAND_ABORT]
+            if clicked_us is not None:
+                assert aborts, "the click published no ABORT"
+                lasing = [u for u, _, _, p, st in heard.aom if p > 0.0]
+                # 2 ms for the engine's step to take the command, and the bridge's clock against the recorder's
+                assert not lasing or max(lasing) <= aborts[0] + 2000, (
+                    f"emission {max(lasing) - aborts[0]} us after the ABORT reached the bus ({outcome}: {cells[10]})"
+                )
+            if outcome == "FAULT":
+                off = first_off_after(heard, 0)
+                assert off is not None and emitted_after(heard, off) == 0.0, "not latched at 0 mW"
+                assert cells[10] == "aborted: aborted by the operator" or any(
+                    f in cells[10] for f in HOST_STALL_FAULTS
+                ), cells[10]
+
+        def figures(a):  # the ABORT came during the shot (not after its end) and it ended the shot
+            _, clicked_us, (outcome, cells), _, _ = a
+            assert clicked_us is not None, f"the shot ended before the page showed it running: {cells[10]}"
+            assert outcome == "FAULT" and cells[10] == "aborted: aborted by the operator", (outcome, cells[10])
+            return a
+
+        def between(_a):
             reset_from_the_page(browser)
-        assert outcome == "FAULT" and cells[10] == "aborted: aborted by the operator", tries
+
+        shot_id, clicked_us, (outcome, cells), heard, _ = measure(witness, run, figures, safety, between=between)
         wait_text(browser, "state", r"^FAULT$", 5)
         assert text_of(browser, "fault") == "aborted"
         assert text_of(browser, "fault-reason") == "aborted by the operator"
         wait_text(browser, "laser", r"^0\.0 mW \(FAULT\)$")
         time.sleep(0.3)  # AOM commands of the latched fault
         heard = rec.snapshot()
-    print("abort:", tries)
 
     off_us = first_off_after(heard, clicked_us)
     assert off_us is not None, "no AOM command FAULT at 0 mW after the click"

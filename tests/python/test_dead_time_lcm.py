@@ -10,14 +10,16 @@ config's bound the controller does not run, and the result says why."""
 
 from __future__ import annotations
 
+import os
 import re
 import time
 
 import numpy as np
 import pytest
-from conftest import HostWitness, wait_for_dead_time, write_test_config
+from conftest import wait_for_dead_time, write_test_config
 from retherm.processes import ProcessGroup
 from retherm.transport import EngineClient
+from witnessed import QUIET_S, QUIET_TIMEOUT_S, describe, measure, record
 
 pytestmark = pytest.mark.lcm
 
@@ -26,6 +28,11 @@ pytestmark = pytest.mark.lcm
 # 0.95 ms in most shots and the engine, as it must, runs them on the PID (benchmarks/bench_dead_time_lcm.py
 # measures 0, 150 and 400 us); 0.25 ms keeps the plan within the model and the test about the plan.
 DELAY_US = 250.0
+# An engine built with a sanitizer (make sanitize) takes longer per step, and its step is part of the dead time
+# (seen under ASan with the 0.25 ms bridge: a p99 of 995 us, beyond the model's 950): the bridge is made
+# slower by less, so that the test stays about the plan.
+if os.environ.get("RETHERM_SANITIZED"):
+    DELAY_US = 100.0
 # Fast sites at the hot edge of the band (Eq. 4 + 0.2 degC/mW) and the small rises.
 SITES = [(7.27, 0.686), (10.0, 0.733), (15.0, 0.82)]
 AIMS = (30.0, 35.0)
@@ -53,12 +60,12 @@ def treat(client, aim, shot_id):
 ATTEMPTS = 6  # per site and aim, each repeat only after a host stall the witness saw during the attempt
 
 
-def test_a_slower_bridge_is_measured_and_planned_for(build_dir, lcm_url, tmp_path):
+def test_a_slower_bridge_is_measured_and_planned_for(build_dir, lcm_url, tmp_path, witness):
     # The bound at 900 us (the shipped 850 leaves the bridge 600 us of transport, which a loaded host's p99
     # exceeds at times: the PID then rightly runs the shot, and this test is about the plan).
     cfg = config(tmp_path, max_dead_time_us=900)
     accepted, defects, witnessed = [], [], []
-    with HostWitness() as witness:
+    if True:  # the session's witness (conftest.witness)
         for i, (tau, kappa) in enumerate(SITES):
             with ProcessGroup(tmp_path / f"site{i}") as group, EngineClient(lcm_url) as client:
                 group.start_engine(cfg, lcm_url)
@@ -100,10 +107,16 @@ def test_a_slower_bridge_is_measured_and_planned_for(build_dir, lcm_url, tmp_pat
                         if not seen and plannable:
                             defects.append(what)  # no host stall to explain it: judged at once
                             break
-                        witnessed.append(
-                            f"{what}; the witness saw {len(seen)} stalls, the longest"
-                            f" {max((s[1] for s in seen), default=0):.0f} us late"
+                        witnessed.append(f"{what}; {describe(seen)}")
+                        record(
+                            "repeat",
+                            attempt=attempt + 1,
+                            attempts=ATTEMPTS,
+                            failure=what,
+                            stalls=len(seen),
+                            longest_us=max((s[1] for s in seen), default=0.0),
                         )
+                        witness.wait_quiet(QUIET_S, QUIET_TIMEOUT_S)  # not inside the same burst of stalls
                 assert group.close() == {"engine": 0, "plant": 0}
     print("\n".join(["attempts a host stall explains:", *witnessed]) if witnessed else "no attempt repeated")
     assert not defects, defects
@@ -116,30 +129,53 @@ def test_a_slower_bridge_is_measured_and_planned_for(build_dir, lcm_url, tmp_pat
         assert d["planned_hi_us"] >= DELAY_US + 20.0, d
 
 
-def test_a_dead_time_beyond_the_bound_is_refused_with_its_reason(build_dir, lcm_url, tmp_path):
+def test_a_dead_time_beyond_the_bound_is_refused_with_its_reason(build_dir, lcm_url, tmp_path, witness):
     pid = config(tmp_path, "bound_pid.toml", max_dead_time_us=300)
     reject = config(tmp_path, "bound_reject.toml", max_dead_time_us=300, dead_time_policy='"reject"')
-    with ProcessGroup(tmp_path / "p") as group, EngineClient(lcm_url) as client:
-        group.start_engine(pid, lcm_url)
-        client.wait_for_status(5.0)
-        group.start_plant(10.0, 0.6, lcm_url, noise_c=0.5, extra=["--actuation-delay-us", 400.0])
-        client.spin(0.4)
-        out = client.shot(35.0, 60.0, shot_id=1, start_temperature_c=20.0)
-        assert out.outcome == "DONE"
-        assert out.controller == "pid_dead_time"
-        assert "above model_based.max_dead_time_us 300: the PID runs the shot" in out.controller_reason
-        assert np.isnan(out.dead_time["planned_hi_us"]) and out.dead_time["mean_us"] >= 400.0
-        assert client.max_power_mw <= 120.0
-        group.close()
-    with ProcessGroup(tmp_path / "r") as group, EngineClient(lcm_url) as client:
-        group.start_engine(reject, lcm_url)
-        client.wait_for_status(5.0)
-        group.start_plant(10.0, 0.6, lcm_url, noise_c=0.5, extra=["--actuation-delay-us", 400.0])
-        client.spin(0.4)
-        aom_before = client.max_power_mw
-        out = client.shot(35.0, 60.0, shot_id=2, start_temperature_c=20.0)
-        assert out.outcome == "REJECTED"
-        assert "above model_based.max_dead_time_us 300" in out.reason and 'dead_time_policy = "reject"' in out.reason
-        client.spin(0.1)
-        assert client.max_power_mw == aom_before == 0.0  # nothing was emitted
-        group.close()
+    # The engine judges the window of its last 256 commands (~0.3 s): a host stall in it makes the dead time
+    # irregular (over 5 % of the commands late), which refuses the controller too, with that reason. The
+    # reason is a figure of the host's timing: measured again only after the witness saw a stall in the window.
+    above = "above model_based.max_dead_time_us 300"
+
+    def run(path, cfg, shot_id):
+        def one(i):
+            with ProcessGroup(tmp_path / f"{path}{i}") as group, EngineClient(lcm_url) as client:
+                group.start_engine(cfg, lcm_url)
+                client.wait_for_status(5.0)
+                group.start_plant(10.0, 0.6, lcm_url, noise_c=0.5, extra=["--actuation-delay-us", 400.0])
+                client.spin(0.4)
+                t0 = time.monotonic() - 0.35  # the engine's window of 256 commands before the request
+                aom_before = client.max_power_mw
+                out = client.shot(35.0, 60.0, shot_id=shot_id, start_temperature_c=20.0)
+                client.spin(0.1)
+                heard = (aom_before, client.max_power_mw, client.nonfinite_power)
+                assert group.close() == {"engine": 0, "plant": 0}
+            return out, heard, (t0, time.monotonic())
+
+        return one
+
+    def pid_safe(a):
+        out, (_, max_mw, nonfinite), _ = a
+        assert out.outcome == "DONE", (out.outcome, out.reason)
+        assert out.controller == "pid_dead_time", (out.controller, out.controller_reason)  # never the model
+        assert 0.0 < max_mw <= 120.0 and not nonfinite
+
+    def pid_reason(a):
+        out = a[0]
+        assert above + ": the PID runs the shot" in out.controller_reason, out.controller_reason
+        return out
+
+    out = measure(witness, run("p", pid, 1), pid_reason, pid_safe, window=lambda a: a[2])
+    assert np.isnan(out.dead_time["planned_hi_us"]) and out.dead_time["mean_us"] >= 400.0
+
+    def reject_safe(a):
+        out, (before_mw, max_mw, _), _ = a
+        assert out.outcome == "REJECTED", (out.outcome, out.reason)
+        assert 'dead_time_policy = "reject"' in out.reason, out.reason
+        assert max_mw == before_mw == 0.0  # nothing was emitted
+
+    def reject_reason(a):
+        assert above in a[0].reason, a[0].reason
+        return a[0]
+
+    measure(witness, run("r", reject, 2), reject_reason, reject_safe, window=lambda a: a[2])

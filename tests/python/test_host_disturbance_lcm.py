@@ -12,9 +12,9 @@ messages, injected into the real engine and plant over LCM (udpm, ttl=0):
 
 Both compare against reference shots of the same processes on the same site,
 noise-free. A host stall of this VM can still disturb one shot: a comparison
-gets up to 5 attempts (a retry, never a looser tolerance): under a loaded
-CI host both the reference shot and the disturbed one can be hit (seen: 3
-attempts in a row, M off by 0.6-1.7 points in the reference shots too)."""
+is made again (a reference shot and a disturbed one) only after the
+host-stall witness saw a stall during the attempt (witnessed.measure), never
+with a looser tolerance; the power limit is checked on every shot."""
 
 from __future__ import annotations
 
@@ -26,10 +26,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import shot_despite_host_stalls
 from retherm import _core
 from retherm.processes import ProcessGroup
 from retherm.transport import EngineClient, ShotOutcome
+from witnessed import assert_shot_safe, measure, shot
 
 pytestmark = pytest.mark.lcm
 
@@ -41,7 +41,6 @@ RISE_TOL_MS, M_TOL_PCT, RATIO_TOL_PCT = 0.5, 0.5, 0.3
 # (DONE, every step, no fault, the limit), not on its timing: its slower steps
 # spread the shots' metrics beyond those tolerances on a loaded host.
 SANITIZED = bool(os.environ.get("RETHERM_SANITIZED"))
-ATTEMPTS = 5
 
 
 def start(group, url, config):
@@ -58,11 +57,9 @@ def start(group, url, config):
 COOL_S = 8 * TAU_MS * 1e-3
 
 
-def reference_shot(client):
+def reference_shot(witness, client):
     time.sleep(COOL_S)
-    out = shot_despite_host_stalls(client, AIM_C, DURATION_MS)
-    assert out.outcome == "DONE", out.reason
-    return out
+    return shot(witness, client, AIM_C, DURATION_MS)
 
 
 def differences(out, ref):
@@ -87,6 +84,21 @@ def differences(out, ref):
     return "; ".join(found)
 
 
+def compare(witness, client, run, figures, window):
+    """The rule for a disturbed shot against its reference: both safe on every attempt, the comparison again
+    (after a RESET) only after a stall the witness saw in the attempt's `window(a)`."""
+
+    def between(_a):
+        client.reset()
+        time.sleep(0.2)
+
+    def safety(a):
+        assert_shot_safe(client, a[0], healthy=True)
+        assert_shot_safe(client, a[1], healthy=True)
+
+    measure(witness, run, figures, safety, window=window, between=between)
+
+
 def controlled_steps(out) -> int:
     """The shot's steps in CONTROLLING (the 1 ms steps of the planned duration)."""
     return int(np.count_nonzero(out.trace["state"] == int(_core.EngineState.kControlling)))
@@ -98,39 +110,39 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def test_two_busy_processes_change_nothing_but_timing(build_dir, lcm_url, tmp_path, config):
+def test_two_busy_processes_change_nothing_but_timing(build_dir, lcm_url, tmp_path, config, witness):
     with ProcessGroup(tmp_path) as group:
         client = start(group, lcm_url, config)
-        loaded, problems, shares = [], [], []
-        for _ in range(ATTEMPTS):  # each attempt: a reference shot without the load, then one with it
-            ref = reference_shot(client)
+        shares = []
+
+        def run(_i):  # a reference shot without the load, then one with it
+            t0 = time.monotonic()
+            ref = reference_shot(witness, client)
             busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
             try:
                 time.sleep(max(0.3, COOL_S))  # the site cools; the scheduler spreads them over both cores
-                t0, cpu0 = time.monotonic(), sum(cpu_seconds(p.pid) for p in busy)
+                t1, cpu0 = time.monotonic(), sum(cpu_seconds(p.pid) for p in busy)
                 out = client.shot(AIM_C, duration_ms=DURATION_MS)
-                shares.append((sum(cpu_seconds(p.pid) for p in busy) - cpu0) / (time.monotonic() - t0))
+                shares.append((sum(cpu_seconds(p.pid) for p in busy) - cpu0) / (time.monotonic() - t1))
             finally:
                 for p in busy:
                     p.kill()
                     p.wait()
-            loaded.append(out)
-            problems.append(differences(out, ref))
-            if not problems[-1]:
-                break
-            client.reset()
-            time.sleep(0.2)
+            return ref, out, (t0, time.monotonic())
+
+        def figures(a):
+            ref, out, _ = a
+            problem = differences(out, ref)
+            assert not problem, f"under load: {problem}"
+
+        compare(witness, client, run, figures, window=lambda a: a[2])
         client.spin(0.05)
-        max_power, nonfinite = client.max_power_mw, client.nonfinite_power
         codes = group.close()
     assert codes == {"plant": 0, "engine": 0}, [p.read_text() for p in tmp_path.glob("*.log")]
     # The load was real: the busy processes ran during the shot (they get up to both cores on an
     # otherwise idle host, 0.35-0.75 of one beside a build on this VM).
     print(f"the busy processes used {shares} CPUs during the loaded shots")
     assert shares[-1] > 0.2, f"the busy processes used only {shares[-1]:.2f} CPUs"
-    assert not problems[-1], f"under load: {problems}"
-    assert max_power <= 120.0 and not nonfinite
-    assert all(0.0 <= o.peak_power_mw <= 120.0 for o in loaded)
 
 
 class WallClock:
@@ -161,13 +173,15 @@ def can_set_the_clock() -> bool:
 
 @pytest.mark.skipif(not can_set_the_clock(), reason="setting the system clock needs root (CAP_SYS_TIME)")
 @pytest.mark.parametrize("jump_s", [3600.0, -3600.0], ids=["plus_1h", "minus_1h"])
-def test_wall_clock_jump_during_a_shot_changes_nothing(build_dir, lcm_url, tmp_path, config, jump_s):
+def test_wall_clock_jump_during_a_shot_changes_nothing(build_dir, lcm_url, tmp_path, config, witness, jump_s):
     clock, offset_before = WallClock(), clock_offset_now()
     with ProcessGroup(tmp_path) as group:
         client = start(group, lcm_url, config)
-        problems, wall = [], []
-        for attempt in range(ATTEMPTS):  # each attempt: a reference shot, then one with the jump
-            ref = reference_shot(client)
+        wall = []
+
+        def run(attempt):  # a reference shot, then one with the jump
+            t0 = time.monotonic()
+            ref = reference_shot(witness, client)
             sid = 9000 + attempt  # explicit: the client's default shot id is taken from the wall clock
             statuses_before = client.status.utime
             time.sleep(COOL_S)
@@ -184,18 +198,18 @@ def test_wall_clock_jump_during_a_shot_changes_nothing(build_dir, lcm_url, tmp_p
             assert m is not None, f"no result of shot {sid} after a {jump_s:+.0f} s clock jump"
             out = ShotOutcome.from_message(m)
             client.spin(0.1)
-            problems.append(differences(out, ref))
-            if client.status.utime <= statuses_before:
-                problems[-1] += "; no status after the jump"
-            if not problems[-1]:
-                break
-            client.reset()
-            time.sleep(0.2)
+            return ref, out, client.status.utime > statuses_before, (t0, time.monotonic())
+
+        def figures(a):
+            ref, out, status_after, _ = a
+            problem = differences(out, ref) + ("" if status_after else "; no status after the jump")
+            assert not problem, f"after a {jump_s:+.0f} s wall-clock jump: {problem}"
+
+        compare(witness, client, run, figures, window=lambda a: a[3])
         codes = group.close()
     assert all(abs(w - jump_s) < 1.0 for w in wall), f"the clock did not jump: {wall}"
     assert abs(clock_offset_now() - offset_before) < 0.05, "the system clock was not put back"
     assert codes == {"plant": 0, "engine": 0}, [p.read_text() for p in tmp_path.glob("*.log")]
-    assert not problems[-1], f"after a {jump_s:+.0f} s wall-clock jump: {problems}"
 
 
 def clock_offset_now() -> float:

@@ -10,18 +10,20 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
-from conftest import shot_despite_host_stalls
 from retherm.aom_command_t import aom_command_t
 from retherm.engine_status_t import engine_status_t
 from retherm.processes import ProcessGroup, wait_until
 from retherm.simulation import simulate_shot
 from retherm.transport import EngineClient
+from witnessed import assert_shot_safe, measure, shot
 
 pytestmark = pytest.mark.lcm
 
 ROOT_CONFIG = Path(__file__).resolve().parents[2] / "config"
+# A PID shot over LCM against the lock-step simulation of the same site: RISE_TOL_MS, M_TOL_PCT (see
+# test_shot_end_to_end; set from the spread over LCM on a quiet host, docs/performance.md).
+RISE_TOL_MS, M_TOL_PCT = 2.0, 2.0
 
 
 def start(group, url, config="config/paper_pid.toml", tau=20.0, kappa=0.553, plant=True):
@@ -34,28 +36,26 @@ def start(group, url, config="config/paper_pid.toml", tau=20.0, kappa=0.553, pla
     return client
 
 
-def test_shot_end_to_end(build_dir, lcm_url, tmp_path, config):
+def test_shot_end_to_end(build_dir, lcm_url, tmp_path, config, witness):
+    sim = simulate_shot(None, 20.0, 0.553, 40.0, duration_ms=150.0)
+
+    def figures(out):
+        # The step is locked to the probe, but the command reaches the laser some 0.1-0.3 ms after the step
+        # (LCM both ways), which the lock-step simulation does not have.
+        assert out.t_rise_ms == pytest.approx(sim.engine_metrics.t_rise_ms, abs=RISE_TOL_MS), out.timing
+        assert out.overshoot_pct == pytest.approx(sim.engine_metrics.overshoot_pct, abs=M_TOL_PCT), out.timing
+
     with ProcessGroup(tmp_path) as group:
         client = start(group, lcm_url, config)
-        out = shot_despite_host_stalls(client, 40.0, 150.0, attempts=5, repeat_stalled=True, shot_id=7)
+        out = shot(witness, client, 40.0, 150.0, figures, shot_id=7)
         client.spin(0.05)
         status = client.status
         codes = group.close()
     assert codes == {"plant": 0, "engine": 0}, [p.read_text() for p in tmp_path.glob("*.log")]
-    assert out.outcome == "DONE", out.reason
     assert out.shot_id == 7
-    sim = simulate_shot(None, 20.0, 0.553, 40.0, duration_ms=150.0)
-    # The step is locked to the probe, but the command reaches the laser some
-    # 0.1 ms after the step (LCM both ways), which the lock-step simulation
-    # does not have; a host stall can add more (seen: 2.7 ms early), so a shot
-    # whose timing shows one is repeated above.
-    assert out.t_rise_ms == pytest.approx(sim.engine_metrics.t_rise_ms, abs=2.0), out.timing
-    assert out.overshoot_pct == pytest.approx(sim.engine_metrics.overshoot_pct, abs=2.0), out.timing
-    assert 0.0 <= out.peak_power_mw <= 120.0
-    assert client.max_power_mw <= 120.0 and not client.nonfinite_power
+    assert_shot_safe(client, out)
     tr = out.trace
     assert len(tr["t_ms"]) >= 150
-    assert np.all(tr["power_mw"][tr["state"] == aom_command_t.STATE_CALIBRATING] == 0.0)  # laser off while calibrating
     assert status.oa_samples > 0 and status.cycles > 0
     engine_log = (tmp_path / "engine.log").read_text()
     assert "shot 7 DONE" in engine_log
@@ -263,30 +263,41 @@ def test_children_die_with_their_parent(build_dir, lcm_url, tmp_path):
     assert wait_until(lambda: all(gone(p) for p in pids), 5.0), pids
 
 
-def test_engine_stopped_during_a_shot_reports_it_and_leaves_the_laser_off(build_dir, lcm_url, tmp_path, config):
-    for attempt in range(3):
-        d = tmp_path / f"attempt{attempt}"
+def test_engine_stopped_during_a_shot_reports_it_and_leaves_the_laser_off(
+    build_dir, lcm_url, tmp_path, config, witness
+):
+    def run(i):
+        d = tmp_path / f"attempt{i}"
         d.mkdir()
         with ProcessGroup(d) as group:
             client = start(group, lcm_url, config)
             engine = next(c for c in group.children if c.name == "engine")
+            t0 = time.monotonic()
             client.request_shot(40.0, duration_ms=800.0, shot_id=31)
             client.spin(0.05)
-            assert client.last_aom is not None and client.last_aom.power_mw > 0.0  # heating
+            heating = client.last_aom is not None and client.last_aom.power_mw > 0.0
             rc = group.stop(engine)  # SIGINT, as Ctrl-C
             client.spin(0.2)
             res = client.result(31)
+        return d, client, rc, res, heating, (t0 - 0.01, time.monotonic())
+
+    def safety(a):
+        d, client, rc, res, heating, _ = a
+        assert heating, "the shot was not heating when the engine was stopped"
         assert rc == 0
         assert res is not None and res.outcome == res.OUTCOME_FAULT
         assert res.reason == "engine stopped during the shot"
         assert client.status.state == aom_command_t.STATE_FAULT  # the last status says FAULT
         # the engine's own last command switched the laser off
         assert client.last_aom.power_mw == 0.0 and client.last_aom.drive_level == 0.0
-        # so the plant's watchdog had nothing to switch off, unless a host stall of
-        # more than its 5 ms silenced the engine earlier (then the shot is repeated)
-        if ", 0 watchdog trips," in (d / "plant.log").read_text():
-            return
-    pytest.fail("the plant's watchdog tripped in every attempt: " + (d / "plant.log").read_text())
+
+    def figures(a):
+        # so the plant's watchdog had nothing to switch off, unless a host stall of more than its 5 ms
+        # silenced the engine earlier
+        log = (a[0] / "plant.log").read_text()
+        assert ", 0 watchdog trips," in log, log
+
+    measure(witness, run, figures, safety, window=lambda a: a[5])
 
 
 def test_a_second_engine_on_the_same_transport_refuses_to_start(build_dir, lcm_url, tmp_path, config):

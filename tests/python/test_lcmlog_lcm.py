@@ -15,12 +15,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import random_lcm_url, shot_despite_host_stalls, write_test_config
+from conftest import random_lcm_url, write_test_config
 from retherm.aom_command_t import aom_command_t
 from retherm.processes import ProcessGroup
 from retherm.sysid import lcmlog
 from retherm.trace_io import read_trace_csv
 from retherm.transport import AOM_COMMAND, SHOT_RESULT, STATE_NAMES, EngineClient, ShotOutcome, decode_exactly
+from witnessed import shot
 
 pytestmark = pytest.mark.lcm
 
@@ -34,7 +35,7 @@ COOL_S = 0.25  # between shots the plant's one site cools back to room temperatu
 class Recording:
     log: Path
     outcomes: list  # every result the client received, in order (host-stall repeats included)
-    stalled: list  # the DONE ones among them whose own timing shows a host stall
+    stalled: list  # the attempts repeated after a stall the witness saw (a DONE one may have slipped)
     source_id: int  # the engine's
 
 
@@ -62,25 +63,30 @@ class StepTimes:
         return max(gaps, default=0.0)
 
 
-def shot_until_clean(client, steps: StepTimes, aim_c, shot_id, outcomes, stalled, attempts=4):
-    """A 200 ms shot, repeated while a host stall faulted it or, with the tests'
-    relaxed limits, let it finish on a record that slipped (the log reader
-    skips those as stalled): a step on an OA sample, or two steps, further
-    apart than the reader's limit."""
-    for _ in range(attempts):
-        steps.by_shot.pop(shot_id, None)
-        out = shot_despite_host_stalls(client, aim_c, 200.0, shot_id=shot_id, outcomes=outcomes)
+def shot_until_clean(witness, client, steps: StepTimes, aim_c, shot_id, outcomes, stalled):
+    """A 200 ms shot through the repeat rule (witnessed.shot). With the tests' relaxed limits a host stall can
+    let a shot finish on a record that slipped, which the log reader skips as stalled: a step on an OA sample,
+    or two steps, further apart than the reader's limit. That is a figure of the host's timing: repeated only
+    after a stall the witness saw; the engine slipping by that much on a quiet host fails at once."""
+
+    def not_slipped(out):
         client.spin(0.02)  # the last commands
+        gap_ms = steps.max_step_ms(shot_id)
+        steps.by_shot.pop(shot_id, None)
         time.sleep(COOL_S)
         limit_ms = lcmlog.STALL_LIMIT_MS
-        slipped = out.timing["sample_age_max_us"] * 1e-3 > limit_ms or steps.max_step_ms(shot_id) > limit_ms
-        if out.outcome != "DONE" or not slipped:
-            return
-        stalled.append(out)
+        assert out.timing["sample_age_max_us"] * 1e-3 <= limit_ms, f"a step on a stale sample: {out.timing}"
+        assert gap_ms <= limit_ms, f"two steps {gap_ms:.2f} ms apart"
+
+    tried: list[ShotOutcome] = []
+    steps.by_shot.pop(shot_id, None)
+    shot(witness, client, aim_c, 200.0, not_slipped, cool_s=COOL_S, outcomes=tried, shot_id=shot_id)
+    outcomes.extend(tried)
+    stalled.extend(tried[:-1])
 
 
 @pytest.fixture(scope="module")
-def recording(tmp_path_factory, build_dir) -> Recording:
+def recording(tmp_path_factory, build_dir, witness) -> Recording:
     d = tmp_path_factory.mktemp("recording")
     url = random_lcm_url()
     config = write_test_config(d / "config_test.toml")
@@ -96,7 +102,7 @@ def recording(tmp_path_factory, build_dir) -> Recording:
         client.wait_for_status(5.0)
         time.sleep(0.1)
         for i, aim in enumerate((35.0, 40.0, 45.0)):
-            shot_until_clean(client, steps, aim, 100 + i, outcomes, stalled)
+            shot_until_clean(witness, client, steps, aim, 100 + i, outcomes, stalled)
         client.request_shot(40.0, duration_ms=500.0, shot_id=200)
         client.spin(0.05)  # under way
         client.abort()
@@ -113,9 +119,8 @@ def recording(tmp_path_factory, build_dir) -> Recording:
         source_id = client.status.source_id
         codes = group.close()
     assert codes == {"plant": 0, "engine": 0, "lcm-logger": 0}, [p.read_text() for p in d.glob("*.log")]
-    # Three shots are tried; stalls come in bursts on this VM (three in a row seen), so two clean ones suffice.
     clean = [o for o in outcomes if o.outcome == "DONE" and not any(o is x for x in stalled)]
-    assert len(clean) >= 2, [(o.shot_id, o.outcome, o.reason, o.timing["sample_age_max_us"]) for o in outcomes]
+    assert len(clean) == 3, [(o.shot_id, o.outcome, o.reason, o.timing["sample_age_max_us"]) for o in outcomes]
     return Recording(log, outcomes, stalled, source_id)
 
 
@@ -133,7 +138,7 @@ def test_data_sets_of_the_log_are_the_traces_the_client_received(recording):
     res = lcmlog.read_logs(recording.log)
     by_name = done_by_name(recording)
     names = [d.name for d in res.datasets]
-    # every shot the client saw finish cleanly is a data set; a stalled one may be skipped (see below)
+    # every shot that finished cleanly is a data set; only an attempt a witnessed stall slipped may be skipped
     clean = [n for n, o in by_name.items() if not any(o is x for x in recording.stalled)]
     assert set(clean) <= set(names) <= set(by_name) and names == [n for n in by_name if n in names]
     for d in res.datasets:
@@ -214,7 +219,7 @@ def test_identify_cli_recovers_the_plants_site_from_the_log(recording, tmp_path)
     by_name = done_by_name(recording)
     for d in doc["datasets"]:
         if any(by_name[d["name"]] is x for x in recording.stalled):
-            continue  # a shot the client saw slip by a period, which the reader may still take: no claim on it
+            continue  # an attempt a witnessed host stall slipped, which the reader may still take: no claim on it
         bj = d["models"]["bj"]
         # One 200 ms closed-loop shot of the paper's PID with 0.3 degC probe noise. The same engine code in
         # lock-step simulation (SimulateShot, the noisy calibration included), 1000 shots of this site at these

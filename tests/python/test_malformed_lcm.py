@@ -10,7 +10,6 @@ import time
 
 import lcm
 import pytest
-from conftest import shot_despite_host_stalls
 from retherm.aom_command_t import aom_command_t
 from retherm.engine_command_t import engine_command_t
 from retherm.engine_status_t import engine_status_t
@@ -18,6 +17,7 @@ from retherm.oa_sample_t import oa_sample_t
 from retherm.processes import ProcessGroup
 from retherm.shot_request_t import shot_request_t
 from retherm.transport import AOM_COMMAND, ENGINE_COMMAND, ENGINE_STATUS, OA_SAMPLE, SHOT_REQUEST, EngineClient
+from witnessed import shot
 
 pytestmark = pytest.mark.lcm
 
@@ -72,7 +72,9 @@ def malformed_packets(rng: random.Random):
     return out
 
 
-def test_malformed_packets_on_every_channel_leave_engine_and_plant_running(build_dir, lcm_url, tmp_path, config):
+def test_malformed_packets_on_every_channel_leave_engine_and_plant_running(
+    build_dir, lcm_url, tmp_path, config, witness
+):
     rng = random.Random(7)
     packets = malformed_packets(rng)
     with ProcessGroup(tmp_path) as group:
@@ -95,7 +97,7 @@ def test_malformed_packets_on_every_channel_leave_engine_and_plant_running(build
         # And it goes on treating.
         client.reset()
         time.sleep(0.2)
-        second = shot_despite_host_stalls(client, 40.0, 50.0)
+        second = shot(witness, client, 40.0, 50.0)
         codes = group.close()
     logs = {p.stem: p.read_text() for p in tmp_path.glob("*.log")}
     assert codes == {"plant": 0, "engine": 0}, logs

@@ -9,16 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import retherm._core as core
-from conftest import shot_despite_host_stalls, stalled, wait_for_dead_time
+from conftest import wait_for_dead_time
 from retherm.processes import ProcessGroup
 from retherm.simulation import simulate_shot
 from retherm.transport import EngineClient
+from witnessed import assert_shot_safe, measure, shot_window
 
 pytestmark = pytest.mark.lcm
-
-# A loaded host can stall several shots in a row (seen: 3, with a measured peak 2.4 degC over the
-# hold's limit in the last): each attempt is a fresh pair of processes.
-ATTEMPTS = 5
 
 
 def first_at(t_ms, temperature_c, level_c):
@@ -26,7 +23,7 @@ def first_at(t_ms, temperature_c, level_c):
     return t_ms[i[0]] if i.size else np.inf
 
 
-def test_model_based_shot_over_lcm(build_dir, lcm_url, tmp_path):
+def test_model_based_shot_over_lcm(build_dir, lcm_url, tmp_path, witness):
     # The shipped config with the OA timeout and step gap relaxed as in
     # test_integration_lcm.py: host stalls of this shared VM must not fault the shot.
     text = Path("config/model_based.toml").read_text()
@@ -38,44 +35,49 @@ def test_model_based_shot_over_lcm(build_dir, lcm_url, tmp_path):
         )
     )
     tau, kappa, aim = 22.0, 0.837, 40.0
+    rise = aim - 20.0
     cfg = core.LoadEngineConfigFile(str(config))
     sim = simulate_shot(cfg, tau, kappa, aim, duration_ms=150.0)
-    # A host stall (this VM stalls for up to 100 ms) holds the commands back
-    # and the plant's watchdog turns the laser off: the shot is repeated when
-    # its own timing shows one (conftest.stalled: steps on the backstop or a
-    # sample over 1.5 ms old), never judged more leniently.
-    for attempt in range(ATTEMPTS):
-        d = tmp_path / f"a{attempt}"
-        with ProcessGroup(d) as group:
+
+    def run(i):
+        """A fresh pair of processes; the shot once the engine has measured a dead time it may plan with."""
+        with ProcessGroup(tmp_path / f"a{i}") as group:
             group.start_engine(config, lcm_url, extra=["--status-hz", "50"])
             group.start_plant(tau, kappa, lcm_url, noise_c=0.5, seed=5)
             client = EngineClient(lcm_url)
             client.wait_for_status(5.0)
             time.sleep(0.1)
-            assert wait_for_dead_time(client), client.status.dead_time  # the controller's precondition
-            out = shot_despite_host_stalls(client, aim, 150.0, shot_id=11)
+            plannable = wait_for_dead_time(client)  # the controller's precondition, not a repeat
+            out = client.shot(aim, 150.0, shot_id=11)
             client.spin(0.05)
             codes = group.close()
-        if not stalled(out) or attempt == ATTEMPTS - 1:
-            break
-    tmp_path = d
-    assert codes == {"plant": 0, "engine": 0}, [p.read_text() for p in tmp_path.glob("*.log")]
-    assert out.outcome == "DONE", out.reason
-    assert 0.0 <= out.peak_power_mw <= 120.0
-    assert client.max_power_mw <= 120.0 and not client.nonfinite_power
-    tr = out.trace
-    rise = aim - 20.0
-    # The heating phase at full power is steep: 95 % of the rise is crossed at
-    # the same ms as in the lock-step simulation, within the free-running clocks.
-    t_lcm = first_at(tr["t_ms"], tr["temperature_c"], 20.0 + 0.95 * rise)
-    t_sim = first_at(sim.t_ms, sim.measured_temperature_c, 20.0 + 0.95 * rise)
-    assert t_lcm == pytest.approx(t_sim, abs=2.0)
-    # The hold: the measured mean from 40 ms on within 1 % of the rise of the aim.
-    hold = tr["temperature_c"][tr["t_ms"] >= 40.0]
-    assert abs(np.mean(hold) - aim) < 0.01 * rise
-    assert np.nanmax(tr["temperature_c"]) < aim + 0.05 * rise + 1.0, out.timing  # noise 0.5 / sqrt(3) included
-    # The result says which controller ran, and what it learned of the site.
-    assert out.controller == "model_based", out.controller_reason
+        return client, out, codes, plannable
+
+    def safety(a):
+        client, out, codes, _ = a
+        assert codes == {"plant": 0, "engine": 0}, codes
+        assert_shot_safe(client, out, healthy=True)
+
+    def figures(a):
+        _, out, _, plannable = a
+        assert plannable, "the dead time stayed above the bound for 10 s"
+        assert out.outcome == "DONE", out.reason
+        # The result says which controller ran: the model-based one, with the dead time it measured.
+        assert out.controller == "model_based", out.controller_reason
+        tr = out.trace
+        # The heating phase at full power is steep: 95 % of the rise is crossed at
+        # the same ms as in the lock-step simulation, within the free-running clocks.
+        t_lcm = first_at(tr["t_ms"], tr["temperature_c"], 20.0 + 0.95 * rise)
+        t_sim = first_at(sim.t_ms, sim.measured_temperature_c, 20.0 + 0.95 * rise)
+        assert t_lcm == pytest.approx(t_sim, abs=2.0), out.timing
+        # The hold: the measured mean from 40 ms on within 1 % of the rise of the aim.
+        hold = tr["temperature_c"][tr["t_ms"] >= 40.0]
+        assert abs(np.mean(hold) - aim) < 0.01 * rise, out.timing
+        assert np.nanmax(tr["temperature_c"]) < aim + 0.05 * rise + 1.0, out.timing  # noise 0.5 / sqrt(3) included
+        return out
+
+    out = measure(witness, run, figures, safety, window=lambda a: shot_window(a[1]))
+    # What it learned of the site (not a timing figure: judged once).
     assert np.isnan(out.fallback_ms)
     assert 0.5 * tau < out.estimated_tau_ms < 2.0 * tau
     assert 0.5 * kappa < out.estimated_kappa_c_per_mw < 2.0 * kappa

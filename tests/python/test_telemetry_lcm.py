@@ -14,11 +14,11 @@ import time
 
 import numpy as np
 import pytest
-from conftest import shot_despite_host_stalls
 from retherm.aom_command_t import aom_command_t
 from retherm.processes import ProcessGroup
 from retherm.recorder import TrafficRecorder
 from retherm.transport import EngineClient
+from witnessed import shot
 
 pytestmark = pytest.mark.lcm
 log = logging.getLogger(__name__)
@@ -38,14 +38,16 @@ def rows_of(telemetry, shot_id):
     return batches, rows
 
 
-def test_the_telemetry_of_a_shot_is_its_results_trace_and_arrives_while_it_runs(build_dir, lcm_url, tmp_path, config):
+def test_the_telemetry_of_a_shot_is_its_results_trace_and_arrives_while_it_runs(
+    build_dir, lcm_url, tmp_path, config, witness
+):
     with ProcessGroup(tmp_path) as group, TrafficRecorder(lcm_url) as rec:
         group.start_engine(config, lcm_url, extra=["--status-hz", "50"])
         group.start_plant(20.0, 0.553, lcm_url)
         client = EngineClient(lcm_url)
         status = client.wait_for_status(5.0)
         time.sleep(0.2)
-        out = shot_despite_host_stalls(client, 40.0, 300.0)
+        out = shot(witness, client, 40.0, 300.0)
         client.spin(0.1)  # anything after the result would show here
         heard = rec.snapshot()
     assert out.outcome == "DONE", out.reason

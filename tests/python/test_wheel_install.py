@@ -31,6 +31,7 @@ from pathlib import Path
 
 import pytest
 from conftest import HOST_STALL_FAULTS, random_lcm_url, write_test_config
+from witnessed import measure
 
 REPO = Path(__file__).resolve().parents[2]
 SCRIPTS = (
@@ -202,21 +203,28 @@ class _Lines:
         return "".join(self.lines)
 
 
-def _shot(venv: Path, outside: Path, url: str) -> subprocess.CompletedProcess:
-    """retherm-shot at 40 degC, repeated (after a RESET) while a host stall faulted it (conftest.HOST_STALL_FAULTS)."""
-    outs = []
-    for attempt in range(3):
-        argv = ["retherm-shot", "--aim-c", "40", "--lcm-url", url, "--out", outside / "shot.csv"]
-        r = _run(venv, outside, *argv, *(["--reset"] if attempt else []), timeout=30)
-        outs.append(r.stdout + r.stderr)
-        if r.returncode == 0 or not any(f"FAULT ({f}" in r.stdout for f in HOST_STALL_FAULTS):
-            break
-    r.stdout = "\n".join(outs)
-    return r
+def _shot(witness, venv: Path, outside: Path, url: str) -> subprocess.CompletedProcess:
+    """retherm-shot at 40 degC through the repeat rule (witnessed.measure): it must end DONE (exit 0); a FAULT
+    that a host stall causes (conftest.HOST_STALL_FAULTS) is tried again (with --reset) only after a stall the
+    witness saw; any other failure fails at once."""
+
+    def run(attempt):
+        argv = ["retherm-shot", "--aim-c", "40", "--lcm-url", url, "--out", outside / "shot.csv", "--overwrite"]
+        return _run(venv, outside, *argv, *(["--reset"] if attempt else []), timeout=30)
+
+    def safety(r):
+        if r.returncode != 0:
+            assert any(f"FAULT ({f}" in r.stdout for f in HOST_STALL_FAULTS), r.stdout + r.stderr
+
+    def done(r):
+        assert r.returncode == 0, r.stdout + r.stderr
+        return r
+
+    return measure(witness, run, done, safety)
 
 
 @pytest.mark.lcm
-def test_one_shot_over_lcm_with_the_installed_engine_and_plant(venv, outside, installed):
+def test_one_shot_over_lcm_with_the_installed_engine_and_plant(venv, outside, installed, witness):
     pkg_bin = Path(installed["engine"]).parent
     cfg = write_test_config(outside / "cfg_20ms.toml", source_dir=Path(installed["configs"]))
     url = random_lcm_url()
@@ -233,7 +241,7 @@ def test_one_shot_over_lcm_with_the_installed_engine_and_plant(venv, outside, in
         assert out.wait_for("launch: running engine, plant", 30), out.text()
         exes = _children_exe(launch.pid)
         assert str(pkg_bin / "retherm-engine") in exes and str(pkg_bin / "retherm-plant") in exes, exes
-        r = _shot(venv, outside, url)
+        r = _shot(witness, venv, outside, url)
         assert r.returncode == 0 and re.search(r"^shot \d+: DONE", r.stdout, re.M), r.stdout
         assert (outside / "shot.csv").read_text().startswith("t_ms,")
     finally:
