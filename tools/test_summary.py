@@ -93,13 +93,19 @@ def summarize(junits: list[tuple[str, Path]], events: list[dict], phases: list[t
             f" {t['skipped']} skipped"
         )
     repeats = [e for e in events if e["kind"] == "repeat"]
-    print(f"attempts repeated after a host stall the witness saw: {len(repeats)}")
+    slow = sum(bool(e.get("slow_build")) for e in repeats)
+    print(
+        f"attempts repeated after a host stall the witness saw: {len(repeats) - slow}"
+        f"{f', after a sanitizer build was too slow for the figure: {slow}' if slow else ''}"
+    )
     for e in repeats:
         first = e.get("failure", "").splitlines()[0][:160] if e.get("failure") else ""
-        print(
-            f"    {e['test']} attempt {e.get('attempt')} of {e.get('attempts')}: {first}"
-            f" [witness: {e.get('stalls')} stall(s), the longest {e.get('longest_us', 0) / 1000:.1f} ms late]"
+        why = (
+            f"witness: {e.get('stalls')} stall(s), the longest {e.get('longest_us', 0) / 1000:.1f} ms late"
+            if e.get("stalls")
+            else f"no stall seen; {e.get('slow_build')}"
         )
+        print(f"    {e['test']} attempt {e.get('attempt')} of {e.get('attempts')}: {first} [{why}]")
     unwitnessed = [e for e in events if e["kind"] in ("unwitnessed", "failed_after_repeats")]
     print(f"failures no witnessed stall explains: {sum(e['kind'] == 'unwitnessed' for e in unwitnessed)}")
     for e in unwitnessed:

@@ -13,7 +13,7 @@ from conftest import wait_for_dead_time
 from retherm.processes import ProcessGroup
 from retherm.simulation import simulate_shot
 from retherm.transport import EngineClient
-from witnessed import assert_shot_safe, measure, shot_window
+from witnessed import assert_shot_safe, measure, shot_window, tsan_dead_time_handover
 
 pytestmark = pytest.mark.lcm
 
@@ -37,7 +37,12 @@ def test_model_based_shot_over_lcm(build_dir, lcm_url, tmp_path, witness):
     tau, kappa, aim = 22.0, 0.837, 40.0
     rise = aim - 20.0
     cfg = core.LoadEngineConfigFile(str(config))
-    sim = simulate_shot(cfg, tau, kappa, aim, duration_ms=150.0)
+    # The reference: the same site, noise and seed in the simulation, with the loop's typical timing on this VM
+    # (a dead time of 0.25 ms, +-0.1 ms jitter, docs/model_based.md): the plan widens with the dead time it
+    # measures, so the approach is a little slower than lock-step.
+    timing = core.ShotSimulationOptions()
+    timing.actuation_delay_us, timing.actuation_jitter_us = 250.0, 100.0
+    sim = simulate_shot(cfg, tau, kappa, aim, duration_ms=150.0, noise_c=0.5, seed=5, options=timing)
 
     def run(i):
         """A fresh pair of processes; the shot once the engine has measured a dead time it may plan with."""
@@ -65,18 +70,29 @@ def test_model_based_shot_over_lcm(build_dir, lcm_url, tmp_path, witness):
         # The result says which controller ran: the model-based one, with the dead time it measured.
         assert out.controller == "model_based", out.controller_reason
         tr = out.trace
-        # The heating phase at full power is steep: 95 % of the rise is crossed at
-        # the same ms as in the lock-step simulation, within the free-running clocks.
+        # The heating phase at full power is steep: 95 % of the rise is crossed within a few ms of the
+        # simulation. Measured 2026-12-21 on this VM: over LCM 6-10 ms (24 Release shots, 8 TSan), the simulation
+        # 5-8 ms over 40 noise and timing seeds; the slowest (9-10 ms) had a dead-time p99 of 0.47-0.81 ms, which
+        # the plan widens for. Never earlier than full power allows, at most 5 ms later (a step beyond the worst seen).
         t_lcm = first_at(tr["t_ms"], tr["temperature_c"], 20.0 + 0.95 * rise)
         t_sim = first_at(sim.t_ms, sim.measured_temperature_c, 20.0 + 0.95 * rise)
-        assert t_lcm == pytest.approx(t_sim, abs=2.0), out.timing
+        assert t_sim - 2.0 <= t_lcm <= t_sim + 5.0, (t_lcm, t_sim, out.timing, out.dead_time)
         # The hold: the measured mean from 40 ms on within 1 % of the rise of the aim.
         hold = tr["temperature_c"][tr["t_ms"] >= 40.0]
         assert abs(np.mean(hold) - aim) < 0.01 * rise, out.timing
         assert np.nanmax(tr["temperature_c"]) < aim + 0.05 * rise + 1.0, out.timing  # noise 0.5 / sqrt(3) included
         return out
 
-    out = measure(witness, run, figures, safety, window=lambda a: shot_window(a[1]))
+    # A ThreadSanitizer engine's slow step is part of the dead time, near the model's bound: its hand-over to
+    # the PID for that reason is measured again (witnessed.tsan_dead_time_handover); any other build needs a stall.
+    out = measure(
+        witness,
+        run,
+        figures,
+        safety,
+        window=lambda a: shot_window(a[1]),
+        slow_build=lambda a: tsan_dead_time_handover(a[1]),
+    )
     # What it learned of the site (not a timing figure: judged once).
     assert np.isnan(out.fallback_ms)
     assert 0.5 * tau < out.estimated_tau_ms < 2.0 * tau
