@@ -24,6 +24,7 @@ export RETHERM_TEST_EVENTS=$OUT/events.jsonl
 : > "$RETHERM_TEST_EVENTS"
 : > "$OUT/phases.txt"
 failed=0
+T_START=$(date +%s.%N)
 
 # phase NAME COMMAND...: run it, log to $OUT/NAME.log (and the terminal), record its exit status and time.
 phase() {
@@ -104,6 +105,7 @@ phase ctest-release-lcm run_ctest build release-lcm.xml -L "lcm|browser" -j "$JO
 phase ctest-asan-lcm run_ctest build-asan asan-lcm.xml -L lcm -j "$JOBS"
 phase ctest-tsan-lcm run_ctest build-tsan tsan-lcm.xml -L lcm -j "$JOBS"
 
+echo "wall-clock 0 $(echo "$(date +%s.%N) - $T_START" | bc)" >> "$OUT/phases.txt"
 "$PY" tools/test_summary.py --phases "$OUT/phases.txt" --events "$RETHERM_TEST_EVENTS" \
   --junit "Release (no LCM)=$OUT/release-offline.xml" --junit "Release over LCM=$OUT/release-lcm.xml" \
   --junit "ASan+UBSan GoogleTests=$OUT/asan-gtest.xml" --junit "ASan+UBSan over LCM=$OUT/asan-lcm.xml" \

@@ -54,6 +54,9 @@ def read_junit(path: Path) -> list[dict]:
     return cases
 
 
+WALL = "wall-clock"  # the phases file's line for the whole run (tools/run_tests.sh), not a phase
+
+
 def fmt_s(seconds: float) -> str:
     m, s = divmod(int(round(seconds)), 60)
     return f"{m}m{s:02d}s" if m else f"{s}s"
@@ -63,12 +66,15 @@ def summarize(junits: list[tuple[str, Path]], events: list[dict], phases: list[t
     """Print the summary; return the exit status."""
     bad = 0
     print("\n=== make test: summary ===")
+    wall = [secs for name, _, secs in phases if name == WALL]
+    phases = [p for p in phases if p[0] != WALL]
     if phases:
-        print("phases:")
+        print("phases (some run side by side):")
         for name, rc, secs in phases:
             print(f"  {name:<28} {'ok' if rc == 0 else f'FAILED (exit {rc})':<16} {fmt_s(secs):>8}")
             bad |= rc != 0
-        print(f"  {'total':<28} {'':<16} {fmt_s(sum(p[2] for p in phases)):>8}")
+        if wall:
+            print(f"  {'wall clock':<28} {'':<16} {fmt_s(wall[-1]):>8}")
     for label, path in junits:
         if not path.exists():
             print(f"{label}: no results ({path} missing: the phase did not run ctest)")

@@ -142,8 +142,7 @@ def test_campaign_over_lcm_treats_every_aim_on_every_site_and_records_it(build_d
         return out
 
     out_dir = measure(witness, run, figures, checked_and_compared)
-    camp = load_campaign(out_dir)
-    checked_and_compared(out_dir)  # the records of the attempt kept
+    camp = load_campaign(out_dir)  # `compared` is the returned attempt's: measure ran its safety, then its figures
     print(f"{len(compared)} of 4 PID shots compared with the simulation (the others: a witnessed host stall)")
     # the model-based controller reaches 99 % of the rise before the PID at every site and aim where it ran;
     # where the loop's dead time was above its bound or irregular (a loaded host: the window's p99 over 850 us,

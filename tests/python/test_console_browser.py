@@ -32,6 +32,7 @@ from pathlib import Path
 
 import pytest
 from conftest import HOST_STALL_FAULTS, REPO, write_test_config
+from retherm.aom_command_t import aom_command_t
 from retherm.engine_command_t import engine_command_t
 from retherm.recorder import TrafficRecorder, emitted_after, first_off_after
 from witnessed import measure
@@ -45,6 +46,7 @@ from selenium.webdriver.support.ui import WebDriverWait  # noqa: E402
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 CHROMEDRIVER = shutil.which("chromedriver") or "/usr/bin/chromedriver"
 WINDOW = (1400, 1000)
+ABORT_SHOT_MS = 3000.0  # the ABORT test's shot: the click (1-1.6 s after its start on a busy VM) lands while it runs
 TAU_MS, KAPPA = 20.0, 0.553  # the plant's site
 SCREENSHOT_ENV = "RETHERM_CONSOLE_SCREENSHOT"
 TEMPERATURE_RGB = (0xD9, 0x2D, 0x20)  # console.css --t, the measured temperature's line
@@ -95,6 +97,12 @@ def launched(build_dir, tmp_path_factory):
     d = tmp_path_factory.mktemp("console")
     url = random_lcm_url()
     cfg = write_test_config(d / "config_test.toml")
+    # A longer irradiation cap than the shipped 1 s, for the ABORT test's shot: Selenium's click, the page and
+    # the console on a busy VM took over 1 s from the shot's start to the ABORT on the bus (CI, 2026-12-21,
+    # no host stall seen), and a shot that ended first tests nothing.
+    text = cfg.read_text()
+    assert "irradiation_max_ms = 1000.0" in text
+    cfg.write_text(text.replace("irradiation_max_ms = 1000.0", f"irradiation_max_ms = {ABORT_SHOT_MS:.1f}"))
     argv = [sys.executable, str(REPO / "tools" / "launch.py"), "--config", str(cfg), "--lcm-url", url]
     argv += ["--tau-ms", str(TAU_MS), "--kappa", str(KAPPA), "--console", "--console-port", str(free_port())]
     t0 = time.monotonic()
@@ -348,10 +356,10 @@ def test_abort_during_a_shot_latches_fault_with_the_laser_off_and_reset_asks_fir
 
         def run(_i):
             rec.clear()
-            fill_and_fire(browser, 45, 1000)
+            fill_and_fire(browser, 45, ABORT_SHOT_MS)
             shot_id = requested_shot(browser)
             t0 = time.monotonic()
-            if not running(browser, shot_id, rows=100 if pictured else 250):
+            if not running(browser, shot_id, rows=100 if pictured else 600):
                 return shot_id, None, row(browser, shot_id), rec.snapshot(), t0
             if not pictured:  # the screenshot of the docs: during a shot, with the shots above in the table
                 screenshot(browser, tmp_path / "console.png")
@@ -376,6 +384,10 @@ def test_abort_during_a_shot_latches_fault_with_the_laser_off_and_reset_asks_fir
                 assert not lasing or max(lasing) <= aborts[0] + 2000, (
                     f"emission {max(lasing) - aborts[0]} us after the ABORT reached the bus ({outcome}: {cells[10]})"
                 )
+                # An ABORT heard while the shot was still controlling ends it: never DONE after it.
+                controlling = [u for u, _, _, _, st in heard.aom if st == aom_command_t.STATE_CONTROLLING]
+                if controlling and aborts[0] + 2000 < max(controlling):
+                    assert outcome == "FAULT", (outcome, cells[10], "the ABORT came during the shot")
             if outcome == "FAULT":
                 off = first_off_after(heard, 0)
                 assert off is not None and emitted_after(heard, off) == 0.0, "not latched at 0 mW"
