@@ -63,12 +63,6 @@ int PlantCycle::TakeApplied(AppliedCommand* out) noexcept {
   return n;
 }
 
-void PlantCycle::MissPulses(std::int64_t n) noexcept {
-  if (n <= 0) return;
-  seq_ += n;
-  missed_ += n;
-}
-
 int PlantCycle::Fire(std::int64_t now_us, retherm::oa_sample_t* msg) noexcept {
   ApplyDue(now_us);
   const plant::OaReading r = plant_->Pulse(now_us);

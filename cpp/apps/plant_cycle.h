@@ -62,11 +62,11 @@ class PlantCycle {
   /// duplicate).
   int Fire(std::int64_t now_us, retherm::oa_sample_t* msg) noexcept;
 
-  /// `n` pulses the laser fired while the host held this process (it woke more than a period late): the
-  /// probe's pulse counter counts them, as the hardware's does at 3 kHz whatever the bridge, so the next
-  /// sample's sequence number says how much time passed (the engine counts them lost). Not published.
-  void MissPulses(std::int64_t n) noexcept;
-  std::int64_t missed_pulses() const noexcept { return missed_; }
+  /// A pulse fired (Fire) at its own instant after the host held this process past it: the probe's
+  /// hardware fires on its own clock whatever the bridge, and the bridge publishes what it buffered, late.
+  /// Counted for the report.
+  void CountLatePulse() noexcept { ++late_; }
+  std::int64_t late_pulses() const noexcept { return late_; }
 
   /// The commands applied since the last call (oldest first, at most
   /// kApplied; older ones beyond are counted in monitor_overflow()).
@@ -103,7 +103,7 @@ class PlantCycle {
   std::int64_t monitor_overflow_ = 0;
   std::int64_t seq_ = 0;
   std::int64_t dropped_ = 0;
-  std::int64_t missed_ = 0;
+  std::int64_t late_ = 0;
 };
 
 }  // namespace retherm::apps

@@ -273,10 +273,18 @@ std::unique_ptr<LatencyStats> RunProbe(const PlantOptions& o, AomQueue* queue, P
     out->SendLate(now_ns);
     if (now_ns < next_ns) continue;  // woke for a delayed sample only
     stats->Add(now_ns - next_ns);
-    if (now_ns - next_ns > period_ns) {  // held by the host past whole periods: those pulses are gone
-      const std::int64_t missed = (now_ns - next_ns) / period_ns;
-      cycle->MissPulses(missed);
-      next_ns += missed * period_ns;
+    // Held by the host past whole periods: the probe's hardware kept firing on its own clock, so each pulse
+    // the host missed is taken at its own instant (the site integrated to it under the command the laser then
+    // had: the bridge was held too) with its own stamp and sequence number, and published now, late, as a
+    // bridge publishes what it buffered. The commands that arrived meanwhile take effect after them.
+    while (now_ns - next_ns >= period_ns) {
+      const std::int64_t pulse_us = next_ns / 1000;
+      const int sends = cycle->Fire(pulse_us, &msg);
+      cycle->CountLatePulse();
+      out->Monitor(cycle, *plant, pulse_us);
+      out->Truth(plant, msg, pulse_us);
+      out->Sample(msg, sends, now_ns);
+      next_ns += period_ns;
     }
     const std::int64_t now_us = now_ns / 1000;
     AomEvent e;
@@ -315,9 +323,11 @@ void Report(const PlantOptions& o, const PlantCycle& cycle, const plant::SitePla
     std::printf("retherm-plant: %lld probe pulses not published (--drop-every %lld)\n",
                 static_cast<long long>(cycle.dropped_pulses()), static_cast<long long>(o.drop_every));
   }
-  if (cycle.missed_pulses() > 0) {
-    std::printf("retherm-plant: %lld probe pulses missed while the host held the plant (counted, not published)\n",
-                static_cast<long long>(cycle.missed_pulses()));
+  if (cycle.late_pulses() > 0) {
+    std::printf(
+        "retherm-plant: %lld probe pulses fired while the host held the plant (each at its own instant,"
+        " published late)\n",
+        static_cast<long long>(cycle.late_pulses()));
   }
   if (rx.undecodable.load() > 0) {
     std::printf("retherm-plant: %lld messages on %s did not decode (dropped)\n",

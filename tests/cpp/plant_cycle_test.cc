@@ -49,23 +49,37 @@ TEST(PlantCycleTest, PulsesAreNumberedAndStampedAndTheLaserHeats) {
   EXPECT_GT(p->power_mw(), 0.0);
 }
 
-// A plant the host held for 3.7 ms misses 11 pulses of the 3 kHz laser: its next sample is numbered as the
-// probe's counter would number it, so the engine sees the time that passed (and counts them lost) instead
-// of a site that heated 3.7 ms' worth in one third of a millisecond.
-TEST(PlantCycleTest, PulsesMissedWhileHeldAdvanceTheSequence) {
-  auto p = Plant();
-  PlantCycle cycle(p.get(), ProbeFaultPlan{}, kWatchdogUs, 0);
-  retherm::oa_sample_t msg{};
-  ASSERT_EQ(cycle.Fire(kPulseUs, &msg), 1);
-  EXPECT_EQ(msg.seq, 0);
-  cycle.MissPulses(11);
-  cycle.MissPulses(0);
-  cycle.MissPulses(-3);  // nothing
-  ASSERT_EQ(cycle.Fire(13 * kPulseUs, &msg), 1);
-  EXPECT_EQ(msg.seq, 12);
-  EXPECT_EQ(cycle.missed_pulses(), 11);
-  EXPECT_EQ(cycle.pulses(), 13);
-  EXPECT_EQ(cycle.dropped_pulses(), 0);
+// A plant the host held for 3.7 ms: the probe's hardware fired its 11 pulses meanwhile, on its own clock,
+// under the command the laser had (the bridge was held too). retherm-plant takes each at its own instant and
+// publishes it late: the samples are those of a plant never held, numbered and stamped by their pulse, and
+// the command that arrived during the hold acts only from its arrival on.
+TEST(PlantCycleTest, PulsesTheHostHeldThePlantThroughAreTakenAtTheirOwnInstants) {
+  auto held_plant = Plant(), steady_plant = Plant();
+  PlantCycle held(held_plant.get(), ProbeFaultPlan{}, kWatchdogUs, 0);
+  PlantCycle steady(steady_plant.get(), ProbeFaultPlan{}, kWatchdogUs, 0);
+  retherm::oa_sample_t h{}, s{};
+  for (PlantCycle* c : {&held, &steady}) EXPECT_FALSE(c->Apply(Command(kA, 0, 1.0), 0));
+  std::vector<double> steady_amplitude;
+  for (int k = 1; k <= 12; ++k) {
+    ASSERT_EQ(steady.Fire(k * kPulseUs, &s), 1);
+    steady_amplitude.push_back(s.amplitude);
+  }
+  ASSERT_EQ(held.Fire(kPulseUs, &h), 1);
+  // held from pulse 2 to 12 (3.7 ms), then the pulses at their instants, before the new command
+  for (int k = 2; k <= 12; ++k) {
+    ASSERT_EQ(held.Fire(k * kPulseUs, &h), 1);
+    held.CountLatePulse();
+    EXPECT_EQ(h.seq, k - 1);
+    EXPECT_EQ(h.utime, k * kPulseUs);
+    EXPECT_DOUBLE_EQ(h.amplitude, steady_amplitude[static_cast<std::size_t>(k - 1)]);
+  }
+  EXPECT_EQ(held.late_pulses(), 11);
+  EXPECT_EQ(held.pulses(), 12);
+  EXPECT_EQ(held.dropped_pulses(), 0);
+  EXPECT_DOUBLE_EQ(held_plant->power_mw(), steady_plant->power_mw());             // the laser held its command
+  EXPECT_FALSE(held.Apply(Command(kA, 12 * kPulseUs, 0.0), 12 * kPulseUs + 10));  // arrived at the end
+  ASSERT_EQ(held.Fire(13 * kPulseUs, &h), 1);
+  EXPECT_EQ(held_plant->power_mw(), 0.0);
 }
 
 TEST(PlantCycleTest, ASecondSourceHoldsTheLaserOff) {

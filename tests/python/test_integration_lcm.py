@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+import retherm._core as core
 from retherm.aom_command_t import aom_command_t
 from retherm.engine_status_t import engine_status_t
 from retherm.processes import ProcessGroup, wait_until
@@ -21,9 +22,11 @@ from witnessed import assert_shot_safe, measure, shot
 pytestmark = pytest.mark.lcm
 
 ROOT_CONFIG = Path(__file__).resolve().parents[2] / "config"
-# A PID shot over LCM against the lock-step simulation of the same site: RISE_TOL_MS, M_TOL_PCT (see
-# test_shot_end_to_end; set from the spread over LCM on a quiet host, docs/performance.md).
-RISE_TOL_MS, M_TOL_PCT = 2.0, 2.0
+# A PID shot over LCM against the simulation of the same site with the shot's own measured dead time (its
+# mean, as the actuation delay): benchmarks/bench_lcm_spread.py, 2026-12-21, the paper's three sites, 24 shots
+# the witness saw no stall in: rise within 0.037 ms, M within 0.072 points (against lock-step: 0.25 ms, 0.36
+# points). RISE_TOL_MS, M_TOL_PCT: about 3-4 times those (docs/testing.md).
+RISE_TOL_MS, M_TOL_PCT = 0.15, 0.25
 
 
 def start(group, url, config="config/paper_pid.toml", tau=20.0, kappa=0.553, plant=True):
@@ -37,13 +40,18 @@ def start(group, url, config="config/paper_pid.toml", tau=20.0, kappa=0.553, pla
 
 
 def test_shot_end_to_end(build_dir, lcm_url, tmp_path, config, witness):
-    sim = simulate_shot(None, 20.0, 0.553, 40.0, duration_ms=150.0)
+    cfg = core.LoadEngineConfigFile(str(config))
 
     def figures(out):
-        # The step is locked to the probe, but the command reaches the laser some 0.1-0.3 ms after the step
-        # (LCM both ways), which the lock-step simulation does not have.
-        assert out.t_rise_ms == pytest.approx(sim.engine_metrics.t_rise_ms, abs=RISE_TOL_MS), out.timing
-        assert out.overshoot_pct == pytest.approx(sim.engine_metrics.overshoot_pct, abs=M_TOL_PCT), out.timing
+        # The step is locked to the probe, and the command reaches the laser some 0.1-0.3 ms after the step
+        # (LCM both ways): the simulation is given the dead time the engine measured in this shot.
+        timing = core.ShotSimulationOptions()
+        timing.actuation_delay_us = float(out.dead_time.get("mean_us", float("nan")))
+        assert timing.actuation_delay_us >= 0.0, f"no dead time measured: {out.dead_time}"
+        sim = simulate_shot(cfg, 20.0, 0.553, 40.0, duration_ms=150.0, options=timing)
+        rise = sim.engine_metrics.t_rise_ms
+        assert out.t_rise_ms == pytest.approx(rise, abs=RISE_TOL_MS), (out.dead_time, out.timing)
+        assert out.overshoot_pct == pytest.approx(sim.engine_metrics.overshoot_pct, abs=M_TOL_PCT), out.dead_time
 
     with ProcessGroup(tmp_path) as group:
         client = start(group, lcm_url, config)

@@ -52,7 +52,8 @@ def test_every_step_of_a_shot_runs_on_the_last_pulse_of_its_millisecond(build_di
         # than 0.4 ms (none is lost here): a figure of the host's timing, measured again after a witnessed stall.
         t, n = out.timing, controlled_steps(out)
         assert t["steps_on_sample"] >= 0.95 * n, t
-        assert out.t_rise_ms == pytest.approx(sim.t_rise_ms, abs=2.0)
+        # against lock-step: within 0.25 ms on 24 quiet shots of the paper's sites (bench_lcm_spread.py); 2x
+        assert out.t_rise_ms == pytest.approx(sim.t_rise_ms, abs=0.5)
 
     results, status, logs = treat(witness, tmp_path, lcm_url, config, shots=3, figures=locked)
     for out in results:

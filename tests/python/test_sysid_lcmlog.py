@@ -16,6 +16,7 @@ import retherm.sysid as sid
 from conftest import shot_result_message
 from retherm.aom_command_t import aom_command_t
 from retherm.engine_status_t import engine_status_t
+from retherm.oa_sample_t import oa_sample_t
 from retherm.shot_result_t import shot_result_t
 from retherm.sysid import lcmlog
 from retherm.trace_io import write_trace_csv
@@ -76,6 +77,8 @@ class LogWriter:
         self.seq = 1000
         self.utime = 5_000_000  # the engine's CLOCK_MONOTONIC, us
         self.stamp = 1_700_000_000_000_000  # the logger's time stamps, Unix us
+        self.oa_samples = True  # False: a recording of the engine's channels only
+        self.oa_seq = 1
 
     def event(self, channel, data):
         self.stamp += 300
@@ -85,21 +88,40 @@ class LogWriter:
         for _ in range(periods):
             self.command(shot_id, 0.0, state)
 
-    def command(self, shot_id, power, state, publish=True, late_us=0):
+    def command(self, shot_id, power, state, publish=True, late_us=0, probe_silent_us=0):
+        """One period: its AOM command, then an OA sample (`probe_silent_us`: the probe published none for
+        that long before it, on the logger's clock)."""
         self.utime += 1000 + late_us
         self.seq += 1
         if publish:
             self.event(AOM_COMMAND, aom_message(self.seq, shot_id, power, state, self.utime, self.source_id).encode())
-        self.event(OA_SAMPLE, b"\x01" * 24)  # not read: never counted
+        if self.oa_samples:  # the period's three pulses, after the probe's silence (pulses it never sent)
+            missed = round(probe_silent_us * 3e-3)
+            self.oa_seq += missed
+            self.stamp += probe_silent_us
+            for k in range(3):
+                o = oa_sample_t()
+                o.seq, o.utime = self.oa_seq, self.utime - 1000 + round((k + 1) * 1e3 / 3) + probe_silent_us
+                o.amplitude, o.pulse_energy_uj = 1.0, 1.0
+                self.oa_seq += 1
+                self.event(OA_SAMPLE, o.encode())
 
-    def shot(self, shot_id, trace, lost_rows=(), power_of_row=None, publish_aom=True, late_rows=None, **result):
+    def shot(
+        self, shot_id, trace, lost_rows=(), power_of_row=None, publish_aom=True, late_rows=None, silent=None, **result
+    ):
         """The commands of `trace`'s rows (except `lost_rows`; `late_rows`:
-        row -> us later than the 1 ms period), then the result."""
+        row -> us later than the 1 ms period; `silent`: row -> us the probe
+        published nothing before that row's sample), then the result."""
         for i, (p, st) in enumerate(zip(trace["power_mw"], trace["state"])):
             if power_of_row and i in power_of_row:
                 p = power_of_row[i]
             self.command(
-                shot_id, p, int(st), publish=publish_aom and i not in lost_rows, late_us=(late_rows or {}).get(i, 0)
+                shot_id,
+                p,
+                int(st),
+                publish=publish_aom and i not in lost_rows,
+                late_us=(late_rows or {}).get(i, 0),
+                probe_silent_us=(silent or {}).get(i, 0),
             )
         m = result_message(shot_id, trace, self.utime, **result)
         self.event(SHOT_RESULT, m.encode())
@@ -289,6 +311,47 @@ def test_shots_that_stalled_are_skipped_with_the_stall_named(tmp_path, traces):
         "stalls.lcmlog:shot2",
         "stalls.lcmlog:shot3",
     ]
+
+
+def test_a_shot_the_probe_fell_silent_in_is_skipped_as_stalled(tmp_path, traces):
+    # A probe or laser bridge held by the host (benchmarks/bench_plant_stall.py: the plant SIGSTOPped 3-8 ms
+    # during the rise) leaves the engine stepping on its clock without samples and the laser applying its
+    # commands late, while the loop's own timing stays regular: BJ's tau was 12 % off (median) and up to
+    # 47 %. Only the OA samples in the log show it, by the gap in their sequence numbers (the logger's own
+    # stalls, which only delay what it receives, do not count).
+    w = LogWriter(tmp_path / "silent.lcmlog", source_id=5)
+    w.shot(1, traces[0], silent={40: 800})  # 2 pulses missing, 1.4 ms between two samples: used
+    w.shot(2, traces[1], silent={40: 3000})  # 9 missing, 3.6 ms: the probe was held
+    w.shot(3, traces[2], silent={2: 3000})  # during the calibration rows too
+    w.oa_samples = False
+    w.shot(4, traces[3])  # the probe silent for the whole shot
+    w.close()
+    res = lcmlog.read_logs(tmp_path / "silent.lcmlog")
+    assert [d.name for d in res.datasets] == ["silent.lcmlog:shot1"]
+    assert res.skipped == Counter({"stalled": 3})
+    assert (
+        "silent.lcmlog: shot 2: skipped, stalled: the probe's samples stopped for 3.60 ms while the loop ran"
+        " (limit 1.5 ms, half the loop's: the laser bridge is held with the probe), not a uniform 1 kHz record"
+        " of what the site received"
+    ) in res.messages
+    assert any("shot 3: skipped, stalled: the probe's samples stopped for 3.60 ms" in m for m in res.messages)
+    shots = {s.shot_id: s for s in lcmlog.read_shots(tmp_path / "silent.lcmlog")}
+    assert shots[1].probe_max_gap_ms == pytest.approx(1.4)  # the logger heard commands meanwhile
+    assert shots[4].probe_max_gap_ms > 30.0  # no sample in its whole span
+    # a recording of the engine's channels only: no OA sample to judge by, the shot is used
+    w = LogWriter(tmp_path / "engine_only.lcmlog", source_id=5)
+    w.oa_samples = False
+    w.shot(5, traces[4])
+    w.close()
+    [only] = lcmlog.read_shots(tmp_path / "engine_only.lcmlog")
+    assert np.isnan(only.probe_max_gap_ms)
+    assert [d.name for d in lcmlog.read_logs(tmp_path / "engine_only.lcmlog").datasets] == ["engine_only.lcmlog:shot5"]
+    # pulses never sent, with no command between the samples to tell a logger's stall: the sequence's gap
+    oa = np.array([[0, 1, 0], [400, 2, 333], [5000, 20, 6333], [5300, 21, 6666]], dtype=np.int64)
+    assert lcmlog.probe_gap_ms(oa, 0, 6000) == pytest.approx(18 * 0.333)
+    # the logger stalled: everything came late at once, no number missing, no command between: no gap
+    oa = np.array([[0, 1, 0], [400, 2, 333], [5000, 3, 666], [5001, 4, 999]], dtype=np.int64)
+    assert lcmlog.probe_gap_ms(oa, 0, 6000, [300, 5000, 5002]) == pytest.approx(0.4)  # the first, normal one
 
 
 def test_undecodable_events_are_counted_per_channel(two_logs):

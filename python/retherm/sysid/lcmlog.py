@@ -57,8 +57,9 @@ import lcm
 import numpy as np
 
 from retherm.aom_command_t import aom_command_t
+from retherm.oa_sample_t import oa_sample_t
 from retherm.shot_result_t import shot_result_t
-from retherm.transport import AOM_COMMAND, SHOT_RESULT, STATE_NAMES, ShotOutcome, decode_exactly
+from retherm.transport import AOM_COMMAND, OA_SAMPLE, SHOT_RESULT, STATE_NAMES, ShotOutcome, decode_exactly
 
 from .errors import DataFormatError
 from .io import Dataset, rise_over_start
@@ -70,6 +71,7 @@ __all__ = [
     "LoggedShot",
     "STALL_LIMIT_MS",
     "dataset_from_trace",
+    "probe_gap_ms",
     "read_logs",
     "read_shots",
     "stall",
@@ -215,6 +217,10 @@ class LoggedShot(ShotOutcome):
     logged_utime: int = 0  # when lcm-logger received the result, us since the Unix epoch
     source_id: int = 0  # the engine process whose AOM commands carried the shot (0: none in the log)
     aom: AomCheck | None = None  # the trace against the shot's AOM commands (None: not compared)
+    # the longest time the probe's samples stopped during the shot (pulses never sent, or samples held while
+    # the engine's commands kept coming: see _longest_gap_ms), from its first active command to its result on
+    # the logger's clock, ms; NaN when the log has no OA samples (a recording of the engine's channels only)
+    probe_max_gap_ms: float = math.nan
 
 
 @dataclass
@@ -496,19 +502,31 @@ def _compare(m: shot_result_t, seg: _Segment) -> AomCheck:
 def _read_one(path: str, undecodable: Counter, damage: list[LogDamage], progress=None) -> list[LoggedShot]:
     results: list[tuple[int, shot_result_t]] = []
     aom = _AomIndex()
+    oa_rows: list[tuple[int, int, int]] = []  # every OA sample: (the logger's receive time, seq, its utime), us
+    active_at: dict[tuple[int, int], list[int]] = {}  # (shot id, engine) -> logger times of its active commands
     for e in _events(path, damage, progress):
-        if e.channel == AOM_COMMAND:
+        if e.channel == OA_SAMPLE:
+            o = decode_exactly(oa_sample_t, e.data)
+            if o is None:
+                undecodable[e.channel] += 1
+            else:
+                oa_rows.append((e.timestamp, o.seq, o.utime))
+        elif e.channel == AOM_COMMAND:
             m = decode_exactly(aom_command_t, e.data)
             if m is None:
                 undecodable[e.channel] += 1
             else:
                 aom.add(m)
+                if m.shot_id and m.state in _ACTIVE:
+                    active_at.setdefault((m.shot_id, m.source_id), []).append(e.timestamp)
         elif e.channel == SHOT_RESULT:
             m = decode_exactly(shot_result_t, e.data)
             if m is None:
                 undecodable[e.channel] += 1
             else:
                 results.append((e.timestamp, m))
+    oa = np.asarray(sorted(oa_rows), dtype=np.int64).reshape(-1, 3)
+    previous: dict[tuple[int, int], int] = {}
     shots = []
     for logged_utime, m in results:
         out = LoggedShot.from_message(m)
@@ -516,8 +534,43 @@ def _read_one(path: str, undecodable: Counter, damage: list[LogDamage], progress
         out.logged_utime = int(logged_utime)
         if m.outcome != shot_result_t.OUTCOME_REJECTED:
             out.source_id, out.aom = aom.match(m)
+            # the shot's span on the logger's clock: from its first active command after the previous result of
+            # the same shot id and engine (else its rows at 1 ms before the result) to its result
+            key = (int(m.shot_id), int(out.source_id))
+            stamps = [t for t in active_at.get(key, ()) if previous.get(key, -1) < t <= logged_utime]
+            t0 = min(stamps) if stamps else logged_utime - 1000 * int(m.n)
+            previous[key] = logged_utime
+            out.probe_max_gap_ms = probe_gap_ms(oa, t0, logged_utime, stamps)
         shots.append(out)
     return shots
+
+
+def probe_gap_ms(oa: np.ndarray, t0_us: int, t1_us: int, aom_us: Sequence[int] = ()) -> float:
+    """The longest time the probe's samples stopped during [t0, t1] (logger receive times), ms; the whole span
+    when the log has samples but none there; NaN when it has none at all. `oa` rows: receive time, seq, utime,
+    sorted by receive time; `aom_us`: the logger's receive times of the shot's AOM commands. Two ways a probe
+    stops: pulses it never sent (a gap in the sequence numbers, at the probe's own period: the median of the
+    samples' stamps per number), and samples that came late while the engine's commands kept arriving (a
+    held probe or laser bridge, whose buffered pulses then come in a burst). The logger's own stalls do not
+    count: it receives everything late at once, without a gap in the sequence and with no command between."""
+    if oa.size == 0:
+        return math.nan
+    rows = oa[(oa[:, 0] >= t0_us) & (oa[:, 0] <= t1_us)]
+    if rows.shape[0] < 2:
+        return (t1_us - t0_us) * 1e-3
+    order = np.argsort(rows[:, 1], kind="stable")
+    dseq, dt = np.diff(rows[order, 1]), np.diff(rows[order, 2])
+    one = dseq == 1
+    period_us = float(np.median(dt[one])) if one.any() else 1e3 / 3.0
+    gap_us = float(np.max(np.diff(np.unique(rows[:, 1])))) * period_us
+    cmd = np.sort(np.asarray(aom_us, dtype=np.int64))
+    if cmd.size:
+        r = rows[:, 0]
+        inside = np.searchsorted(cmd, r[1:], side="left") - np.searchsorted(cmd, r[:-1], side="right")
+        waits = np.diff(r)[inside > 0]
+        if waits.size:
+            gap_us = max(gap_us, float(waits.max()))
+    return gap_us * 1e-3
 
 
 def _paths(paths: str | os.PathLike | Iterable[str | os.PathLike]) -> list[str]:
@@ -572,15 +625,23 @@ def read_shots(paths, progress: bool = False) -> list[LoggedShot]:
 def stall(shot: LoggedShot, limit_ms: float = STALL_LIMIT_MS) -> str:
     """Why a shot's record is not a uniform 1 kHz record (a stall of the
     probe, the transport or the loop), or "" if it is: from the shot's own
-    loop timing (the oldest OA sample a step ran on) and from its AOM
+    loop timing (the oldest OA sample a step ran on), from the OA samples in
+    the log (the longest time they stopped while the loop ran: a held probe
+    or laser bridge, during which the engine stepped on its clock without a
+    sample and the laser applied its commands late) and from its AOM
     commands in the log (the longest time between two steps)."""
     age_ms = float(shot.timing.get("sample_age_max_us", 0.0)) * 1e-3
     if age_ms > limit_ms:
-        return f"the loop ran on a {age_ms:.2f} ms old OA sample"
+        return f"the loop ran on a {age_ms:.2f} ms old OA sample (limit {limit_ms:g} ms)"
+    if shot.probe_max_gap_ms > limit_ms / 2:
+        return (
+            f"the probe's samples stopped for {shot.probe_max_gap_ms:.2f} ms while the loop ran (limit"
+            f" {limit_ms / 2:g} ms, half the loop's: the laser bridge is held with the probe)"
+        )
     a = shot.aom
     if a is not None and a.max_step_interval_ms > limit_ms:
         r = a.max_step_interval_row
-        return f"the steps of rows {r} and {r + 1} were {a.max_step_interval_ms:.2f} ms apart"
+        return f"the steps of rows {r} and {r + 1} were {a.max_step_interval_ms:.2f} ms apart (limit {limit_ms:g} ms)"
     return ""
 
 
@@ -645,8 +706,7 @@ def read_logs(paths, progress: bool = False, stall_limit_ms: float = STALL_LIMIT
         if why:
             res.skipped["stalled"] += 1
             res.messages.append(
-                f"{label}: skipped, stalled: {why} (limit {stall_limit_ms:g} ms), not a uniform"
-                " 1 kHz record of what the site received"
+                f"{label}: skipped, stalled: {why}, not a uniform 1 kHz record of what the site received"
             )
             continue
         if s.aom is None or s.aom.status == "unchecked":
