@@ -131,11 +131,17 @@ if(SKBUILD)
       message(FATAL_ERROR "pybind11-stubgen is not installed in ${Python_EXECUTABLE}: the wheel needs the stubs of _core")
     endif()
     set(_stubs "${CMAKE_BINARY_DIR}/stubs")
+    set(_retherm_outer_pythonpath "")
+    if(DEFINED ENV{PYTHONPATH} AND NOT "$ENV{PYTHONPATH}" STREQUAL "")
+      set(_retherm_outer_pythonpath ":$ENV{PYTHONPATH}")
+    endif()
     add_custom_command(
       OUTPUT "${_stubs}/retherm/_core.pyi"
       COMMAND "${CMAKE_COMMAND}" -E make_directory "${_stubs}/retherm"
       COMMAND "${CMAKE_COMMAND}" -E copy "$<TARGET_FILE:_core>" "${_stubs}/retherm/"
-      COMMAND "${CMAKE_COMMAND}" -E env "PYTHONPATH=${PROJECT_SOURCE_DIR}/python:${_stubs}"
+      # pip's isolated build environment reaches its build requirements (pybind11-stubgen among them) through
+      # the PYTHONPATH it sets: kept after ours, or `pip install .` fails with "No module named pybind11_stubgen"
+      COMMAND "${CMAKE_COMMAND}" -E env "PYTHONPATH=${PROJECT_SOURCE_DIR}/python:${_stubs}${_retherm_outer_pythonpath}"
               "${Python_EXECUTABLE}" -m pybind11_stubgen retherm._core -o "${_stubs}" --exit-code
       DEPENDS _core
       COMMENT "Type stubs for retherm._core (wheel)"

@@ -104,6 +104,9 @@ def _lcm_tool(name: str) -> str:
     return found
 
 
+LOGGER_RECV_BUF_BYTES = 4 * 1024 * 1024  # lcm-logger's socket receive buffer (see ProcessGroup.start_logger)
+
+
 def lcm_logger() -> str:
     """lcm-logger, which records every message of a URL to a file."""
     return _lcm_tool("lcm-logger")
@@ -211,6 +214,12 @@ class ProcessGroup:
         check_lcm_url(url)
         if Path(path).exists():
             raise FileExistsError(f"{path} exists: not overwriting a recording")
+        # A larger socket receive buffer than the kernel's default 208 KiB: the logger runs at normal priority
+        # beside the loop's real-time threads, and on a loaded host (a sanitizer build) a burst of the probe's
+        # 3 kHz samples overflowed it and a shot's result was lost from the recording (the kernel caps it at
+        # net.core.rmem_max).
+        if url.startswith("udpm://") and "recv_buf_size=" not in url:
+            url += ("&" if "?" in url else "?") + f"recv_buf_size={LOGGER_RECV_BUF_BYTES}"
         return self.start("lcm-logger", [lcm_logger(), f"--lcm-url={url}", "--quiet", str(path)])
 
     def start_logplayer(

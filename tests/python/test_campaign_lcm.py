@@ -16,8 +16,9 @@ from retherm.campaign.sim_runner import run_sim
 from retherm.campaign.store import load_campaign
 from retherm.campaign_progress_t import campaign_progress_t
 from retherm.shot_result_t import shot_result_t
+from retherm.sysid import lcmlog
 from retherm.transport import AOM_COMMAND, CAMPAIGN_PROGRESS, SHOT_RESULT, ShotOutcome
-from witnessed import describe, measure, record, shot_window
+from witnessed import describe, measure, record, shot_window, tsan_probe_gap
 
 pytestmark = pytest.mark.lcm
 
@@ -171,7 +172,14 @@ def test_campaign_over_lcm_treats_every_aim_on_every_site_and_records_it(build_d
     assert len(fitted) == len(camp.shots) - sum(ident.skipped[c].get("stalled", 0) for c in ident.skipped)
     for s in camp.shots:
         if s.shot_id not in fitted:
-            assert stall_in(s.config, s.shot_id), f"{s.config} {s.site.name} {s.aim_c}: skipped without a stall"
+            read = lcmlog.read_logs(log_files(out_dir, s.config))
+            why = [m for m in read.messages if m.startswith(f"{s.site.name}.lcmlog: shot {s.shot_id}: skipped")]
+            excuse = tsan_probe_gap(" ".join(why))
+            assert stall_in(s.config, s.shot_id) or excuse, (
+                f"{s.config} {s.site.name} {s.aim_c}: skipped without a stall: {why}"
+            )
+            if excuse:
+                record("not_compared", shot=f"{s.config} {s.site.name} {s.aim_c} (identification)", why=excuse)
     for f in ident.fits:
         if stall_in(f.config, f.shot_id):
             continue

@@ -16,19 +16,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import random_lcm_url, write_test_config
-from retherm.aom_command_t import aom_command_t
-from retherm.oa_sample_t import oa_sample_t
 from retherm.processes import ProcessGroup
 from retherm.sysid import lcmlog
 from retherm.trace_io import read_trace_csv
 from retherm.transport import (
     AOM_COMMAND,
-    OA_SAMPLE,
     SHOT_RESULT,
     STATE_NAMES,
     EngineClient,
     ShotOutcome,
-    decode_exactly,
 )
 from witnessed import shot
 
@@ -48,71 +44,22 @@ class Recording:
     source_id: int  # the engine's
 
 
-class StepTimes:
-    """The publication times of the engine's AOM commands as the client hears
-    them, per shot id: the client's own copy of what the log reader checks."""
-
-    def __init__(self, client):
-        self.by_shot: dict[int, list[tuple[int, int, int]]] = {}
-        self.oa: list[tuple[int, int, int]] = []  # (arrival us, seq, utime) of every OA sample heard
-        self.aom_arrivals: dict[int, list[int]] = {}  # shot id -> arrival us of its active commands
-        client.lc.subscribe(AOM_COMMAND, self._on_aom)
-        client.lc.subscribe(OA_SAMPLE, self._on_oa)
-
-    def _on_aom(self, _channel, data):
-        m = decode_exactly(aom_command_t, data)
-        if m is not None and m.shot_id:
-            self.by_shot.setdefault(m.shot_id, []).append((m.seq, m.utime, m.state))
-            if m.state in (aom_command_t.STATE_CALIBRATING, aom_command_t.STATE_CONTROLLING):
-                self.aom_arrivals.setdefault(m.shot_id, []).append(int(time.monotonic() * 1e6))
-
-    def _on_oa(self, _channel, data):
-        m = decode_exactly(oa_sample_t, data)
-        if m is not None:
-            self.oa.append((int(time.monotonic() * 1e6), m.seq, m.utime))
-
-    def probe_gap_ms(self, shot_id) -> float:
-        """The longest time the probe's samples stopped during the shot, by the log reader's rule
-        (lcmlog.probe_gap_ms) applied to what this client heard."""
-        arrivals = self.aom_arrivals.get(shot_id, [])
-        if not arrivals:
-            return float("nan")
-        oa = np.asarray(sorted(self.oa), dtype=np.int64).reshape(-1, 3)
-        return lcmlog.probe_gap_ms(oa, min(arrivals), max(arrivals), arrivals)
-
-    def max_step_ms(self, shot_id) -> float:
-        """The longest time between two consecutive steps of the shot (its ending step included)."""
-        rows = sorted(self.by_shot.get(shot_id, []))
-        gaps = [
-            (u2 - u1) * 1e-3
-            for (s1, u1, st1), (s2, u2, _) in zip(rows, rows[1:])
-            if s2 == s1 + 1 and st1 in (aom_command_t.STATE_CALIBRATING, aom_command_t.STATE_CONTROLLING)
-        ]
-        return max(gaps, default=0.0)
-
-
-def shot_until_clean(witness, client, steps: StepTimes, aim_c, shot_id, outcomes, stalled):
+def shot_until_clean(witness, client, log: Path, aim_c, shot_id, outcomes, stalled):
     """A 200 ms shot through the repeat rule (witnessed.shot). With the tests' relaxed limits a host stall can
-    let a shot finish on a record that slipped, which the log reader skips as stalled: a step on an OA sample,
-    or two steps, further apart than the reader's limit, or the probe's samples stopped for half of it. That is
-    a figure of the host's timing: repeated only after a stall the witness saw; the engine slipping by that much
-    on a quiet host fails at once."""
+    let a shot finish on a record that slipped, which the log reader skips as stalled (sysid.lcmlog.stall: a
+    step on an old OA sample, two steps, or the probe's samples, too far apart). Judged by that rule on the log
+    itself (lcm-logger stamps each event on arrival; it flushes every 100 ms): a figure of the host's timing,
+    repeated only after a stall the witness saw; a shot that slipped on a quiet host fails at once."""
 
     def not_slipped(out):
         client.spin(0.02)  # the last commands
-        gap_ms = steps.max_step_ms(shot_id)
-        probe_ms = steps.probe_gap_ms(shot_id)
-        steps.by_shot.pop(shot_id, None)
-        steps.aom_arrivals.pop(shot_id, None)
-        steps.oa.clear()
         time.sleep(COOL_S)
-        limit_ms = lcmlog.STALL_LIMIT_MS
-        assert out.timing["sample_age_max_us"] * 1e-3 <= limit_ms, f"a step on a stale sample: {out.timing}"
-        assert gap_ms <= limit_ms, f"two steps {gap_ms:.2f} ms apart"
-        assert not probe_ms > limit_ms / 2, f"the probe's samples stopped for {probe_ms:.2f} ms"
+        logged = [s for s in lcmlog.read_shots(log) if s.shot_id == shot_id]
+        assert logged, f"shot {shot_id} is not in the log"
+        why = lcmlog.stall(logged[-1])
+        assert not why, why
 
     tried: list[ShotOutcome] = []
-    steps.by_shot.pop(shot_id, None)
     shot(witness, client, aim_c, 200.0, not_slipped, cool_s=COOL_S, outcomes=tried, shot_id=shot_id)
     outcomes.extend(tried)
     stalled.extend(tried[:-1])
@@ -131,11 +78,10 @@ def recording(tmp_path_factory, build_dir, witness) -> Recording:
         group.start_engine(config, url, extra=["--status-hz", "50"])
         group.start_plant(TAU_MS, KAPPA, url, noise_c=NOISE_C, seed=3)
         client = EngineClient(url)
-        steps = StepTimes(client)
         client.wait_for_status(5.0)
         time.sleep(0.1)
         for i, aim in enumerate((35.0, 40.0, 45.0)):
-            shot_until_clean(witness, client, steps, aim, 100 + i, outcomes, stalled)
+            shot_until_clean(witness, client, log, aim, 100 + i, outcomes, stalled)
         client.request_shot(40.0, duration_ms=500.0, shot_id=200)
         client.spin(0.05)  # under way
         client.abort()

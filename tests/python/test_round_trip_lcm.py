@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 
 import pytest
 from conftest import write_test_config
@@ -14,6 +15,7 @@ from retherm.campaign.lcm_runner import log_files
 from retherm.campaign.provenance import sha256_file
 from retherm.campaign.store import load_campaign
 from retherm.processes import REPO
+from witnessed import measure
 
 pytestmark = pytest.mark.lcm
 
@@ -25,12 +27,14 @@ def run(tool, *argv):
     return r
 
 
-def test_campaign_log_identify_synth_campaign(build_dir, lcm_url, tmp_path):
+def test_campaign_log_identify_synth_campaign(build_dir, lcm_url, tmp_path, witness):
     # the tests' 20 ms OA timeout and 50 ms step gap (host stalls; see conftest), as the base of everything
     base = write_test_config(tmp_path / "base.toml")
-    first = tmp_path / "first"
-    assert (
-        cli.main(
+
+    def campaign_and_identify(i):
+        first = tmp_path / f"first{i}"
+        t0 = time.monotonic()
+        rc = cli.main(
             [
                 "--sites",
                 "2",
@@ -50,20 +54,30 @@ def test_campaign_log_identify_synth_campaign(build_dir, lcm_url, tmp_path):
                 "--no-report",
             ]
         )
-        == 0
-    )
-    truth = {s["name"]: s for s in json.loads((first / "campaign.json").read_text())["sites"]}
+        t1 = time.monotonic()
+        models = tmp_path / f"models{i}.json"
+        logs = log_files(first, "base")  # one lcm-logger file per site (the configs are interleaved site by site)
+        r = run("identify.py", "--lcm-log", *logs, "--out", models, "--select", "bj", "--no-progress")
+        return first, rc, logs, r, models, (t0, t1)
 
-    models = tmp_path / "models.json"
-    logs = log_files(first, "base")  # one lcm-logger file per site (the configs are interleaved site by site)
-    assert len(logs) == 2, logs
-    r = run("identify.py", "--lcm-log", *logs, "--out", models, "--select", "bj", "--no-progress")
-    assert r.returncode == 0, r.stdout + r.stderr
-    doc = json.loads(models.read_text())
-    sets = [s for s in doc["datasets"] if s.get("models")]
-    # 6 shots; a shot a host stall slipped may be skipped (sysid.lcmlog), a model may be flagged, and the
-    # synthesis needs the correlation of at least 3 unflagged models (4 shots left too little margin)
-    assert len(sets) >= 4
+    def safety(a):
+        _, rc, logs, r, models, _ = a
+        assert rc == 0 and len(logs) == 2, (rc, logs)
+        assert r.returncode == 0, r.stdout + r.stderr
+
+    def enough_clean_shots(a):
+        # 6 shots; a shot a host stall slipped is skipped (sysid.lcmlog: a late step or sample, or the probe's
+        # samples stopped), a model may be flagged, and the synthesis needs the correlation of at least 3
+        # unflagged models (4 shots left too little margin): a figure of the host's timing, the campaign run
+        # again only after a stall the witness saw during it
+        doc = json.loads(a[4].read_text())
+        sets = [s for s in doc["datasets"] if s.get("models")]
+        assert len(sets) >= 4, a[3].stdout
+        return a, doc, sets
+
+    a, doc, sets = measure(witness, campaign_and_identify, enough_clean_shots, safety, window=lambda a: a[5])
+    first, models = a[0], a[4]
+    truth = {s["name"]: s for s in json.loads((first / "campaign.json").read_text())["sites"]}
     assert doc["correlation"]["slope_per_s"] is not None, doc["correlation"]
     # each data set is a shot of a known site: BJ on the closed-loop shot recovers it (docs/sysid.md: median
     # errors ~1 % at 0.5 degC; the OA scale calibrated from 9 noisy pulses spreads kappa by a few %)

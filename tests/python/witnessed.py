@@ -153,6 +153,16 @@ def tsan_dead_time_handover(out) -> str | None:
     return None
 
 
+def tsan_probe_gap(why: str) -> str | None:
+    """Why the log reader may skip a shot of a ThreadSanitizer build without a witnessed stall: the reason it
+    gave is the probe's samples stopping (sysid.lcmlog.stall), and the plant, built with TSan too, publishes its
+    3 kHz pulses with the sanitizer's overhead and pauses (seen in CI, 2026-12-21: a model-based shot skipped
+    so, the witness quiet). None in any other build or for any other reason."""
+    if TSAN and "the probe's samples stopped" in why:
+        return f"ThreadSanitizer plant: {why[:200]}"
+    return None
+
+
 def shot_window(out, margin_s: float = 0.01) -> tuple[float, float]:
     """A shot's own window on CLOCK_MONOTONIC: from its calibration to its result (the engine stamps the
     result on CLOCK_MONOTONIC, us), with `margin_s` before."""
