@@ -18,7 +18,7 @@ from retherm.campaign_progress_t import campaign_progress_t
 from retherm.shot_result_t import shot_result_t
 from retherm.sysid import lcmlog
 from retherm.transport import AOM_COMMAND, CAMPAIGN_PROGRESS, SHOT_RESULT, ShotOutcome
-from witnessed import describe, measure, record, shot_window, tsan_probe_gap
+from witnessed import describe, measure, record, sanitized_probe_gap, shot_window
 
 pytestmark = pytest.mark.lcm
 
@@ -174,7 +174,7 @@ def test_campaign_over_lcm_treats_every_aim_on_every_site_and_records_it(build_d
         if s.shot_id not in fitted:
             read = lcmlog.read_logs(log_files(out_dir, s.config))
             why = [m for m in read.messages if m.startswith(f"{s.site.name}.lcmlog: shot {s.shot_id}: skipped")]
-            excuse = tsan_probe_gap(" ".join(why))
+            excuse = sanitized_probe_gap(" ".join(why))
             assert stall_in(s.config, s.shot_id) or excuse, (
                 f"{s.config} {s.site.name} {s.aim_c}: skipped without a stall: {why}"
             )

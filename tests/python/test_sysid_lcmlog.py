@@ -320,7 +320,7 @@ def test_a_shot_the_probe_fell_silent_in_is_skipped_as_stalled(tmp_path, traces)
     # 47 %. Only the OA samples in the log show it, by the gap in their sequence numbers (the logger's own
     # stalls, which only delay what it receives, do not count).
     w = LogWriter(tmp_path / "silent.lcmlog", source_id=5)
-    w.shot(1, traces[0], silent={40: 800})  # 2 pulses missing, 1.4 ms between two samples: used
+    w.shot(1, traces[0], silent={40: 1300})  # 4 pulses missing, 1.9 ms between two samples: used
     w.shot(2, traces[1], silent={40: 3000})  # 9 missing, 3.6 ms: the probe was held
     w.shot(3, traces[2], silent={2: 3000})  # during the calibration rows too
     w.oa_samples = False
@@ -331,12 +331,12 @@ def test_a_shot_the_probe_fell_silent_in_is_skipped_as_stalled(tmp_path, traces)
     assert res.skipped == Counter({"stalled": 3})
     assert (
         "silent.lcmlog: shot 2: skipped, stalled: the probe's samples stopped for 3.60 ms while the loop ran"
-        " (limit 1.5 ms, half the loop's: the laser bridge is held with the probe), not a uniform 1 kHz record"
-        " of what the site received"
+        " (limit 2 ms, two thirds of the loop's: the laser bridge is held with the probe), not a uniform 1 kHz"
+        " record of what the site received"
     ) in res.messages
     assert any("shot 3: skipped, stalled: the probe's samples stopped for 3.60 ms" in m for m in res.messages)
     shots = {s.shot_id: s for s in lcmlog.read_shots(tmp_path / "silent.lcmlog")}
-    assert shots[1].probe_max_gap_ms == pytest.approx(1.4)  # the logger heard commands meanwhile
+    assert shots[1].probe_max_gap_ms == pytest.approx(1.9)  # the logger heard commands meanwhile
     assert shots[4].probe_max_gap_ms > 30.0  # no sample in its whole span
     # a recording of the engine's channels only: no OA sample to judge by, the shot is used
     w = LogWriter(tmp_path / "engine_only.lcmlog", source_id=5)

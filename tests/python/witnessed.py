@@ -153,13 +153,14 @@ def tsan_dead_time_handover(out) -> str | None:
     return None
 
 
-def tsan_probe_gap(why: str) -> str | None:
-    """Why the log reader may skip a shot of a ThreadSanitizer build without a witnessed stall: the reason it
-    gave is the probe's samples stopping (sysid.lcmlog.stall), and the plant, built with TSan too, publishes its
-    3 kHz pulses with the sanitizer's overhead and pauses (seen in CI, 2026-12-21: a model-based shot skipped
-    so, the witness quiet). None in any other build or for any other reason."""
-    if TSAN and "the probe's samples stopped" in why:
-        return f"ThreadSanitizer plant: {why[:200]}"
+def sanitized_probe_gap(why: str) -> str | None:
+    """Why the log reader may skip a shot of a sanitizer build without a witnessed stall: the reason it gave is
+    the probe's samples stopping (sysid.lcmlog.stall), and the plant, built with the sanitizer too, publishes its
+    3 kHz pulses with its overhead and pauses (seen in CI, 2026-12-21: a TSan and an ASan campaign shot skipped
+    so, the witness quiet). None in the Release build or for any other reason."""
+    build = os.environ.get("RETHERM_SANITIZED")
+    if build and "the probe's samples stopped" in why:
+        return f"{build} sanitizer's plant: {why[:200]}"
     return None
 
 

@@ -29,12 +29,13 @@ from retherm.campaign.figures import trace_figures
 from retherm.campaign.progress import ProgressPublisher
 from retherm.campaign.shot import CampaignError, CampaignShot
 from retherm.campaign.sites import Site
-from retherm.processes import ProcessGroup
+from retherm.processes import ProcessGroup, wait_until
 from retherm.transport import EngineClient, TransportError
 
 # Faults a host stall of a VM without a real-time kernel causes on a healthy shot.
 HOST_STALL_FAULTS = ("oa_timeout", "deadline")
 COOL_TAUS = 8.0  # the heat of a shot decays to e^-8 = 0.03 % before the next
+LOGGER_START_S = 10.0  # at most this long for lcm-logger to record its first events before a site's shots
 # The engine's exit report: one line per host stall it saw (a wake-up over 0.5 ms late or a missed period).
 _STALL_LINE = re.compile(r"^retherm-engine: stall at \d+ us \(CLOCK_MONOTONIC\): wake-up (\d+) us late", re.M)
 
@@ -135,6 +136,11 @@ def run_lcm(
                     name=f"plant_{site.name}",
                 )
                 client.spin(0.3)  # the probe is firing; the engine has measured the loop's dead time
+                # lcm-logger runs at normal priority beside the loop's real-time threads: on a loaded host (a
+                # sanitizer build) it can start recording after the first shot (a TSan campaign's log lacked
+                # a result). Its file grows once it records (it flushes every 100 ms): the shots wait for that.
+                if not wait_until(lambda log=log: log.exists() and log.stat().st_size > 0, LOGGER_START_S):
+                    raise CampaignError(f"{cfg.label}: lcm-logger recorded nothing in {LOGGER_START_S:g} s: {log}")
                 shot_id = _treat_site(
                     cfg,
                     index,

@@ -69,6 +69,7 @@ __all__ = [
     "LogDamage",
     "LogReadResult",
     "LoggedShot",
+    "PROBE_GAP_FRACTION",
     "STALL_LIMIT_MS",
     "dataset_from_trace",
     "probe_gap_ms",
@@ -96,6 +97,9 @@ _MAX_OFFSET_CANDIDATES = 64
 #: tau was 11 % off). Such a record has slipped and is not the uniform 1 kHz
 #: record of what the site received.
 STALL_LIMIT_MS = 3.0
+# The probe's samples may stop for this share of the stall limit (2 ms of the 3): two control periods
+# without a sample. Half of it (1.5 ms) skipped shots of a sanitizer build's plant with no host stall seen.
+PROBE_GAP_FRACTION = 2.0 / 3.0
 
 
 def dataset_from_trace(trace: dict, name: str, path: str = "", metadata: dict | None = None) -> Dataset:
@@ -633,10 +637,11 @@ def stall(shot: LoggedShot, limit_ms: float = STALL_LIMIT_MS) -> str:
     age_ms = float(shot.timing.get("sample_age_max_us", 0.0)) * 1e-3
     if age_ms > limit_ms:
         return f"the loop ran on a {age_ms:.2f} ms old OA sample (limit {limit_ms:g} ms)"
-    if shot.probe_max_gap_ms > limit_ms / 2:
+    probe_limit_ms = limit_ms * PROBE_GAP_FRACTION
+    if shot.probe_max_gap_ms > probe_limit_ms:
         return (
             f"the probe's samples stopped for {shot.probe_max_gap_ms:.2f} ms while the loop ran (limit"
-            f" {limit_ms / 2:g} ms, half the loop's: the laser bridge is held with the probe)"
+            f" {probe_limit_ms:g} ms, two thirds of the loop's: the laser bridge is held with the probe)"
         )
     a = shot.aom
     if a is not None and a.max_step_interval_ms > limit_ms:
