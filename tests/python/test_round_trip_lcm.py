@@ -63,13 +63,14 @@ def test_campaign_log_identify_synth_campaign(build_dir, lcm_url, tmp_path, witn
     def safety(a):
         _, rc, logs, r, models, _ = a
         assert rc == 0 and len(logs) == 2, (rc, logs)
-        assert r.returncode == 0, r.stdout + r.stderr
+        assert r.returncode in (0, 2), r.stdout + r.stderr  # 2: no usable data set, judged below
 
     def enough_clean_shots(a):
         # 6 shots; a shot a host stall slipped is skipped (sysid.lcmlog: a late step or sample, or the probe's
         # samples stopped), a model may be flagged, and the synthesis needs the correlation of at least 3
         # unflagged models (4 shots left too little margin): a figure of the host's timing, the campaign run
         # again only after a stall the witness saw during it
+        assert a[3].returncode == 0, a[3].stdout + a[3].stderr  # every shot skipped as stalled: exit 2
         doc = json.loads(a[4].read_text())
         sets = [s for s in doc["datasets"] if s.get("models")]
         assert len(sets) >= 4, a[3].stdout
