@@ -88,7 +88,9 @@ void DefineEngine(py::module_& m) {
       .def_readonly("last_us", &DeadTimeEstimate::last_us)
       .def_readonly("total", &DeadTimeEstimate::total)
       .def_readonly("refused", &DeadTimeEstimate::refused)
-      .def_readonly("late", &DeadTimeEstimate::late);
+      .def_readonly("late", &DeadTimeEstimate::late)
+      .def_readonly_static("kLateUs", &DeadTimeEstimate::kLateUs)
+      .def_readonly_static("kLateShareMax", &DeadTimeEstimate::kLateShareMax);
   py::class_<DeadTimeEstimator>(m, "DeadTimeEstimator", "Running estimate of the dead time (dead_time.h).")
       .def(py::init<>())
       .def("Reset", &DeadTimeEstimator::Reset)

@@ -125,6 +125,7 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   implausible_ = false;
   sequence_ok_ = true;
   last_seq_ = -1;  // a probe restarted between shots counts from anew
+  checked_seq_ = -1;
   armed_us_ = now_us;
   previous_step_us_ = -1;
   steps_ = 0;
@@ -291,6 +292,16 @@ bool Engine::Plausible(double t_c, std::int64_t seq) noexcept {
 
 bool Engine::CheckSampleNow(const oa::OaSample& s) noexcept {
   if (state_ != EngineState::kCalibrating && state_ != EngineState::kControlling) return false;
+  // The pulse counter went back (the same pulse again is a duplicate, dropped
+  // by the step): the step's rule, judged on arrival.
+  const std::int64_t newest = std::max(last_seq_, checked_seq_);
+  if (newest >= 0 && s.seq < newest) {
+    char reason[160];
+    FormatSequenceReason(reason, sizeof reason, newest, s.seq);
+    LatchFault(Fault::kOaSequence, reason);
+    return true;
+  }
+  checked_seq_ = std::max(checked_seq_, s.seq);
   if (oa::IsValid(s)) return false;
   char reason[160];
   std::snprintf(reason, sizeof reason,

@@ -4,6 +4,12 @@
 
 namespace retherm::engine {
 
+void FormatSequenceReason(char* out, std::size_t size, std::int64_t from, std::int64_t to) noexcept {
+  std::snprintf(out, size,
+                "OA sequence number went from %lld to %lld: two probes on one transport, or the probe restarted",
+                static_cast<long long>(from), static_cast<long long>(to));
+}
+
 Supervisor::Supervisor(const SupervisorConfig& supervisor, const LimitsConfig& limits)
     : supervisor_(supervisor), limits_(limits) {
   supervisor_.Validate();
@@ -21,9 +27,7 @@ Fault Supervisor::Check(const SupervisorInput& in) noexcept {
     return Fault::kOverTemperature;
   }
   if (!in.sequence_ok) {
-    std::snprintf(reason_, sizeof reason_,
-                  "OA sequence number went from %lld to %lld: two probes on one transport, or the probe restarted",
-                  static_cast<long long>(in.sequence_from), static_cast<long long>(in.sequence_to));
+    FormatSequenceReason(reason_, sizeof reason_, in.sequence_from, in.sequence_to);
     return Fault::kOaSequence;
   }
   if (in.implausible) {

@@ -997,5 +997,34 @@ TEST(EngineSafetyTest, AnInvalidSampleLatchesAtOnceBetweenSteps) {
   EXPECT_FALSE(idle.engine.CheckSampleNow(s));  // nothing to stop when no shot runs
 }
 
+TEST(EngineSafetyTest, APulseCounterGoingBackLatchesAtOnceBetweenSteps) {
+  Bench b(EngineConfig::Paper(), Site(20.0, 0.553));
+  ASSERT_TRUE(b.Start(Request(40.0, 100.0)));
+  for (int i = 0; i < 10; ++i) (void)b.Period();
+  oa::OaSample s;
+  s.seq = 1000;
+  s.amplitude = 0.2;
+  s.pulse_energy_uj = 1.0;
+  EXPECT_FALSE(b.engine.CheckSampleNow(s));
+  EXPECT_FALSE(b.engine.CheckSampleNow(s));  // the same pulse again: a duplicate, the step drops it
+  s.seq = 1001;
+  EXPECT_FALSE(b.engine.CheckSampleNow(s));
+  EXPECT_EQ(b.engine.state(), EngineState::kControlling);
+  s.seq = 993;
+  EXPECT_TRUE(b.engine.CheckSampleNow(s));
+  EXPECT_EQ(b.engine.fault(), Fault::kOaSequence);
+  EXPECT_THAT(b.engine.fault_reason(), HasSubstr("OA sequence number went from 1001 to 993"));
+  EXPECT_TRUE(b.Period().shot_ended);
+  ExpectLatched(&b, Fault::kOaSequence);
+
+  // Below a counter the steps already took, too; a new shot counts from anew.
+  Bench c(EngineConfig::Paper(), Site(20.0, 0.553));
+  ASSERT_TRUE(c.Start(Request(40.0, 100.0)));
+  for (int i = 0; i < 10; ++i) (void)c.Period();
+  s.seq = 0;
+  EXPECT_TRUE(c.engine.CheckSampleNow(s));
+  EXPECT_EQ(c.engine.fault(), Fault::kOaSequence);
+}
+
 }  // namespace
 }  // namespace retherm::engine

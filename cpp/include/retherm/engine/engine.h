@@ -151,10 +151,11 @@ class Engine {
   /// commands the laser off at once. The next Step() reports the shot's end.
   [[nodiscard]] bool CheckOaTimeout(std::int64_t now_us, std::int64_t last_arrival_us) noexcept;
 
-  /// Between steps: latches kNonFinite at once for a received sample that is
-  /// not valid (oa::IsValid), without waiting for the step of its
-  /// millisecond. Returns true when it latched the fault now; the caller then
-  /// commands the laser off at once.
+  /// Between steps, on each received sample in arrival order: latches at once,
+  /// without waiting for the step of its millisecond, kOaSequence for a pulse
+  /// counter below the newest seen in this shot (the step's rule) and
+  /// kNonFinite for a sample that is not valid (oa::IsValid). Returns true when
+  /// it latched the fault now; the caller then commands the laser off at once.
   [[nodiscard]] bool CheckSampleNow(const oa::OaSample& sample) noexcept;
 
   /// One control period at time `now_us`.
@@ -230,6 +231,7 @@ class Engine {
   std::array<oa::OaSample, kPendingCapacity> pending_{};
   int pending_head_ = 0, pending_count_ = 0;
   std::int64_t last_seq_ = -1;
+  std::int64_t checked_seq_ = -1;  // the newest pulse counter CheckSampleNow saw in this shot
   std::int64_t last_sample_us_ = -1;
   std::int64_t previous_step_us_ = -1;
   std::int64_t armed_us_ = 0;

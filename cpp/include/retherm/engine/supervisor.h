@@ -1,5 +1,6 @@
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 
 #include "retherm/engine/engine_config.h"
@@ -24,6 +25,10 @@ struct SupervisorInput {
   bool implausible = false;               ///< implausible_count samples impossible for tissue within 10 ms
   int implausible_count = 0;              ///< (for the reason)
 };
+
+/// The reason of a kOaSequence fault (one wording for the step's check and
+/// the engine's check between steps), into `out` of `size` bytes.
+void FormatSequenceReason(char* out, std::size_t size, std::int64_t from, std::int64_t to) noexcept;
 
 /// The safety supervisor: decides whether a step of an active shot is a
 /// fault, and why. Check() is allocation- and exception-free; the reason is
