@@ -111,16 +111,22 @@ def witness():
 
 def wait_for_dead_time(client, max_us: float = 850.0, margin_us: float = 10.0, timeout_s: float = 10.0) -> bool:
     """Wait (up to `timeout_s`) until the engine's status shows a measured dead time the model-based controller
-    may plan with (p99 + margin <= max, [model_based] of the shipped config): a precondition of a test that is
-    about that controller, not a repeat. A loaded host pushes the window's p99 over the bound for a while (each
-    host stall is a late command); the engine then rightly hands the shot to the PID. Returns whether it came."""
+    may plan with (p99 + margin <= max, [model_based] of the shipped config, and at most half the engine's
+    share of late commands, DeadTimeEstimate.kLateShareMax, so that a few more before the request do not tip
+    it): a precondition of a test that is about that controller, not a repeat. A loaded host pushes the
+    window's p99 over the bound for a while, or makes commands late (loopback delivery deferred to a kernel
+    thread the host-stall witness does not see); the engine then rightly hands the shot to the PID. Returns
+    whether it came."""
     import time
+
+    from retherm._core import DeadTimeEstimate
 
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
         st = client.wait_for_status(2.0)
         d = st.dead_time
-        if d.observations >= 32 and d.p99_us + margin_us <= max_us:
+        regular = d.late <= 0.5 * DeadTimeEstimate.kLateShareMax * d.observations
+        if d.observations >= 32 and d.p99_us + margin_us <= max_us and regular:
             return True
         client.spin(0.1)
     return False
