@@ -36,13 +36,12 @@ import retherm._core as core
 from retherm.processes import ProcessGroup
 from retherm.simulation import PAPER_CASES
 from retherm.synthesis import UncertaintySet
-from retherm.transport import PLANT_TRUTH, EngineClient
+from retherm.transport import PLANT_TRUTH, EngineClient, is_host_stall_fault
 from retherm.witness import HostWitness
 
 ROOT = Path(__file__).resolve().parents[1]
 NOISE_C = 0.5
 START_C = 20.0
-TIMING_FAULTS = ("oa_timeout", "deadline")
 CONFIGS = {"model_based": "config/model_based.toml", "paper_pid": "config/paper_pid.toml"}
 
 
@@ -136,7 +135,7 @@ def run_delay(label, cfg_path, delay_us, site_list, aims, witness, url, logs):
                     rows = truth.take()
                     client.reset()
                     client.spin(8 * tau * 1e-3)
-                    if res.outcome == "DONE" or res.fault not in TIMING_FAULTS:
+                    if not is_host_stall_fault(res):
                         break
                     faults += 1
                 fig = judge(rows, res, aim)

@@ -30,11 +30,10 @@ import retherm._core as core
 from retherm.processes import ProcessGroup
 from retherm.simulation import PAPER_CASES, simulate_shot
 from retherm.synthesis import UncertaintySet
-from retherm.transport import EngineClient
+from retherm.transport import EngineClient, shot_with_repeats
 
 ROOT = Path(__file__).resolve().parents[1]
 NOISE_C = 0.5
-TIMING_FAULTS = ("oa_timeout", "deadline")
 
 
 def first_at(t_ms, temperature_c, level_c):
@@ -56,13 +55,11 @@ def main() -> int:
         for i, (tau, kappa, aim) in enumerate(sites):
             plant = group.start_plant(tau, kappa, url, noise_c=NOISE_C, seed=i + 1, name=f"plant{i}")
             time.sleep(0.2)
-            for attempt in range(6):
-                res = client.shot(aim, 200.0, shot_id=100 * (i + 1) + attempt, timeout_s=5.0)
-                client.reset()
-                if res.outcome == "DONE" or res.fault not in TIMING_FAULTS:
-                    break
-                notes.append(f"site {i + 1} attempt {attempt + 1}: {res.fault} ({res.reason})")
-                time.sleep(0.5)
+            results = shot_with_repeats(client, aim, 200.0, 100 * (i + 1), 6, cool_s=0.5, timeout_s=5.0)
+            client.reset()
+            for attempt, stalled in enumerate(results[:-1]):
+                notes.append(f"site {i + 1} attempt {attempt + 1}: {stalled.fault} ({stalled.reason})")
+            res = results[-1]
             group.stop(plant)
             rise = aim - 20.0
             tr = res.trace

@@ -52,7 +52,14 @@ from retherm.paper import REPRODUCTION_PID  # noqa: E402
 from retherm.processes import ProcessGroup, executable  # noqa: E402
 from retherm.simulation import PAPER_CASES, simulate_shot  # noqa: E402
 from retherm.trace_io import write_trace_csv  # noqa: E402
-from retherm.transport import DEFAULT_LCM_URL, EngineClient, TransportError, check_lcm_url  # noqa: E402
+from retherm.transport import (  # noqa: E402
+    DEFAULT_LCM_URL,
+    EngineClient,
+    TransportError,
+    check_lcm_url,
+    is_host_stall_fault,
+    shot_with_repeats,
+)
 
 # Paper, Table 2 (experiments, mean over all aims).
 PAPER_TABLE2 = {k: mean for k, (mean, _std) in paper.TABLE2.items()}
@@ -60,7 +67,6 @@ PAPER_TABLE2 = {k: mean for k, (mean, _std) in paper.TABLE2.items()}
 REFERENCE = REPRODUCTION_PID
 # Faults that a host stall of this VM can cause (the probe or the loop late); the
 # demo repeats such a shot up to ATTEMPTS times and reports it, any other fault ends it.
-TIMING_FAULTS = ("oa_timeout", "deadline")
 ATTEMPTS = 6
 # The paper's three sites, then where the paper's PID is slowest and where it overshoots most
 # (the independent reproduction, retherm.paper).
@@ -97,21 +103,18 @@ def shots_over_lcm(config_path: Path, url: str, duration_ms: float, out: Path, l
         for i, (tau, kappa, aim) in enumerate(SITES):
             plant = group.start_plant(tau, kappa, url, seed=i + 1, name=f"plant{i + 1}")
             time.sleep(0.2)  # the probe is firing
-            for attempt in range(ATTEMPTS):
-                res = client.shot(aim, duration_ms, shot_id=100 * (i + 1) + attempt, timeout_s=5.0)
-                client.reset()
-                if res.outcome == "DONE" or res.fault not in TIMING_FAULTS:
-                    break
-                # A host stall silenced the probe (or the loop) for longer than the
-                # config allows and the engine rightly stopped the shot with the
-                # laser off: say so, let the site cool, and treat it again.
+            # A host stall silenced the probe (or the loop) for longer than the config allows and the
+            # engine rightly stopped the shot with the laser off: say so, let the site cool, treat it again.
+            results = shot_with_repeats(client, aim, duration_ms, 100 * (i + 1), ATTEMPTS, cool_s=0.6, timeout_s=5.0)
+            client.reset()
+            for attempt, stalled in enumerate(results[:-1]):
                 notes.append(
                     f"{label}, site {i + 1} ({tau} ms, {kappa}, {aim:.0f} degC), attempt {attempt + 1}:"
-                    f" FAULT ({res.reason})"
+                    f" FAULT ({stalled.reason})"
                 )
-                time.sleep(0.6)
+            res = results[-1]
             group.stop(plant)
-            if res.outcome != "DONE" and res.fault not in TIMING_FAULTS:
+            if res.outcome != "DONE" and not is_host_stall_fault(res):
                 raise RuntimeError(f"{label}: shot at site {i + 1} ended {res.outcome}: {res.reason}")
             write_trace_csv(out / f"shot_{label}_site{i + 1}.csv", res.trace)
             try:
@@ -404,7 +407,7 @@ def campaign_failures(report_dir: Path, run: Run) -> int:
         if s.figures.peak_power_mw > limits[s.config]:
             worse += 1
         elif s.outcome != "DONE":
-            if s.outcome == "FAULT" and s.fault in TIMING_FAULTS:
+            if is_host_stall_fault(s):
                 run.notes.append(
                     f"campaign {s.config}, site {s.site.name} ({s.site.tau_ms:.2f} ms,"
                     f" {s.site.kappa_c_per_mw:.3f}, {s.aim_c:.0f} degC): every attempt faulted on a host stall"

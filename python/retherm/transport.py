@@ -62,6 +62,19 @@ CONTROLLER_NAMES = _names(shot_result_t, "CONTROLLER_")
 FAULT_NAMES = _names(engine_status_t, "FAULT_")
 
 
+#: The faults a host stall causes on a healthy shot: the probe's samples held beyond the OA timeout
+#: (``oa_timeout``), or the control thread held beyond the step-gap limit (``deadline``). The engine rightly
+#: stops such a shot with the laser off; a campaign may treat the site again (:func:`shot_with_repeats`). Any
+#: other fault of a healthy shot is a defect.
+HOST_STALL_FAULTS = ("oa_timeout", "deadline")
+
+
+def is_host_stall_fault(result) -> bool:
+    """Whether a shot's result (:class:`ShotOutcome`) is a FAULT that a host stall causes
+    (:data:`HOST_STALL_FAULTS`)."""
+    return result is not None and result.outcome == "FAULT" and result.fault in HOST_STALL_FAULTS
+
+
 def loop_timing_dict(t) -> dict:
     """The fields of a ``loop_timing_t`` (engine status or shot result) as a dict."""
     return {name: getattr(t, name) for name in t.__slots__}
@@ -69,6 +82,33 @@ def loop_timing_dict(t) -> dict:
 
 #: the same for a ``dead_time_t`` (the loop's dead time, us, and what the model-based controller planned with)
 dead_time_dict = loop_timing_dict
+
+
+def status_dict(s: engine_status_t) -> dict:
+    """An ``engine_status_t`` as flat plain values with its names (state, fault): the one translation the
+    console, the campaign and the tools share. Latencies and dead times are us and may be NaN (none yet)."""
+    return {
+        "utime": s.utime,
+        "state": STATE_NAMES.get(s.state, str(s.state)),
+        "shot_id": s.shot_id,
+        "fault": FAULT_NAMES.get(s.fault, str(s.fault)),
+        "fault_reason": s.fault_reason,
+        "realtime": bool(s.realtime),
+        "latency_p50_us": float(s.latency_p50_us),
+        "latency_p99_us": float(s.latency_p99_us),
+        "latency_max_us": float(s.latency_max_us),
+        "missed_periods": s.overruns,
+        "cycles": s.cycles,
+        "oa_samples": s.oa_samples,
+        "oa_lost": s.oa_lost,
+        "oa_duplicates": s.oa_duplicates,
+        "oa_rejected": s.oa_rejected,
+        "foreign_commands": s.foreign_commands,
+        "undecodable": s.undecodable,
+        "source_id": s.source_id,
+        "dead_time_mean_us": float(s.dead_time.mean_us),
+        "dead_time_p99_us": float(s.dead_time.p99_us),
+    }
 
 
 class TransportError(RuntimeError):
@@ -376,3 +416,35 @@ class EngineClient:
         this once it has handled the result."""
         self._waiting.discard(shot_id)
         self._results.pop(shot_id, None)
+
+
+def shot_with_repeats(
+    client: EngineClient,
+    aim_c: float,
+    duration_ms: float,
+    shot_id: int,
+    attempts: int,
+    cool_s: float = 0.5,
+    before=None,
+    results: list | None = None,
+    **request,
+) -> list[ShotOutcome]:
+    """A shot, treated again while a host stall faults it (:func:`is_host_stall_fault`), at most `attempts`
+    times, attempt k with shot id `shot_id` + k. Before a repeat the site's heat decays for `cool_s` and the
+    engine is RESET; `before()` runs before every attempt (e.g. wait until the plant is ready). `request`
+    goes to :meth:`EngineClient.shot`.
+
+    Returns every attempt's result in order, the last one the shot's (not a host stall's, unless every
+    attempt was); `results`, if given, is filled as they come, so that a caller still has them when an
+    attempt raises :class:`TransportError`."""
+    results = [] if results is None else results
+    for k in range(attempts):
+        if results:
+            client.spin(cool_s)
+            client.reset()
+        if before is not None:
+            before()
+        results.append(client.shot(aim_c, duration_ms, shot_id=shot_id + k, **request))
+        if not is_host_stall_fault(results[-1]):
+            break
+    return results

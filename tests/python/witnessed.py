@@ -24,15 +24,14 @@ import time
 from dataclasses import dataclass
 from typing import Any, Callable
 
+from retherm.transport import HOST_STALL_FAULTS  # the one owner; re-exported for the tests (conftest)
+
 EVENTS_ENV = "RETHERM_TEST_EVENTS"
 ATTEMPTS = 5  # of a figure; repeats only after a witnessed stall, so a defect fails the first time
 # Before a repeat: wait until the witness has seen no stall for QUIET_S (at most QUIET_TIMEOUT_S): this VM
 # stalls in bursts of a minute or two, and an attempt started inside one is stalled again.
 QUIET_S, QUIET_TIMEOUT_S = 1.0, 10.0
 POWER_LIMIT_MW = 120.0  # the shipped [limits] power_max_mw every process test runs with
-# Faults that a host stall of this VM can cause on a healthy shot: the probe's samples held beyond the OA
-# timeout, or the control thread held beyond the step-gap limit. Any other fault of a healthy shot is a defect.
-HOST_STALL_FAULTS = ("oa_timeout", "deadline")
 # A ThreadSanitizer engine's own step is part of the loop's dead time: 0.6-0.8 ms p99 without the witness
 # seeing any stall (15 shots on this VM, 2026-12-21; Release 0.25-0.5 ms), at the model-based controller's
 # model of 0.95 ms. Its hand-over to the PID for a dead time beyond the model is then the engine's correct

@@ -30,10 +30,8 @@ from retherm.campaign.progress import ProgressPublisher
 from retherm.campaign.shot import CampaignError, CampaignShot
 from retherm.campaign.sites import Site
 from retherm.processes import ProcessGroup, wait_until
-from retherm.transport import EngineClient, TransportError
+from retherm.transport import EngineClient, TransportError, shot_with_repeats, status_dict
 
-# Faults a host stall of a VM without a real-time kernel causes on a healthy shot.
-HOST_STALL_FAULTS = ("oa_timeout", "deadline")
 COOL_TAUS = 8.0  # the heat of a shot decays to e^-8 = 0.03 % before the next
 LOGGER_START_S = 10.0  # at most this long for lcm-logger to record its first events before a site's shots
 # The engine's exit report: one line per host stall it saw (a wake-up over 0.5 ms late or a missed period).
@@ -170,25 +168,26 @@ def _treat_site(
     for aim in aims:
         if announce:
             announce.starting(cfg.label, index, site.name, aim)
-        res, stalls = None, []
+        results = []  # a host stall's attempts, then the shot's: its heat decays, RESET, again
         try:
-            for _ in range(attempts):
-                if res is not None:  # the last attempt a host stall stopped: its heat decays, RESET, again
-                    client.spin(cool_s)
-                    client.reset()
-                _ready(client, group)
-                shot_id += 1
-                try:
-                    new = client.shot(aim, duration_ms, shot_id=shot_id, start_temperature_c=start_c, timeout_s=5.0)
-                except TransportError as exc:
-                    raise CampaignError(f"{cfg.label}: shot {shot_id} at {site.name}: {exc}") from exc
-                if res is not None:
-                    stalls.append(res.reason)
-                res = new
-                if not (res.outcome == "FAULT" and res.fault in HOST_STALL_FAULTS):
-                    break
+            shot_with_repeats(
+                client,
+                aim,
+                duration_ms,
+                shot_id + 1,
+                attempts,
+                cool_s=cool_s,
+                before=lambda: _ready(client, group),
+                results=results,
+                start_temperature_c=start_c,
+                timeout_s=5.0,
+            )
+        except TransportError as exc:
+            raise CampaignError(f"{cfg.label}: shot {shot_id + len(results) + 1} at {site.name}: {exc}") from exc
         finally:  # the last result in, whatever stops the campaign now
-            if res is not None:
+            shot_id += len(results)
+            if results:
+                res, stalls = results[-1], [r.reason for r in results[:-1]]
                 shots.append(_shot(cfg.label, index, site, aim, start_c, seed, res, cfg.power_max_mw, stalls))
         if progress:
             progress(1)
@@ -202,19 +201,10 @@ def _treat_site(
 
 def _segment(status, log: Path) -> dict:
     """One engine's loop, as its last status gives it."""
-    return {
-        "cycles": status.cycles,
-        "latency_p50_us": status.latency_p50_us,
-        "latency_p99_us": status.latency_p99_us,
-        "latency_max_us": status.latency_max_us,
-        "missed_periods": status.overruns,
-        "realtime": bool(status.realtime),
-        "oa_samples": status.oa_samples,
-        "oa_lost": status.oa_lost,
-        "dead_time_mean_us": status.dead_time.mean_us,
-        "dead_time_p99_us": status.dead_time.p99_us,
-        "log": str(log),
-    }
+    d = status_dict(status)
+    keys = ("cycles", "latency_p50_us", "latency_p99_us", "latency_max_us", "missed_periods", "realtime")
+    keys += ("oa_samples", "oa_lost", "dead_time_mean_us", "dead_time_p99_us")
+    return {**{k: d[k] for k in keys}, "log": str(log)}
 
 
 def _summary(segs: list[dict], log_dir: Path) -> dict:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from retherm.console.bridge import ProgressEvent, ResultEvent, StatusEvent, TelemetryEvent, json_floats
 from retherm.console.requests import SHOT_FIELDS
 from retherm.console.shots import ShotTable, finite_or_none
-from retherm.transport import FAULT_NAMES, STATE_NAMES
+from retherm.transport import STATE_NAMES, status_dict
 
 #: trace columns of the live shot, as the telemetry and the page name them
 LIVE_COLUMNS = ("t_ms", "temperature_c", "reference_c", "power_mw", "state")
@@ -43,30 +43,13 @@ class Link:
 
 
 def status_json(ev: StatusEvent, oa_rate_hz: float | None) -> dict:
-    """The engine's status as the page shows it."""
-    s = ev.status
-    return {
-        "state": STATE_NAMES.get(s.state, str(s.state)),
-        "shot_id": s.shot_id,
-        "fault": FAULT_NAMES.get(s.fault, str(s.fault)),
-        "fault_reason": s.fault_reason,
-        "realtime": bool(s.realtime),
-        "latency_p50_us": finite_or_none(s.latency_p50_us),
-        "latency_p99_us": finite_or_none(s.latency_p99_us),
-        "latency_max_us": finite_or_none(s.latency_max_us),
-        "missed_periods": s.overruns,
-        "cycles": s.cycles,
-        "oa_samples": s.oa_samples,
-        "oa_rate_hz": oa_rate_hz,
-        "oa_lost": s.oa_lost,
-        "oa_duplicates": s.oa_duplicates,
-        "oa_rejected": s.oa_rejected,
-        "foreign_commands": s.foreign_commands,
-        "undecodable": s.undecodable,
-        "source_id": s.source_id,
-        "laser_mw": finite_or_none(ev.laser_mw) if ev.laser_mw is not None else None,
-        "laser_state": STATE_NAMES.get(ev.laser_state, str(ev.laser_state)) if ev.laser_state is not None else None,
-    }
+    """The engine's status as the page shows it (transport.status_dict; JSON has no NaN: null)."""
+    out = {k: finite_or_none(v) if isinstance(v, float) else v for k, v in status_dict(ev.status).items()}
+    del out["utime"]  # the engine's clock: the page times the status by its arrival
+    out["oa_rate_hz"] = oa_rate_hz
+    out["laser_mw"] = finite_or_none(ev.laser_mw) if ev.laser_mw is not None else None
+    out["laser_state"] = STATE_NAMES.get(ev.laser_state, str(ev.laser_state)) if ev.laser_state is not None else None
+    return out
 
 
 def progress_json(ev: ProgressEvent) -> dict:
