@@ -1,4 +1,4 @@
-"""tools/demo.py refuses a bad command line before its first stage (exit 2,
+"""The demo (tools/demo.py, and retherm-demo's module) refuses a bad command line before its first stage (exit 2,
 the option named), instead of minutes into the run."""
 
 from __future__ import annotations
@@ -22,10 +22,11 @@ ROOT = Path(__file__).resolve().parents[2]
         (["--campaign-sites", "-1"], "--campaign-sites"),
     ],
 )
-def test_demo_refuses_bad_usage_before_any_stage(tmp_path, argv, message):
+@pytest.mark.parametrize("entry", [["tools/demo.py"], ["-m", "retherm.workflows.demo"]])
+def test_demo_refuses_bad_usage_before_any_stage(tmp_path, argv, message, entry):
     out = tmp_path / "demo"
     r = subprocess.run(
-        [sys.executable, str(ROOT / "tools" / "demo.py"), "--out", str(out), *argv],
+        [sys.executable, *(str(ROOT / e) if e.endswith(".py") else e for e in entry), "--out", str(out), *argv],
         capture_output=True,
         text=True,
         timeout=120,
