@@ -60,11 +60,12 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   if (state_ != EngineState::kIdle && state_ != EngineState::kDone) return false;
   const ShotRequest r = ResolveShotRequest(request, config_);
   const double ts_ms = config_.ts_s * 1e3;
-  const bool ok = r.shot_id > 0 && std::isfinite(r.aim_c) && std::isfinite(r.start_temperature_c) &&
-                  r.aim_c > r.start_temperature_c && r.aim_c < config_.limits.temperature_max_c &&
-                  std::isfinite(r.duration_ms) && r.duration_ms >= ts_ms && r.start_temperature_c >= 0.0 &&
-                  r.start_temperature_c <= 45.0 && std::isfinite(r.max_irradiation_ms) &&
-                  r.duration_ms <= r.max_irradiation_ms && r.max_irradiation_ms <= config_.limits.irradiation_max_ms;
+  const bool ok =
+      r.shot_id > 0 && std::isfinite(r.aim_c) && std::isfinite(r.start_temperature_c) &&
+      r.aim_c > r.start_temperature_c && r.aim_c < config_.limits.temperature_max_c && std::isfinite(r.duration_ms) &&
+      r.duration_ms >= ts_ms && r.start_temperature_c >= CalibrationConfig::kStartTemperatureMinC &&
+      r.start_temperature_c <= CalibrationConfig::kStartTemperatureMaxC && std::isfinite(r.max_irradiation_ms) &&
+      r.duration_ms <= r.max_irradiation_ms && r.max_irradiation_ms <= config_.limits.irradiation_max_ms;
   refusal_[0] = '\0';
   if (!ok) return false;
   DeadTimePlan plan;

@@ -25,7 +25,7 @@ void LimitsConfig::Validate() const {
 }
 
 void CalibrationConfig::Validate() const {
-  RequireRange("calibration.start_temperature_c", start_temperature_c, 0.0, 45.0);
+  RequireRange("calibration.start_temperature_c", start_temperature_c, kStartTemperatureMinC, kStartTemperatureMaxC);
   RequireRange("calibration.samples", samples, kSamplesMin, kSamplesMax);
   RequireRange("calibration.max_relative_spread", max_relative_spread, 0.0, 10.0, true);
   RequireRange("calibration.average_window", average_window, kAverageWindowMin, kAverageWindowMax);

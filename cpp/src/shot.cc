@@ -23,7 +23,8 @@ std::string ValidateShotRequest(const ShotRequest& request, const EngineConfig& 
   try {
     const ShotRequest r = ResolveShotRequest(request, config);
     if (r.shot_id <= 0) internal::Invalid("shot.shot_id", static_cast<double>(r.shot_id), "> 0");
-    internal::RequireRange("shot.start_temperature_c", r.start_temperature_c, 0.0, 45.0);
+    internal::RequireRange("shot.start_temperature_c", r.start_temperature_c, CalibrationConfig::kStartTemperatureMinC,
+                           CalibrationConfig::kStartTemperatureMaxC);
     internal::RequireRange("shot.aim_c", r.aim_c, r.start_temperature_c, config.limits.temperature_max_c, true, true);
     internal::RequireRange("shot.max_irradiation_ms", r.max_irradiation_ms, 1.0, config.limits.irradiation_max_ms);
     internal::RequireRange("shot.duration_ms", r.duration_ms, config.ts_s * 1e3, r.max_irradiation_ms);

@@ -36,7 +36,7 @@ from .family import LoopFamily
 from .hinfnorm import default_grid
 from .pid import Pid
 from .uncertainty import UncertaintySet
-from .verify import engine_config, shot_grid, shot_metrics
+from .verify import engine_config, shot_grid, simulated_metrics_table
 from .weights import PAPER_WEIGHTS, Weights
 
 __all__ = ["Prefilter", "TimeDesign", "TimeObjective", "time_synthesis"]
@@ -192,7 +192,7 @@ class TimeObjective:
             cfg = engine_config(pid, (pf.num, pf.den), self._cfg, copy=False)
         except ValueError:
             return np.inf, np.inf, np.inf, np.inf
-        m = shot_metrics(cfg, self.tau, self.kap, self.aim, self.duration_ms)
+        m = simulated_metrics_table(cfg, self.tau, self.kap, self.aim, self.duration_ms)
         rise = m[:, 5]
         over = m[:, 6]
         if np.any(m[:, 4] != 0):
@@ -318,7 +318,9 @@ def time_synthesis(
         rise, over, gamma, _ = obj.figures(pid, pf)
         if not (np.isfinite(gamma) and gamma <= gamma_max):
             return None
-        m = shot_metrics(engine_config(pid, (pf.num, pf.den), cfg_v, copy=False), vt, vk, va, obj.duration_ms)
+        m = simulated_metrics_table(
+            engine_config(pid, (pf.num, pf.den), cfg_v, copy=False), vt, vk, va, obj.duration_ms
+        )
         rise_all = np.where(np.isfinite(m[:, 5]), m[:, 5], np.inf)
         rise_v = float(np.max(rise_all))
         d = TimeDesign(pid, pf, rise_v, float(np.max(m[:, 6])), gamma, float(cap))

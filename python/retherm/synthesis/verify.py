@@ -425,8 +425,9 @@ def shot_grid(uset: UncertaintySet, n_tau: int = 41, n_kappa: int = 7, aims_c=(3
     return np.repeat(tau, aims.size), np.repeat(kap, aims.size), np.tile(aims, tau.size)
 
 
-def shot_metrics(cfg, tau_ms, kappa, aim_c, duration_ms: float = 200.0) -> np.ndarray:
-    """Rows of ``core.SHOT_METRICS_COLUMNS`` for the given shots (noise-free)."""
+def simulated_metrics_table(cfg, tau_ms, kappa, aim_c, duration_ms: float = 200.0) -> np.ndarray:
+    """Rows of ``core.SHOT_METRICS_COLUMNS`` for the given shots, simulated through the engine code (noise-free);
+    the metrics of one measured trace are :func:`retherm.metrics.shot_metrics`."""
     import retherm._core as core
 
     return np.asarray(
@@ -437,7 +438,7 @@ def shot_metrics(cfg, tau_ms, kappa, aim_c, duration_ms: float = 200.0) -> np.nd
 
 
 def summarise_metrics(m: np.ndarray, tau, kap, aim) -> TimeDomain:
-    """Worst cases of a metrics table (see :func:`shot_metrics`)."""
+    """Worst cases of a metrics table (see :func:`simulated_metrics_table`)."""
 
     def worst(col):
         v = np.where(np.isnan(m[:, col]), np.inf, m[:, col])
@@ -507,7 +508,7 @@ def time_domain(
 ) -> TimeDomain:
     """Simulate shots through the engine over the band and aims; the worst cases."""
     tau, kap, aim = shot_grid(uset, n_tau, n_kappa, aims_c)
-    td = summarise_metrics(shot_metrics(cfg, tau, kap, aim, duration_ms), tau, kap, aim)
+    td = summarise_metrics(simulated_metrics_table(cfg, tau, kap, aim, duration_ms), tau, kap, aim)
     t95 = settle_times(cfg, tau, kap, aim, duration_ms)
     i = int(np.argmax(t95))
     td.true_worst_t95_ms = float(t95[i])

@@ -35,6 +35,10 @@ struct CalibrationConfig {
   double max_relative_spread = 0.2;   ///< std/mean of normalised amplitudes
   oa::GrueneisenModel grueneisen;     ///< Gamma(T) = offset + slope_per_c T
   int average_window = 3;             ///< OA samples averaged per control step
+  /// The range of a known start temperature, degC (the config's default and
+  /// every shot's own; above 45 degC the site is not at rest).
+  static constexpr double kStartTemperatureMinC = 0.0;
+  static constexpr double kStartTemperatureMaxC = 45.0;
   // The integer fields' ranges (Validate() and the TOML reader refuse others).
   static constexpr int kSamplesMin = 1;
   static constexpr int kSamplesMax = 64;
