@@ -36,6 +36,17 @@ PID_KP_MW_PER_C = 2.0673
 PID_TI_MIN = 9.1690e-5
 PID_TD_MIN = -8.3629e-6
 TABLE2_EXPERIMENTS = 122
+# Paper, Sec. 3: the shaping filters of the H-infinity design (Fig. 7), descending powers of z (num, den):
+# W_S = (0.0975 z + 0.0775) / (z - 0.9998), W_K = (2.6224 z - 2.0364) / (z + 0.9534), and the reference
+# prefilter W_R = (0.0089 z + 0.0083) / (z^2 - 1.7770 z + 0.7943), which the engine runs
+# (C++ EngineConfig::Paper() has the same: tests/python/test_paper_figures.py).
+WS_NUM, WS_DEN = (0.0975, 0.0775), (1.0, -0.9998)
+WK_NUM, WK_DEN = (2.6224, -2.0364), (1.0, 0.9534)
+PREFILTER_NUM = (0.0089, 0.0083)
+PREFILTER_DEN = (1.0, -1.7770, 0.7943)
+# Paper, Sec. 3: the sample time of the design and the loop, s, and the laser's power limit P_Lim, mW.
+TS_S = 1e-3
+POWER_MAX_MW = 120.0
 
 # Independent reproduction, the paper's PID with W_R, true temperature, per
 # aim of the Fig. 8 sites: (rise ms, M %, T_ratio %).

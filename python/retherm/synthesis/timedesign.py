@@ -32,6 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize
 
+from retherm import paper
+
 from .family import LoopFamily
 from .hinfnorm import default_grid
 from .pid import Pid
@@ -82,7 +84,7 @@ class Prefilter:
 
 
 #: the paper's W_R as a prefilter
-PAPER_PREFILTER = Prefilter((0.0089, 0.0083), (1.0, -1.7770, 0.7943))
+PAPER_PREFILTER = Prefilter(paper.PREFILTER_NUM, paper.PREFILTER_DEN)
 
 
 def _encode(pid: Pid, pf: Prefilter):

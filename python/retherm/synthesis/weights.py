@@ -39,6 +39,8 @@ try:
 except ImportError:  # Python < 3.11
     import tomli as tomllib
 
+from retherm import paper
+
 from .errors import UncertaintySetError
 from .uncertainty import TS_S
 
@@ -53,18 +55,18 @@ def _arr(x):
 class Weights:
     """The shaping filters, numerators and denominators in descending powers of z.
 
-    Defaults are the paper's:
+    Defaults are the paper's (:mod:`retherm.paper`):
     ``W_S = (0.0975 z + 0.0775) / (z - 0.9998)``,
     ``W_K = (2.6224 z - 2.0364) / (z + 0.9534)``,
     ``W_R = (0.0089 z + 0.0083) / (z^2 - 1.7770 z + 0.7943)``.
     """
 
-    ws_num: tuple = (0.0975, 0.0775)
-    ws_den: tuple = (1.0, -0.9998)
-    wk_num: tuple = (2.6224, -2.0364)
-    wk_den: tuple = (1.0, 0.9534)
-    wr_num: tuple = (0.0089, 0.0083)
-    wr_den: tuple = (1.0, -1.7770, 0.7943)
+    ws_num: tuple = paper.WS_NUM
+    ws_den: tuple = paper.WS_DEN
+    wk_num: tuple = paper.WK_NUM
+    wk_den: tuple = paper.WK_DEN
+    wr_num: tuple = paper.PREFILTER_NUM
+    wr_den: tuple = paper.PREFILTER_DEN
     ts_s: float = TS_S
     source: str = field(default="paper", compare=False)
 
