@@ -308,27 +308,56 @@ def test_a_shot_is_drawn_as_it_runs_and_becomes_a_row_with_its_marks(launched, b
     assert re.fullmatch(rf"Shot {shot_id} DONE: t_rise \d+\.\d ms, M \d+\.\d\d %", text_of(browser, "form-msg"))
 
 
-def test_a_shots_csv_downloads_and_identify_reads_it(launched, browser, tmp_path):
-    browser.find_elements(By.CSS_SELECTOR, "#shots a.csv")[0].click()  # the newest row: the shot above
-    end = time.monotonic() + 10
-    while time.monotonic() < end and not list(browser.downloads.glob("shot_*.csv")):
-        time.sleep(0.05)
-    [csv] = list(browser.downloads.glob("shot_*.csv"))
-    assert csv.read_text().startswith("t_ms,temperature_c,power_mw,state,reference_c")
-    out = tmp_path / "models.json"
-    r = subprocess.run(
-        [sys.executable, str(REPO / "tools" / "identify.py"), str(browser.downloads), "--out", str(out)]
-        + ["--no-progress"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert r.returncode == 0, r.stdout + r.stderr
-    [ds] = json.loads(out.read_text())["datasets"]
-    model = ds["models"][ds["chosen"]]
-    # the plant's site, up to the ~0.1 ms the command takes to reach it (as test_campaign_lcm judges PID shots)
-    assert ds["name"] == csv.name and model["tau_ms"] == pytest.approx(TAU_MS, rel=0.10), model
-    assert model["kappa"] == pytest.approx(KAPPA, rel=0.05), model
+def test_a_shots_csv_downloads_and_identify_reads_it(launched, browser, tmp_path, witness):
+    """A shot of its own, its CSV downloaded from its row and identified. What the identification gives is a
+    figure of the loop's timing (a host stall in the rise biases tau: issue 17's stress run 13 had 22.7 ms
+    from a shot of the test before, unwitnessed by this test): measured again only after a witnessed stall."""
+
+    def run(i):
+        for old in browser.downloads.glob("shot_*.csv"):
+            old.unlink()
+        fill_and_fire(browser, 40, 600)
+        shot_id = requested_shot(browser)
+        outcome, cells = row(browser, shot_id, timeout_s=15.0)
+        if outcome != "DONE":
+            return shot_id, outcome, cells, None, None
+        browser.find_element(By.CSS_SELECTOR, f'#shots tr[data-shot-id="{shot_id}"] a.csv').click()
+        end = time.monotonic() + 10
+        while time.monotonic() < end and not list(browser.downloads.glob("shot_*.csv")):
+            time.sleep(0.05)
+        [csv] = list(browser.downloads.glob("shot_*.csv"))
+        data = tmp_path / f"a{i}"
+        data.mkdir()
+        shutil.copyfile(csv, data / csv.name)
+        out = data / "models.json"
+        r = subprocess.run(
+            [sys.executable, str(REPO / "tools" / "identify.py"), str(data), "--out", str(out), "--no-progress"],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        return shot_id, outcome, cells, (data / csv.name), (r, out)
+
+    def safety(a):  # a healthy shot: DONE, or a host stall's fault
+        _, outcome, cells, _, _ = a
+        assert outcome == "DONE" or (outcome == "FAULT" and any(f in cells[10] for f in HOST_STALL_FAULTS)), cells
+
+    def figures(a):  # DONE, the CSV in the table's format, identified, and the plant's site found
+        _, outcome, cells, csv, ident = a
+        assert outcome == "DONE", cells
+        assert csv.read_text().startswith("t_ms,temperature_c,power_mw,state,reference_c")
+        assert ident[0].returncode == 0, ident[0].stdout + ident[0].stderr
+        [ds] = json.loads(ident[1].read_text())["datasets"]
+        model = ds["models"][ds["chosen"]]
+        # the plant's site, up to the ~0.1 ms the command takes to reach it (as test_campaign_lcm judges PID shots)
+        assert ds["name"] == csv.name and model["tau_ms"] == pytest.approx(TAU_MS, rel=0.10), model
+        assert model["kappa"] == pytest.approx(KAPPA, rel=0.05), model
+
+    def between(a):
+        if a[1] != "DONE":
+            reset_from_the_page(browser)
+
+    measure(witness, run, figures, safety, between=between)
 
 
 def test_an_aim_out_of_range_shows_the_engines_reason_or_the_pages_own(launched, browser):
