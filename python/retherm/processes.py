@@ -105,6 +105,8 @@ def _lcm_tool(name: str) -> str:
 
 
 LOGGER_RECV_BUF_BYTES = 4 * 1024 * 1024  # lcm-logger's socket receive buffer (see ProcessGroup.start_logger)
+# lcm-logger's SCHED_FIFO priority when allowed: below the loop's threads (engine 80/79, plant 70/69), above normal work
+LOGGER_FIFO_PRIORITY = 50
 
 
 def lcm_logger() -> str:
@@ -144,8 +146,11 @@ class ProcessGroup:
             self.log_dir.mkdir(parents=True, exist_ok=True)
         self.children: list[Child] = []
 
-    def start(self, name: str, argv: list[str], env: dict[str, str] | None = None) -> Child:
-        """Start `argv` as child `name` (`env`: variables added to this process's environment)."""
+    def start(
+        self, name: str, argv: list[str], env: dict[str, str] | None = None, fifo_priority: int | None = None
+    ) -> Child:
+        """Start `argv` as child `name` (`env`: variables added to this process's environment; `fifo_priority`:
+        SCHED_FIFO at that priority when this process may ask for it, else the normal policy)."""
         log_path = self.log_dir / f"{name}.log" if self.log_dir else None
         out = open(log_path, "a") if log_path else None  # noqa: SIM115 - closed with the child; earlier runs kept
         if out:
@@ -157,7 +162,7 @@ class ProcessGroup:
             stderr=subprocess.STDOUT if out else None,
             stdin=subprocess.DEVNULL,
             start_new_session=True,
-            preexec_fn=_die_with_parent,
+            preexec_fn=_die_with_parent if fifo_priority is None else lambda: _die_with_parent(fifo_priority),
             env={**os.environ, **env} if env else None,
         )
         if out:
@@ -220,7 +225,12 @@ class ProcessGroup:
         # net.core.rmem_max).
         if url.startswith("udpm://") and "recv_buf_size=" not in url:
             url += ("&" if "?" in url else "?") + f"recv_buf_size={LOGGER_RECV_BUF_BYTES}"
-        return self.start("lcm-logger", [lcm_logger(), f"--lcm-url={url}", "--quiet", str(path)])
+        # Real-time below the loop (the engine's 80/79, the plant's 70/69) and above everything else: at normal
+        # priority a loaded host starved it until the socket overflowed, and a shot's result (a large message
+        # of many datagrams) was missing from the campaign's recording (make stress, run 12).
+        return self.start(
+            "lcm-logger", [lcm_logger(), f"--lcm-url={url}", "--quiet", str(path)], fifo_priority=LOGGER_FIFO_PRIORITY
+        )
 
     def start_logplayer(
         self, path: Path, url: str = DEFAULT_LCM_URL, speed: float = 1.0, channels: str | None = None
@@ -282,11 +292,17 @@ class ProcessGroup:
         self.close()
 
 
-def _die_with_parent() -> None:
-    """In the child before exec: SIGTERM when the parent dies (Linux prctl)."""
+def _die_with_parent(fifo_priority: int | None = None) -> None:
+    """In the child before exec: SIGTERM when the parent dies (Linux prctl); SCHED_FIFO at `fifo_priority` if
+    given and allowed (as root), else the normal policy."""
     libc = ctypes.CDLL(None, use_errno=True)
     pr_set_pdeathsig = 1
     libc.prctl(pr_set_pdeathsig, signal.SIGTERM)
+    if fifo_priority is not None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(fifo_priority))
+        except OSError:  # not allowed: the normal policy
+            pass
 
 
 def wait_until(predicate, timeout_s: float, interval_s: float = 0.02) -> bool:
