@@ -119,26 +119,7 @@ def run_lcm(
             log = Path(out_dir) / "lcm" / cfg.label / f"{site.name}.lcmlog"
             log.parent.mkdir(parents=True, exist_ok=True)
             with ProcessGroup(Path(out_dir) / "logs" / cfg.label) as group:
-                group.start_logger(log, url)
-                group.start_engine(cfg.path, url)
-                client.status = None
-                client.wait_for_status(5.0)
-                group.start_plant(
-                    site.tau_ms,
-                    site.kappa_c_per_mw,
-                    url,
-                    noise_c=noise_c,
-                    seed=seed,
-                    room_c=start_c,
-                    extra=plant_extra,
-                    name=f"plant_{site.name}",
-                )
-                client.spin(0.3)  # the probe is firing; the engine has measured the loop's dead time
-                # lcm-logger runs at normal priority beside the loop's real-time threads: on a loaded host (a
-                # sanitizer build) it can start recording after the first shot (a TSan campaign's log lacked
-                # a result). Its file grows once it records (it flushes every 100 ms): the shots wait for that.
-                if not wait_until(lambda log=log: log.exists() and log.stat().st_size > 0, LOGGER_START_S):
-                    raise CampaignError(f"{cfg.label}: lcm-logger recorded nothing in {LOGGER_START_S:g} s: {log}")
+                _start_site(group, client, cfg, site, seed, noise_c, start_c, url, log, plant_extra)
                 shot_id = _treat_site(
                     cfg,
                     index,
@@ -158,6 +139,29 @@ def run_lcm(
                 status = client.wait_for_status(2.0)
                 segments[cfg.label].append(_segment(status, log))
     return shots, {label: _summary(segs, Path(out_dir) / "logs" / label) for label, segs in segments.items()}
+
+
+def _start_site(group, client, cfg, site, seed, noise_c, start_c, url, log: Path, plant_extra) -> None:
+    """lcm-logger recording into `log`, the config's engine and the site's plant, up and recording."""
+    group.start_logger(log, url)
+    group.start_engine(cfg.path, url)
+    client.status = None
+    client.wait_for_status(5.0)
+    group.start_plant(
+        site.tau_ms,
+        site.kappa_c_per_mw,
+        url,
+        noise_c=noise_c,
+        seed=seed,
+        room_c=start_c,
+        extra=plant_extra,
+        name=f"plant_{site.name}",
+    )
+    client.spin(0.3)  # the probe is firing; the engine has measured the loop's dead time
+    # On a loaded host lcm-logger could start recording after the first shot (a TSan campaign's log lacked a
+    # result). Its file grows once it records (it flushes every 100 ms): the shots wait for that.
+    if not wait_until(lambda: log.exists() and log.stat().st_size > 0, LOGGER_START_S):
+        raise CampaignError(f"{cfg.label}: lcm-logger recorded nothing in {LOGGER_START_S:g} s: {log}")
 
 
 def _treat_site(

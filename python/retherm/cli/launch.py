@@ -32,7 +32,7 @@ from retherm.processes import BIN_DIR_ENV, ProcessGroup, executable
 from retherm.transport import DEFAULT_LCM_URL, EngineClient, TransportError, check_lcm_url
 
 
-def main(argv=None) -> int:
+def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--config", default=None, help=f"engine config (TOML; default: the shipped {configs.PAPER_PID})")
     ap.add_argument("--tau-ms", type=float, default=22.0, help="site time constant, ms (default 22)")
@@ -52,17 +52,28 @@ def main(argv=None) -> int:
         default=None,
         help=f"directory with retherm-engine and retherm-plant (default: ${BIN_DIR_ENV}, or see above)",
     )
-    args = ap.parse_args(argv)
+    return ap
+
+
+def usage_problem(args) -> str:
+    """What is wrong with the command line ('' if nothing)."""
     try:
         check_lcm_url(args.lcm_url)
     except ValueError as e:
-        ap.error(str(e))
+        return str(e)
     if not 1 <= args.console_port <= 65535:
-        ap.error(f"--console-port {args.console_port} is not a TCP port: must be in [1, 65535]")
+        return f"--console-port {args.console_port} is not a TCP port: must be in [1, 65535]"
     if not (math.isfinite(args.run_s) and args.run_s >= 0):
-        ap.error(f"--run-s {args.run_s}: must be a finite number of seconds >= 0 (0: until Ctrl-C)")
-    if dir_problem(args.log, "--log"):
-        ap.error(dir_problem(args.log, "--log"))
+        return f"--run-s {args.run_s}: must be a finite number of seconds >= 0 (0: until Ctrl-C)"
+    return dir_problem(args.log, "--log")
+
+
+def main(argv=None) -> int:
+    ap = parser()
+    args = ap.parse_args(argv)
+    problem = usage_problem(args)
+    if problem:
+        ap.error(problem)
     config = args.config or configs.config_path(configs.PAPER_PID)
     refused = _config_refused(config, args.bin_dir)
     if refused:
@@ -76,7 +87,16 @@ def main(argv=None) -> int:
 
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT):  # Ctrl-C, kill, closed terminal
         signal.signal(sig, on_signal)
+    return _run(args, config, stop)
 
+
+def _exit_status(dead) -> int:
+    """2 if a child refused its arguments, else 1."""
+    return 2 if any(c.popen.returncode == 2 for c in dead) else 1
+
+
+def _run(args, config, stop: dict) -> int:
+    """Start the processes, run until `stop["flag"]` (or --run-s, or a child's death), stop them."""
     log_dir = Path(args.log) if args.log else None
     with ProcessGroup(log_dir, args.bin_dir) as group:
         try:
@@ -95,7 +115,7 @@ def main(argv=None) -> int:
             dead = group.dead()
             for c in dead:
                 print(f"launch: {c.name} exited with status {c.popen.returncode}", file=sys.stderr)
-            return 2 if any(c.popen.returncode == 2 for c in dead) else 1  # 2: a child refused its arguments
+            return _exit_status(dead)
         names = ", ".join(c.name for c in group.children)
         print(f"launch: running {names} on {args.lcm_url}; Ctrl-C to stop", flush=True)
         if console_url:
@@ -108,7 +128,7 @@ def main(argv=None) -> int:
                     print(
                         f"launch: {c.name} exited with status {c.popen.returncode}; stopping the rest", file=sys.stderr
                     )
-                return 2 if any(c.popen.returncode == 2 for c in dead) else 1  # 2: it refused its arguments
+                return _exit_status(dead)
             time.sleep(0.1)
         codes = group.close()
     print("launch: stopped " + ", ".join(f"{k} ({v})" for k, v in codes.items()))

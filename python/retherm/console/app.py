@@ -114,6 +114,105 @@ async def _json_body(request: Request):
         raise RequestError(f"the body is not valid JSON: {e}") from e
 
 
+class _Routes:
+    """The console's HTTP and WebSocket endpoints on one `console` (each a method, each one request)."""
+
+    def __init__(self, console: Console, lost_after_s: float):
+        self.console = console
+        self.bridge = console.bridge
+        self.lost_after_s = lost_after_s
+
+    def lost(self) -> JSONResponse | None:
+        """The refusal of a command that needs the engine, when it is not connected (None when it is)."""
+        if self.console.state.link.connected:
+            return None
+        why = self.console.state.link.as_json(time.monotonic(), self.lost_after_s)["reason"]
+        return _error(503, f"the engine is not connected ({why}): nothing was sent")
+
+    async def page(self, _request: Request) -> Response:
+        from importlib.resources import files
+
+        html = (files("retherm.console") / "static" / "index.html").read_bytes()
+        return Response(html, media_type="text/html; charset=utf-8", headers=PAGE_HEADERS)
+
+    async def api_state(self, _request: Request) -> Response:
+        return Response(encode(self.console.state.snapshot(time.monotonic())), media_type="application/json")
+
+    async def api_shot(self, request: Request) -> Response:
+        try:
+            form = parse_shot_request(await _json_body(request))
+        except RequestError as e:
+            return _error(422, str(e))
+        refused = self.lost()
+        if refused:
+            return refused
+        shot_id = self.console.next_shot_id()
+        self.bridge.request_shot(form, shot_id)
+        return JSONResponse({"shot_id": shot_id, "sent": "shot"}, status_code=202)
+
+    async def api_abort(self, _request: Request) -> Response:
+        self.bridge.abort()  # always: ABORT is never held back by what the console believes
+        body = {"sent": "abort"}
+        if not self.console.state.link.connected:
+            body["warning"] = "the engine is not connected: ABORT sent anyway"
+        return JSONResponse(body, status_code=202)
+
+    async def api_reset(self, request: Request) -> Response:
+        try:
+            parse_reset_request(await _json_body(request))
+        except RequestError as e:
+            return _error(422, str(e))
+        refused = self.lost()
+        if refused:
+            return refused
+        self.bridge.reset()
+        return JSONResponse({"sent": "reset"}, status_code=202)
+
+    async def api_shots(self, _request: Request) -> Response:
+        rows = [r.as_json() for r in self.console.state.shots.rows()]
+        return Response(encode({"shots": rows}), media_type="application/json")
+
+    async def api_shot_csv(self, request: Request) -> Response:
+        shot_id = request.path_params["shot_id"]
+        row = self.console.state.shots.get(shot_id)
+        if row is None or not row.rows:
+            return _error(404, f"no trace of shot {shot_id} in this console's table")
+        return Response(
+            row.csv_text(),
+            media_type="text/csv",
+            headers={"content-disposition": f'attachment; filename="shot_{shot_id}.csv"', "cache-control": "no-store"},
+        )
+
+    async def ws_endpoint(self, ws: WebSocket) -> None:
+        await ws.accept()
+        q = self.console.hub.join()
+        try:
+            first = encode(self.console.state.snapshot(time.monotonic()))  # before any await: nothing is missed
+            await ws.send_text(first)
+            pump = asyncio.create_task(_pump(ws, q))
+            drain = asyncio.create_task(_drain(ws))
+            _done, pending = await asyncio.wait({pump, drain}, return_when=asyncio.FIRST_COMPLETED)
+            for t in pending:
+                t.cancel()
+        except WebSocketDisconnect:
+            pass
+        finally:
+            self.console.hub.leave(q)
+
+    def table(self) -> list:
+        return [
+            Route("/", self.page),
+            Route("/api/state", self.api_state),
+            Route("/api/shot", self.api_shot, methods=["POST"]),
+            Route("/api/abort", self.api_abort, methods=["POST"]),
+            Route("/api/reset", self.api_reset, methods=["POST"]),
+            Route("/api/shots", self.api_shots),
+            Route("/api/shots/{shot_id:int}.csv", self.api_shot_csv),
+            WebSocketRoute("/ws", self.ws_endpoint),
+            Mount("/static", PageFiles(packages=[("retherm.console", "static")]), name="static"),
+        ]
+
+
 def create_app(
     bridge: LcmBridge,
     token: str,
@@ -146,94 +245,8 @@ def create_app(
             watcher.cancel()
             bridge.stop()
 
-    def lost() -> JSONResponse | None:
-        if console.state.link.connected:
-            return None
-        why = console.state.link.as_json(time.monotonic(), lost_after_s)["reason"]
-        return _error(503, f"the engine is not connected ({why}): nothing was sent")
-
-    async def page(_request: Request) -> Response:
-        from importlib.resources import files
-
-        html = (files("retherm.console") / "static" / "index.html").read_bytes()
-        return Response(html, media_type="text/html; charset=utf-8", headers=PAGE_HEADERS)
-
-    async def api_state(_request: Request) -> Response:
-        return Response(encode(console.state.snapshot(time.monotonic())), media_type="application/json")
-
-    async def api_shot(request: Request) -> Response:
-        try:
-            form = parse_shot_request(await _json_body(request))
-        except RequestError as e:
-            return _error(422, str(e))
-        refused = lost()
-        if refused:
-            return refused
-        shot_id = console.next_shot_id()
-        bridge.request_shot(form, shot_id)
-        return JSONResponse({"shot_id": shot_id, "sent": "shot"}, status_code=202)
-
-    async def api_abort(_request: Request) -> Response:
-        bridge.abort()  # always: ABORT is never held back by what the console believes
-        body = {"sent": "abort"}
-        if not console.state.link.connected:
-            body["warning"] = "the engine is not connected: ABORT sent anyway"
-        return JSONResponse(body, status_code=202)
-
-    async def api_reset(request: Request) -> Response:
-        try:
-            parse_reset_request(await _json_body(request))
-        except RequestError as e:
-            return _error(422, str(e))
-        refused = lost()
-        if refused:
-            return refused
-        bridge.reset()
-        return JSONResponse({"sent": "reset"}, status_code=202)
-
-    async def api_shots(_request: Request) -> Response:
-        rows = [r.as_json() for r in console.state.shots.rows()]
-        return Response(encode({"shots": rows}), media_type="application/json")
-
-    async def api_shot_csv(request: Request) -> Response:
-        shot_id = request.path_params["shot_id"]
-        row = console.state.shots.get(shot_id)
-        if row is None or not row.rows:
-            return _error(404, f"no trace of shot {shot_id} in this console's table")
-        return Response(
-            row.csv_text(),
-            media_type="text/csv",
-            headers={"content-disposition": f'attachment; filename="shot_{shot_id}.csv"', "cache-control": "no-store"},
-        )
-
-    async def ws_endpoint(ws: WebSocket) -> None:
-        await ws.accept()
-        q = console.hub.join()
-        try:
-            first = encode(console.state.snapshot(time.monotonic()))  # before any await: nothing is missed
-            await ws.send_text(first)
-            pump = asyncio.create_task(_pump(ws, q))
-            drain = asyncio.create_task(_drain(ws))
-            _done, pending = await asyncio.wait({pump, drain}, return_when=asyncio.FIRST_COMPLETED)
-            for t in pending:
-                t.cancel()
-        except WebSocketDisconnect:
-            pass
-        finally:
-            console.hub.leave(q)
-
     app = Starlette(
-        routes=[
-            Route("/", page),
-            Route("/api/state", api_state),
-            Route("/api/shot", api_shot, methods=["POST"]),
-            Route("/api/abort", api_abort, methods=["POST"]),
-            Route("/api/reset", api_reset, methods=["POST"]),
-            Route("/api/shots", api_shots),
-            Route("/api/shots/{shot_id:int}.csv", api_shot_csv),
-            WebSocketRoute("/ws", ws_endpoint),
-            Mount("/static", PageFiles(packages=[("retherm.console", "static")]), name="static"),
-        ],
+        routes=_Routes(console, lost_after_s).table(),
         middleware=[
             Middleware(TrustedHostMiddleware, allowed_hosts=list(allowed_hosts)),
             Middleware(TokenGate, token=token),
