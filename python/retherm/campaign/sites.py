@@ -7,13 +7,13 @@ that says where it came from. Every source is drawn reproducibly from a seed.
 from __future__ import annotations
 
 import csv
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from retherm import _core, paper
+from retherm import _core
+from retherm.band import UncertaintySet
 
 
 class SiteSourceError(ValueError):
@@ -63,16 +63,12 @@ def paper_band_sites(n: int, seed: int) -> list[Site]:
     if n < 1:
         raise ValueError(f"the number of sites must be >= 1, got {n}")
     rng = np.random.default_rng(seed)
-    lo, hi = paper.TAU_BAND_MS
-    k_lo, k_hi = paper.KAPPA_BAND_C_PER_MW
-    c = paper.CORRELATION
-    tau = rng.uniform(lo, hi, n)
+    band = UncertaintySet.paper()
+    tau = rng.uniform(band.tau_min_ms, band.tau_max_ms, n)
     kappa = np.clip(
-        c["slope_c_per_mw_s"] * tau * 1e-3
-        + c["intercept_c_per_mw"]
-        + rng.uniform(-c["band_c_per_mw"], c["band_c_per_mw"], n),
-        k_lo,
-        k_hi,
+        band.centre_kappa(tau) + rng.uniform(-band.band, band.band, n),
+        band.kappa_min,
+        band.kappa_max,
     )
     return [Site(f"band{i + 1:03d}", float(t), float(k)) for i, (t, k) in enumerate(zip(tau, kappa))]
 
@@ -116,33 +112,21 @@ def model_sites(path: Path | str, n: int | None = None, seed: int = 0, structure
     """Sites of the identified population: tau and kappa of each data set's
     `structure` model (the paper's BJ) in a ``tools/identify.py`` models file;
     flagged models (poorly determined tau) are left out; n of them at random."""
+    from retherm.sysid import models_file  # not at the top: retherm.sysid imports scipy
+
     path = Path(path)
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise SiteSourceError(f"{path}: cannot read models file: {exc}") from None
-    except UnicodeDecodeError as exc:
-        raise SiteSourceError(f"{path}: not UTF-8 text ({exc})") from None
-    except ValueError as exc:
-        raise SiteSourceError(f"{path}: not a models file of tools/identify.py (not JSON: {exc})") from None
-    sets = doc.get("datasets") if isinstance(doc, dict) else None
-    if not isinstance(sets, list):
-        raise SiteSourceError(f"{path}: not a models file of tools/identify.py (needs a list 'datasets')")
+        mf = models_file.read(path)
+    except models_file.ModelsFileError as exc:
+        if exc.kind == models_file.JSON:
+            raise SiteSourceError(f"{path}: not a models file of tools/identify.py (not JSON: {exc.cause})") from None
+        raise SiteSourceError(str(exc)) from None  # cannot read models file: ...; not UTF-8 text (...)
     sites = []
-    for i, s in enumerate(sets):
-        where = f"{path}, datasets[{i}]"
-        if not isinstance(s, dict):
-            raise SiteSourceError(f"{where}: a data set must be an object, got {s!r:.40}")
-        models = s.get("models") or {}
-        if not isinstance(models, dict):
-            raise SiteSourceError(f"{where}: 'models' must be an object of structure: model, got {models!r:.40}")
-        m = models.get(structure)
-        if m is not None and not isinstance(m, dict):
-            raise SiteSourceError(f"{where}: models.{structure} must be an object, got {m!r:.40}")
-        if not m or m.get("flags"):
-            continue
-        name = str(s.get("name", f"dataset{i}")).removesuffix(".csv")
-        sites.append(_check(name, m.get("tau_ms"), m.get("kappa"), f"{where}, models.{structure}"))
+    try:
+        for m in mf.models(structure, include_flagged=False):
+            sites.append(_check(m.name.removesuffix(".csv"), m.model.get("tau_ms"), m.model.get("kappa"), m.where))
+    except models_file.ModelsFileError as exc:
+        raise SiteSourceError(str(exc)) from None
     if not sites:
         raise SiteSourceError(f"{path}: no unflagged {structure} model to draw sites from")
     return _pick(sites, n, seed)

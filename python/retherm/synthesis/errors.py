@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
+from retherm.band import UncertaintySetError
+
 __all__ = ["SynthesisError", "UncertaintySetError", "UnstableLoopError"]
 
 
 class SynthesisError(RuntimeError):
     """A synthesis step could not produce a usable result."""
-
-
-class UncertaintySetError(ValueError):
-    """The uncertainty set (or the models file it comes from) is invalid."""
 
 
 class UnstableLoopError(SynthesisError):

@@ -22,7 +22,6 @@ Examples
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from dataclasses import dataclass
@@ -30,7 +29,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import retherm.sysid as sid
-from retherm.outputs import dir_problem, file_problem, write_text_atomically
+from retherm.outputs import dir_problem, file_problem
+from retherm.sysid import models_file
 from retherm.sysid.polynomial import Orders
 
 if TYPE_CHECKING:
@@ -179,19 +179,11 @@ def _output_problem(args: argparse.Namespace) -> str:
         inputs += [p for p in args.dir.glob(args.pattern or "*.csv") if p.is_file()]
     if out.exists() and any(out.resolve() == p.resolve() for p in inputs):
         return f"--out {out}: is one of the input data sets (give another file)"
-    if out.exists() and out.stat().st_size > 0 and not _is_models_file(out):  # an empty file holds nothing to lose
+    if (
+        out.exists() and out.stat().st_size > 0 and not models_file.is_models_file(out)
+    ):  # an empty file holds nothing to lose
         return f"--out {out}: exists and is not a models file identify wrote (give another file)"
     return file_problem(out, "--out") or dir_problem(args.plots, "--plots")
-
-
-def _is_models_file(path: Path) -> bool:
-    """Whether `path` is a JSON document with the keys identify writes (replacing it loses nothing
-    that a rerun does not give back)."""
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, ValueError):
-        return False
-    return isinstance(doc, dict) and {"datasets", "summary"} <= doc.keys()
 
 
 def _read(args: argparse.Namespace, req: Request) -> Inputs | None:
@@ -278,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
     if inputs.logs is not None:
         doc["lcm_logs"] = inputs.logs.to_dict()
     try:
-        write_text_atomically(args.out, json.dumps(doc, indent=1, allow_nan=False, default=_jsonable))
+        models_file.write(args.out, doc)
     except OSError as exc:
         print(f"identify: cannot write {args.out}: {exc}", file=sys.stderr)
         return 1
@@ -294,13 +286,6 @@ def main(argv: list[str] | None = None) -> int:
             return 1
     print(f"wrote {args.out} ({len(res.chosen_models)} models, {len(res.failed)} failed)")
     return 1 if res.failed else 0
-
-
-def _jsonable(x):
-    try:
-        return float(x)
-    except (TypeError, ValueError):
-        return str(x)
 
 
 if __name__ == "__main__":

@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from retherm.band import UncertaintySet
+
 from .population import PAPER_CORRELATION
 
 __all__ = ["plot_data", "plot_validation", "plot_correlation", "write_all"]
@@ -82,7 +84,7 @@ def plot_correlation(models, correlation: dict, path: str | Path) -> Path:
     p = PAPER_CORRELATION
     ax.plot(
         t,
-        p["slope_per_s"] * t * 1e-3 + p["intercept"],
+        UncertaintySet.paper().centre_kappa(t),
         ":",
         color="tab:red",
         label=f"paper: κ = {p['slope_per_s']} τ + {p['intercept']} ± {p['band']}",

@@ -29,6 +29,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from retherm import paper
+from retherm.band import PAPER_CORRELATION as _BAND_PAPER_CORRELATION
 
 __all__ = [
     "PAPER_TABLE1",
@@ -42,12 +43,8 @@ __all__ = [
 
 #: the paper's Table 1 ([min, max], mean, std), 528 BJ models (retherm.paper)
 PAPER_TABLE1 = dict(paper.TABLE1)
-#: the paper's Eq. 4: kappa = 17.33 * tau[s] + 0.36 +- 0.2 (retherm.paper)
-PAPER_CORRELATION = {
-    "slope_per_s": paper.CORRELATION["slope_c_per_mw_s"],
-    "intercept": paper.CORRELATION["intercept_c_per_mw"],
-    "band": paper.CORRELATION["band_c_per_mw"],
-}
+#: the paper's Eq. 4: kappa = 17.33 * tau[s] + 0.36 +- 0.2 (retherm.paper), under the keys of a models file
+PAPER_CORRELATION = dict(_BAND_PAPER_CORRELATION)
 
 
 def _stats(x: np.ndarray) -> dict:

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from retherm import paper
+from retherm.band import UncertaintySet
 from retherm.plant_model import sampled_plant_coefficients
 
 __all__ = [
@@ -84,9 +84,9 @@ def draw_sites(n: int, rng: np.random.Generator, kappa_scatter: float = 0.07):
         take = min(cand.size, n - k)
         tau[k : k + take] = cand[:take]
         k += take
-    r = np.clip(rng.normal(0.0, kappa_scatter, n), -0.2, 0.2)
-    c = paper.CORRELATION
-    kappa = np.maximum(c["slope_c_per_mw_s"] * tau + c["intercept_c_per_mw"] + r, 0.25)
+    band = UncertaintySet.paper()
+    r = np.clip(rng.normal(0.0, kappa_scatter, n), -band.band, band.band)
+    kappa = np.maximum(band.centre_kappa(tau_s=tau) + r, 0.25)
     return tau, kappa
 
 
