@@ -116,8 +116,8 @@ def config_stats(shots: list[CampaignShot], power_max_mw: float) -> ConfigStats:
 
 
 def paper_table2() -> dict[str, MeanStd]:
-    """The paper's Table 2 (122 experiments) in the same form."""
-    return {k: MeanStd(*paper.TABLE2[k], 122) for k in TABLE2_METRICS}
+    """The paper's Table 2 (its 122 experiments, paper.TABLE2_EXPERIMENTS) in the same form."""
+    return {k: MeanStd(*paper.TABLE2[k], paper.TABLE2_EXPERIMENTS) for k in TABLE2_METRICS}
 
 
 def format_table2(stats: list[ConfigStats]) -> str:
@@ -125,7 +125,8 @@ def format_table2(stats: list[ConfigStats]) -> str:
     head = f"{'':<28} {'shots':>11} {'t_rise ms':>16} {'T_ratio %':>16} {'M %':>16} {'M_fit %':>16}"
     rows = [head]
     p = paper_table2()
-    rows.append(f"{'paper (experiments)':<28} {122:>11} " + " ".join(f"{str(p[k]):>16}" for k in TABLE2_METRICS))
+    figures = " ".join(f"{str(p[k]):>16}" for k in TABLE2_METRICS)
+    rows.append(f"{'paper (experiments)':<28} {paper.TABLE2_EXPERIMENTS:>11} " + figures)
     for st in stats:
         rows.append(
             f"{st.config:<28} {f'{st.done}/{st.shots}':>11} "

@@ -92,7 +92,8 @@ def model_based_config(uset: UncertaintySet, base, design: ModelBasedDesign = Mo
     mb = cfg.model_based
     mb.tau_min_ms, mb.tau_max_ms = uset.tau_min_ms, uset.tau_max_ms
     mb.kappa_min_c_per_mw, mb.kappa_max_c_per_mw = uset.kappa_min, uset.kappa_max
-    mb.slope_c_per_mw_s, mb.intercept_c_per_mw, mb.band_c_per_mw = (uset.slope_per_s, uset.intercept, uset.band)
+    for key, value in uset.config_correlation().items():  # Eq. 4's figures under the config's keys
+        setattr(mb, key, value)
     for name in (
         "noise_c",
         "noise_max_c",
