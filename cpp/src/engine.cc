@@ -413,14 +413,22 @@ StepOutput Engine::Step(std::int64_t now_us) noexcept {
 }
 
 StepOutput Engine::StepImpl(std::int64_t now_us) noexcept {
-  const double ts_ms = config_.ts_s * 1e3;
   if (state_ != EngineState::kCalibrating && state_ != EngineState::kControlling) {
     pending_count_ = 0;
     previous_step_us_ = now_us;
     sequence_ok_ = true;  // a probe restarted between shots is fine
     return Off(kNaN);
   }
+  SupervisorInput in = SupervisedNow(now_us);
+  const int samples = pending_count_;
+  if (state_ == EngineState::kCalibrating) {
+    StepOutput out;
+    if (!CalibrationStep(&in, samples, now_us, &out)) return out;  // still calibrating, or it failed
+  }
+  return ControlStep(&in, samples, now_us);
+}
 
+SupervisorInput Engine::SupervisedNow(std::int64_t now_us) const noexcept {
   SupervisorInput in;
   in.sequence_ok = sequence_ok_;
   in.sequence_from = sequence_from_;
@@ -432,76 +440,77 @@ StepOutput Engine::StepImpl(std::int64_t now_us) noexcept {
   in.irradiation_cap_ms = record_.request.max_irradiation_ms;
   in.irradiation_ms = irradiation_ms_;
   in.max_sample_temperature_c = -std::numeric_limits<double>::infinity();
-  const int samples = pending_count_;
+  return in;
+}
 
-  if (state_ == EngineState::kCalibrating) {
-    for (int i = 0; i < pending_count_ && !calibration_.complete(); ++i) {
-      const oa::CalibrationStatus st = calibration_.Add(pending_[(pending_head_ + i) % kPendingCapacity]);
-      if (st == oa::CalibrationStatus::kInvalidSample) {
-        in.values_finite = false;
-        break;
-      }
-      if (st == oa::CalibrationStatus::kTooScattered || st == oa::CalibrationStatus::kNonPositive) {
-        char reason[160];
-        if (st == oa::CalibrationStatus::kTooScattered) {
-          std::snprintf(reason, sizeof reason, "OA calibration failed: %s (relative spread %.3f, limit %.3f)",
-                        oa::ToString(st), calibration_.relative_spread(), config_.calibration.max_relative_spread);
-        } else {
-          std::snprintf(reason, sizeof reason, "OA calibration failed: %s", oa::ToString(st));
-        }
-        pending_count_ = 0;
-        LatchFault(Fault::kCalibration, reason);
-        StepOutput out = Off(kNaN);
-        out.shot_ended = true;
-        out.samples = samples;
-        Record(out);
-        previous_step_us_ = now_us;
-        return out;
-      }
+bool Engine::CalibrationStep(SupervisorInput* in, int samples, std::int64_t now_us, StepOutput* out) noexcept {
+  for (int i = 0; i < pending_count_ && !calibration_.complete(); ++i) {
+    const oa::CalibrationStatus st = calibration_.Add(pending_[(pending_head_ + i) % kPendingCapacity]);
+    if (st == oa::CalibrationStatus::kInvalidSample) {
+      in->values_finite = false;
+      break;
     }
-    if (in.values_finite && calibration_.complete()) {
-      record_.calibration_scale = calibration_.scale();
-      record_.calibration_spread = calibration_.relative_spread();
-      state_ = EngineState::kControlling;
-      loop_start_step_ = steps_;
-      SetTimeOrigin(steps_);
-      k_ = 0;
-      // The loop starts in this step, on the newest samples (read at T0).
-    } else {
-      const Fault f = supervisor_.Check(in);
-      StepOutput out = Off(kNaN);
-      if (f != Fault::kNone) {
-        pending_count_ = 0;
-        LatchFault(f, supervisor_.reason());
-        out = Off(kNaN);
-        out.shot_ended = true;
+    if (st == oa::CalibrationStatus::kTooScattered || st == oa::CalibrationStatus::kNonPositive) {
+      char reason[160];
+      if (st == oa::CalibrationStatus::kTooScattered) {
+        std::snprintf(reason, sizeof reason, "OA calibration failed: %s (relative spread %.3f, limit %.3f)",
+                      oa::ToString(st), calibration_.relative_spread(), config_.calibration.max_relative_spread);
+      } else {
+        std::snprintf(reason, sizeof reason, "OA calibration failed: %s", oa::ToString(st));
       }
-      out.samples = samples;
       pending_count_ = 0;
-      Record(out);
-      ++steps_;
+      LatchFault(Fault::kCalibration, reason);
+      *out = Off(kNaN);
+      out->shot_ended = true;
+      out->samples = samples;
+      Record(*out);
       previous_step_us_ = now_us;
-      return out;
+      return false;
     }
   }
+  if (in->values_finite && calibration_.complete()) {
+    record_.calibration_scale = calibration_.scale();
+    record_.calibration_spread = calibration_.relative_spread();
+    state_ = EngineState::kControlling;
+    loop_start_step_ = steps_;
+    SetTimeOrigin(steps_);
+    k_ = 0;
+    return true;  // the loop starts in this step, on the newest samples (read at T0)
+  }
+  const Fault f = supervisor_.Check(*in);
+  *out = Off(kNaN);
+  if (f != Fault::kNone) {
+    pending_count_ = 0;
+    LatchFault(f, supervisor_.reason());
+    *out = Off(kNaN);
+    out->shot_ended = true;
+  }
+  out->samples = samples;
+  pending_count_ = 0;
+  Record(*out);
+  ++steps_;
+  previous_step_us_ = now_us;
+  return false;
+}
 
-  // CONTROLLING.
+StepOutput Engine::ControlStep(SupervisorInput* in, int samples, std::int64_t now_us) noexcept {
+  const double ts_ms = config_.ts_s * 1e3;
   double max_c = -std::numeric_limits<double>::infinity();
-  bool finite = in.values_finite;
+  bool finite = in->values_finite;
   ConvertPending(&max_c, &finite);
   pending_count_ = 0;
   const oa::OaAverager::Measurement m = averager_.Take();
-  in.values_finite = finite && std::isfinite(m.temperature_c);
-  in.max_sample_temperature_c = max_c;
-  in.check_temperature = true;
-  in.implausible = implausible_;
-  in.implausible_count = config_.supervisor.implausible_fault_count;
+  in->values_finite = finite && std::isfinite(m.temperature_c);
+  in->max_sample_temperature_c = max_c;
+  in->check_temperature = true;
+  in->implausible = implausible_;
+  in->implausible_count = config_.supervisor.implausible_fault_count;
 
   // The last step (planned time elapsed) is supervised like every other; it
   // irradiates no more, so it does not add to the irradiation time.
   const bool last = k_ >= steps_planned_;
-  in.irradiation_ms = last ? irradiation_ms_ : irradiation_ms_ + ts_ms;
-  const Fault f = supervisor_.Check(in);
+  in->irradiation_ms = last ? irradiation_ms_ : irradiation_ms_ + ts_ms;
+  const Fault f = supervisor_.Check(*in);
   if (f != Fault::kNone || last) {
     if (f != Fault::kNone) {
       // The faulting measurement counts (e.g. in the peak temperature).
@@ -513,35 +522,8 @@ StepOutput Engine::StepImpl(std::int64_t now_us) noexcept {
     return EndingStep(m.temperature_c, samples, now_us);
   }
 
-  const double t0 = record_.request.start_temperature_c;
-  const double reference_rise_c = prefilter_.Step(rise_c_);  // runs for the fallback too
-  const double error_c = reference_rise_c - (m.temperature_c - t0);
-  double u = 0.0;
-  double shown_reference_c = t0 + reference_rise_c;
-  char why[140];
-  if (model_based_active_ && !FollowDeadTime(now_us, why, sizeof why)) {
-    FallBackToPid(why, error_c);  // bumpless: the PID continues from the previous command
-    u = pid_.Step(error_c).u_mw;
-  } else if (model_based_active_) {
-    // The previous command's reported switch instant (NaN if its report has not come).
-    const double previous_us = controlled_step_ == step_index_ - 1 ? controlled_dead_time_us_ : kNaN;
-    const control::ModelBasedOutput mb = model_based_.Step(m.temperature_c - t0, previous_us);
-    controlled_step_ = step_index_;  // this step's index (Step() numbers it after StepImpl())
-    controlled_dead_time_us_ = kNaN;
-    if (mb.explained) {
-      u = mb.u_mw;
-      shown_reference_c = t0 + rise_c_;
-      record_.estimated_tau_ms = mb.tau_ms;
-      record_.estimated_kappa_c_per_mw = mb.kappa_c_per_mw;
-    } else {
-      std::snprintf(why, sizeof why, "%s (J_min %.1f, offset %.2f degC)", control::ToString(model_based_.verdict()),
-                    mb.cost_min, model_based_.offset_c());
-      FallBackToPid(why, error_c);  // bumpless: the PID continues from the previous command
-      u = pid_.Step(error_c).u_mw;
-    }
-  } else {
-    u = pid_.Step(error_c).u_mw;
-  }
+  double shown_reference_c = kNaN;
+  double u = ControlLaw(m.temperature_c, now_us, &shown_reference_c);
   if (!std::isfinite(u)) {  // a controller that produced NaN or inf cannot be trusted: laser off, latched
     LatchFault(Fault::kNonFinite, "controller output not finite");
     return EndingStep(m.temperature_c, samples, now_us);
@@ -564,6 +546,34 @@ StepOutput Engine::StepImpl(std::int64_t now_us) noexcept {
   ++steps_;
   previous_step_us_ = now_us;
   return out;
+}
+
+double Engine::ControlLaw(double temperature_c, std::int64_t now_us, double* shown_reference_c) noexcept {
+  const double t0 = record_.request.start_temperature_c;
+  const double reference_rise_c = prefilter_.Step(rise_c_);  // runs for the fallback too
+  const double error_c = reference_rise_c - (temperature_c - t0);
+  *shown_reference_c = t0 + reference_rise_c;
+  if (!model_based_active_) return pid_.Step(error_c).u_mw;
+  char why[140];
+  if (!FollowDeadTime(now_us, why, sizeof why)) {
+    FallBackToPid(why, error_c);  // bumpless: the PID continues from the previous command
+    return pid_.Step(error_c).u_mw;
+  }
+  // The previous command's reported switch instant (NaN if its report has not come).
+  const double previous_us = controlled_step_ == step_index_ - 1 ? controlled_dead_time_us_ : kNaN;
+  const control::ModelBasedOutput mb = model_based_.Step(temperature_c - t0, previous_us);
+  controlled_step_ = step_index_;  // this step's index (Step() numbers it after StepImpl())
+  controlled_dead_time_us_ = kNaN;
+  if (!mb.explained) {
+    std::snprintf(why, sizeof why, "%s (J_min %.1f, offset %.2f degC)", control::ToString(model_based_.verdict()),
+                  mb.cost_min, model_based_.offset_c());
+    FallBackToPid(why, error_c);  // bumpless: the PID continues from the previous command
+    return pid_.Step(error_c).u_mw;
+  }
+  *shown_reference_c = t0 + rise_c_;
+  record_.estimated_tau_ms = mb.tau_ms;
+  record_.estimated_kappa_c_per_mw = mb.kappa_c_per_mw;
+  return mb.u_mw;
 }
 
 }  // namespace retherm::engine

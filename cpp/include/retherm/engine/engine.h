@@ -189,6 +189,17 @@ class Engine {
 
  private:
   StepOutput StepImpl(std::int64_t now_us) noexcept;
+  /// What the supervisor sees of the shot now (the samples' part is added by the phase's step).
+  SupervisorInput SupervisedNow(std::int64_t now_us) const noexcept;
+  /// A CALIBRATING step: false (and `out` the step's output) while the calibration goes on or when it
+  /// failed; true when it completed in this step and the loop starts in it (ControlStep follows).
+  bool CalibrationStep(SupervisorInput* in, int samples, std::int64_t now_us, StepOutput* out) noexcept;
+  /// A CONTROLLING step: the step's samples averaged, supervised, the control law, the limit.
+  StepOutput ControlStep(SupervisorInput* in, int samples, std::int64_t now_us) noexcept;
+  /// The control law of this step on the averaged temperature: the model-based controller while it runs
+  /// (handing over to the PID, bumplessly, when it must stop), else the PID. Returns the command (mW,
+  /// before the limit) and the reference the trace shows (absolute degC).
+  double ControlLaw(double temperature_c, std::int64_t now_us, double* shown_reference_c) noexcept;
   void LatchFault(Fault fault, const char* reason) noexcept;
   void EndShot() noexcept;
   void SetTimeOrigin(int step) noexcept;
