@@ -175,6 +175,19 @@ struct Command {
 
 }  // namespace
 
+double FirstCrossingMs(const std::vector<double>& t_ms, const std::vector<double>& y, double level) {
+  if (t_ms.size() != y.size()) {
+    throw std::invalid_argument("t_ms and y must have equal length: " + std::to_string(t_ms.size()) + ", " +
+                                std::to_string(y.size()));
+  }
+  for (size_t k = 0; k < y.size(); ++k) {
+    if (!(y[k] >= level)) continue;
+    if (k == 0 || !std::isfinite(y[k - 1])) return t_ms[k];
+    return t_ms[k - 1] + (level - y[k - 1]) / (y[k] - y[k - 1]) * (t_ms[k] - t_ms[k - 1]);
+  }
+  return std::numeric_limits<double>::infinity();
+}
+
 ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plant::ThermalSiteParams& site,
                                   const plant::OaProbeParams& probe, const engine::ShotRequest& request,
                                   const ShotSimulationOptions& options) {
@@ -396,6 +409,7 @@ std::vector<std::array<double, kNumShotBatchColumns>> SimulateShotBatch(
   const double start_c = c.calibration.start_temperature_c;
   std::vector<std::array<double, kNumShotBatchColumns>> rows(n);
   engine::ShotMetricsAccumulator truth;
+  std::vector<double> loop_t_ms, loop_true_c;  // the loop's trace, as retherm.campaign.figures takes it
   for (size_t i = 0; i < n; ++i) {
     plant::ThermalSiteParams sp;
     sp.tau_ms = tau_ms[i];
@@ -412,16 +426,24 @@ std::vector<std::array<double, kNumShotBatchColumns>> SimulateShotBatch(
     req.start_temperature_c = start_c;
     const ShotSimulationResult r = SimulateShot(c, sp, pp, req, options);
     const double rise = aim_c[i] - start_c;
-    double t99 = inf, peak = -inf, sum_after = 0.0, peak_power = 0.0, above = 0.0;
+    const double level_c = start_c + kT99Fraction * rise;
+    double peak = -inf, sum_after = 0.0, peak_power = 0.0, above = 0.0;
     int n_after = 0;
+    bool reached = false;
+    loop_t_ms.clear();
+    loop_true_c.clear();
     truth.Begin(aim_c[i], c.ts_s);
     for (size_t k = 0; k < r.t_ms.size(); ++k) {
       if (r.state[k] != static_cast<int>(engine::EngineState::kControlling)) continue;
       const double t = r.true_temperature_c[k];
       truth.Add(t, r.power_mw[k]);
       peak = std::max(peak, t - start_c);
-      if (!std::isfinite(t99) && t - start_c >= 0.99 * rise) t99 = r.t_ms[k];
-      if (std::isfinite(t99)) {
+      if (r.t_ms[k] >= 0.0 && std::isfinite(t)) {
+        loop_t_ms.push_back(r.t_ms[k]);
+        loop_true_c.push_back(t);
+      }
+      reached = reached || t >= level_c;
+      if (reached) {
         sum_after += t;
         ++n_after;
       }
@@ -444,7 +466,7 @@ std::vector<std::array<double, kNumShotBatchColumns>> SimulateShotBatch(
         ++dead_n;
       }
     }
-    rows[i] = {t99,
+    rows[i] = {FirstCrossingMs(loop_t_ms, loop_true_c, level_c),
                peak - rise,
                n_after > 0 ? sum_after / n_after / aim_c[i] * 100.0 : nan,
                tm.overshoot_pct,

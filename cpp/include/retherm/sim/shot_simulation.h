@@ -133,17 +133,42 @@ struct ShotSimulationResult {
 /// event. The laser bridge's reports of each applied command feed the
 /// engine's dead-time estimate. With the default options this is the timing
 /// convention of the paper's identified model (lock-step). Deterministic for
-/// a given probe seed and timing seed.
+/// a given probe seed and timing seed. The engine averages the config's
+/// calibration.average_window samples per step: with a window other than 3,
+/// set `oa_per_step` to it for a probe that fires one window per period (as
+/// SimulateShotMetrics() does). SimulateShotBatch() runs this loop;
+/// SimulateShotMetrics() has a lock-step loop of its own, 2.7 times faster
+/// for the PID (design searches run it millions of times), held to this one
+/// by shot_simulation_test.cc.
 ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plant::ThermalSiteParams& site,
                                   const plant::OaProbeParams& probe, const engine::ShotRequest& request,
                                   const ShotSimulationOptions& options = {});
 
+/// The fraction of the rise that t99 is the time to (kBatchT99Ms); the same
+/// as retherm.campaign.figures.T99_FRACTION.
+constexpr double kT99Fraction = 0.99;
+
+/// The first time a sampled trace (t_ms[k], y[k]) reaches `level`: with k the
+/// first sample at or above it, the crossing interpolated linearly between
+/// samples k - 1 and k,
+///
+///   t_ms[k-1] + (level - y[k-1]) / (y[k] - y[k-1]) (t_ms[k] - t_ms[k-1]),
+///
+/// or t_ms[k] when k is the first sample or y[k-1] is not finite; inf when
+/// no sample reaches it. The rule of retherm.campaign.figures.first_crossing_ms
+/// (which says NaN for never), on the same trace. Throws
+/// std::invalid_argument when the lengths differ.
+double FirstCrossingMs(const std::vector<double>& t_ms, const std::vector<double>& y, double level);
+
 /// Columns of SimulateShotBatch(), all from the true site temperature at the
 /// control instants unless marked measured.
 enum ShotBatchColumn {
-  kBatchT99Ms = 0,             ///< first instant the true rise reaches 99 % of the aim rise, ms (inf: never)
+  /// When the true temperature reaches start + kT99Fraction (aim - start),
+  /// ms from loop start: FirstCrossingMs() of the control steps' true
+  /// temperature (interpolated between the control instants); inf: never.
+  kBatchT99Ms = 0,
   kBatchPeakOverC,             ///< highest true rise - aim rise, degC, exact (ShotSimulationResult::true_peak_c)
-  kBatchRatioAfterT99Pct,      ///< mean true T (absolute) from t99 to the end / aim * 100 (NaN: never)
+  kBatchRatioAfterT99Pct,      ///< mean true T (absolute) of the control instants from t99 on / aim * 100 (NaN: never)
   kBatchTrueOvershootPct,      ///< the paper's M of the true temperature, %
   kBatchTrueRatioPct,          ///< the paper's T_ratio of the true temperature, %
   kBatchMeasuredRiseMs,        ///< the engine's t_rise (measured temperature), ms
@@ -187,7 +212,10 @@ enum ShotMetricsColumn {
 /// The metrics of many noise-free shots at once (one per (tau, kappa, aim)
 /// triple) through one engine, for design searches, in lock-step (no dead
 /// time, the laser reporting each command applied at once; the config's
-/// averaging window of pulses per period); rows of ShotMetricsColumn.
+/// averaging window of pulses per period); rows of ShotMetricsColumn. The
+/// same metrics as SimulateShot() in lock-step with `oa_per_step` the
+/// config's window (shot_simulation_test.cc), in a loop of its own that skips
+/// the event machinery.
 std::vector<std::array<double, kNumShotMetricsColumns>> SimulateShotMetrics(const engine::EngineConfig& config,
                                                                             const std::vector<double>& tau_ms,
                                                                             const std::vector<double>& kappa_c_per_mw,
