@@ -44,7 +44,8 @@ def test_sim_figures_agree_with_the_engines_own_metrics():
         assert shot.figures.overshoot_pct == pytest.approx(row[col("overshoot_pct")], abs=1e-3)
         assert shot.figures.t_ratio_pct == pytest.approx(row[col("t_ratio_pct")], abs=1e-3)
         assert shot.figures.peak_power_mw == pytest.approx(row[col("peak_power_mw")], abs=1e-3)
-        assert shot.true_figures.t99_ms == pytest.approx(row[col("t99_ms")], abs=1e-4)  # one rule (FirstCrossingMs); float32 trace
+        # one rule for t99 (FirstCrossingMs), up to the published trace's float32
+        assert shot.true_figures.t99_ms == pytest.approx(row[col("t99_ms")], abs=1e-4)
         assert shot.figures.peak_power_mw <= cfg.limits.power_max_mw
 
 

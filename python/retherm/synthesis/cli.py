@@ -48,13 +48,8 @@ TOOL = f"retherm synth {__version__}"
 OUT_NAMES = {"hinf": "controller.toml", "time": "controller_time.toml", "model_based": "model_based.toml"}
 
 
-def build_parser(root: Path | None = None) -> argparse.ArgumentParser:
-    """The argument parser (defaults are resolved by :func:`main`, relative to the checkout `root`)."""
-    ap = argparse.ArgumentParser(
-        prog="synth.py",
-        description="Robust fixed-structure H-infinity PID synthesis over the identified "
-        "(tau, kappa) band; writes the engine's controller config.",
-    )
+def _add_band_and_output_options(ap: argparse.ArgumentParser) -> None:
+    """Where the band comes from (models.json or the paper's ranges) and which config is written."""
     ap.add_argument(
         "--models",
         type=Path,
@@ -71,6 +66,10 @@ def build_parser(root: Path | None = None) -> argparse.ArgumentParser:
         default=None,
         help="config to write (default config/controller.toml, config/controller_time.toml for --objective time)",
     )
+
+
+def _add_objective_and_plot_options(ap: argparse.ArgumentParser) -> None:
+    """What is optimised (and the model-based objective's noise level), and where its figures go."""
     ap.add_argument(
         "--objective",
         choices=("hinf", "time", "model_based"),
@@ -84,6 +83,10 @@ def build_parser(root: Path | None = None) -> argparse.ArgumentParser:
         "--noise-c", type=float, default=0.5, help="model_based: OA noise, degC std per sample (default 0.5)"
     )
     ap.add_argument("--plots", type=Path, default=None, help="directory for PNG figures")
+
+
+def _add_loop_options(ap: argparse.ArgumentParser) -> None:
+    """The loop designed: the base config, the weights, the PID form and where the disturbance enters."""
     ap.add_argument(
         "--base",
         type=Path,
@@ -108,6 +111,10 @@ def build_parser(root: Path | None = None) -> argparse.ArgumentParser:
     ap.add_argument(
         "--disturbance", choices=("output", "input"), default="output", help="where d enters the loop (default output)"
     )
+
+
+def _add_search_options(ap: argparse.ArgumentParser) -> None:
+    """The searches: starts, seed and tolerance of the H-infinity loop; bound and budget of the time objective."""
     ap.add_argument("--starts", type=int, default=8, help="random starts (default 8)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the random starts")
     ap.add_argument("--tol", type=float, default=0.01, help="robust loop tolerance on gamma (default 0.01 = 1 %%)")
@@ -126,6 +133,10 @@ def build_parser(root: Path | None = None) -> argparse.ArgumentParser:
         default=3,
         help="time objective: starts of the chosen design, the paper's and random perturbations of it (default 3)",
     )
+
+
+def _add_verification_and_report_options(ap: argparse.ArgumentParser) -> None:
+    """The dead times the verification repeats its figures at, and the report's JSON and progress bars."""
     ap.add_argument(
         "--dead-time-us",
         type=float,
@@ -138,6 +149,20 @@ def build_parser(root: Path | None = None) -> argparse.ArgumentParser:
     )
     ap.add_argument("--json", type=Path, default=None, help="write all figures as JSON")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def build_parser(root: Path | None = None) -> argparse.ArgumentParser:
+    """The argument parser (defaults are resolved by :func:`main`, relative to the checkout `root`)."""
+    ap = argparse.ArgumentParser(
+        prog="synth.py",
+        description="Robust fixed-structure H-infinity PID synthesis over the identified "
+        "(tau, kappa) band; writes the engine's controller config.",
+    )
+    _add_band_and_output_options(ap)
+    _add_objective_and_plot_options(ap)
+    _add_loop_options(ap)
+    _add_search_options(ap)
+    _add_verification_and_report_options(ap)
     return ap
 
 

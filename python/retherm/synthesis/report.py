@@ -139,6 +139,54 @@ class DesignEvaluation:
         return out
 
 
+def _stepper(progress, label: str):
+    """A function announcing each stage of :func:`evaluate_design` on `progress` (if any)."""
+
+    def step(msg):
+        if progress is not None:
+            progress.set_postfix_str(f"{label}: {msg}")
+            progress.update()
+
+    return step
+
+
+def _ab13dd_check(wc, pid: Pid, weights: Weights, channels: str, disturbance: str) -> dict:
+    """SLICOT's norm at the worst plant and its relative difference to the batched one (empty when the
+    worst case is not finite): the fields ``gamma_ab13dd*`` of :class:`DesignEvaluation`."""
+    if not math.isfinite(wc.gamma):
+        return {}
+    fam = LoopFamily([wc.tau_ms], [wc.kappa], weights, channels, disturbance)
+    g_ref, w_ref = hinfnorm_slicot(fam.state_space(0, pid))
+    return {
+        "gamma_ab13dd": g_ref,
+        "gamma_ab13dd_w_rad_s": w_ref / pid.ts_s,
+        "gamma_rel_diff": abs(g_ref - wc.gamma) / g_ref,
+    }
+
+
+def _dead_time_figures(pid, uset, weights, channels, disturbance, margin_grid, dead_times_us, step):
+    """The worst case, robust stability and margins again at each dead time."""
+    dead = []
+    for d_us in dead_times_us:
+        step(f"dead time {d_us:g} us")
+        wd = worst_case(pid, uset, weights, channels, disturbance, dead_time_us=d_us)
+        rsd = robust_stability(pid, uset, dead_time_us=d_us)
+        mgd = margins(pid, uset, *margin_grid, dead_time_us=d_us)
+        dead.append(
+            DeadTimeFigures(
+                float(d_us),
+                wd.gamma,
+                WorstPlant(wd.tau_ms, wd.kappa, wd.w_rad_per_sample / pid.ts_s),
+                rsd.stable,
+                rsd.gain_margin_up,
+                mgd.phase_margin_deg,
+                mgd.delay_margin_ms,
+                mgd.ms,
+            )
+        )
+    return dead
+
+
 def evaluate_design(
     label: str,
     pid: Pid,
@@ -165,57 +213,26 @@ def evaluate_design(
     base : EngineConfig, optional
     shot_grid, margin_grid : (n_tau, n_kappa)
     channels : {"d", "rd"}
-        The performance channel of the index ``gamma`` (and of its ab13dd
-        check): the one the design was tuned on. Both channels are reported
-        as ``gamma_d`` and ``gamma_rd``.
+        The performance channel of the index ``gamma`` (and of its ab13dd check): the one the design was
+        tuned on. Both channels are reported as ``gamma_d`` and ``gamma_rd``.
     dead_times_us : sequence of float
-        Loop dead times (us) at which gamma, robust stability and the margins
-        are evaluated again (:class:`DeadTimeFigures`): what a bridge costs.
+        Loop dead times (us) at which gamma, robust stability and the margins are evaluated again
+        (:class:`DeadTimeFigures`): what a bridge costs.
 
     Returns
     -------
     DesignEvaluation
     """
-
-    def step(msg):
-        if progress is not None:
-            progress.set_postfix_str(f"{label}: {msg}")
-            progress.update()
-
+    step = _stepper(progress, label)
     step("worst-case gamma")
     by_channel = {ch: worst_case(pid, uset, weights, ch, disturbance) for ch in ("d", "rd")}
     wc = by_channel[channels]
-    ab13dd = {}
-    if math.isfinite(wc.gamma):
-        fam = LoopFamily([wc.tau_ms], [wc.kappa], weights, channels, disturbance)
-        g_ref, w_ref = hinfnorm_slicot(fam.state_space(0, pid))
-        ab13dd = {
-            "gamma_ab13dd": g_ref,
-            "gamma_ab13dd_w_rad_s": w_ref / pid.ts_s,
-            "gamma_rel_diff": abs(g_ref - wc.gamma) / g_ref,
-        }
+    ab13dd = _ab13dd_check(wc, pid, weights, channels, disturbance)
     step("robust stability")
     rs = robust_stability(pid, uset)
     step("margins")
     mg = margins(pid, uset, *margin_grid)
-    dead = []
-    for d_us in dead_times_us:
-        step(f"dead time {d_us:g} us")
-        wd = worst_case(pid, uset, weights, channels, disturbance, dead_time_us=d_us)
-        rsd = robust_stability(pid, uset, dead_time_us=d_us)
-        mgd = margins(pid, uset, *margin_grid, dead_time_us=d_us)
-        dead.append(
-            DeadTimeFigures(
-                float(d_us),
-                wd.gamma,
-                WorstPlant(wd.tau_ms, wd.kappa, wd.w_rad_per_sample / pid.ts_s),
-                rsd.stable,
-                rsd.gain_margin_up,
-                mgd.phase_margin_deg,
-                mgd.delay_margin_ms,
-                mgd.ms,
-            )
-        )
+    dead = _dead_time_figures(pid, uset, weights, channels, disturbance, margin_grid, dead_times_us, step)
     step("closed-loop shots")
     cfg = engine_config(pid, prefilter, base)
     return DesignEvaluation(

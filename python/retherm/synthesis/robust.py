@@ -165,6 +165,55 @@ class RobustResult:
     seconds: float
 
 
+def _initial_scenarios(uset: UncertaintySet, initial: str):
+    """The first scenario set ``(tau_ms, kappa)``: the band's corners and centre, or the centre alone."""
+    tau, kap = uset.corners()
+    if initial == "nominal":
+        tau, kap = tau[-1:], kap[-1:]
+    elif initial != "corners":
+        raise ValueError(f"initial must be 'corners' or 'nominal', got {initial!r}")
+    return tau, kap
+
+
+def _tune_round(rnd: int, tau, kap, starts, uset: UncertaintySet, search_grid, kw: dict, upd, progress, history):
+    """One round: tune on the scenarios from `starts`, then search the set for its worst plant; the round
+    is appended to `history`.
+
+    Returns the tuning's result and the worst case.
+    """
+    t_r = time.perf_counter()
+    fam = LoopFamily(tau, kap, grid=default_grid(200), iterations=12, **kw)
+    res = minimise_peak(fam, starts, progress=upd)
+    pid, gamma = res.pid, res.gamma
+    wc = worst_case(pid, uset, n_tau=search_grid[0], n_kappa=search_grid[1], **kw)
+    history.append(
+        {
+            "round": rnd,
+            "scenarios": int(tau.size),
+            "gamma": gamma,
+            "worst_gamma": wc.gamma,
+            "worst_tau_ms": wc.tau_ms,
+            "worst_kappa": wc.kappa,
+            "seconds": time.perf_counter() - t_r,
+            "pid": pid.describe(),
+        }
+    )
+    if progress is not None and hasattr(progress, "set_postfix_str"):
+        progress.set_postfix_str(
+            f"round {rnd}: gamma {gamma:.4f}, worst plant "
+            f"{wc.gamma:.4f} at tau {wc.tau_ms:.2f} ms, "
+            f"kappa {wc.kappa:.3f}"
+        )
+    return res, wc
+
+
+def _with_violators(tau, kap, wc: WorstCase, gamma: float, rel_tol: float):
+    """The scenarios with the worst plant and the other local maxima above ``gamma (1 + rel_tol)`` added."""
+    add_t = [wc.tau_ms] + [t for t, _, v in wc.others if v > gamma * (1.0 + rel_tol)]
+    add_k = [wc.kappa] + [k for _, k, v in wc.others if v > gamma * (1.0 + rel_tol)]
+    return np.r_[tau, add_t], np.r_[kap, add_k]
+
+
 def robust_synthesis(
     uset: UncertaintySet,
     template: Pid,
@@ -186,8 +235,7 @@ def robust_synthesis(
     ----------
     uset : UncertaintySet
     template : Pid
-        Gives the PID form and Ts (its gains are not used unless listed in
-        `extra_starts`).
+        Gives the PID form and Ts (its gains are not used unless listed in `extra_starts`).
     n_starts : int
         Random stabilising starts of the first round.
     rel_tol : float
@@ -200,8 +248,8 @@ def robust_synthesis(
     search_grid : (int, int)
         ``(n_tau, n_kappa)`` of the worst-case search grid.
     initial : {"corners", "nominal"}
-        First scenario set: the band's corners and centre, or the centre plant
-        alone (the robust loop then finds the rest).
+        First scenario set: the band's corners and centre, or the centre plant alone (the robust loop then
+        finds the rest).
     progress : tqdm-like, optional
         Its ``update()`` is called per start and ``set_postfix_str`` per round.
 
@@ -212,11 +260,7 @@ def robust_synthesis(
     """
     t0 = time.perf_counter()
     kw = dict(weights=weights, channels=channels, disturbance=disturbance)
-    tau, kap = uset.corners()
-    if initial == "nominal":
-        tau, kap = tau[-1:], kap[-1:]
-    elif initial != "corners":
-        raise ValueError(f"initial must be 'corners' or 'nominal', got {initial!r}")
+    tau, kap = _initial_scenarios(uset, initial)
     rng = np.random.default_rng(seed)
     fam = LoopFamily(tau, kap, **kw)
     starts = random_starts(n_starts, rng, template, fam) + list(extra_starts)
@@ -226,34 +270,11 @@ def robust_synthesis(
     pid = None
     upd = getattr(progress, "update", None)
     for rnd in range(1, max_rounds + 1):
-        t_r = time.perf_counter()
-        fam = LoopFamily(tau, kap, grid=default_grid(200), iterations=12, **kw)
-        res = minimise_peak(fam, starts, progress=upd)
+        res, wc = _tune_round(rnd, tau, kap, starts, uset, search_grid, kw, upd, progress, history)
         pid, gamma = res.pid, res.gamma
-        wc = worst_case(pid, uset, n_tau=search_grid[0], n_kappa=search_grid[1], **kw)
-        history.append(
-            {
-                "round": rnd,
-                "scenarios": int(tau.size),
-                "gamma": gamma,
-                "worst_gamma": wc.gamma,
-                "worst_tau_ms": wc.tau_ms,
-                "worst_kappa": wc.kappa,
-                "seconds": time.perf_counter() - t_r,
-                "pid": pid.describe(),
-            }
-        )
-        if progress is not None and hasattr(progress, "set_postfix_str"):
-            progress.set_postfix_str(
-                f"round {rnd}: gamma {gamma:.4f}, worst plant "
-                f"{wc.gamma:.4f} at tau {wc.tau_ms:.2f} ms, "
-                f"kappa {wc.kappa:.3f}"
-            )
         if wc.gamma <= gamma * (1.0 + rel_tol):
             return RobustResult(pid, gamma, wc, (tau, kap), rnd, history, time.perf_counter() - t0)
-        add_t = [wc.tau_ms] + [t for t, _, v in wc.others if v > gamma * (1.0 + rel_tol)]
-        add_k = [wc.kappa] + [k for _, k, v in wc.others if v > gamma * (1.0 + rel_tol)]
-        tau, kap = np.r_[tau, add_t], np.r_[kap, add_k]
+        tau, kap = _with_violators(tau, kap, wc, gamma, rel_tol)
         # retune from the current design and the best of the previous starts
         starts = [pid] + [p for p, _ in sorted(res.starts, key=lambda r: r[1])[1:3]]
     raise SynthesisError(

@@ -239,6 +239,163 @@ def _nelder_mead(fun, v0, maxfev, scale):
     return res.x, res.fun
 
 
+class _TimeSearch:
+    """The state of one :func:`time_synthesis` run: the objective, the verification grid, the points verified.
+
+    Built in the order the run needs it: the reference's figures on the design grid (with no H-infinity
+    bound) give the default bound, the bounded objective, then the dense verification grid with the
+    design grid's aims.
+    """
+
+    def __init__(self, uset, reference_pid, reference_prefilter, gamma_max, base, weights, verify_grid, objective_kw):
+        self.obj0 = TimeObjective(uset, reference_pid, np.inf, base, weights, **objective_kw)
+        r_rise, r_over, r_gamma, _ = self.obj0.figures(reference_pid, reference_prefilter)
+        self.gamma_max = r_gamma if gamma_max is None else gamma_max
+        self.obj = TimeObjective(uset, reference_pid, self.gamma_max * (1.0 - 1e-3), base, weights, **objective_kw)
+        aims = tuple(sorted(set(self.obj.aim.tolist())))
+        self.vt, self.vk, self.va = shot_grid(uset, verify_grid[0], verify_grid[1], aims)
+        self.cfg_v = engine_config(reference_pid, None, base)
+        self.reference = TimeDesign(reference_pid, reference_prefilter, r_rise, r_over, r_gamma)
+        self.r_rise = r_rise
+        self.reference_pid = reference_pid
+        self.scale = np.array([0.15, 0.3, 0.1, 0.02, 0.02, 0.05, 0.005])
+        self.points = []
+
+    def _design(self, v, cap):
+        """Variables `v` as a design with figures on the verification grid, and what the augmentation needs;
+        ``None`` when it fails the H-infinity check on the design grid."""
+        obj = self.obj
+        pid, pf = _decode(v, self.reference_pid)
+        rise, over, gamma, _ = obj.figures(pid, pf)
+        if not (np.isfinite(gamma) and gamma <= self.gamma_max):
+            return None
+        m = simulated_metrics_table(
+            engine_config(pid, (pf.num, pf.den), self.cfg_v, copy=False), self.vt, self.vk, self.va, obj.duration_ms
+        )
+        rise_all = np.where(np.isfinite(m[:, 5]), m[:, 5], np.inf)
+        rise_v = float(np.max(rise_all))
+        d = TimeDesign(pid, pf, rise_v, float(np.max(m[:, 6])), gamma, float(cap))
+        return d, rise, over, rise_all, m
+
+    def verified(self, v, cap):
+        """The design of `v` on the verification grid, kept as a point of the front (``None``: H-inf fails)."""
+        res = self._design(v, cap)
+        if res is None:
+            return None
+        d = res[0]
+        self.points.append(d)
+        return d
+
+    def augmented(self, v, cap):
+        """Add to the design grid the sites of the dense grid worse than the design grid says (as the robust
+        H-infinity loop adds its worst plants); whether any were added (``None``: H-inf fails)."""
+        res = self._design(v, cap)
+        if res is None:
+            return None
+        _, rise, over, rise_all, m = res
+        bad = np.nonzero((rise_all > rise + 1e-6) | (m[:, 6] > over + 1e-6))[0]
+        if bad.size:
+            pick = np.unique([int(np.argmax(rise_all)), int(np.argmax(m[:, 6]))])
+            pick = pick[np.isin(pick, bad)]
+            self.obj.add_shots(self.vt[pick], self.vk[pick], self.va[pick])
+            return True
+        return False
+
+    def run(self, v0, cap, n_runs, maxfev, progress):
+        """`n_runs` Nelder-Mead runs from `v0`, each from the last's result, minimising worst M at rise `cap`."""
+        v = v0
+        for _ in range(n_runs):
+            v, _ = _nelder_mead(lambda x: self.obj.penalised(x, "over", cap), v, maxfev, self.scale)
+        if progress is not None:
+            progress.update()
+        return v
+
+    def starts(self, reference_prefilter, extra_starts, n_starts, seed):
+        """The reference, the extra starts and feasible random perturbations of the reference (seeded)."""
+        v_ref = _encode(self.reference_pid, reference_prefilter)
+        rng = np.random.default_rng(seed)
+        starts = [v_ref] + [_encode(p, f) for p, f in extra_starts]
+        for _ in range(200):
+            if len(starts) >= n_starts + len(extra_starts):
+                break
+            v = v_ref + rng.standard_normal(v_ref.size) * self.scale * 2.0
+            if self.obj.penalised(v, "over", np.inf) < 1e9:
+                starts.append(v)
+        return starts
+
+    def first_design(self, starts, restarts, maxfev, progress):
+        """The min-M design at the reference's worst rise: best of the starts, the design grid augmented and
+        the search repeated from the best design (at most 4 times); ``(variables, design or None)``."""
+        r_rise = self.r_rise
+        best_v = None
+        for _ in range(4):
+            best_f = np.inf
+            for v0 in ([best_v] if best_v is not None else []) + starts:
+                v = self.run(v0, r_rise, restarts + 1, maxfev, progress)
+                f = self.obj.penalised(v, "over", r_rise)
+                if f < best_f:
+                    best_v, best_f = v, f
+            added = self.augmented(best_v, r_rise)
+            if added is None or not added:
+                break
+            starts = []  # after augmenting, continue from the best design only
+        best = self.verified(best_v, r_rise)
+        if best is not None and not (best.worst_rise_ms <= r_rise * (1 + 1e-9)):
+            best = None
+        return best_v, best
+
+    def trace_front(self, best_v, rise_caps, front_restarts, maxfev, progress):
+        """The front by continuation in the rise cap from `best_v`, upwards then downwards."""
+        r_rise = self.r_rise
+        if rise_caps is None:
+            rise_caps = [0.8 * r_rise, 0.9 * r_rise, 50.0, 60.0, 75.0, 90.0, 110.0, 140.0]
+        up = sorted(c for c in rise_caps if c > r_rise)
+        down = sorted((c for c in rise_caps if c < r_rise), reverse=True)
+        for seq in (up, down):
+            v = best_v
+            for cap in seq:
+                v = self.run(v, cap, front_restarts + 1, maxfev, progress)
+                d = self.verified(v, cap)
+                if progress is not None and d is not None:
+                    progress.set_postfix_str(
+                        f"rise cap {cap:.1f} ms: rise {d.worst_rise_ms:.1f} ms, M {d.worst_overshoot_pct:.2f} %"
+                    )
+
+    def front(self):
+        """The non-dominated points verified (finite worst rise), by worst rise."""
+        finite = sorted(
+            (d for d in self.points if np.isfinite(d.worst_rise_ms)),
+            key=lambda d: (d.worst_rise_ms, d.worst_overshoot_pct),
+        )
+        front, best_m = [], np.inf
+        for d in finite:
+            if d.worst_overshoot_pct < best_m - 1e-3:
+                front.append(d)
+                best_m = d.worst_overshoot_pct
+        return front
+
+    def info(self, t0):
+        """The run's figures: evaluations, shots, seconds since `t0`, the raw points."""
+        obj, obj0 = self.obj, self.obj0
+        return {
+            "evaluations": obj.evaluations + obj0.evaluations,
+            "design_shots_added": int(obj.tau.size - obj0.tau.size),
+            "seconds": time.perf_counter() - t0,
+            "gamma_max": self.gamma_max,
+            "design_shots": int(obj.tau.size),
+            "verify_shots": int(self.vt.size),
+            "runs": [
+                {
+                    "rise_cap_ms": d.m_cap,
+                    "worst_rise_ms": d.worst_rise_ms,
+                    "worst_overshoot_pct": d.worst_overshoot_pct,
+                    "gamma": d.gamma,
+                }
+                for d in self.points
+            ],
+        }
+
+
 def time_synthesis(
     uset: UncertaintySet,
     reference_pid: Pid,
@@ -259,13 +416,11 @@ def time_synthesis(
 ):
     """Trace the worst-rise / worst-M trade-off and pick a design that dominates the reference.
 
-    For each cap ``R`` on the worst rise, minimise the worst M subject to
-    ``worst rise <= R`` (penalty; Nelder-Mead).  The first cap is the
-    reference's own worst rise (that design is the one returned); larger caps
-    are then solved by continuation from it (each previous design is feasible
-    for the next, looser cap, so worst M can only improve along the front),
-    and smaller caps by continuation downwards.  Every front point is
-    re-evaluated on a dense verification grid of the band.
+    For each cap ``R`` on the worst rise, minimise the worst M subject to ``worst rise <= R`` (penalty;
+    Nelder-Mead).  The first cap is the reference's own worst rise (that design is the one returned); larger
+    caps are then solved by continuation from it (each previous design is feasible for the next, looser cap,
+    so worst M can only improve along the front), and smaller caps by continuation downwards.  Every front
+    point is re-evaluated on a dense verification grid of the band.
 
     Parameters
     ----------
@@ -275,13 +430,13 @@ def time_synthesis(
     gamma_max : float, optional
         H-infinity bound (default: the reference's norm on the check set).
     rise_caps : sequence of float, optional
-        Caps on worst rise, ms, besides the reference's (default 0.8 and 0.9
-        times it, and 50, 60, 75, 90, 110, 140 ms).
+        Caps on worst rise, ms, besides the reference's (default 0.8 and 0.9 times it, and 50, 60, 75, 90,
+        110, 140 ms).
     maxfev, restarts : int
         Nelder-Mead budget per run and restarts from its result (first design).
     n_starts : int
-        Starts of the first design: the reference and ``n_starts - 1`` random
-        perturbations of it (feasible ones, seeded by `seed`).
+        Starts of the first design: the reference and ``n_starts - 1`` random perturbations of it (feasible
+        ones, seeded by `seed`).
     front_restarts : int
         Restarts per front point (continuation makes one run usually enough).
     extra_starts : sequence of (Pid, Prefilter)
@@ -293,9 +448,8 @@ def time_synthesis(
     Returns
     -------
     best : TimeDesign
-        Minimises worst M subject to worst rise <= the reference's (and the
-        H-infinity check), figures on the verification grid; ``None`` if no
-        design passes the H-infinity check.
+        Minimises worst M subject to worst rise <= the reference's (and the H-infinity check), figures on the
+        verification grid; ``None`` if no design passes the H-infinity check.
     front : list of TimeDesign
         Non-dominated points (verification grid), by worst rise.
     reference : TimeDesign
@@ -304,112 +458,8 @@ def time_synthesis(
         Evaluations, seconds, the runs' raw points.
     """
     t0 = time.perf_counter()
-    obj0 = TimeObjective(uset, reference_pid, np.inf, base, weights, **objective_kw)
-    r_rise, r_over, r_gamma, _ = obj0.figures(reference_pid, reference_prefilter)
-    gamma_max = r_gamma if gamma_max is None else gamma_max
-    obj = TimeObjective(uset, reference_pid, gamma_max * (1.0 - 1e-3), base, weights, **objective_kw)
-    aims = tuple(sorted(set(obj.aim.tolist())))
-    vt, vk, va = shot_grid(uset, verify_grid[0], verify_grid[1], aims)
-    cfg_v = engine_config(reference_pid, None, base)
-    reference = TimeDesign(reference_pid, reference_prefilter, r_rise, r_over, r_gamma)
-    scale = np.array([0.15, 0.3, 0.1, 0.02, 0.02, 0.05, 0.005])
-    points = []
-
-    def verified(v, cap, augment=False):
-        pid, pf = _decode(v, reference_pid)
-        rise, over, gamma, _ = obj.figures(pid, pf)
-        if not (np.isfinite(gamma) and gamma <= gamma_max):
-            return None
-        m = simulated_metrics_table(
-            engine_config(pid, (pf.num, pf.den), cfg_v, copy=False), vt, vk, va, obj.duration_ms
-        )
-        rise_all = np.where(np.isfinite(m[:, 5]), m[:, 5], np.inf)
-        rise_v = float(np.max(rise_all))
-        d = TimeDesign(pid, pf, rise_v, float(np.max(m[:, 6])), gamma, float(cap))
-        if augment:
-            # sites of the dense grid worse than the design grid says: add them (as the
-            # robust H-infinity loop adds its worst plants)
-            bad = np.nonzero((rise_all > rise + 1e-6) | (m[:, 6] > over + 1e-6))[0]
-            if bad.size:
-                pick = np.unique([int(np.argmax(rise_all)), int(np.argmax(m[:, 6]))])
-                pick = pick[np.isin(pick, bad)]
-                obj.add_shots(vt[pick], vk[pick], va[pick])
-                return d, True
-            return d, False
-        points.append(d)
-        return d
-
-    def run(v0, cap, n_runs):
-        v = v0
-        for _ in range(n_runs):
-            v, _ = _nelder_mead(lambda x: obj.penalised(x, "over", cap), v, maxfev, scale)
-        if progress is not None:
-            progress.update()
-        return v
-
-    v_ref = _encode(reference_pid, reference_prefilter)
-    rng = np.random.default_rng(seed)
-    starts = [v_ref] + [_encode(p, f) for p, f in extra_starts]
-    for _ in range(200):
-        if len(starts) >= n_starts + len(extra_starts):
-            break
-        v = v_ref + rng.standard_normal(v_ref.size) * scale * 2.0
-        if obj.penalised(v, "over", np.inf) < 1e9:
-            starts.append(v)
-
-    # 1. the min-M design at the reference's worst rise
-    best_v = None
-    for _ in range(4):
-        best_f = np.inf
-        for v0 in ([best_v] if best_v is not None else []) + starts:
-            v = run(v0, r_rise, restarts + 1)
-            f = obj.penalised(v, "over", r_rise)
-            if f < best_f:
-                best_v, best_f = v, f
-        res = verified(best_v, r_rise, augment=True)
-        if res is None or not res[1]:
-            break
-        starts = []  # after augmenting, continue from the best design only
-    best = verified(best_v, r_rise)
-    if best is not None and not (best.worst_rise_ms <= r_rise * (1 + 1e-9)):
-        best = None
-    # 2. the front by continuation in the rise cap, upwards then downwards
-    if rise_caps is None:
-        rise_caps = [0.8 * r_rise, 0.9 * r_rise, 50.0, 60.0, 75.0, 90.0, 110.0, 140.0]
-    up = sorted(c for c in rise_caps if c > r_rise)
-    down = sorted((c for c in rise_caps if c < r_rise), reverse=True)
-    for seq in (up, down):
-        v = best_v
-        for cap in seq:
-            v = run(v, cap, front_restarts + 1)
-            d = verified(v, cap)
-            if progress is not None and d is not None:
-                progress.set_postfix_str(
-                    f"rise cap {cap:.1f} ms: rise {d.worst_rise_ms:.1f} ms, M {d.worst_overshoot_pct:.2f} %"
-                )
-    finite = sorted(
-        (d for d in points if np.isfinite(d.worst_rise_ms)), key=lambda d: (d.worst_rise_ms, d.worst_overshoot_pct)
-    )
-    front, best_m = [], np.inf
-    for d in finite:
-        if d.worst_overshoot_pct < best_m - 1e-3:
-            front.append(d)
-            best_m = d.worst_overshoot_pct
-    info = {
-        "evaluations": obj.evaluations + obj0.evaluations,
-        "design_shots_added": int(obj.tau.size - obj0.tau.size),
-        "seconds": time.perf_counter() - t0,
-        "gamma_max": gamma_max,
-        "design_shots": int(obj.tau.size),
-        "verify_shots": int(vt.size),
-        "runs": [
-            {
-                "rise_cap_ms": d.m_cap,
-                "worst_rise_ms": d.worst_rise_ms,
-                "worst_overshoot_pct": d.worst_overshoot_pct,
-                "gamma": d.gamma,
-            }
-            for d in points
-        ],
-    }
-    return best, front, reference, info
+    search = _TimeSearch(uset, reference_pid, reference_prefilter, gamma_max, base, weights, verify_grid, objective_kw)
+    starts = search.starts(reference_prefilter, extra_starts, n_starts, seed)
+    best_v, best = search.first_design(starts, restarts, maxfev, progress)
+    search.trace_front(best_v, rise_caps, front_restarts, maxfev, progress)
+    return best, search.front(), search.reference, search.info(t0)

@@ -131,6 +131,79 @@ def _select(res: SetResult, select: str) -> None:
             res.errors[select] = "structure not fitted"
 
 
+def _structure_orders(structures: Iterable[str], select: str, orders, ic: str):
+    """The structures in lower case and their orders, after checking them, `select` and `ic`.
+
+    Raises
+    ------
+    ValueError
+        An unknown structure, a `select` that is none of them, an `ic` a structure cannot take.
+    """
+    structures = tuple(s.lower() for s in structures)
+    for st in structures:
+        if st not in STRUCTURES:
+            raise ValueError(f"unknown structure {st!r}; expected some of {sorted(STRUCTURES)}")
+    if select not in ("best", "aic") and select not in structures:
+        raise ValueError(f"select must be 'best', 'aic' or one of {structures}, got {select!r}")
+    orders = orders or {}
+    ord_of = {st: make_orders(st, **orders.get(st, {})) for st in structures}
+    for st, o in ord_of.items():
+        check_ic(ic, o, st)
+    return structures, ord_of
+
+
+def _group_valid_records(datasets: Sequence[Dataset], results: list[SetResult], ord_of: dict, ic: str):
+    """The records that pass validation, grouped by (length, sample time); a record that fails gets its
+    error in `results` (as ``"*"``).
+
+    Returns
+    -------
+    groups : dict
+        ``(T, ts_s)`` -> indices of the data sets.
+    clean : dict
+        Index -> validated ``(y, u)``.
+    """
+    groups: dict[tuple[int, float], list[int]] = {}
+    clean: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    need = max(_min_samples(o, ic) for o in ord_of.values())
+    for i, d in enumerate(datasets):
+        try:
+            y, u = validate_record(d.delta_t_c, d.power_mw, d.name, need)
+        except IdentificationError as exc:
+            results[i].errors["*"] = str(exc)
+            continue
+        clean[i] = (y, u)
+        groups.setdefault((y.size, round(float(d.ts_s), 12)), []).append(i)
+    return groups, clean
+
+
+def _fit_groups(groups, clean, datasets, structures, ord_of, results, progress: bool, **fit_kw) -> None:
+    """Fit every structure to every group's stack, storing models and errors in `results`; `fit_kw` go to
+    :func:`fit_stack` (``ic``, ``options``, ``max_tau_rel_std``)."""
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(clean) * len(structures), unit="fit", desc="identify")
+    try:
+        for (_, ts), idx in groups.items():
+            Y = np.stack([clean[i][0] for i in idx])
+            U = np.stack([clean[i][1] for i in idx])
+            names = [datasets[i].name for i in idx]
+            for st in structures:
+                out = fit_stack(Y, U, st, ord_of[st], ts=ts, names=names, **fit_kw)
+                for i, r in zip(idx, out):
+                    if isinstance(r, Exception):
+                        results[i].errors[st] = str(r)
+                    else:
+                        results[i].models[st] = r
+                if bar is not None:
+                    bar.update(len(idx))
+    finally:
+        if bar is not None:
+            bar.close()
+
+
 def identify_many(
     datasets: Sequence[Dataset],
     structures: Iterable[str] = DEFAULT_STRUCTURES,
@@ -152,11 +225,10 @@ def identify_many(
     datasets : sequence of Dataset
     structures : iterable of str, default ("arx", "oe", "armax", "bj")
     select : str, default "best"
-        ``"best"``: the structure with the highest BFR per data set;
-        ``"aic"``: the lowest Akaike criterion of the prediction errors; or a
-        structure name to use that one for all (the paper uses ``"bj"``).
-        Note that on the estimation data with zero initial state OE
-        minimises the simulation error, so ``"best"`` tends to choose OE.
+        ``"best"``: the structure with the highest BFR per data set; ``"aic"``: the lowest Akaike criterion
+        of the prediction errors; or a structure name to use that one for all (the paper uses ``"bj"``).
+        Note that on the estimation data with zero initial state OE minimises the simulation error, so
+        ``"best"`` tends to choose OE.
     orders : dict, optional
         Per-structure order overrides, e.g. ``{"bj": {"nf": 2}}``.
     ic : {"zero", "estimate", "exclude"}
@@ -167,8 +239,7 @@ def identify_many(
     progress : bool, default True
         Show a tqdm progress bar (data sets x structures).
     read_errors : dict, optional
-        File name -> message of files that could not be read; they are
-        listed as failed data sets.
+        File name -> message of files that could not be read; they are listed as failed data sets.
     correlation_method : {"york", "deming", "ols"}
     band_coverage : float
 
@@ -176,56 +247,13 @@ def identify_many(
     -------
     BatchResult
     """
-    structures = tuple(s.lower() for s in structures)
-    for st in structures:
-        if st not in STRUCTURES:
-            raise ValueError(f"unknown structure {st!r}; expected some of {sorted(STRUCTURES)}")
-    if select not in ("best", "aic") and select not in structures:
-        raise ValueError(f"select must be 'best', 'aic' or one of {structures}, got {select!r}")
-    orders = orders or {}
-    ord_of = {st: make_orders(st, **orders.get(st, {})) for st in structures}
-    for st, o in ord_of.items():
-        check_ic(ic, o, st)
+    structures, ord_of = _structure_orders(structures, select, orders, ic)
     results = [SetResult(name=d.name, path=d.path, metadata=dict(d.metadata)) for d in datasets]
     for name, msg in (read_errors or {}).items():
         results.append(SetResult(name=name, errors={"*": msg}))
-
-    groups: dict[tuple[int, float], list[int]] = {}
-    clean: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-    need = max(_min_samples(o, ic) for o in ord_of.values())
-    for i, d in enumerate(datasets):
-        try:
-            y, u = validate_record(d.delta_t_c, d.power_mw, d.name, need)
-        except IdentificationError as exc:
-            results[i].errors["*"] = str(exc)
-            continue
-        clean[i] = (y, u)
-        groups.setdefault((y.size, round(float(d.ts_s), 12)), []).append(i)
-
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=len(clean) * len(structures), unit="fit", desc="identify")
-    try:
-        for (_, ts), idx in groups.items():
-            Y = np.stack([clean[i][0] for i in idx])
-            U = np.stack([clean[i][1] for i in idx])
-            names = [datasets[i].name for i in idx]
-            for st in structures:
-                out = fit_stack(
-                    Y, U, st, ord_of[st], ts=ts, ic=ic, names=names, options=options, max_tau_rel_std=max_tau_rel_std
-                )
-                for i, r in zip(idx, out):
-                    if isinstance(r, Exception):
-                        results[i].errors[st] = str(r)
-                    else:
-                        results[i].models[st] = r
-                if bar is not None:
-                    bar.update(len(idx))
-    finally:
-        if bar is not None:
-            bar.close()
+    groups, clean = _group_valid_records(datasets, results, ord_of, ic)
+    fit_kw = dict(ic=ic, options=options, max_tau_rel_std=max_tau_rel_std)
+    _fit_groups(groups, clean, datasets, structures, ord_of, results, progress, **fit_kw)
     for r in results:
         if r.models:
             _select(r, select)

@@ -189,6 +189,125 @@ def _physical_with_cov(theta, cov, orders: Orders, ic: str, ts_s: float):
     return tau, kappa, pole, pc
 
 
+def _stack_inputs(Y, U, structure: str, orders: Orders | None, ic: str, names: Sequence[str] | None):
+    """The records as float arrays, the orders (default: the structure's), the structure in lower case and
+    the data-set names (default ``set i``), after checking the shapes and `ic`.
+
+    Raises
+    ------
+    ValueError
+        `Y` and `U` of different shapes, an unknown structure or `ic`.
+    """
+    Y = np.atleast_2d(np.asarray(Y, dtype=float))
+    U = np.atleast_2d(np.asarray(U, dtype=float))
+    if Y.shape != U.shape:
+        raise ValueError(f"Y and U must have the same shape, got {Y.shape} and {U.shape}")
+    orders = orders or make_orders(structure)
+    structure = structure.lower()
+    check_ic(ic, orders, structure)
+    n_sets = Y.shape[0]
+    names = list(names) if names is not None else [f"set {i}" for i in range(n_sets)]
+    return Y, U, orders, structure, names
+
+
+def _search(Y, U, orders: Orders, ic: str, options: PemOptions):
+    """``(theta, ok, cost, iterations, converged)`` of every row: least squares for ARX, otherwise the
+    prediction-error search from :func:`_initial`."""
+    n_sets = Y.shape[0]
+    theta, ok = _initial(Y, U, orders, ic, options)
+    if orders.nc + orders.nd + orders.nf == 0:
+        theta, ok_ls = arx_stack(Y, U, orders, ic)
+        ok &= ok_ls
+        theta = np.where(ok[:, None], theta, 0.0)
+        e, _ = residuals(theta, Y, U, orders, ic)
+        cost = 0.5 * np.einsum("nt,nt->n", e, e)
+        iters = np.zeros(n_sets, dtype=int)
+        conv = np.ones(n_sets, dtype=bool)
+    else:
+        theta, cost, iters, conv = levenberg_marquardt(theta, Y, U, orders, ic, options)
+    return theta, ok, cost, iters, conv
+
+
+def _covariance(theta, cost, Y, U, orders: Orders, ic: str):
+    """``(cov, noise variance, samples in the criterion)`` of every row's estimate: the sandwich for ARX
+    and OE (white noise models), ``sigma^2 H^-1`` for the structures with a noise model."""
+    n_t = Y.shape[1]
+    e, cache = residuals(theta, Y, U, orders, ic)
+    J = jacobian(theta, cache, orders, ic)
+    n_par = theta.shape[1]
+    n_used = n_t - (orders.n_excluded if ic == "exclude" else 0)  # prediction errors in the criterion
+    dof = max(n_used - n_par, 1)
+    sigma2 = 2.0 * cost / dof
+    with np.errstate(all="ignore"):
+        Hinv = np.linalg.pinv(np.einsum("ntp,ntq->npq", J, J))
+        if orders.nc + orders.nd == 0:
+            cov_all = _sandwich(Hinv, J, e, dof)
+        else:
+            cov_all = sigma2[:, None, None] * Hinv
+    return cov_all, sigma2, n_used
+
+
+def _quality_flags(tau_ms, tau_std, p, kappa, converged, max_tau_rel_std, max_iter) -> list[str]:
+    """Why a model's figures are doubtful (empty: they are not)."""
+    flags = []
+    if not np.isfinite(tau_ms):
+        flags.append("no stable pole: tau undefined")
+    elif abs(p.imag) > 1e-9 * max(abs(p), 1e-300):
+        flags.append("dominant pole is complex (oscillatory), tau from its modulus")
+    elif p.real <= 0:
+        flags.append("dominant pole is negative (not a first-order lag)")
+    if not np.isfinite(tau_std) or (np.isfinite(tau_ms) and tau_std > max_tau_rel_std * abs(tau_ms)):
+        flags.append(f"tau poorly determined (std {tau_std:.3g} ms > {max_tau_rel_std:.0%} of {tau_ms:.3g} ms)")
+    if kappa <= 0:
+        flags.append("static gain is not positive")
+    if not converged:
+        flags.append(f"search did not converge in {max_iter} iterations")
+    return flags
+
+
+def _row_model(i: int, fig: dict, structure: str, orders: Orders, ts: float, ic: str, names, max_tau_rel_std, options):
+    """Row `i` of the stacked estimate (`fig`: the arrays of :func:`fit_stack`) as a model, or the error of a
+    rank-deficient regression."""
+    if not fig["ok"][i]:
+        return IdentificationError(
+            f"{names[i]}: the regression is rank deficient - the input does not excite "
+            f"{structure} with {orders} (too few distinct levels?)"
+        )
+    pc, A, B, C, D, F, P, R = fig["pc"], *fig["polys"]
+    npar = orders.n_params
+    tau_ms = float(fig["tau_s"][i] * 1e3)
+    tau_std = float(np.sqrt(max(pc[i, 0, 0], 0.0)) * 1e3) if np.isfinite(pc[i, 0, 0]) else np.nan
+    p = fig["pole"][i]
+    flags = _quality_flags(tau_ms, tau_std, p, fig["kappa"][i], fig["conv"][i], max_tau_rel_std, options.max_iter)
+    return PolynomialModel(
+        structure=structure,
+        A=A[i].copy(),
+        B=B[i].copy(),
+        C=C[i].copy(),
+        D=D[i].copy(),
+        F=F[i].copy(),
+        nk=orders.nk,
+        ts_s=float(ts),
+        ic=ic,
+        x0=np.concatenate([P[i], R[i]]),
+        cov=fig["cov"][i, :npar, :npar].copy(),
+        noise_variance=float(fig["sigma2"][i]),
+        bfr=float(fig["bfr"][i]),
+        tau_ms=tau_ms,
+        kappa=float(fig["kappa"][i]),
+        tau_std_ms=tau_std,
+        kappa_std=float(np.sqrt(max(pc[i, 1, 1], 0.0))),
+        tau_kappa_cov_ms=float(pc[i, 0, 1] * 1e3),
+        pole=complex(p),
+        name=names[i],
+        n_samples=fig["n_used"],
+        iterations=int(fig["iters"][i]),
+        converged=bool(fig["conv"][i]),
+        cost=float(fig["cost"][i]),
+        flags=flags,
+    )
+
+
 def fit_stack(
     Y: np.ndarray,
     U: np.ndarray,
@@ -206,16 +325,14 @@ def fit_stack(
     Parameters
     ----------
     Y, U : ndarray, shape (N, T)
-        Outputs and inputs, one data set per row, already validated
-        (:func:`validate_record`).
+        Outputs and inputs, one data set per row, already validated (:func:`validate_record`).
     structure : {"arx", "oe", "armax", "bj"}
     orders : Orders, optional
         Default: the paper's orders for ``structure`` (:data:`STRUCTURES`).
     ts : float
         Sample time in seconds.
     ic : {"zero", "estimate", "exclude"}
-        Initial-condition convention (see :mod:`retherm.sysid.pem`);
-        ``"exclude"`` for ARX only.
+        Initial-condition convention (see :mod:`retherm.sysid.pem`); ``"exclude"`` for ARX only.
     names : sequence of str, optional
         Data-set names used in models and error messages.
     options : PemOptions
@@ -225,114 +342,29 @@ def fit_stack(
     Returns
     -------
     list
-        One :class:`PolynomialModel` per row, or an
-        :class:`IdentificationError` for a row that could not be identified.
+        One :class:`PolynomialModel` per row, or an :class:`IdentificationError` for a row that could not
+        be identified.
     """
     options = options or PemOptions()
-    Y = np.atleast_2d(np.asarray(Y, dtype=float))
-    U = np.atleast_2d(np.asarray(U, dtype=float))
-    if Y.shape != U.shape:
-        raise ValueError(f"Y and U must have the same shape, got {Y.shape} and {U.shape}")
-    orders = orders or make_orders(structure)
-    structure = structure.lower()
-    check_ic(ic, orders, structure)
+    Y, U, orders, structure, names = _stack_inputs(Y, U, structure, orders, ic, names)
     n_sets, n_t = Y.shape
-    names = list(names) if names is not None else [f"set {i}" for i in range(n_sets)]
     need = _min_samples(orders, ic)
     if n_t < need:
         return [
             IdentificationError(f"{nm}: too short, {n_t} samples ({structure} with {orders} needs {need})")
             for nm in names
         ]
-
-    theta, ok = _initial(Y, U, orders, ic, options)
-    if orders.nc + orders.nd + orders.nf == 0:
-        theta, ok_ls = arx_stack(Y, U, orders, ic)
-        ok &= ok_ls
-        theta = np.where(ok[:, None], theta, 0.0)
-        e, _ = residuals(theta, Y, U, orders, ic)
-        cost = 0.5 * np.einsum("nt,nt->n", e, e)
-        iters = np.zeros(n_sets, dtype=int)
-        conv = np.ones(n_sets, dtype=bool)
-    else:
-        theta, cost, iters, conv = levenberg_marquardt(theta, Y, U, orders, ic, options)
-
-    e, cache = residuals(theta, Y, U, orders, ic)
-    J = jacobian(theta, cache, orders, ic)
-    n_par = theta.shape[1]
-    n_used = n_t - (orders.n_excluded if ic == "exclude" else 0)  # prediction errors in the criterion
-    dof = max(n_used - n_par, 1)
-    sigma2 = 2.0 * cost / dof
-    with np.errstate(all="ignore"):
-        Hinv = np.linalg.pinv(np.einsum("ntp,ntq->npq", J, J))
-        if orders.nc + orders.nd == 0:
-            cov_all = _sandwich(Hinv, J, e, dof)
-        else:
-            cov_all = sigma2[:, None, None] * Hinv
+    theta, ok, cost, iters, conv = _search(Y, U, orders, ic, options)
+    cov_all, sigma2, n_used = _covariance(theta, cost, Y, U, orders, ic)
     tau_s, kappa, pole, pc = _physical_with_cov(theta, cov_all, orders, ic, ts)
     A, B, C, D, F, P, R = unpack(theta, orders, ic)
     # the simulated output of BFR: from rest ("zero"), else with the free response fitted too
     n_free = orders.n_excluded if ic == "exclude" else None
     y_sim = _simulate_stack(A, B, F, U, orders.nk, None if ic == "zero" else Y, n_free)
     bfr = best_fit_rate(Y, y_sim)
-    npar = orders.n_params
-
-    out: list[PolynomialModel | IdentificationError] = []
-    for i in range(n_sets):
-        if not ok[i]:
-            out.append(
-                IdentificationError(
-                    f"{names[i]}: the regression is rank deficient - the input does not excite "
-                    f"{structure} with {orders} (too few distinct levels?)"
-                )
-            )
-            continue
-        flags = []
-        tau_ms = float(tau_s[i] * 1e3)
-        tau_std = float(np.sqrt(max(pc[i, 0, 0], 0.0)) * 1e3) if np.isfinite(pc[i, 0, 0]) else np.nan
-        p = pole[i]
-        if not np.isfinite(tau_ms):
-            flags.append("no stable pole: tau undefined")
-        elif abs(p.imag) > 1e-9 * max(abs(p), 1e-300):
-            flags.append("dominant pole is complex (oscillatory), tau from its modulus")
-        elif p.real <= 0:
-            flags.append("dominant pole is negative (not a first-order lag)")
-        if not np.isfinite(tau_std) or (np.isfinite(tau_ms) and tau_std > max_tau_rel_std * abs(tau_ms)):
-            flags.append(f"tau poorly determined (std {tau_std:.3g} ms > {max_tau_rel_std:.0%} of {tau_ms:.3g} ms)")
-        if kappa[i] <= 0:
-            flags.append("static gain is not positive")
-        if not conv[i]:
-            flags.append(f"search did not converge in {options.max_iter} iterations")
-        out.append(
-            PolynomialModel(
-                structure=structure,
-                A=A[i].copy(),
-                B=B[i].copy(),
-                C=C[i].copy(),
-                D=D[i].copy(),
-                F=F[i].copy(),
-                nk=orders.nk,
-                ts_s=float(ts),
-                ic=ic,
-                x0=np.concatenate([P[i], R[i]]),
-                cov=cov_all[i, :npar, :npar].copy(),
-                noise_variance=float(sigma2[i]),
-                bfr=float(bfr[i]),
-                tau_ms=tau_ms,
-                kappa=float(kappa[i]),
-                tau_std_ms=tau_std,
-                kappa_std=float(np.sqrt(max(pc[i, 1, 1], 0.0))),
-                tau_kappa_cov_ms=float(pc[i, 0, 1] * 1e3),
-                pole=complex(p),
-                name=names[i],
-                n_samples=n_used,
-                iterations=int(iters[i]),
-                converged=bool(conv[i]),
-                cost=float(cost[i]),
-                flags=flags,
-            )
-        )
-    return out
+    fig = dict(ok=ok, cost=cost, iters=iters, conv=conv, cov=cov_all, sigma2=sigma2, n_used=n_used, tau_s=tau_s)
+    fig.update(kappa=kappa, pole=pole, pc=pc, polys=(A, B, C, D, F, P, R), bfr=bfr)
+    return [_row_model(i, fig, structure, orders, ts, ic, names, max_tau_rel_std, options) for i in range(n_sets)]
 
 
 def fit(

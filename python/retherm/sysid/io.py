@@ -131,6 +131,102 @@ def _float_or_nan(text: str) -> float:
         return float("nan")
 
 
+def _read_rows(path: Path, name: str) -> list[list[str]]:
+    """The file's rows without comments and blank lines (at least the header)."""
+    try:
+        with path.open(newline="") as fh:
+            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:  # csv.Error: e.g. a cell beyond the field limit
+        raise DataFormatError(f"{name}: cannot read file ({exc})") from exc
+    if not rows:
+        raise DataFormatError(f"{name}: empty file, expected a header t_ms,power_mw,delta_t_c")
+    return rows
+
+
+def _header_columns(header: list[str], columns: dict[str, str] | None, name: str):
+    """``(it, t_scale, iu, iy, absolute)``: the columns of time (or None), power and temperature, the time
+    column's seconds per unit, and whether the temperature is absolute rather than a rise."""
+    it, t_scale = _pick(header, "t", columns, name)
+    iu, _ = _pick(header, "u", columns, name)
+    iy, _ = _pick(header, "y", columns, name)
+    absolute = False
+    if columns and "y_abs" in columns:  # an absolute temperature named by the user
+        iy, _ = _pick(header, "y_abs", columns, name)
+        absolute = True
+    elif iy is None and not (columns and "y" in columns):
+        iy, _ = _pick(header, "y_abs", None, name)
+        absolute = iy is not None
+    missing = [r for r, i in (("power (power_mw)", iu), ("temperature rise (delta_t_c)", iy)) if i is None]
+    if missing:
+        raise DataFormatError(
+            f"{name}: no {' and no '.join(missing)} column in header {header}; expected t_ms,power_mw,delta_t_c"
+        )
+    return it, t_scale, iu, iy, absolute
+
+
+def _calibration_row_count(body: list[list[str]], iu: int, iy: int, name: str) -> int:
+    """How many leading rows are OA calibration rows (empty temperature, laser off).
+
+    Traces of tools/shot.py start with the OA calibration rows (laser off), whose temperature cell is
+    empty: they are the known start temperature, not data.
+    """
+    calibration_rows = 0
+    while (
+        calibration_rows < len(body) and len(body[calibration_rows]) > iy and body[calibration_rows][iy].strip() == ""
+    ):
+        row = body[calibration_rows]
+        if len(row) > iu and row[iu].strip() != "" and _float_or_nan(row[iu]) != 0.0:
+            raise DataFormatError(
+                f"{name}: row {calibration_rows + 2}: empty temperature while the laser is on ({row[iu]} mW)"
+            )
+        calibration_rows += 1
+    return calibration_rows
+
+
+def _numeric_rows(body, header, it, iu, iy, need, calibration_rows: int, name: str) -> np.ndarray:
+    """The ``(t, u, y)`` values of the data rows (``nan`` time without a time column), rows named by their
+    line in the file (the header is row 1)."""
+    data = np.empty((len(body), 3))
+    for k, row in enumerate(body, start=2 + calibration_rows):
+        if len(row) <= max(need):
+            raise DataFormatError(
+                f"{name}: row {k} has {len(row)} values, expected {len(header)} (mismatched column lengths)"
+            )
+        try:
+            vals = [float(row[i]) if i is not None else np.nan for i in (it, iu, iy)]
+        except ValueError as exc:
+            raise DataFormatError(f"{name}: row {k}: non-numeric value ({exc})") from exc
+        data[k - 2 - calibration_rows] = vals
+    if data.shape[0] < 2:
+        raise DataFormatError(f"{name}: only {data.shape[0]} data row(s)")
+    return data
+
+
+def _sample_times(t_col, t_scale: float, n: int, ts_s: float | None, name: str):
+    """``(t, ts)``: the time of each sample (s) and the sample time, from the time column (None: from
+    `ts_s`); the sampling must be uniform and, when `ts_s` is given, at that rate."""
+    if t_col is not None:
+        t = t_col * t_scale
+        if not np.all(np.isfinite(t)):
+            raise DataFormatError(f"{name}: non-finite time stamps")
+        dt = np.diff(t)
+        ts = float(np.median(dt))
+        if ts <= 0 or np.any(np.abs(dt - ts) > 0.01 * ts):
+            bad = int(np.flatnonzero(np.abs(dt - ts) > 0.01 * ts)[0]) if ts > 0 else 0
+            raise DataFormatError(
+                f"{name}: non-uniform or non-increasing time stamps (step {ts:g} s expected, "
+                f"row {bad + 3} differs); resample to a uniform rate first"
+            )
+    else:
+        if ts_s is None:
+            raise DataFormatError(f"{name}: no time column (t_ms) and no sample time given")
+        ts = float(ts_s)
+        t = np.arange(n) * ts
+    if ts_s is not None and abs(ts - ts_s) > 0.01 * ts_s:
+        raise DataFormatError(f"{name}: sample time {ts:g} s differs from the expected {ts_s:g} s")
+    return t, ts
+
+
 def read_csv(path: str | Path, columns: dict[str, str] | None = None, ts_s: float | None = None) -> Dataset:
     """Read one data set from a CSV file.
 
@@ -159,80 +255,17 @@ def read_csv(path: str | Path, columns: dict[str, str] | None = None, ts_s: floa
     """
     path = Path(path)
     name = path.name
-    try:
-        with path.open(newline="") as fh:
-            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:  # csv.Error: e.g. a cell beyond the field limit
-        raise DataFormatError(f"{name}: cannot read file ({exc})") from exc
-    if not rows:
-        raise DataFormatError(f"{name}: empty file, expected a header t_ms,power_mw,delta_t_c")
+    rows = _read_rows(path, name)
     header, body = rows[0], rows[1:]
-    it, t_scale = _pick(header, "t", columns, name)
-    iu, _ = _pick(header, "u", columns, name)
-    iy, _ = _pick(header, "y", columns, name)
-    absolute = False
-    if columns and "y_abs" in columns:  # an absolute temperature named by the user
-        iy, _ = _pick(header, "y_abs", columns, name)
-        absolute = True
-    elif iy is None and not (columns and "y" in columns):
-        iy, _ = _pick(header, "y_abs", None, name)
-        absolute = iy is not None
-    missing = [r for r, i in (("power (power_mw)", iu), ("temperature rise (delta_t_c)", iy)) if i is None]
-    if missing:
-        raise DataFormatError(
-            f"{name}: no {' and no '.join(missing)} column in header {header}; expected t_ms,power_mw,delta_t_c"
-        )
+    it, t_scale, iu, iy, absolute = _header_columns(header, columns, name)
     need = [i for i in (it, iu, iy) if i is not None]
-    # Traces of tools/shot.py start with the OA calibration rows (laser off),
-    # whose temperature cell is empty: they are the known start temperature,
-    # not data. Drop such leading rows (their power must be zero).
     calibration_rows = 0
-    if absolute:
-        while (
-            calibration_rows < len(body)
-            and len(body[calibration_rows]) > iy
-            and body[calibration_rows][iy].strip() == ""
-        ):
-            row = body[calibration_rows]
-            if len(row) > iu and row[iu].strip() != "" and _float_or_nan(row[iu]) != 0.0:
-                raise DataFormatError(
-                    f"{name}: row {calibration_rows + 2}: empty temperature while the laser is on ({row[iu]} mW)"
-                )
-            calibration_rows += 1
+    if absolute:  # drop the leading calibration rows of a shot trace (their power must be zero)
+        calibration_rows = _calibration_row_count(body, iu, iy, name)
         body = body[calibration_rows:]
-    data = np.empty((len(body), 3))
-    for k, row in enumerate(body, start=2 + calibration_rows):
-        if len(row) <= max(need):
-            raise DataFormatError(
-                f"{name}: row {k} has {len(row)} values, expected {len(header)} (mismatched column lengths)"
-            )
-        try:
-            vals = [float(row[i]) if i is not None else np.nan for i in (it, iu, iy)]
-        except ValueError as exc:
-            raise DataFormatError(f"{name}: row {k}: non-numeric value ({exc})") from exc
-        data[k - 2 - calibration_rows] = vals
-    if data.shape[0] < 2:
-        raise DataFormatError(f"{name}: only {data.shape[0]} data row(s)")
+    data = _numeric_rows(body, header, it, iu, iy, need, calibration_rows, name)
     u, y = data[:, 1], data[:, 2]
-    if it is not None:
-        t = data[:, 0] * t_scale
-        if not np.all(np.isfinite(t)):
-            raise DataFormatError(f"{name}: non-finite time stamps")
-        dt = np.diff(t)
-        ts = float(np.median(dt))
-        if ts <= 0 or np.any(np.abs(dt - ts) > 0.01 * ts):
-            bad = int(np.flatnonzero(np.abs(dt - ts) > 0.01 * ts)[0]) if ts > 0 else 0
-            raise DataFormatError(
-                f"{name}: non-uniform or non-increasing time stamps (step {ts:g} s expected, "
-                f"row {bad + 3} differs); resample to a uniform rate first"
-            )
-    else:
-        if ts_s is None:
-            raise DataFormatError(f"{name}: no time column (t_ms) and no sample time given")
-        ts = float(ts_s)
-        t = np.arange(u.size) * ts
-    if ts_s is not None and abs(ts - ts_s) > 0.01 * ts_s:
-        raise DataFormatError(f"{name}: sample time {ts:g} s differs from the expected {ts_s:g} s")
+    t, ts = _sample_times(data[:, 0] if it is not None else None, t_scale, u.size, ts_s, name)
     if absolute:
         y = rise_over_start(name, u, y, calibrated=calibration_rows > 0)
     return Dataset(name=name, power_mw=u, delta_t_c=y, ts_s=ts, path=str(path), t_s=t)

@@ -650,6 +650,83 @@ def stall(shot: LoggedShot, limit_ms: float = STALL_LIMIT_MS) -> str:
     return ""
 
 
+def _log_labels(paths: Sequence[str]) -> dict[str, str]:
+    """How each log is named in data-set names: by its file name, or by its path where two logs share one."""
+    names = Counter(Path(p).name for p in paths)
+    return {p: Path(p).name if names[Path(p).name] == 1 else os.path.normpath(p) for p in paths}
+
+
+def _skipped_unfinished(res: LogReadResult, s: LoggedShot, label: str) -> bool:
+    """Count and report a rejected or faulted shot; whether `s` is one."""
+    if s.outcome == "REJECTED":
+        res.skipped["rejected"] += 1
+        res.messages.append(f"{label}: skipped, rejected ({s.reason})")
+        return True
+    if s.outcome != "DONE":
+        res.skipped[f"fault:{s.fault}"] += 1
+        res.messages.append(f"{label}: skipped, {s.outcome} ({s.fault}: {s.reason})")
+        return True
+    return False
+
+
+def _skipped_unusable(res: LogReadResult, s: LoggedShot, label: str, name: str, stall_limit_ms: float) -> bool:
+    """Count and report a finished shot whose trace its AOM commands contradict, or that stalled; whether
+    `s` is one (a contradicted trace is an error of data set `name`)."""
+    if s.aom is not None and s.aom.status == "disagree":
+        res.skipped["aom_mismatch"] += 1
+        msg = f"{label}: skipped, its trace and its AOM commands disagree: {s.aom.detail}"
+        res.messages.append(msg)
+        res.errors[name] = msg
+        return True
+    why = stall(s, stall_limit_ms)
+    if why:
+        res.skipped["stalled"] += 1
+        res.messages.append(f"{label}: skipped, stalled: {why}, not a uniform 1 kHz record of what the site received")
+        return True
+    return False
+
+
+def _shot_metadata(s: LoggedShot) -> dict:
+    """The data set's :attr:`~retherm.sysid.io.Dataset.metadata`: where in the logs the shot is and its check."""
+    return {
+        "log": s.log_path,
+        "shot_id": int(s.shot_id),
+        "aim_c": float(s.aim_c),
+        "outcome": s.outcome,
+        "controller_used": s.controller,
+        "source_id": int(s.source_id),
+        "utime": int(s.utime),
+        "aom_check": s.aom.to_dict() if s.aom else None,
+    }
+
+
+def _take_shot(res: LogReadResult, s: LoggedShot, log: str, seen: Counter, unique: set, stall_limit_ms: float):
+    """Add shot `s` of log `log` to `res`: as a data set, or as skipped with the reason."""
+    label = f"{log}: shot {s.shot_id}"
+    if _skipped_unfinished(res, s, label):
+        return
+    key = (s.log_path, s.shot_id, s.utime)
+    if key in unique:  # the same result twice (heard twice by the logger)
+        res.skipped["duplicate"] += 1
+        res.messages.append(f"{label}: skipped, the same result again")
+        return
+    unique.add(key)
+    seen[(log, s.shot_id)] += 1
+    k = seen[(log, s.shot_id)]
+    name = f"{log}:shot{s.shot_id}" + (f"({k})" if k > 1 else "")
+    if _skipped_unusable(res, s, label, name, stall_limit_ms):
+        return
+    if s.aom is None or s.aom.status == "unchecked":
+        res.messages.append(f"{label}: not cross-checked: {s.aom.detail if s.aom else 'no AOM commands'}")
+    meta = _shot_metadata(s)
+    try:
+        res.datasets.append(dataset_from_trace(s.trace, name, s.log_path, meta))
+    except DataFormatError as exc:
+        res.skipped["bad_trace"] += 1
+        res.messages.append(f"{label}: skipped, {exc}")
+        res.errors[name] = str(exc)
+
+
 def read_logs(paths, progress: bool = False, stall_limit_ms: float = STALL_LIMIT_MS) -> LogReadResult:
     """The data sets of every finished shot in the logs (see the module docstring).
 
@@ -678,58 +755,7 @@ def read_logs(paths, progress: bool = False, stall_limit_ms: float = STALL_LIMIT
     res = LogReadResult(undecodable=undecodable, damage=damage, logs=paths, shots=len(shots))
     seen: Counter = Counter()
     unique: set[tuple[str, int, int]] = set()
-    # a log is named by its file name, or by its path where two logs share one
-    names = Counter(Path(p).name for p in paths)
-    label_of = {p: Path(p).name if names[Path(p).name] == 1 else os.path.normpath(p) for p in paths}
+    label_of = _log_labels(paths)
     for s in shots:
-        log = label_of[s.log_path]
-        label = f"{log}: shot {s.shot_id}"
-        if s.outcome == "REJECTED":
-            res.skipped["rejected"] += 1
-            res.messages.append(f"{label}: skipped, rejected ({s.reason})")
-            continue
-        if s.outcome != "DONE":
-            res.skipped[f"fault:{s.fault}"] += 1
-            res.messages.append(f"{label}: skipped, {s.outcome} ({s.fault}: {s.reason})")
-            continue
-        key = (s.log_path, s.shot_id, s.utime)
-        if key in unique:  # the same result twice (heard twice by the logger)
-            res.skipped["duplicate"] += 1
-            res.messages.append(f"{label}: skipped, the same result again")
-            continue
-        unique.add(key)
-        seen[(log, s.shot_id)] += 1
-        k = seen[(log, s.shot_id)]
-        name = f"{log}:shot{s.shot_id}" + (f"({k})" if k > 1 else "")
-        if s.aom is not None and s.aom.status == "disagree":
-            res.skipped["aom_mismatch"] += 1
-            msg = f"{label}: skipped, its trace and its AOM commands disagree: {s.aom.detail}"
-            res.messages.append(msg)
-            res.errors[name] = msg
-            continue
-        why = stall(s, stall_limit_ms)
-        if why:
-            res.skipped["stalled"] += 1
-            res.messages.append(
-                f"{label}: skipped, stalled: {why}, not a uniform 1 kHz record of what the site received"
-            )
-            continue
-        if s.aom is None or s.aom.status == "unchecked":
-            res.messages.append(f"{label}: not cross-checked: {s.aom.detail if s.aom else 'no AOM commands'}")
-        meta = {
-            "log": s.log_path,
-            "shot_id": int(s.shot_id),
-            "aim_c": float(s.aim_c),
-            "outcome": s.outcome,
-            "controller_used": s.controller,
-            "source_id": int(s.source_id),
-            "utime": int(s.utime),
-            "aom_check": s.aom.to_dict() if s.aom else None,
-        }
-        try:
-            res.datasets.append(dataset_from_trace(s.trace, name, s.log_path, meta))
-        except DataFormatError as exc:
-            res.skipped["bad_trace"] += 1
-            res.messages.append(f"{label}: skipped, {exc}")
-            res.errors[name] = str(exc)
+        _take_shot(res, s, label_of[s.log_path], seen, unique, stall_limit_ms)
     return res

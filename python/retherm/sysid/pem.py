@@ -223,6 +223,114 @@ def _solve(H: np.ndarray, g: np.ndarray) -> np.ndarray:
         return out
 
 
+@dataclass
+class _SearchState:
+    """Per-set state of the Levenberg-Marquardt search, arrays over the stack updated in place."""
+
+    theta: np.ndarray
+    cost: np.ndarray
+    scale: np.ndarray  # 1/2 sum y^2 (+ tiny): a cost this much smaller is zero
+    lam: np.ndarray  # damping
+    nu: np.ndarray  # damping growth on a rejected step
+    iters: np.ndarray
+    converged: np.ndarray
+    active: np.ndarray
+
+
+def _start_state(theta0, Y, U, orders: Orders, ic: str, options: PemOptions) -> _SearchState:
+    """The state at `theta0`: its cost, the initial damping, every set active."""
+    theta = np.array(theta0, dtype=float, copy=True)
+    n_sets, n_par = theta.shape
+    e, _ = residuals(theta, Y, U, orders, ic)
+    cost = 0.5 * np.einsum("nt,nt->n", e, e)
+    scale = 0.5 * np.einsum("nt,nt->n", Y, Y) + 1e-300
+    lam = np.full(n_sets, options.lambda0)
+    nu = np.full(n_sets, 2.0)
+    iters = np.zeros(n_sets, dtype=int)
+    converged = np.zeros(n_sets, dtype=bool)
+    active = np.ones(n_sets, dtype=bool)
+    return _SearchState(theta, cost, scale, lam, nu, iters, converged, active)
+
+
+def _normal_equations(st: _SearchState, idx, Y, U, orders: Orders, ic: str):
+    """Gradient ``g``, Gauss-Newton Hessian ``H`` and Marquardt's scaling (its regularised diagonal) of
+    the sets `idx`."""
+    e_i, cache = residuals(st.theta[idx], Y[idx], U[idx], orders, ic)
+    J = jacobian(st.theta[idx], cache, orders, ic)
+    g = np.einsum("ntp,nt->np", J, e_i)
+    H = np.einsum("ntp,ntq->npq", J, J)
+    dg = np.einsum("npp->np", H)
+    dg = dg + 1e-12 * dg.max(axis=1, keepdims=True) + 1e-300
+    return g, H, dg
+
+
+def _stop_negligible(st: _SearchState, idx, g, H, dg, n_t: int, options: PemOptions) -> np.ndarray:
+    """Stop (converged) the sets whose undamped step is statistically negligible; which of `idx` they are."""
+    n_par = st.theta.shape[1]
+    Hr = H.copy()
+    Hr[:, np.arange(n_par), np.arange(n_par)] += 1e-12 * dg
+    dec = np.einsum("np,np->n", g, _solve(Hr, g))
+    sigma2 = 2.0 * st.cost[idx] / max(n_t - n_par, 1)
+    small = dec <= options.tol_decrement * sigma2
+    if np.any(small):
+        st.converged[idx[small]] = True
+        st.active[idx[small]] = False
+    return small
+
+
+def _accept(st: _SearchState, acc, step, trial, c_trial, g, dg, options: PemOptions) -> None:
+    """Take the accepted steps of the sets `acc`: new parameters and cost, damping by the gain ratio, and
+    stop the sets whose cost and step have become negligible."""
+    dcost = st.cost[acc] - c_trial
+    # gain ratio of actual to predicted reduction (Nielsen 1999)
+    pred = 0.5 * np.einsum("np,np->n", step, st.lam[acc, None] * dg * step - g)
+    rho = dcost / np.maximum(pred, 1e-300)
+    rel = np.max(np.abs(step) / (np.abs(st.theta[acc]) + options.tol_step), axis=1)
+    st.theta[acc] = trial
+    st.cost[acc] = c_trial
+    st.lam[acc] = np.maximum(st.lam[acc] * np.maximum(1.0 / 3.0, 1.0 - (2.0 * np.minimum(rho, 1.0) - 1.0) ** 3), 1e-12)
+    st.nu[acc] = 2.0
+    done = ((dcost <= options.tol_cost * (st.cost[acc] + dcost)) & (rel <= options.tol_step)) | (
+        rel <= 1e-4 * options.tol_step
+    )
+    done |= st.cost[acc] <= 1e-28 * st.scale[acc]
+    st.converged[acc[done]] = True
+    st.active[acc[done]] = False
+
+
+def _reject(st: _SearchState, rej, options: PemOptions) -> np.ndarray:
+    """Raise the damping of the sets `rej`; stop those beyond ``max_lambda`` (which of `rej` they are)."""
+    st.lam[rej] *= st.nu[rej]
+    st.nu[rej] *= 2.0
+    stuck = st.lam[rej] > options.max_lambda
+    st.converged[rej[stuck]] = True
+    st.active[rej[stuck]] = False
+    return stuck
+
+
+def _damped_step(st: _SearchState, idx, pend, g, H, dg, Y, U, orders: Orders, ic: str, options: PemOptions):
+    """One damped step of the sets ``idx[pend]``, accepted where stable and not raising the cost; the
+    positions in `idx` still to be retried with more damping."""
+    n_par = st.theta.shape[1]
+    sets = idx[pend]
+    Hd = H[pend].copy()
+    Hd[:, np.arange(n_par), np.arange(n_par)] += st.lam[sets, None] * dg[pend]
+    step = -_solve(Hd, g[pend])
+    trial = st.theta[sets] + step
+    ok = _stable(trial, orders, ic)
+    with np.errstate(all="ignore"):
+        e_t, _ = residuals(np.where(ok[:, None], trial, st.theta[sets]), Y[sets], U[sets], orders, ic)
+        c_t = 0.5 * np.einsum("nt,nt->n", e_t, e_t)
+    ok &= np.isfinite(c_t) & (c_t <= st.cost[sets])
+    acc, rej = sets[ok], sets[~ok]
+    if acc.size:
+        _accept(st, acc, step[ok], trial[ok], c_t[ok], g[pend[ok]], dg[pend[ok]], options)
+    stuck = np.zeros(rej.size, dtype=bool)
+    if rej.size:
+        stuck = _reject(st, rej, options)
+    return pend[~ok][~stuck]
+
+
 def levenberg_marquardt(
     theta0: np.ndarray,
     Y: np.ndarray,
@@ -251,73 +359,15 @@ def levenberg_marquardt(
     converged : ndarray of bool, shape (N,)
     """
     options = options or PemOptions()
-    theta = np.array(theta0, dtype=float, copy=True)
-    n_sets, n_par = theta.shape
-    e, _ = residuals(theta, Y, U, orders, ic)
-    cost = 0.5 * np.einsum("nt,nt->n", e, e)
-    scale = 0.5 * np.einsum("nt,nt->n", Y, Y) + 1e-300
-    lam = np.full(n_sets, options.lambda0)
-    nu = np.full(n_sets, 2.0)
-    iters = np.zeros(n_sets, dtype=int)
-    converged = np.zeros(n_sets, dtype=bool)
-    active = np.ones(n_sets, dtype=bool)
+    st = _start_state(theta0, Y, U, orders, ic, options)
     for _ in range(options.max_iter):
-        idx = np.flatnonzero(active)
+        idx = np.flatnonzero(st.active)
         if idx.size == 0:
             break
-        iters[idx] += 1
-        e_i, cache = residuals(theta[idx], Y[idx], U[idx], orders, ic)
-        J = jacobian(theta[idx], cache, orders, ic)
-        g = np.einsum("ntp,nt->np", J, e_i)
-        H = np.einsum("ntp,ntq->npq", J, J)
-        dg = np.einsum("npp->np", H)
-        dg = dg + 1e-12 * dg.max(axis=1, keepdims=True) + 1e-300
-        Hr = H.copy()
-        Hr[:, np.arange(n_par), np.arange(n_par)] += 1e-12 * dg
-        dec = np.einsum("np,np->n", g, _solve(Hr, g))
-        sigma2 = 2.0 * cost[idx] / max(Y.shape[1] - n_par, 1)
-        small = dec <= options.tol_decrement * sigma2
-        if np.any(small):
-            converged[idx[small]] = True
-            active[idx[small]] = False
+        st.iters[idx] += 1
+        g, H, dg = _normal_equations(st, idx, Y, U, orders, ic)
+        small = _stop_negligible(st, idx, g, H, dg, Y.shape[1], options)
         pend = np.flatnonzero(~small)
         while pend.size:
-            sets = idx[pend]
-            Hd = H[pend].copy()
-            Hd[:, np.arange(n_par), np.arange(n_par)] += lam[sets, None] * dg[pend]
-            step = -_solve(Hd, g[pend])
-            trial = theta[sets] + step
-            ok = _stable(trial, orders, ic)
-            with np.errstate(all="ignore"):
-                e_t, _ = residuals(np.where(ok[:, None], trial, theta[sets]), Y[sets], U[sets], orders, ic)
-                c_t = 0.5 * np.einsum("nt,nt->n", e_t, e_t)
-            ok &= np.isfinite(c_t) & (c_t <= cost[sets])
-            acc, rej = sets[ok], sets[~ok]
-            if acc.size:
-                st = step[ok]
-                dcost = cost[acc] - c_t[ok]
-                # gain ratio of actual to predicted reduction (Nielsen 1999)
-                pred = 0.5 * np.einsum("np,np->n", st, lam[acc, None] * dg[pend[ok]] * st - g[pend[ok]])
-                rho = dcost / np.maximum(pred, 1e-300)
-                rel = np.max(np.abs(st) / (np.abs(theta[acc]) + options.tol_step), axis=1)
-                theta[acc] = trial[ok]
-                cost[acc] = c_t[ok]
-                lam[acc] = np.maximum(
-                    lam[acc] * np.maximum(1.0 / 3.0, 1.0 - (2.0 * np.minimum(rho, 1.0) - 1.0) ** 3), 1e-12
-                )
-                nu[acc] = 2.0
-                done = ((dcost <= options.tol_cost * (cost[acc] + dcost)) & (rel <= options.tol_step)) | (
-                    rel <= 1e-4 * options.tol_step
-                )
-                done |= cost[acc] <= 1e-28 * scale[acc]
-                converged[acc[done]] = True
-                active[acc[done]] = False
-            stuck = np.zeros(rej.size, dtype=bool)
-            if rej.size:
-                lam[rej] *= nu[rej]
-                nu[rej] *= 2.0
-                stuck = lam[rej] > options.max_lambda
-                converged[rej[stuck]] = True
-                active[rej[stuck]] = False
-            pend = pend[~ok][~stuck]
-    return theta, cost, iters, converged
+            pend = _damped_step(st, idx, pend, g, H, dg, Y, U, orders, ic, options)
+    return st.theta, st.cost, st.iters, st.converged
