@@ -447,7 +447,7 @@ def _provenance(args, inp: Inputs, syn: Synthesis, verdict: Verdict, root: Path)
         "models_sha256": uset.sha256 or "",
         "tau_ms_range": [uset.tau_min_ms, uset.tau_max_ms],
         "kappa_range": [uset.kappa_min, uset.kappa_max],
-        "correlation": {"slope_per_s": uset.slope_per_s, "intercept": uset.intercept, "band": uset.band},
+        "correlation": uset.correlation(),
         "gamma": verdict.gamma,
         "gamma_paper_pid": verdict.gamma_paper,
         "worst_plant_tau_ms": mine.worst_plant.tau_ms,
