@@ -3,6 +3,9 @@
 #include <algorithm>
 #include <cmath>
 
+#include "retherm/aom_command_t.hpp"
+#include "retherm/oa/oa_sample.h"
+
 namespace retherm::apps {
 
 PlantCycle::PlantCycle(plant::SitePlant* plant, const ProbeFaultPlan& fault, std::int64_t watchdog_us,
@@ -46,7 +49,7 @@ void PlantCycle::ApplyDue(std::int64_t now_us) noexcept {
 
 void PlantCycle::ApplyNow(const Pending& p) noexcept {
   plant_->Command(p.accepted ? p.event.drive_level : 0.0, p.apply_us);
-  injector_.OnCommand(p.event.state, p.apply_us);
+  injector_.OnCommand(p.event.state == retherm::aom_command_t::STATE_CONTROLLING, p.apply_us);
   AppliedCommand a{p.event.source_id, p.event.seq, p.event.utime, p.apply_us, plant_->power_mw()};
   if (applied_count_ == kApplied) {  // the reader fell behind: the oldest report is lost, counted
     std::copy(applied_.begin() + 1, applied_.end(), applied_.begin());
@@ -71,7 +74,15 @@ int PlantCycle::Fire(std::int64_t now_us, retherm::oa_sample_t* msg) noexcept {
   msg->amplitude = r.amplitude;
   msg->pulse_energy_uj = r.pulse_energy_uj;
   const bool dropped = drop_every_ > 0 && msg->seq % drop_every_ == drop_every_ - 1;
-  const ProbeFaultAction act = injector_.Apply(now_us, msg);
+  // The fault acts on the core's sample (seq, amplitude, pulse energy), copied back into the message.
+  oa::OaSample s;
+  s.seq = msg->seq;
+  s.amplitude = msg->amplitude;
+  s.pulse_energy_uj = msg->pulse_energy_uj;
+  const ProbeFaultAction act = injector_.Apply(now_us, &s);
+  msg->seq = s.seq;
+  msg->amplitude = s.amplitude;
+  msg->pulse_energy_uj = s.pulse_energy_uj;
   if (dropped) {
     ++dropped_;
     return 0;

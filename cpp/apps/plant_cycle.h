@@ -14,12 +14,18 @@
 #include <random>
 
 #include "plant_queues.h"
-#include "probe_fault.h"
 #include "retherm/oa_sample_t.hpp"
+#include "retherm/plant/probe_fault.h"
 #include "retherm/plant/site_plant.h"
 #include "source_arbiter.h"
 
 namespace retherm::apps {
+
+// The probe's faults are the core's (retherm/plant/probe_fault.h), shared with the simulation.
+using plant::ProbeFaultAction;
+using plant::ProbeFaultInjector;
+using plant::ProbeFaultKind;
+using plant::ProbeFaultPlan;
 
 /// The laser bridge's delay from a command's receipt to its application:
 /// `delay_us` plus a draw uniform on [0, jitter_us] per command (seeded).

@@ -28,10 +28,10 @@
 #include "option_checks.h"
 #include "plant_cycle.h"
 #include "plant_queues.h"
-#include "probe_fault.h"
 #include "realtime.h"
 #include "retherm/laser_monitor_t.hpp"
 #include "retherm/oa_sample_t.hpp"
+#include "retherm/plant/probe_fault.h"
 #include "retherm/plant/site_plant.h"
 #include "retherm/plant_truth_t.hpp"
 
@@ -48,7 +48,7 @@ struct PlantOptions {
   bool no_realtime = false;
   std::int64_t drop_every = 0;
   std::string inject = "none";
-  ProbeFaultPlan fault;
+  plant::ProbeFaultPlan fault;
   ActuationDelay actuation;
   double probe_latency_us = 0.0;
   bool publish_truth = false;
@@ -105,7 +105,7 @@ void AddTestOptions(CLI::App& app, PlantOptions* o) {
                  "fire but do not publish every N-th probe pulse (the last of each N), to test lost samples; 0: none")
       ->check(CLI::Range(static_cast<std::int64_t>(0), static_cast<std::int64_t>(1) << 40));
   app.add_option("--inject", o->inject,
-                 std::string("inject a probe fault during the shot, for safety tests: ") + ProbeFaultKindNames())
+                 std::string("inject a probe fault during the shot, for safety tests: ") + plant::ProbeFaultKindNames())
       ->capture_default_str();
   app.add_option("--inject-at-ms", o->fault.at_ms, "when, after the loop start (first CONTROLLING command), ms")
       ->check(FiniteRange(0.0, 1e6))
@@ -152,9 +152,9 @@ std::optional<int> ParseOptions(int argc, char** argv, PlantOptions* o) {
   AddTimingOptions(app, o);
   if (const std::optional<int> rc = ParseCommandLine(app, argc, argv)) return rc;
   o->actuation.seed = o->probe.seed ^ 0x5A5A5A5AULL;
-  if (!ParseProbeFaultKind(o->inject, &o->fault.kind)) {
+  if (!plant::ParseProbeFaultKind(o->inject, &o->fault.kind)) {
     std::fprintf(stderr, "retherm-plant: --inject %s is not one of: none, %s\n", o->inject.c_str(),
-                 ProbeFaultKindNames());
+                 plant::ProbeFaultKindNames());
     return 2;
   }
   return std::nullopt;
@@ -313,8 +313,8 @@ std::unique_ptr<LatencyStats> RunProbe(const PlantOptions& o, AomQueue* queue, P
 
 void Report(const PlantOptions& o, const PlantCycle& cycle, const plant::SitePlant& plant, const AomReceiver& rx,
             const LatencyStats& stats, const PlantPublisher& out) {
-  const ProbeFaultInjector& injector = cycle.injector();
-  if (o.fault.kind != ProbeFaultKind::kNone) {
+  const plant::ProbeFaultInjector& injector = cycle.injector();
+  if (o.fault.kind != plant::ProbeFaultKind::kNone) {
     std::printf("retherm-plant: injected %s: armed at %lld us, first injected sample at %lld us, %d samples\n",
                 o.inject.c_str(), static_cast<long long>(injector.armed_us()),
                 static_cast<long long>(injector.first_injected_us()), injector.injected());

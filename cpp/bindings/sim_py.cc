@@ -2,6 +2,8 @@
 #include <pybind11/stl.h>
 
 #include "bindings.h"
+#include "retherm/enum_names.h"
+#include "retherm/plant/probe_fault.h"
 #include "retherm/sim/shot_simulation.h"
 
 namespace retherm::bindings {
@@ -15,6 +17,30 @@ void DefineSim(py::module_& m) {
       .value("kEngine", StallKind::kEngine)
       .value("kSamples", StallKind::kSamples)
       .value("kEither", StallKind::kEither);
+  // The probe's faults (plant/probe_fault.h), as retherm-plant --inject injects them.
+  py::enum_<plant::ProbeFaultKind>(m, "ProbeFaultKind")
+      .value("kNone", plant::ProbeFaultKind::kNone)
+      .value("kSilence", plant::ProbeFaultKind::kSilence)
+      .value("kNan", plant::ProbeFaultKind::kNan)
+      .value("kInf", plant::ProbeFaultKind::kInf)
+      .value("kZeroEnergy", plant::ProbeFaultKind::kZeroEnergy)
+      .value("kNegative", plant::ProbeFaultKind::kNegative)
+      .value("kZeroAmplitude", plant::ProbeFaultKind::kZeroAmplitude)
+      .value("kSpike", plant::ProbeFaultKind::kSpike)
+      .value("kDuplicate", plant::ProbeFaultKind::kDuplicate)
+      .value("kBack", plant::ProbeFaultKind::kBack)
+      .value("kGap", plant::ProbeFaultKind::kGap);
+  {
+    py::dict names;  // {name: kind} as --inject spells them, from the table ParseProbeFaultKind reads
+    for (const EnumName<plant::ProbeFaultKind>& e : plant::kProbeFaultKindNames) names[py::str(e.name)] = e.value;
+    m.attr("PROBE_FAULT_KIND_NAMES") = names;
+  }
+  py::class_<plant::ProbeFaultPlan>(m, "ProbeFaultPlan")
+      .def(py::init<>())
+      .def_readwrite("kind", &plant::ProbeFaultPlan::kind)
+      .def_readwrite("at_ms", &plant::ProbeFaultPlan::at_ms)
+      .def_readwrite("count", &plant::ProbeFaultPlan::count)
+      .def_readwrite("resume_ms", &plant::ProbeFaultPlan::resume_ms);
   py::class_<ShotSimulationOptions>(m, "ShotSimulationOptions")
       .def(py::init<>())
       .def_readwrite("oa_per_step", &ShotSimulationOptions::oa_per_step)
@@ -42,7 +68,8 @@ void DefineSim(py::module_& m) {
       .def_readwrite("watchdog_ms", &ShotSimulationOptions::watchdog_ms)
       .def_readwrite("report_dead_time", &ShotSimulationOptions::report_dead_time)
       .def_readwrite("reported_dead_time_error_us", &ShotSimulationOptions::reported_dead_time_error_us)
-      .def_readwrite("backstop_slack_us", &ShotSimulationOptions::backstop_slack_us);
+      .def_readwrite("backstop_slack_us", &ShotSimulationOptions::backstop_slack_us)
+      .def_readwrite("probe_fault", &ShotSimulationOptions::probe_fault);
   py::class_<ShotSimulationResult>(m, "ShotSimulationResult")
       .def_readonly("record", &ShotSimulationResult::record)
       .def_property_readonly("t_ms", [](const ShotSimulationResult& r) { return py::array(py::cast(r.t_ms)); })
@@ -60,7 +87,10 @@ void DefineSim(py::module_& m) {
       .def_readonly("refused", &ShotSimulationResult::refused)
       .def_readonly("stalls", &ShotSimulationResult::stalls)
       .def_readonly("lost_pulses", &ShotSimulationResult::lost_pulses)
-      .def_readonly("watchdog_trips", &ShotSimulationResult::watchdog_trips);
+      .def_readonly("watchdog_trips", &ShotSimulationResult::watchdog_trips)
+      .def_readonly("probe_fault_armed_ms", &ShotSimulationResult::probe_fault_armed_ms)
+      .def_readonly("probe_fault_first_ms", &ShotSimulationResult::probe_fault_first_ms)
+      .def_readonly("probe_fault_samples", &ShotSimulationResult::probe_fault_samples);
   m.def("SimulateShot", &SimulateShot, py::arg("config"), py::arg("site"), py::arg("probe"), py::arg("request"),
         py::arg_v("options", ShotSimulationOptions{}, "ShotSimulationOptions()"),
         "One shot through the engine code on a simulated site, in simulated time.");

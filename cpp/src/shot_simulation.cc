@@ -10,6 +10,7 @@
 #include <utility>
 
 #include "retherm/engine/probe_lock.h"
+#include "retherm/plant/probe_fault.h"
 #include "validation.h"
 
 namespace retherm::sim {
@@ -84,6 +85,15 @@ void CheckOptions(const ShotSimulationOptions& o) {
   internal::RequireRange("options.watchdog_ms", o.watchdog_ms, 0.0, 1e4);
   internal::RequireRange("options.backstop_slack_us", o.backstop_slack_us, 0.0, 1e5);
   internal::RequireRange("options.reported_dead_time_error_us", o.reported_dead_time_error_us, -1e5, 1e5);
+  // The probe fault: retherm-plant's ranges of --inject-at-ms, --inject-count, --inject-resume-ms.
+  const plant::ProbeFaultPlan& f = o.probe_fault;
+  if (std::string(plant::ToString(f.kind)) == "unknown") {
+    internal::Invalid("options.probe_fault.kind", static_cast<double>(f.kind),
+                      std::string("one of none, ") + plant::ProbeFaultKindNames());
+  }
+  internal::RequireRange("options.probe_fault.at_ms", f.at_ms, 0.0, 1e6);
+  internal::RequireRange("options.probe_fault.count", f.count, 1.0, 1e6);
+  internal::RequireRange("options.probe_fault.resume_ms", f.resume_ms, 0.0, 1e6);
 }
 
 /// The simulated site, laser and probe: the site integrated exactly from
@@ -171,6 +181,7 @@ struct InFlight {
 struct Command {
   double apply_s;
   double power_mw;
+  bool controlling;  // sent in state CONTROLLING (arms the probe fault)
 };
 
 }  // namespace
@@ -227,6 +238,8 @@ ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plan
   };
   std::deque<Report> reports;        // of the laser's power monitor, on their way
   std::vector<double> pulse_true_c;  // true temperature at each pulse, by seq
+  plant::ProbeFaultInjector fault(o.probe_fault);
+  double fault_armed_s = kNaN, fault_first_s = kNaN;
   auto us = [](double t_s) { return static_cast<std::int64_t>(std::llround(t_s * 1e6)); };
 
   // An engine that has been running against this bridge: a full window of reports.
@@ -246,12 +259,22 @@ ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plan
   int steps = 0, loop_start_step = -1, ended_step = -1;
   bool shot_requested = false;
 
-  auto send = [&](double power_mw, double at_s) {
+  auto send = [&](double power_mw, engine::EngineState state, double at_s) {
     double apply = at_s + (o.actuation_delay_us + Jitter(&rng_command, o.actuation_jitter_us, o.jitter_kind)) * 1e-6;
     apply = std::max(apply, last_apply_s);  // in the order sent
     last_apply_s = apply;
-    commands.push_back({apply, power_mw});
+    commands.push_back({apply, power_mw, state == engine::EngineState::kControlling});
     return apply;
+  };
+  // The laser applies the oldest command on its way (at its instant, or later when drained at the end).
+  auto apply_command = [&](double at_s) {
+    const Command& cmd = commands.front();
+    plant.Apply(cmd.power_mw, at_s);
+    if (!fault.armed()) {
+      fault.OnCommand(cmd.controlling, us(at_s));
+      if (fault.armed()) fault_armed_s = at_s;
+    }
+    commands.pop_front();
   };
   auto start_shot = [&](double at_s) {
     shot_requested = true;
@@ -286,8 +309,7 @@ ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plan
     const double apply_s = commands.empty() ? std::numeric_limits<double>::infinity() : commands.front().apply_s;
 
     if (apply_s <= fire_s && apply_s <= arrive_s && apply_s <= wake_s) {  // the laser applies a command
-      plant.Apply(commands.front().power_mw, apply_s);
-      commands.pop_front();
+      apply_command(apply_s);
       continue;
     }
     if (fire_s <= arrive_s && fire_s <= wake_s) {  // the probe fires
@@ -296,6 +318,17 @@ ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plan
       if (o.probe_gain != 1.0 && loop_start_step >= 0) seen_c = t0_c + o.probe_gain * (seen_c - t0_c);
       const plant::OaReading r = oa.Fire(seen_c);
       const std::int64_t seq = next_pulse++;
+      InFlight f;
+      f.sample.sample.seq = seq;
+      f.sample.sample.amplitude = r.amplitude;
+      f.sample.sample.pulse_energy_uj = r.pulse_energy_uj;
+      f.sample.probe_us = us(fire_s);
+      // The probe fault acts on every pulse fired, as the plant's does on every pulse it takes.
+      const plant::ProbeFaultAction act = fault.Apply(f.sample.probe_us, &f.sample.sample);
+      if (act.injected) {
+        ++res.probe_fault_samples;
+        if (std::isnan(fault_first_s)) fault_first_s = fire_s;
+      }
       const bool dropped = seq == o.drop_pulse || (o.stop_pulses_at >= 0 && seq >= o.stop_pulses_at);
       const bool gone = o.pulse_loss > 0.0 && lost(rng_loss);
       double at = fire_s + (o.sample_latency_us + Jitter(&rng_sample, o.sample_jitter_us, o.jitter_kind)) * 1e-6;
@@ -303,15 +336,12 @@ ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plan
         ++res.lost_pulses;
         continue;
       }
+      if (!act.send) continue;  // withheld by the fault (silence, gap)
       at = AfterStalls(stalls, at, false);
       if (!in_flight.empty()) at = std::max(at, in_flight.back().arrive_s);  // in the order fired
-      InFlight f;
       f.arrive_s = at;
-      f.sample.sample.seq = seq;
-      f.sample.sample.amplitude = r.amplitude;
-      f.sample.sample.pulse_energy_uj = r.pulse_energy_uj;
-      f.sample.probe_us = us(fire_s);
       in_flight.push_back(f);
+      if (act.send_twice) in_flight.push_back(f);  // the same sample again, right behind it
       continue;
     }
     double now_s = wake_s;
@@ -320,6 +350,9 @@ ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plan
       in_flight.pop_front();
       f.sample.sample.receipt_us = us(f.arrive_s);
       f.sample.receipt_ns = std::llround(f.arrive_s * 1e9);
+      // Judged on arrival, as the engine app does: an invalid sample or a counter that went back turns the
+      // laser off at once (the next step reports the shot's end).
+      if (eng.CheckSampleNow(f.sample.sample)) (void)send(0.0, eng.state(), f.arrive_s);
       lock.Add(f.sample);
       last_arrival_s = std::max(last_arrival_s, f.arrive_s);
       now_s = f.arrive_s;
@@ -330,7 +363,7 @@ ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plan
       if (watch && now_s >= timeout_s) {
         checked_timeout_s = timeout_s;
         if (eng.CheckOaTimeout(us(now_s), us(last_arrival_s))) {
-          (void)send(0.0, now_s);  // the laser off now; the next step reports the shot's end
+          (void)send(0.0, eng.state(), now_s);  // the laser off now; the next step reports the shot's end
         }
       }
       continue;
@@ -345,7 +378,7 @@ ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plan
     }
     const engine::EngineState before = eng.state();
     const engine::StepOutput out = eng.Step(us(now_s));
-    const double applied_s = send(out.power_mw, now_s);
+    const double applied_s = send(out.power_mw, out.state, now_s);
     // The step's instant: the probe's stamp of its newest sample (its group's last pulse).
     const bool on_sample = lock.has_trigger_sample();
     std::int64_t newest = -1;
@@ -378,14 +411,13 @@ ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plan
     if (ended_step >= 0 && steps > ended_step + extra_steps) break;
   }
   // The commands still on their way (the last one switches the laser off).
-  while (!commands.empty()) {
-    plant.Apply(commands.front().power_mw, commands.front().apply_s);
-    commands.pop_front();
-  }
+  while (!commands.empty()) apply_command(commands.front().apply_s);
   const int origin = loop_start_step >= 0 ? loop_start_step : (ended_step >= 0 ? ended_step : 0);
   const double origin_ms = origin * ts_s * 1e3, origin_step_ms = origin < steps ? res.step_ms[origin] : 0.0;
   for (double& t : res.t_ms) t -= origin_ms;
   for (double& t : res.step_ms) t -= origin_step_ms;
+  res.probe_fault_armed_ms = fault_armed_s * 1e3 - origin_step_ms;
+  res.probe_fault_first_ms = fault_first_s * 1e3 - origin_step_ms;
   res.true_peak_c = loop_start_step >= 0 ? plant.peak_c() : kNaN;
   res.watchdog_trips = plant.watchdog_trips();
   res.record = eng.record();

@@ -2,11 +2,13 @@
 
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <vector>
 
 #include "retherm/engine/engine.h"
 #include "retherm/plant/oa_probe.h"
+#include "retherm/plant/probe_fault.h"
 #include "retherm/plant/thermal_site.h"
 
 namespace retherm::sim {
@@ -93,6 +95,13 @@ struct ShotSimulationOptions {
   /// The backstop of a step whose last sample is lost: its expected arrival
   /// plus this slack, us (the engine app's --slack-us).
   double backstop_slack_us = 400.0;
+  /// A fault of the probe, as retherm-plant --inject injects it (plant/probe_fault.h, the same injector):
+  /// armed by the first command the laser applies in CONTROLLING, at the instant it applies it; from
+  /// `at_ms` after that the samples the probe fires are withheld, sent twice (one behind the other) or
+  /// altered, before their transit. It acts on every pulse fired: one lost in transit or dropped
+  /// (drop_pulse, stop_pulses_at) still counts against its `count`, as with retherm-plant's --drop-every;
+  /// the samples it withholds are not counted in lost_pulses. Default: none (the shot unchanged).
+  plant::ProbeFaultPlan probe_fault;
 };
 
 /// The outcome of a simulated shot: the engine's record and the true state.
@@ -119,6 +128,12 @@ struct ShotSimulationResult {
   int stalls = 0;          ///< host stalls that began during the simulation
   int lost_pulses = 0;     ///< OA pulses lost in transit (pulse_loss) or dropped (drop_pulse, stop_pulses_at)
   int watchdog_trips = 0;  ///< times the laser's watchdog switched it off
+  /// The probe fault (options.probe_fault), on the step_ms clock (ms from the loop start step's instant):
+  /// when it armed (the first command applied in CONTROLLING) and when the probe fired the first sample
+  /// it acted on (withheld, sent twice or altered); NaN: never.
+  double probe_fault_armed_ms = std::numeric_limits<double>::quiet_NaN();
+  double probe_fault_first_ms = std::numeric_limits<double>::quiet_NaN();
+  int probe_fault_samples = 0;  ///< samples the fault acted on (silence: those withheld)
 };
 
 /// Runs one shot through exactly the engine code on a simulated site, in
@@ -127,7 +142,8 @@ struct ShotSimulationResult {
 /// the engine's steps are scheduled by the engine app's own probe lock
 /// (engine/probe_lock.h: on the last sample of each period, on a later
 /// period's sample when it was lost, or on the backstop deadline), its OA
-/// timeout is watched between steps as the app does, and each command
+/// timeout is watched between steps and each sample judged on arrival
+/// (Engine::CheckSampleNow) as the app does, and each command
 /// reaches the laser after the actuation delay and holds until the next one
 /// (or the laser's watchdog). The site is integrated exactly from event to
 /// event. The laser bridge's reports of each applied command feed the
