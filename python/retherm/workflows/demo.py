@@ -347,8 +347,9 @@ def stage_designs(args, run: Run) -> None:
             f" {fmt(w.t99, 12, 1)} {fmt(w.over_c, 14)}"
         )
     print(
-        "  (t99: first instant the true temperature covers 99 % of the rise; the band's own bound with 120 mW"
-        " from loop start is at most 14 ms; noisy figures: benchmarks/bench_controllers.py)"
+        "  (t99: when the true temperature covers 99 % of the rise, interpolated between the control instants;"
+        " the band's own bound with 120 mW from loop start is at most 14 ms; noisy figures:"
+        " benchmarks/bench_controllers.py)"
     )
 
 
