@@ -52,7 +52,15 @@ if(RETHERM_SANITIZE)
 endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-find_package(tomlplusplus REQUIRED)
+# toml++ header-only (TOML_HEADER_ONLY=1, the headers of libtomlplusplus-dev compiled into the one
+# translation unit that parses TOML, cpp/src/config_toml.cc): no built artefact (the apps, _core, the
+# tests, the wheel) needs libtomlplusplus.so at run time. Debian's CMake config would link the shared
+# library (its target defines TOML_HEADER_ONLY=0 TOML_SHARED_LIB=1): only its include directory is taken.
+find_package(tomlplusplus 3 REQUIRED)
+get_target_property(_retherm_toml_include tomlplusplus::tomlplusplus INTERFACE_INCLUDE_DIRECTORIES)
+add_library(retherm_tomlplusplus INTERFACE)
+target_include_directories(retherm_tomlplusplus SYSTEM INTERFACE ${_retherm_toml_include})
+target_compile_definitions(retherm_tomlplusplus INTERFACE TOML_HEADER_ONLY=1)
 
 # Python: the interpreter of the project's venv (pass -DPython_EXECUTABLE).
 if(RETHERM_BUILD_PYTHON OR RETHERM_BUILD_APPS OR RETHERM_BUILD_TESTS)

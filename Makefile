@@ -69,6 +69,12 @@ N ?= 20
 stress: build
 	@bash tools/stress.sh $(N)
 
+# The portable wheel: scikit-build-core's wheel (build/<wheel tag>, the project's venv), repaired by auditwheel
+# to a manylinux tag: dist/retherm-<version>-cp311-cp311-manylinux_*.whl (tools/build_wheel.sh).
+.PHONY: wheel
+wheel: setup
+	bash tools/build_wheel.sh --out dist
+
 demo: build
 	$(PY) tools/demo.py
 

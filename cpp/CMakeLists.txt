@@ -47,5 +47,5 @@ retherm_strict_warnings(retherm_core)
 # The TOML config reader (files and parsing live outside the core).
 add_library(retherm_config STATIC src/config_toml.cc)
 target_include_directories(retherm_config PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(retherm_config PUBLIC retherm_core PRIVATE tomlplusplus::tomlplusplus)
+target_link_libraries(retherm_config PUBLIC retherm_core PRIVATE retherm_tomlplusplus)  # header-only (top-level CMakeLists.txt)
 retherm_strict_warnings(retherm_config)

@@ -59,3 +59,9 @@ foreach(src ${RETHERM_PYTESTS})
     RUN_SERIAL ${_serial}
     TIMEOUT 600)
 endforeach()
+# The wheel test runs the README's `pip install .` (an isolated build environment from PyPI, a compile of
+# _core and the apps): 348-436 s cold on a busy 2-core VM, so 600 s leaves too little margin beside the
+# sanitizer builds of `make test`.
+if(TEST pytest.test_wheel_install)
+  set_tests_properties(pytest.test_wheel_install PROPERTIES TIMEOUT 1200)
+endif()
