@@ -3,6 +3,7 @@
 #include <toml++/toml.h>
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
@@ -116,9 +117,38 @@ Enum ParseEnum(const Reader& r, const std::string& field, const std::string& val
   r.Fail(field + " = \"" + value + "\" is invalid: must be one of " + list);
 }
 
+// Refuses, with its line and column, any byte that is not ASCII. The TOML parser (toml++ 3.3, Debian 12)
+// reaches __builtin_unreachable() when it tests some non-ASCII characters for whitespace (found by
+// fuzz_config: a non-ASCII bare key, a non-ASCII character after a backslash in a string, after an invalid
+// number; upstream issues 190 and 295): undefined behaviour, which a scan of where the parser would test
+// such a character cannot rule out on invalid input. An engine config is ASCII (the shipped ones and those
+// `retherm-synth` writes, its strings escaped as \uXXXX, are), so non-ASCII text never reaches the parser.
+void CheckAscii(std::string_view text, const std::string& source) {
+  std::size_t line = 1, column = 1;
+  for (const char ch : text) {
+    const auto b = static_cast<unsigned char>(ch);
+    if (b >= 0x80) {
+      char what[64];
+      std::snprintf(what, sizeof what, "a non-ASCII byte 0x%02X", b);
+      std::ostringstream s;
+      s << source << ":" << line << ":" << column << ": " << what
+        << ": the engine's config must be ASCII text, comments included (write a non-ASCII character in a"
+           " string as a \\uXXXX escape); this build's TOML parser mishandles some of them";
+      throw std::invalid_argument(s.str());
+    }
+    if (ch == '\n') {
+      ++line;
+      column = 1;
+    } else {
+      ++column;
+    }
+  }
+}
+
 }  // namespace
 
 EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& source) {
+  CheckAscii(toml_text, source);
   toml::table root;
   try {
     root = toml::parse(toml_text, source);

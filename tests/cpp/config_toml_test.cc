@@ -403,3 +403,28 @@ TEST(ConfigTomlPlausibilityTest, OutOfRangeOrWrongTypeIsRefusedByName) {
 
 }  // namespace
 }  // namespace retherm::io
+
+namespace retherm::io {
+namespace {
+
+// Non-ASCII text never reaches the TOML parser (toml++ 3.3 reaches __builtin_unreachable() on some of it:
+// fuzz_config found a non-ASCII bare key "\xd0\xa5=", then one after a backslash in a string, then one after an
+// invalid number): refused with its line and column, comments and strings included.
+TEST(ConfigTomlTest, NonAsciiTextIsRefusedWithItsPlaceBeforeTheParser) {
+  EXPECT_THAT(ErrorOf("\xd0\xa5="), HasSubstr("paper_pid.toml:1:1: a non-ASCII byte 0xD0"));
+  EXPECT_THAT(ErrorOf("\xcc\xaa"), HasSubstr("paper_pid.toml:1:1: a non-ASCII byte 0xCC"));
+  EXPECT_THAT(ErrorOf(" \"\"\"\n\\\xc2\xa7\"\"\"\n"), HasSubstr("paper_pid.toml:2:2: a non-ASCII byte 0xC2"));
+  EXPECT_THAT(ErrorOf("den = [1.0, -1rrr'\xd0\x9d"
+                      "2V\n'acc']e"),
+              HasSubstr("paper_pid.toml:1:19: a non-ASCII byte"));
+  EXPECT_THAT(ErrorOf(PaperToml() + "\n# 40 \xc2\xb0"
+                                    "C\n"),
+              HasSubstr("must be ASCII text, comments included"));
+  EXPECT_THAT(ErrorOf("# \xff\n"), HasSubstr("paper_pid.toml:1:3: a non-ASCII byte 0xFF"));
+  // A non-ASCII character written as an escape is TOML in ASCII, and passes (as retherm-synth writes them).
+  const std::string escaped = PaperToml() + "\n[provenance]\nnote = \"\\u00e9t\\u00e9 \\\"q\\\" \\u00b0C\"\n";
+  EXPECT_NO_THROW((void)ParseEngineConfig(escaped, "ok.toml"));
+}
+
+}  // namespace
+}  // namespace retherm::io
