@@ -424,10 +424,17 @@ def test_abort_during_a_shot_latches_fault_with_the_laser_off_and_reset_asks_fir
                     f in cells[10] for f in HOST_STALL_FAULTS
                 ), cells[10]
 
-        def figures(a):  # the ABORT came during the shot (not after its end) and it ended the shot
-            _, clicked_us, (outcome, cells), _, _ = a
+        def figures(a):  # the ABORT came during the shot (not after its end) and it ended the shot, in time
+            _, clicked_us, (outcome, cells), heard, _ = a
             assert clicked_us is not None, f"the shot ended before the page showed it running: {cells[10]}"
             assert outcome == "FAULT" and cells[10] == "aborted: aborted by the operator", (outcome, cells[10])
+            # From the click to the laser off: Selenium's click (0.2-0.5 s on a busy VM), the page, the
+            # console's POST and the bus, a figure of the host's timing (the safety, nothing emitted once the
+            # ABORT reached the bus, is checked above on every attempt). make stress: 1.04 and 1.23 s in
+            # runs the witness saw stall.
+            off_us = first_off_after(heard, clicked_us)
+            assert off_us is not None, "no AOM command FAULT at 0 mW after the click"
+            assert off_us - clicked_us < 1_000_000, f"the laser went off {off_us - clicked_us} us after the click"
             return a
 
         def between(_a):
@@ -443,7 +450,6 @@ def test_abort_during_a_shot_latches_fault_with_the_laser_off_and_reset_asks_fir
 
     off_us = first_off_after(heard, clicked_us)
     assert off_us is not None, "no AOM command FAULT at 0 mW after the click"
-    assert off_us - clicked_us < 1_000_000, "the laser went off more than 1 s after ABORT"
     assert any(p > 0 for u, _, _, p, _ in heard.aom if clicked_us - 500_000 < u < off_us), "the shot was not lasing"
     assert emitted_after(heard, off_us) == 0.0  # latched: 0 mW in every command since
 
