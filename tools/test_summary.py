@@ -117,6 +117,8 @@ def summarize(junits: list[tuple[str, Path]], events: list[dict], phases: list[t
     for e in unwitnessed:
         first = e.get("failure", "").splitlines()[0][:200] if e.get("failure") else ""
         why = "no stall seen" if e["kind"] == "unwitnessed" else "every attempt stalled"
+        if e.get("worst_wake_up_us"):
+            why += f"; the witness's latest wake-up {e['worst_wake_up_us']:.0f} us late"
         print(f"    {e['test']} attempt {e.get('attempt')} ({why}): {first}")
     not_compared = [e for e in events if e["kind"] == "not_compared"]
     if not_compared:

@@ -111,9 +111,11 @@ def measure(
             what = f"{exc}".strip() or type(exc).__name__
             excuse = slow_build(a) if slow_build is not None else None
             if not seen and not excuse:
-                record("unwitnessed", attempt=i + 1, attempts=attempts, failure=what[:2000])
+                worst = witness.worst(w0, w1)
+                record("unwitnessed", attempt=i + 1, attempts=attempts, failure=what[:2000], worst_wake_up_us=worst)
+                near = f", its latest wake-up {worst:.0f} us late" if worst > 0 else ""
                 raise AssertionError(
-                    f"{what}\n(attempt {i + 1} of {attempts}; {describe(seen)}: not repeated)"
+                    f"{what}\n(attempt {i + 1} of {attempts}; {describe(seen)}{near}: not repeated)"
                 ) from exc
             if i == attempts - 1:
                 record("failed_after_repeats", attempt=i + 1, attempts=attempts, failure=what[:2000])
