@@ -49,6 +49,9 @@ void PlantCycle::ApplyDue(std::int64_t now_us) noexcept {
 
 void PlantCycle::ApplyNow(const Pending& p) noexcept {
   plant_->Command(p.accepted ? p.event.drive_level : 0.0, p.apply_us);
+  const bool controlling = p.event.state == retherm::aom_command_t::STATE_CONTROLLING;
+  if (controlling && !controlling_) plant_->StartDrift(p.apply_us);  // a shot's first heating command
+  controlling_ = controlling;
   injector_.OnCommand(p.event.state == retherm::aom_command_t::STATE_CONTROLLING, p.apply_us);
   AppliedCommand a{p.event.source_id, p.event.seq, p.event.utime, p.apply_us, plant_->power_mw()};
   if (applied_count_ == kApplied) {  // the reader fell behind: the oldest report is lost, counted

@@ -96,6 +96,7 @@ class PlantCycle {
   void ApplyNow(const Pending& p) noexcept;
 
   plant::SitePlant* plant_;
+  bool controlling_ = false;  // the last command applied was CONTROLLING
   ProbeFaultInjector injector_;
   SourceArbiter arbiter_;
   std::int64_t drop_every_;

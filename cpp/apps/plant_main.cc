@@ -42,6 +42,7 @@ struct PlantOptions {
   plant::ThermalSiteParams site;
   plant::LaserParams laser;
   plant::OaProbeParams probe;
+  plant::SiteDeviation deviation;
   std::string url = kDefaultLcmUrl;
   double rate_hz = 3000.0;
   double run_s = 0.0;
@@ -78,6 +79,15 @@ std::vector<ModelOption> ModelOptions(PlantOptions* o) {
        "laser power at full AOM drive, mW"},
       {"--watchdog-ms", "laser.watchdog_ms", &o->laser.watchdog_ms,
        "laser off after this long without an AOM command, ms"},
+      {"--slow-mode-fraction", "deviation.slow_mode_fraction", &o->deviation.slow_mode_fraction,
+       "a second, slow thermal mode carries this fraction of kappa (0: the paper's first-order site)"},
+      {"--slow-mode-tau-factor", "deviation.slow_mode_tau_factor", &o->deviation.slow_mode_tau_factor,
+       "the slow mode's time constant / tau"},
+      {"--power-scale", "deviation.power_scale", &o->deviation.power_scale,
+       "delivered / commanded power (an AOM curve off by this factor)"},
+      {"--kappa-drift-rel", "deviation.kappa_drift_rel", &o->deviation.kappa_drift_rel,
+       "kappa drifts linearly by this fraction over --drift-over-s from each shot's first heating command"},
+      {"--drift-over-s", "deviation.drift_over_s", &o->deviation.drift_over_s, "see --kappa-drift-rel, s"},
   };
 }
 
@@ -138,7 +148,8 @@ void AddTimingOptions(CLI::App& app, PlantOptions* o) {
 std::optional<int> ParseOptions(int argc, char** argv, PlantOptions* o) {
   CLI::App app{
       "retherm-plant: a simulated retinal site, treatment laser and OA probe. Integrates\n"
-      "tau d(dT)/dt = -dT + kappa P exactly, drives it with the AOM commands of RETHERM_AOM_COMMAND\n"
+      "tau d(dT)/dt = -dT + kappa P exactly (or with the deviations below, as the simulation does),\n"
+      "drives it with the AOM commands of RETHERM_AOM_COMMAND\n"
       "(laser off after --watchdog-ms without one) and publishes OA samples on RETHERM_OA_SAMPLE.\n"
       "Exit status: 0 after Ctrl-C/SIGTERM or --run-s, 1 on a runtime error, 2 on bad usage."};
   AddPlantModelOptions(app, o);
@@ -355,7 +366,7 @@ int Run(int argc, char** argv) {
   if (const std::optional<int> rc = ParseOptions(argc, argv, &opt)) return *rc;
   std::unique_ptr<plant::SitePlant> plant_model;
   try {
-    plant_model = std::make_unique<plant::SitePlant>(opt.site, opt.laser, opt.probe);
+    plant_model = std::make_unique<plant::SitePlant>(opt.site, opt.laser, opt.probe, opt.deviation);
   } catch (const std::invalid_argument& e) {
     std::fprintf(stderr, "retherm-plant: %s\n", ModelError(&opt, e.what()).c_str());
     return 2;

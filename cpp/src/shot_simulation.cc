@@ -10,6 +10,7 @@
 #include <utility>
 
 #include "retherm/engine/probe_lock.h"
+#include "retherm/plant/heated_site.h"
 #include "retherm/plant/probe_fault.h"
 #include "validation.h"
 
@@ -65,14 +66,23 @@ double AfterStalls(const std::vector<Stall>& stalls, double t_s, bool engine_onl
   return t_s;
 }
 
+/// The site's deviation from the first-order model, as the options give it
+/// (the drift runs over the shot's duration).
+plant::SiteDeviation Deviation(const ShotSimulationOptions& o, double duration_ms) {
+  plant::SiteDeviation d;
+  d.slow_mode_fraction = o.slow_mode_fraction;
+  d.slow_mode_tau_factor = o.slow_mode_tau_factor;
+  d.power_scale = o.power_scale;
+  d.kappa_drift_rel = o.kappa_drift_rel;
+  d.drift_over_s = duration_ms * 1e-3;
+  return d;
+}
+
 void CheckOptions(const ShotSimulationOptions& o) {
   if (o.oa_per_step < 1 || o.oa_per_step > 16) {
     throw std::invalid_argument("oa_per_step = " + std::to_string(o.oa_per_step) + " is invalid: must be in [1, 16]");
   }
-  internal::RequireRange("options.slow_mode_fraction", o.slow_mode_fraction, 0.0, 1.0, false, true);
-  internal::RequireRange("options.slow_mode_tau_factor", o.slow_mode_tau_factor, 1.0, 1000.0);
-  internal::RequireRange("options.power_scale", o.power_scale, 0.0, 10.0, true);
-  internal::RequireRange("options.kappa_drift_rel", o.kappa_drift_rel, -0.9, 10.0);
+  Deviation(o, 1.0).Validate("options.");
   internal::RequireRange("options.probe_gain", o.probe_gain, 0.0, 10.0, true);
   internal::RequireRange("options.sample_latency_us", o.sample_latency_us, 0.0, 1e5);
   internal::RequireRange("options.sample_jitter_us", o.sample_jitter_us, 0.0, 1e5);
@@ -95,81 +105,6 @@ void CheckOptions(const ShotSimulationOptions& o) {
   internal::RequireRange("options.probe_fault.count", f.count, 1.0, 1e6);
   internal::RequireRange("options.probe_fault.resume_ms", f.resume_ms, 0.0, 1e6);
 }
-
-/// The simulated site, laser and probe: the site integrated exactly from
-/// event to event with the power the laser applies (the command held until
-/// the next one, or off at the watchdog).
-class SimulatedPlant {
- public:
-  SimulatedPlant(const plant::ThermalSiteParams& site, const ShotSimulationOptions& o, double duration_ms)
-      : o_(o),
-        f_(o.slow_mode_fraction),
-        duration_s_(duration_ms * 1e-3),
-        fast_(Fast(site, f_)),
-        slow_(Slow(site, f_, o.slow_mode_tau_factor)) {}
-
-  /// Advances to `t_s`; returns the true temperature then.
-  double AdvanceTo(double t_s) {
-    if (t_s <= t_s_) return Temperature();
-    if (power_mw_ > 0.0 && o_.watchdog_ms > 0.0 && t_s > applied_s_ + o_.watchdog_ms * 1e-3) {
-      const double off_s = applied_s_ + o_.watchdog_ms * 1e-3;
-      Integrate(std::max(off_s, t_s_));
-      power_mw_ = 0.0;
-      ++watchdog_trips_;
-    }
-    Integrate(t_s);
-    return Temperature();
-  }
-
-  /// A command applied at `t_s` (after AdvanceTo(t_s)).
-  void Apply(double power_mw, double t_s) {
-    (void)AdvanceTo(t_s);
-    power_mw_ = power_mw;
-    applied_s_ = t_s;
-  }
-
-  void StartLoop(double t_s) { loop_start_s_ = t_s; }
-  double Temperature() const { return f_ > 0.0 ? fast_.temperature_c() + slow_.rise_c() : fast_.temperature_c(); }
-  double peak_c() const { return peak_c_; }
-  int watchdog_trips() const { return watchdog_trips_; }
-
- private:
-  static plant::ThermalSite Fast(const plant::ThermalSiteParams& site, double f) {
-    plant::ThermalSiteParams p = site;
-    if (f > 0.0) p.kappa_c_per_mw = site.kappa_c_per_mw * (1.0 - f);
-    return plant::ThermalSite(p);
-  }
-  // The fast mode carries (1 - f) of the gain, the slow one f at r tau (none if f = 0).
-  static plant::ThermalSite Slow(const plant::ThermalSiteParams& site, double f, double r) {
-    plant::ThermalSiteParams p = site;
-    p.kappa_c_per_mw = site.kappa_c_per_mw * (f > 0.0 ? f : 1.0);
-    p.tau_ms = f > 0.0 ? site.tau_ms * r : site.tau_ms;
-    p.start_temperature_c = 0.0;
-    return plant::ThermalSite(p);
-  }
-
-  // One segment [t_s_, t_s] at the held power: the AOM's scale and the
-  // gain's drift (from loop start, evaluated at the segment's start).
-  void Integrate(double t_s) {
-    const double dt = t_s - t_s_;
-    if (!(dt > 0.0)) return;
-    double delivered = power_mw_ * o_.power_scale;
-    if (o_.kappa_drift_rel != 0.0 && loop_start_s_ >= 0.0 && t_s_ >= loop_start_s_) {
-      delivered *= 1.0 + o_.kappa_drift_rel * std::min((t_s_ - loop_start_s_) / duration_s_, 1.0);
-    }
-    fast_.Advance(delivered, dt);
-    if (f_ > 0.0) slow_.Advance(delivered, dt);
-    t_s_ = t_s;
-    if (loop_start_s_ >= 0.0) peak_c_ = std::max(peak_c_, Temperature());
-  }
-
-  const ShotSimulationOptions& o_;
-  double f_, duration_s_;
-  plant::ThermalSite fast_, slow_;
-  double t_s_ = 0.0, power_mw_ = 0.0, applied_s_ = 0.0, loop_start_s_ = -1.0;
-  double peak_c_ = -std::numeric_limits<double>::infinity();
-  int watchdog_trips_ = 0;
-};
 
 /// A sample on its way to the engine.
 struct InFlight {
@@ -227,7 +162,8 @@ ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plan
   std::mt19937_64 rng_sample = Stream(o.timing_seed, 1), rng_command = Stream(o.timing_seed, 2),
                   rng_loss = Stream(o.timing_seed, 3), rng_prime = Stream(o.timing_seed, 5);
   std::bernoulli_distribution lost(o.pulse_loss);
-  SimulatedPlant plant(site, o, resolved.duration_ms);
+  plant::HeatedSite plant(site, o.watchdog_ms, Deviation(o, resolved.duration_ms));
+  bool drifting = false;  // the laser applies CONTROLLING commands: the gain's drift runs
   engine::ProbeLock lock(per, ts_ns, std::llround(o.backstop_slack_us * 1e3), 0, true);
   std::vector<engine::ReceivedSample> taken(engine::ProbeLock::kCapacity);
   std::deque<InFlight> in_flight;
@@ -270,6 +206,8 @@ ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plan
   auto apply_command = [&](double at_s) {
     const Command& cmd = commands.front();
     plant.Apply(cmd.power_mw, at_s);
+    if (cmd.controlling && !drifting) plant.StartDrift(at_s);  // as retherm-plant: the first heating command
+    drifting = cmd.controlling;
     if (!fault.armed()) {
       fault.OnCommand(cmd.controlling, us(at_s));
       if (fault.armed()) fault_armed_s = at_s;
@@ -313,7 +251,8 @@ ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plan
       continue;
     }
     if (fire_s <= arrive_s && fire_s <= wake_s) {  // the probe fires
-      double seen_c = plant.AdvanceTo(fire_s);
+      plant.AdvanceTo(fire_s);
+      double seen_c = plant.temperature_c();
       pulse_true_c.push_back(seen_c);
       if (o.probe_gain != 1.0 && loop_start_step >= 0) seen_c = t0_c + o.probe_gain * (seen_c - t0_c);
       const plant::OaReading r = oa.Fire(seen_c);
@@ -392,12 +331,12 @@ ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plan
     }
     if (before == engine::EngineState::kCalibrating && out.state == engine::EngineState::kControlling) {
       loop_start_step = steps;
-      plant.StartLoop(now_s);
+      (void)plant.TakePeakC();  // the true peak of the loop, from its start
       if (o.calibration_noise_free) oa.SetNoiseC(probe.noise_c);
     }
     const double true_c = newest >= 0 && newest < static_cast<std::int64_t>(pulse_true_c.size())
                               ? pulse_true_c[static_cast<size_t>(newest)]
-                              : plant.AdvanceTo(now_s);
+                              : (plant.AdvanceTo(now_s), plant.temperature_c());
     res.true_temperature_c.push_back(true_c);
     res.measured_temperature_c.push_back(out.temperature_c);
     res.power_mw.push_back(out.power_mw);
@@ -419,7 +358,7 @@ ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plan
   res.probe_fault_armed_ms = fault_armed_s * 1e3 - origin_step_ms;
   res.probe_fault_first_ms = fault_first_s * 1e3 - origin_step_ms;
   res.true_peak_c = loop_start_step >= 0 ? plant.peak_c() : kNaN;
-  res.watchdog_trips = plant.watchdog_trips();
+  res.watchdog_trips = static_cast<int>(plant.watchdog_trips());
   res.record = eng.record();
   return res;
 }

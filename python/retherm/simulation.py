@@ -31,6 +31,7 @@ class SimulatedShot:
     reason: str
     controller_used: object = None  # _core.ControllerUsed: which control law ran the shot
     controller_reason: str = ""  # why it ran, or why the model-based controller fell back
+    true_peak_c: float = float("nan")  # the site's exact highest temperature during the loop (between samples too)
 
 
 def simulate_shot(
@@ -88,4 +89,5 @@ def simulate_shot(
         reason=r.record.reason,
         controller_used=r.record.controller_used,
         controller_reason=r.record.controller_reason,
+        true_peak_c=r.true_peak_c,
     )

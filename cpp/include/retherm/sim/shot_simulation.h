@@ -39,6 +39,11 @@ struct ShotSimulationOptions {
   /// The probe is noise-free until the loop starts (the calibration's own
   /// error left out), noisy from loop start on.
   bool calibration_noise_free = false;
+  // How the site deviates from the first-order model: plant::SiteDeviation
+  // (plant/heated_site.h), the physics retherm-plant treats too (its
+  // --slow-mode-fraction, --slow-mode-tau-factor, --power-scale,
+  // --kappa-drift-rel; the drift runs over the shot's duration here, from the
+  // first CONTROLLING command the laser applies).
   /// A second, slow thermal mode: the site's rise is
   /// (1 - f) kappa/(tau s + 1) + f kappa/(r tau s + 1) times P, f this
   /// fraction of the gain and r = slow_mode_tau_factor (0: first order).
@@ -47,8 +52,9 @@ struct ShotSimulationOptions {
   /// Delivered power / commanded power (the laser's AOM curve off by this
   /// factor against the engine's; 1: as calibrated).
   double power_scale = 1.0;
-  /// kappa drifts linearly from its value at loop start by this fraction over
-  /// the requested duration (0: constant), e.g. 0.2 = +20 % at the end.
+  /// kappa drifts linearly from its value at the first heating command by
+  /// this fraction over the requested duration (0: constant), e.g. 0.2 = +20 %
+  /// at the end.
   double kappa_drift_rel = 0.0;
   /// Multiply every measured temperature rise (OA temperature - start) by
   /// this factor from loop start on: a probe that lies (1: honest).
