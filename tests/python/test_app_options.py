@@ -47,6 +47,11 @@ PLANT_MODEL_OPTIONS = [
     ("--site-scale", "probe.site_scale", 0.0, "(0, 1e+12]"),
     ("--aom-full-mw", "aom.power_full_drive_mw", 20000.0, "(0, 10000]"),
     ("--watchdog-ms", "laser.watchdog_ms", 0.4, "[0.5, 1000]"),
+    ("--slow-mode-fraction", "deviation.slow_mode_fraction", 1.0, "[0, 1)"),
+    ("--slow-mode-tau-factor", "deviation.slow_mode_tau_factor", 0.5, "[1, 1000]"),
+    ("--power-scale", "deviation.power_scale", 0.0, "(0, 10]"),
+    ("--kappa-drift-rel", "deviation.kappa_drift_rel", -0.95, "[-0.9, 10]"),
+    ("--drift-over-s", "deviation.drift_over_s", 0.0, "(0, 10000]"),
 ]
 NON_FINITE = ["nan", "NaN", "-nan", "inf", "-inf", "infinity"]
 
