@@ -105,6 +105,7 @@ def launched(build_dir, tmp_path_factory):
     cfg.write_text(text.replace("irradiation_max_ms = 1000.0", f"irradiation_max_ms = {ABORT_SHOT_MS:.1f}"))
     argv = [sys.executable, str(REPO / "tools" / "launch.py"), "--config", str(cfg), "--lcm-url", url]
     argv += ["--tau-ms", str(TAU_MS), "--kappa", str(KAPPA), "--console", "--console-port", str(free_port())]
+    argv += ["--allow-unfit-host"]  # launch's host check finds a VM without PREEMPT_RT unfit to treat
     t0 = time.monotonic()
     launch = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=d)
     out = Lines(launch)

@@ -143,8 +143,10 @@ def test_abort_latches_until_reset(build_dir, lcm_url, tmp_path, config):
 
 
 def test_launch_starts_and_stops_everything(build_dir, lcm_url, tmp_path):
+    # --allow-unfit-host: launch's host check finds a VM without PREEMPT_RT unfit to treat; the test runs anyway
     r = subprocess.run(
-        [sys.executable, "tools/launch.py", "--lcm-url", lcm_url, "--run-s", "1.0", "--log", str(tmp_path / "logs")],
+        [sys.executable, "tools/launch.py", "--lcm-url", lcm_url, "--run-s", "1.0", "--log", str(tmp_path / "logs")]
+        + ["--allow-unfit-host"],
         capture_output=True,
         text=True,
         timeout=30,
@@ -162,7 +164,8 @@ def test_launch_refuses_a_bad_config_or_site_as_bad_usage(build_dir, lcm_url, tm
     bad.write_text((ROOT_CONFIG / "paper_pid.toml").read_text().replace("power_max_mw = 120.0", "power_max_mw = nan"))
 
     def launch(*argv):
-        cmd = [sys.executable, "tools/launch.py", "--lcm-url", lcm_url, "--run-s", "1.0", *argv]
+        # --allow-unfit-host: past launch's host check on a host unfit to treat (this VM), to the usage checked here
+        cmd = [sys.executable, "tools/launch.py", "--lcm-url", lcm_url, "--run-s", "1.0", "--allow-unfit-host", *argv]
         return subprocess.run(cmd, capture_output=True, text=True, timeout=30)
 
     t0 = time.monotonic()

@@ -17,6 +17,7 @@ from retherm import configs, locations, processes
 REPO = Path(__file__).resolve().parents[2]
 TOOLS = {
     "launch": "retherm.cli.launch",
+    "check_host": "retherm.cli.check_host",
     "shot": "retherm.cli.shot",
     "monitor": "retherm.cli.monitor",
     "gen_data": "retherm.cli.gen_data",

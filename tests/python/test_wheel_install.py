@@ -365,7 +365,8 @@ def test_one_shot_over_lcm_with_the_installed_engine_and_plant(venv, outside, in
     cfg = write_test_config(outside / "cfg_20ms.toml", source_dir=Path(installed["configs"]))
     url = random_lcm_url()
     launch = subprocess.Popen(
-        [str(venv / "retherm-launch"), "--config", str(cfg), "--lcm-url", url, "--run-s", "60"],
+        # --allow-unfit-host: launch's host check finds a VM without PREEMPT_RT unfit to treat
+        [str(venv / "retherm-launch"), "--config", str(cfg), "--lcm-url", url, "--run-s", "60", "--allow-unfit-host"],
         cwd=outside,
         env=_clean_env(venv),
         stdout=subprocess.PIPE,

@@ -10,9 +10,16 @@ The executables are found as retherm.processes.executable says: --bin-dir,
 else $RETHERM_BIN_DIR, else $RETHERM_BUILD_DIR; else those installed with the
 package, the checkout's build/, PATH.
 
-Exit status: 0 after a clean stop, 1 if a process died or failed to start,
-2 on bad usage (the config is checked by the engine, --check, before anything
-starts; a site value the plant refuses is bad usage too).
+Before anything starts, the host's fitness to treat is checked for
+--host-check-s seconds (retherm-check-host's checks and measurement,
+retherm.host_check): on an unfit host launch refuses to start, printing the
+reasons, unless --allow-unfit-host is given (then it says in one line that it
+proceeds on an unfit host).
+
+Exit status: 0 after a clean stop, 1 if a process died or failed to start or
+the host is unfit (without --allow-unfit-host), 2 on bad usage (the config is
+checked by the engine, --check, before anything starts; a site value the plant
+refuses is bad usage too).
 """
 
 from __future__ import annotations
@@ -26,7 +33,7 @@ import sys
 import time
 from pathlib import Path
 
-from retherm import configs
+from retherm import configs, host_check
 from retherm.outputs import dir_problem
 from retherm.processes import BIN_DIR_ENV, ProcessGroup, executable
 from retherm.transport import DEFAULT_LCM_URL, EngineClient, TransportError, check_lcm_url
@@ -52,6 +59,17 @@ def parser() -> argparse.ArgumentParser:
         default=None,
         help=f"directory with retherm-engine and retherm-plant (default: ${BIN_DIR_ENV}, or see above)",
     )
+    ap.add_argument(
+        "--host-check-s",
+        type=int,
+        default=2,
+        help="seconds of the host check before starting (default 2; retherm-check-host measures longer)",
+    )
+    ap.add_argument(
+        "--allow-unfit-host",
+        action="store_true",
+        help="start even on a host the check finds unfit to treat (a VM, tests), saying so",
+    )
     return ap
 
 
@@ -65,6 +83,8 @@ def usage_problem(args) -> str:
         return f"--console-port {args.console_port} is not a TCP port: must be in [1, 65535]"
     if not (math.isfinite(args.run_s) and args.run_s >= 0):
         return f"--run-s {args.run_s}: must be a finite number of seconds >= 0 (0: until Ctrl-C)"
+    if not 1 <= args.host_check_s <= 3600:
+        return f"--host-check-s {args.host_check_s}: must be in [1, 3600] seconds"
     return dir_problem(args.log, "--log")
 
 
@@ -79,6 +99,9 @@ def main(argv=None) -> int:
     if refused:
         print(f"launch: {refused}", file=sys.stderr)
         return 2
+    unfit = _host_gate(args, config)
+    if unfit:
+        return unfit
 
     stop = {"flag": False}
 
@@ -133,6 +156,35 @@ def _run(args, config, stop: dict) -> int:
         codes = group.close()
     print("launch: stopped " + ", ".join(f"{k} ({v})" for k, v in codes.items()))
     return 0 if all(v == 0 for v in codes.values()) else 1
+
+
+def _host_gate(args, config) -> int:
+    """0 to go on after the host check (a fit host, or an unfit one with --allow-unfit-host, said in one
+    line); 1 for an unfit host without it (the reasons printed), 2 for a config the loader refuses."""
+    cyclictest = host_check.find_cyclictest()
+    try:
+        report = host_check.run_check(
+            args.lcm_url, config, args.host_check_s, cyclictest=cyclictest, progress=sys.stderr.isatty()
+        )
+    except (RuntimeError, ValueError) as e:  # the config loader's message names the file and the field
+        print(f"launch: the host check could not run: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:  # its children are stopped by the check itself
+        print("launch: interrupted during the host check; nothing started", file=sys.stderr)
+        return 1
+    reasons = report["verdict"]["reasons"]
+    if cyclictest is None:
+        reasons.insert(0, "cyclictest not found (Debian's rt-tests): the host's stalls were not measured")
+    if not reasons:
+        return 0
+    if args.allow_unfit_host:
+        print(f"launch: proceeding on an unfit host (--allow-unfit-host): {'; '.join(reasons)}", file=sys.stderr)
+        return 0
+    print("launch: this host is unfit to treat; nothing started (retherm-check-host says more):", file=sys.stderr)
+    for r in reasons:
+        print(f"launch:   - {r}", file=sys.stderr)
+    print("launch: --allow-unfit-host starts anyway (simulation, tests)", file=sys.stderr)
+    return 1
 
 
 def _config_refused(config, bin_dir) -> str:

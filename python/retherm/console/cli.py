@@ -5,7 +5,8 @@ health, draws the running shot's temperature and power as it happens (the
 engine's 1 kHz telemetry), fires shots, ABORTs and RESETs, and lists the
 shots since it started, each downloadable as CSV (the format tools/identify.py
 reads). The engine (retherm-engine, e.g. started by tools/launch.py) must run
-on the same LCM URL; `tools/launch.py --console` starts all three.
+on the same LCM URL; `tools/launch.py --console` starts all three (after
+its host check: `--allow-unfit-host` on a host unfit to treat, e.g. a VM).
 
 The page needs the access token printed at start: open the URL it prints
 (http://127.0.0.1:PORT/?token=...). The console listens on the loopback
