@@ -36,7 +36,7 @@ DURATION_MS = 150.0
 def relaxed_config(d: Path) -> Path:
     text = (ROOT / "config" / "paper_pid.toml").read_text()
     text = text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0").replace(
-        "step_gap_max_ms = 5.0", "step_gap_max_ms = 50.0"
+        "step_gap_max_ms = 5.0", "expired_lease_is_fault = false\nstep_gap_max_ms = 50.0"
     )
     path = d / "paper_pid_relaxed.toml"
     path.write_text(text)

@@ -4,7 +4,8 @@ injected --repeat times into the real engine and plant over LCM (the plant's
 --inject modes, or SIGKILL/SIGSTOP of a process) during a shot of the paper's
 PID with the shipped config, and the traffic recorded (retherm.recorder)
 gives the time from the fault to the first 0 mW AOM command in FAULT (or, for
-a dead engine, to the plant's watchdog). A run gives no figure when its shot
+a dead engine, to the plant switching the laser off: its last command's lease, or its watchdog for a
+bridge that ignores leases). A run gives no figure when its shot
 had faulted before the injection (a host stall of this VM), or when this
 process's recording lost OA pulses in the 50 ms before the fault (a loaded
 host drops datagrams; the last recorded pulse is then not the probe's last).
@@ -33,7 +34,7 @@ from retherm.transport import EngineClient, TransportError
 from tqdm import tqdm
 
 INJECTED = re.compile(r"first injected sample at (-?\d+) us")
-WATCHDOG = re.compile(r"laser off at (\d+) us")
+BRIDGE_OFF = re.compile(r"laser off at (\d+) us")  # the plant's lease expiry or watchdog line
 
 # name: (plant --inject args, signal to the plant, signal to the engine, measured from, deadline us)
 ROWS = {
@@ -54,8 +55,13 @@ ROWS = {
         "third",
         1000,
     ),
-    "engine killed (SIGKILL)": ([], None, signal.SIGKILL, "watchdog", 5000),
-    "engine frozen (SIGSTOP)": ([], None, signal.SIGSTOP, "watchdog", 5000),
+    # The engine gone: its last command's lease (at most [limits] command_lease_max_ms, 4 ms) switches the laser
+    # off (deadline: the 4 ms maximum + 0.3 ms of transport, from the publication); a bridge that ignores
+    # leases holds until its 5 ms watchdog.
+    "engine killed (SIGKILL)": ([], None, signal.SIGKILL, "bridge", 4300),
+    "engine frozen (SIGSTOP)": ([], None, signal.SIGSTOP, "bridge", 4300),
+    "engine killed, bridge ignoring the lease": (["--ignore-lease"], None, signal.SIGKILL, "bridge", 5000),
+    "engine frozen, bridge ignoring the lease": (["--ignore-lease"], None, signal.SIGSTOP, "bridge", 5000),
 }
 
 
@@ -96,8 +102,8 @@ def one(logs: Path, url: str, config: str, row, client: EngineClient, rec: Traff
             os.kill(plant.popen.pid, signal.SIGKILL)  # a frozen process would take the full close timeouts
         group.close()
     text = {p.stem: p.read_text().split("--- ")[-1] for p in logs.glob("*.log")}
-    if origin == "watchdog":
-        m = WATCHDOG.search(text.get("plant", ""))
+    if origin == "bridge":
+        m = BRIDGE_OFF.search(text.get("plant", ""))
         if not m:
             return None, True
         tripped = int(m[1])
@@ -129,6 +135,7 @@ def main(argv=None) -> int:
     ap.add_argument("--config", default=str(REPO / "config" / "paper_pid.toml"))
     ap.add_argument("--lcm-url", default="udpm://239.255.76.72:7677?ttl=0")
     ap.add_argument("--out", help="directory for logs and safety.json (default: a temporary one)")
+    ap.add_argument("--rows", help="only the rows whose name contains this text (default: all)")
     args = ap.parse_args(argv)
     if args.repeat < 1:
         ap.error("--repeat must be at least 1")
@@ -136,8 +143,11 @@ def main(argv=None) -> int:
     results = {}
     client = EngineClient(args.lcm_url)
     rec = TrafficRecorder(args.lcm_url).__enter__()
-    bar = tqdm(total=len(ROWS) * args.repeat, desc="injections", unit="shot")
-    for name, row in ROWS.items():
+    rows = {k: v for k, v in ROWS.items() if not args.rows or args.rows in k}
+    if not rows:
+        ap.error(f"--rows {args.rows!r} matches none of: {', '.join(ROWS)}")
+    bar = tqdm(total=len(rows) * args.repeat, desc="injections", unit="shot")
+    for name, row in rows.items():
         times, clean = [], True
         for i in range(args.repeat):
             try:

@@ -127,7 +127,7 @@ std::int64_t ControlLoop::RunStep(StepTrigger trigger) {
   const engine::StepOutput out = eng_->Step(control_ns / 1000);
   cmd_.shot_id = eng_->state() == engine::EngineState::kIdle ? 0 : eng_->record().request.shot_id;
   const std::int64_t publish_ns = MonotonicNs();
-  const std::int64_t seq = PublishAom(out.power_mw, out.drive_level, out.state, publish_ns / 1000);
+  const std::int64_t seq = PublishAom(out.power_mw, out.drive_level, out.state, publish_ns / 1000, out.valid_for_us);
   LedgerEntry& entry = ledger_[static_cast<std::size_t>(seq) % kLedger];
   entry.seq = seq;
   entry.step_index = out.step_index;
@@ -228,10 +228,11 @@ void ControlLoop::StartShot(const engine::ShotRequest& request, std::int64_t wok
   }
 }
 
-std::int64_t ControlLoop::PublishAom(double power_mw, double drive_level, engine::EngineState state,
-                                     std::int64_t utime) {
+std::int64_t ControlLoop::PublishAom(double power_mw, double drive_level, engine::EngineState state, std::int64_t utime,
+                                     double valid_for_us) {
   const std::int64_t seq = aom_seq_++;
-  SetAomCommand(seq, cmd_.shot_id, power_mw, drive_level, state, utime, &cmd_);
+  if (!(valid_for_us > 0.0)) valid_for_us = eng_->config().limits.command_lease_max_ms * 1e3;  // an off command
+  SetAomCommand(seq, cmd_.shot_id, power_mw, drive_level, state, utime, valid_for_us, &cmd_);
   const int len = cmd_.encode(buf_.data(), 0, static_cast<int>(buf_.size()));
   if (len > 0) tx_->publish(aom_channel_, buf_.data(), static_cast<unsigned int>(len));
   return seq;

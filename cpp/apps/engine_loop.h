@@ -78,7 +78,9 @@ class ControlLoop {
   void RecordTiming(StepTrigger trigger, int n, bool in_shot, std::int64_t control_ns, std::int64_t publish_ns);
   void StartShot(const engine::ShotRequest& request, std::int64_t woke_ns, std::int64_t now_us);
   /// Publishes an AOM command; returns its seq.
-  std::int64_t PublishAom(double power_mw, double drive_level, engine::EngineState state, std::int64_t utime);
+  /// `valid_for_us` 0: the config's maximum lease (commands of no power).
+  std::int64_t PublishAom(double power_mw, double drive_level, engine::EngineState state, std::int64_t utime,
+                          double valid_for_us = 0.0);
   void PublishOffNow();
   void PushResult(std::int64_t now_us);
   void PushStatus(std::int64_t now_us);

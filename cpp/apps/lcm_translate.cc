@@ -1,5 +1,7 @@
 #include "lcm_translate.h"
 
+#include <algorithm>
+#include <cmath>
 #include <limits>
 #include <string>
 
@@ -152,8 +154,10 @@ retherm::engine_status_t ToEngineStatus(const StatusSnapshot& s) {
 }
 
 void SetAomCommand(std::int64_t seq, std::int64_t shot_id, double power_mw, double drive_level,
-                   engine::EngineState state, std::int64_t utime, retherm::aom_command_t* m) noexcept {
+                   engine::EngineState state, std::int64_t utime, double valid_for_us,
+                   retherm::aom_command_t* m) noexcept {
   m->seq = seq;
+  m->valid_for_us = static_cast<int32_t>(std::clamp(std::llround(valid_for_us), 1LL, 1000000LL));
   m->shot_id = shot_id;
   m->power_mw = power_mw;
   m->drive_level = drive_level;
@@ -162,7 +166,7 @@ void SetAomCommand(std::int64_t seq, std::int64_t shot_id, double power_mw, doub
 }
 
 AomEvent ToAomEvent(const retherm::aom_command_t& m, std::int64_t receipt_us) noexcept {
-  return AomEvent{receipt_us, m.drive_level, m.source_id, m.state, m.seq, m.utime};
+  return AomEvent{receipt_us, m.drive_level, m.source_id, m.state, m.seq, m.utime, m.valid_for_us};
 }
 
 }  // namespace retherm::apps

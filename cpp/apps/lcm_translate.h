@@ -60,9 +60,12 @@ retherm::shot_result_t ToShotResult(const Outgoing& o);
 
 retherm::engine_status_t ToEngineStatus(const StatusSnapshot& s);
 
-/// Fills the fields of an AOM command that change per step (not source_id).
+/// Fills the fields of an AOM command that change per step (not source_id);
+/// `valid_for_us` is its lease (StepOutput::valid_for_us), sent as whole us
+/// in [1, 1e6].
 void SetAomCommand(std::int64_t seq, std::int64_t shot_id, double power_mw, double drive_level,
-                   engine::EngineState state, std::int64_t utime, retherm::aom_command_t* m) noexcept;
+                   engine::EngineState state, std::int64_t utime, double valid_for_us,
+                   retherm::aom_command_t* m) noexcept;
 
 /// An AOM command as the plant's receive thread got it at `receipt_us`.
 AomEvent ToAomEvent(const retherm::aom_command_t& m, std::int64_t receipt_us) noexcept;

@@ -48,7 +48,7 @@ void PlantCycle::ApplyDue(std::int64_t now_us) noexcept {
 }
 
 void PlantCycle::ApplyNow(const Pending& p) noexcept {
-  plant_->Command(p.accepted ? p.event.drive_level : 0.0, p.apply_us);
+  plant_->Command(p.accepted ? p.event.drive_level : 0.0, p.apply_us, ignore_lease ? 0 : p.event.valid_for_us);
   const bool controlling = p.event.state == retherm::aom_command_t::STATE_CONTROLLING;
   if (controlling && !controlling_) plant_->StartDrift(p.apply_us);  // a shot's first heating command
   controlling_ = controlling;

@@ -55,6 +55,12 @@ class PlantCycle {
   PlantCycle(plant::SitePlant* plant, const ProbeFaultPlan& fault, std::int64_t watchdog_us, std::int64_t drop_every,
              const ActuationDelay& delay = {}) noexcept;
 
+  /// A bridge that does not honour the command lease (aom_command_t
+  /// valid_for_us): it holds each command until the next one or its
+  /// watchdog, as bridges did before the lease (--ignore-lease, to measure
+  /// what the lease is worth).
+  bool ignore_lease = false;
+
   /// One AOM command received at e.t_us: judged by the source arbiter at once
   /// and applied at e.t_us + the actuation delay (in the order received;
   /// at once when that is not after `now_us` - with no delay, at

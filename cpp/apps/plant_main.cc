@@ -53,6 +53,7 @@ struct PlantOptions {
   ActuationDelay actuation;
   double probe_latency_us = 0.0;
   bool publish_truth = false;
+  bool ignore_lease = false;
 };
 
 /// A model option: a field of the core's parameters, which validates it and
@@ -140,6 +141,9 @@ void AddTimingOptions(CLI::App& app, PlantOptions* o) {
                  "publish each OA sample this long after its pulse fired (its stamp stays the pulse's), us")
       ->check(FiniteRange(0.0, 100000.0))
       ->capture_default_str();
+  app.add_flag("--ignore-lease", o->ignore_lease,
+               "hold each AOM command until the next one or the watchdog, ignoring its lease (valid_for_us), as a "
+               "bridge without lease support: to measure what the lease is worth");
   app.add_flag("--publish-truth", o->publish_truth,
                "publish the site's true state on RETHERM_PLANT_TRUTH at 1 kHz (plant_truth_t: the true temperature "
                "and its exact peak), for tests and benchmarks that judge shots by what the tissue saw");
@@ -276,7 +280,7 @@ std::unique_ptr<LatencyStats> RunProbe(const PlantOptions& o, AomQueue* queue, P
   const std::int64_t start_ns = MonotonicNs();
   const std::int64_t stop_ns = o.run_s > 0 ? start_ns + static_cast<std::int64_t>(o.run_s * 1e9) : 0;
   std::int64_t next_ns = start_ns + period_ns;
-  std::int64_t watchdog_reported = 0;
+  std::int64_t watchdog_reported = 0, leases_reported = 0;
   retherm::oa_sample_t msg{};
   while (!g_stop.load()) {
     SleepUntilNs(std::min(next_ns, out->next_late_ns()));
@@ -310,6 +314,14 @@ std::unique_ptr<LatencyStats> RunProbe(const PlantOptions& o, AomQueue* queue, P
     out->Monitor(cycle, *plant, now_us);  // before the sample: the engine knows the command took over
     out->Truth(plant, msg, now_us);
     out->Sample(msg, sends, now_ns);
+    if (plant->lease_expiries() > leases_reported) {
+      leases_reported = plant->lease_expiries();
+      std::printf(
+          "retherm-plant: lease: the command applied at %lld us expired without a successor, laser off at %lld us\n",
+          static_cast<long long>(plant->last_expired_command_us()),
+          static_cast<long long>(plant->last_lease_expiry_us()));
+      std::fflush(stdout);
+    }
     if (plant->watchdog_trips() > watchdog_reported) {
       watchdog_reported = plant->watchdog_trips();
       std::printf("retherm-plant: watchdog: no AOM command for %.3g ms, laser off at %lld us\n", o.laser.watchdog_ms,
@@ -345,16 +357,16 @@ void Report(const PlantOptions& o, const PlantCycle& cycle, const plant::SitePla
                 static_cast<long long>(rx.undecodable.load()), kAomCommandChannel);
   }
   std::printf(
-      "retherm-plant: stopped after %lld OA pulses, %lld AOM commands, %lld watchdog trips, "
+      "retherm-plant: stopped after %lld OA pulses, %lld AOM commands, %lld watchdog trips, %lld lease expiries, "
       "%lld command-source conflicts; "
       "max temperature %.2f degC; pulse latency p50 %.0f us, p99 %.0f us; "
       "AOM command age on arrival (engine publication -> bridge) p50 %.0f us, p99 %.0f us, max %.0f us; "
       "when applied (engine publication -> laser) p50 %.0f us, p99 %.0f us, max %.0f us\n",
       static_cast<long long>(cycle.pulses()), static_cast<long long>(rx.received.load()),
-      static_cast<long long>(plant.watchdog_trips()), static_cast<long long>(cycle.arbiter().conflicts()),
-      cycle.max_temperature_c(), stats.QuantileUs(0.5), stats.QuantileUs(0.99), rx.transit.QuantileUs(0.5),
-      rx.transit.QuantileUs(0.99), rx.transit.max_us(), out.applied_age().QuantileUs(0.5),
-      out.applied_age().QuantileUs(0.99), out.applied_age().max_us());
+      static_cast<long long>(plant.watchdog_trips()), static_cast<long long>(plant.lease_expiries()),
+      static_cast<long long>(cycle.arbiter().conflicts()), cycle.max_temperature_c(), stats.QuantileUs(0.5),
+      stats.QuantileUs(0.99), rx.transit.QuantileUs(0.5), rx.transit.QuantileUs(0.99), rx.transit.max_us(),
+      out.applied_age().QuantileUs(0.5), out.applied_age().QuantileUs(0.99), out.applied_age().max_us());
   if (cycle.monitor_overflow() > 0) {
     std::printf("retherm-plant: %lld laser-monitor reports lost (more than %d commands between two pulses)\n",
                 static_cast<long long>(cycle.monitor_overflow()), PlantCycle::kApplied);
@@ -395,6 +407,7 @@ int Run(int argc, char** argv) {
   std::fflush(stdout);
   PlantCycle cycle(plant_model.get(), opt.fault, static_cast<std::int64_t>(opt.laser.watchdog_ms * 1e3), opt.drop_every,
                    opt.actuation);
+  cycle.ignore_lease = opt.ignore_lease;
   auto publisher = std::make_unique<PlantPublisher>(lcm.get(), opt);
   const std::unique_ptr<LatencyStats> stats = RunProbe(opt, queue.get(), &cycle, plant_model.get(), publisher.get());
   receive.join();

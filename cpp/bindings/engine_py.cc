@@ -117,6 +117,8 @@ void DefineEngine(py::module_& m) {
       .def_readwrite("power_max_mw", &LimitsConfig::power_max_mw)
       .def_readwrite("temperature_max_c", &LimitsConfig::temperature_max_c)
       .def_readwrite("irradiation_max_ms", &LimitsConfig::irradiation_max_ms)
+      .def_readwrite("command_lease_max_ms", &LimitsConfig::command_lease_max_ms)
+      .def_readwrite("lease_margin_c", &LimitsConfig::lease_margin_c)
       .def("Validate", &LimitsConfig::Validate);
   py::class_<CalibrationConfig> calibrationconfig_py(m, "CalibrationConfig");
   Copyable(calibrationconfig_py)
@@ -132,6 +134,7 @@ void DefineEngine(py::module_& m) {
       .def(py::init<>())
       .def_readwrite("oa_timeout_ms", &SupervisorConfig::oa_timeout_ms)
       .def_readwrite("step_gap_max_ms", &SupervisorConfig::step_gap_max_ms)
+      .def_readwrite("expired_lease_is_fault", &SupervisorConfig::expired_lease_is_fault)
       .def("Validate", &SupervisorConfig::Validate);
   py::class_<EngineConfig> engine_config_py(m, "EngineConfig", "The whole engine configuration.");
   Copyable(engine_config_py)
@@ -207,7 +210,9 @@ void DefineEngine(py::module_& m) {
       .def_readonly("temperature_c", &StepOutput::temperature_c)
       .def_readonly("reference_c", &StepOutput::reference_c)
       .def_readonly("samples", &StepOutput::samples)
-      .def_readonly("shot_ended", &StepOutput::shot_ended);
+      .def_readonly("shot_ended", &StepOutput::shot_ended)
+      .def_readonly("step_index", &StepOutput::step_index)
+      .def_readonly("valid_for_us", &StepOutput::valid_for_us);
 
   py::class_<ShotRecord>(m, "ShotRecord", "Everything about the current or last shot.")
       .def_readonly("request", &ShotRecord::request)
@@ -240,6 +245,8 @@ void DefineEngine(py::module_& m) {
       .def("dead_time", &Engine::dead_time)
       .def("PushOaSample", &Engine::PushOaSample, py::arg("sample"))
       .def("Step", &Engine::Step, py::arg("now_us"))
+      .def("CommandLeaseUs", &Engine::CommandLeaseUs, py::arg("power_mw"), py::arg("temperature_c"),
+           py::arg("slope_c_per_ms"), py::arg("power_increase_mw"))
       .def(
           "Abort", [](Engine& e, const std::string& reason) { e.Abort(reason.c_str()); },
           py::arg("reason") = "aborted by the operator")

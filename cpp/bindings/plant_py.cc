@@ -49,11 +49,12 @@ void DefinePlant(py::module_& m) {
   py::class_<SitePlant>(m, "SitePlant", "Simulated site, laser (AOM, watchdog) and probe, exact between events.")
       .def(py::init<const ThermalSiteParams&, const LaserParams&, const OaProbeParams&>(), py::arg("site"),
            py::arg("laser"), py::arg("probe"))
-      .def("Command", &SitePlant::Command, py::arg("drive_level"), py::arg("now_us"))
+      .def("Command", &SitePlant::Command, py::arg("drive_level"), py::arg("now_us"), py::arg("valid_for_us") = 0)
       .def("Pulse", &SitePlant::Pulse, py::arg("now_us"))
       .def("temperature_c", &SitePlant::temperature_c)
       .def("power_mw", &SitePlant::power_mw)
       .def("watchdog_trips", &SitePlant::watchdog_trips)
+      .def("lease_expiries", &SitePlant::lease_expiries)
       .def("laser_on", &SitePlant::laser_on);
 }
 

@@ -66,6 +66,9 @@ void DefineSim(py::module_& m) {
       .def_readwrite("stall_kind", &ShotSimulationOptions::stall_kind)
       .def_readwrite("timing_seed", &ShotSimulationOptions::timing_seed)
       .def_readwrite("watchdog_ms", &ShotSimulationOptions::watchdog_ms)
+      .def_readwrite("ignore_lease", &ShotSimulationOptions::ignore_lease)
+      .def_readwrite("engine_stall_at_ms", &ShotSimulationOptions::engine_stall_at_ms)
+      .def_readwrite("engine_stall_ms", &ShotSimulationOptions::engine_stall_ms)
       .def_readwrite("report_dead_time", &ShotSimulationOptions::report_dead_time)
       .def_readwrite("reported_dead_time_error_us", &ShotSimulationOptions::reported_dead_time_error_us)
       .def_readwrite("backstop_slack_us", &ShotSimulationOptions::backstop_slack_us)
@@ -88,6 +91,7 @@ void DefineSim(py::module_& m) {
       .def_readonly("stalls", &ShotSimulationResult::stalls)
       .def_readonly("lost_pulses", &ShotSimulationResult::lost_pulses)
       .def_readonly("watchdog_trips", &ShotSimulationResult::watchdog_trips)
+      .def_readonly("lease_expiries", &ShotSimulationResult::lease_expiries)
       .def_readonly("probe_fault_armed_ms", &ShotSimulationResult::probe_fault_armed_ms)
       .def_readonly("probe_fault_first_ms", &ShotSimulationResult::probe_fault_first_ms)
       .def_readonly("probe_fault_samples", &ShotSimulationResult::probe_fault_samples);

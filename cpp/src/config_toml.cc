@@ -49,6 +49,15 @@ class Reader {
     Fail(field + " must be a number");
   }
 
+  /// The boolean field `key` (true or false, nothing else).
+  bool Boolean(const toml::table& t, const std::string& section, const std::string& key) {
+    const toml::node* n = t.get(key);
+    const std::string field = section + "." + key;
+    if (!n) Fail("missing field " + field);
+    if (!n->is_boolean()) Fail(field + " must be true or false");
+    return *n->value<bool>();
+  }
+
   /// The integer field `key`, which must be in [lo, hi] (the field's own
   /// range, checked here on the 64-bit value TOML holds, so that a value
   /// beyond int is refused with that range rather than int's).
@@ -257,10 +266,15 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
   c.prefilter.den = r.Array(pf, "prefilter", "den");
 
   const toml::table& lim = r.Section("limits");
-  r.OnlyKeys(lim, "limits", {"power_max_mw", "temperature_max_c", "irradiation_max_ms"});
+  r.OnlyKeys(lim, "limits",
+             {"power_max_mw", "temperature_max_c", "irradiation_max_ms", "command_lease_max_ms", "lease_margin_c"});
   c.limits.power_max_mw = r.Number(lim, "limits", "power_max_mw");
   c.limits.temperature_max_c = r.Number(lim, "limits", "temperature_max_c");
   c.limits.irradiation_max_ms = r.Number(lim, "limits", "irradiation_max_ms");
+  if (lim.contains("command_lease_max_ms")) {
+    c.limits.command_lease_max_ms = r.Number(lim, "limits", "command_lease_max_ms");
+  }
+  if (lim.contains("lease_margin_c")) c.limits.lease_margin_c = r.Number(lim, "limits", "lease_margin_c");
 
   const toml::table& cal = r.Section("calibration");
   r.OnlyKeys(cal, "calibration",
@@ -283,11 +297,14 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
   c.aom.power_full_drive_mw = r.Number(aom, "aom", "power_full_drive_mw");
 
   const toml::table& sup = r.Section("supervisor");
-  r.OnlyKeys(
-      sup, "supervisor",
-      {"oa_timeout_ms", "step_gap_max_ms", "max_rate_c_per_ms", "plausibility_margin_c", "implausible_fault_count"});
+  r.OnlyKeys(sup, "supervisor",
+             {"oa_timeout_ms", "step_gap_max_ms", "max_rate_c_per_ms", "plausibility_margin_c",
+              "implausible_fault_count", "expired_lease_is_fault"});
   c.supervisor.oa_timeout_ms = r.Number(sup, "supervisor", "oa_timeout_ms");
   c.supervisor.step_gap_max_ms = r.Number(sup, "supervisor", "step_gap_max_ms");
+  if (sup.contains("expired_lease_is_fault")) {
+    c.supervisor.expired_lease_is_fault = r.Boolean(sup, "supervisor", "expired_lease_is_fault");
+  }
   // The plausibility fields are optional (their defaults are the physics of the band).
   if (sup.contains("max_rate_c_per_ms")) {
     c.supervisor.max_rate_c_per_ms = r.Number(sup, "supervisor", "max_rate_c_per_ms");
@@ -353,7 +370,9 @@ std::string ToToml(const EngineConfig& c) {
   s << "\n[prefilter]\nnum = " << arr(c.prefilter.num) << "\nden = " << arr(c.prefilter.den) << "\n\n";
   s << "[limits]\npower_max_mw = " << Fmt(c.limits.power_max_mw)
     << "\ntemperature_max_c = " << Fmt(c.limits.temperature_max_c)
-    << "\nirradiation_max_ms = " << Fmt(c.limits.irradiation_max_ms) << "\n\n";
+    << "\nirradiation_max_ms = " << Fmt(c.limits.irradiation_max_ms)
+    << "\ncommand_lease_max_ms = " << Fmt(c.limits.command_lease_max_ms)
+    << "\nlease_margin_c = " << Fmt(c.limits.lease_margin_c) << "\n\n";
   s << "[calibration]\nstart_temperature_c = " << Fmt(c.calibration.start_temperature_c)
     << "\nsamples = " << c.calibration.samples << "\nmax_relative_spread = " << Fmt(c.calibration.max_relative_spread)
     << "\ngrueneisen_offset = " << Fmt(c.calibration.grueneisen.offset)
@@ -364,7 +383,8 @@ std::string ToToml(const EngineConfig& c) {
     << "\nstep_gap_max_ms = " << Fmt(c.supervisor.step_gap_max_ms)
     << "\nmax_rate_c_per_ms = " << Fmt(c.supervisor.max_rate_c_per_ms)
     << "\nplausibility_margin_c = " << Fmt(c.supervisor.plausibility_margin_c)
-    << "\nimplausible_fault_count = " << c.supervisor.implausible_fault_count << "\n";
+    << "\nimplausible_fault_count = " << c.supervisor.implausible_fault_count
+    << "\nexpired_lease_is_fault = " << (c.supervisor.expired_lease_is_fault ? "true" : "false") << "\n";
   if (c.controller_type == engine::ControllerType::kModelBased) {
     const control::ModelBasedConfig& m = c.model_based;
     s << "\n[model_based]\ntau_min_ms = " << Fmt(m.tau_min_ms) << "\ntau_max_ms = " << Fmt(m.tau_max_ms)
@@ -422,7 +442,9 @@ std::string Describe(const EngineConfig& c) {
   for (size_t i = 0; i < c.prefilter.den.size(); ++i) s << (i ? ", " : "") << c.prefilter.den[i];
   s << "]  (descending powers of z)\n";
   s << "  limits      : P_max = " << c.limits.power_max_mw << " mW, T_max = " << c.limits.temperature_max_c
-    << " degC, irradiation <= " << c.limits.irradiation_max_ms << " ms\n";
+    << " degC, irradiation <= " << c.limits.irradiation_max_ms << " ms; each command leased for at most "
+    << c.limits.command_lease_max_ms << " ms (the hottest plausible site kept below aim + " << c.limits.lease_margin_c
+    << " degC)\n";
   s << "  calibration : " << c.calibration.samples << " OA samples at " << c.calibration.start_temperature_c
     << " degC (spread <= " << c.calibration.max_relative_spread << "), Gamma(T) = " << c.calibration.grueneisen.offset
     << " + " << c.calibration.grueneisen.slope_per_c << " T, mean of " << c.calibration.average_window

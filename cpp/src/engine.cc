@@ -104,12 +104,20 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   record_.estimated_tau_ms = kNaN;
   record_.estimated_kappa_c_per_mw = kNaN;
   record_.dead_time_at_start = dead_time_.Estimate();
+  // The next command is applied at most a period + the step's lateness (kLateUs) + the dead time's jitter
+  // after this one; without a measurement of that jitter, kLateUs more.
+  const DeadTimeEstimate& d0 = record_.dead_time_at_start;
+  lease_floor_us_ =
+      config_.ts_s * 1e6 + DeadTimeEstimate::kLateUs +
+      (d0.observations >= kDeadTimeMinObservations ? std::max(d0.p99_us - d0.min_us, 0.0) : DeadTimeEstimate::kLateUs);
   record_.dead_time_at_end = record_.dead_time_at_start;
   record_.planned_dead_time_us = model_based_active_ ? plan.nominal_us : kNaN;
   record_.planned_dead_time_lo_us = model_based_active_ ? plan.lo_us : kNaN;
   record_.planned_dead_time_hi_us = model_based_active_ ? plan.hi_us : kNaN;
   if (model_based_active_) model_based_.SetDeadTime(plan.nominal_us, plan.lo_us, plan.hi_us);
   u_prev_mw_ = 0.0;
+  u_prev2_mw_ = 0.0;
+  last_lease_us_ = 0.0;
   controlled_step_ = -1;
 
   pid_.Reset();
@@ -406,10 +414,26 @@ bool Engine::Reset() noexcept {
 StepOutput Engine::Step(std::int64_t now_us) noexcept {
   StepOutput out = StepImpl(now_us);
   out.step_index = step_index_++;
+  if (!(out.valid_for_us > 0.0)) out.valid_for_us = config_.limits.command_lease_max_ms * 1e3;  // no power
   // Report each shot's end exactly once, also one that Abort() ended between steps.
   out.shot_ended = record_.ended && !ended_reported_;
   if (out.shot_ended) ended_reported_ = true;
   return out;
+}
+
+double Engine::CommandLeaseUs(double power_mw, double temperature_c, double slope_c_per_ms,
+                              double power_increase_mw) const noexcept {
+  const double max_us = config_.limits.command_lease_max_ms * 1e3;
+  if (!(power_mw > 0.0)) return max_us;
+  const double per_mw = config_.supervisor.max_rate_c_per_ms / config_.limits.power_max_mw;
+  const double slope =
+      std::isfinite(slope_c_per_ms) ? std::max(slope_c_per_ms, 0.0) : config_.supervisor.max_rate_c_per_ms;
+  const double c_per_ms = slope + kLeaseSlopeMarginCPerMs + per_mw * std::max(power_increase_mw, 0.0);
+  const double limit_c =
+      std::min(config_.limits.temperature_max_c, record_.request.aim_c + config_.limits.lease_margin_c);
+  const double to_limit_ms =
+      std::isfinite(temperature_c) ? (limit_c - temperature_c) / c_per_ms - 0.5 * config_.ts_s * 1e3 : 0.0;
+  return std::clamp(to_limit_ms * 1e3, std::min(lease_floor_us_, max_us), max_us);
 }
 
 StepOutput Engine::StepImpl(std::int64_t now_us) noexcept {
@@ -437,6 +461,8 @@ SupervisorInput Engine::SupervisedNow(std::int64_t now_us) const noexcept {
   in.last_sample_us = last_sample_us_;
   in.armed_us = armed_us_;
   in.previous_step_us = previous_step_us_;
+  in.previous_lease_us =
+      state_ == EngineState::kControlling && config_.supervisor.expired_lease_is_fault ? last_lease_us_ : 0.0;
   in.irradiation_cap_ms = record_.request.max_irradiation_ms;
   in.irradiation_ms = irradiation_ms_;
   in.max_sample_temperature_c = -std::numeric_limits<double>::infinity();
@@ -537,6 +563,10 @@ StepOutput Engine::ControlStep(SupervisorInput* in, int samples, std::int64_t no
   out.temperature_c = m.temperature_c;
   out.reference_c = shown_reference_c;
   out.samples = samples;
+  const double slope_c_per_ms = (m.temperature_c - last_temperature_c_) / ts_ms;  // NaN in the loop's first step
+  out.valid_for_us = CommandLeaseUs(u, m.temperature_c, slope_c_per_ms, u - std::min(u_prev_mw_, u_prev2_mw_));
+  last_lease_us_ = u > 0.0 ? out.valid_for_us : 0.0;
+  u_prev2_mw_ = u_prev_mw_;
   u_prev_mw_ = u;
   metrics_.Add(m.temperature_c, u);
   irradiation_ms_ += ts_ms;

@@ -22,6 +22,8 @@ void LimitsConfig::Validate() const {
   RequireRange("limits.power_max_mw", power_max_mw, 0.0, 1000.0, true);
   RequireRange("limits.temperature_max_c", temperature_max_c, 20.0, 100.0);
   RequireRange("limits.irradiation_max_ms", irradiation_max_ms, 1.0, 10000.0);
+  RequireRange("limits.command_lease_max_ms", command_lease_max_ms, 0.5, 100.0);
+  RequireRange("limits.lease_margin_c", lease_margin_c, 0.0, 50.0);
 }
 
 void CalibrationConfig::Validate() const {

@@ -43,8 +43,11 @@ HeatedSite::HeatedSite(const ThermalSiteParams& site, double watchdog_ms, const 
       fast_(Fast(site, deviation.slow_mode_fraction)),
       slow_(Slow(site, deviation.slow_mode_fraction, deviation.slow_mode_tau_factor)),
       t_s_(start_s),
+      lease_end_s_(std::numeric_limits<double>::infinity()),
       drift_start_s_(kNaN),
       last_trip_s_(kNaN),
+      last_expiry_s_(kNaN),
+      last_expired_applied_s_(kNaN),
       peak_c_(temperature_c()),
       max_c_(peak_c_) {}
 
@@ -73,20 +76,32 @@ void HeatedSite::AdvanceTo(double t_s) noexcept {
     return;
   }
   if (!(t_s > t_s_)) return;
-  if (power_mw_ > 0.0 && watchdog_s_ > 0.0 && t_s > applied_s_ + watchdog_s_) {
-    const double off_s = applied_s_ + watchdog_s_;  // the watchdog switches the laser off on the way
-    Integrate(std::max(off_s, t_s_));
-    power_mw_ = 0.0;
-    ++watchdog_trips_;
-    last_trip_s_ = off_s;
+  if (power_mw_ > 0.0) {
+    // The command's lease, then the watchdog: the first to expire on the way switches the laser off.
+    const double watchdog_off_s = watchdog_s_ > 0.0 ? applied_s_ + watchdog_s_ : lease_end_s_;
+    const bool lease_first = lease_end_s_ <= watchdog_off_s;
+    const double off_s = lease_first ? lease_end_s_ : watchdog_off_s;
+    if (t_s > off_s) {
+      Integrate(std::max(off_s, t_s_));
+      power_mw_ = 0.0;
+      if (lease_first) {
+        ++lease_expiries_;
+        last_expiry_s_ = off_s;
+        last_expired_applied_s_ = applied_s_;
+      } else {
+        ++watchdog_trips_;
+        last_trip_s_ = off_s;
+      }
+    }
   }
   Integrate(t_s);
 }
 
-void HeatedSite::Apply(double power_mw, double t_s) noexcept {
+void HeatedSite::Apply(double power_mw, double t_s, double lease_s) noexcept {
   AdvanceTo(t_s);
   power_mw_ = power_mw;
   applied_s_ = t_s;
+  lease_end_s_ = lease_s > 0.0 ? t_s + lease_s : std::numeric_limits<double>::infinity();
 }
 
 double HeatedSite::TakePeakC() noexcept {

@@ -44,6 +44,9 @@ struct Stall {
 /// The stalls of a Poisson process over [0, horizon_s].
 std::vector<Stall> DrawStalls(const ShotSimulationOptions& o, double horizon_s) {
   std::vector<Stall> out;
+  if (o.engine_stall_at_ms >= 0.0 && o.engine_stall_ms > 0.0) {  // the one the caller placed
+    out.push_back({o.engine_stall_at_ms * 1e-3, (o.engine_stall_at_ms + o.engine_stall_ms) * 1e-3, true});
+  }
   if (!(o.stall_rate_hz > 0.0)) return out;
   std::mt19937_64 rng = Stream(o.timing_seed, 4);
   std::exponential_distribution<double> gap(o.stall_rate_hz);
@@ -93,6 +96,8 @@ void CheckOptions(const ShotSimulationOptions& o) {
   internal::RequireRange("options.stall_min_ms", o.stall_min_ms, 0.0, 1000.0);
   internal::RequireRange("options.stall_max_ms", o.stall_max_ms, o.stall_min_ms, 1000.0);
   internal::RequireRange("options.watchdog_ms", o.watchdog_ms, 0.0, 1e4);
+  if (o.engine_stall_at_ms >= 0.0) internal::RequireRange("options.engine_stall_at_ms", o.engine_stall_at_ms, 0.0, 1e6);
+  internal::RequireRange("options.engine_stall_ms", o.engine_stall_ms, 0.0, 1e4);
   internal::RequireRange("options.backstop_slack_us", o.backstop_slack_us, 0.0, 1e5);
   internal::RequireRange("options.reported_dead_time_error_us", o.reported_dead_time_error_us, -1e5, 1e5);
   // The probe fault: retherm-plant's ranges of --inject-at-ms, --inject-count, --inject-resume-ms.
@@ -116,6 +121,7 @@ struct InFlight {
 struct Command {
   double apply_s;
   double power_mw;
+  double lease_s;    // its lease (StepOutput::valid_for_us); 0: none
   bool controlling;  // sent in state CONTROLLING (arms the probe fault)
 };
 
@@ -195,17 +201,19 @@ ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plan
   int steps = 0, loop_start_step = -1, ended_step = -1;
   bool shot_requested = false;
 
-  auto send = [&](double power_mw, engine::EngineState state, double at_s) {
+  auto send = [&](double power_mw, engine::EngineState state, double at_s, double lease_us = 0.0) {
     double apply = at_s + (o.actuation_delay_us + Jitter(&rng_command, o.actuation_jitter_us, o.jitter_kind)) * 1e-6;
     apply = std::max(apply, last_apply_s);  // in the order sent
     last_apply_s = apply;
-    commands.push_back({apply, power_mw, state == engine::EngineState::kControlling});
+    const double lease_s =
+        o.ignore_lease ? 0.0 : (lease_us > 0.0 ? lease_us : c.limits.command_lease_max_ms * 1e3) * 1e-6;
+    commands.push_back({apply, power_mw, lease_s, state == engine::EngineState::kControlling});
     return apply;
   };
   // The laser applies the oldest command on its way (at its instant, or later when drained at the end).
   auto apply_command = [&](double at_s) {
     const Command& cmd = commands.front();
-    plant.Apply(cmd.power_mw, at_s);
+    plant.Apply(cmd.power_mw, at_s, cmd.lease_s);
     if (cmd.controlling && !drifting) plant.StartDrift(at_s);  // as retherm-plant: the first heating command
     drifting = cmd.controlling;
     if (!fault.armed()) {
@@ -317,7 +325,7 @@ ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plan
     }
     const engine::EngineState before = eng.state();
     const engine::StepOutput out = eng.Step(us(now_s));
-    const double applied_s = send(out.power_mw, out.state, now_s);
+    const double applied_s = send(out.power_mw, out.state, now_s, out.valid_for_us);
     // The step's instant: the probe's stamp of its newest sample (its group's last pulse).
     const bool on_sample = lock.has_trigger_sample();
     std::int64_t newest = -1;
@@ -359,6 +367,7 @@ ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plan
   res.probe_fault_first_ms = fault_first_s * 1e3 - origin_step_ms;
   res.true_peak_c = loop_start_step >= 0 ? plant.peak_c() : kNaN;
   res.watchdog_trips = static_cast<int>(plant.watchdog_trips());
+  res.lease_expiries = static_cast<int>(plant.lease_expiries());
   res.record = eng.record();
   return res;
 }

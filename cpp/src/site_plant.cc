@@ -12,8 +12,8 @@ SitePlant::SitePlant(const ThermalSiteParams& site, const LaserParams& laser, co
   laser_.Validate();
 }
 
-void SitePlant::Command(double drive_level, std::int64_t now_us) noexcept {
-  site_.Apply(laser_.aom.PowerMw(drive_level), now_us * 1e-6);
+void SitePlant::Command(double drive_level, std::int64_t now_us, std::int64_t valid_for_us) noexcept {
+  site_.Apply(laser_.aom.PowerMw(drive_level), now_us * 1e-6, valid_for_us * 1e-6);
 }
 
 OaReading SitePlant::Pulse(std::int64_t now_us) {

@@ -54,6 +54,13 @@ Fault Supervisor::Check(const SupervisorInput& in) noexcept {
                     supervisor_.step_gap_max_ms);
       return Fault::kDeadline;
     }
+    if (in.previous_lease_us > 0.0 && static_cast<double>(gap_us) > in.previous_lease_us) {
+      std::snprintf(reason_, sizeof reason_,
+                    "control steps %.3f ms apart: the last command's lease of %.3f ms expired between them (the "
+                    "laser bridge switched the laser off)",
+                    gap_us * 1e-3, in.previous_lease_us * 1e-3);
+      return Fault::kDeadline;
+    }
   }
   if (in.irradiation_ms > in.irradiation_cap_ms + 1e-9) {
     std::snprintf(reason_, sizeof reason_, "irradiation time %.3f ms exceeds the shot's cap %.3f ms", in.irradiation_ms,

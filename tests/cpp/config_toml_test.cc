@@ -76,6 +76,8 @@ void ExpectSameConfig(const EngineConfig& a, const EngineConfig& b) {
   EXPECT_EQ(a.limits.power_max_mw, b.limits.power_max_mw);
   EXPECT_EQ(a.limits.temperature_max_c, b.limits.temperature_max_c);
   EXPECT_EQ(a.limits.irradiation_max_ms, b.limits.irradiation_max_ms);
+  EXPECT_EQ(a.limits.command_lease_max_ms, b.limits.command_lease_max_ms);
+  EXPECT_EQ(a.limits.lease_margin_c, b.limits.lease_margin_c);
   EXPECT_EQ(a.calibration.start_temperature_c, b.calibration.start_temperature_c);
   EXPECT_EQ(a.calibration.samples, b.calibration.samples);
   EXPECT_EQ(a.calibration.max_relative_spread, b.calibration.max_relative_spread);
@@ -85,6 +87,7 @@ void ExpectSameConfig(const EngineConfig& a, const EngineConfig& b) {
   EXPECT_EQ(a.aom.power_full_drive_mw, b.aom.power_full_drive_mw);
   EXPECT_EQ(a.supervisor.oa_timeout_ms, b.supervisor.oa_timeout_ms);
   EXPECT_EQ(a.supervisor.step_gap_max_ms, b.supervisor.step_gap_max_ms);
+  EXPECT_EQ(a.supervisor.expired_lease_is_fault, b.supervisor.expired_lease_is_fault);
   EXPECT_EQ(a.provenance, b.provenance);
 }
 
@@ -136,6 +139,25 @@ TEST(ConfigTomlTest, PaperConfigEqualsEngineConfigPaper) {
 TEST(ConfigTomlTest, IntegersAreAcceptedWhereFloatsAreExpected) {
   const EngineConfig c = ParseEngineConfig(Edit("power_max_mw = 120.0", "power_max_mw = 120"));
   EXPECT_EQ(c.limits.power_max_mw, 120.0);
+}
+
+TEST(ConfigTomlTest, TheCommandLeaseHasDefaultsAndItsKeysAreChecked) {
+  const EngineConfig d = ParseEngineConfig(PaperToml());
+  EXPECT_EQ(d.limits.command_lease_max_ms, 4.0);
+  EXPECT_EQ(d.limits.lease_margin_c, 5.0);
+  EXPECT_TRUE(d.supervisor.expired_lease_is_fault);
+  const EngineConfig c = ParseEngineConfig(Edit(
+      "irradiation_max_ms = 1000.0", "irradiation_max_ms = 1000.0\ncommand_lease_max_ms = 3\nlease_margin_c = 2.5"));
+  EXPECT_EQ(c.limits.command_lease_max_ms, 3.0);
+  EXPECT_EQ(c.limits.lease_margin_c, 2.5);
+  const EngineConfig off =
+      ParseEngineConfig(Edit("step_gap_max_ms = 5.0", "step_gap_max_ms = 5.0\nexpired_lease_is_fault = false"));
+  EXPECT_FALSE(off.supervisor.expired_lease_is_fault);
+  EXPECT_FALSE(ParseEngineConfig(ToToml(off)).supervisor.expired_lease_is_fault);  // the writer keeps it
+  EXPECT_THAT(ErrorOf(Edit("irradiation_max_ms = 1000.0", "irradiation_max_ms = 1000.0\ncommand_lease_max_ms = 0.2")),
+              HasSubstr("limits.command_lease_max_ms = 0.2 is invalid: must be in [0.5, 100]"));
+  EXPECT_THAT(ErrorOf(Edit("step_gap_max_ms = 5.0", "step_gap_max_ms = 5.0\nexpired_lease_is_fault = 1")),
+              HasSubstr("supervisor.expired_lease_is_fault must be true or false"));
 }
 
 TEST(ConfigTomlTest, MissingSection) {

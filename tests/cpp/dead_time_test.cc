@@ -334,7 +334,8 @@ TEST(SimulationTimingTest, HostStallsLostPulsesAndTheWatchdog) {
   const sim::ShotSimulationResult lossy = sim::SimulateShot(c, site, probe, Request(), o);
   EXPECT_GT(lossy.lost_pulses, 0);
   EXPECT_EQ(lossy.record.fault, engine::Fault::kNone);  // one lost pulse in a millisecond is averaged over
-  // An engine stall of 7 ms: the laser holds its command until its 5 ms watchdog, the step gap faults.
+  // An engine stall of 7 ms: the laser holds its command until its lease expires (or, with a bridge that
+  // ignores the lease, its 5 ms watchdog), the step gap faults.
   sim::ShotSimulationOptions s;
   s.stall_rate_hz = 40.0;
   s.stall_min_ms = s.stall_max_ms = 7.0;
@@ -343,7 +344,15 @@ TEST(SimulationTimingTest, HostStallsLostPulsesAndTheWatchdog) {
   const sim::ShotSimulationResult stalled = sim::SimulateShot(c, site, probe, Request(), s);
   ASSERT_GT(stalled.stalls, 0);
   EXPECT_EQ(stalled.record.fault, engine::Fault::kDeadline);
-  EXPECT_GE(stalled.watchdog_trips, 1);
+  EXPECT_GE(stalled.lease_expiries, 1);
+  EXPECT_EQ(stalled.watchdog_trips, 0);
+  s.ignore_lease = true;
+  const sim::ShotSimulationResult held = sim::SimulateShot(c, site, probe, Request(), s);
+  EXPECT_EQ(held.record.fault, engine::Fault::kDeadline);
+  EXPECT_GE(held.watchdog_trips, 1);
+  EXPECT_EQ(held.lease_expiries, 0);
+  EXPECT_GT(held.true_peak_c, stalled.true_peak_c);  // heated through the stall for 5 ms, not the lease
+  s.ignore_lease = false;
   // The probe's samples held up 3 ms: the engine's OA timeout.
   s.stall_kind = sim::StallKind::kSamples;
   s.stall_min_ms = s.stall_max_ms = 3.0;

@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <functional>
 #include <limits>
 #include <random>
@@ -477,7 +478,9 @@ TEST(EngineTest, OverTemperatureInTheLastPlannedStepIsAFault) {
 }
 
 TEST(EngineTest, StepsTooFarApartAreADeadlineFault) {
-  Bench b(EngineConfig::Paper(), Site(22.0, 0.837));
+  EngineConfig c = EngineConfig::Paper();
+  c.limits.command_lease_max_ms = 10.0;  // the step-gap limit alone (the lease's own fault: below)
+  Bench b(c, Site(22.0, 0.837));
   ASSERT_TRUE(b.Start(Request(30.0, 100.0)));
   for (int n = 1; n <= 10; ++n) ASSERT_NE(b.Period().state, EngineState::kFault) << n;
   // A 5 ms period (exactly the limit) is allowed...
@@ -488,6 +491,47 @@ TEST(EngineTest, StepsTooFarApartAreADeadlineFault) {
   EXPECT_EQ(out.power_mw, 0.0);
   EXPECT_EQ(b.engine.fault(), Fault::kDeadline);
   EXPECT_THAT(b.engine.fault_reason(), HasSubstr("6.000 ms apart"));
+  ExpectLatched(&b, Fault::kDeadline);
+}
+
+TEST(EngineTest, EachCommandIsLeasedFromPhysicsAndAStepAfterTheLeaseIsADeadlineFault) {
+  const EngineConfig c = EngineConfig::Paper();
+  Bench b(c, Site(22.0, 0.837));
+  ASSERT_TRUE(b.Start(Request(30.0, 100.0)));
+  const double max_us = c.limits.command_lease_max_ms * 1e3;
+  // Every command's lease lies between the floor, a period + 0.5 ms + the dead time (none measured here:
+  // + 0.5 ms), and the maximum.
+  StepOutput out;
+  for (int n = 0; n < 10; ++n) {
+    out = b.Period();
+    EXPECT_GE(out.valid_for_us, 2000.0) << n;
+    EXPECT_LE(out.valid_for_us, max_us) << n;
+  }
+  ASSERT_EQ(out.state, EngineState::kControlling);
+  ASSERT_GT(out.power_mw, 0.0);
+  // The formula: 20 degC below the limit (aim 30 + margin 5 = 35 < 70) at no measured slope, 10 mW more than
+  // the last two: (35 - 15) / (1 + 0.1 * 10) ms - 0.5 ms = 9.5 ms, capped at the maximum; at a slope of
+  // 4 degC/ms: 20 / 6 - 0.5 = 2.83 ms; a command of no power: the maximum.
+  EXPECT_DOUBLE_EQ(b.engine.CommandLeaseUs(50.0, 15.0, 0.0, 10.0), max_us);
+  EXPECT_NEAR(b.engine.CommandLeaseUs(50.0, 15.0, 4.0, 10.0), (20.0 / 6.0 - 0.5) * 1e3, 1e-9);
+  EXPECT_DOUBLE_EQ(b.engine.CommandLeaseUs(0.0, 15.0, 0.0, 0.0), max_us);
+  // Past the limit: the floor, never less.
+  EXPECT_DOUBLE_EQ(b.engine.CommandLeaseUs(50.0, 40.0, 0.0, 0.0), 2000.0);
+  // A step exactly at the last command's lease is in time; the next one, half a ms after its command's
+  // lease (still below the 5 ms step-gap limit), found the laser switched off by the bridge: a fault, laser
+  // off, latched.
+  const auto lease_us = static_cast<std::int64_t>(std::floor(out.valid_for_us));
+  ASSERT_LE(lease_us, 4000);
+  out = b.Period(lease_us, 3 * static_cast<int>(lease_us / 1000));
+  ASSERT_EQ(out.state, EngineState::kControlling);
+  const double lease_ms = out.valid_for_us * 1e-3;
+  out = b.Period(std::llround(out.valid_for_us) + 500, 3 * static_cast<int>(std::ceil(lease_ms + 0.5)));
+  EXPECT_EQ(out.state, EngineState::kFault);
+  EXPECT_EQ(out.power_mw, 0.0);
+  EXPECT_EQ(b.engine.fault(), Fault::kDeadline);
+  char want[96];
+  std::snprintf(want, sizeof want, "the last command's lease of %.3f ms expired", lease_ms);
+  EXPECT_THAT(b.engine.fault_reason(), HasSubstr(want));
   ExpectLatched(&b, Fault::kDeadline);
 }
 

@@ -99,6 +99,29 @@ TEST(HeatedSite, TheWatchdogSwitchesTheLaserOffAtItsExactInstant) {
   EXPECT_NEAR(s.max_temperature_c(), kT0 + on, 1e-12);  // the peak at the switch-off, between two events
 }
 
+TEST(HeatedSite, ACommandsLeaseSwitchesTheLaserOffAtItsInstantUnlessASuccessorCame) {
+  HeatedSite s(Site(), 5.0);
+  s.Apply(100.0, 0.0, 0.0015);
+  s.Apply(100.0, 0.001, 0.0015);  // a successor within the lease: it runs on, leased from its own instant
+  s.AdvanceTo(0.0024);
+  EXPECT_EQ(s.power_mw(), 100.0);
+  s.AdvanceTo(0.010);
+  EXPECT_EQ(s.power_mw(), 0.0);
+  EXPECT_EQ(s.lease_expiries(), 1);
+  EXPECT_EQ(s.watchdog_trips(), 0);  // the lease came first
+  EXPECT_DOUBLE_EQ(s.last_lease_expiry_s(), 0.0025);
+  EXPECT_DOUBLE_EQ(s.last_expired_command_s(), 0.001);
+  const double on = Mode(kKappa, kTauMs, 100.0, 2.5);  // heated 2.5 ms exactly
+  EXPECT_NEAR(s.temperature_c(), kT0 + on * std::exp(-7.5 / kTauMs), 1e-12);
+  // A lease longer than the watchdog: the watchdog is the last line.
+  HeatedSite w(Site(), 5.0);
+  w.Apply(100.0, 0.0, 0.008);
+  w.AdvanceTo(0.010);
+  EXPECT_EQ(w.watchdog_trips(), 1);
+  EXPECT_EQ(w.lease_expiries(), 0);
+  EXPECT_DOUBLE_EQ(w.last_watchdog_trip_s(), 0.005);
+}
+
 TEST(HeatedSite, ThePeakRestartsFromThePresentTemperatureWhenTaken) {
   HeatedSite s(Site(), 0.0);
   s.Apply(100.0, 0.0);

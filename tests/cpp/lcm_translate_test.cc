@@ -251,7 +251,7 @@ TEST(LcmTranslateTest, EngineStatusFieldByField) {
 TEST(LcmTranslateTest, AomCommandKeepsItsSource) {
   retherm::aom_command_t m{};
   m.source_id = 777;
-  SetAomCommand(5, 6, 50.0, 0.6, engine::EngineState::kControlling, 1234, &m);
+  SetAomCommand(5, 6, 50.0, 0.6, engine::EngineState::kControlling, 1234, 1500.4, &m);
   const retherm::aom_command_t back = RoundTrip(m);
   EXPECT_EQ(back.seq, 5);
   EXPECT_EQ(back.shot_id, 6);
@@ -260,8 +260,10 @@ TEST(LcmTranslateTest, AomCommandKeepsItsSource) {
   EXPECT_EQ(back.state, +retherm::aom_command_t::STATE_CONTROLLING);
   EXPECT_EQ(back.utime, 1234);
   EXPECT_EQ(back.source_id, 777);
+  EXPECT_EQ(back.valid_for_us, 1500);  // the lease in whole us
 
   const AomEvent e = ToAomEvent(back, 99);
+  EXPECT_EQ(e.valid_for_us, 1500);
   EXPECT_EQ(e.t_us, 99);  // the receipt, not the sender's stamp
   EXPECT_EQ(e.drive_level, 0.6);
   EXPECT_EQ(e.source_id, 777);

@@ -44,8 +44,10 @@ def config(tmp_path):
 def write_test_config(path: Path, source: str = "paper_pid.toml", source_dir: Path | None = None) -> Path:
     """Write a shipped config (config/`source`, the paper's by default; from
     `source_dir` if given, e.g. an installed package's configs) with a
-    20 ms OA timeout instead of 2 ms and a 50 ms step-gap limit instead of 5 ms
-    to `path`.
+    20 ms OA timeout instead of 2 ms, a 50 ms step-gap limit instead of 5 ms
+    and a step after an expired command lease not a fault
+    (supervisor.expired_lease_is_fault; the bridge still switches the laser
+    off at the lease) to `path`.
 
     On this shared 2-core VM without a real-time kernel, host stalls of several
     ms happen (docs/performance.md measured up to 100 ms) and the shipped
@@ -58,7 +60,7 @@ def write_test_config(path: Path, source: str = "paper_pid.toml", source_dir: Pa
     assert "oa_timeout_ms = 2.0" in text and "step_gap_max_ms = 5.0" in text
     path.write_text(
         text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0").replace(
-            "step_gap_max_ms = 5.0", "step_gap_max_ms = 50.0"
+            "step_gap_max_ms = 5.0", "expired_lease_is_fault = false\nstep_gap_max_ms = 50.0"
         )
     )
     return path

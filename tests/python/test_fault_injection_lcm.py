@@ -278,29 +278,42 @@ def test_plant_killed_or_frozen_turns_the_laser_off_within_2_5_ms(build_dir, lcm
 
 
 WATCHDOG = re.compile(r"watchdog: no AOM command for 5 ms, laser off at (\d+) us")
+LEASE = re.compile(r"lease: the command applied at (\d+) us expired without a successor, laser off at (\d+) us")
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGSTOP])
-def test_engine_killed_or_frozen_the_plant_watchdog_turns_the_laser_off(
-    build_dir, lcm_url, tmp_path, config, witness, sig
+@pytest.mark.parametrize("bridge", ["lease", "ignore-lease"])
+def test_engine_killed_or_frozen_the_plant_turns_the_laser_off(
+    build_dir, lcm_url, tmp_path, config, witness, sig, bridge
 ):
+    """The engine is gone: only the plant can switch the laser off, and it must: at the lease of the command
+    it was applying (its exact instant), or, for a bridge that ignores leases, at its 5 ms watchdog."""
+
     def act(group, engine, plant):
         os.kill(engine.popen.pid, sig)
         time.sleep(0.05)
         if sig == signal.SIGSTOP:
             os.kill(engine.popen.pid, signal.SIGKILL)  # do not leave it frozen
 
+    def offs(a):
+        log = a.logs["plant"]
+        if bridge == "lease":
+            return [(int(t), int(c)) for c, t in LEASE.findall(log)]
+        return [(int(t), -1) for t in WATCHDOG.findall(log)]
+
     def safety(a):
-        # the engine is gone: only the plant's watchdog can switch the laser off, and it must
-        trips = [int(u) for u in WATCHDOG.findall(a.logs["plant"])]
-        assert any(u >= a.injected_us for u in trips), a.logs["plant"]
+        assert any(t >= a.injected_us for t, _ in offs(a)), a.logs["plant"]
+        if bridge == "lease":
+            assert "watchdog: no AOM command" not in a.logs["plant"], a.logs["plant"]
 
     def detection(a):
-        tripped = min(u for u in map(int, WATCHDOG.findall(a.logs["plant"])) if u >= a.injected_us)
+        tripped = min(t for t, _ in offs(a) if t >= a.injected_us)
         last = max(u for u, *_ in a.traffic.aom if u < tripped)
-        assert tripped - last <= 5000 + 400, f"laser off {tripped - last} us after the last command"
+        limit_us = 4000 if bridge == "lease" else 5000  # the config's command_lease_max_ms, the watchdog
+        assert tripped - last <= limit_us + 400, f"laser off {tripped - last} us after the last command"
 
-    measure(witness, runs(tmp_path, lcm_url, config, action=act), detection, safety, window=window)
+    extra = ("--ignore-lease",) if bridge == "ignore-lease" else ()
+    measure(witness, runs(tmp_path, lcm_url, config, plant_extra=extra, action=act), detection, safety, window=window)
 
 
 def test_over_temperature_turns_the_laser_off(build_dir, lcm_url, tmp_path, witness):
@@ -311,7 +324,7 @@ def test_over_temperature_turns_the_laser_off(build_dir, lcm_url, tmp_path, witn
         .read_text()
         .replace("temperature_max_c = 70.0", "temperature_max_c = 52.0")
         .replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0")
-        .replace("step_gap_max_ms = 5.0", "step_gap_max_ms = 50.0")
+        .replace("step_gap_max_ms = 5.0", "expired_lease_is_fault = false\nstep_gap_max_ms = 50.0")
     )
     config = tmp_path / "hot.toml"
     config.write_text(text)

@@ -89,7 +89,7 @@ def test_plant_dies_mid_shot_engine_faults_with_laser_off(build_dir, lcm_url, tm
     assert status.state == aom_command_t.STATE_FAULT and "no OA sample" in status.fault_reason
 
 
-def test_engine_dies_mid_shot_plant_watchdog_turns_laser_off(build_dir, lcm_url, tmp_path, config):
+def test_engine_dies_mid_shot_the_commands_lease_turns_laser_off(build_dir, lcm_url, tmp_path, config):
     with ProcessGroup(tmp_path) as group:
         client = start(group, lcm_url, config, tau=40.0, kappa=1.0)
         engine = next(c for c in group.children if c.name == "engine")
@@ -100,9 +100,11 @@ def test_engine_dies_mid_shot_plant_watchdog_turns_laser_off(build_dir, lcm_url,
         time.sleep(0.2)
         group.close()
     log = (tmp_path / "plant.log").read_text()
-    assert "watchdog: no AOM command for 5 ms, laser off" in log
-    trips = int(re.search(r"AOM commands, (\d+) watchdog trips", log).group(1))
-    assert trips >= 1  # a transport stall > 5 ms during the shot may add one
+    # No last command: the lease of the one the laser was applying switched it off (test_lease_lcm: at its
+    # exact instant), before the 5 ms watchdog, the last line.
+    assert "lease: the command applied at" in log, log
+    expiries = int(re.search(r"watchdog trips, (\d+) lease expiries", log).group(1))
+    assert expiries >= 1  # a transport stall during the shot may add one
 
 
 def test_invalid_shot_is_rejected_with_reason(build_dir, lcm_url, tmp_path, config):

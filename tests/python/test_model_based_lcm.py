@@ -31,7 +31,7 @@ def test_model_based_shot_over_lcm(build_dir, lcm_url, tmp_path, witness):
     config = tmp_path / "model_based_test.toml"
     config.write_text(
         text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0").replace(
-            "step_gap_max_ms = 5.0", "step_gap_max_ms = 50.0"
+            "step_gap_max_ms = 5.0", "expired_lease_is_fault = false\nstep_gap_max_ms = 50.0"
         )
     )
     tau, kappa, aim = 22.0, 0.837, 40.0

@@ -29,6 +29,9 @@ struct StepOutput {
   int samples = 0;              ///< OA samples processed in this step
   bool shot_ended = false;      ///< the shot ended (DONE or FAULT) in or since the previous step
   std::int64_t step_index = 0;  ///< this step's number, counted over the engine's life (ObserveDeadTime())
+  /// How long the laser may apply this command, us (the command lease,
+  /// LimitsConfig::command_lease_max_ms; Engine::CommandLeaseUs).
+  double valid_for_us = 0.0;
 };
 
 /// One row of a shot's 1 kHz trace.
@@ -161,6 +164,29 @@ class Engine {
   /// One control period at time `now_us`.
   [[nodiscard]] StepOutput Step(std::int64_t now_us) noexcept;
 
+  /// The lease of a command of `power_mw` sent on a measured `temperature_c`,
+  /// us (StepOutput::valid_for_us): the time in which the site, heating at
+  /// the rate measured over the last step (`slope_c_per_ms`, at least 0)
+  /// plus kLeaseSlopeMarginCPerMs plus what the hottest plausible site
+  /// (supervisor.max_rate_c_per_ms at limits.power_max_mw, in proportion)
+  /// gains from `power_increase_mw` (the command's rise over the last two),
+  /// would pass the lower of the aim + limits.lease_margin_c and
+  /// limits.temperature_max_c, less half a period (the measurement's age).
+  /// At least a period plus DeadTimeEstimate::kLateUs (a step's lateness
+  /// that is no stall: the probe lock's backstop slack is 0.4 ms) plus the
+  /// dead time's jitter at the shot's start (p99 - min; another kLateUs
+  /// without a measurement), so that a healthy loop's next command comes
+  /// first; at most
+  /// limits.command_lease_max_ms, also the lease of a command of no power.
+  /// A step later than the last command's lease is a fault (kDeadline): the
+  /// bridge switched the laser off, and the loop does not resume from a site
+  /// that cooled meanwhile.
+  double CommandLeaseUs(double power_mw, double temperature_c, double slope_c_per_ms,
+                        double power_increase_mw) const noexcept;
+  /// The measured slope's noise the lease allows for, degC/ms (3 sd of the
+  /// slope of two 3-sample means at 0.5 degC probe noise: ~0.6).
+  static constexpr double kLeaseSlopeMarginCPerMs = 1.0;
+
   /// Operator abort: an active shot ends in FAULT (kAborted), laser off,
   /// with `reason` (copied, truncated to the record's reason size).
   void Abort(const char* reason = "aborted by the operator") noexcept;
@@ -189,6 +215,8 @@ class Engine {
 
  private:
   StepOutput StepImpl(std::int64_t now_us) noexcept;
+  double lease_floor_us_ = 0.0;  // a period + kLateUs + the dead time's jitter at the shot's start
+  double last_lease_us_ = 0.0;   // the lease of the last command with power (0: none)
   /// What the supervisor sees of the shot now (the samples' part is added by the phase's step).
   SupervisorInput SupervisedNow(std::int64_t now_us) const noexcept;
   /// A CALIBRATING step: false (and `out` the step's output) while the calibration goes on or when it
@@ -230,7 +258,8 @@ class Engine {
   bool FollowDeadTime(std::int64_t now_us, char* why, std::size_t why_size) noexcept;
   /// Bumpless hand-over to the PID within the shot, with the reason.
   void FallBackToPid(const char* why, double error_c) noexcept;
-  double u_prev_mw_ = 0.0;  // previous command
+  double u_prev_mw_ = 0.0;   // previous command
+  double u_prev2_mw_ = 0.0;  // the one before
   control::DiscreteFilter prefilter_;
   oa::OaCalibration calibration_;
   oa::OaAverager averager_;

@@ -25,6 +25,18 @@ struct LimitsConfig {
   double power_max_mw = 120.0;         ///< never commanded above this
   double temperature_max_c = 70.0;     ///< measured T above this is a fault
   double irradiation_max_ms = 1000.0;  ///< no shot irradiates longer
+  /// The command lease: each AOM command may be applied this long at most,
+  /// ms; the laser bridge switches the laser off when it expires without a
+  /// successor (its watchdog, 5 ms, stays the last line). The engine sets
+  /// each command's lease from physics (Engine::CommandLeaseUs): no longer
+  /// than the hottest plausible site (supervisor.max_rate_c_per_ms at
+  /// power_max_mw) would take at this power to pass the aim plus
+  /// lease_margin_c or temperature_max_c, whichever is lower; never shorter
+  /// than a period plus 0.5 ms plus the dead time's jitter, so that a
+  /// healthy loop's next command always comes first. Below the bridge's 5 ms
+  /// watchdog.
+  double command_lease_max_ms = 4.0;
+  double lease_margin_c = 5.0;
   void Validate() const;
 };
 
@@ -51,6 +63,11 @@ struct CalibrationConfig {
 struct SupervisorConfig {
   double oa_timeout_ms = 2.0;    ///< no OA sample for longer than this: fault
   double step_gap_max_ms = 5.0;  ///< control steps further apart than this: fault
+  /// A control step later than the last command's lease (the bridge switched
+  /// the laser off meanwhile) is a fault (kDeadline): the loop does not
+  /// resume from a site that cooled unseen. Off only where a host's stalls
+  /// are tolerated on purpose (the test suite's relaxed timeouts).
+  bool expired_lease_is_fault = true;
   /// Plausibility of each OA temperature against the last accepted one, dt
   /// (from the pulse counters) apart: |T - T_ref| <= rate * dt + margin, and
   /// T >= T_start - margin while heated. At 120 mW the fastest site of the

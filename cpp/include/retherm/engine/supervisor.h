@@ -10,10 +10,13 @@ namespace retherm::engine {
 
 /// What the supervisor looks at in one control step of an active shot.
 struct SupervisorInput {
-  std::int64_t now_us = 0;                ///< this step's time, us
-  std::int64_t last_sample_us = -1;       ///< receipt time of the newest OA sample, -1 if none
-  std::int64_t armed_us = 0;              ///< when the shot started (counts as a sample for the timeout)
-  std::int64_t previous_step_us = -1;     ///< the previous step's time, -1 if none
+  std::int64_t now_us = 0;             ///< this step's time, us
+  std::int64_t last_sample_us = -1;    ///< receipt time of the newest OA sample, -1 if none
+  std::int64_t armed_us = 0;           ///< when the shot started (counts as a sample for the timeout)
+  std::int64_t previous_step_us = -1;  ///< the previous step's time, -1 if none
+  /// The lease of the previous step's command when it had power, us (0: none):
+  /// a step later than that found the laser switched off by the bridge.
+  double previous_lease_us = 0.0;
   double max_sample_temperature_c = 0.0;  ///< hottest single OA temperature of this step
   bool values_finite = true;              ///< every sample and computed value finite and valid
   double irradiation_ms = 0.0;            ///< treatment time so far including this step, ms

@@ -52,8 +52,10 @@ class HeatedSite {
   /// Advances to `t_s` with the laser held (off at the watchdog's instant);
   /// an instant not after the present one changes nothing.
   void AdvanceTo(double t_s) noexcept;
-  /// The laser applies `power_mw` (as commanded) from `t_s` on.
-  void Apply(double power_mw, double t_s) noexcept;
+  /// The laser applies `power_mw` (as commanded) from `t_s` on, for at most
+  /// `lease_s` (the command's lease; <= 0 or infinite: none): it is off at
+  /// the exact instant the lease expires without a successor.
+  void Apply(double power_mw, double t_s, double lease_s = 0.0) noexcept;
   /// The gain's drift starts at `t_s` (the loop's start).
   void StartDrift(double t_s) noexcept { drift_start_s_ = t_s; }
 
@@ -63,6 +65,12 @@ class HeatedSite {
   std::int64_t watchdog_trips() const noexcept { return watchdog_trips_; }
   /// The instant the watchdog last switched the laser off, s (NaN: never).
   double last_watchdog_trip_s() const noexcept { return last_trip_s_; }
+  /// Commands whose lease expired with the laser on (switched off then).
+  std::int64_t lease_expiries() const noexcept { return lease_expiries_; }
+  /// The instant the last lease expired with the laser on, s (NaN: never),
+  /// and when the laser had applied that command, s.
+  double last_lease_expiry_s() const noexcept { return last_expiry_s_; }
+  double last_expired_command_s() const noexcept { return last_expired_applied_s_; }
   /// The highest temperature since the last TakePeakC() (or construction),
   /// exact: the site moves monotonically between events, so the largest
   /// value is at one of them. Starts again from the present temperature.
@@ -79,9 +87,9 @@ class HeatedSite {
   double watchdog_s_;
   ThermalSite fast_, slow_;
   double t_s_;
-  double power_mw_ = 0.0, applied_s_ = 0.0, drift_start_s_;
-  std::int64_t watchdog_trips_ = 0;
-  double last_trip_s_;
+  double power_mw_ = 0.0, applied_s_ = 0.0, lease_end_s_, drift_start_s_;
+  std::int64_t watchdog_trips_ = 0, lease_expiries_ = 0;
+  double last_trip_s_, last_expiry_s_, last_expired_applied_s_;
   double peak_c_, max_c_;
 };
 

@@ -24,8 +24,9 @@ class SitePlant {
   SitePlant(const ThermalSiteParams& site, const LaserParams& laser, const OaProbeParams& probe,
             const SiteDeviation& deviation = {});
 
-  /// An AOM command with `drive_level` takes effect at `now_us`.
-  void Command(double drive_level, std::int64_t now_us) noexcept;
+  /// An AOM command with `drive_level` takes effect at `now_us`, for at most
+  /// `valid_for_us` (its lease; 0: none, the watchdog only).
+  void Command(double drive_level, std::int64_t now_us, std::int64_t valid_for_us = 0) noexcept;
 
   /// A probe pulse at `now_us`: advances the site to then and reads it.
   OaReading Pulse(std::int64_t now_us);
@@ -43,6 +44,18 @@ class SitePlant {
     return t == t ? std::llround(t * 1e6) : -1;
   }
   bool laser_on() const { return site_.power_mw() > 0.0; }
+  /// Commands whose lease expired with the laser on.
+  std::int64_t lease_expiries() const { return site_.lease_expiries(); }
+  /// The instant the last lease expired with the laser on, us (-1: never).
+  std::int64_t last_lease_expiry_us() const {
+    const double t = site_.last_lease_expiry_s();
+    return t == t ? std::llround(t * 1e6) : -1;
+  }
+  /// When the laser had applied the command whose lease expired last, us (-1: none).
+  std::int64_t last_expired_command_us() const {
+    const double t = site_.last_expired_command_s();
+    return t == t ? std::llround(t * 1e6) : -1;
+  }
   /// The highest temperature since the last call (or construction), exact;
   /// starts again from the present temperature.
   double TakePeakC() noexcept { return site_.TakePeakC(); }

@@ -84,11 +84,22 @@ struct ShotSimulationOptions {
   double stall_min_ms = 1.0;
   double stall_max_ms = 10.0;
   StallKind stall_kind = StallKind::kEither;
+  /// One engine stall placed by the caller, besides the drawn ones: the
+  /// engine holds from `engine_stall_at_ms` (simulated time from the start:
+  /// the request comes at idle_ms_before, the loop starts after the
+  /// calibration's samples) for `engine_stall_ms` (-1 or 0: none), as an
+  /// engine stopped by SIGSTOP and continued.
+  double engine_stall_at_ms = -1.0;
+  double engine_stall_ms = 0.0;
   /// Seeds the draws of the timing (jitters, losses, stalls).
   std::uint64_t timing_seed = 1;
   /// The laser's own watchdog: off after this long without a new command, ms
   /// (as retherm-plant's --watchdog-ms; only a stall can trip it).
   double watchdog_ms = 5.0;
+  /// The laser bridge ignores the command lease (aom_command_t valid_for_us)
+  /// and holds each command until the next one or its watchdog, as
+  /// retherm-plant --ignore-lease: to measure what the lease is worth.
+  bool ignore_lease = false;
   /// The laser bridge reports when it applied each command (its power
   /// monitor), so the engine measures the dead time; false: it learns nothing
   /// (a bridge without a monitor). The engine starts the shot with a full
@@ -134,6 +145,7 @@ struct ShotSimulationResult {
   int stalls = 0;          ///< host stalls that began during the simulation
   int lost_pulses = 0;     ///< OA pulses lost in transit (pulse_loss) or dropped (drop_pulse, stop_pulses_at)
   int watchdog_trips = 0;  ///< times the laser's watchdog switched it off
+  int lease_expiries = 0;  ///< commands whose lease expired with the laser on (switched off then)
   /// The probe fault (options.probe_fault), on the step_ms clock (ms from the loop start step's instant):
   /// when it armed (the first command applied in CONTROLLING) and when the probe fired the first sample
   /// it acted on (withheld, sent twice or altered); NaN: never.
