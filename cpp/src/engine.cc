@@ -104,12 +104,14 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   record_.estimated_tau_ms = kNaN;
   record_.estimated_kappa_c_per_mw = kNaN;
   record_.dead_time_at_start = dead_time_.Estimate();
-  // The next command is applied at most a period + the step's lateness (kLateUs) + the dead time's jitter
-  // after this one; without a measurement of that jitter, kLateUs more.
+  // Command k is applied at P_k + D_k (P_k: its samples' probe stamp, a period apart; D_k: the dead time), so
+  // the next one comes at most a period + (max D - min D) after it: the window's spread, its late commands
+  // included (a host that stalled gets longer leases, never a laser cut between healthy commands), plus
+  // kLateUs for a command later than any in the window; without a measurement, 2 kLateUs.
   const DeadTimeEstimate& d0 = record_.dead_time_at_start;
   lease_floor_us_ =
       config_.ts_s * 1e6 + DeadTimeEstimate::kLateUs +
-      (d0.observations >= kDeadTimeMinObservations ? std::max(d0.p99_us - d0.min_us, 0.0) : DeadTimeEstimate::kLateUs);
+      (d0.observations >= kDeadTimeMinObservations ? std::max(d0.max_us - d0.min_us, 0.0) : DeadTimeEstimate::kLateUs);
   record_.dead_time_at_end = record_.dead_time_at_start;
   record_.planned_dead_time_us = model_based_active_ ? plan.nominal_us : kNaN;
   record_.planned_dead_time_lo_us = model_based_active_ ? plan.lo_us : kNaN;

@@ -332,7 +332,13 @@ def test_foreign_aom_commands_fault_the_shot_and_the_plant_holds_the_laser_off(b
     with ProcessGroup(tmp_path) as group:
         client = start(group, lcm_url, config, tau=20.0, kappa=0.553)
         client.request_shot(40.0, duration_ms=500.0, shot_id=41)
-        client.spin(0.03)
+        # The rogue comes at the loop's start, so that the site's own shot cannot yet have reached the 40 degC
+        # the check below allows (a fixed wait let a slow, TSan-built engine's rise overshoot first: 41.4).
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end and not (
+            client.last_aom is not None and client.last_aom.state == aom_command_t.STATE_CONTROLLING
+        ):
+            client.lc.handle_timeout(1)
         rogue = aom_command_t()
         rogue.source_id, rogue.drive_level, rogue.power_mw, rogue.state = 12345, 1.0, 150.0, 2
         for i in range(20):  # a rogue engine at full drive for 20 ms

@@ -172,11 +172,11 @@ class Engine {
   /// gains from `power_increase_mw` (the command's rise over the last two),
   /// would pass the lower of the aim + limits.lease_margin_c and
   /// limits.temperature_max_c, less half a period (the measurement's age).
-  /// At least a period plus DeadTimeEstimate::kLateUs (a step's lateness
-  /// that is no stall: the probe lock's backstop slack is 0.4 ms) plus the
-  /// dead time's jitter at the shot's start (p99 - min; another kLateUs
-  /// without a measurement), so that a healthy loop's next command comes
-  /// first; at most
+  /// At least a period plus the dead time's spread at the shot's start (max
+  /// - min of the window, late commands included; DeadTimeEstimate::kLateUs
+  /// without a measurement) plus kLateUs, so that a healthy loop's next
+  /// command comes first (a cut between healthy commands would disturb the
+  /// control: seen with p99 - min under ThreadSanitizer); at most
   /// limits.command_lease_max_ms, also the lease of a command of no power.
   /// A step later than the last command's lease is a fault (kDeadline): the
   /// bridge switched the laser off, and the loop does not resume from a site
@@ -215,7 +215,7 @@ class Engine {
 
  private:
   StepOutput StepImpl(std::int64_t now_us) noexcept;
-  double lease_floor_us_ = 0.0;  // a period + kLateUs + the dead time's jitter at the shot's start
+  double lease_floor_us_ = 0.0;  // a period + kLateUs + the dead time's spread at the shot's start
   double last_lease_us_ = 0.0;   // the lease of the last command with power (0: none)
   /// What the supervisor sees of the shot now (the samples' part is added by the phase's step).
   SupervisorInput SupervisedNow(std::int64_t now_us) const noexcept;

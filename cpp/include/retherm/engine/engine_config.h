@@ -32,7 +32,7 @@ struct LimitsConfig {
   /// than the hottest plausible site (supervisor.max_rate_c_per_ms at
   /// power_max_mw) would take at this power to pass the aim plus
   /// lease_margin_c or temperature_max_c, whichever is lower; never shorter
-  /// than a period plus 0.5 ms plus the dead time's jitter, so that a
+  /// than a period plus 0.5 ms plus the dead time's spread, so that a
   /// healthy loop's next command always comes first. Below the bridge's 5 ms
   /// watchdog.
   double command_lease_max_ms = 4.0;
