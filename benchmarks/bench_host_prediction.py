@@ -79,7 +79,8 @@ def main(argv=None) -> int:
     ratio = measured / predicted if predicted > 0 else float("inf")
     result = {"check": check, "treated": counts, "predicted": predicted, "measured": measured, "ratio": ratio}
     (out / "host_prediction.json").write_text(json.dumps(result, indent=1, default=str))
-    print(f"host check ({args.check_s} s): verdict {check['verdict']['verdict']}, projected fault share {predicted:.1%}")
+    verdict = check["verdict"]["verdict"]
+    print(f"host check ({args.check_s} s): verdict {verdict}, projected fault share {predicted:.1%}")
     print(
         f"treated {args.run_s:.0f} s: {counts['shots']} shots of {args.shot_ms:.0f} ms, {counts['done']} DONE, "
         f"{counts['host_stall']} faulted by host stalls, {counts['other']} otherwise ({counts['kinds']})"
