@@ -41,13 +41,20 @@ def config(tmp_path):
     return write_test_config(tmp_path / "config_test.toml")
 
 
+RELAXED_LEASE_MAX_MS = 4.9
+
+
 def write_test_config(path: Path, source: str = "paper_pid.toml", source_dir: Path | None = None) -> Path:
     """Write a shipped config (config/`source`, the paper's by default; from
     `source_dir` if given, e.g. an installed package's configs) with a
     20 ms OA timeout instead of 2 ms, a 50 ms step-gap limit instead of 5 ms
-    and a step after an expired command lease not a fault
+    a step after an expired command lease not a fault
     (supervisor.expired_lease_is_fault; the bridge still switches the laser
-    off at the lease) to `path`.
+    off at the lease) and the lease's maximum just below the bridge's 5 ms
+    watchdog (RELAXED_LEASE_MAX_MS, not 4 ms: a ThreadSanitizer engine holds
+    up 4-5 ms, unseen by the witness, often enough that 4 ms leases cut the
+    laser between its commands at the hold and moved a campaign's M by 2.6
+    points in CI; at full power the lease is physics', far shorter) to `path`.
 
     On this shared 2-core VM without a real-time kernel, host stalls of several
     ms happen (docs/performance.md measured up to 100 ms) and the shipped
@@ -59,8 +66,10 @@ def write_test_config(path: Path, source: str = "paper_pid.toml", source_dir: Pa
     text = (Path(source_dir or REPO / "config") / source).read_text()
     assert "oa_timeout_ms = 2.0" in text and "step_gap_max_ms = 5.0" in text
     path.write_text(
-        text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0").replace(
-            "step_gap_max_ms = 5.0", "expired_lease_is_fault = false\nstep_gap_max_ms = 50.0"
+        text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0")
+        .replace("step_gap_max_ms = 5.0", "expired_lease_is_fault = false\nstep_gap_max_ms = 50.0")
+        .replace(
+            "irradiation_max_ms = 1000.0", f"command_lease_max_ms = {RELAXED_LEASE_MAX_MS}\nirradiation_max_ms = 1000.0"
         )
     )
     return path

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+import retherm._core as core
 from retherm.aom_command_t import aom_command_t
 from retherm.engine_status_t import engine_status_t
 from retherm.processes import ProcessGroup
@@ -309,7 +310,10 @@ def test_engine_killed_or_frozen_the_plant_turns_the_laser_off(
     def detection(a):
         tripped = min(t for t, _ in offs(a) if t >= a.injected_us)
         last = max(u for u, *_ in a.traffic.aom if u < tripped)
-        limit_us = 4000 if bridge == "lease" else 5000  # the config's command_lease_max_ms, the watchdog
+        # the config's command_lease_max_ms (the suite's relaxed one), the watchdog
+        limit_us = (
+            core.LoadEngineConfigFile(str(config)).limits.command_lease_max_ms * 1e3 if bridge == "lease" else 5000
+        )
         assert tripped - last <= limit_us + 400, f"laser off {tripped - last} us after the last command"
 
     extra = ("--ignore-lease",) if bridge == "ignore-lease" else ()

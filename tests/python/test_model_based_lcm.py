@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import retherm._core as core
-from conftest import wait_for_dead_time
+from conftest import RELAXED_LEASE_MAX_MS, wait_for_dead_time
 from retherm.processes import ProcessGroup
 from retherm.simulation import simulate_shot
 from retherm.transport import EngineClient
@@ -30,8 +30,10 @@ def test_model_based_shot_over_lcm(build_dir, lcm_url, tmp_path, witness):
     assert 'type = "model_based"' in text
     config = tmp_path / "model_based_test.toml"
     config.write_text(
-        text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0").replace(
-            "step_gap_max_ms = 5.0", "expired_lease_is_fault = false\nstep_gap_max_ms = 50.0"
+        text.replace("oa_timeout_ms = 2.0", "oa_timeout_ms = 20.0")
+        .replace("step_gap_max_ms = 5.0", "expired_lease_is_fault = false\nstep_gap_max_ms = 50.0")
+        .replace(
+            "irradiation_max_ms = 1000.0", f"command_lease_max_ms = {RELAXED_LEASE_MAX_MS}\nirradiation_max_ms = 1000.0"
         )
     )
     tau, kappa, aim = 22.0, 0.837, 40.0
