@@ -4,9 +4,13 @@
 // to one controller, it follows one command source (the engines' random
 // source_id): while commands of a second source arrive within the watchdog
 // time of the first's, the laser is held off (both are "active"); a source
-// may take over once the other has been silent for the watchdog time.
+// may take over once the other has been silent for the watchdog time (an
+// engine restarted, with a new source id), unless it appeared while the
+// owner was active: such a source is barred for good (a rogue publishing
+// through the engine's stall must not drive the laser).
 // Pure logic on the commands' receipt times; no clock.
 
+#include <array>
 #include <cstdint>
 
 namespace retherm::apps {
@@ -36,6 +40,11 @@ class SourceArbiter {
   std::int64_t owner_ = 0, owner_last_us_ = 0;
   std::int64_t other_ = 0, other_last_us_ = 0;
   std::int64_t conflicts_ = 0;
+  // The sources that appeared beside an active owner (the newest kBarred of them).
+  static constexpr std::int64_t kBarred = 16;
+  std::array<std::int64_t, kBarred> barred_{};
+  std::int64_t barred_count_ = 0;
+  bool Barred(std::int64_t source_id) const noexcept;
 };
 
 }  // namespace retherm::apps

@@ -1,7 +1,7 @@
 // Tests of the plant's command-source arbiter (cpp/apps/source_arbiter.h):
 // one source drives the laser; a second one beside it holds the laser off
-// for both until one has been silent for the watchdog time; either may then
-// drive alone.
+// for both until one has been silent for the watchdog time; the owner may
+// then drive alone, a source that appeared beside it never.
 
 #include "source_arbiter.h"
 
@@ -54,18 +54,31 @@ TEST(SourceArbiterTest, TheOwnerDrivesAgainOnceTheOtherIsSilentForTheWatchdogTim
   EXPECT_EQ(a.conflicts(), 2);
 }
 
-TEST(SourceArbiterTest, TheOtherTakesOverOnceTheOwnerIsSilent) {
+TEST(SourceArbiterTest, ASourceThatAppearedBesideTheOwnerNeverTakesOver) {
+  // A rogue publishing while the engine runs, then through the engine's stall: the laser stays off for it.
   SourceArbiter a(kWatchdogUs);
   EXPECT_TRUE(a.Accept(kA, 0));
   EXPECT_FALSE(a.Accept(kB, 1000));
   EXPECT_FALSE(a.Accept(kB, 4000));
-  // A's last command was at 0: at 5001 it is silent for longer than the watchdog.
+  // A's last command was at 0: at 5001 it is silent for longer than the watchdog, and B is still refused.
+  EXPECT_FALSE(a.Accept(kB, kWatchdogUs + 1));
+  EXPECT_FALSE(a.Accept(kB, 100000));
+  EXPECT_EQ(a.owner(), kA);
+  EXPECT_EQ(a.conflicts(), 1);
+  // The engine comes back: it drives once B has been silent for the watchdog time.
+  EXPECT_TRUE(a.Accept(kA, 100000 + kWatchdogUs + 1));
+}
+
+TEST(SourceArbiterTest, ANewSourceTakesOverOnceTheOwnerIsSilent) {
+  // An engine restarted with a new source id, after the old one went silent.
+  SourceArbiter a(kWatchdogUs);
+  EXPECT_TRUE(a.Accept(kA, 0));
   EXPECT_TRUE(a.Accept(kB, kWatchdogUs + 1));
   EXPECT_EQ(a.owner(), kB);
   EXPECT_TRUE(a.Accept(kB, 8000));
-  EXPECT_EQ(a.conflicts(), 1);
+  EXPECT_EQ(a.conflicts(), 0);
   EXPECT_FALSE(a.Accept(kA, 9000));  // now A is the second source
-  EXPECT_EQ(a.conflicts(), 2);
+  EXPECT_EQ(a.conflicts(), 1);
 }
 
 TEST(SourceArbiterTest, SourceIdZeroIsASourceLikeAnyOther) {
