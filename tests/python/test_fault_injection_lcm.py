@@ -302,12 +302,22 @@ def test_engine_killed_or_frozen_the_plant_turns_the_laser_off(
             return [(int(t), int(c)) for c, t in LEASE.findall(log)]
         return [(int(t), -1) for t in WATCHDOG.findall(log)]
 
+    def laser_on_at_kill(a):
+        """Whether the engine's last command before the signal had power: else the laser was off already (the
+        shot had ended, e.g. faulted on a host stall), and the bridge has nothing to switch off."""
+        before = [c for c in a.traffic.aom if c[0] <= a.injected_us and c[2] == a.source_id]
+        return bool(before) and max(before)[3] > 0.0
+
     def safety(a):
-        assert any(t >= a.injected_us for t, _ in offs(a)), a.logs["plant"]
-        if bridge == "lease":
-            assert "watchdog: no AOM command" not in a.logs["plant"], a.logs["plant"]
+        if laser_on_at_kill(a):
+            assert any(t >= a.injected_us for t, _ in offs(a)), a.logs["plant"]
+        after = [t for t, _ in offs(a) if t >= a.injected_us]
+        if bridge == "lease" and after:  # the lease came first, the watchdog never had to
+            assert not [u for u in map(int, WATCHDOG.findall(a.logs["plant"])) if u >= a.injected_us], a.logs["plant"]
 
     def detection(a):
+        # a figure: the laser on when the engine died (else nothing to time: measured again after a stall)
+        assert laser_on_at_kill(a), "the laser was already off when the engine was signalled"
         tripped = min(t for t, _ in offs(a) if t >= a.injected_us)
         last = max(u for u, *_ in a.traffic.aom if u < tripped)
         # the config's command_lease_max_ms (the suite's relaxed one), the watchdog
