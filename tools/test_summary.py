@@ -125,6 +125,11 @@ def summarize(junits: list[tuple[str, Path]], events: list[dict], phases: list[t
         print(f"shots left out of a comparison after a witnessed stall: {len(not_compared)}")
         for e in not_compared:
             print(f"    {e['test']}: {e.get('shot')} ({e.get('why')})")
+    accepted = [e for e in events if e["kind"] == "accepted"]
+    if accepted:
+        print(f"outcomes accepted only because the witness saw the host stall: {len(accepted)}")
+        for e in accepted:
+            print(f"    {e['test']}: {e.get('failure')} ({e.get('why')})")
     skips = [e for e in events if e["kind"] == "skip"]
     print(f"skipped: {len(skips)}" + ("" if skips else " (none)"))
     for e in skips:

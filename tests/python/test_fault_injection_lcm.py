@@ -247,10 +247,21 @@ def test_one_impossible_sample_is_rejected_and_does_not_steer_the_laser(
 
 def test_three_impossible_samples_in_10_ms_turn_the_laser_off(build_dir, lcm_url, tmp_path, config, witness):
     def detection(a):
+        """The laser off at the engine's first step that can have seen the third impossible sample: the step
+        is locked to the probe's triplets, so that is the step of the triplet it is in (up to two pulses, 0.67
+        ms, after it) or, if a step had begun just before it arrived, the one after. So at most one command
+        stamped after the third sample before the off, whatever the build's speed (a ThreadSanitizer engine's
+        step is slow: 1.17-1.20 ms from the sample to the off, with no stall seen, CI 2026-12-21), and in time
+        within two periods of it."""
         off = first_off_after(a.traffic, 0, a.source_id)
         assert_after_injection(a, off)
         third = a.injected_us + 667  # the third of three consecutive pulses
-        assert off - third <= 1000, f"laser off {off - third} us after the third impossible sample"
+        between = [u for u, _, src, _, _ in a.traffic.aom if src == a.source_id and third <= u < off]
+        assert len(between) <= 1, (
+            f"laser off {off - third} us after the third impossible sample, {len(between)} commands later"
+        )
+        assert off - third <= 2000, f"laser off {off - third} us after the third impossible sample"
+        print(f"laser off {off - third} us after the third impossible sample, {len(between)} command(s) between")
 
     inject = ["--inject", "zero_amplitude", "--inject-at-ms", "30", "--inject-count", "3"]
     measure_fault(

@@ -17,7 +17,7 @@ from retherm.engine_status_t import engine_status_t
 from retherm.processes import ProcessGroup, wait_until
 from retherm.simulation import simulate_shot
 from retherm.transport import EngineClient
-from witnessed import assert_shot_safe, measure, shot
+from witnessed import assert_shot_safe, describe, measure, record, shot
 
 pytestmark = pytest.mark.lcm
 
@@ -69,24 +69,37 @@ def test_shot_end_to_end(build_dir, lcm_url, tmp_path, config, witness):
     assert "shot 7 DONE" in engine_log
 
 
-def test_plant_dies_mid_shot_engine_faults_with_laser_off(build_dir, lcm_url, tmp_path):
+def test_plant_dies_mid_shot_engine_faults_with_laser_off(build_dir, lcm_url, tmp_path, witness):
     with ProcessGroup(tmp_path) as group:
         client = start(group, lcm_url, plant=False)
         plant = group.start_plant(15.0, 0.416, lcm_url)
         time.sleep(0.2)
+        t0 = time.monotonic()
         client.request_shot(50.0, duration_ms=300.0, shot_id=11)
         client.spin(0.03)  # the shot is under way
         group.stop(plant)  # the probe goes silent
         res = client.wait_result(11, 3.0)
+        t1 = time.monotonic()
         assert res is not None
         client.max_power_mw = 0.0
         client.spin(0.1)  # commands after the fault
         status = client.status
+    # Safety, once: FAULT, the laser off after it, the fault latched with its reason.
     assert res.outcome == res.OUTCOME_FAULT
+    assert client.max_power_mw == 0.0
+    assert status.state == aom_command_t.STATE_FAULT and status.fault == res.fault
+    assert status.fault_reason == res.reason
+    # The kind: the silent probe's (the shipped 2 ms OA timeout). A host stall that held the engine's steps
+    # apart beyond the shipped 5 ms step gap first is detected as what it is, a deadline fault: that answer is
+    # accepted only when the witness, independent of the engine, saw the host stall during the shot (CI,
+    # 2026-12-21: steps 7.6 ms apart after the plant had gone).
+    if res.fault == engine_status_t.FAULT_DEADLINE:
+        seen = witness.saw(t0 - 0.01, t1)
+        assert seen, f"a deadline fault with no host stall the witness saw: {res.reason}"
+        record("accepted", failure=f"deadline instead of oa_timeout: {res.reason}", why=describe(seen))
+        return
     assert res.fault == engine_status_t.FAULT_OA_TIMEOUT, res.reason
     assert "no OA sample" in res.reason
-    assert client.max_power_mw == 0.0
-    assert status.state == aom_command_t.STATE_FAULT and "no OA sample" in status.fault_reason
 
 
 def test_engine_dies_mid_shot_the_commands_lease_turns_laser_off(build_dir, lcm_url, tmp_path, config):
