@@ -28,6 +28,7 @@ add_library(retherm_core STATIC
   src/engine_state.cc
   src/grueneisen.cc
   src/heated_site.cc
+  src/interlock.cc
   src/laser.cc
   src/model_based.cc
   src/oa_averager.cc

@@ -11,4 +11,5 @@ inline constexpr const char* kEngineCommandChannel = "RETHERM_ENGINE_COMMAND";
 inline constexpr const char* kEngineTelemetryChannel = "RETHERM_ENGINE_TELEMETRY";
 inline constexpr const char* kLaserMonitorChannel = "RETHERM_LASER_MONITOR";
 inline constexpr const char* kPlantTruthChannel = "RETHERM_PLANT_TRUTH";
+inline constexpr const char* kInterlockChannel = "RETHERM_INTERLOCK";
 }  // namespace retherm::apps

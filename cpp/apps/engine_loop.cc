@@ -47,6 +47,7 @@ void ControlLoop::Run(std::atomic<bool>* stop) {
 StepTrigger ControlLoop::WaitForStep(const std::atomic<bool>& stop) {
   while (true) {
     const std::uint32_t rung = bell_->Peek();
+    DrainInterlocks();
     DrainSamples();
     const std::int64_t now_ns = MonotonicNs();
     DrainMonitor(now_ns / 1000);
@@ -66,6 +67,20 @@ StepTrigger ControlLoop::WaitForStep(const std::atomic<bool>& stop) {
       } else {
         wake_ns = std::min(wake_ns, timeout_at_ns);
       }
+      // A stale interlock turns the laser off the moment it goes stale, not at the next step.
+      const std::int64_t stale_at_us = eng_->interlock_stale_at_us();
+      if (stale_at_us >= 0 && eng_->state() != engine::EngineState::kFault) {
+        const std::int64_t stale_ns = stale_at_us * 1000 + 1000;
+        if (now_ns >= stale_ns) {
+          if (eng_->CheckInterlockTimeout(now_ns / 1000)) {
+            PublishOffNow();
+            PushStatus(now_ns / 1000);
+            continue;
+          }
+        } else {
+          wake_ns = std::min(wake_ns, stale_ns);
+        }
+      }
     }
     bell_->WaitUntil(rung, wake_ns);
   }
@@ -81,6 +96,17 @@ void ControlLoop::DrainSamples() {
     lock_.Add(r);
     last_arrival_ns_ = std::max(last_arrival_ns_, r.receipt_ns);
   }
+  if (off_now) {
+    PublishOffNow();
+    PushStatus(MonotonicNs() / 1000);
+  }
+}
+
+void ControlLoop::DrainInterlocks() {
+  if (interlocks_ == nullptr) return;
+  InterlockReport r;
+  bool off_now = false;
+  while (interlocks_->Pop(&r)) off_now = eng_->PushInterlock(r.reading, r.receipt_ns / 1000) || off_now;
   if (off_now) {
     PublishOffNow();
     PushStatus(MonotonicNs() / 1000);
@@ -122,6 +148,7 @@ std::int64_t ControlLoop::RunStep(StepTrigger trigger) {
     eng_->ReportForeignCommand();
   }
 
+  DrainInterlocks();                              // the latest word of the interlocks before the step
   const std::int64_t control_ns = MonotonicNs();  // the control instant
   DrainMonitor(control_ns / 1000);                // the previous command's report, if it came
   const engine::StepOutput out = eng_->Step(control_ns / 1000);
@@ -222,7 +249,7 @@ void ControlLoop::StartShot(const engine::ShotRequest& request, std::int64_t wok
     shot_timing_.Reset();
     shot_started_ns_ = woke_ns;
   } else if (eng_->start_refusal()[0] != '\0') {
-    Reject(request, now_us, eng_->start_refusal());  // the dead-time policy refused it
+    Reject(request, now_us, eng_->start_refusal());  // the interlocks or the dead-time policy refused it
   } else {
     RejectBusy(request, now_us);
   }
@@ -284,6 +311,7 @@ void ControlLoop::PushStatus(std::int64_t now_us) {
   s.realtime = options_.realtime;
   s.timing = run_timing_.Summary();
   s.dead_time = eng_->dead_time();
+  s.interlock = eng_->interlock(now_us);
   outbox_->CommitPush();
 }
 

@@ -52,6 +52,8 @@ class ControlLoop {
   /// The queue of laser-monitor reports the receiver fills (rx->monitor);
   /// without one the engine never learns the dead time.
   void set_monitor_queue(MonitorQueue* q) { monitor_ = q; }
+  /// The queue of interlock messages the receiver fills (rx->interlocks).
+  void set_interlock_queue(InterlockQueue* q) { interlocks_ = q; }
 
   /// Steps until `*stop` is set (or options.stop_ns passes, which sets it).
   void Run(std::atomic<bool>* stop);
@@ -72,6 +74,9 @@ class ControlLoop {
   /// The laser bridge's reports of our commands, matched with the steps that
   /// sent them: the loop's dead time (engine/dead_time.h).
   void DrainMonitor(std::int64_t now_us);
+  /// The interlock messages received so far into the engine; one that ends
+  /// the shot turns the laser off at once.
+  void DrainInterlocks();
   std::int64_t RunStep(StepTrigger trigger);
   void CountWakeUp(StepTrigger trigger, std::int64_t woke_ns, std::int64_t deadline_ns);
   bool TakeCommands(std::int64_t now_us, engine::ShotRequest* request);
@@ -124,6 +129,7 @@ class ControlLoop {
   };
   std::array<LedgerEntry, kLedger> ledger_{};
   MonitorQueue* monitor_ = nullptr;
+  InterlockQueue* interlocks_ = nullptr;
   LatencyStats actuation_;  // command publication -> applied by the laser
 
   std::int64_t aom_seq_ = 0;

@@ -162,6 +162,8 @@ int Serve(const EngineOptions& opt, const engine::EngineConfig& config) {
   EngineReceiver rx(lcm.get(), &eng.config(), oa_queue.get(), &bell, commands.get());
   rx.source_id = RandomSourceId();
   rx.monitor = monitor.get();
+  auto interlocks = std::make_unique<InterlockQueue>();
+  rx.interlocks = interlocks.get();
   // The receive path is real-time just below the control thread: a starved
   // receiver looks like a silent probe (OA timeout) on a loaded machine. LCM's
   // udpm transport starts its own socket-reading thread at the first
@@ -199,6 +201,7 @@ int Serve(const EngineOptions& opt, const engine::EngineConfig& config) {
   auto loop =
       std::make_unique<ControlLoop>(&eng, &rx, oa_queue.get(), commands.get(), outbox.get(), &bell, tx.get(), lo, &tap);
   loop->set_monitor_queue(monitor.get());
+  loop->set_interlock_queue(interlocks.get());
   loop->Run(&g_stop);
   loop->Finish();
   publisher_stop.store(true);

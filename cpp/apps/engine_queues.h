@@ -54,6 +54,13 @@ struct StatusSnapshot {
   bool realtime = false;
   retherm::loop_timing_t timing{};
   engine::DeadTimeEstimate dead_time{};
+  engine::InterlockView interlock{};
+};
+
+/// An interlock message with its receipt time, decoded by the receive thread.
+struct InterlockReport {
+  engine::InterlockReading reading;
+  std::int64_t receipt_ns = 0;
 };
 
 /// One item of the outbox: a status, a shot's result or a rejected request.
@@ -71,6 +78,7 @@ struct Outgoing {
 using OaQueue = SpscQueue<ReceivedSample, 512>;
 using CommandQueue = SpscQueue<Command, 16>;
 using MonitorQueue = SpscQueue<MonitorReport, 256>;
+using InterlockQueue = SpscQueue<InterlockReport, 64>;
 using Outbox = SpscQueue<Outgoing, 8>;
 
 /// Status snapshots leave this many outbox slots free, for results and rejections.

@@ -22,6 +22,17 @@ void EngineReceiver::SubscribeAll(lcm::LCM& lcm) {
   SubscribeRaw<R, &R::OnRaw<retherm::aom_command_t, &R::OnAom>>(lcm, kAomCommandChannel, this);
   SubscribeRaw<R, &R::OnRaw<retherm::engine_status_t, &R::OnStatus>>(lcm, kEngineStatusChannel, this);
   SubscribeRaw<R, &R::OnRaw<retherm::laser_monitor_t, &R::OnMonitor>>(lcm, kLaserMonitorChannel, this);
+  SubscribeRaw<R, &R::OnRaw<retherm::interlock_t, &R::OnInterlock>>(lcm, kInterlockChannel, this);
+}
+
+void EngineReceiver::OnInterlockAt(const retherm::interlock_t* msg, std::int64_t receipt_ns) {
+  if (interlocks == nullptr) return;
+  if (!interlocks->Push(InterlockReport{ToInterlockReading(*msg), receipt_ns})) {
+    interlock_overflow.fetch_add(1, std::memory_order_relaxed);
+    return;
+  }
+  interlock_messages.fetch_add(1, std::memory_order_relaxed);
+  bell_->Ring();
 }
 
 void EngineReceiver::OnMonitor(const retherm::laser_monitor_t* msg) {

@@ -21,6 +21,7 @@
 #include "retherm/engine/engine_config.h"
 #include "retherm/engine_command_t.hpp"
 #include "retherm/engine_status_t.hpp"
+#include "retherm/interlock_t.hpp"
 #include "retherm/laser_monitor_t.hpp"
 #include "retherm/oa_sample_t.hpp"
 #include "retherm/shot_request_t.hpp"
@@ -47,6 +48,11 @@ class EngineReceiver {
   void OnStatus(const retherm::engine_status_t* msg);
   /// The laser bridge's report of a command it applied: ours go to `monitor`.
   void OnMonitor(const retherm::laser_monitor_t* msg);
+  /// The bridge's interlock message: to `interlocks`, and the control thread
+  /// woken (a released foot switch turns the laser off without waiting for
+  /// the step).
+  void OnInterlock(const retherm::interlock_t* msg) { OnInterlockAt(msg, MonotonicNs()); }
+  void OnInterlockAt(const retherm::interlock_t* msg, std::int64_t receipt_ns);
 
   /// The LCM handler of every channel: decodes, then hands the message on.
   template <typename Message, void (EngineReceiver::*Handle)(const Message*)>
@@ -66,6 +72,8 @@ class EngineReceiver {
 
   std::int64_t source_id = 0;       ///< this engine's: set before subscribing
   MonitorQueue* monitor = nullptr;  ///< where our commands' laser-monitor reports go (none: dropped)
+  InterlockQueue* interlocks = nullptr;  ///< where interlock messages go (none: dropped)
+  std::atomic<std::int64_t> interlock_messages{0}, interlock_overflow{0};
   std::atomic<std::int64_t> monitor_reports{0}, monitor_overflow{0};
   std::atomic<std::int64_t> undecodable{0};  ///< messages on our channels that did not decode
   std::atomic<std::int64_t> foreign_commands{0}, foreign_status{0}, foreign_source{0};

@@ -67,8 +67,9 @@ retherm::shot_result_t ToShotResult(const engine::ShotRecord& r, const retherm::
   retherm::shot_result_t m{};
   m.utime = utime;
   m.shot_id = r.request.shot_id;
-  m.outcome =
-      r.fault == engine::Fault::kNone ? retherm::shot_result_t::OUTCOME_DONE : retherm::shot_result_t::OUTCOME_FAULT;
+  m.outcome = r.fault != engine::Fault::kNone ? retherm::shot_result_t::OUTCOME_FAULT
+              : r.stopped                      ? retherm::shot_result_t::OUTCOME_STOPPED
+                                               : retherm::shot_result_t::OUTCOME_DONE;
   m.aim_c = r.request.aim_c;
   m.t_rise_ms = r.metrics.t_rise_ms;
   m.overshoot_pct = r.metrics.overshoot_pct;
@@ -150,7 +151,25 @@ retherm::engine_status_t ToEngineStatus(const StatusSnapshot& s) {
   m.realtime = s.realtime;
   m.timing = s.timing;
   m.dead_time = ToDeadTime(s.dead_time);
+  const engine::InterlockView& v = s.interlock;
+  m.interlock_required = v.required;
+  m.readiness = static_cast<int8_t>(v.readiness);
+  m.key_on = v.key_on;
+  m.key_armed = v.armed;
+  m.estop_released = v.estop_released;
+  m.foot_switch = v.foot_switch;
+  m.interlock_age_ms = v.received ? v.age_ms : -1.0;
   return m;
+}
+
+engine::InterlockReading ToInterlockReading(const retherm::interlock_t& m) noexcept {
+  engine::InterlockReading r;
+  r.utime_us = m.utime;
+  r.seq = m.seq;
+  r.key_on = m.key_on;
+  r.estop_released = m.estop_released;
+  r.foot_switch = m.foot_switch;
+  return r;
 }
 
 void SetAomCommand(std::int64_t seq, std::int64_t shot_id, double power_mw, double drive_level,

@@ -17,6 +17,7 @@
 #include "retherm/engine/probe_lock.h"
 #include "retherm/engine_command_t.hpp"
 #include "retherm/engine_status_t.hpp"
+#include "retherm/interlock_t.hpp"
 #include "retherm/loop_timing_t.hpp"
 #include "retherm/oa_sample_t.hpp"
 #include "retherm/shot_request_t.hpp"
@@ -59,6 +60,9 @@ retherm::shot_result_t ToRejection(std::int64_t shot_id, double aim_c, const cha
 retherm::shot_result_t ToShotResult(const Outgoing& o);
 
 retherm::engine_status_t ToEngineStatus(const StatusSnapshot& s);
+
+/// An interlock message as the core reads it.
+engine::InterlockReading ToInterlockReading(const retherm::interlock_t& m) noexcept;
 
 /// Fills the fields of an AOM command that change per step (not source_id);
 /// `valid_for_us` is its lease (StepOutput::valid_for_us), sent as whole us

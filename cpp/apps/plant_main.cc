@@ -29,6 +29,8 @@
 #include "plant_cycle.h"
 #include "plant_queues.h"
 #include "realtime.h"
+#include "retherm/aom_command_t.hpp"
+#include "retherm/interlock_t.hpp"
 #include "retherm/laser_monitor_t.hpp"
 #include "retherm/oa_sample_t.hpp"
 #include "retherm/plant/probe_fault.h"
@@ -37,6 +39,23 @@
 
 namespace retherm::apps {
 namespace {
+
+/// The simulated interlocks of the bridge (interlock_t): the key on (after
+/// key_on_after_ms from the start), the E-stop released, the foot switch
+/// pressed, published at rate_hz and at once on every change; for tests, a
+/// change at a given time after the loop start (the first CONTROLLING
+/// command), or silence (a bridge that stopped: the engine sees it stale).
+struct SimulatedInterlockPlan {
+  bool enabled = true;
+  double rate_hz = 200.0;
+  double key_on_after_ms = 0.0;
+  bool foot_pressed = true;
+  bool estop_pressed = false;
+  double release_foot_at_ms = -1.0;  ///< -1: never
+  double press_estop_at_ms = -1.0;
+  double key_off_at_ms = -1.0;
+  double silent_at_ms = -1.0;
+};
 
 struct PlantOptions {
   plant::ThermalSiteParams site;
@@ -54,6 +73,7 @@ struct PlantOptions {
   double probe_latency_us = 0.0;
   bool publish_truth = false;
   bool ignore_lease = false;
+  SimulatedInterlockPlan interlock;
 };
 
 /// A model option: a field of the core's parameters, which validates it and
@@ -128,6 +148,29 @@ void AddTestOptions(CLI::App& app, PlantOptions* o) {
       ->check(FiniteRange(0.0, 1e6));
 }
 
+void AddInterlockOptions(CLI::App& app, PlantOptions* o) {
+  SimulatedInterlockPlan& i = o->interlock;
+  app.add_flag("!--no-interlock", i.enabled,
+               "publish no interlock_t on RETHERM_INTERLOCK (a bridge without the hardware); by default the plant "
+               "simulates it: key on, E-stop released, foot switch pressed");
+  app.add_option("--interlock-hz", i.rate_hz, "interlock_t rate, Hz (and at once on every change)")
+      ->check(FiniteRange(1.0, 3000.0))
+      ->capture_default_str();
+  app.add_option("--key-on-after-ms", i.key_on_after_ms, "the key switch turned on this long after the start, ms")
+      ->check(FiniteRange(0.0, 1e7))
+      ->capture_default_str();
+  app.add_flag("!--foot-released", i.foot_pressed, "the foot switch not pressed (a shot request is then rejected)");
+  app.add_flag("--estop-pressed", i.estop_pressed, "the emergency stop pressed from the start");
+  const auto at = [&](const char* name, double* v, const char* what) {
+    app.add_option(name, *v, std::string(what) + ", ms after the loop start (the first CONTROLLING command)")
+        ->check(FiniteRange(0.0, 1e7));
+  };
+  at("--release-foot-at-ms", &i.release_foot_at_ms, "release the foot switch");
+  at("--press-estop-at-ms", &i.press_estop_at_ms, "press the emergency stop");
+  at("--key-off-at-ms", &i.key_off_at_ms, "turn the key switch off");
+  at("--interlock-silent-at-ms", &i.silent_at_ms, "stop publishing interlock_t (the engine sees it go stale)");
+}
+
 void AddTimingOptions(CLI::App& app, PlantOptions* o) {
   app.add_option("--actuation-delay-us", o->actuation.delay_us,
                  "the laser bridge applies each AOM command this long after it arrives, us (a slower bridge)")
@@ -165,6 +208,7 @@ std::optional<int> ParseOptions(int argc, char** argv, PlantOptions* o) {
   app.add_flag("--no-realtime", o->no_realtime, "do not ask for SCHED_FIFO");
   AddTestOptions(app, o);
   AddTimingOptions(app, o);
+  AddInterlockOptions(app, o);
   if (const std::optional<int> rc = ParseCommandLine(app, argc, argv)) return rc;
   o->actuation.seed = o->probe.seed ^ 0x5A5A5A5AULL;
   if (!plant::ParseProbeFaultKind(o->inject, &o->fault.kind)) {
@@ -241,6 +285,46 @@ class PlantPublisher {
   }
   const LatencyStats& applied_age() const { return applied_age_; }
 
+  /// The simulated interlocks at `now_us`: published every period of
+  /// --interlock-hz and at once on a change; each change of a test plan is
+  /// reported on stdout with its instant. `loop_start_us`: the first
+  /// CONTROLLING command's arrival (-1: none yet).
+  void Interlock(const SimulatedInterlockPlan& p, std::int64_t start_us, std::int64_t loop_start_us,
+                 std::int64_t now_us) {
+    if (!p.enabled) return;
+    const auto passed = [&](double at_ms) {
+      return at_ms >= 0.0 && loop_start_us >= 0 && static_cast<double>(now_us - loop_start_us) >= at_ms * 1e3;
+    };
+    if (passed(p.silent_at_ms)) {
+      if (!silent_) {
+        silent_ = true;
+        std::printf("retherm-plant: interlock: silent from %lld us\n", static_cast<long long>(now_us));
+        std::fflush(stdout);
+      }
+      return;
+    }
+    const bool key = static_cast<double>(now_us - start_us) >= p.key_on_after_ms * 1e3 && !passed(p.key_off_at_ms);
+    const bool estop_released = !p.estop_pressed && !passed(p.press_estop_at_ms);
+    const bool foot = p.foot_pressed && !passed(p.release_foot_at_ms);
+    const bool changed = interlock_.seq == 0 || key != interlock_.key_on ||
+                         estop_released != interlock_.estop_released || foot != interlock_.foot_switch;
+    const std::int64_t every_us = std::llround(1e6 / p.rate_hz);
+    if (!changed && now_us - last_interlock_us_ < every_us) return;
+    if (changed && interlock_.seq > 0) {
+      std::printf("retherm-plant: interlock: key %s, E-stop %s, foot switch %s at %lld us\n", key ? "on" : "off",
+                  estop_released ? "released" : "pressed", foot ? "pressed" : "released",
+                  static_cast<long long>(now_us));
+      std::fflush(stdout);
+    }
+    interlock_.utime = now_us;
+    interlock_.key_on = key;
+    interlock_.estop_released = estop_released;
+    interlock_.foot_switch = foot;
+    Send(interlock_channel_, interlock_);
+    ++interlock_.seq;
+    last_interlock_us_ = now_us;
+  }
+
  private:
   static constexpr int kLate = 256;
   struct Late {
@@ -264,10 +348,14 @@ class PlantPublisher {
   int head_ = 0, count_ = 0;
   retherm::laser_monitor_t monitor_{};
   retherm::plant_truth_t truth_msg_{};
+  retherm::interlock_t interlock_{};
+  std::int64_t last_interlock_us_ = 0;
+  bool silent_ = false;
   LatencyStats applied_age_;  // AOM command publication -> applied by the laser
   const std::string oa_channel_ = kOaSampleChannel;
   const std::string monitor_channel_ = kLaserMonitorChannel;
   const std::string truth_channel_ = kPlantTruthChannel;
+  const std::string interlock_channel_ = kInterlockChannel;
 };
 
 /// Fires the probe every period on absolute deadlines until `g_stop` (or
@@ -281,6 +369,7 @@ std::unique_ptr<LatencyStats> RunProbe(const PlantOptions& o, AomQueue* queue, P
   const std::int64_t stop_ns = o.run_s > 0 ? start_ns + static_cast<std::int64_t>(o.run_s * 1e9) : 0;
   std::int64_t next_ns = start_ns + period_ns;
   std::int64_t watchdog_reported = 0, leases_reported = 0;
+  std::int64_t loop_start_us = -1;  // the first CONTROLLING command's arrival (the interlock plan's origin)
   retherm::oa_sample_t msg{};
   while (!g_stop.load()) {
     SleepUntilNs(std::min(next_ns, out->next_late_ns()));
@@ -304,12 +393,14 @@ std::unique_ptr<LatencyStats> RunProbe(const PlantOptions& o, AomQueue* queue, P
     const std::int64_t now_us = now_ns / 1000;
     AomEvent e;
     while (queue->Pop(&e)) {
+      if (loop_start_us < 0 && e.state == retherm::aom_command_t::STATE_CONTROLLING) loop_start_us = e.t_us;
       if (cycle->Apply(e, now_us)) {
         std::printf("retherm-plant: AOM commands from two sources (%lld); laser held off while both are active\n",
                     static_cast<long long>(e.source_id));
         std::fflush(stdout);
       }
     }
+    out->Interlock(o.interlock, start_ns / 1000, loop_start_us, now_us);
     const int sends = cycle->Fire(now_us, &msg);
     out->Monitor(cycle, *plant, now_us);  // before the sample: the engine knows the command took over
     out->Truth(plant, msg, now_us);

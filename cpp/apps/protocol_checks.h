@@ -38,6 +38,9 @@ static_assert(V(Fault::kAborted) == engine_status_t::FAULT_ABORTED);
 static_assert(V(Fault::kOaSequence) == engine_status_t::FAULT_OA_SEQUENCE);
 static_assert(V(Fault::kForeignCommand) == engine_status_t::FAULT_FOREIGN_COMMAND);
 static_assert(V(Fault::kImplausibleSample) == engine_status_t::FAULT_IMPLAUSIBLE_SAMPLE);
+static_assert(V(Fault::kInterlock) == engine_status_t::FAULT_INTERLOCK);
+static_assert(V(engine::Readiness::kStandby) == engine_status_t::READINESS_STANDBY);
+static_assert(V(engine::Readiness::kReady) == engine_status_t::READINESS_READY);
 
 static_assert(V(ControllerUsed::kPid) == shot_result_t::CONTROLLER_PID);
 static_assert(V(ControllerUsed::kModelBased) == shot_result_t::CONTROLLER_MODEL_BASED);

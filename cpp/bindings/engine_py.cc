@@ -67,7 +67,13 @@ void DefineEngine(py::module_& m) {
       .value("kAborted", Fault::kAborted)
       .value("kOaSequence", Fault::kOaSequence)
       .value("kForeignCommand", Fault::kForeignCommand)
-      .value("kImplausibleSample", Fault::kImplausibleSample);
+      .value("kImplausibleSample", Fault::kImplausibleSample)
+      .value("kInterlock", Fault::kInterlock);
+  py::enum_<Readiness>(m, "Readiness").value("kStandby", Readiness::kStandby).value("kReady", Readiness::kReady);
+  py::enum_<InterlockVerdict>(m, "InterlockVerdict")
+      .value("kEmit", InterlockVerdict::kEmit)
+      .value("kStop", InterlockVerdict::kStop)
+      .value("kFault", InterlockVerdict::kFault);
 
   py::enum_<ControllerType>(m, "ControllerType")
       .value("kPid", ControllerType::kPid)
@@ -136,6 +142,36 @@ void DefineEngine(py::module_& m) {
       .def_readwrite("step_gap_max_ms", &SupervisorConfig::step_gap_max_ms)
       .def_readwrite("expired_lease_is_fault", &SupervisorConfig::expired_lease_is_fault)
       .def("Validate", &SupervisorConfig::Validate);
+  py::class_<InterlockConfig> interlockconfig_py(m, "InterlockConfig");
+  Copyable(interlockconfig_py)
+      .def(py::init<>())
+      .def_readwrite("required", &InterlockConfig::required)
+      .def_readwrite("timeout_ms", &InterlockConfig::timeout_ms)
+      .def_readwrite("arming_delay_ms", &InterlockConfig::arming_delay_ms)
+      .def("Validate", &InterlockConfig::Validate);
+  py::class_<InterlockReading>(m, "InterlockReading", "One interlock message (interlock_t).")
+      .def(py::init<>())
+      .def(py::init([](std::int64_t seq, bool key_on, bool estop_released, bool foot_switch, std::int64_t utime_us) {
+             return InterlockReading{utime_us, seq, key_on, estop_released, foot_switch};
+           }),
+           py::arg("seq"), py::arg("key_on") = true, py::arg("estop_released") = true, py::arg("foot_switch") = true,
+           py::arg("utime_us") = 0)
+      .def_readwrite("utime_us", &InterlockReading::utime_us)
+      .def_readwrite("seq", &InterlockReading::seq)
+      .def_readwrite("key_on", &InterlockReading::key_on)
+      .def_readwrite("estop_released", &InterlockReading::estop_released)
+      .def_readwrite("foot_switch", &InterlockReading::foot_switch);
+  py::class_<InterlockView>(m, "InterlockView", "The interlocks as the engine knows them at one instant.")
+      .def_readonly("required", &InterlockView::required)
+      .def_readonly("received", &InterlockView::received)
+      .def_readonly("age_ms", &InterlockView::age_ms)
+      .def_readonly("fresh", &InterlockView::fresh)
+      .def_readonly("key_on", &InterlockView::key_on)
+      .def_readonly("armed", &InterlockView::armed)
+      .def_readonly("estop_released", &InterlockView::estop_released)
+      .def_readonly("foot_switch", &InterlockView::foot_switch)
+      .def_readonly("readiness", &InterlockView::readiness)
+      .def_readonly("ignored", &InterlockView::ignored);
   py::class_<EngineConfig> engine_config_py(m, "EngineConfig", "The whole engine configuration.");
   Copyable(engine_config_py)
       .def(py::init<>())
@@ -148,6 +184,7 @@ void DefineEngine(py::module_& m) {
       .def_readwrite("calibration", &EngineConfig::calibration)
       .def_readwrite("aom", &EngineConfig::aom)
       .def_readwrite("supervisor", &EngineConfig::supervisor)
+      .def_readwrite("interlock", &EngineConfig::interlock)
       .def_readwrite("source", &EngineConfig::source)
       .def_readwrite("provenance", &EngineConfig::provenance)
       .def("Validate", &EngineConfig::Validate)
@@ -222,6 +259,7 @@ void DefineEngine(py::module_& m) {
       .def_property_readonly("trace", [](const ShotRecord& r) { return TraceToDict(r.trace); })
       .def_readonly("trace_truncated", &ShotRecord::trace_truncated)
       .def_readonly("ended", &ShotRecord::ended)
+      .def_readonly("stopped", &ShotRecord::stopped)
       .def_readonly("calibration_scale", &ShotRecord::calibration_scale)
       .def_readonly("calibration_spread", &ShotRecord::calibration_spread)
       .def_readonly("controller_used", &ShotRecord::controller_used)
@@ -245,6 +283,10 @@ void DefineEngine(py::module_& m) {
       .def("dead_time", &Engine::dead_time)
       .def("PushOaSample", &Engine::PushOaSample, py::arg("sample"))
       .def("Step", &Engine::Step, py::arg("now_us"))
+      .def("PushInterlock", &Engine::PushInterlock, py::arg("reading"), py::arg("receipt_us"))
+      .def("CheckInterlockTimeout", &Engine::CheckInterlockTimeout, py::arg("now_us"))
+      .def("interlock_stale_at_us", &Engine::interlock_stale_at_us)
+      .def("interlock", &Engine::interlock, py::arg("now_us"))
       .def("CommandLeaseUs", &Engine::CommandLeaseUs, py::arg("power_mw"), py::arg("temperature_c"),
            py::arg("slope_c_per_ms"), py::arg("power_increase_mw"))
       .def(

@@ -170,10 +170,11 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
   Reader r(root, source);
   for (const auto& [k, v] : root) {
     static const std::set<std::string> kSections{"controller", "pid",        "prefilter",   "limits",    "calibration",
-                                                 "aom",        "supervisor", "model_based", "provenance"};
+                                                 "aom",        "supervisor", "model_based", "interlock",  "provenance"};
     if (!kSections.count(std::string(k.str()))) {
       r.Fail("unknown section [" + std::string(k.str()) +
-             "] (allowed: controller, pid, prefilter, limits, calibration, aom, supervisor, model_based, provenance)");
+             "] (allowed: controller, pid, prefilter, limits, calibration, aom, supervisor, model_based, interlock, "
+             "provenance)");
     }
   }
   EngineConfig c;
@@ -318,6 +319,16 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
                   engine::SupervisorConfig::kImplausibleFaultCountMax);
   }
 
+  // [interlock] is optional: without it a bench without the hardware (required = false).
+  if (const toml::node* il = root.get("interlock")) {
+    if (!il->is_table()) r.Fail("[interlock] must be a table");
+    const toml::table& it = *il->as_table();
+    r.OnlyKeys(it, "interlock", {"required", "timeout_ms", "arming_delay_ms"});
+    if (it.contains("required")) c.interlock.required = r.Boolean(it, "interlock", "required");
+    if (it.contains("timeout_ms")) c.interlock.timeout_ms = r.Number(it, "interlock", "timeout_ms");
+    if (it.contains("arming_delay_ms")) c.interlock.arming_delay_ms = r.Number(it, "interlock", "arming_delay_ms");
+  }
+
   if (const toml::node* prov = root.get("provenance")) {
     if (!prov->is_table()) r.Fail("[provenance] must be a table");
     // Kept as TOML text with the section header itself, so that nested
@@ -385,6 +396,9 @@ std::string ToToml(const EngineConfig& c) {
     << "\nplausibility_margin_c = " << Fmt(c.supervisor.plausibility_margin_c)
     << "\nimplausible_fault_count = " << c.supervisor.implausible_fault_count
     << "\nexpired_lease_is_fault = " << (c.supervisor.expired_lease_is_fault ? "true" : "false") << "\n";
+  s << "\n[interlock]\nrequired = " << (c.interlock.required ? "true" : "false")
+    << "\ntimeout_ms = " << Fmt(c.interlock.timeout_ms) << "\narming_delay_ms = " << Fmt(c.interlock.arming_delay_ms)
+    << "\n";
   if (c.controller_type == engine::ControllerType::kModelBased) {
     const control::ModelBasedConfig& m = c.model_based;
     s << "\n[model_based]\ntau_min_ms = " << Fmt(m.tau_min_ms) << "\ntau_max_ms = " << Fmt(m.tau_max_ms)
@@ -454,6 +468,9 @@ std::string Describe(const EngineConfig& c) {
     << " ms, step gap <= " << c.supervisor.step_gap_max_ms << " ms; a sample changing faster than "
     << c.supervisor.max_rate_c_per_ms << " degC/ms + " << c.supervisor.plausibility_margin_c << " degC is rejected, "
     << c.supervisor.implausible_fault_count << " in 10 ms is a fault\n";
+  s << "  interlock   : "
+    << (c.interlock.required ? "required (key, E-stop, foot switch; a message fresher than " : "not required (")
+    << c.interlock.timeout_ms << " ms, READY " << c.interlock.arming_delay_ms << " ms after the key)\n";
   if (!c.provenance.empty()) s << "  provenance  :\n" << c.provenance << "\n";
   return s.str();
 }

@@ -47,7 +47,8 @@ Engine::Engine(const EngineConfig& config)
       calibration_(config_.calibration.grueneisen, config_.calibration.samples,
                    config_.calibration.max_relative_spread),
       averager_(config_.calibration.average_window),
-      supervisor_(config_.supervisor, config_.limits) {
+      supervisor_(config_.supervisor, config_.limits),
+      interlock_(config_.interlock) {
   // Calibration needs samples/3 periods at nominal rate; leave ample margin
   // for slow probes before the OA timeout, and the longest shot.
   const double ts_ms = config_.ts_s * 1e3;
@@ -68,6 +69,7 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
       r.duration_ms <= r.max_irradiation_ms && r.max_irradiation_ms <= config_.limits.irradiation_max_ms;
   refusal_[0] = '\0';
   if (!ok) return false;
+  if (!interlock_.PermitsStart(now_us, refusal_.data(), refusal_.size())) return false;  // names the interlock
   DeadTimePlan plan;
   char dead_time_why[128] = "";  // fits refusal_ and controller_reason with the text around it
   const bool model_based = config_.controller_type == ControllerType::kModelBased;
@@ -85,6 +87,7 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   record_.trace.clear();  // keeps the reserved capacity
   record_.trace_truncated = false;
   record_.ended = false;
+  record_.stopped = false;
   record_.calibration_scale = 0.0;
   record_.calibration_spread = 0.0;
   model_based_active_ = model_based && plan_ok;
@@ -323,6 +326,31 @@ bool Engine::CheckSampleNow(const oa::OaSample& s) noexcept {
   return true;
 }
 
+bool Engine::InterlockEnds(std::int64_t now_us) noexcept {
+  if (state_ != EngineState::kCalibrating && state_ != EngineState::kControlling) return false;
+  char why[160];
+  const InterlockVerdict v = interlock_.Judge(now_us, why, sizeof why);
+  if (v == InterlockVerdict::kEmit) return false;
+  if (v == InterlockVerdict::kFault) {
+    LatchFault(Fault::kInterlock, why);
+  } else {
+    record_.stopped = true;
+    std::snprintf(record_.reason.data(), record_.reason.size(), "%s", why);
+    EndShot();
+  }
+  return true;
+}
+
+bool Engine::PushInterlock(const InterlockReading& reading, std::int64_t receipt_us) noexcept {
+  interlock_.Update(reading, receipt_us);
+  return InterlockEnds(receipt_us);
+}
+
+bool Engine::CheckInterlockTimeout(std::int64_t now_us) noexcept {
+  if (!config_.interlock.required) return false;
+  return InterlockEnds(now_us);
+}
+
 bool Engine::CheckOaTimeout(std::int64_t now_us, std::int64_t last_arrival_us) noexcept {
   if (state_ != EngineState::kCalibrating && state_ != EngineState::kControlling) return false;
   const std::int64_t since = now_us - std::max({last_sample_us_, last_arrival_us, armed_us_});
@@ -447,6 +475,10 @@ StepOutput Engine::StepImpl(std::int64_t now_us) noexcept {
   }
   SupervisorInput in = SupervisedNow(now_us);
   const int samples = pending_count_;
+  if (InterlockEnds(now_us)) {  // a stale interlock the caller did not check between steps
+    pending_count_ = 0;
+    return EndingStep(kNaN, samples, now_us);
+  }
   if (state_ == EngineState::kCalibrating) {
     StepOutput out;
     if (!CalibrationStep(&in, samples, now_us, &out)) return out;  // still calibrating, or it failed

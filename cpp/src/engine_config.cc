@@ -43,6 +43,11 @@ void SupervisorConfig::Validate() const {
                kImplausibleFaultCountMax);
 }
 
+void InterlockConfig::Validate() const {
+  RequireRange("interlock.timeout_ms", timeout_ms, 1.0, 1000.0);
+  RequireRange("interlock.arming_delay_ms", arming_delay_ms, 0.0, 60000.0);
+}
+
 const char* ToString(ControllerType type) { return NameOf(kControllerTypeNames, type); }
 
 void EngineConfig::Validate() {
@@ -56,6 +61,7 @@ void EngineConfig::Validate() {
   calibration.Validate();
   aom.Validate();
   supervisor.Validate();
+  interlock.Validate();
   model_based.ts_s = ts_s;
   model_based.oa_per_step = calibration.average_window;
   model_based.power_max_mw = limits.power_max_mw;

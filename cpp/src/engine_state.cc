@@ -42,6 +42,8 @@ const char* ToString(Fault fault) {
       return "foreign_command";
     case Fault::kImplausibleSample:
       return "implausible_sample";
+    case Fault::kInterlock:
+      return "interlock";
   }
   return "unknown";
 }

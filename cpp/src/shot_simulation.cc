@@ -36,6 +36,38 @@ double Jitter(std::mt19937_64* rng, double scale_us, JitterKind kind) {
   return std::uniform_real_distribution<double>(0.0, scale_us)(*rng);
 }
 
+/// The simulation's laser bridge holds the interlocks in "fire" (the key
+/// armed, the E-stop released, the foot switch pressed) when the config
+/// requires them: a reading at every step, the first ones spanning the arming
+/// delay before it (the key turned on in time).
+class HeldInterlock {
+ public:
+  explicit HeldInterlock(const engine::EngineConfig& c)
+      : required_(c.interlock.required), arming_us_(std::llround(c.interlock.arming_delay_ms * 1e3)) {}
+
+  void At(engine::Engine* e, std::int64_t now_us) {
+    if (!required_) return;
+    if (now_us < last_us_ || seq_ == 0) {  // the first reading of a run: the key on since before the delay
+      for (std::int64_t t = now_us - arming_us_ - kEveryUs; t < now_us; t += kEveryUs) Push(e, t);
+    }
+    Push(e, now_us);
+  }
+
+ private:
+  static constexpr std::int64_t kEveryUs = 5000;  // the bridge's 200 Hz
+  void Push(engine::Engine* e, std::int64_t t_us) {
+    engine::InterlockReading r;
+    r.utime_us = t_us;
+    r.seq = seq_++;
+    r.key_on = r.estop_released = r.foot_switch = true;
+    (void)e->PushInterlock(r, t_us);
+    last_us_ = t_us;
+  }
+  bool required_;
+  std::int64_t arming_us_;
+  std::int64_t seq_ = 0, last_us_ = 0;
+};
+
 struct Stall {
   double start_s, end_s;
   bool engine;  // else the samples' transport
@@ -222,8 +254,10 @@ ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plan
     }
     commands.pop_front();
   };
+  HeldInterlock interlock(c);
   auto start_shot = [&](double at_s) {
     shot_requested = true;
+    interlock.At(&eng, us(at_s));
     if (!eng.StartShot(resolved, us(at_s))) {
       if (eng.start_refusal()[0] == '\0') throw std::logic_error("engine refused a validated shot request");
       res.refused = eng.start_refusal();
@@ -324,6 +358,7 @@ ShotSimulationResult SimulateShot(const engine::EngineConfig& config, const plan
       reports.pop_front();
     }
     const engine::EngineState before = eng.state();
+    interlock.At(&eng, us(now_s));
     const engine::StepOutput out = eng.Step(us(now_s));
     const double applied_s = send(out.power_mw, out.state, now_s, out.valid_for_us);
     // The step's instant: the probe's stamp of its newest sample (its group's last pulse).
@@ -504,6 +539,8 @@ std::vector<std::array<double, kNumShotMetricsColumns>> SimulateShotMetrics(cons
     const std::string why = engine::ValidateShotRequest(req, c);
     if (!why.empty()) throw std::invalid_argument("shot " + std::to_string(i) + ": " + why);
     (void)eng.Reset();
+    HeldInterlock interlock(c);
+    interlock.At(&eng, 0);
     if (!eng.StartShot(req, 0)) throw std::logic_error("engine refused a validated shot request");
     double power = 0.0;
     std::int64_t seq = 0;
@@ -521,6 +558,7 @@ std::vector<std::array<double, kNumShotMetricsColumns>> SimulateShotMetrics(cons
         s.receipt_us = (n - 1) * ts_us + std::llround(m * h_s * 1e6);
         eng.PushOaSample(s);
       }
+      interlock.At(&eng, n * ts_us);
       const engine::StepOutput out = eng.Step(n * ts_us);
       eng.ObserveDeadTime(0.0, n * ts_us);  // lock-step: the laser applies each command at once, and says so
       if (out.state == engine::EngineState::kControlling) {

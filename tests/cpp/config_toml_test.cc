@@ -160,6 +160,29 @@ TEST(ConfigTomlTest, TheCommandLeaseHasDefaultsAndItsKeysAreChecked) {
               HasSubstr("supervisor.expired_lease_is_fault must be true or false"));
 }
 
+TEST(ConfigTomlTest, TheInterlockSectionIsOptionalAndChecked) {
+  const EngineConfig d = ParseEngineConfig(PaperToml());  // no [interlock]: a bench without the hardware
+  EXPECT_FALSE(d.interlock.required);
+  EXPECT_EQ(d.interlock.timeout_ms, 20.0);
+  EXPECT_EQ(d.interlock.arming_delay_ms, 1000.0);
+  const std::string lab = PaperToml() + "\n[interlock]\nrequired = true\ntimeout_ms = 15\narming_delay_ms = 2500\n";
+  const EngineConfig c = ParseEngineConfig(lab);
+  EXPECT_TRUE(c.interlock.required);
+  EXPECT_EQ(c.interlock.timeout_ms, 15.0);
+  EXPECT_EQ(c.interlock.arming_delay_ms, 2500.0);
+  const EngineConfig back = ParseEngineConfig(ToToml(c));  // the writer keeps it
+  EXPECT_TRUE(back.interlock.required);
+  EXPECT_EQ(back.interlock.arming_delay_ms, 2500.0);
+  EXPECT_THAT(ErrorOf(PaperToml() + "\n[interlock]\nrequired = 1\n"),
+              HasSubstr("interlock.required must be true or false"));
+  EXPECT_THAT(ErrorOf(PaperToml() + "\n[interlock]\ntimeout_ms = 0.5\n"),
+              HasSubstr("interlock.timeout_ms = 0.5 is invalid: must be in [1, 1000]"));
+  EXPECT_THAT(ErrorOf(PaperToml() + "\n[interlock]\narming_delay_ms = -1\n"),
+              HasSubstr("interlock.arming_delay_ms = -1 is invalid"));
+  EXPECT_THAT(ErrorOf(PaperToml() + "\n[interlock]\nrequred = true\n"), HasSubstr("requred"));
+  EXPECT_THAT(ErrorOf("interlock = 3\n" + PaperToml()), HasSubstr("[interlock] must be a table"));
+}
+
 TEST(ConfigTomlTest, MissingSection) {
   std::string text = PaperToml();
   text = text.substr(0, text.find("[supervisor]"));

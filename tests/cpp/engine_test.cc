@@ -1070,5 +1070,180 @@ TEST(EngineSafetyTest, APulseCounterGoingBackLatchesAtOnceBetweenSteps) {
   EXPECT_EQ(c.engine.fault(), Fault::kOaSequence);
 }
 
+// ---------------------------------------------------------------------------
+// Interlocks ([interlock], interlock_t)
+
+namespace interlock {
+
+EngineConfig Required(double arming_ms = 100.0) {
+  EngineConfig c = EngineConfig::Paper();
+  c.interlock.required = true;
+  c.interlock.timeout_ms = 20.0;
+  c.interlock.arming_delay_ms = arming_ms;
+  return c;
+}
+
+InterlockReading Reading(std::int64_t seq, bool key = true, bool estop_released = true, bool foot = true) {
+  InterlockReading r;
+  r.seq = seq;
+  r.key_on = key;
+  r.estop_released = estop_released;
+  r.foot_switch = foot;
+  return r;
+}
+
+// Readings every 5 ms from t = 0 up to `until_us` (the engine's receipt clock), all "fire".
+std::int64_t Feed(Engine* e, std::int64_t from_us, std::int64_t until_us, std::int64_t seq = 0) {
+  for (std::int64_t t = from_us; t <= until_us; t += 5000) (void)e->PushInterlock(Reading(seq++), t);
+  return seq;
+}
+
+}  // namespace interlock
+
+TEST(InterlockTest, NotRequiredChangesNothing) {
+  Bench b(EngineConfig::Paper(), Site(22.0, 0.837));
+  EXPECT_FALSE(b.engine.interlock(0).required);
+  ASSERT_TRUE(b.Start(Request(40.0, 30.0)));
+  // A pressed E-stop on a bench that does not require the interlocks is shown, not acted on.
+  EXPECT_FALSE(b.engine.PushInterlock(interlock::Reading(0, true, false, false), b.now_us()));
+  EXPECT_FALSE(b.engine.CheckInterlockTimeout(b.now_us() + 1000000));
+  const StepOutput out = b.RunToEnd();
+  EXPECT_EQ(b.engine.state(), EngineState::kDone);
+  EXPECT_FALSE(b.engine.record().stopped);
+  EXPECT_EQ(out.power_mw, 0.0);
+}
+
+TEST(InterlockTest, ShotRejectedNamingTheInterlock) {
+  struct Case {
+    const char* name;
+    std::function<void(Engine*)> feed;
+    const char* why;
+  };
+  const std::vector<Case> cases = {
+      {"none received", [](Engine*) {}, "no interlock message received"},
+      {"stale", [](Engine* e) { interlock::Feed(e, -500000, -30000); }, "ms old"},
+      {"e-stop", [](Engine* e) { (void)e->PushInterlock(interlock::Reading(0, true, false, true), 0); },
+       "emergency stop is pressed"},
+      {"key off", [](Engine* e) { (void)e->PushInterlock(interlock::Reading(0, false, true, true), 0); },
+       "key switch is off"},
+      {"not armed", [](Engine* e) { interlock::Feed(e, -50000, 0); }, "not armed yet"},
+      {"foot released", [](Engine* e) {
+         const std::int64_t seq = interlock::Feed(e, -500000, -5000);
+         (void)e->PushInterlock(interlock::Reading(seq, true, true, false), 0);
+       }, "foot switch is not pressed"},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    Engine e(interlock::Required());
+    c.feed(&e);
+    EXPECT_FALSE(e.StartShot(Request(40.0, 30.0), 0));
+    EXPECT_THAT(e.start_refusal(), HasSubstr(c.why));
+    EXPECT_THAT(e.start_refusal(), HasSubstr("interlock"));
+    EXPECT_EQ(e.state(), EngineState::kIdle);
+    EXPECT_EQ(e.Step(1000).power_mw, 0.0);
+  }
+  Engine ok(interlock::Required());
+  interlock::Feed(&ok, -500000, 0);
+  EXPECT_EQ(ok.interlock(0).readiness, Readiness::kReady);
+  EXPECT_TRUE(ok.StartShot(Request(40.0, 30.0), 0)) << ok.start_refusal();
+}
+
+TEST(InterlockTest, ArmingDelayCountsFromTheKeyAndRestartsAfterAGap) {
+  Engine e(interlock::Required(200.0));
+  std::int64_t seq = interlock::Feed(&e, 0, 195000);
+  EXPECT_EQ(e.interlock(195000).readiness, Readiness::kStandby);
+  seq = interlock::Feed(&e, 200000, 200000, seq);
+  EXPECT_EQ(e.interlock(200000).readiness, Readiness::kReady);
+  // The key off, then on: the delay counts again.
+  (void)e.PushInterlock(interlock::Reading(seq++, false), 205000);
+  EXPECT_FALSE(e.interlock(205000).armed);
+  seq = interlock::Feed(&e, 210000, 400000, seq);
+  EXPECT_FALSE(e.interlock(400000).armed);
+  seq = interlock::Feed(&e, 410000, 410000, seq);
+  EXPECT_TRUE(e.interlock(410000).armed);
+  // A gap longer than the timeout: the engine did not know meanwhile; armed again only after the delay.
+  seq = interlock::Feed(&e, 440000, 440000, seq);
+  EXPECT_FALSE(e.interlock(440000).armed);
+  // A reading that does not go up (another bridge, a duplicate) is ignored.
+  (void)e.PushInterlock(interlock::Reading(0, false), 441000);
+  EXPECT_TRUE(e.interlock(441000).key_on);
+  EXPECT_EQ(e.interlock(441000).ignored, 1);
+}
+
+TEST(InterlockTest, ReleasedFootOrKeyEndsTheShotAtOnceWithoutALatch) {
+  for (const bool foot : {true, false}) {
+    SCOPED_TRACE(foot ? "foot switch" : "key");
+    Bench b(interlock::Required(), Site(22.0, 0.837));
+    std::int64_t seq = interlock::Feed(&b.engine, -500000, 0);
+    ASSERT_TRUE(b.Start(Request(45.0, 100.0)));
+    for (int i = 0; i < 30; ++i) {
+      if (i % 5 == 0) (void)b.engine.PushInterlock(interlock::Reading(seq++), b.now_us());
+      ASSERT_FALSE(b.Period().shot_ended);
+    }
+    ASSERT_GT(b.max_power_mw, 0.0);
+    EXPECT_TRUE(b.engine.PushInterlock(interlock::Reading(seq++, foot, true, !foot), b.now_us()));
+    EXPECT_EQ(b.engine.state(), EngineState::kDone);  // at once, between steps
+    const StepOutput out = b.Period();
+    EXPECT_TRUE(out.shot_ended);
+    EXPECT_EQ(out.power_mw, 0.0);
+    EXPECT_TRUE(b.engine.record().stopped);
+    EXPECT_EQ(b.engine.record().fault, Fault::kNone);
+    EXPECT_THAT(b.engine.record().reason.data(), HasSubstr(foot ? "foot switch released" : "key switch turned off"));
+    for (int i = 0; i < 5; ++i) EXPECT_EQ(b.Period().power_mw, 0.0);
+  }
+}
+
+TEST(InterlockTest, EstopAndStaleMessagesLatchTheInterlockFault) {
+  for (const bool estop : {true, false}) {
+    SCOPED_TRACE(estop ? "E-stop" : "stale");
+    Bench b(interlock::Required(), Site(22.0, 0.837));
+    std::int64_t seq = interlock::Feed(&b.engine, -500000, 0);
+    ASSERT_TRUE(b.Start(Request(45.0, 100.0)));
+    for (int i = 0; i < 30; ++i) {
+      if (i % 5 == 0) (void)b.engine.PushInterlock(interlock::Reading(seq++), b.now_us());
+      ASSERT_FALSE(b.Period().shot_ended);
+    }
+    if (estop) {
+      EXPECT_TRUE(b.engine.PushInterlock(interlock::Reading(seq++, true, false, true), b.now_us()));
+      EXPECT_THAT(b.engine.fault_reason(), HasSubstr("emergency stop pressed"));
+    } else {
+      const std::int64_t stale_at = b.engine.interlock_stale_at_us();
+      EXPECT_EQ(stale_at, b.now_us() - 5000 + 20000);  // the last reading 5 ms ago, + timeout_ms
+      EXPECT_FALSE(b.engine.CheckInterlockTimeout(stale_at));
+      EXPECT_TRUE(b.engine.CheckInterlockTimeout(stale_at + 1));
+      EXPECT_THAT(b.engine.fault_reason(), HasSubstr("no interlock message for"));
+    }
+    EXPECT_EQ(b.engine.fault(), Fault::kInterlock);
+    EXPECT_TRUE(b.Period().shot_ended);
+    ExpectLatched(&b, Fault::kInterlock);
+    // Fresh and armed again: still latched until RESET.
+    interlock::Feed(&b.engine, b.now_us(), b.now_us() + 200000, 1000);
+    EXPECT_FALSE(b.engine.StartShot(Request(40.0, 30.0, 5), b.now_us() + 200000));
+    EXPECT_TRUE(b.engine.Reset());
+  }
+}
+
+TEST(InterlockTest, TheStepChecksTheInterlockToo) {
+  // Without a caller checking between steps (the simulation), the step itself ends the shot.
+  Bench b(interlock::Required(), Site(22.0, 0.837));
+  interlock::Feed(&b.engine, -500000, 0);
+  ASSERT_TRUE(b.Start(Request(45.0, 100.0)));
+  StepOutput out;
+  int steps = 0;
+  while (!(out = b.Period()).shot_ended && steps < 100) ++steps;
+  EXPECT_EQ(steps, 20);  // stale 20 ms after the last reading (t = 0): the step at 21 ms ends it
+  EXPECT_EQ(b.engine.fault(), Fault::kInterlock);
+  EXPECT_EQ(out.power_mw, 0.0);
+}
+
+TEST(InterlockTest, ConfigRangesAreChecked) {
+  EngineConfig c = EngineConfig::Paper();
+  c.interlock.timeout_ms = 0.0;
+  EXPECT_THROW(c.Validate(), std::invalid_argument);
+  c.interlock.timeout_ms = 20.0;
+  c.interlock.arming_delay_ms = -1.0;
+  EXPECT_THROW(c.Validate(), std::invalid_argument);
+}
+
 }  // namespace
 }  // namespace retherm::engine

@@ -91,6 +91,27 @@ TEST(ShotSimulation, BatchT99IsTheInterpolatedCrossingOfTheTrueTemperature) {
 // for the same site with a probe firing that many pulses per period (to
 // rounding: SimulateShotMetrics() runs the loop on its ideal pulse grid and
 // a unit-scale probe), and the window changes the shot.
+TEST(ShotSimulation, TheSimulatedBridgeHoldsRequiredInterlocksInFire) {
+  // A lab config ([interlock] required): the simulation's bridge holds the key armed, the E-stop released and
+  // the foot switch pressed, so the shots are those of a bench config, in both drivers.
+  engine::EngineConfig lab = engine::EngineConfig::Paper();
+  lab.interlock.required = true;
+  lab.interlock.arming_delay_ms = 2000.0;
+  const engine::EngineConfig bench = engine::EngineConfig::Paper();
+  const ShotSimulationResult a = Shoot(lab, 22.0, 0.837, 40.0, 120.0, 3);
+  const ShotSimulationResult b = Shoot(bench, 22.0, 0.837, 40.0, 120.0, 3);
+  ASSERT_EQ(a.record.fault, engine::Fault::kNone) << a.record.reason.data() << a.refused;
+  EXPECT_FALSE(a.record.stopped);
+  EXPECT_EQ(a.record.metrics.t_rise_ms, b.record.metrics.t_rise_ms);
+  EXPECT_EQ(a.record.metrics.overshoot_pct, b.record.metrics.overshoot_pct);
+  const auto rows = SimulateShotMetrics(lab, {22.0, 40.0}, {0.837, 1.2}, {40.0, 45.0}, 120.0);
+  const auto ref = SimulateShotMetrics(bench, {22.0, 40.0}, {0.837, 1.2}, {40.0, 45.0}, 120.0);
+  for (size_t i = 0; i < rows.size(); ++i) {
+    EXPECT_EQ(rows[i][kFaultCode], 0.0);
+    EXPECT_EQ(rows[i][kRiseMs], ref[i][kRiseMs]);
+  }
+}
+
 TEST(ShotSimulation, MetricsFollowTheConfigsAveragingWindowAsSimulateShot) {
   const double tau = 22.0, kappa = 0.837, aim = 40.0, duration = 120.0;
   const double tol = 1e-9;

@@ -10,6 +10,7 @@
 #include "retherm/engine/dead_time.h"
 #include "retherm/engine/engine_config.h"
 #include "retherm/engine/engine_state.h"
+#include "retherm/engine/interlock.h"
 #include "retherm/engine/shot.h"
 #include "retherm/engine/supervisor.h"
 #include "retherm/enum_names.h"
@@ -70,6 +71,9 @@ struct ShotRecord {
   std::vector<TracePoint> trace;   ///< capacity reserved at construction
   bool trace_truncated = false;
   bool ended = false;
+  /// Ended by the interlocks without a fault (the foot switch released, the
+  /// key turned off): the laser off, not latched, `reason` says which.
+  bool stopped = false;
   double calibration_scale = 0.0;
   double calibration_spread = 0.0;
   ControllerUsed controller_used = ControllerUsed::kPid;
@@ -119,13 +123,16 @@ class Engine {
   /// Start a shot. `request` must have passed ValidateShotRequest(); the
   /// engine re-checks the essentials and returns false (and does nothing)
   /// if the request is unusable or the engine is not IDLE or DONE, or when
+  /// the interlocks do not permit a start (interlock.required: start_refusal()
+  /// names the interlock), or when
   /// the config runs the model-based controller, the dead time is above
   /// model_based.max_dead_time_us (or not measured) and its policy is
   /// kReject: start_refusal() then says why.
   [[nodiscard]] bool StartShot(const ShotRequest& request, std::int64_t now_us) noexcept;
 
   /// Why the last StartShot() that returned false refused the shot, when it
-  /// was not the request or the state: the dead time (else empty).
+  /// was not the request or the state: the interlocks or the dead time (else
+  /// empty).
   const char* start_refusal() const { return refusal_.data(); }
 
   /// One observation of the loop's dead time (see dead_time.h), made at
@@ -160,6 +167,27 @@ class Engine {
   /// kNonFinite for a sample that is not valid (oa::IsValid). Returns true when
   /// it latched the fault now; the caller then commands the laser off at once.
   [[nodiscard]] bool CheckSampleNow(const oa::OaSample& sample) noexcept;
+
+  /// An interlock message received at `receipt_us` ([interlock]). Judged at
+  /// once during a shot: a released foot switch or key ends it (DONE, the
+  /// record `stopped`), a pressed E-stop latches Fault::kInterlock. Returns
+  /// true when the shot ended now; the caller then commands the laser off at
+  /// once. The next Step() reports the shot's end.
+  [[nodiscard]] bool PushInterlock(const InterlockReading& reading, std::int64_t receipt_us) noexcept;
+
+  /// Between steps: latches Fault::kInterlock the moment the latest interlock
+  /// message goes stale during a shot (interlock_stale_at_us(); only when
+  /// interlock.required). Returns true when it latched now.
+  [[nodiscard]] bool CheckInterlockTimeout(std::int64_t now_us) noexcept;
+
+  /// When the latest interlock message goes stale, us (-1: none received or
+  /// not required): the caller wakes then during a shot.
+  std::int64_t interlock_stale_at_us() const noexcept {
+    return config_.interlock.required ? interlock_.stale_at_us() : -1;
+  }
+
+  /// The interlocks as the engine knows them at `now_us` (status, console).
+  InterlockView interlock(std::int64_t now_us) const noexcept { return interlock_.View(now_us); }
 
   /// One control period at time `now_us`.
   [[nodiscard]] StepOutput Step(std::int64_t now_us) noexcept;
@@ -229,6 +257,9 @@ class Engine {
   /// before the limit) and the reference the trace shows (absolute degC).
   double ControlLaw(double temperature_c, std::int64_t now_us, double* shown_reference_c) noexcept;
   void LatchFault(Fault fault, const char* reason) noexcept;
+  /// Ends the active shot by the interlocks now, if they say so (latched or
+  /// stopped); returns whether it did.
+  bool InterlockEnds(std::int64_t now_us) noexcept;
   void EndShot() noexcept;
   void SetTimeOrigin(int step) noexcept;
   void Record(const StepOutput& out) noexcept;
@@ -264,6 +295,7 @@ class Engine {
   oa::OaCalibration calibration_;
   oa::OaAverager averager_;
   Supervisor supervisor_;
+  Interlock interlock_;
   ShotMetricsAccumulator metrics_;
 
   EngineState state_ = EngineState::kIdle;

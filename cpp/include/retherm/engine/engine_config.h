@@ -81,6 +81,22 @@ struct SupervisorConfig {
   void Validate() const;
 };
 
+/// [interlock]: the treatment laser's interlocks (interlock_t from the
+/// hardware bridge, IEC 60601-2-22 practice): a key switch, an emergency
+/// stop and a foot switch. With `required`, emission starts only while the
+/// latest message is fresher than timeout_ms, the key has been on for
+/// arming_delay_ms (READY), the E-stop is released and the foot switch is
+/// pressed; during a shot a released foot switch or key ends the shot (laser
+/// off), a pressed E-stop or a stale message latches Fault::kInterlock. Off
+/// by default (a bench without the hardware); a lab config sets it true
+/// (config/lab_pid.toml).
+struct InterlockConfig {
+  bool required = false;
+  double timeout_ms = 20.0;         ///< the bridge publishes at >= 100 Hz: two messages lost and a margin
+  double arming_delay_ms = 1000.0;  ///< STANDBY -> READY this long after the key is turned on
+  void Validate() const;
+};
+
 /// [controller] type: which control law runs the shot.
 enum class ControllerType : std::int8_t {
   kPid = 0,         ///< the PID with its reference prefilter (the paper's structure)
@@ -96,7 +112,7 @@ inline constexpr EnumName<ControllerType> kControllerTypeNames[] = {
 const char* ToString(ControllerType type);
 
 /// The whole engine configuration ([controller], [pid], [prefilter],
-/// [limits], [calibration], [aom], [supervisor]).
+/// [limits], [calibration], [aom], [supervisor], [interlock]).
 struct EngineConfig {
   double ts_s = 1e-3;                                     ///< [controller] sample time, s
   ControllerType controller_type = ControllerType::kPid;  ///< [controller] type
@@ -107,6 +123,7 @@ struct EngineConfig {
   CalibrationConfig calibration;
   AomCurve aom;
   SupervisorConfig supervisor;
+  InterlockConfig interlock;
   std::string source;      ///< where it was loaded from (for messages)
   std::string provenance;  ///< the [provenance] table as TOML text (with its header), informational
 

@@ -26,6 +26,7 @@ enum class Fault : std::int16_t {
   kOaSequence = 8,          ///< OA sequence number repeated or went back (two probes, or a restarted one)
   kForeignCommand = 9,      ///< another engine commands the laser on the same transport
   kImplausibleSample = 10,  ///< OA samples impossible for tissue, repeatedly (a probe that lies)
+  kInterlock = 11,          ///< the emergency stop pressed, or no fresh interlock message ([interlock] required)
 };
 
 const char* ToString(EngineState state);
