@@ -70,8 +70,8 @@ class EngineReceiver {
     (this->*Handle)(&m);
   }
 
-  std::int64_t source_id = 0;       ///< this engine's: set before subscribing
-  MonitorQueue* monitor = nullptr;  ///< where our commands' laser-monitor reports go (none: dropped)
+  std::int64_t source_id = 0;            ///< this engine's: set before subscribing
+  MonitorQueue* monitor = nullptr;       ///< where our commands' laser-monitor reports go (none: dropped)
   InterlockQueue* interlocks = nullptr;  ///< where interlock messages go (none: dropped)
   std::atomic<std::int64_t> interlock_messages{0}, interlock_overflow{0};
   std::atomic<std::int64_t> monitor_reports{0}, monitor_overflow{0};

@@ -68,8 +68,8 @@ retherm::shot_result_t ToShotResult(const engine::ShotRecord& r, const retherm::
   m.utime = utime;
   m.shot_id = r.request.shot_id;
   m.outcome = r.fault != engine::Fault::kNone ? retherm::shot_result_t::OUTCOME_FAULT
-              : r.stopped                      ? retherm::shot_result_t::OUTCOME_STOPPED
-                                               : retherm::shot_result_t::OUTCOME_DONE;
+              : r.stopped                     ? retherm::shot_result_t::OUTCOME_STOPPED
+                                              : retherm::shot_result_t::OUTCOME_DONE;
   m.aim_c = r.request.aim_c;
   m.t_rise_ms = r.metrics.t_rise_ms;
   m.overshoot_pct = r.metrics.overshoot_pct;

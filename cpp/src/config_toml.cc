@@ -170,7 +170,7 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
   Reader r(root, source);
   for (const auto& [k, v] : root) {
     static const std::set<std::string> kSections{"controller", "pid",        "prefilter",   "limits",    "calibration",
-                                                 "aom",        "supervisor", "model_based", "interlock",  "provenance"};
+                                                 "aom",        "supervisor", "model_based", "interlock", "provenance"};
     if (!kSections.count(std::string(k.str()))) {
       r.Fail("unknown section [" + std::string(k.str()) +
              "] (allowed: controller, pid, prefilter, limits, calibration, aom, supervisor, model_based, interlock, "

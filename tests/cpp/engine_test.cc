@@ -1127,10 +1127,12 @@ TEST(InterlockTest, ShotRejectedNamingTheInterlock) {
       {"key off", [](Engine* e) { (void)e->PushInterlock(interlock::Reading(0, false, true, true), 0); },
        "key switch is off"},
       {"not armed", [](Engine* e) { interlock::Feed(e, -50000, 0); }, "not armed yet"},
-      {"foot released", [](Engine* e) {
+      {"foot released",
+       [](Engine* e) {
          const std::int64_t seq = interlock::Feed(e, -500000, -5000);
          (void)e->PushInterlock(interlock::Reading(seq, true, true, false), 0);
-       }, "foot switch is not pressed"},
+       },
+       "foot switch is not pressed"},
   };
   for (const Case& c : cases) {
     SCOPED_TRACE(c.name);

@@ -27,11 +27,11 @@ const char* ToString(Readiness readiness);
 /// What the engine knows of the interlocks at one instant.
 struct InterlockView {
   bool required = false;
-  bool received = false;   ///< a reading has arrived
-  double age_ms = -1.0;    ///< of the latest reading at that instant, ms (-1: none)
-  bool fresh = false;      ///< age_ms <= timeout_ms
-  bool key_on = false;     ///< of the latest reading (false without one)
-  bool armed = false;      ///< the key on, continuously and fresh, for arming_delay_ms
+  bool received = false;  ///< a reading has arrived
+  double age_ms = -1.0;   ///< of the latest reading at that instant, ms (-1: none)
+  bool fresh = false;     ///< age_ms <= timeout_ms
+  bool key_on = false;    ///< of the latest reading (false without one)
+  bool armed = false;     ///< the key on, continuously and fresh, for arming_delay_ms
   bool estop_released = false;
   bool foot_switch = false;
   Readiness readiness = Readiness::kStandby;
@@ -81,7 +81,7 @@ class Interlock {
   InterlockReading last_{};
   std::int64_t last_receipt_us_ = -1;
   std::int64_t key_on_since_us_ = 0;  // receipt of the reading that began the key's current "on" ...
-  bool key_armed_from_ = false;        // ... if it is on
+  bool key_armed_from_ = false;       // ... if it is on
   std::int64_t ignored_ = 0;
   bool have_ = false;
 };
