@@ -25,13 +25,14 @@ from retherm.trace_io import write_trace_csv
 from retherm.transport import (
     ENGINE_STATUS,
     FAULT_NAMES,
+    READINESS_NAMES,
     SHOT_RESULT,
     STATE_NAMES,
     ShotOutcome,
     decode_exactly,
 )
 
-__all__ = ["Monitor", "MonitorSummary", "format_result", "format_status", "trace_path"]
+__all__ = ["Monitor", "MonitorSummary", "format_interlock", "format_result", "format_status", "trace_path"]
 
 
 def _f(v: float, unit: str, digits: int = 2) -> str:
@@ -46,7 +47,21 @@ def format_status(m: engine_status_t) -> str:
         parts.append(f"shot {m.shot_id}")
     if m.fault:
         parts.append(f"{FAULT_NAMES.get(m.fault, str(m.fault))}: {m.fault_reason}")
+    if m.interlock_required:
+        parts.append(format_interlock(m))
     return text + (f" ({'; '.join(parts)})" if parts else "")
+
+
+def format_interlock(m: engine_status_t) -> str:
+    """The interlocks of a status in words: READY/STANDBY and each switch."""
+    if m.interlock_age_ms < 0:
+        return "STANDBY: no interlock message"
+    key = "armed" if m.key_armed else "on" if m.key_on else "off"
+    return (
+        f"{READINESS_NAMES.get(m.readiness, str(m.readiness))}: key {key}"
+        f", E-stop {'released' if m.estop_released else 'PRESSED'}, foot switch {'pressed' if m.foot_switch else 'up'}"
+        f", interlock message {m.interlock_age_ms:.0f} ms old"
+    )
 
 
 def format_result(out: ShotOutcome) -> str:
@@ -57,7 +72,9 @@ def format_result(out: ShotOutcome) -> str:
         f"shot {out.shot_id} {out.outcome}: t_rise {_f(out.t_rise_ms, 'ms')}, M {_f(out.overshoot_pct, '%')},"
         f" T_ratio {_f(out.t_ratio_pct, '%')}, peak power {_f(out.peak_power_mw, 'mW')}, {out.controller}"
     )
-    if out.outcome != "DONE":
+    if out.outcome == "STOPPED":
+        text += f"; stopped by the {out.reason}"
+    elif out.outcome != "DONE":
         text += f"; fault {out.fault}: {out.reason}"
     elif out.reason:  # e.g. "trace truncated"
         text += f"; {out.reason}"

@@ -20,9 +20,18 @@ import lcm
 from retherm.aom_command_t import aom_command_t
 from retherm.engine_command_t import engine_command_t
 from retherm.engine_telemetry_t import engine_telemetry_t
+from retherm.interlock_t import interlock_t
 from retherm.oa_sample_t import oa_sample_t
 from retherm.shot_result_t import shot_result_t
-from retherm.transport import AOM_COMMAND, ENGINE_COMMAND, ENGINE_TELEMETRY, OA_SAMPLE, SHOT_RESULT, check_lcm_url
+from retherm.transport import (
+    AOM_COMMAND,
+    ENGINE_COMMAND,
+    ENGINE_TELEMETRY,
+    INTERLOCK,
+    OA_SAMPLE,
+    SHOT_RESULT,
+    check_lcm_url,
+)
 
 STATE_FAULT = aom_command_t.STATE_FAULT
 
@@ -34,7 +43,8 @@ class Traffic:
     shot results as decoded messages, and when each arrived
     (``result_arrivals``: (time.monotonic() s, shot_id)); the engine's
     telemetry batches as (time.monotonic() s at arrival, decoded message); the operator's engine commands
-    (ABORT, RESET) as (CLOCK_MONOTONIC us at arrival, command): their own stamp is wall-clock time."""
+    (ABORT, RESET) as (CLOCK_MONOTONIC us at arrival, command): their own stamp is wall-clock time; the
+    bridge's interlock messages as (utime_us, seq, key_on, estop_released, foot_switch)."""
 
     oa: list = field(default_factory=list)
     aom: list = field(default_factory=list)
@@ -43,6 +53,7 @@ class Traffic:
     result_arrivals: list = field(default_factory=list)
     telemetry: list = field(default_factory=list)
     commands: list = field(default_factory=list)
+    interlock: list = field(default_factory=list)
 
 
 class TrafficRecorder:
@@ -57,6 +68,7 @@ class TrafficRecorder:
         self._lc.subscribe(SHOT_RESULT, self._on_result)
         self._lc.subscribe(ENGINE_TELEMETRY, self._on_telemetry)
         self._lc.subscribe(ENGINE_COMMAND, self._on_command)
+        self._lc.subscribe(INTERLOCK, self._on_interlock)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="traffic-recorder", daemon=True)
         self._lock = threading.Lock()
@@ -115,6 +127,14 @@ class TrafficRecorder:
             with self._lock:
                 self.traffic.commands.append((int(time.monotonic() * 1e6), m.command))
 
+    def _on_interlock(self, _channel, data):
+        m = self._decode(interlock_t, data)
+        if m is not None:
+            with self._lock:
+                self.traffic.interlock.append(
+                    (m.utime, m.seq, bool(m.key_on), bool(m.estop_released), bool(m.foot_switch))
+                )
+
     def clear(self) -> None:
         """Forget what was heard so far (one recorder can serve many runs:
         pylcm has no close(), so LCM instances are better reused)."""
@@ -133,6 +153,7 @@ class TrafficRecorder:
                 list(t.result_arrivals),
                 list(t.telemetry),
                 list(t.commands),
+                list(t.interlock),
             )
 
 

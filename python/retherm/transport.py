@@ -37,6 +37,8 @@ ENGINE_TELEMETRY = "RETHERM_ENGINE_TELEMETRY"
 CAMPAIGN_PROGRESS = "RETHERM_CAMPAIGN_PROGRESS"
 #: the laser bridge's report of each AOM command it applied (laser_monitor_t): the engine's dead time
 LASER_MONITOR = "RETHERM_LASER_MONITOR"
+#: the treatment laser's interlocks (interlock_t: key, E-stop, foot switch), >= 100 Hz, from the bridge
+INTERLOCK = "RETHERM_INTERLOCK"
 #: the simulated site's true state (plant_truth_t), 1 kHz, published by retherm-plant --publish-truth only
 PLANT_TRUTH = "RETHERM_PLANT_TRUTH"
 
@@ -60,6 +62,7 @@ STATE_NAMES = _names(aom_command_t, "STATE_", lower=False)
 OUTCOME_NAMES = _names(shot_result_t, "OUTCOME_", lower=False)
 CONTROLLER_NAMES = _names(shot_result_t, "CONTROLLER_")
 FAULT_NAMES = _names(engine_status_t, "FAULT_")
+READINESS_NAMES = _names(engine_status_t, "READINESS_", lower=False)
 
 
 #: The faults a host stall causes on a healthy shot: the probe's samples held beyond the OA timeout
@@ -108,6 +111,13 @@ def status_dict(s: engine_status_t) -> dict:
         "source_id": s.source_id,
         "dead_time_mean_us": float(s.dead_time.mean_us),
         "dead_time_p99_us": float(s.dead_time.p99_us),
+        "interlock_required": bool(s.interlock_required),
+        "readiness": READINESS_NAMES.get(s.readiness, str(s.readiness)),
+        "key_on": bool(s.key_on),
+        "key_armed": bool(s.key_armed),
+        "estop_released": bool(s.estop_released),
+        "foot_switch": bool(s.foot_switch),
+        "interlock_age_ms": float(s.interlock_age_ms),
     }
 
 

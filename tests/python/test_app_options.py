@@ -33,6 +33,12 @@ PLANT_FLOAT_OPTIONS = [
     ("--actuation-delay-us", 0.0, 1e5),
     ("--actuation-jitter-us", 0.0, 1e5),
     ("--probe-latency-us", 0.0, 1e5),
+    ("--interlock-hz", 1.0, 3000.0),
+    ("--key-on-after-ms", 0.0, 1e7),
+    ("--release-foot-at-ms", 0.0, 1e7),
+    ("--press-estop-at-ms", 0.0, 1e7),
+    ("--key-off-at-ms", 0.0, 1e7),
+    ("--interlock-silent-at-ms", 0.0, 1e7),
 ]
 # (option, field, a value outside the field's range, the range as the core
 # writes it): the plant's model options, whose range the core's validation of

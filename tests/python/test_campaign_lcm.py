@@ -45,7 +45,10 @@ def test_campaign_over_lcm_treats_every_aim_on_every_site_and_records_it(build_d
         rc = cli.main([*argv, *[a for c in configs for a in ("--config", str(c))]])
         # 0: every shot DONE; 1: a shot ended in another fault (after the campaign's own repeats of a host
         # stall's, judged below); anything else: the campaign failed
-        assert rc in (0, 1), (rc, [p.read_text()[-2000:] for p in out.glob("logs/*/*.log")])
+        if rc not in (0, 1):  # what stopped it: campaign.json's error (CI, 2026-12-21: an ASan run exited 3, untraced)
+            meta = json.loads((out / "campaign.json").read_text()) if (out / "campaign.json").exists() else {}
+            logs = {str(p.relative_to(out)): p.read_text()[-2000:] for p in out.glob("logs/*/*.log")}
+            raise AssertionError(f"campaign exit {rc}: {meta.get('error')!r}; status {meta.get('status')!r}; {logs}")
         return out
 
     recorded = {}  # (config, shot id) -> the shot_result_t the log has

@@ -41,6 +41,12 @@ def test_the_python_channel_names_are_the_engines():
 
     header = (Path(__file__).resolve().parents[2] / "cpp" / "apps" / "channels.h").read_text()
     cpp = dict(re.findall(r'k(\w+)Channel = "(RETHERM_\w+)"', header))
-    assert len(cpp) == 9, cpp
+    assert len(cpp) == 10, cpp
     for camel, name in cpp.items():
         assert getattr(transport, snake("k" + camel).upper()) == name, camel
+
+
+def test_readiness_names_are_the_cores():
+    from retherm.transport import READINESS_NAMES
+
+    assert {int(v): snake(k).upper() for k, v in core.Readiness.__members__.items()} == READINESS_NAMES

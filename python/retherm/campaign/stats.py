@@ -83,7 +83,7 @@ def config_stats(shots: list[CampaignShot], power_max_mw: float) -> ConfigStats:
     faults: dict[str, int] = {}
     for s in shots:
         if s.outcome != "DONE":
-            key = s.fault if s.outcome == "FAULT" else "rejected"
+            key = s.fault if s.outcome == "FAULT" else "stopped" if s.outcome == "STOPPED" else "rejected"
             faults[key] = faults.get(key, 0) + 1
     table2 = {k: _mean_std(getattr(s.figures, k) for s in done) for k in TABLE2_METRICS}
     worst = {
