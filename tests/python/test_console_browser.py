@@ -10,6 +10,10 @@ reason is shown for an aim out of its range, and the page's own check refuses an
 takes; ABORT during a shot (the screenshot of the docs is taken just before) latches FAULT
 "aborted" with the AOM commands at 0 mW from then on;
 RESET asks for a confirmation; an engine that stops answering is shown lost at once, then back.
+The interlocks: not required by the launch's config, said so with what the plant's bridge reports; then,
+with engine, plant and console of their own on a config that requires them, STANDBY with the E-stop
+PRESSED (a shot refused, naming it), and READY with the default switches, a shot the foot switch ends
+shown STOPPED (not latched), apart from DONE and FAULT.
 
 Named without _lcm: RUN_SERIAL like the process suites (tests/CMakeLists.txt: label "browser"), but
 not rerun by the sanitizer builds, which check the engine's side of this (the telemetry) in
@@ -28,13 +32,16 @@ import subprocess
 import sys
 import threading
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
 from conftest import HOST_STALL_FAULTS, REPO, write_test_config
 from retherm.aom_command_t import aom_command_t
 from retherm.engine_command_t import engine_command_t
+from retherm.processes import ProcessGroup
 from retherm.recorder import TrafficRecorder, emitted_after, first_off_after
+from retherm.transport import EngineClient
 from witnessed import measure
 
 pytestmark = pytest.mark.lcm
@@ -51,6 +58,7 @@ TAU_MS, KAPPA = 20.0, 0.553  # the plant's site
 SCREENSHOT_ENV = "RETHERM_CONSOLE_SCREENSHOT"
 TEMPERATURE_RGB = (0xD9, 0x2D, 0x20)  # console.css --t, the measured temperature's line
 AIM_RGB = (0x12, 0xB7, 0x6A)  # --a, the aim's mark
+INTERLOCK_CONFIG = "\n[interlock]\nrequired = true\ntimeout_ms = 20.0\narming_delay_ms = 100.0\n"
 
 
 class Lines:
@@ -267,6 +275,20 @@ def test_with_the_token_the_page_shows_the_engine_live(launched, browser):
     assert browser.find_element(By.ID, "abort").is_displayed()
 
 
+def test_interlocks_the_config_does_not_require_are_said_so_with_what_the_bridge_reports(launched, browser):
+    """The launch's config has no [interlock] section: the page never shows READY or STANDBY then (the engine
+    fires whatever the switches say), but what the plant's simulated bridge reports (key on, E-stop released,
+    foot switch pressed)."""
+    wait_text(browser, "link", r"^ENGINE CONNECTED$")
+    assert wait_text(browser, "readiness", r"^NOT REQUIRED$")
+    why = wait_text(browser, "readiness-why", r"\(the engine would say READY\)$")  # the key arms in 1 s
+    assert why.startswith("interlocks not required by the config: they neither hold back nor stop a shot"), why
+    assert text_of(browser, "key") == "armed" and text_of(browser, "estop") == "released"
+    assert text_of(browser, "foot") == "pressed"
+    assert re.fullmatch(r"\d+\.\d ms", text_of(browser, "interlock-age")), text_of(browser, "interlock-age")
+    assert browser.find_element(By.ID, "readiness").is_displayed()
+
+
 def test_a_shot_is_drawn_as_it_runs_and_becomes_a_row_with_its_marks(launched, browser, tmp_path, witness):
     def run(_i):
         fill_and_fire(browser, 40, 600)
@@ -473,6 +495,7 @@ def test_an_engine_that_stops_answering_is_shown_lost_at_once_then_back(launched
         wait_text(browser, "link", r"^ENGINE LOST$", 5)
         lost_s = time.monotonic() - stopped
         assert text_of(browser, "state") == "ENGINE LOST"  # never a stale IDLE
+        assert text_of(browser, "readiness") == "—" and text_of(browser, "estop") == "—"  # nor stale interlocks
         assert text_of(browser, "laser") == "—" and not browser.find_element(By.ID, "fire").is_enabled()
         assert re.search(r"no engine status for \d\.\d s \(limit 0\.5 s\)", text_of(browser, "link-reason"))
     finally:
@@ -492,3 +515,119 @@ def test_launch_stops_the_console_with_the_engine_and_the_plant(launched, browse
     launched["out"].thread.join(timeout=10)
     assert "launch: stopped console (0), plant (0), engine (0)" in launched["out"].text()
     wait_text(browser, "link", r"^CONSOLE DISCONNECTED$", 5)  # the page knows
+
+
+# --- a config that requires the interlocks: engine, plant and console of their own, the same browser ----------
+
+
+@contextmanager
+def interlock_console(tmp_path: Path, plant_extra: list[str]):
+    """The engine on a config with [interlock] required (INTERLOCK_CONFIG), the plant with `plant_extra` and
+    a console, on a URL of their own; the console's URL with its token."""
+    from conftest import random_lcm_url
+    from retherm.console.access import new_token
+
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    cfg = write_test_config(tmp_path / "config_interlock.toml")
+    cfg.write_text(cfg.read_text() + INTERLOCK_CONFIG)
+    url, port, token = random_lcm_url(), free_port(), new_token()
+    with ProcessGroup(tmp_path) as group:
+        group.start_engine(cfg, url)
+        group.start_plant(TAU_MS, KAPPA, url, extra=plant_extra)
+        with EngineClient(url) as client:
+            client.wait_for_status(5.0)
+        console = group.start_console(url, port, token)
+        end = time.monotonic() + 15.0
+        while True:
+            assert console.popen.poll() is None, (tmp_path / "console.log").read_text()
+            try:
+                with socket.create_connection(("127.0.0.1", port), timeout=0.2):
+                    break
+            except OSError:
+                assert time.monotonic() < end, "the console did not listen"
+                time.sleep(0.1)
+        yield f"http://127.0.0.1:{port}/?token={token}"
+
+
+def test_with_the_e_stop_pressed_the_page_shows_standby_and_the_engine_refuses_a_shot(browser, tmp_path):
+    with interlock_console(tmp_path, ["--estop-pressed"]) as url:
+        browser.get(url)
+        wait_text(browser, "link", r"^ENGINE CONNECTED$")
+        assert wait_text(browser, "readiness", r"^STANDBY$")
+        assert "STANDBY" in browser.find_element(By.ID, "readiness").get_attribute("class")
+        estop = wait_text(browser, "estop", r"^PRESSED$")
+        assert estop == "PRESSED" and "alarm" in browser.find_element(By.ID, "estop").get_attribute("class")
+        assert wait_text(browser, "key", r"^armed$")  # 100 ms after the first message: the E-stop alone holds it
+        assert wait_text(browser, "readiness-why", r"^no shot: E-stop pressed$")
+        assert text_of(browser, "foot") == "pressed"
+        assert re.fullmatch(r"\d+\.\d ms", text_of(browser, "interlock-age")), text_of(browser, "interlock-age")
+        assert all(browser.find_element(By.ID, i).is_displayed() for i in ("readiness", "estop"))
+
+        fill_and_fire(browser, 40, 100)  # the engine refuses it, and the page says why
+        shot_id = requested_shot(browser)
+        msg = wait_text(browser, "form-msg", "rejected")
+        assert msg == f"The engine rejected shot {shot_id}: interlock: the emergency stop is pressed", msg
+        outcome, cells = row(browser, shot_id)
+        assert outcome == "REJECTED" and cells[2] == "REJECTED", cells
+        assert cells[10] == "interlock: the emergency stop is pressed" and cells[11] == "", cells
+        assert text_of(browser, "state") == "IDLE" and text_of(browser, "readiness") == "STANDBY"
+
+
+def test_ready_with_the_default_switches_and_a_shot_the_foot_switch_ends_is_shown_stopped(browser, tmp_path, witness):
+    """The plant's default switches (key on, E-stop released, foot switch pressed) make READY once the key has
+    armed; the foot switch released 100 ms into the shot ends it STOPPED (not latched: the engine DONE), shown
+    as such in the table and the message, distinct from DONE and FAULT. Each attempt has processes of its own:
+    the plant releases the foot switch once, after the first shot's start."""
+
+    def run(i):
+        with interlock_console(tmp_path / f"a{i}", ["--release-foot-at-ms", "100"]) as url:
+            browser.get(url)
+            wait_text(browser, "link", r"^ENGINE CONNECTED$")
+            ready = {"readiness": wait_text(browser, "readiness", r"^READY$")}
+            for element_id in ("readiness-why", "key", "estop", "foot"):
+                ready[element_id] = text_of(browser, element_id)
+            ready["class"] = browser.find_element(By.ID, "readiness").get_attribute("class")
+            t0 = time.monotonic()
+            fill_and_fire(browser, 40, 600)
+            shot_id = requested_shot(browser)
+            outcome, cells = row(browser, shot_id, timeout_s=15.0)
+            t1 = time.monotonic()
+            after = {"form-msg": wait_text(browser, "form-msg", rf"Shot {shot_id} (STOPPED|ended|DONE)")}
+            wait_text(browser, "state", r"^(DONE|FAULT)$")
+            if outcome == "STOPPED":
+                wait_text(browser, "foot", r"^up$")
+            for element_id in ("state", "fault", "readiness", "readiness-why", "foot"):
+                after[element_id] = text_of(browser, element_id)
+            cls = browser.find_element(By.CSS_SELECTOR, f'#shots tr[data-shot-id="{shot_id}"] td:nth-child(3)')
+            after["cell-class"] = cls.get_attribute("class")
+        return shot_id, ready, outcome, cells, after, (t0, t1)
+
+    def safety(a):  # stopped by the foot switch as the plan says, or a host stall's fault before it
+        _, ready, outcome, cells, after, _ = a
+        assert ready == {
+            "readiness": "READY",
+            "readiness-why": "key armed, E-stop released, foot switch pressed: a shot may start",
+            "key": "armed",
+            "estop": "released",
+            "foot": "pressed",
+            "class": "readiness READY",
+        }, ready
+        assert outcome == "STOPPED" or (outcome == "FAULT" and any(f in cells[10] for f in HOST_STALL_FAULTS)), cells
+
+    def figures(a):  # STOPPED, not a host stall's FAULT before the foot switch came up
+        _, _, outcome, cells, _, _ = a
+        assert outcome == "STOPPED", cells
+        return a
+
+    shot_id, _, outcome, cells, after, _ = measure(witness, run, figures, safety, window=lambda a: a[5])
+    assert (cells[0], cells[2], cells[10], cells[11]) == (
+        str(shot_id),
+        "STOPPED",
+        "interlock: foot switch released",
+        "CSV",
+    )
+    assert after["cell-class"] == "STOPPED"  # coloured apart from DONE and FAULT, and said in words
+    assert after["form-msg"] == f"Shot {shot_id} STOPPED (laser off, not latched): interlock: foot switch released"
+    assert (after["state"], after["fault"]) == ("DONE", "none")  # not latched
+    assert after["readiness"] == "READY" and after["foot"] == "up"
+    assert after["readiness-why"] == "key armed, E-stop released; the foot switch is up: press it to fire"

@@ -84,6 +84,39 @@ def test_the_oa_rate_comes_from_successive_statuses():
     assert m["status"]["oa_rate_hz"] == pytest.approx(3000.0) and m["status"]["laser_state"] == "FAULT"
 
 
+def test_the_interlocks_reach_the_page_with_the_status_and_never_as_nan():
+    st = ConsoleState()
+    m = status(1_000_000, 0)
+    m.interlock_required, m.readiness = True, engine_status_t.READINESS_STANDBY
+    m.key_on, m.key_armed, m.estop_released, m.foot_switch, m.interlock_age_ms = True, True, False, True, 3.25
+    [msg] = st.handle(StatusEvent(m, 1.0, 0.0, 0), now=1.0)
+    shown = {k: msg["status"][k] for k in ("interlock_required", "readiness", "key_on", "key_armed")}
+    assert shown == {"interlock_required": True, "readiness": "STANDBY", "key_on": True, "key_armed": True}
+    assert not msg["status"]["estop_released"] and msg["status"]["foot_switch"]
+    assert msg["status"]["interlock_age_ms"] == 3.25
+    m = status(1_100_000, 0)  # no interlock message ever: -1 ms, passed on as such; READY by its name
+    m.readiness, m.interlock_age_ms = engine_status_t.READINESS_READY, -1.0
+    [msg] = st.handle(StatusEvent(m, 1.1, 0.0, 0), now=1.1)
+    assert msg["status"]["readiness"] == "READY" and msg["status"]["interlock_age_ms"] == -1.0
+    assert not msg["status"]["interlock_required"]
+    m.interlock_age_ms = math.nan
+    [msg] = st.handle(StatusEvent(m, 1.2, 0.0, 0), now=1.2)
+    assert msg["status"]["interlock_age_ms"] is None
+    json.loads(encode(st.snapshot(1.2)))
+
+
+def test_a_shot_stopped_by_the_interlocks_is_a_row_of_its_own_with_its_reason_and_trace():
+    st = ConsoleState()
+    [m] = st.handle(
+        result_event(7, shot_result_t.OUTCOME_STOPPED, tr=trace(), reason="interlock: foot switch released"),
+        now=1.0,
+    )
+    row = m["shot"]
+    assert row["outcome"] == "STOPPED" and row["fault"] == "none"
+    assert row["reason"] == "interlock: foot switch released"
+    assert row["csv"] == "/api/shots/7.csv" and m["trace"]["ended"] and m["trace"]["shot_id"] == 7
+
+
 def test_the_live_shot_grows_by_batches_then_the_result_makes_it_whole_with_its_marks():
     st = ConsoleState()
     tr = trace()

@@ -64,6 +64,7 @@
       for (const id of ["shot-id", "laser", "fault", "fault-reason", "realtime", "latency", "missed", "oa-rate",
         "oa-lost", "telemetry-dropped"]) text(id, "—");
       $("reset").disabled = true;
+      showInterlocks(null);
       return;
     }
     st.textContent = s.state;
@@ -79,6 +80,50 @@
     text("oa-lost", `${s.oa_lost} (duplicates ${s.oa_duplicates}, rejected ${s.oa_rejected})`);
     text("telemetry-dropped", String(s.telemetry_dropped));
     $("reset").disabled = !(s.state === "FAULT" || s.state === "DONE");
+    showInterlocks(s);
+  }
+
+  // The interlocks as the engine knows them (interlock_t from the laser's bridge): said in words, the
+  // colour only repeats it. Not required by the config, they hold no shot back: never shown READY/STANDBY then.
+  function showInterlocks(s) {
+    const rd = $("readiness");
+    const cell = (id, value, cls = "") => { text(id, value); $(id).className = cls; };
+    if (!s) {
+      rd.textContent = "—";
+      rd.className = "readiness unknown";
+      text("readiness-why", page.consoleUp ? "engine lost: the interlocks are unknown" : "no console");
+      for (const id of ["key", "estop", "foot", "interlock-age"]) cell(id, "—");
+      return;
+    }
+    const age = s.interlock_age_ms;
+    const heard = age !== null && Number.isFinite(age) && age >= 0;
+    const bridge = !heard ? "no interlock message" : [!s.estop_released ? "E-stop pressed" : "",
+      !s.key_on ? "key off" : !s.key_armed ? "key not armed" : "", !s.foot_switch ? "foot switch up" : ""]
+      .filter((w) => w).join(", ");
+    if (!s.interlock_required) {
+      rd.textContent = "NOT REQUIRED";
+      rd.className = "readiness not-required";
+      text("readiness-why", `interlocks not required by the config: they neither hold back nor stop a shot ` +
+        `(the engine would say ${s.readiness}${bridge ? ": " + bridge : ""})`);
+    } else if (s.readiness === "READY") {
+      rd.textContent = "READY";
+      rd.className = "readiness READY";
+      text("readiness-why", s.foot_switch ? "key armed, E-stop released, foot switch pressed: a shot may start"
+        : "key armed, E-stop released; the foot switch is up: press it to fire");
+    } else {
+      rd.textContent = s.readiness; // STANDBY (or a name this page does not know: never shown as ready)
+      rd.className = "readiness STANDBY";
+      text("readiness-why", `no shot: ${bridge || "the interlock message is late"}`);
+    }
+    if (!heard) {
+      for (const id of ["key", "estop", "foot"]) cell(id, "—");
+      cell("interlock-age", "no interlock message", "alarm");
+      return;
+    }
+    cell("key", s.key_on ? (s.key_armed ? "armed" : "on (not armed)") : "off", s.key_armed ? "" : "warn");
+    cell("estop", s.estop_released ? "released" : "PRESSED", s.estop_released ? "" : "alarm");
+    cell("foot", s.foot_switch ? "pressed" : "up");
+    cell("interlock-age", age >= 10000 ? `${num(age / 1000, 1)} s` : `${num(age, 1)} ms`);
   }
 
   function showProgress(p) {
@@ -95,6 +140,13 @@
 
   // ---- the shot table ---------------------------------------------------
 
+  // The reason of a result, after its fault kind unless the reason already names it ("interlock: ...").
+  function why(r) {
+    if (!r.reason) return "";
+    const kind = r.fault && r.fault !== "none" ? r.fault + ": " : "";
+    return kind && !r.reason.startsWith(kind) ? kind + r.reason : r.reason;
+  }
+
   function addShotRow(r) {
     const body = $("shots").tBodies[0];
     const old = body.querySelector(`tr[data-shot-id="${r.shot_id}"]`);
@@ -103,8 +155,7 @@
     tr.dataset.outcome = r.outcome;
     const when = new Date(r.received_unix_s * 1000).toLocaleTimeString();
     const cells = [String(r.shot_id), when, r.outcome, num(r.aim_c, 1), num(r.t_rise_ms, 2), num(r.overshoot_pct, 2),
-      num(r.m_fit_pct, 2), num(r.t_ratio_pct, 2), num(r.peak_power_mw, 1), num(r.energy_mj, 2),
-      r.reason ? `${r.fault !== "none" ? r.fault + ": " : ""}${r.reason}` : ""];
+      num(r.m_fit_pct, 2), num(r.t_ratio_pct, 2), num(r.peak_power_mw, 1), num(r.energy_mj, 2), why(r)];
     cells.forEach((c, i) => {
       const td = document.createElement("td");
       td.textContent = c;
@@ -139,7 +190,13 @@
   function reportOutcome(r) {
     page.pendingShot = null;
     if (r.outcome === "REJECTED") message(`The engine rejected shot ${r.shot_id}: ${r.reason}`, "error");
-    else if (r.outcome === "FAULT") message(`Shot ${r.shot_id} ended in FAULT (${r.fault}): ${r.reason}`, "error");
+    else if (r.outcome === "FAULT") {
+      const own = `${r.fault}: `; // "interlock: emergency stop pressed" is said once
+      const reason = r.reason.startsWith(own) ? r.reason.slice(own.length) : r.reason;
+      message(`Shot ${r.shot_id} ended in FAULT (${r.fault}): ${reason}`, "error");
+    }
+    else if (r.outcome === "STOPPED") message(`Shot ${r.shot_id} STOPPED (laser off, not latched): ${why(r)}`, "warn");
+    else if (r.outcome !== "DONE") message(`Shot ${r.shot_id} ended ${r.outcome}: ${why(r)}`, "error");
     else message(`Shot ${r.shot_id} DONE: t_rise ${num(r.t_rise_ms, 1)} ms, M ${num(r.overshoot_pct, 2)} %`, "ok");
   }
 
