@@ -31,6 +31,7 @@ from pathlib import Path
 from retherm.processes import REPO, ProcessGroup
 from retherm.recorder import TrafficRecorder, emitted_after, first_off_after, last_oa_before
 from retherm.transport import EngineClient, TransportError
+from retherm.witness import HostWitness
 from tqdm import tqdm
 
 INJECTED = re.compile(r"first injected sample at (-?\d+) us")
@@ -62,7 +63,37 @@ ROWS = {
     "engine frozen (SIGSTOP)": ([], None, signal.SIGSTOP, "bridge", 4300),
     "engine killed, bridge ignoring the lease": (["--ignore-lease"], None, signal.SIGKILL, "bridge", 5000),
     "engine frozen, bridge ignoring the lease": (["--ignore-lease"], None, signal.SIGSTOP, "bridge", 5000),
+    # The interlocks ([interlock] required, added to the config for these rows): the event's instant from the
+    # plant's log (for a silent bridge: its last interlock message + timeout_ms) to the first 0 mW command.
+    "interlock: foot switch released": (["--release-foot-at-ms", "20"], None, None, "interlock:foot", 1000),
+    "interlock: key turned off": (["--key-off-at-ms", "20"], None, None, "interlock:key", 1000),
+    "interlock: E-stop pressed": (["--press-estop-at-ms", "20"], None, None, "interlock:estop", 1000),
+    "interlock: bridge silent (stale)": (["--interlock-silent-at-ms", "20"], None, None, "interlock:silent", 1000),
 }
+INTERLOCK_SECTION = "\n[interlock]\nrequired = true\ntimeout_ms = {timeout_ms}\narming_delay_ms = 100.0\n"
+INTERLOCK_TIMEOUT_MS = 20.0
+CONTROLLING = 2  # aom_command_t.STATE_CONTROLLING
+INTERLOCK_CHANGE = re.compile(
+    r"interlock: key (on|off), E-stop (released|pressed), foot switch (pressed|released) at (\d+) us"
+)
+INTERLOCK_SILENT = re.compile(r"interlock: silent from (\d+) us")
+
+
+def interlock_event_us(kind: str, plant_log: str, traffic) -> int | None:
+    """When the interlock event of `kind` happened, us: the plant's instant of the change, or for a silent
+    bridge the instant its last message went stale."""
+    if kind == "silent":
+        m = INTERLOCK_SILENT.search(plant_log)
+        if not m:
+            return None
+        last = max((u for u, *_ in traffic.interlock if u < int(m[1])), default=None)
+        return None if last is None else last + int(INTERLOCK_TIMEOUT_MS * 1e3)
+    for key, estop, foot, t in INTERLOCK_CHANGE.findall(plant_log):
+        if (kind, key, estop, foot) in (("key", "off", "released", "pressed"), ("estop", "on", "pressed", "pressed")):
+            return int(t)
+        if kind == "foot" and foot == "released":
+            return int(t)
+    return None
 
 
 def recording_lost_samples(traffic, t_us: int, window_us: int = 50_000) -> bool:
@@ -85,6 +116,9 @@ def one(logs: Path, url: str, config: str, row, client: EngineClient, rec: Traff
         plant = group.start_plant(20.0, 0.553, url, extra=inject)
         client.wait_for_status(5.0)
         client.spin(0.15)
+        deadline = time.monotonic() + 2.0  # an interlock row: READY once the key has been on for its delay
+        while origin.startswith("interlock") and client.status.readiness != 1 and time.monotonic() < deadline:
+            client.spin(0.01)
         source = client.status.source_id
         sid = client.request_shot(40.0, 100.0)
         signalled_us = None
@@ -109,6 +143,18 @@ def one(logs: Path, url: str, config: str, row, client: EngineClient, rec: Traff
         tripped = int(m[1])
         last = max((u for u, _, src, *_ in traffic.aom if u < tripped and src == source), default=None)
         return (tripped - last if last else None), True
+    if origin.startswith("interlock:"):
+        at = interlock_event_us(origin.split(":", 1)[1], text.get("plant", ""), traffic)
+        if at is None:
+            return None, True
+        ours = [(u, p, state) for u, _, src, p, state in traffic.aom if src == source]
+        loop = next((u for u, _, state in ours if state == CONTROLLING), None)
+        if loop is None or any(loop < u < at and state != CONTROLLING for u, _, state in ours):
+            return None, True  # the shot ended before the event (a host stall's fault): no figure
+        off = next((u for u, p, _ in ours if u >= at - 1000 and p == 0.0), None)
+        if off is None:
+            return None, False
+        return max(off - at, 0), emitted_after(traffic, off, source) == 0.0
     off = first_off_after(traffic, 0, source)
     if off is None:
         return None, False
@@ -143,20 +189,32 @@ def main(argv=None) -> int:
     results = {}
     client = EngineClient(args.lcm_url)
     rec = TrafficRecorder(args.lcm_url).__enter__()
+    # The host-stall witness (retherm.witness, SCHED_FIFO sleepers beside the run): each figure is also given
+    # over the runs in which it saw no stall, to tell this VM's stalls from the engine's detection.
+    witness = HostWitness().__enter__()
     rows = {k: v for k, v in ROWS.items() if not args.rows or args.rows in k}
     if not rows:
         ap.error(f"--rows {args.rows!r} matches none of: {', '.join(ROWS)}")
     bar = tqdm(total=len(rows) * args.repeat, desc="injections", unit="shot")
+    interlock_config = out / "interlock_required.toml"
+    interlock_config.parent.mkdir(parents=True, exist_ok=True)
+    interlock_config.write_text(
+        Path(args.config).read_text() + INTERLOCK_SECTION.format(timeout_ms=INTERLOCK_TIMEOUT_MS)
+    )
     for name, row in rows.items():
-        times, clean = [], True
+        config = str(interlock_config) if row[3].startswith("interlock") else args.config
+        times, clean, quiet = [], True, []
         for i in range(args.repeat):
+            t0 = time.monotonic()
             try:
-                t, c = one(out / re.sub(r"\W+", "_", name) / str(i), args.lcm_url, args.config, row, client, rec)
+                t, c = one(out / re.sub(r"\W+", "_", name) / str(i), args.lcm_url, config, row, client, rec)
             except TransportError as e:  # the engine did not come up: counted as a run without a figure
                 print(f"{name} #{i}: {e}", file=sys.stderr)
                 t, c = None, True
             if t is not None:
                 times.append(t)
+                if not witness.saw(t0, time.monotonic()):
+                    quiet.append(t)
             clean = clean and c
             bar.update()
         results[name] = {
@@ -166,17 +224,27 @@ def main(argv=None) -> int:
             "clean": clean,
             "median_us": statistics.median(times) if times else None,
             "worst_us": max(times) if times else None,
+            "p99_us": sorted(times)[min(len(times) - 1, int(0.99 * len(times)))] if times else None,
             "within_deadline": sum(t <= row[4] for t in times),
+            "n_unstalled": len(quiet),
+            "p99_unstalled_us": sorted(quiet)[min(len(quiet) - 1, int(0.99 * len(quiet)))] if quiet else None,
+            "worst_unstalled_us": max(quiet) if quiet else None,
         }
     bar.close()
     rec.stop()
-    print(f"\n{'fault':<28} {'deadline':>9} {'median':>8} {'worst':>8}  within  no emission after")
+    witness.__exit__(None, None, None)
+    print(
+        f"\n{'fault':<40} {'deadline':>9} {'median':>8} {'p99':>8} {'worst':>8}  within  no emission after"
+        "  (runs the witness saw no stall in: n, worst)"
+    )
     for name, r in results.items():
         med = f"{r['median_us'] / 1000:.2f}" if r["median_us"] is not None else "-"
+        p99 = f"{r['p99_us'] / 1000:.2f}" if r["p99_us"] is not None else "-"
         worst = f"{r['worst_us'] / 1000:.2f}" if r["worst_us"] is not None else "-"
         print(
-            f"{name:<28} {r['deadline_us'] / 1000:7.1f}ms {med:>6}ms {worst:>6}ms"
-            f"  {r['within_deadline']:>2}/{r['of']:<3}  {'yes' if r['clean'] else 'NO'}"
+            f"{name:<40} {r['deadline_us'] / 1000:7.1f}ms {med:>6}ms {p99:>6}ms {worst:>6}ms"
+            f"  {r['within_deadline']:>2}/{r['of']:<3}  {'yes' if r['clean'] else 'NO':<17}"
+            f"  {r['n_unstalled']}, {(r['worst_unstalled_us'] or 0) / 1000:.2f}ms"
         )
     (out / "safety.json").write_text(json.dumps(results, indent=1))
     print(f"logs and JSON: {out}")

@@ -15,7 +15,10 @@ void PrintShotLine(const Outgoing& o, std::FILE* log) {
   if (o.kind == Outgoing::kResult) {
     const engine::ShotRecord& r = o.record;
     std::fprintf(log, "retherm-engine: shot %lld %s: rise %.2f ms, M %.2f %%, T_ratio %.2f %%, peak %.1f mW%s%s\n",
-                 static_cast<long long>(r.request.shot_id), r.fault == engine::Fault::kNone ? "DONE" : "FAULT",
+                 static_cast<long long>(r.request.shot_id),
+                 r.fault != engine::Fault::kNone ? "FAULT"
+                 : r.stopped                     ? "STOPPED"
+                                                 : "DONE",
                  r.metrics.t_rise_ms, r.metrics.overshoot_pct, r.metrics.t_ratio_pct, r.metrics.peak_power_mw,
                  r.reason[0] ? ": " : "", r.reason.data());
   } else {

@@ -36,6 +36,7 @@ from functools import cache
 from pathlib import Path
 
 import pytest
+import retherm._core as core
 
 REPO = Path(__file__).resolve().parents[2]
 DEPLOY = REPO / "deploy"
@@ -499,3 +500,19 @@ def test_the_deployment_doc_names_every_file_it_installs():
         assert name in doc, f"docs/deployment.md does not mention {name}"
     assert "(this VM's before/after figures: see docs/host_check.md)" in doc
     assert "retherm-check-host" in doc
+
+
+def test_the_lab_config_requires_the_interlocks(build_dir, tmp_path):
+    """docs/deployment.md's lab config: the shipped config with deploy/interlock.toml appended is valid and
+    requires the interlocks (the engine's own reader, retherm-engine --check)."""
+    from retherm.processes import executable
+
+    assert "interlock.toml" in DOC.read_text()
+    lab = tmp_path / "controller.toml"
+    lab.write_text((REPO / "config" / "paper_pid.toml").read_text() + (REPO / "deploy" / "interlock.toml").read_text())
+    r = subprocess.run(
+        [str(executable("retherm-engine")), "--config", str(lab), "--check"], capture_output=True, text=True, timeout=30
+    )
+    assert r.returncode == 0, r.stderr
+    cfg = core.LoadEngineConfigFile(str(lab))
+    assert cfg.interlock.required and cfg.interlock.timeout_ms == 20.0 and cfg.interlock.arming_delay_ms == 1000.0
