@@ -1098,6 +1098,16 @@ std::int64_t Feed(Engine* e, std::int64_t from_us, std::int64_t until_us, std::i
   return seq;
 }
 
+// Armed, a shot started and 30 periods into it with readings every 5 ms; `*seq` the next reading's.
+void IntoTheShot(Bench* b, std::int64_t* seq) {
+  *seq = Feed(&b->engine, -500000, 0);
+  ASSERT_TRUE(b->Start(Request(45.0, 100.0)));
+  for (int i = 0; i < 30; ++i) {
+    if (i % 5 == 0) (void)b->engine.PushInterlock(Reading((*seq)++), b->now_us());
+    ASSERT_FALSE(b->Period().shot_ended);
+  }
+}
+
 }  // namespace interlock
 
 TEST(InterlockTest, NotRequiredChangesNothing) {
@@ -1176,12 +1186,8 @@ TEST(InterlockTest, ReleasedFootOrKeyEndsTheShotAtOnceWithoutALatch) {
   for (const bool foot : {true, false}) {
     SCOPED_TRACE(foot ? "foot switch" : "key");
     Bench b(interlock::Required(), Site(22.0, 0.837));
-    std::int64_t seq = interlock::Feed(&b.engine, -500000, 0);
-    ASSERT_TRUE(b.Start(Request(45.0, 100.0)));
-    for (int i = 0; i < 30; ++i) {
-      if (i % 5 == 0) (void)b.engine.PushInterlock(interlock::Reading(seq++), b.now_us());
-      ASSERT_FALSE(b.Period().shot_ended);
-    }
+    std::int64_t seq = 0;
+    ASSERT_NO_FATAL_FAILURE(interlock::IntoTheShot(&b, &seq));
     ASSERT_GT(b.max_power_mw, 0.0);
     EXPECT_TRUE(b.engine.PushInterlock(interlock::Reading(seq++, foot, true, !foot), b.now_us()));
     EXPECT_EQ(b.engine.state(), EngineState::kDone);  // at once, between steps
@@ -1199,12 +1205,8 @@ TEST(InterlockTest, EstopAndStaleMessagesLatchTheInterlockFault) {
   for (const bool estop : {true, false}) {
     SCOPED_TRACE(estop ? "E-stop" : "stale");
     Bench b(interlock::Required(), Site(22.0, 0.837));
-    std::int64_t seq = interlock::Feed(&b.engine, -500000, 0);
-    ASSERT_TRUE(b.Start(Request(45.0, 100.0)));
-    for (int i = 0; i < 30; ++i) {
-      if (i % 5 == 0) (void)b.engine.PushInterlock(interlock::Reading(seq++), b.now_us());
-      ASSERT_FALSE(b.Period().shot_ended);
-    }
+    std::int64_t seq = 0;
+    ASSERT_NO_FATAL_FAILURE(interlock::IntoTheShot(&b, &seq));
     if (estop) {
       EXPECT_TRUE(b.engine.PushInterlock(interlock::Reading(seq++, true, false, true), b.now_us()));
       EXPECT_THAT(b.engine.fault_reason(), HasSubstr("emergency stop pressed"));
