@@ -40,19 +40,7 @@ phase() {
   return "$rc"
 }
 
-# background NAME COMMAND...: the same, without the terminal, in the background (wait with `wait_all`).
 pids=()
-background() {
-  local name=$1
-  shift
-  ( t0=$(date +%s.%N)
-    RETHERM_TEST_PHASE=$name "$@" > "$OUT/$name.log" 2>&1
-    rc=$?
-    echo "$name $rc $(echo "$(date +%s.%N) - $t0" | bc)" >> "$OUT/phases.txt"
-    exit "$rc" ) &
-  pids+=($!)
-  echo "=== $name (in the background): $*"
-}
 wait_all() {
   local p
   for p in "${pids[@]}"; do
@@ -90,14 +78,39 @@ phase setup make -s setup || { "$PY" tools/test_summary.py --phases "$OUT/phases
 phase lint make -s lint
 phase build make -s build || { "$PY" tools/test_summary.py --phases "$OUT/phases.txt"; exit 1; }
 
-# CPU-bound, two at a time: the Release tests that time nothing beside the sanitizer builds.
-background asan-build build_asan
-background tsan-build build_tsan
-phase ctest-release-offline run_ctest build release-offline.xml -LE "lcm|browser" -j 1
-wait_all
-background fuzz bash tools/fuzz.sh --seconds "$FUZZ_SECONDS"
-phase ctest-asan-gtest run_ctest build-asan asan-gtest.xml -L gtest -j 1
-phase ctest-tsan-gtest run_ctest build-tsan tsan-gtest.xml -L gtest -j 1
+# CPU-bound, packed on the 2 cores: the Release tests that time nothing (-j 2, at normal priority) beside the
+# two sanitizer chains at nice 19 (each build, then its GoogleTests; ASan's then the bounded fuzzing, back at
+# normal priority: a time-bounded run must not lose its CPU). Before 2026-12-25 the builds ran at normal priority
+# beside a -j 1 test run and the wheel test's nice-19 compile got no CPU until they ended: 20m34s in all.
+step() {  # step NAME COMMAND...: one step of a chain: logged to $OUT/NAME.log, its status and time recorded
+  local name=$1 t0 rc
+  shift
+  t0=$(date +%s.%N)
+  RETHERM_TEST_PHASE=$name "$@" > "$OUT/$name.log" 2>&1
+  rc=$?
+  echo "$name $rc $(echo "$(date +%s.%N) - $t0" | bc)" >> "$OUT/phases.txt"
+  return "$rc"
+}
+chain_asan() {
+  renice -n 19 -p "$BASHPID" > /dev/null 2>&1 || true
+  step asan-build build_asan || return 1
+  local rc=0
+  step ctest-asan-gtest run_ctest build-asan asan-gtest.xml -L gtest -j 1 || rc=1
+  renice -n 0 -p "$BASHPID" > /dev/null 2>&1 || true
+  step fuzz bash tools/fuzz.sh --seconds "$FUZZ_SECONDS" || rc=1
+  return "$rc"
+}
+chain_tsan() {
+  renice -n 19 -p "$BASHPID" > /dev/null 2>&1 || true
+  step tsan-build build_tsan && step ctest-tsan-gtest run_ctest build-tsan tsan-gtest.xml -L gtest -j 1
+}
+chain_asan &
+pids+=($!)
+echo "=== asan-build, ctest-asan-gtest, fuzz (in the background, the build at nice 19)"
+chain_tsan &
+pids+=($!)
+echo "=== tsan-build, ctest-tsan-gtest (in the background, at nice 19)"
+phase ctest-release-offline run_ctest build release-offline.xml -LE "lcm|browser" -j "$JOBS"
 wait_all
 
 # The suites over LCM, alone on the machine.
