@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import random
 import sys
 import tempfile
 import time
@@ -36,7 +35,7 @@ import retherm._core as core
 from retherm.processes import ProcessGroup
 from retherm.simulation import PAPER_CASES
 from retherm.synthesis import UncertaintySet
-from retherm.transport import PLANT_TRUTH, EngineClient, is_host_stall_fault
+from retherm.transport import PLANT_TRUTH, EngineClient, free_lcm_url, is_host_stall_fault
 from retherm.witness import HostWitness
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -204,7 +203,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="the three fast hot sites only")
     ap.add_argument("--json", type=Path, default=None, help="write every shot and the summaries here")
     args = ap.parse_args(argv)
-    url = f"udpm://239.255.76.67:{random.SystemRandom().randint(20000, 60000)}?ttl=0"
+    url = free_lcm_url("239.255.76.67")
     site_list = sites(args.quick)
     everything = {}
     with HostWitness() as witness, tempfile.TemporaryDirectory() as logs:

@@ -19,7 +19,6 @@ and reported. Prints a table; asserts nothing.
 from __future__ import annotations
 
 import math
-import random
 import sys
 import tempfile
 import time
@@ -30,7 +29,7 @@ import retherm._core as core
 from retherm.processes import ProcessGroup
 from retherm.simulation import PAPER_CASES, simulate_shot
 from retherm.synthesis import UncertaintySet
-from retherm.transport import EngineClient, shot_with_repeats
+from retherm.transport import EngineClient, free_lcm_url, shot_with_repeats
 
 ROOT = Path(__file__).resolve().parents[1]
 NOISE_C = 0.5
@@ -46,7 +45,7 @@ def main() -> int:
     cfg = core.LoadEngineConfigFile(str(config))
     tau_c, kappa_c = UncertaintySet.paper().corners()
     sites = list(PAPER_CASES) + [(float(t), float(k), a) for a in (30.0, 50.0) for t, k in zip(tau_c[:4], kappa_c[:4])]
-    url = f"udpm://239.255.76.67:{random.SystemRandom().randint(20000, 60000)}?ttl=0"
+    url = free_lcm_url("239.255.76.67")
     rows, notes = [], []
     with tempfile.TemporaryDirectory() as logs, ProcessGroup(Path(logs)) as group:
         group.start_engine(config, url)

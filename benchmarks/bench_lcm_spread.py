@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import random
 import sys
 import tempfile
 import time
@@ -26,7 +25,7 @@ import numpy as np
 import retherm._core as core
 from retherm.processes import ProcessGroup
 from retherm.simulation import PAPER_CASES, simulate_shot
-from retherm.transport import EngineClient
+from retherm.transport import EngineClient, free_lcm_url
 from retherm.witness import HostWitness
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,7 +57,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.shots < 1:
         ap.error("--shots must be at least 1")
-    url = f"udpm://239.255.76.69:{random.SystemRandom().randint(20000, 60000)}?ttl=0"
+    url = free_lcm_url("239.255.76.69")
     rows = []
     with tempfile.TemporaryDirectory() as tmp, HostWitness() as witness:
         d = Path(tmp)

@@ -33,14 +33,14 @@ from pathlib import Path
 import numpy as np
 from bench_lcm_spread import relaxed_config  # the tests' 20 ms OA timeout and 50 ms step gap
 from retherm.processes import ProcessGroup
-from retherm.transport import EngineClient, ShotOutcome
+from retherm.transport import EngineClient, ShotOutcome, free_lcm_url
 
 ROOT = Path(__file__).resolve().parents[1]
 TAU_MS, KAPPA, NOISE_C, AIMS = 20.0, 0.553, 0.3, (35.0, 40.0, 45.0)
 
 
 def one_engine(d: Path, bin_dir: str | None, config: Path, hold_ms: float, who: str, rng) -> list[dict]:
-    url = f"udpm://239.255.76.70:{random.SystemRandom().randint(20000, 60000)}?ttl=0"
+    url = free_lcm_url("239.255.76.70")
     log = d / "run.lcmlog"
     rows = []
     with ProcessGroup(d, bin_dir=bin_dir) as group:

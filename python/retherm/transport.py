@@ -9,8 +9,10 @@ process (tests).
 from __future__ import annotations
 
 import math
+import random
 import re
 import select
+import socket
 import time
 from dataclasses import dataclass, field
 
@@ -142,6 +144,41 @@ def decode_exactly(cls, data: bytes):
         return None
 
 
+#: where :func:`free_lcm_url` draws its ports: below Linux's default ephemeral range (32768-60999), where every
+#: LCM publisher's unbound send socket takes its port (a receiver bound there fails: "bind: Address already in
+#: use", an engine that never heard a thing; CI, 2026-12-25, a random port of 20000-60000 drawn on one in use)
+FREE_PORT_RANGE = (20000, 32767)
+
+
+def _ephemeral_range() -> tuple[int, int]:
+    try:
+        with open("/proc/sys/net/ipv4/ip_local_port_range") as f:
+            lo, hi = (int(v) for v in f.read().split())
+        return lo, hi
+    except (OSError, ValueError):
+        return 32768, 60999
+
+
+def free_lcm_url(group: str = "239.255.76.68") -> str:
+    """A udpm URL (ttl=0, never leaves the host) on `group` and a random port that no socket of this host
+    holds now and that the kernel does not hand out as an ephemeral port: one owner for the tests', the
+    campaign's, the demo's and the benchmarks' private transports."""
+    lo_eph, hi_eph = _ephemeral_range()
+    rng = random.SystemRandom()
+    for _ in range(200):
+        port = rng.randint(*FREE_PORT_RANGE)
+        if lo_eph <= port <= hi_eph:
+            continue
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as LCM binds its receive socket
+            try:
+                s.bind(("0.0.0.0", port))
+            except OSError:
+                continue  # held by a socket that does not share it
+        return check_lcm_url(f"udpm://{group}:{port}?ttl=0")
+    raise TransportError(f"no free UDP port in {FREE_PORT_RANGE} outside the ephemeral range {lo_eph}-{hi_eph}")
+
+
 def check_lcm_url(url: str, allow_memq: bool = False) -> str:
     """Return `url` if the project's transport policy allows it.
 
@@ -218,6 +255,10 @@ class ShotOutcome:
     fallback_ms: float = math.nan  # when the PID took over (NaN: it did not)
     estimated_tau_ms: float = math.nan
     estimated_kappa_c_per_mw: float = math.nan
+    dose: float = 0.0  # the thermal dose Omega of the measured temperature from loop start to the end
+    dose_target: float = 0.0  # the request's (0: none)
+    dose_reached: bool = False  # whether the target ended the irradiation
+    t_dose_ms: float = math.nan  # when, ms from loop start
 
     @classmethod
     def from_message(cls, m: shot_result_t) -> ShotOutcome:
@@ -250,6 +291,10 @@ class ShotOutcome:
             fallback_ms=m.fallback_ms,
             estimated_tau_ms=m.estimated_tau_ms,
             estimated_kappa_c_per_mw=m.estimated_kappa_c_per_mw,
+            dose=m.dose,
+            dose_target=m.dose_target,
+            dose_reached=bool(m.dose_reached),
+            t_dose_ms=m.t_dose_ms,
         )
 
 
@@ -371,8 +416,10 @@ class EngineClient:
         max_irradiation_ms: float = 0.0,
         start_temperature_c: float = 0.0,
         shot_id: int | None = None,
+        dose_target: float = 0.0,
     ) -> int:
-        """Request a shot and return its id at once; see :meth:`wait_result`."""
+        """Request a shot and return its id at once; see :meth:`wait_result`. With `dose_target` > 0 the
+        irradiation ends at that thermal dose or at `max_irradiation_ms`."""
         req = shot_request_t()
         req.utime = int(time.time() * 1e6)
         req.shot_id = shot_id if shot_id is not None else int(time.time() * 1e3) % (1 << 40) + 1
@@ -382,6 +429,7 @@ class EngineClient:
         req.duration_ms = float(duration_ms)
         req.max_irradiation_ms = float(max_irradiation_ms)
         req.start_temperature_c = float(start_temperature_c)
+        req.dose_target = float(dose_target)
         self._results.pop(req.shot_id, None)
         self._waiting.add(req.shot_id)
         self.lc.publish(SHOT_REQUEST, req.encode())
@@ -402,12 +450,17 @@ class EngineClient:
         start_temperature_c: float = 0.0,
         shot_id: int | None = None,
         timeout_s: float = 5.0,
+        dose_target: float = 0.0,
     ) -> ShotOutcome:
         """Request a shot and wait for its result."""
-        sid = self.request_shot(aim_c, duration_ms, max_irradiation_ms, start_temperature_c, shot_id)
-        # The shot's own time on top of the timeout; a duration the engine will refuse
-        # (non-finite, negative, beyond any irradiation cap) adds nothing: its REJECTED comes at once.
-        shot_s = duration_ms * 1e-3 if math.isfinite(duration_ms) and 0.0 <= duration_ms <= MAX_WAIT_SHOT_MS else 0.0
+        sid = self.request_shot(aim_c, duration_ms, max_irradiation_ms, start_temperature_c, shot_id, dose_target)
+        # The shot's own time on top of the timeout (a dose-guided one's: up to its cap, or the longest); a duration
+        # the engine will refuse (non-finite, negative, beyond any irradiation cap) adds nothing: its REJECTED
+        # comes at once.
+        planned = duration_ms
+        if dose_target and dose_target > 0:
+            planned = max_irradiation_ms if 0 < max_irradiation_ms <= MAX_WAIT_SHOT_MS else MAX_WAIT_SHOT_MS
+        shot_s = planned * 1e-3 if math.isfinite(planned) and 0.0 <= planned <= MAX_WAIT_SHOT_MS else 0.0
         m = self.wait_result(sid, timeout_s + shot_s + 0.01)
         self.forget(sid)
         if m is None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import random
 from pathlib import Path
 
 import pytest
@@ -20,9 +19,11 @@ def build_dir() -> Path:
 
 
 def random_lcm_url() -> str:
-    """A udpm URL on a test-only group and a random port, ttl=0 (never leaves the host)."""
-    port = random.SystemRandom().randint(20000, 60000)
-    return f"udpm://239.255.76.68:{port}?ttl=0"
+    """A udpm URL on a test-only group and a random free port, ttl=0 (never leaves the host):
+    transport.free_lcm_url."""
+    from retherm.transport import free_lcm_url
+
+    return free_lcm_url("239.255.76.68")
 
 
 @pytest.fixture()

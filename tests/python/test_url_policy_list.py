@@ -82,3 +82,31 @@ def test_the_default_is_allowed_and_a_refusal_quotes_the_url():
     assert str(e.value) == (
         "LCM URL 'udpm://239.255.76.67:7667?ttl=1' must set ttl=0 so that no packet leaves this host"
     )
+
+
+def test_free_lcm_url_draws_a_free_port_outside_the_ephemeral_range():
+    """A port in the kernel's ephemeral range may be held by any LCM publisher's send socket; one held by a
+    socket that does not share it is never drawn (CI, 2026-12-25: 'bind: Address already in use')."""
+    import socket
+
+    from retherm import transport
+
+    lo, hi = transport._ephemeral_range()
+    held = []
+    try:
+        for port in range(transport.FREE_PORT_RANGE[0], transport.FREE_PORT_RANGE[0] + 200):
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # no SO_REUSEADDR: as an ephemeral socket
+            try:
+                s.bind(("0.0.0.0", port))
+                held.append(s)
+            except OSError:
+                s.close()
+        held_ports = {s.getsockname()[1] for s in held}
+        for _ in range(300):
+            url = transport.free_lcm_url()
+            port = int(url.split(":")[2].split("?")[0])
+            assert url == transport.check_lcm_url(url)
+            assert not lo <= port <= hi and port not in held_ports, url
+    finally:
+        for s in held:
+            s.close()

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import random
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -38,7 +37,7 @@ from retherm.campaign import lcm_runner, provenance, sim_runner, sites, stats
 from retherm.campaign.progress import ProgressPublisher
 from retherm.campaign.store import Campaign, write_campaign
 from retherm.locations import checkout, output_root
-from retherm.transport import DEFAULT_LCM_URL, check_lcm_url
+from retherm.transport import DEFAULT_LCM_URL, check_lcm_url, free_lcm_url
 
 #: the configs run by default (shipped with retherm, see retherm.configs)
 DEFAULT_CONFIG_NAMES = (configs.PAPER_PID, configs.MODEL_BASED)
@@ -259,7 +258,7 @@ def _plan(args: argparse.Namespace) -> Plan:
             if why:
                 raise ValueError(f"{run.label}: the engine would reject the shot at {a:g} degC: {why}")
     chosen = _draw_sites(args)  # every site checked against the plant's ranges as it is read
-    url = args.lcm_url or f"udpm://239.255.76.69:{random.SystemRandom().randint(20000, 60000)}?ttl=0"
+    url = args.lcm_url or free_lcm_url("239.255.76.69")
     if not args.sim:
         check_lcm_url(url)
     out = args.out or output_root() / "reports" / datetime.now().strftime("%Y%m%d-%H%M%S")

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import random
 import subprocess
 import sys
 import time
@@ -59,6 +58,7 @@ from retherm.transport import (  # noqa: E402
     EngineClient,
     TransportError,
     check_lcm_url,
+    free_lcm_url,
     is_host_stall_fault,
     shot_with_repeats,
 )
@@ -439,7 +439,7 @@ def main(argv=None) -> int:
     ap = parser()
     args = ap.parse_args(argv)
     if args.lcm_url is None:
-        args.lcm_url = f"udpm://239.255.76.67:{random.SystemRandom().randint(20000, 60000)}?ttl=0"
+        args.lcm_url = free_lcm_url("239.255.76.67")
     usage = usage_problem(args)
     if usage:  # before the first stage, not minutes into the run
         ap.error(usage)
