@@ -29,6 +29,7 @@ add_library(retherm_core STATIC
   src/grueneisen.cc
   src/heated_site.cc
   src/interlock.cc
+  src/thermal_dose.cc
   src/laser.cc
   src/model_based.cc
   src/oa_averager.cc

@@ -312,6 +312,7 @@ void ControlLoop::PushStatus(std::int64_t now_us) {
   s.timing = run_timing_.Summary();
   s.dead_time = eng_->dead_time();
   s.interlock = eng_->interlock(now_us);
+  s.dose = eng_->record().dose;
   outbox_->CommitPush();
 }
 

@@ -55,6 +55,7 @@ struct StatusSnapshot {
   retherm::loop_timing_t timing{};
   engine::DeadTimeEstimate dead_time{};
   engine::InterlockView interlock{};
+  double dose = 0.0;  ///< Omega of the current or last shot
 };
 
 /// An interlock message with its receipt time, decoded by the receive thread.

@@ -31,6 +31,7 @@ engine::ShotRequest ToShotRequest(const retherm::shot_request_t& m) noexcept {
   r.duration_ms = m.duration_ms;
   r.max_irradiation_ms = m.max_irradiation_ms;
   r.start_temperature_c = m.start_temperature_c;
+  r.dose_target = m.dose_target;
   return r;
 }
 
@@ -79,6 +80,10 @@ retherm::shot_result_t ToShotResult(const engine::ShotRecord& r, const retherm::
   m.energy_mj = r.metrics.energy_mj;
   m.fault = static_cast<int16_t>(r.fault);
   m.reason = r.reason.data();
+  m.dose = r.dose;
+  m.dose_target = r.request.dose_target;
+  m.dose_reached = r.dose_reached;
+  m.t_dose_ms = r.t_dose_ms;
   m.controller_used = static_cast<int8_t>(r.controller_used);
   m.controller_reason = r.controller_reason.data();
   m.fallback_ms = r.fallback_ms;
@@ -115,6 +120,7 @@ retherm::shot_result_t ToRejection(std::int64_t shot_id, double aim_c, const cha
   m.aim_c = aim_c;
   m.t_rise_ms = m.overshoot_pct = m.t_ratio_pct = m.peak_temperature_c = nan;
   m.peak_power_mw = m.energy_mj = 0.0;
+  m.t_dose_ms = nan;  // no dose given
   m.fault = 0;
   m.reason = reason;
   m.controller_used = 0;
@@ -159,6 +165,7 @@ retherm::engine_status_t ToEngineStatus(const StatusSnapshot& s) {
   m.estop_released = v.estop_released;
   m.foot_switch = v.foot_switch;
   m.interlock_age_ms = v.received ? v.age_ms : -1.0;
+  m.dose = s.dose;
   return m;
 }
 

@@ -172,6 +172,22 @@ void DefineEngine(py::module_& m) {
       .def_readonly("foot_switch", &InterlockView::foot_switch)
       .def_readonly("readiness", &InterlockView::readiness)
       .def_readonly("ignored", &InterlockView::ignored);
+  py::class_<DoseConfig> doseconfig_py(m, "DoseConfig", "[dose]: the Arrhenius constants (thermal_dose.h).");
+  Copyable(doseconfig_py)
+      .def(py::init<>())
+      .def_readwrite("arrhenius_a_per_s", &DoseConfig::arrhenius_a_per_s)
+      .def_readwrite("activation_energy_j_per_mol", &DoseConfig::activation_energy_j_per_mol)
+      .def_readwrite("tissue_rise_factor", &DoseConfig::tissue_rise_factor)
+      .def_readwrite("tissue_offset_c", &DoseConfig::tissue_offset_c)
+      .def("Validate", &DoseConfig::Validate);
+  m.def("TissueTemperatureC", &TissueTemperatureC, py::arg("config"), py::arg("measured_c"), py::arg("start_c"));
+  m.def("ArrheniusRatePerS", &ArrheniusRatePerS, py::arg("config"), py::arg("tissue_c"));
+  m.def("TimeToDoseMs", &TimeToDoseMs, py::arg("config"), py::arg("omega"), py::arg("measured_c"), py::arg("start_c"));
+  py::class_<DoseAccumulator>(m, "DoseAccumulator", "Omega over a shot's steps (thermal_dose.h).")
+      .def(py::init<>())
+      .def("Begin", &DoseAccumulator::Begin, py::arg("config"), py::arg("start_c"), py::arg("ts_s"))
+      .def("Add", &DoseAccumulator::Add, py::arg("measured_c"))
+      .def("omega", &DoseAccumulator::omega);
   py::class_<EngineConfig> engine_config_py(m, "EngineConfig", "The whole engine configuration.");
   Copyable(engine_config_py)
       .def(py::init<>())
@@ -185,6 +201,7 @@ void DefineEngine(py::module_& m) {
       .def_readwrite("aom", &EngineConfig::aom)
       .def_readwrite("supervisor", &EngineConfig::supervisor)
       .def_readwrite("interlock", &EngineConfig::interlock)
+      .def_readwrite("dose", &EngineConfig::dose)
       .def_readwrite("source", &EngineConfig::source)
       .def_readwrite("provenance", &EngineConfig::provenance)
       .def("Validate", &EngineConfig::Validate)
@@ -193,16 +210,17 @@ void DefineEngine(py::module_& m) {
   py::class_<ShotRequest>(m, "ShotRequest")
       .def(py::init<>())
       .def(py::init([](std::int64_t shot_id, double aim_c, double duration_ms, double max_irradiation_ms,
-                       double start_temperature_c) {
-             return ShotRequest{shot_id, aim_c, duration_ms, max_irradiation_ms, start_temperature_c};
+                       double start_temperature_c, double dose_target) {
+             return ShotRequest{shot_id, aim_c, duration_ms, max_irradiation_ms, start_temperature_c, dose_target};
            }),
            py::arg("shot_id") = 1, py::arg("aim_c") = 40.0, py::arg("duration_ms") = 100.0,
-           py::arg("max_irradiation_ms") = 0.0, py::arg("start_temperature_c") = 0.0)
+           py::arg("max_irradiation_ms") = 0.0, py::arg("start_temperature_c") = 0.0, py::arg("dose_target") = 0.0)
       .def_readwrite("shot_id", &ShotRequest::shot_id)
       .def_readwrite("aim_c", &ShotRequest::aim_c)
       .def_readwrite("duration_ms", &ShotRequest::duration_ms)
       .def_readwrite("max_irradiation_ms", &ShotRequest::max_irradiation_ms)
-      .def_readwrite("start_temperature_c", &ShotRequest::start_temperature_c);
+      .def_readwrite("start_temperature_c", &ShotRequest::start_temperature_c)
+      .def_readwrite("dose_target", &ShotRequest::dose_target);
   m.def("ValidateShotRequest", &ValidateShotRequest, py::arg("request"), py::arg("config"));
   m.def("ResolveShotRequest", &ResolveShotRequest, py::arg("request"), py::arg("config"));
 
@@ -260,6 +278,9 @@ void DefineEngine(py::module_& m) {
       .def_readonly("trace_truncated", &ShotRecord::trace_truncated)
       .def_readonly("ended", &ShotRecord::ended)
       .def_readonly("stopped", &ShotRecord::stopped)
+      .def_readonly("dose", &ShotRecord::dose)
+      .def_readonly("dose_reached", &ShotRecord::dose_reached)
+      .def_readonly("t_dose_ms", &ShotRecord::t_dose_ms)
       .def_readonly("calibration_scale", &ShotRecord::calibration_scale)
       .def_readonly("calibration_spread", &ShotRecord::calibration_spread)
       .def_readonly("controller_used", &ShotRecord::controller_used)

@@ -169,12 +169,13 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
   }
   Reader r(root, source);
   for (const auto& [k, v] : root) {
-    static const std::set<std::string> kSections{"controller", "pid",        "prefilter",   "limits",    "calibration",
-                                                 "aom",        "supervisor", "model_based", "interlock", "provenance"};
+    static const std::set<std::string> kSections{"controller",  "pid",  "prefilter",  "limits",
+                                                 "calibration", "aom",  "supervisor", "model_based",
+                                                 "interlock",   "dose", "provenance"};
     if (!kSections.count(std::string(k.str()))) {
       r.Fail("unknown section [" + std::string(k.str()) +
              "] (allowed: controller, pid, prefilter, limits, calibration, aom, supervisor, model_based, interlock, "
-             "provenance)");
+             "dose, provenance)");
     }
   }
   EngineConfig c;
@@ -329,6 +330,20 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
     if (it.contains("arming_delay_ms")) c.interlock.arming_delay_ms = r.Number(it, "interlock", "arming_delay_ms");
   }
 
+  // [dose] is optional: without it the constants of Schlott et al. 2012 (thermal_dose.h).
+  if (const toml::node* d = root.get("dose")) {
+    if (!d->is_table()) r.Fail("[dose] must be a table");
+    const toml::table& dt = *d->as_table();
+    r.OnlyKeys(dt, "dose",
+               {"arrhenius_a_per_s", "activation_energy_j_per_mol", "tissue_rise_factor", "tissue_offset_c"});
+    if (dt.contains("arrhenius_a_per_s")) c.dose.arrhenius_a_per_s = r.Number(dt, "dose", "arrhenius_a_per_s");
+    if (dt.contains("activation_energy_j_per_mol")) {
+      c.dose.activation_energy_j_per_mol = r.Number(dt, "dose", "activation_energy_j_per_mol");
+    }
+    if (dt.contains("tissue_rise_factor")) c.dose.tissue_rise_factor = r.Number(dt, "dose", "tissue_rise_factor");
+    if (dt.contains("tissue_offset_c")) c.dose.tissue_offset_c = r.Number(dt, "dose", "tissue_offset_c");
+  }
+
   if (const toml::node* prov = root.get("provenance")) {
     if (!prov->is_table()) r.Fail("[provenance] must be a table");
     // Kept as TOML text with the section header itself, so that nested
@@ -399,6 +414,10 @@ std::string ToToml(const EngineConfig& c) {
   s << "\n[interlock]\nrequired = " << (c.interlock.required ? "true" : "false")
     << "\ntimeout_ms = " << Fmt(c.interlock.timeout_ms) << "\narming_delay_ms = " << Fmt(c.interlock.arming_delay_ms)
     << "\n";
+  s << "\n[dose]\narrhenius_a_per_s = " << Fmt(c.dose.arrhenius_a_per_s)
+    << "\nactivation_energy_j_per_mol = " << Fmt(c.dose.activation_energy_j_per_mol)
+    << "\ntissue_rise_factor = " << Fmt(c.dose.tissue_rise_factor)
+    << "\ntissue_offset_c = " << Fmt(c.dose.tissue_offset_c) << "\n";
   if (c.controller_type == engine::ControllerType::kModelBased) {
     const control::ModelBasedConfig& m = c.model_based;
     s << "\n[model_based]\ntau_min_ms = " << Fmt(m.tau_min_ms) << "\ntau_max_ms = " << Fmt(m.tau_max_ms)
@@ -471,6 +490,9 @@ std::string Describe(const EngineConfig& c) {
   s << "  interlock   : "
     << (c.interlock.required ? "required (key, E-stop, foot switch; a message fresher than " : "not required (")
     << c.interlock.timeout_ms << " ms, READY " << c.interlock.arming_delay_ms << " ms after the key)\n";
+  s << "  dose        : Omega = integral of " << c.dose.arrhenius_a_per_s << " exp(-"
+    << c.dose.activation_energy_j_per_mol << " / (R T)) dt, T = T0 + " << c.dose.tissue_rise_factor << " (T_OA - T0) + "
+    << c.dose.tissue_offset_c << " degC\n";
   if (!c.provenance.empty()) s << "  provenance  :\n" << c.provenance << "\n";
   return s.str();
 }

@@ -88,6 +88,9 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   record_.trace_truncated = false;
   record_.ended = false;
   record_.stopped = false;
+  record_.dose = 0.0;
+  record_.dose_reached = false;
+  record_.t_dose_ms = kNaN;
   record_.calibration_scale = 0.0;
   record_.calibration_spread = 0.0;
   model_based_active_ = model_based && plan_ok;
@@ -131,6 +134,7 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   calibration_.Begin(r.start_temperature_c);
   averager_.Reset();
   metrics_.Begin(r.aim_c, config_.ts_s);
+  dose_.Begin(config_.dose, r.start_temperature_c, config_.ts_s);
 
   pending_count_ = 0;  // samples from before the request are not used
   reference_c_ = r.start_temperature_c;
@@ -146,8 +150,10 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   loop_start_step_ = -1;
   time_origin_step_ = -1;
   k_ = 0;
-  // Whole periods, rounded down: never more irradiation than requested.
-  steps_planned_ = static_cast<int>(std::floor(r.duration_ms / ts_ms + 1e-9));
+  // Whole periods, rounded down: never more irradiation than requested. A dose-guided shot runs until its dose,
+  // at most to the cap.
+  steps_planned_ =
+      static_cast<int>(std::floor((r.dose_target > 0.0 ? r.max_irradiation_ms : r.duration_ms) / ts_ms + 1e-9));
   irradiation_ms_ = 0.0;
   rise_c_ = r.aim_c - r.start_temperature_c;
   last_temperature_c_ = kNaN;
@@ -565,6 +571,8 @@ StepOutput Engine::ControlStep(SupervisorInput* in, int samples, std::int64_t no
   in->check_temperature = true;
   in->implausible = implausible_;
   in->implausible_count = config_.supervisor.implausible_fault_count;
+  dose_.Add(m.temperature_c);  // this step's measurement, the faulting or the last one included
+  record_.dose = dose_.omega();
 
   // The last step (planned time elapsed) is supervised like every other; it
   // irradiates no more, so it does not add to the irradiation time.
@@ -579,6 +587,12 @@ StepOutput Engine::ControlStep(SupervisorInput* in, int samples, std::int64_t no
     } else {
       EndShot();
     }
+    return EndingStep(m.temperature_c, samples, now_us);
+  }
+  if (record_.request.dose_target > 0.0 && dose_.Reached(record_.request.dose_target)) {
+    record_.dose_reached = true;  // the laser off in this step: the dose is given
+    record_.t_dose_ms = k_ * ts_ms;
+    EndShot();
     return EndingStep(m.temperature_c, samples, now_us);
   }
 

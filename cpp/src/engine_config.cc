@@ -62,6 +62,7 @@ void EngineConfig::Validate() {
   aom.Validate();
   supervisor.Validate();
   interlock.Validate();
+  dose.Validate();
   model_based.ts_s = ts_s;
   model_based.oa_per_step = calibration.average_window;
   model_based.power_max_mw = limits.power_max_mw;

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <limits>
+#include <sstream>
 #include <stdexcept>
 
 #include "validation.h"
@@ -28,6 +29,22 @@ std::string ValidateShotRequest(const ShotRequest& request, const EngineConfig& 
     internal::RequireRange("shot.aim_c", r.aim_c, r.start_temperature_c, config.limits.temperature_max_c, true, true);
     internal::RequireRange("shot.max_irradiation_ms", r.max_irradiation_ms, 1.0, config.limits.irradiation_max_ms);
     internal::RequireRange("shot.duration_ms", r.duration_ms, config.ts_s * 1e3, r.max_irradiation_ms);
+    internal::RequireRange("shot.dose_target", r.dose_target, 0.0, ShotRequest::kDoseTargetMax);
+    if (r.dose_target > 0.0) {
+      // The most the aim can give: held from the first step to the cap (the rise only gives less).
+      const double most =
+          ArrheniusRatePerS(config.dose, TissueTemperatureC(config.dose, r.aim_c, r.start_temperature_c)) *
+          r.max_irradiation_ms * 1e-3;
+      if (!(most >= r.dose_target)) {
+        std::ostringstream s;
+        s.precision(4);
+        s << "shot.dose_target = " << r.dose_target << " cannot be reached at shot.aim_c = " << r.aim_c
+          << " degC within shot.max_irradiation_ms = " << r.max_irradiation_ms << " (at most Omega = " << most
+          << " there; the aim would need " << TimeToDoseMs(config.dose, r.dose_target, r.aim_c, r.start_temperature_c)
+          << " ms)";
+        throw std::invalid_argument(s.str());
+      }
+    }
   } catch (const std::invalid_argument& e) {
     return e.what();
   }

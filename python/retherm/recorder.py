@@ -22,6 +22,7 @@ from retherm.engine_command_t import engine_command_t
 from retherm.engine_telemetry_t import engine_telemetry_t
 from retherm.interlock_t import interlock_t
 from retherm.oa_sample_t import oa_sample_t
+from retherm.plant_truth_t import plant_truth_t
 from retherm.shot_result_t import shot_result_t
 from retherm.transport import (
     AOM_COMMAND,
@@ -29,6 +30,7 @@ from retherm.transport import (
     ENGINE_TELEMETRY,
     INTERLOCK,
     OA_SAMPLE,
+    PLANT_TRUTH,
     SHOT_RESULT,
     check_lcm_url,
 )
@@ -44,7 +46,8 @@ class Traffic:
     (``result_arrivals``: (time.monotonic() s, shot_id)); the engine's
     telemetry batches as (time.monotonic() s at arrival, decoded message); the operator's engine commands
     (ABORT, RESET) as (CLOCK_MONOTONIC us at arrival, command): their own stamp is wall-clock time; the
-    bridge's interlock messages as (utime_us, seq, key_on, estop_released, foot_switch)."""
+    bridge's interlock messages as (utime_us, seq, key_on, estop_released, foot_switch); the simulated plant's
+    true state (retherm-plant --publish-truth) as (utime_us, temperature_c, max_temperature_c, power_mw)."""
 
     oa: list = field(default_factory=list)
     aom: list = field(default_factory=list)
@@ -54,6 +57,7 @@ class Traffic:
     telemetry: list = field(default_factory=list)
     commands: list = field(default_factory=list)
     interlock: list = field(default_factory=list)
+    truth: list = field(default_factory=list)
 
 
 class TrafficRecorder:
@@ -69,6 +73,7 @@ class TrafficRecorder:
         self._lc.subscribe(ENGINE_TELEMETRY, self._on_telemetry)
         self._lc.subscribe(ENGINE_COMMAND, self._on_command)
         self._lc.subscribe(INTERLOCK, self._on_interlock)
+        self._lc.subscribe(PLANT_TRUTH, self._on_truth)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="traffic-recorder", daemon=True)
         self._lock = threading.Lock()
@@ -135,6 +140,12 @@ class TrafficRecorder:
                     (m.utime, m.seq, bool(m.key_on), bool(m.estop_released), bool(m.foot_switch))
                 )
 
+    def _on_truth(self, _channel, data):
+        m = self._decode(plant_truth_t, data)
+        if m is not None:
+            with self._lock:
+                self.traffic.truth.append((m.utime, m.temperature_c, m.max_temperature_c, m.power_mw))
+
     def clear(self) -> None:
         """Forget what was heard so far (one recorder can serve many runs:
         pylcm has no close(), so LCM instances are better reused)."""
@@ -154,6 +165,7 @@ class TrafficRecorder:
                 list(t.telemetry),
                 list(t.commands),
                 list(t.interlock),
+                list(t.truth),
             )
 
 

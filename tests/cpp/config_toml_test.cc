@@ -183,6 +183,26 @@ TEST(ConfigTomlTest, TheInterlockSectionIsOptionalAndChecked) {
   EXPECT_THAT(ErrorOf("interlock = 3\n" + PaperToml()), HasSubstr("[interlock] must be a table"));
 }
 
+TEST(ConfigTomlTest, TheDoseSectionIsOptionalAndChecked) {
+  const EngineConfig d = ParseEngineConfig(PaperToml());  // no [dose]: Schlott et al. 2012's constants
+  EXPECT_EQ(d.dose.arrhenius_a_per_s, 3e44);
+  EXPECT_EQ(d.dose.activation_energy_j_per_mol, 273e3);
+  EXPECT_EQ(d.dose.tissue_rise_factor, 1.0);
+  EXPECT_EQ(d.dose.tissue_offset_c, 0.0);
+  const EngineConfig c = ParseEngineConfig(PaperToml() +
+                                           "\n[dose]\narrhenius_a_per_s = 1.5e40\nactivation_energy_j_per_mol = 250e3"
+                                           "\ntissue_rise_factor = 1.2\ntissue_offset_c = -0.5\n");
+  EXPECT_EQ(c.dose.arrhenius_a_per_s, 1.5e40);
+  EXPECT_EQ(c.dose.tissue_rise_factor, 1.2);
+  const EngineConfig back = ParseEngineConfig(ToToml(c));  // the writer keeps it
+  EXPECT_EQ(back.dose.activation_energy_j_per_mol, 250e3);
+  EXPECT_EQ(back.dose.tissue_offset_c, -0.5);
+  EXPECT_THAT(ErrorOf(PaperToml() + "\n[dose]\narrhenius_a_per_s = -1\n"),
+              HasSubstr("dose.arrhenius_a_per_s = -1 is invalid"));
+  EXPECT_THAT(ErrorOf(PaperToml() + "\n[dose]\ntissue_rise_factor = nan\n"), HasSubstr("dose.tissue_rise_factor"));
+  EXPECT_THAT(ErrorOf(PaperToml() + "\n[dose]\nA = 3e44\n"), HasSubstr("unknown field dose.A"));
+}
+
 TEST(ConfigTomlTest, MissingSection) {
   std::string text = PaperToml();
   text = text.substr(0, text.find("[supervisor]"));

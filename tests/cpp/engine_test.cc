@@ -1249,5 +1249,73 @@ TEST(InterlockTest, ConfigRangesAreChecked) {
   EXPECT_THROW(c.Validate(), std::invalid_argument);
 }
 
+// ---------------------------------------------------------------------------
+// The thermal dose (thermal_dose.h, ShotRequest::dose_target)
+
+TEST(DoseTest, EveryShotRecordsItsDoseFromTheMeasuredTemperature) {
+  Bench b(EngineConfig::Paper(), Site(22.0, 0.837));
+  ASSERT_TRUE(b.Start(Request(50.0, 100.0)));
+  b.RunToEnd();
+  const ShotRecord& r = b.engine.record();
+  ASSERT_EQ(r.fault, Fault::kNone);
+  // The integral of the trace's measured temperatures in CONTROLLING (the trapezoid rule).
+  double omega = 0.0, last = -1.0;
+  for (const TracePoint& p : r.trace) {
+    if (!(p.t_ms >= 0.0f && std::isfinite(p.temperature_c))) continue;  // the loop's steps, the last included
+    const double rate = ArrheniusRatePerS(DoseConfig{}, p.temperature_c);
+    omega += (last < 0.0 ? rate : 0.5 * (rate + last)) * 1e-3;
+    last = rate;
+  }
+  EXPECT_GT(r.dose, 0.0);
+  EXPECT_NEAR(r.dose / omega, 1.0, 1e-3);
+  EXPECT_FALSE(r.dose_reached);
+  EXPECT_TRUE(std::isnan(r.t_dose_ms));
+}
+
+TEST(DoseTest, ADoseTargetEndsTheIrradiationInTheStepThatReachesIt) {
+  for (const double target : {0.05, 0.3, 1.0}) {
+    SCOPED_TRACE(target);
+    Bench b(EngineConfig::Paper(), Site(22.0, 0.837));
+    ShotRequest r = Request(55.0, 20.0);  // duration not used with a target
+    r.dose_target = target;
+    r.max_irradiation_ms = 1000.0;
+    ASSERT_EQ(ValidateShotRequest(r, b.engine.config()), "");
+    ASSERT_TRUE(b.Start(r));
+    double before = 0.0;
+    StepOutput out;
+    for (int i = 0; i < 2000; ++i) {
+      before = b.engine.record().dose;
+      out = b.Period();
+      if (out.shot_ended) break;
+      ASSERT_LT(b.engine.record().dose, target);  // below it, the laser stays under control
+    }
+    // Ended in the step nearest to the target: within half the last step's increment of it.
+    const double last = b.engine.record().dose - before;
+    ASSERT_TRUE(out.shot_ended);
+    const ShotRecord& rec = b.engine.record();
+    EXPECT_EQ(rec.fault, Fault::kNone);
+    EXPECT_TRUE(rec.dose_reached);
+    EXPECT_LE(std::abs(rec.dose - target), 0.5 * last + 1e-12) << rec.dose;  // the step nearest to the target
+    EXPECT_LT(before + 0.25 * last, target);  // the step before was farther from it, below
+    EXPECT_EQ(out.power_mw, 0.0);             // off in that step
+    EXPECT_GT(rec.t_dose_ms, 20.0);           // past the duration: the dose decides
+    for (int i = 0; i < 5; ++i) EXPECT_EQ(b.Period().power_mw, 0.0);
+  }
+}
+
+TEST(DoseTest, AnUnreachableDoseTargetIsRejectedWithWhatTheAimGives) {
+  const EngineConfig c = EngineConfig::Paper();
+  ShotRequest r = Request(45.0, 100.0);
+  r.max_irradiation_ms = 200.0;
+  r.dose_target = 5.0;  // 45 degC gives ~1e-3 per second
+  const std::string why = ValidateShotRequest(r, c);
+  EXPECT_THAT(why, HasSubstr("shot.dose_target = 5 cannot be reached at shot.aim_c = 45"));
+  EXPECT_THAT(why, HasSubstr("at most Omega ="));
+  for (const double bad : {-1.0, kNaN, 2e6}) {
+    r.dose_target = bad;
+    EXPECT_THAT(ValidateShotRequest(r, c), HasSubstr("shot.dose_target")) << bad;
+  }
+}
+
 }  // namespace
 }  // namespace retherm::engine

@@ -1,7 +1,8 @@
 """Send one shot to a running retherm engine, wait for its result, print the
 metrics, and optionally write the 1 kHz trace to CSV.
 
-Exit status: 0 shot DONE, 1 shot ended in FAULT or was REJECTED (or the engine
+Exit status: 0 shot DONE (with --dose: the dose reached), 1 shot ended in FAULT,
+STOPPED (an interlock) or was REJECTED, or a --dose shot reached its cap first (or the engine
 is in a latched FAULT and --reset was not given), 2 bad usage (checked before
 the shot is requested: an --out that exists, is a directory or cannot be
 created is refused then, not after the laser has fired), 3 no answer from the
@@ -33,6 +34,14 @@ def main(argv=None) -> int:
     ap.add_argument("--duration-ms", type=float, default=100.0, help="closed-loop time after calibration (default 100)")
     ap.add_argument("--max-irradiation-ms", type=float, default=0.0, help="cap on irradiation (default: the config's)")
     ap.add_argument("--start-c", type=float, default=0.0, help="known site temperature (default: the config's)")
+    ap.add_argument(
+        "--dose",
+        type=float,
+        default=0.0,
+        metavar="OMEGA",
+        help="end the irradiation at this thermal dose (the Arrhenius integral of the config's [dose], e.g. 1.0)"
+        " or at --max-irradiation-ms; --duration-ms is then not used (default 0: a fixed-time shot)",
+    )
     ap.add_argument("--shot-id", type=int, default=None, help="shot id (default: from the clock)")
     ap.add_argument("--out", metavar="CSV", help="write the trace here (t_ms,temperature_c,power_mw,state,reference_c)")
     ap.add_argument("--overwrite", action="store_true", help="replace an existing --out file (default: refuse it)")
@@ -44,6 +53,8 @@ def main(argv=None) -> int:
         check_lcm_url(args.lcm_url)
     except ValueError as e:
         ap.error(str(e))
+    if not (math.isfinite(args.dose) and args.dose >= 0.0):
+        ap.error(f"--dose {args.dose}: must be a finite thermal dose >= 0 (0: none)")
     if not (math.isfinite(args.timeout_s) and args.timeout_s > 0.0):
         ap.error(f"--timeout-s {args.timeout_s}: must be a finite number of seconds > 0")
     if args.shot_id is not None and not -(1 << 63) <= args.shot_id < (1 << 63):
@@ -67,7 +78,13 @@ def main(argv=None) -> int:
             client.reset()
             client.spin(0.01)
         out = client.shot(
-            args.aim_c, args.duration_ms, args.max_irradiation_ms, args.start_c, args.shot_id, args.timeout_s
+            args.aim_c,
+            args.duration_ms,
+            args.max_irradiation_ms,
+            args.start_c,
+            args.shot_id,
+            args.timeout_s,
+            dose_target=args.dose,
         )
     except TransportError as e:
         print(f"shot: {e}", file=sys.stderr)
@@ -83,7 +100,7 @@ def main(argv=None) -> int:
         _print_outcome(out, written)
     except BrokenPipeError:  # stdout closed (e.g. | head): the figures are in the trace and the engine's log
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-    return 0 if out.outcome == "DONE" else 1
+    return 0 if out.outcome == "DONE" and (out.dose_target <= 0 or out.dose_reached) else 1
 
 
 def _out_problem(out: str, overwrite: bool) -> str:
@@ -107,6 +124,12 @@ def _print_outcome(out, written) -> None:
     print(f"  peak T       {_f(out.peak_temperature_c, 'degC')}")
     print(f"  peak power   {_f(out.peak_power_mw, 'mW')}")
     print(f"  energy       {_f(out.energy_mj, 'mJ')}")
+    dose = f"  dose         Omega {out.dose:.4g}"
+    if out.dose_target > 0:
+        dose += f" (target {out.dose_target:.4g}: " + (
+            f"reached at {out.t_dose_ms:.1f} ms, laser off)" if out.dose_reached else "not reached)"
+        )
+    print(dose)
     print(f"  controller   {out.controller}" + (f" ({out.controller_reason})" if out.controller_reason else ""))
     if out.controller != "pid":
         print(

@@ -66,6 +66,13 @@ const char* ToString(ControllerUsed used);
 struct ShotRecord {
   ShotRequest request;  ///< with defaults resolved
   ShotMetrics metrics;  ///< valid once ended
+  /// The thermal dose Omega of the measured temperature since the loop
+  /// started (thermal_dose.h; kept up to date while the shot runs), whether
+  /// the request's dose target ended the irradiation, and when, ms from loop
+  /// start (NaN: it did not).
+  double dose = 0.0;
+  bool dose_reached = false;
+  double t_dose_ms = 0.0;
   Fault fault = Fault::kNone;
   std::array<char, 192> reason{};  ///< fault reason, NUL-terminated
   std::vector<TracePoint> trace;   ///< capacity reserved at construction
@@ -297,6 +304,7 @@ class Engine {
   Supervisor supervisor_;
   Interlock interlock_;
   ShotMetricsAccumulator metrics_;
+  DoseAccumulator dose_;
 
   EngineState state_ = EngineState::kIdle;
   ShotRecord record_;

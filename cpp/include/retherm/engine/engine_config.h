@@ -7,6 +7,7 @@
 #include "retherm/control/model_based.h"
 #include "retherm/control/pid.h"
 #include "retherm/engine/aom_curve.h"
+#include "retherm/engine/thermal_dose.h"
 #include "retherm/enum_names.h"
 #include "retherm/oa/grueneisen.h"
 
@@ -124,6 +125,7 @@ struct EngineConfig {
   AomCurve aom;
   SupervisorConfig supervisor;
   InterlockConfig interlock;
+  DoseConfig dose;         ///< [dose]: the Arrhenius constants of the thermal dose (thermal_dose.h)
   std::string source;      ///< where it was loaded from (for messages)
   std::string provenance;  ///< the [provenance] table as TOML text (with its header), informational
 

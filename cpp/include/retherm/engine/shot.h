@@ -14,11 +14,19 @@ struct ShotRequest {
   double duration_ms = 100.0;        ///< closed-loop time after calibration, ms
   double max_irradiation_ms = 0.0;   ///< cap; 0 = the config's limit
   double start_temperature_c = 0.0;  ///< 0 or NaN = the config's default
+  /// The thermal dose Omega at which the irradiation ends (laser off in the
+  /// step nearest to where the measured Omega reaches it: DoseAccumulator::
+  /// Reached), or at max_irradiation_ms;
+  /// duration_ms is then not used. 0: none (a fixed-time shot).
+  double dose_target = 0.0;
+  static constexpr double kDoseTargetMax = 1e6;
 };
 
 /// Checks a request against the config. Returns an empty string when it is
 /// acceptable, else a message naming the field, its value and the allowed
-/// range. (Runs at the edge, not in the 1 kHz step: it may allocate.)
+/// range; a dose target that the aim held for the whole max_irradiation_ms
+/// would not reach is refused with what it would reach. (Runs at the edge,
+/// not in the 1 kHz step: it may allocate.)
 std::string ValidateShotRequest(const ShotRequest& request, const EngineConfig& config);
 
 /// The request with its defaults resolved from the config (0/NaN fields).

@@ -1,0 +1,64 @@
+#pragma once
+
+namespace retherm::engine {
+
+/// [dose]: the thermal dose, the Arrhenius damage integral
+///
+///   Omega(t) = integral of A exp(-E_a / (R T(s))) ds,  T in kelvin,
+///
+/// of the tissue temperature T, taken from the measured OA temperature as
+/// T = T_start + tissue_rise_factor (T_OA - T_start) + tissue_offset_c (the
+/// OA temperature is a depth average over the absorbing layer; the constants
+/// refer to the tissue they were fitted on). Defaults: Schlott et al., "Automatic
+/// temperature controlled retinal photocoagulation", J. Biomed. Opt. 17(6),
+/// 061223 (2012): A = 3e44 1/s, E_a = 273 kJ/mol, fitted on rabbits in vivo;
+/// the factor 1 and offset 0 (the OA temperature taken as the tissue's).
+struct DoseConfig {
+  double arrhenius_a_per_s = 3e44;
+  double activation_energy_j_per_mol = 273e3;
+  double tissue_rise_factor = 1.0;
+  double tissue_offset_c = 0.0;
+  void Validate() const;
+};
+
+inline constexpr double kGasConstantJPerMolK = 8.314462618;  ///< R (CODATA 2018)
+inline constexpr double kZeroCelsiusK = 273.15;
+
+/// The tissue temperature the constants refer to, degC, from a measured one.
+double TissueTemperatureC(const DoseConfig& c, double measured_c, double start_c) noexcept;
+
+/// The damage rate dOmega/dt at tissue temperature `tissue_c`, 1/s
+/// (exp(ln A - E_a / (R T)): no overflow; 0 below absolute zero or for NaN).
+double ArrheniusRatePerS(const DoseConfig& c, double tissue_c) noexcept;
+
+/// The time a measured temperature held at `measured_c` takes to give
+/// `omega`, ms (inf when its rate is 0).
+double TimeToDoseMs(const DoseConfig& c, double omega, double measured_c, double start_c) noexcept;
+
+/// Omega over a shot's control steps: each step adds the trapezoid of the
+/// rate at its measured temperature and the previous step's, times the
+/// period (the first step its own rate times the period). Add() is O(1),
+/// allocation- and exception-free.
+class DoseAccumulator {
+ public:
+  void Begin(const DoseConfig& config, double start_c, double ts_s) noexcept;
+  /// One step at measured temperature `measured_c` (NaN: the rate of the
+  /// previous step is held).
+  void Add(double measured_c) noexcept;
+  double omega() const noexcept { return omega_; }
+  /// The rate at the last step's temperature, 1/s.
+  double rate_per_s() const noexcept { return last_rate_; }
+  /// Whether a dose given now comes closer to `target` than one more period
+  /// would: omega + rate * Ts / 2 >= target (the laser's last period, ending
+  /// the irradiation in the step nearest to the target, not the one past it).
+  bool Reached(double target) const noexcept { return omega_ + 0.5 * last_rate_ * ts_s_ >= target; }
+
+ private:
+  DoseConfig config_{};
+  double start_c_ = 0.0, ts_s_ = 1e-3;
+  double omega_ = 0.0;
+  double last_rate_ = 0.0;
+  bool first_ = true;
+};
+
+}  // namespace retherm::engine

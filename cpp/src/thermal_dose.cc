@@ -1,0 +1,51 @@
+#include "retherm/engine/thermal_dose.h"
+
+#include <cmath>
+#include <limits>
+
+#include "validation.h"
+
+namespace retherm::engine {
+
+void DoseConfig::Validate() const {
+  internal::RequireRange("dose.arrhenius_a_per_s", arrhenius_a_per_s, 0.0, 1e300, true);
+  internal::RequireRange("dose.activation_energy_j_per_mol", activation_energy_j_per_mol, 1e3, 1e7);
+  internal::RequireRange("dose.tissue_rise_factor", tissue_rise_factor, 0.1, 10.0);
+  internal::RequireRange("dose.tissue_offset_c", tissue_offset_c, -20.0, 20.0);
+}
+
+double TissueTemperatureC(const DoseConfig& c, double measured_c, double start_c) noexcept {
+  return start_c + c.tissue_rise_factor * (measured_c - start_c) + c.tissue_offset_c;
+}
+
+double ArrheniusRatePerS(const DoseConfig& c, double tissue_c) noexcept {
+  const double t_k = tissue_c + kZeroCelsiusK;
+  if (!(t_k > 0.0)) return 0.0;
+  return std::exp(std::log(c.arrhenius_a_per_s) - c.activation_energy_j_per_mol / (kGasConstantJPerMolK * t_k));
+}
+
+double TimeToDoseMs(const DoseConfig& c, double omega, double measured_c, double start_c) noexcept {
+  const double rate = ArrheniusRatePerS(c, TissueTemperatureC(c, measured_c, start_c));
+  if (!(rate > 0.0)) return std::numeric_limits<double>::infinity();
+  return omega / rate * 1e3;
+}
+
+void DoseAccumulator::Begin(const DoseConfig& config, double start_c, double ts_s) noexcept {
+  config_ = config;
+  start_c_ = start_c;
+  ts_s_ = ts_s;
+  omega_ = 0.0;
+  last_rate_ = 0.0;
+  first_ = true;
+}
+
+void DoseAccumulator::Add(double measured_c) noexcept {
+  const double rate = std::isfinite(measured_c)
+                          ? ArrheniusRatePerS(config_, TissueTemperatureC(config_, measured_c, start_c_))
+                          : last_rate_;
+  omega_ += (first_ ? rate : 0.5 * (rate + last_rate_)) * ts_s_;
+  last_rate_ = rate;
+  first_ = false;
+}
+
+}  // namespace retherm::engine

@@ -1,0 +1,74 @@
+// Tests of the thermal dose (cpp/include/retherm/engine/thermal_dose.h): the
+// Arrhenius rate against the formula, the tissue temperature, the running
+// integral, and the config's [dose] section.
+
+#include "retherm/engine/thermal_dose.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+namespace retherm::engine {
+namespace {
+
+TEST(ThermalDoseTest, TheRateIsArrheniusWithSchlottsConstants) {
+  const DoseConfig c;  // A = 3e44 1/s, E_a = 273 kJ/mol
+  for (const double t_c : {37.0, 45.0, 50.0, 55.0, 63.0, 70.0}) {
+    SCOPED_TRACE(t_c);
+    const double direct = 3e44 * std::exp(-273e3 / (8.314462618 * (t_c + 273.15)));
+    EXPECT_NEAR(ArrheniusRatePerS(c, t_c) / direct, 1.0, 1e-12);
+  }
+  // d ln(rate) / dT near 50 degC: E_a / (R T^2) = 0.31 per kelvin (the "about 0.3").
+  const double slope = std::log(ArrheniusRatePerS(c, 50.5) / ArrheniusRatePerS(c, 49.5));
+  EXPECT_NEAR(slope, 273e3 / (8.314462618 * 323.15 * 323.15), 1e-4);
+  // No overflow, no NaN: far above and below.
+  EXPECT_TRUE(std::isfinite(ArrheniusRatePerS(c, 2000.0)));
+  EXPECT_EQ(ArrheniusRatePerS(c, -300.0), 0.0);
+  EXPECT_EQ(ArrheniusRatePerS(c, std::numeric_limits<double>::quiet_NaN()), 0.0);
+}
+
+TEST(ThermalDoseTest, TissueTemperatureAppliesTheFactorAndOffset) {
+  DoseConfig c;
+  EXPECT_EQ(TissueTemperatureC(c, 50.0, 20.0), 50.0);  // identity by default
+  c.tissue_rise_factor = 1.2;
+  c.tissue_offset_c = -0.5;
+  EXPECT_DOUBLE_EQ(TissueTemperatureC(c, 50.0, 20.0), 20.0 + 1.2 * 30.0 - 0.5);
+}
+
+TEST(ThermalDoseTest, TheIntegralOfAConstantTemperatureIsRateTimesTime) {
+  const DoseConfig c;
+  DoseAccumulator d;
+  d.Begin(c, 20.0, 1e-3);
+  for (int i = 0; i < 100; ++i) d.Add(55.0);
+  EXPECT_NEAR(d.omega() / (ArrheniusRatePerS(c, 55.0) * 0.1), 1.0, 1e-12);
+  EXPECT_NEAR(TimeToDoseMs(c, d.omega(), 55.0, 20.0), 100.0, 1e-9);
+  // The trapezoid over a ramp; a NaN step holds the previous rate.
+  d.Begin(c, 20.0, 1e-3);
+  d.Add(50.0);
+  d.Add(52.0);
+  const double after_two = d.omega();
+  EXPECT_NEAR(after_two,
+              1e-3 * (ArrheniusRatePerS(c, 50.0) + 0.5 * (ArrheniusRatePerS(c, 50.0) + ArrheniusRatePerS(c, 52.0))),
+              1e-15);
+  d.Add(std::numeric_limits<double>::quiet_NaN());
+  EXPECT_NEAR(d.omega() - after_two, 1e-3 * ArrheniusRatePerS(c, 52.0), 1e-15);
+}
+
+TEST(ThermalDoseTest, ConstantsOutOfRangeAreRefusedNamingTheField) {
+  DoseConfig c;
+  c.arrhenius_a_per_s = 0.0;
+  try {
+    c.Validate();
+    FAIL() << "accepted A = 0";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("dose.arrhenius_a_per_s"), std::string::npos) << e.what();
+  }
+  c = DoseConfig{};
+  c.tissue_rise_factor = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THROW(c.Validate(), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace retherm::engine
