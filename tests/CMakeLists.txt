@@ -8,9 +8,16 @@ include(GoogleTest)
 # they are left out of a build without the apps.
 set(RETHERM_APP_GTESTS engine_loop_test engine_publisher_test engine_receiver_test lcm_translate_test plant_cycle_test
     source_arbiter_test telemetry_test)
+# RETHERM_GTEST_ONLY: build and register only these GoogleTests (a list of names; empty: all). The
+# ThreadSanitizer build (tools/run_tests.sh, make sanitize) takes the ones whose code runs on more than one
+# thread: TSan reports races between threads, and the single-threaded rest would only cost its build.
+set(RETHERM_GTEST_ONLY "" CACHE STRING "Only these GoogleTests (names, ;-separated; empty: all)")
 file(GLOB RETHERM_GTESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/*_test.cc)
 foreach(src ${RETHERM_GTESTS})
   get_filename_component(name ${src} NAME_WE)
+  if(RETHERM_GTEST_ONLY AND NOT name IN_LIST RETHERM_GTEST_ONLY)
+    continue()
+  endif()
   if(name IN_LIST RETHERM_APP_GTESTS AND NOT TARGET retherm_apps)
     continue()
   endif()
