@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import csv
 import json
+import math
 import re
 import signal
 import subprocess
@@ -110,6 +112,9 @@ def test_campaign_cli_sim_writes_a_directory_that_reads_back(tmp_path):
         (["--aims", "30,90"], "would reject the shot at 90"),
         (["--sites", "0"], "--sites must be >= 1"),
         (["--config", "/nonexistent.toml"], "nonexistent"),
+        (["--dose", "-1"], "--dose must be a finite thermal dose >= 0"),
+        (["--dose", "nan"], "--dose must be a finite thermal dose >= 0"),
+        (["--aims", "40", "--dose", "500"], "shot.dose_target = 500 cannot be reached at shot.aim_c = 40"),
     ],
 )
 def test_campaign_cli_refuses_bad_input_with_a_clear_message(tmp_path, capsys, argv, message):
@@ -344,3 +349,35 @@ def test_a_campaign_in_simulation_has_the_loops_dead_time(tmp_path):
         assert a.site == b.site
         assert b.true_figures.overshoot_pct > a.true_figures.overshoot_pct
         assert not np.array_equal(a.trace["power_mw"], b.trace["power_mw"])
+
+
+def test_dose_guided_campaign_records_the_measured_and_true_dose_and_reads_back(tmp_path, capsys):
+    """--dose: every shot ends at the dose (dose_reached) within half a step's increment of it (the engine's
+    record), its true dose from the site's true temperature by the engine's own rule; fixed-time shots record
+    their dose too; shots.csv keeps all four columns, and a campaign written without them reads back (NaN)."""
+    argv = ["--sim", "--sites", "4", "--aims", "55", "--workers", "1", "--no-progress", "--no-report"]
+    fixed, guided = tmp_path / "fixed", tmp_path / "guided"
+    assert cli.main([*argv, "--out", str(fixed)]) == 0
+    assert cli.main([*argv, "--dose", "1.0", "--out", str(guided)]) == 0
+    assert "Thermal dose Omega at laser-off" in capsys.readouterr().out
+    for s in load_campaign(fixed).shots:
+        assert s.outcome == "DONE" and s.dose > 0 and s.true_dose > 0 and s.dose_target == 0 and not s.dose_reached
+    shots = load_campaign(guided).shots
+    assert json.loads((guided / "campaign.json").read_text())["dose_target"] == 1.0
+    assert len(shots) == 8
+    for s in shots:
+        assert s.outcome == "DONE" and s.dose_reached and s.dose_target == 1.0, (s.config, s.site.name, s.reason)
+        step = _core.ArrheniusRatePerS(_core.DoseConfig(), s.figures.peak_temperature_c) * 1e-3  # at most, a step
+        assert abs(s.dose - 1.0) <= 0.5 * step + 1e-6 and 0.5 < s.true_dose / s.dose < 2.0, (s.dose, s.true_dose)
+    rows = {r["config"]: r for r in stats.dose_rows(shots)}
+    assert rows["model_based"]["which"] == "true" and rows["model_based"]["n"] == 4
+    assert rows["model_based"]["target"] == 1.0 and 0.0 <= rows["model_based"]["within_goal_pct"] <= 100.0
+    # an older campaign without the dose columns
+    csv_path = guided / "shots.csv"
+    with open(csv_path, newline="") as f:
+        rows_in = list(csv.reader(f))
+    keep = [i for i, c in enumerate(rows_in[0]) if c not in ("dose", "true_dose", "dose_target", "dose_reached")]
+    with open(csv_path, "w", newline="") as f:
+        csv.writer(f).writerows([[row[i] for i in keep] for row in rows_in])
+    old = load_campaign(guided).shots
+    assert math.isnan(old[0].dose) and old[0].dose_target == 0.0 and not old[0].dose_reached

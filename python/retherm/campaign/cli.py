@@ -114,6 +114,14 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--duration-ms", type=float, default=200.0, help="closed-loop time per shot (default 200)")
     ap.add_argument("--start-c", type=float, default=20.0, help="site temperature before each shot (default 20)")
     ap.add_argument(
+        "--dose",
+        type=float,
+        default=0.0,
+        metavar="OMEGA",
+        help="dose-guided shots: end each at this thermal dose (docs/dose.md) or at the config's irradiation cap;"
+        " --duration-ms is then not used (default 0: fixed-time shots)",
+    )
+    ap.add_argument(
         "--actuation-delay-us",
         type=float,
         default=0.0,
@@ -208,6 +216,8 @@ def _check_options(args: argparse.Namespace) -> None:
         raise ValueError(f"--duration-ms must be a finite number > 0, got {args.duration_ms}")
     if args.attempts < 1:
         raise ValueError(f"--attempts must be >= 1, got {args.attempts}")
+    if not (math.isfinite(args.dose) and args.dose >= 0):
+        raise ValueError(f"--dose must be a finite thermal dose >= 0 (0: none), got {args.dose}")
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
     for option in ("--actuation-delay-us", "--actuation-jitter-us"):  # the plant's and the simulation's range
@@ -254,7 +264,8 @@ def _plan(args: argparse.Namespace) -> Plan:
     runs = _load_configs(args.config or default_configs())
     for a in aims:  # the engine's own validation of a shot request, before anything runs
         for run in runs:
-            why = _core.ValidateShotRequest(_core.ShotRequest(1, a, args.duration_ms, 0.0, args.start_c), run.cfg)
+            request = _core.ShotRequest(1, a, args.duration_ms, 0.0, args.start_c, args.dose)
+            why = _core.ValidateShotRequest(request, run.cfg)
             if why:
                 raise ValueError(f"{run.label}: the engine would reject the shot at {a:g} degC: {why}")
     chosen = _draw_sites(args)  # every site checked against the plant's ranges as it is read
@@ -286,6 +297,7 @@ def _metadata(args: argparse.Namespace, plan: Plan, argv: list[str] | None) -> d
         "actuation_delay_us": args.actuation_delay_us,
         "actuation_jitter_us": args.actuation_jitter_us,
         "duration_ms": args.duration_ms,
+        "dose_target": args.dose,
         "start_c": args.start_c,
         "site_source": _site_source(args),
         "models": str(args.models.resolve()) if args.models else None,
@@ -329,6 +341,7 @@ def _run_sim(args: argparse.Namespace, plan: Plan, camp: Campaign, bar) -> None:
             into=camp.shots,
             actuation_delay_us=args.actuation_delay_us,
             actuation_jitter_us=args.actuation_jitter_us,
+            dose_target=args.dose,
         )
 
 
@@ -356,6 +369,7 @@ def _run_lcm(args: argparse.Namespace, plan: Plan, camp: Campaign, bar) -> None:
                 announce,
                 into=camp.shots,
                 on_config=bar.set_description if bar else None,
+                dose_target=args.dose,
                 plant_extra=[
                     "--actuation-delay-us",
                     args.actuation_delay_us,
@@ -407,6 +421,8 @@ def _print_results(args: argparse.Namespace, plan: Plan, camp: Campaign, summary
     print(stats.format_table2(summary))
     print("\nWorst case over sites and aims (t99/bnd: time to 99 % of the rise over the 120 mW bound):")
     print(stats.format_worst(summary))
+    print("\nThermal dose Omega at laser-off (docs/dose.md; the true dose where the site is simulated):")
+    print(stats.format_dose(camp.shots))
     if meta["status"] != "complete":
         print(
             f"campaign stopped ({meta['status']}) after {meta['shots']} of {meta['shots_planned']} shots:"

@@ -92,6 +92,7 @@ def run_lcm(
     into: list[CampaignShot] | None = None,
     on_config=None,
     plant_extra: list | None = None,
+    dose_target: float = 0.0,
 ) -> tuple[list[CampaignShot], dict]:
     """Treat every (site index, site, aims, plant seed) of `jobs` with every config, interleaved.
 
@@ -101,7 +102,8 @@ def run_lcm(
     ``out_dir/logs/<label>/``. `progress` is called with 1 per shot treated,
     `on_config` (if given) with the label of the config about to run, `plant_extra` given to every
     plant (its options, e.g. ``--actuation-delay-us``),
-    `announce` (if given) told of each shot's start and end on the transport.
+    `announce` (if given) told of each shot's start and end on the transport, `dose_target` each shot's thermal
+    dose target (0: fixed-time shots).
     Each shot is appended to `into` (default a new list) as soon as its result
     is in, so that a CampaignError or KeyboardInterrupt later leaves every
     shot the engine treated there (a shot a host stall stopped and that was to
@@ -135,6 +137,7 @@ def run_lcm(
                     shots,
                     progress,
                     announce,
+                    dose_target,
                 )
                 status = client.wait_for_status(2.0)
                 segments[cfg.label].append(_segment(status, log))
@@ -165,7 +168,21 @@ def _start_site(group, client, cfg, site, seed, noise_c, start_c, url, log: Path
 
 
 def _treat_site(
-    cfg, index, site, aims, seed, duration_ms, start_c, client, group, attempts, shot_id, shots, progress, announce
+    cfg,
+    index,
+    site,
+    aims,
+    seed,
+    duration_ms,
+    start_c,
+    client,
+    group,
+    attempts,
+    shot_id,
+    shots,
+    progress,
+    announce,
+    dose_target=0.0,
 ) -> int:
     """Every aim of one site with one config's engine; returns the last shot id used."""
     cool_s = COOL_TAUS * site.tau_ms * 1e-3
@@ -185,6 +202,7 @@ def _treat_site(
                 results=results,
                 start_temperature_c=start_c,
                 timeout_s=5.0,
+                dose_target=dose_target,
             )
         except TransportError as exc:
             raise CampaignError(f"{cfg.label}: shot {shot_id + len(results) + 1} at {site.name}: {exc}") from exc
@@ -260,6 +278,9 @@ def _shot(label, index, site, aim, start_c, seed, res, power_max_mw, stalls) -> 
         stall_faults=stalls,
         shot_id=res.shot_id,
         trace={k: tr[k] for k in ("t_ms", "temperature_c", "power_mw", "state") if k in tr},
+        dose=res.dose,
+        dose_target=res.dose_target,
+        dose_reached=res.dose_reached,
     )
 
 

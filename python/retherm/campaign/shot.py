@@ -44,3 +44,10 @@ class CampaignShot:
     stall_faults: list[str] = field(default_factory=list)  # reasons of the attempts a host stall stopped
     trace: dict[str, np.ndarray] = field(default_factory=dict)
     true_temperature_c: np.ndarray | None = None  # per trace step, simulation only
+    # The thermal dose Omega (docs/dose.md): the engine's, of the measured temperature, to the shot's end; the
+    # site's true one to the laser-off step where it is known (simulation; NaN otherwise); the request's target
+    # (0: a fixed-time shot) and whether it ended the irradiation.
+    dose: float = float("nan")
+    true_dose: float = float("nan")
+    dose_target: float = 0.0
+    dose_reached: bool = False

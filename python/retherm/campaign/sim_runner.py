@@ -39,9 +39,10 @@ def _one(
     duration_ms: float,
     start_c: float,
     timing: tuple[float, float] = (0.0, 0.0),
+    dose_target: float = 0.0,
 ) -> CampaignShot:
     probe.seed = seed
-    req = _core.ShotRequest(1, aim_c, duration_ms, 0.0, start_c)
+    req = _core.ShotRequest(1, aim_c, duration_ms, 0.0, start_c, dose_target)
     site_params = _core.ThermalSiteParams(site.tau_ms, site.kappa_c_per_mw, start_c)
     r = _core.SimulateShot(cfg, site_params, probe, req, _options(*timing, seed))
     trace = {
@@ -55,7 +56,12 @@ def _one(
     limit = cfg.limits.power_max_mw
     fig = trace_figures(trace, aim_c, start_c, site.tau_ms, site.kappa_c_per_mw, limit)
     true_fig = trace_figures(trace, aim_c, start_c, site.tau_ms, site.kappa_c_per_mw, limit, temperature_c=true_c)
+    rec = r.record
     return CampaignShot(
+        dose=rec.dose,
+        true_dose=true_dose_at_laser_off(cfg, trace, true_c, start_c),
+        dose_target=dose_target,
+        dose_reached=bool(rec.dose_reached),
         config=label,
         site_index=index,
         site=site,
@@ -73,13 +79,30 @@ def _one(
     )
 
 
+def true_dose_at_laser_off(cfg, trace: dict, true_c: np.ndarray, start_c: float) -> float:
+    """The thermal dose of the site's true temperature at the control instants, by the engine's own rule
+    (_core.DoseAccumulator, the config's [dose]), from the loop's first step to the one that turned the laser
+    off (the first after the loop not CONTROLLING); NaN for a shot that never controlled."""
+    t, state = trace["t_ms"], trace["state"]
+    loop = np.flatnonzero(t >= 0.0)
+    if loop.size == 0:
+        return math.nan
+    ended = loop[state[loop] != 2]  # EngineState.kControlling
+    end = int(ended[0]) if ended.size else int(loop[-1])
+    acc = _core.DoseAccumulator()
+    acc.Begin(cfg.dose, start_c, cfg.ts_s)
+    for k in loop[loop <= end]:
+        acc.Add(float(true_c[k]))
+    return acc.omega()
+
+
 def _chunk(args, out: list[CampaignShot] | None = None) -> list[CampaignShot]:
     """The shots of one chunk, each appended to `out` (default a new list) as it is simulated.
 
     A shot the engine's code refuses raises a CampaignError; in a worker process (no `out`) the shots of
     the chunk simulated before it travel back with the error, as its ``shots``.
     """
-    toml_text, label, jobs, noise_c, duration_ms, start_c, timing = args
+    toml_text, label, jobs, noise_c, duration_ms, start_c, timing, dose_target = args
     own = out is None
     out = [] if own else out
     cfg = _core.ParseEngineConfig(toml_text, label)
@@ -88,7 +111,7 @@ def _chunk(args, out: list[CampaignShot] | None = None) -> list[CampaignShot]:
     probe.noise_c = noise_c
     for i, site, aim, seed in jobs:
         try:
-            out.append(_one(cfg, probe, label, i, site, aim, seed, duration_ms, start_c, timing))
+            out.append(_one(cfg, probe, label, i, site, aim, seed, duration_ms, start_c, timing, dose_target))
         except (ValueError, RuntimeError) as exc:
             err = CampaignError(f"{label}: the simulated shot at site {site.name} at {aim:g} degC failed: {exc}")
             err.shots = out if own else []
@@ -108,11 +131,14 @@ def run_sim(
     into: list[CampaignShot] | None = None,
     actuation_delay_us: float = 0.0,
     actuation_jitter_us: float = 0.0,
+    dose_target: float = 0.0,
 ) -> list[CampaignShot]:
     """Simulate `jobs` (site index, site, aim, probe seed) with the config `toml_text`.
 
     actuation_delay_us, actuation_jitter_us: the laser bridge's delay (and a jitter uniform on [0, it])
     from the engine's step to the command taking effect (ShotSimulationOptions; 0: lock-step).
+
+    dose_target: each shot's thermal dose target (shot_request_t.dose_target; 0: fixed-time shots).
 
     workers: processes (default: every CPU; 1 runs in this process).
     progress: called with the number of shots finished since the last call.
@@ -127,13 +153,14 @@ def run_sim(
     if workers == 1 or len(jobs) < 200:
         step = max(1, len(jobs) // 50)
         for k in range(0, len(jobs), step):
-            _chunk((toml_text, label, jobs[k : k + step], noise_c, duration_ms, start_c, timing), out)
+            _chunk((toml_text, label, jobs[k : k + step], noise_c, duration_ms, start_c, timing, dose_target), out)
             if progress:
                 progress(len(jobs[k : k + step]))
         return out
     size = max(50, math.ceil(len(jobs) / (workers * 8)))
     chunks = [
-        (toml_text, label, jobs[k : k + size], noise_c, duration_ms, start_c, timing) for k in range(0, len(jobs), size)
+        (toml_text, label, jobs[k : k + size], noise_c, duration_ms, start_c, timing, dose_target)
+        for k in range(0, len(jobs), size)
     ]
     futures = []
     taken = 0

@@ -154,3 +154,60 @@ def format_worst(stats: list[ConfigStats]) -> str:
             f" {f('peak_power_mw', 7)} {st.above_limit:>6} {sum(st.faults.values()):>6} {st.stall_repeats:>6}"
         )
     return "\n".join(rows)
+
+
+#: a dose-guided shot's true dose counts as on target within this fraction of it (issue 20's goal)
+DOSE_GOAL_REL = 0.15
+
+
+def dose_rows(shots: list[CampaignShot]) -> list[dict]:
+    """Per config and aim, the thermal dose of the shots that ended DONE: the engine's (measured) mean and the
+    true one's (simulation) mean, spread (CV, min and max over the mean) and, for dose-guided shots, the share
+    within DOSE_GOAL_REL of the target. The true dose where it is known, else the measured one."""
+    rows = []
+    for label in dict.fromkeys(s.config for s in shots):
+        for aim in sorted({s.aim_c for s in shots if s.config == label}):
+            done = [s for s in shots if s.config == label and s.aim_c == aim and s.outcome == "DONE"]
+            measured = np.asarray([s.dose for s in done if math.isfinite(s.dose)], dtype=float)
+            true = np.asarray([s.true_dose for s in done if math.isfinite(s.true_dose)], dtype=float)
+            judged, which = (true, "true") if true.size else (measured, "measured")
+            if judged.size == 0:
+                continue
+            mean = float(judged.mean())
+            target = max((s.dose_target for s in done), default=0.0)
+            on_target = np.abs(judged / target - 1.0) <= DOSE_GOAL_REL if target > 0 else None
+            rows.append(
+                {
+                    "config": label,
+                    "aim_c": aim,
+                    "n": int(judged.size),
+                    "which": which,
+                    "measured_mean": float(measured.mean()) if measured.size else math.nan,
+                    "mean": mean,
+                    "cv_pct": float(judged.std() / mean * 100.0) if mean > 0 else math.nan,
+                    "min_rel": float(judged.min() / mean) if mean > 0 else math.nan,
+                    "max_rel": float(judged.max() / mean) if mean > 0 else math.nan,
+                    "target": target,
+                    "within_goal_pct": float(np.mean(on_target) * 100.0) if on_target is not None else math.nan,
+                    "reached": sum(s.dose_reached for s in done),
+                }
+            )
+    return rows
+
+
+def format_dose(shots: list[CampaignShot]) -> str:
+    """dose_rows as text."""
+    rows = dose_rows(shots)
+    out = [f"{'config':<20} {'aim':>5} {'shots':>5}  {'dose (which)':>20} {'CV':>7} {'min..max of mean':>17}  target"]
+    for r in rows:
+        tail = (
+            f"{r['target']:.4g}: {r['within_goal_pct']:.1f} % within +-{DOSE_GOAL_REL * 100:.0f} %,"
+            f" {r['reached']} reached"
+            if r["target"] > 0
+            else "- (fixed-time)"
+        )
+        out.append(
+            f"{r['config']:<20} {r['aim_c']:5g} {r['n']:5d}  {r['mean']:12.4g} ({r['which']:>8}) {r['cv_pct']:6.1f}%"
+            f" {r['min_rel']:8.2f}..{r['max_rel']:<7.2f}  {tail}"
+        )
+    return "\n".join(out)

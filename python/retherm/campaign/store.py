@@ -36,13 +36,17 @@ SHOT_COLUMNS = (
     "controller",
     "stall_reasons",
     "shot_id",
+    "dose",
+    "true_dose",
+    "dose_target",
+    "dose_reached",
     *FIGURE_COLUMNS,
     *(f"true_{c}" for c in FIGURE_COLUMNS),
 )
 
 
 #: columns a campaign written before they existed may lack (read as empty)
-OPTIONAL_COLUMNS = ("stall_reasons", "shot_id")
+OPTIONAL_COLUMNS = ("stall_reasons", "shot_id", "dose", "true_dose", "dose_target", "dose_reached")
 
 
 class CampaignFormatError(ValueError):
@@ -90,6 +94,10 @@ def write_campaign(out: Path, campaign: Campaign) -> None:
                     s.controller,
                     " | ".join(s.stall_faults),
                     s.shot_id,
+                    _num(s.dose),
+                    _num(s.true_dose),
+                    _num(s.dose_target),
+                    int(s.dose_reached),
                     *(_num(v) for v in s.figures.as_dict().values()),
                     *(_num(tf.get(c, math.nan)) for c in FIGURE_COLUMNS),
                 ]
@@ -217,6 +225,10 @@ def load_campaign(path: Path | str, traces: bool = True) -> Campaign:
                     attempts=int(r["attempts"]),
                     shot_id=int(r.get("shot_id") or 0),
                     stall_faults=[x for x in (r.get("stall_reasons") or "").split(" | ") if x],
+                    dose=_f(r, "dose") if r.get("dose") is not None else math.nan,
+                    true_dose=_f(r, "true_dose") if r.get("true_dose") is not None else math.nan,
+                    dose_target=float(r.get("dose_target") or 0.0),
+                    dose_reached=(r.get("dose_reached") or "0") == "1",
                 )
             )
         except (ValueError, TypeError) as exc:
