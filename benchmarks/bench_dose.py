@@ -159,6 +159,13 @@ def main(argv=None) -> int:
     ap.add_argument("--noise-c", type=float, default=0.5, help="probe noise, degC (default 0.5)")
     ap.add_argument("--delay-us", type=float, default=150.0, help="the bridge's actuation delay (default 150)")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument(
+        "--calibration-samples",
+        type=int,
+        action="append",
+        help="run each config with [calibration] samples = N instead of its own (repeatable: one run per N; each"
+        " 3 samples cost a millisecond of calibration before the laser fires)",
+    )
     ap.add_argument("--out", help="JSON file")
     ap.add_argument("--plot", help="PNG file: the true dose over the sites, fixed-time against dose-guided")
     args = ap.parse_args(argv)
@@ -167,18 +174,25 @@ def main(argv=None) -> int:
     configs = args.config or [str(REPO / "config" / "paper_pid.toml"), str(REPO / "config" / "model_based.toml")]
     sites = paper_band_sites(args.sites, args.seed)
     results = []
-    with tqdm(total=2 * len(sites) * len(configs), unit="shot", desc="dose", file=sys.stderr) as bar:
+    variants = args.calibration_samples or [None]
+    with tqdm(total=2 * len(sites) * len(configs) * len(variants), unit="shot", desc="dose", file=sys.stderr) as bar:
         for path in configs:
-            cfg = core.LoadEngineConfigFile(path)
-            results.append(run(cfg, Path(path).stem, sites, args, bar))
+            for n in variants:
+                cfg = core.LoadEngineConfigFile(path)
+                label = Path(path).stem
+                if n is not None:
+                    cfg.calibration.samples = n
+                    cfg.Validate()
+                    label += f" cal {n}"
+                results.append(run(cfg, label, sites, args, bar))
     print(
-        f"\n{'config':<12} {'fixed: CV':>9} {'p1..p99 of mean':>16} | {'target':>8} {'guided: within 15 %':>20}"
+        f"\n{'config':<20} {'fixed: CV':>9} {'p1..p99 of mean':>16} | {'target':>8} {'guided: within 15 %':>20}"
         f" {'p1..p99 / target':>17} {'t_dose median, p99':>19} {'with cooling CV':>16}"
     )
     for r in results:
         f, g = r["fixed"], r["guided"]
         print(
-            f"{r['config']:<12} {f['cv_pct']:8.1f}% {f['p1_rel']:7.2f}..{f['p99_rel']:<7.2f} | {r['target']:8.4f}"
+            f"{r['config']:<20} {f['cv_pct']:8.1f}% {f['p1_rel']:7.2f}..{f['p99_rel']:<7.2f} | {r['target']:8.4f}"
             f" {g['within_goal_pct']:12.1f}% of {g['n']:<4} {g['ratio_p1']:7.3f}..{g['ratio_p99']:<8.3f}"
             f" {g['t_dose_ms_median']:8.1f}, {g['t_dose_ms_p99']:6.1f} ms"
             f" {f['with_cooling']['cv_pct']:6.1f} -> {g['with_cooling']['cv_pct']:.1f} %"
