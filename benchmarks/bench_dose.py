@@ -91,7 +91,7 @@ def run(cfg, label, sites, args, bar):
         bar.update()
     fixed = np.asarray(fixed)
     target = float(np.mean(fixed))
-    guided, guided_total, measured, t_dose, not_reached = [], [], [], [], 0
+    guided, guided_total, measured, t_dose, not_reached, predicted_sd = [], [], [], [], 0, []
     for i, s in enumerate(sites):
         r = simulate(cfg, s, args.aim_c, args.duration_ms, target, args.noise_c, args.seed + i, args.delay_us)
         bar.update()
@@ -105,6 +105,7 @@ def run(cfg, label, sites, args, bar):
         guided_total.append(b)
         measured.append(r.record.dose)
         t_dose.append(r.record.t_dose_ms)
+        predicted_sd.append(r.record.dose_rel_sd)
     ratio = np.asarray(guided) / target
     return {
         "config": label,
@@ -123,6 +124,9 @@ def run(cfg, label, sites, args, bar):
             "measured_over_target_max": float(np.max(np.asarray(measured) / target)),
             "t_dose_ms_median": float(np.median(t_dose)),
             "t_dose_ms_p99": float(np.percentile(t_dose, 99)),
+            # the engine's own estimate of each shot's dose sd from its calibration, against the spread seen
+            "predicted_rel_sd_rms_pct": float(np.sqrt(np.mean(np.square(predicted_sd))) * 100.0),
+            "observed_rel_sd_pct": float(np.std(ratio) * 100.0),
             "with_cooling": spread(np.asarray(guided_total)),
         },
         "_fixed": fixed.tolist(),
@@ -196,6 +200,8 @@ def main(argv=None) -> int:
             f" {g['within_goal_pct']:12.1f}% of {g['n']:<4} {g['ratio_p1']:7.3f}..{g['ratio_p99']:<8.3f}"
             f" {g['t_dose_ms_median']:8.1f}, {g['t_dose_ms_p99']:6.1f} ms"
             f" {f['with_cooling']['cv_pct']:6.1f} -> {g['with_cooling']['cv_pct']:.1f} %"
+            + f"  calibration sd: the engine's {g['predicted_rel_sd_rms_pct']:.1f} %"
+            f" (rms), seen {g['observed_rel_sd_pct']:.1f} %"
             + (f"  ({g['not_reached']} not reached)" if g["not_reached"] else "")
         )
     if args.out:

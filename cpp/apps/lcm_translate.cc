@@ -84,6 +84,7 @@ retherm::shot_result_t ToShotResult(const engine::ShotRecord& r, const retherm::
   m.dose_target = r.request.dose_target;
   m.dose_reached = r.dose_reached;
   m.t_dose_ms = r.t_dose_ms;
+  m.dose_rel_sd = r.dose_rel_sd;
   m.controller_used = static_cast<int8_t>(r.controller_used);
   m.controller_reason = r.controller_reason.data();
   m.fallback_ms = r.fallback_ms;
@@ -120,7 +121,7 @@ retherm::shot_result_t ToRejection(std::int64_t shot_id, double aim_c, const cha
   m.aim_c = aim_c;
   m.t_rise_ms = m.overshoot_pct = m.t_ratio_pct = m.peak_temperature_c = nan;
   m.peak_power_mw = m.energy_mj = 0.0;
-  m.t_dose_ms = nan;  // no dose given
+  m.t_dose_ms = m.dose_rel_sd = nan;  // no dose given
   m.fault = 0;
   m.reason = reason;
   m.controller_used = 0;

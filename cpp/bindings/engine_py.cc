@@ -185,8 +185,10 @@ void DefineEngine(py::module_& m) {
   m.def("TimeToDoseMs", &TimeToDoseMs, py::arg("config"), py::arg("omega"), py::arg("measured_c"), py::arg("start_c"));
   py::class_<DoseAccumulator>(m, "DoseAccumulator", "Omega over a shot's steps (thermal_dose.h).")
       .def(py::init<>())
-      .def("Begin", &DoseAccumulator::Begin, py::arg("config"), py::arg("start_c"), py::arg("ts_s"))
+      .def("Begin", &DoseAccumulator::Begin, py::arg("config"), py::arg("start_c"), py::arg("ts_s"),
+           py::arg("gamma_offset_over_slope_c") = 0.0)
       .def("Add", &DoseAccumulator::Add, py::arg("measured_c"))
+      .def("CalibrationSensitivity", &DoseAccumulator::CalibrationSensitivity)
       .def("omega", &DoseAccumulator::omega);
   py::class_<EngineConfig> engine_config_py(m, "EngineConfig", "The whole engine configuration.");
   Copyable(engine_config_py)
@@ -281,6 +283,7 @@ void DefineEngine(py::module_& m) {
       .def_readonly("dose", &ShotRecord::dose)
       .def_readonly("dose_reached", &ShotRecord::dose_reached)
       .def_readonly("t_dose_ms", &ShotRecord::t_dose_ms)
+      .def_readonly("dose_rel_sd", &ShotRecord::dose_rel_sd)
       .def_readonly("calibration_scale", &ShotRecord::calibration_scale)
       .def_readonly("calibration_spread", &ShotRecord::calibration_spread)
       .def_readonly("controller_used", &ShotRecord::controller_used)

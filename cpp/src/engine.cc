@@ -91,6 +91,7 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   record_.dose = 0.0;
   record_.dose_reached = false;
   record_.t_dose_ms = kNaN;
+  record_.dose_rel_sd = kNaN;
   record_.calibration_scale = 0.0;
   record_.calibration_spread = 0.0;
   model_based_active_ = model_based && plan_ok;
@@ -134,7 +135,8 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   calibration_.Begin(r.start_temperature_c);
   averager_.Reset();
   metrics_.Begin(r.aim_c, config_.ts_s);
-  dose_.Begin(config_.dose, r.start_temperature_c, config_.ts_s);
+  dose_.Begin(config_.dose, r.start_temperature_c, config_.ts_s,
+              config_.calibration.grueneisen.offset / config_.calibration.grueneisen.slope_per_c);
 
   pending_count_ = 0;  // samples from before the request are not used
   reference_c_ = r.start_temperature_c;
@@ -408,6 +410,10 @@ void Engine::SetTimeOrigin(int step) noexcept {
 
 void Engine::EndShot() noexcept {
   record_.metrics = metrics_.Finish();
+  if (record_.calibration_scale > 0.0) {  // the calibration completed: its standard error, through the dose
+    record_.dose_rel_sd = record_.calibration_spread / std::sqrt(static_cast<double>(config_.calibration.samples)) *
+                          dose_.CalibrationSensitivity();
+  }
   record_.dead_time_at_end = dead_time_.Estimate();
   if (time_origin_step_ < 0) SetTimeOrigin(steps_);  // ended before the loop started
   record_.ended = true;

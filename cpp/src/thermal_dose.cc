@@ -1,5 +1,6 @@
 #include "retherm/engine/thermal_dose.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -30,20 +31,33 @@ double TimeToDoseMs(const DoseConfig& c, double omega, double measured_c, double
   return omega / rate * 1e3;
 }
 
-void DoseAccumulator::Begin(const DoseConfig& config, double start_c, double ts_s) noexcept {
+void DoseAccumulator::Begin(const DoseConfig& config, double start_c, double ts_s,
+                            double gamma_offset_over_slope_c) noexcept {
   config_ = config;
   start_c_ = start_c;
   ts_s_ = ts_s;
+  gamma_c_ = gamma_offset_over_slope_c;
   omega_ = 0.0;
+  weighted_ = 0.0;
+  last_sensitivity_ = 0.0;
   last_rate_ = 0.0;
   first_ = true;
 }
 
 void DoseAccumulator::Add(double measured_c) noexcept {
-  const double rate = std::isfinite(measured_c)
-                          ? ArrheniusRatePerS(config_, TissueTemperatureC(config_, measured_c, start_c_))
-                          : last_rate_;
-  omega_ += (first_ ? rate : 0.5 * (rate + last_rate_)) * ts_s_;
+  const bool finite = std::isfinite(measured_c);
+  const double tissue_c = finite ? TissueTemperatureC(config_, measured_c, start_c_) : 0.0;
+  const double rate = finite ? ArrheniusRatePerS(config_, tissue_c) : last_rate_;
+  const double increment = (first_ ? rate : 0.5 * (rate + last_rate_)) * ts_s_;
+  omega_ += increment;
+  if (finite) {
+    const double t_k = tissue_c + kZeroCelsiusK;
+    weighted_ += increment * config_.activation_energy_j_per_mol / (kGasConstantJPerMolK * t_k * t_k) *
+                 config_.tissue_rise_factor * (gamma_c_ + measured_c);
+    last_sensitivity_ = weighted_ / std::max(omega_, 1e-300);
+  } else {
+    weighted_ += increment * last_sensitivity_;
+  }
   last_rate_ = rate;
   first_ = false;
 }

@@ -259,6 +259,7 @@ class ShotOutcome:
     dose_target: float = 0.0  # the request's (0: none)
     dose_reached: bool = False  # whether the target ended the irradiation
     t_dose_ms: float = math.nan  # when, ms from loop start
+    dose_rel_sd: float = math.nan  # the dose's relative sd from the calibration's standard error
 
     @classmethod
     def from_message(cls, m: shot_result_t) -> ShotOutcome:
@@ -295,6 +296,7 @@ class ShotOutcome:
             dose_target=m.dose_target,
             dose_reached=bool(m.dose_reached),
             t_dose_ms=m.t_dose_ms,
+            dose_rel_sd=m.dose_rel_sd,
         )
 
 

@@ -56,6 +56,31 @@ TEST(ThermalDoseTest, TheIntegralOfAConstantTemperatureIsRateTimesTime) {
   EXPECT_NEAR(d.omega() - after_two, 1e-3 * ArrheniusRatePerS(c, 52.0), 1e-15);
 }
 
+TEST(ThermalDoseTest, TheCalibrationSensitivityIsTheDoseWeightedLogDerivative) {
+  DoseConfig c;
+  const double gamma_c = 0.0043 / 0.0053;  // the paper's Grueneisen offset / slope, degC
+  DoseAccumulator d;
+  d.Begin(c, 20.0, 1e-3, gamma_c);
+  EXPECT_EQ(d.CalibrationSensitivity(), 0.0);
+  for (int i = 0; i < 50; ++i) d.Add(55.0);
+  const double at55 = 273e3 / (8.314462618 * 328.15 * 328.15) * (gamma_c + 55.0);  // 17.0: 1 % of scale, 17 % dose
+  EXPECT_NEAR(d.CalibrationSensitivity(), at55, 1e-9 * at55);
+  // Against a finite difference: every temperature read low by eps (gamma_c + T) for a scale high by eps.
+  const double eps = 1e-6;
+  DoseAccumulator lo;
+  lo.Begin(c, 20.0, 1e-3, gamma_c);
+  for (int i = 0; i < 50; ++i) lo.Add(55.0 - eps * (gamma_c + 55.0));
+  EXPECT_NEAR(std::log(d.omega() / lo.omega()) / eps, at55, 1e-3 * at55);
+  // Over a course of temperatures, the dose-weighted mean: the hottest steps count most.
+  d.Begin(c, 20.0, 1e-3, gamma_c);
+  d.Add(40.0);
+  d.Add(60.0);
+  const double s40 = 273e3 / (8.314462618 * 313.15 * 313.15) * (gamma_c + 40.0);
+  const double s60 = 273e3 / (8.314462618 * 333.15 * 333.15) * (gamma_c + 60.0);
+  EXPECT_GT(d.CalibrationSensitivity(), 0.5 * (s40 + s60));
+  EXPECT_LT(d.CalibrationSensitivity(), s60);
+}
+
 TEST(ThermalDoseTest, ConstantsOutOfRangeAreRefusedNamingTheField) {
   DoseConfig c;
   c.arrhenius_a_per_s = 0.0;

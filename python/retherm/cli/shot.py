@@ -125,6 +125,8 @@ def _print_outcome(out, written) -> None:
     print(f"  peak power   {_f(out.peak_power_mw, 'mW')}")
     print(f"  energy       {_f(out.energy_mj, 'mJ')}")
     dose = f"  dose         Omega {out.dose:.4g}"
+    if math.isfinite(out.dose_rel_sd):
+        dose += f" +- {out.dose_rel_sd * 100:.1f} % (1 sd, from the calibration)"
     if out.dose_target > 0:
         dose += f" (target {out.dose_target:.4g}: " + (
             f"reached at {out.t_dose_ms:.1f} ms, laser off)" if out.dose_reached else "not reached)"

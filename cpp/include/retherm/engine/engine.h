@@ -73,6 +73,9 @@ struct ShotRecord {
   double dose = 0.0;
   bool dose_reached = false;
   double t_dose_ms = 0.0;
+  /// The dose's relative standard deviation from the calibration's standard error (its relative spread /
+  /// sqrt(samples)) through DoseAccumulator::CalibrationSensitivity(); NaN before a calibration completed.
+  double dose_rel_sd = 0.0;
   Fault fault = Fault::kNone;
   std::array<char, 192> reason{};  ///< fault reason, NUL-terminated
   std::vector<TracePoint> trace;   ///< capacity reserved at construction

@@ -41,11 +41,20 @@ double TimeToDoseMs(const DoseConfig& c, double omega, double measured_c, double
 /// allocation- and exception-free.
 class DoseAccumulator {
  public:
-  void Begin(const DoseConfig& config, double start_c, double ts_s) noexcept;
+  /// `gamma_offset_over_slope_c`: the Grueneisen model's offset / slope, degC (GrueneisenModel), for
+  /// CalibrationSensitivity().
+  void Begin(const DoseConfig& config, double start_c, double ts_s, double gamma_offset_over_slope_c = 0.0) noexcept;
   /// One step at measured temperature `measured_c` (NaN: the rate of the
   /// previous step is held).
   void Add(double measured_c) noexcept;
   double omega() const noexcept { return omega_; }
+  /// d ln(Omega) / d epsilon: how the dose moves with a relative error epsilon of the OA calibration's scale
+  /// (the amplitude per unit Grueneisen coefficient). A scale too high by epsilon reads every temperature
+  /// low by epsilon (offset / slope + T), degC, and the tissue's by tissue_rise_factor times that, so this is
+  /// the dose-weighted mean of E_a / (R T_K^2) tissue_rise_factor (offset / slope + T) (0 before any dose).
+  /// With the calibration's standard error epsilon_sd (relative spread / sqrt(samples)), the dose's relative
+  /// standard deviation from the calibration is epsilon_sd times this.
+  double CalibrationSensitivity() const noexcept { return omega_ > 0.0 ? weighted_ / omega_ : 0.0; }
   /// The rate at the last step's temperature, 1/s.
   double rate_per_s() const noexcept { return last_rate_; }
   /// Whether a dose given now comes closer to `target` than one more period
@@ -57,7 +66,10 @@ class DoseAccumulator {
   DoseConfig config_{};
   double start_c_ = 0.0, ts_s_ = 1e-3;
   double omega_ = 0.0;
+  double weighted_ = 0.0;  // sum of each increment times its temperature's sensitivity
+  double gamma_c_ = 0.0;   // offset / slope of the Grueneisen model, degC
   double last_rate_ = 0.0;
+  double last_sensitivity_ = 0.0;
   bool first_ = true;
 };
 
