@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from retherm.locations import PACKAGE_DIR, checkout
-from retherm.transport import DEFAULT_LCM_URL, check_lcm_url
+from retherm.transport import DEFAULT_LCM_URL, check_lcm_url, with_recv_buf
 
 #: the source checkout's root (None when retherm is installed, not imported from a
 #: checkout); kept for the checkout's tests and benchmarks, the package does not use it
@@ -104,7 +104,6 @@ def _lcm_tool(name: str) -> str:
     return found
 
 
-LOGGER_RECV_BUF_BYTES = 4 * 1024 * 1024  # lcm-logger's socket receive buffer (see ProcessGroup.start_logger)
 # lcm-logger's SCHED_FIFO priority when allowed: below the loop's threads (engine 80/79, plant 70/69), above normal work
 LOGGER_FIFO_PRIORITY = 50
 
@@ -219,12 +218,10 @@ class ProcessGroup:
         check_lcm_url(url)
         if Path(path).exists():
             raise FileExistsError(f"{path} exists: not overwriting a recording")
-        # A larger socket receive buffer than the kernel's default 208 KiB: the logger runs at normal priority
-        # beside the loop's real-time threads, and on a loaded host (a sanitizer build) a burst of the probe's
-        # 3 kHz samples overflowed it and a shot's result was lost from the recording (the kernel caps it at
-        # net.core.rmem_max).
-        if url.startswith("udpm://") and "recv_buf_size=" not in url:
-            url += ("&" if "?" in url else "?") + f"recv_buf_size={LOGGER_RECV_BUF_BYTES}"
+        # A larger socket receive buffer than the kernel's default 208 KiB (transport.RECV_BUF_BYTES): on a
+        # loaded host (a sanitizer build) a burst of the probe's 3 kHz samples overflowed it and a shot's result
+        # was lost from the recording.
+        url = with_recv_buf(url)
         # Real-time below the loop (the engine's 80/79, the plant's 70/69) and above everything else: at normal
         # priority a loaded host starved it until the socket overflowed, and a shot's result (a large message
         # of many datagrams) was missing from the campaign's recording (make stress, run 12).

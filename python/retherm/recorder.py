@@ -33,6 +33,7 @@ from retherm.transport import (
     PLANT_TRUTH,
     SHOT_RESULT,
     check_lcm_url,
+    with_recv_buf,
 )
 
 STATE_FAULT = aom_command_t.STATE_FAULT
@@ -66,7 +67,7 @@ class TrafficRecorder:
     def __init__(self, url: str):
         self.url = check_lcm_url(url)
         self.traffic = Traffic()
-        self._lc = lcm.LCM(self.url)
+        self._lc = lcm.LCM(with_recv_buf(self.url))
         self._lc.subscribe(OA_SAMPLE, self._on_oa)
         self._lc.subscribe(AOM_COMMAND, self._on_aom)
         self._lc.subscribe(SHOT_RESULT, self._on_result)

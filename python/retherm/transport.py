@@ -43,6 +43,20 @@ LASER_MONITOR = "RETHERM_LASER_MONITOR"
 INTERLOCK = "RETHERM_INTERLOCK"
 #: the simulated site's true state (plant_truth_t), 1 kHz, published by retherm-plant --publish-truth only
 PLANT_TRUTH = "RETHERM_PLANT_TRUTH"
+#: The socket receive buffer a listener asks for (LCM's recv_buf_size; the kernel caps it at net.core.rmem_max,
+#: deploy/sysctl.d/60-retherm.conf): the kernel's default 208 KiB holds ~0.1 s of this bus, and a listener the
+#: loop's real-time threads held off for longer lost what came meanwhile - lcm-logger a shot's result from a
+#: recording, EngineClient the result of a shot that two probes faulted while both flooded the bus (CI under
+#: ThreadSanitizer: 7 of 12 runs; 0 of 6 with this buffer).
+RECV_BUF_BYTES = 4 * 1024 * 1024
+
+
+def with_recv_buf(url: str, size: int = RECV_BUF_BYTES) -> str:
+    """`url` with LCM's recv_buf_size option for a udpm listener (unchanged when it names one, or not udpm)."""
+    if not url.startswith("udpm://") or "recv_buf_size=" in url:
+        return url
+    return url + ("&" if "?" in url else "?") + f"recv_buf_size={size}"
+
 
 #: the longest shot a config allows ([limits] irradiation_max_ms, at most 10 s): what a client
 #: waits for on top of its timeout; a longer request is REJECTED by the engine at once
@@ -305,7 +319,7 @@ class EngineClient:
 
     def __init__(self, url: str = DEFAULT_LCM_URL):
         self.url = check_lcm_url(url, allow_memq=True)
-        self.lc = lcm.LCM(self.url)
+        self.lc = lcm.LCM(with_recv_buf(self.url))
         self._results: dict[int, shot_result_t] = {}
         self._waiting: set[int] = set()  # shot ids whose results we keep
         self.status: engine_status_t | None = None

@@ -110,3 +110,12 @@ def test_free_lcm_url_draws_a_free_port_outside_the_ephemeral_range():
     finally:
         for s in held:
             s.close()
+
+
+def test_a_listener_asks_for_a_larger_receive_buffer_and_the_url_stays_within_the_policy():
+    from retherm.transport import RECV_BUF_BYTES, check_lcm_url, with_recv_buf
+
+    url = "udpm://239.255.76.67:7667?ttl=0"
+    assert with_recv_buf(url) == f"{url}&recv_buf_size={RECV_BUF_BYTES}" == check_lcm_url(with_recv_buf(url))
+    assert with_recv_buf(f"{url}&recv_buf_size=65536") == f"{url}&recv_buf_size=65536"  # the user's own kept
+    assert with_recv_buf("memq://") == "memq://"  # in-process: no socket
