@@ -170,6 +170,13 @@ def main(argv=None) -> int:
         help="run each config with [calibration] samples = N instead of its own (repeatable: one run per N; each"
         " 3 samples cost a millisecond of calibration before the laser fires)",
     )
+    ap.add_argument(
+        "--dose-calibration-samples",
+        type=int,
+        action="append",
+        help="run each config with [dose] calibration_samples = N (dose-guided shots only; 0: the calibration's own;"
+        " repeatable: one run per N)",
+    )
     ap.add_argument("--out", help="JSON file")
     ap.add_argument("--plot", help="PNG file: the true dose over the sites, fixed-time against dose-guided")
     args = ap.parse_args(argv)
@@ -178,25 +185,30 @@ def main(argv=None) -> int:
     configs = args.config or [str(REPO / "config" / "paper_pid.toml"), str(REPO / "config" / "model_based.toml")]
     sites = paper_band_sites(args.sites, args.seed)
     results = []
-    variants = args.calibration_samples or [None]
+    variants = [(n, None) for n in args.calibration_samples or [None]]
+    if args.dose_calibration_samples:
+        variants = [(n, d) for n, _ in variants for d in args.dose_calibration_samples]
     with tqdm(total=2 * len(sites) * len(configs) * len(variants), unit="shot", desc="dose", file=sys.stderr) as bar:
         for path in configs:
-            for n in variants:
+            for n, d in variants:
                 cfg = core.LoadEngineConfigFile(path)
                 label = Path(path).stem
                 if n is not None:
                     cfg.calibration.samples = n
-                    cfg.Validate()
                     label += f" cal {n}"
+                if d is not None:
+                    cfg.dose.calibration_samples = d
+                    label += f" dose cal {d}"
+                cfg.Validate()
                 results.append(run(cfg, label, sites, args, bar))
     print(
-        f"\n{'config':<20} {'fixed: CV':>9} {'p1..p99 of mean':>16} | {'target':>8} {'guided: within 15 %':>20}"
+        f"\n{'config':<28} {'fixed: CV':>9} {'p1..p99 of mean':>16} | {'target':>8} {'guided: within 15 %':>20}"
         f" {'p1..p99 / target':>17} {'t_dose median, p99':>19} {'with cooling CV':>16}"
     )
     for r in results:
         f, g = r["fixed"], r["guided"]
         print(
-            f"{r['config']:<20} {f['cv_pct']:8.1f}% {f['p1_rel']:7.2f}..{f['p99_rel']:<7.2f} | {r['target']:8.4f}"
+            f"{r['config']:<28} {f['cv_pct']:8.1f}% {f['p1_rel']:7.2f}..{f['p99_rel']:<7.2f} | {r['target']:8.4f}"
             f" {g['within_goal_pct']:12.1f}% of {g['n']:<4} {g['ratio_p1']:7.3f}..{g['ratio_p99']:<8.3f}"
             f" {g['t_dose_ms_median']:8.1f}, {g['t_dose_ms_p99']:6.1f} ms"
             f" {f['with_cooling']['cv_pct']:6.1f} -> {g['with_cooling']['cv_pct']:.1f} %"

@@ -102,12 +102,14 @@ retherm::shot_result_t ToShotResult(const engine::ShotRecord& r, const retherm::
   m.reference_c.reserve(r.trace.size());
   m.power_mw.reserve(r.trace.size());
   m.state.reserve(r.trace.size());
+  m.omega.reserve(r.trace.size());
   for (const engine::TracePoint& p : r.trace) {
     m.t_ms.push_back(p.t_ms);
     m.temperature_c.push_back(p.temperature_c);
     m.reference_c.push_back(p.reference_c);
     m.power_mw.push_back(p.power_mw);
     m.state.push_back(static_cast<int8_t>(p.state));
+    m.omega.push_back(p.dose);
   }
   return m;
 }

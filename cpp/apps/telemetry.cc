@@ -38,6 +38,7 @@ std::int32_t TelemetryTap::Take(retherm::engine_telemetry_t* m, std::int32_t max
   m->reference_c.clear();
   m->power_mw.clear();
   m->state.clear();
+  m->omega.clear();
   std::int32_t n = 0;
   while (n < cap && row != nullptr && row->shot_id == m->shot_id && row->index == m->first_index + n) {
     m->t_ms.push_back(row->point.t_ms);
@@ -45,6 +46,7 @@ std::int32_t TelemetryTap::Take(retherm::engine_telemetry_t* m, std::int32_t max
     m->reference_c.push_back(row->point.reference_c);
     m->power_mw.push_back(row->point.power_mw);
     m->state.push_back(static_cast<std::int8_t>(row->point.state));
+    m->omega.push_back(row->point.dose);
     queue_->PopFront();
     ++n;
     row = queue_->Front();

@@ -11,22 +11,24 @@
 namespace retherm::bindings {
 namespace {
 
-// The trace as a dict of numpy arrays (t_ms, temperature_c, reference_c, power_mw, state).
+// The trace as a dict of numpy arrays (t_ms, temperature_c, reference_c, power_mw, state, dose).
 py::dict TraceToDict(const std::vector<engine::TracePoint>& trace) {
   const py::ssize_t n = static_cast<py::ssize_t>(trace.size());
-  py::array_t<double> t(n), temp(n), ref(n), p(n);
+  py::array_t<double> t(n), temp(n), ref(n), p(n), dose(n);
   py::array_t<int> st(n);
   auto tm = t.mutable_unchecked<1>();
   auto te = temp.mutable_unchecked<1>();
   auto re = ref.mutable_unchecked<1>();
   auto po = p.mutable_unchecked<1>();
   auto s = st.mutable_unchecked<1>();
+  auto om = dose.mutable_unchecked<1>();
   for (py::ssize_t i = 0; i < n; ++i) {
     tm(i) = trace[i].t_ms;
     te(i) = trace[i].temperature_c;
     re(i) = trace[i].reference_c;
     po(i) = trace[i].power_mw;
     s(i) = static_cast<int>(trace[i].state);
+    om(i) = trace[i].dose;
   }
   py::dict d;
   d["t_ms"] = t;
@@ -34,6 +36,7 @@ py::dict TraceToDict(const std::vector<engine::TracePoint>& trace) {
   d["reference_c"] = ref;
   d["power_mw"] = p;
   d["state"] = st;
+  d["dose"] = dose;
   return d;
 }
 
@@ -179,6 +182,7 @@ void DefineEngine(py::module_& m) {
       .def_readwrite("activation_energy_j_per_mol", &DoseConfig::activation_energy_j_per_mol)
       .def_readwrite("tissue_rise_factor", &DoseConfig::tissue_rise_factor)
       .def_readwrite("tissue_offset_c", &DoseConfig::tissue_offset_c)
+      .def_readwrite("calibration_samples", &DoseConfig::calibration_samples)
       .def("Validate", &DoseConfig::Validate);
   m.def("TissueTemperatureC", &TissueTemperatureC, py::arg("config"), py::arg("measured_c"), py::arg("start_c"));
   m.def("ArrheniusRatePerS", &ArrheniusRatePerS, py::arg("config"), py::arg("tissue_c"));

@@ -42,7 +42,9 @@ void DefineOa(py::module_& m) {
   py::class_<OaCalibration>(m, "OaCalibration", "Per-site OA calibration at a known temperature.")
       .def(py::init<const GrueneisenModel&, int, double>(), py::arg("model"), py::arg("samples_required"),
            py::arg("max_relative_spread"))
-      .def("Begin", &OaCalibration::Begin, py::arg("start_temperature_c"))
+      .def("Begin", py::overload_cast<double>(&OaCalibration::Begin), py::arg("start_temperature_c"))
+      .def("Begin", py::overload_cast<double, int>(&OaCalibration::Begin), py::arg("start_temperature_c"),
+           py::arg("samples_required"))
       .def("Add", &OaCalibration::Add, py::arg("sample"))
       .def("complete", &OaCalibration::complete)
       .def("count", &OaCalibration::count)

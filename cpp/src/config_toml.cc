@@ -335,13 +335,18 @@ EngineConfig ParseEngineConfig(std::string_view toml_text, const std::string& so
     if (!d->is_table()) r.Fail("[dose] must be a table");
     const toml::table& dt = *d->as_table();
     r.OnlyKeys(dt, "dose",
-               {"arrhenius_a_per_s", "activation_energy_j_per_mol", "tissue_rise_factor", "tissue_offset_c"});
+               {"arrhenius_a_per_s", "activation_energy_j_per_mol", "tissue_rise_factor", "tissue_offset_c",
+                "calibration_samples"});
     if (dt.contains("arrhenius_a_per_s")) c.dose.arrhenius_a_per_s = r.Number(dt, "dose", "arrhenius_a_per_s");
     if (dt.contains("activation_energy_j_per_mol")) {
       c.dose.activation_energy_j_per_mol = r.Number(dt, "dose", "activation_energy_j_per_mol");
     }
     if (dt.contains("tissue_rise_factor")) c.dose.tissue_rise_factor = r.Number(dt, "dose", "tissue_rise_factor");
     if (dt.contains("tissue_offset_c")) c.dose.tissue_offset_c = r.Number(dt, "dose", "tissue_offset_c");
+    if (dt.contains("calibration_samples")) {  // 0: the calibration's own
+      c.dose.calibration_samples =
+          r.Integer(dt, "dose", "calibration_samples", 0, engine::CalibrationConfig::kSamplesMax);
+    }
   }
 
   if (const toml::node* prov = root.get("provenance")) {
@@ -417,7 +422,8 @@ std::string ToToml(const EngineConfig& c) {
   s << "\n[dose]\narrhenius_a_per_s = " << Fmt(c.dose.arrhenius_a_per_s)
     << "\nactivation_energy_j_per_mol = " << Fmt(c.dose.activation_energy_j_per_mol)
     << "\ntissue_rise_factor = " << Fmt(c.dose.tissue_rise_factor)
-    << "\ntissue_offset_c = " << Fmt(c.dose.tissue_offset_c) << "\n";
+    << "\ntissue_offset_c = " << Fmt(c.dose.tissue_offset_c) << "\ncalibration_samples = " << c.dose.calibration_samples
+    << "\n";
   if (c.controller_type == engine::ControllerType::kModelBased) {
     const control::ModelBasedConfig& m = c.model_based;
     s << "\n[model_based]\ntau_min_ms = " << Fmt(m.tau_min_ms) << "\ntau_max_ms = " << Fmt(m.tau_max_ms)
@@ -492,7 +498,12 @@ std::string Describe(const EngineConfig& c) {
     << c.interlock.timeout_ms << " ms, READY " << c.interlock.arming_delay_ms << " ms after the key)\n";
   s << "  dose        : Omega = integral of " << c.dose.arrhenius_a_per_s << " exp(-"
     << c.dose.activation_energy_j_per_mol << " / (R T)) dt, T = T0 + " << c.dose.tissue_rise_factor << " (T_OA - T0) + "
-    << c.dose.tissue_offset_c << " degC\n";
+    << c.dose.tissue_offset_c << " degC";
+  if (c.dose.calibration_samples > 0) {
+    s << "; a dose-guided shot calibrates on " << c.dose.calibration_samples << " OA samples ("
+      << c.dose.calibration_samples / 3.0 << " ms with the laser off at 3 kHz)";
+  }
+  s << "\n";
   if (!c.provenance.empty()) s << "  provenance  :\n" << c.provenance << "\n";
   return s.str();
 }

@@ -53,7 +53,8 @@ Engine::Engine(const EngineConfig& config)
   // for slow probes before the OA timeout, and the longest shot.
   const double ts_ms = config_.ts_s * 1e3;
   const size_t capacity = static_cast<size_t>(std::ceil(config_.limits.irradiation_max_ms / ts_ms)) +
-                          static_cast<size_t>(config_.calibration.samples) + 64;
+                          static_cast<size_t>(std::max(config_.calibration.samples, config_.dose.calibration_samples)) +
+                          64;
   record_.trace.reserve(capacity);
 }
 
@@ -132,7 +133,9 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
   pid_.Reset();
   model_based_.Begin(r.aim_c - r.start_temperature_c);
   prefilter_.Reset();
-  calibration_.Begin(r.start_temperature_c);
+  // A dose-guided shot may calibrate longer ([dose] calibration_samples): its dose's largest error term.
+  const bool longer = r.dose_target > 0.0 && config_.dose.calibration_samples > 0;
+  calibration_.Begin(r.start_temperature_c, longer ? config_.dose.calibration_samples : config_.calibration.samples);
   averager_.Reset();
   metrics_.Begin(r.aim_c, config_.ts_s);
   dose_.Begin(config_.dose, r.start_temperature_c, config_.ts_s,
@@ -411,7 +414,7 @@ void Engine::SetTimeOrigin(int step) noexcept {
 void Engine::EndShot() noexcept {
   record_.metrics = metrics_.Finish();
   if (record_.calibration_scale > 0.0) {  // the calibration completed: its standard error, through the dose
-    record_.dose_rel_sd = record_.calibration_spread / std::sqrt(static_cast<double>(config_.calibration.samples)) *
+    record_.dose_rel_sd = record_.calibration_spread / std::sqrt(static_cast<double>(calibration_.samples_required())) *
                           dose_.CalibrationSensitivity();
   }
   record_.dead_time_at_end = dead_time_.Estimate();
@@ -432,6 +435,7 @@ void Engine::Record(const StepOutput& out) noexcept {
   p.reference_c = static_cast<float>(out.reference_c);
   p.power_mw = static_cast<float>(out.power_mw);
   p.state = out.state;
+  p.dose = static_cast<float>(record_.dose);
   record_.trace.push_back(p);
 }
 

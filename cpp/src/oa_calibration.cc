@@ -1,5 +1,6 @@
 #include "retherm/oa/oa_calibration.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -24,13 +25,19 @@ const char* ToString(CalibrationStatus status) {
 }
 
 OaCalibration::OaCalibration(const GrueneisenModel& model, int samples_required, double max_relative_spread)
-    : model_(model), required_(samples_required), max_spread_(max_relative_spread) {
+    : model_(model),
+      default_required_(samples_required),
+      required_(samples_required),
+      max_spread_(max_relative_spread) {
   model_.Validate();
-  internal::RequireRange("calibration.samples", samples_required, 1, 64);
+  internal::RequireRange("calibration.samples", samples_required, kSamplesMin, kSamplesMax);
   internal::RequireRange("calibration.max_relative_spread", max_relative_spread, 0.0, 10.0, true);
 }
 
-void OaCalibration::Begin(double start_temperature_c) {
+void OaCalibration::Begin(double start_temperature_c) noexcept { Begin(start_temperature_c, default_required_); }
+
+void OaCalibration::Begin(double start_temperature_c, int samples_required) noexcept {
+  required_ = std::clamp(samples_required, kSamplesMin, kSamplesMax);
   t0_c_ = start_temperature_c;
   count_ = 0;
   sum_ = sum_sq_ = 0.0;

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 
+#include "retherm/oa/oa_calibration.h"
 #include "validation.h"
 
 namespace retherm::engine {
@@ -13,6 +14,10 @@ void DoseConfig::Validate() const {
   internal::RequireRange("dose.activation_energy_j_per_mol", activation_energy_j_per_mol, 1e3, 1e7);
   internal::RequireRange("dose.tissue_rise_factor", tissue_rise_factor, 0.1, 10.0);
   internal::RequireRange("dose.tissue_offset_c", tissue_offset_c, -20.0, 20.0);
+  if (calibration_samples != 0) {
+    internal::RequireRange("dose.calibration_samples", calibration_samples, oa::OaCalibration::kSamplesMin,
+                           oa::OaCalibration::kSamplesMax);
+  }
 }
 
 double TissueTemperatureC(const DoseConfig& c, double measured_c, double start_c) noexcept {

@@ -1,9 +1,12 @@
 """Reading and writing the 1 kHz shot traces as CSV.
 
-Columns: ``t_ms,temperature_c,power_mw,state,reference_c`` - ms from loop
+Columns: ``t_ms,temperature_c,power_mw,state,reference_c,dose`` - ms from loop
 start (negative during calibration), measured temperature in degC, the
-commanded power in mW, the engine state name, and the prefiltered reference
-in degC (empty while calibrating).
+commanded power in mW, the engine state name, the prefiltered reference
+in degC (empty while calibrating) and the thermal dose Omega so far (the
+engine's [dose] integral; 0 while calibrating). A trace without a dose (a
+file written before the engine traced it, or a dict without one) has no
+``dose`` column; the reader takes files with or without it.
 """
 
 from __future__ import annotations
@@ -18,6 +21,8 @@ import numpy as np
 from retherm.transport import STATE_NAMES
 
 TRACE_COLUMNS = ("t_ms", "temperature_c", "power_mw", "state", "reference_c")
+#: columns written when the trace has them, and read when the file has them
+OPTIONAL_COLUMNS = ("dose",)
 
 
 def _fmt(v: float) -> str:
@@ -29,7 +34,8 @@ def _fmt(v: float) -> str:
 
 def _write_rows(f, trace: dict) -> None:
     w = csv.writer(f)
-    w.writerow(TRACE_COLUMNS)
+    extra = [c for c in OPTIONAL_COLUMNS if c in trace]
+    w.writerow(TRACE_COLUMNS + tuple(extra))
     for i in range(len(trace["t_ms"])):
         w.writerow(
             [
@@ -39,11 +45,12 @@ def _write_rows(f, trace: dict) -> None:
                 STATE_NAMES.get(int(trace["state"][i]), str(int(trace["state"][i]))),
                 _fmt(float(trace["reference_c"][i])),
             ]
+            + [_fmt(float(trace[c][i])) for c in extra]
         )
 
 
 def write_trace_csv(path: Path | str, trace: dict) -> Path:
-    """Write a trace dict (arrays t_ms, temperature_c, power_mw, state, reference_c)."""
+    """Write a trace dict (arrays t_ms, temperature_c, power_mw, state, reference_c; dose if it has one)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="") as f:
@@ -59,7 +66,7 @@ def trace_csv_text(trace: dict) -> str:
 
 
 def read_trace_csv(path: Path | str) -> dict:
-    """Read a trace written by :func:`write_trace_csv` (state kept as names)."""
+    """Read a trace written by :func:`write_trace_csv` (state kept as names; ``dose`` only if the file has it)."""
     path = Path(path)
     with open(path, newline="") as f:
         reader = csv.DictReader(f)
@@ -72,10 +79,14 @@ def read_trace_csv(path: Path | str) -> dict:
     def col(name):
         return np.array([float(r[name]) if r[name] != "" else np.nan for r in rows])
 
-    return {
+    out = {
         "t_ms": col("t_ms"),
         "temperature_c": col("temperature_c"),
         "power_mw": col("power_mw"),
         "reference_c": col("reference_c"),
         "state": np.array([r["state"] for r in rows]),
     }
+    for c in OPTIONAL_COLUMNS:
+        if c in fields:
+            out[c] = col(c)
+    return out

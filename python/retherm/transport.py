@@ -14,6 +14,7 @@ import re
 import select
 import socket
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import lcm
@@ -57,6 +58,9 @@ def with_recv_buf(url: str, size: int = RECV_BUF_BYTES) -> str:
         return url
     return url + ("&" if "?" in url else "?") + f"recv_buf_size={size}"
 
+
+#: EngineClient.truth_rows keeps this many reports (a minute at 1 kHz)
+TRUTH_ROWS_MAX = 60_000
 
 #: the longest shot a config allows ([limits] irradiation_max_ms, at most 10 s): what a client
 #: waits for on top of its timeout; a longer request is REJECTED by the engine at once
@@ -297,6 +301,7 @@ class ShotOutcome:
                 "reference_c": np.asarray(m.reference_c, dtype=float),
                 "power_mw": np.asarray(m.power_mw, dtype=float),
                 "state": np.asarray(m.state, dtype=int),
+                "dose": np.asarray(m.omega, dtype=float),
             },
             timing=loop_timing_dict(m.timing),
             dead_time=dead_time_dict(m.dead_time),
@@ -331,6 +336,8 @@ class EngineClient:
         self.undecodable = 0
         self.truth: plant_truth_t | None = None  # the simulated plant's last true state (RETHERM_PLANT_TRUTH)
         self.truth_max_c = -math.inf  # the highest true temperature since truth_reset(), exact
+        # the truth reports since truth_reset() as (utime_us, temperature_c, power_mw), the newest TRUTH_ROWS_MAX
+        self.truth_rows: deque = deque(maxlen=TRUTH_ROWS_MAX)
         self._subscriptions = [
             self.lc.subscribe(SHOT_RESULT, self._on_result),
             self.lc.subscribe(ENGINE_STATUS, self._on_status),
@@ -376,10 +383,13 @@ class EngineClient:
             return
         self.truth = m
         self.truth_max_c = max(self.truth_max_c, m.max_temperature_c)
+        self.truth_rows.append((m.utime, m.temperature_c, m.power_mw))
 
     def truth_reset(self) -> None:
-        """Start a new exact peak of the true temperature (see :attr:`truth_max_c`)."""
+        """Start a new exact peak of the true temperature (see :attr:`truth_max_c`) and a new record of the
+        truth reports (:attr:`truth_rows`)."""
         self.truth_max_c = -math.inf
+        self.truth_rows.clear()
 
     def _on_aom(self, _channel, data):
         m = self._decode(aom_command_t, data)

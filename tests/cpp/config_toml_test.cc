@@ -189,14 +189,21 @@ TEST(ConfigTomlTest, TheDoseSectionIsOptionalAndChecked) {
   EXPECT_EQ(d.dose.activation_energy_j_per_mol, 273e3);
   EXPECT_EQ(d.dose.tissue_rise_factor, 1.0);
   EXPECT_EQ(d.dose.tissue_offset_c, 0.0);
-  const EngineConfig c = ParseEngineConfig(PaperToml() +
-                                           "\n[dose]\narrhenius_a_per_s = 1.5e40\nactivation_energy_j_per_mol = 250e3"
-                                           "\ntissue_rise_factor = 1.2\ntissue_offset_c = -0.5\n");
+  const EngineConfig c =
+      ParseEngineConfig(PaperToml() +
+                        "\n[dose]\narrhenius_a_per_s = 1.5e40\nactivation_energy_j_per_mol = 250e3"
+                        "\ntissue_rise_factor = 1.2\ntissue_offset_c = -0.5\ncalibration_samples = 150\n");
   EXPECT_EQ(c.dose.arrhenius_a_per_s, 1.5e40);
+  EXPECT_EQ(d.dose.calibration_samples, 0);  // dose-guided shots calibrate as every shot
+  EXPECT_EQ(c.dose.calibration_samples, 150);
   EXPECT_EQ(c.dose.tissue_rise_factor, 1.2);
   const EngineConfig back = ParseEngineConfig(ToToml(c));  // the writer keeps it
   EXPECT_EQ(back.dose.activation_energy_j_per_mol, 250e3);
   EXPECT_EQ(back.dose.tissue_offset_c, -0.5);
+  EXPECT_EQ(back.dose.calibration_samples, 150);
+  EXPECT_THAT(ErrorOf(PaperToml() + "\n[dose]\ncalibration_samples = 301\n"), HasSubstr("dose.calibration_samples"));
+  EXPECT_THAT(ErrorOf(PaperToml() + "\n[dose]\ncalibration_samples = -1\n"), HasSubstr("dose.calibration_samples"));
+  EXPECT_THAT(ErrorOf(PaperToml() + "\n[dose]\ncalibration_samples = 2.5\n"), HasSubstr("dose.calibration_samples"));
   EXPECT_THAT(ErrorOf(PaperToml() + "\n[dose]\narrhenius_a_per_s = -1\n"),
               HasSubstr("dose.arrhenius_a_per_s = -1 is invalid"));
   EXPECT_THAT(ErrorOf(PaperToml() + "\n[dose]\ntissue_rise_factor = nan\n"), HasSubstr("dose.tissue_rise_factor"));
@@ -284,9 +291,9 @@ TEST(ConfigTomlTest, IntegerOutOfIntRange) {
   // 2^32 + 9 must not wrap around to a valid 9 samples, and the message gives
   // the field's own range (not int's) with the value as written.
   EXPECT_THAT(ErrorOf(Edit("samples = 9", "samples = 4294967305")),
-              HasSubstr("calibration.samples = 4294967305 is invalid: must be in [1, 64]"));
+              HasSubstr("calibration.samples = 4294967305 is invalid: must be in [1, 300]"));
   EXPECT_THAT(ErrorOf(Edit("samples = 9", "samples = -9223372036854775808")),
-              HasSubstr("calibration.samples = -9223372036854775808 is invalid: must be in [1, 64]"));
+              HasSubstr("calibration.samples = -9223372036854775808 is invalid: must be in [1, 300]"));
   EXPECT_THAT(ErrorOf(Edit("average_window = 3", "average_window = 4294967299")),
               HasSubstr("calibration.average_window = 4294967299 is invalid: must be in [1, 8]"));
   EXPECT_THAT(ErrorOf(Edit("step_gap_max_ms = 5.0", "step_gap_max_ms = 5.0\nimplausible_fault_count = 4294967296")),
@@ -301,8 +308,8 @@ TEST(ConfigTomlTest, IntegerOutOfIntRange) {
 }
 
 TEST(ConfigTomlTest, IntegerInsideIntButOutsideItsRangeGivesTheSameMessage) {
-  EXPECT_THAT(ErrorOf(Edit("samples = 9", "samples = 65")),
-              HasSubstr("calibration.samples = 65 is invalid: must be in [1, 64]"));
+  EXPECT_THAT(ErrorOf(Edit("samples = 9", "samples = 301")),
+              HasSubstr("calibration.samples = 301 is invalid: must be in [1, 300]"));
   EXPECT_THAT(ErrorOf(Edit("average_window = 3", "average_window = 0")),
               HasSubstr("calibration.average_window = 0 is invalid: must be in [1, 8]"));
 }

@@ -1303,6 +1303,48 @@ TEST(DoseTest, ADoseTargetEndsTheIrradiationInTheStepThatReachesIt) {
   }
 }
 
+TEST(DoseTest, ADoseGuidedShotCalibratesOnTheDosesOwnSamplesAndItsUncertaintyFollows) {
+  EngineConfig c = EngineConfig::Paper();  // 9 samples for every shot
+  c.dose.calibration_samples = 90;         // 30 ms for a dose-guided one
+  auto calibration_rows = [](const ShotRecord& r) {
+    return std::count_if(r.trace.begin(), r.trace.end(), [](const TracePoint& p) { return p.t_ms < 0.0f; });
+  };
+  Bench fixed(c, Site(22.0, 0.837));
+  ASSERT_TRUE(fixed.Start(Request(55.0, 60.0)));
+  fixed.RunToEnd();
+  Bench guided(c, Site(22.0, 0.837));
+  guided.hook = [](std::int64_t pulse, oa::OaSample* s) {  // +-1 % on the calibration's samples: a spread of 1 %
+    if (pulse < 90) s->amplitude *= pulse % 2 != 0 ? 1.01 : 0.99;
+    return true;
+  };
+  ShotRequest r = Request(55.0, 60.0);
+  r.dose_target = 0.3;
+  r.max_irradiation_ms = 1000.0;
+  ASSERT_TRUE(guided.Start(r));
+  guided.RunToEnd();
+  ASSERT_EQ(fixed.engine.record().fault, Fault::kNone);
+  ASSERT_EQ(guided.engine.record().fault, Fault::kNone);
+  EXPECT_TRUE(guided.engine.record().dose_reached);
+  // 3 samples a period, the loop starting in the step that completes the calibration: 2 rows before it for 9
+  // samples, 29 for 90
+  EXPECT_EQ(calibration_rows(fixed.engine.record()), 2);
+  EXPECT_EQ(calibration_rows(guided.engine.record()), 29);
+  // the standard error over 90 samples, not 9: the dose's sd is its spread / sqrt(90) times the sensitivity
+  const ShotRecord& g = guided.engine.record();
+  EXPECT_NEAR(g.calibration_spread, 0.01, 1e-4);
+  DoseAccumulator acc;
+  acc.Begin(c.dose, 20.0, c.ts_s, c.calibration.grueneisen.offset / c.calibration.grueneisen.slope_per_c);
+  for (const TracePoint& p : g.trace) {
+    if (p.t_ms >= 0.0f && std::isfinite(p.temperature_c)) acc.Add(p.temperature_c);
+  }
+  EXPECT_NEAR(g.dose_rel_sd, g.calibration_spread / std::sqrt(90.0) * acc.CalibrationSensitivity(),
+              1e-3 * g.dose_rel_sd);
+  // the trace's dose column is the dose so far: 0 while calibrating, the record's at the end
+  EXPECT_EQ(g.trace.front().dose, 0.0f);
+  EXPECT_FLOAT_EQ(g.trace.back().dose, static_cast<float>(g.dose));
+  for (std::size_t i = 1; i < g.trace.size(); ++i) EXPECT_GE(g.trace[i].dose, g.trace[i - 1].dose) << i;
+}
+
 TEST(DoseTest, AnUnreachableDoseTargetIsRejectedWithWhatTheAimGives) {
   const EngineConfig c = EngineConfig::Paper();
   ShotRequest r = Request(45.0, 100.0);

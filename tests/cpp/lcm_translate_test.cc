@@ -55,6 +55,7 @@ engine::ShotRecord FinishedRecord() {
     p.reference_c = 40.0f;
     p.power_mw = 10.0f * static_cast<float>(k);
     p.state = engine::EngineState::kControlling;
+    p.dose = 0.25f * static_cast<float>(k);
     r.trace.push_back(p);
   }
   return r;
@@ -143,6 +144,7 @@ TEST(LcmTranslateTest, FinishedShotResult) {
   EXPECT_EQ(m.reference_c, std::vector<float>({40.0f, 40.0f, 40.0f}));
   EXPECT_EQ(m.power_mw, std::vector<float>({0.0f, 10.0f, 20.0f}));
   EXPECT_EQ(m.state, std::vector<std::int8_t>(3, +retherm::aom_command_t::STATE_CONTROLLING));
+  EXPECT_EQ(m.omega, std::vector<float>({0.0f, 0.25f, 0.5f}));
 }
 
 TEST(LcmTranslateTest, FaultedShotWithATruncatedTraceSaysBoth) {

@@ -56,6 +56,23 @@ TEST(GrueneisenTest, LinearModelAndInverse) {
   EXPECT_THROW(bad.Validate(), std::invalid_argument);
 }
 
+TEST(OaCalibrationTest, ACalibrationMayTakeMoreSamplesThanTheDefaultForItselfOnly) {
+  OaCalibration cal(GrueneisenModel{}, 9, 0.2);
+  cal.Begin(kT0, 20);  // a longer one (a dose-guided shot's)
+  EXPECT_EQ(cal.samples_required(), 20);
+  for (int i = 0; i < 19; ++i) ASSERT_EQ(cal.Add(At(kT0, 1.0)), CalibrationStatus::kCollecting) << i;
+  EXPECT_EQ(cal.Add(At(kT0, 1.0)), CalibrationStatus::kComplete);
+  EXPECT_NEAR(cal.scale(), kScale, 1e-9);
+  cal.Begin(kT0);  // the next, on the constructor's 9
+  EXPECT_EQ(cal.samples_required(), 9);
+  cal.Begin(kT0, 100000);  // clamped to the range
+  EXPECT_EQ(cal.samples_required(), OaCalibration::kSamplesMax);
+  cal.Begin(kT0, 0);
+  EXPECT_EQ(cal.samples_required(), OaCalibration::kSamplesMin);
+  EXPECT_THROW(OaCalibration(GrueneisenModel{}, OaCalibration::kSamplesMax + 1, 0.2), std::invalid_argument);
+  EXPECT_NO_THROW(OaCalibration(GrueneisenModel{}, OaCalibration::kSamplesMax, 0.2));
+}
+
 TEST(OaCalibrationTest, NineSamplesAtTwentyDegreesRecoverTheScale) {
   OaCalibration cal(GrueneisenModel{}, 9, 0.2);
   cal.Begin(kT0);
@@ -197,7 +214,7 @@ TEST(OaCalibrationTest, ConstructorValidation) {
     EXPECT_THAT(e.what(), HasSubstr("calibration.samples"));
   }
   try {
-    OaCalibration cal(GrueneisenModel{}, 65, 0.2);
+    OaCalibration cal(GrueneisenModel{}, 301, 0.2);
     ADD_FAILURE() << "no exception";
   } catch (const std::invalid_argument& e) {
     EXPECT_THAT(e.what(), HasSubstr("calibration.samples"));

@@ -107,6 +107,7 @@ std::vector<engine::TracePoint> Rows(const std::vector<retherm::engine_telemetry
       p.reference_c = m.reference_c[i];
       p.power_mw = m.power_mw[i];
       p.state = static_cast<EngineState>(m.state[i]);
+      p.dose = m.omega[i];
       rows.push_back(p);
     }
   }
@@ -123,6 +124,7 @@ void ExpectSameRows(const std::vector<engine::TracePoint>& got, const std::vecto
     EXPECT_TRUE(same(got[i].reference_c, want[i].reference_c)) << "row " << i;
     EXPECT_TRUE(same(got[i].power_mw, want[i].power_mw)) << "row " << i;
     EXPECT_EQ(got[i].state, want[i].state) << "row " << i;
+    EXPECT_TRUE(same(got[i].dose, want[i].dose)) << "row " << i;
   }
 }
 

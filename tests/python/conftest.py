@@ -177,6 +177,7 @@ def shot_result_message(
     for key in ("t_ms", "temperature_c", "reference_c", "power_mw"):
         setattr(m, key, [float(v) for v in trace[key]] if m.n else [])
     m.state = [int(v) for v in trace["state"]] if m.n else []
+    m.omega = [float(v) for v in trace.get("dose", [0.0] * m.n)] if m.n else []
     return m
 
 

@@ -33,6 +33,10 @@ def relaxed(tmp_path, name):
 # in is not compared (recorded as such); one it saw none in fails the test at once if it is off. At least
 # MIN_COMPARED of the 4 must be compared, else the campaign is run again, which only witnessed stalls cause.
 RISE_TOL_MS, M_TOL_PCT, MIN_COMPARED = 2.0, 2.0, 2
+# The true dose at laser-off (the plant's truth) against the engine's measured one, noise-free: the lag of the
+# 3-sample mean and the dead time move the integral by ~1 ms of a 120 ms shot, the overshoot's peak between
+# samples adds a little (seen: see the run's printout)
+DOSE_TOL_REL = 0.10
 PLAN = ["--sites", "2", "--aims", "30,50", "--noise-c", "0", "--seed", "3", "--duration-ms", "120"]
 
 
@@ -137,6 +141,9 @@ def test_campaign_over_lcm_treats_every_aim_on_every_site_and_records_it(build_d
             compared.append(s)
             assert s.figures.t_rise_ms == pytest.approx(sim.figures.t_rise_ms, abs=RISE_TOL_MS), (s.site, s.aim_c)
             assert s.figures.overshoot_pct == pytest.approx(sim.figures.overshoot_pct, abs=M_TOL_PCT), (s.site, s.aim_c)
+            # the true dose from the plant's truth (noise-free probe, exact calibration): the engine's measured
+            # dose up to the loop's timing, a few %
+            assert s.true_dose == pytest.approx(s.dose, rel=DOSE_TOL_REL), (s.site, s.aim_c, s.dose, s.true_dose)
 
     def figures(out):
         camp = load_campaign(out)
@@ -195,6 +202,12 @@ def test_campaign_over_lcm_treats_every_aim_on_every_site_and_records_it(build_d
     md, html = report.write_report(out_dir)
     text = md.read_text()
     assert "## 6. Identification from the campaign's own logs" in text and "fig_log_validation.png" in text
+    assert (
+        "### The thermal dose at laser-off" in text
+        and "| paper_pid | 50.0 | 2 | true |" in text
+        and "fig_dose.png" in text
+    )
+    print("true / measured dose of the compared PID shots:", [round(s.true_dose / s.dose, 4) for s in compared])
     bj_paper = next(r for r in ident.summary() if r["config"] == "paper_pid")
     assert f"| paper_pid | BJ | {bj_paper['shots']} |" in text
     assert "http://" not in html.read_text() and html.read_text().count("data:image/png;base64,") >= 5

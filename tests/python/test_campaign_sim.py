@@ -15,6 +15,7 @@ import pytest
 from conftest import campaign_plan_with_a_bad_site
 from retherm import _core
 from retherm.campaign import cli, sites, stats
+from retherm.campaign.report.build import write_report
 from retherm.campaign.shot import CampaignError
 from retherm.campaign.sim_runner import run_sim
 from retherm.campaign.store import CampaignFormatError, load_campaign
@@ -369,15 +370,29 @@ def test_dose_guided_campaign_records_the_measured_and_true_dose_and_reads_back(
         assert s.outcome == "DONE" and s.dose_reached and s.dose_target == 1.0, (s.config, s.site.name, s.reason)
         step = _core.ArrheniusRatePerS(_core.DoseConfig(), s.figures.peak_temperature_c) * 1e-3  # at most, a step
         assert abs(s.dose - 1.0) <= 0.5 * step + 1e-6 and 0.5 < s.true_dose / s.dose < 2.0, (s.dose, s.true_dose)
+        assert 0.0 < s.t_dose_ms < 1000.0, s.t_dose_ms  # ms from loop start, within the irradiation cap
     rows = {r["config"]: r for r in stats.dose_rows(shots)}
     assert rows["model_based"]["which"] == "true" and rows["model_based"]["n"] == 4
     assert rows["model_based"]["target"] == 1.0 and 0.0 <= rows["model_based"]["within_goal_pct"] <= 100.0
+    t_dose = [s.t_dose_ms for s in shots if s.config == "model_based"]
+    assert rows["model_based"]["t_dose_median_ms"] == pytest.approx(float(np.median(t_dose)))
+    # the report's dose table and figure: one row per config, the true dose judged
+    md, _ = write_report(guided)
+    text = md.read_text()
+    assert "### The thermal dose at laser-off" in text and "fig_dose.png" in text
+    dose_rows_md = [line for line in text.splitlines() if line.startswith("| model_based | 55.0 | 4 | true |")]
+    assert len(dose_rows_md) == 1 and "(4 reached)" in dose_rows_md[0], dose_rows_md
+    assert (guided / "figures" / "fig_dose.png").stat().st_size > 10_000
     # an older campaign without the dose columns
     csv_path = guided / "shots.csv"
     with open(csv_path, newline="") as f:
         rows_in = list(csv.reader(f))
-    keep = [i for i, c in enumerate(rows_in[0]) if c not in ("dose", "true_dose", "dose_target", "dose_reached")]
+    dose_columns = ("dose", "true_dose", "dose_target", "dose_reached", "t_dose_ms")
+    keep = [i for i, c in enumerate(rows_in[0]) if c not in dose_columns]
     with open(csv_path, "w", newline="") as f:
         csv.writer(f).writerows([[row[i] for i in keep] for row in rows_in])
     old = load_campaign(guided).shots
     assert math.isnan(old[0].dose) and old[0].dose_target == 0.0 and not old[0].dose_reached
+    assert math.isnan(old[0].t_dose_ms)
+    md, _ = write_report(guided)  # no dose known: no dose section, and the stale figure removed
+    assert "thermal dose at laser-off" not in md.read_text() and not (guided / "figures" / "fig_dose.png").exists()

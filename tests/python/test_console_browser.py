@@ -58,6 +58,7 @@ TAU_MS, KAPPA = 20.0, 0.553  # the plant's site
 SCREENSHOT_ENV = "RETHERM_CONSOLE_SCREENSHOT"
 TEMPERATURE_RGB = (0xD9, 0x2D, 0x20)  # console.css --t, the measured temperature's line
 AIM_RGB = (0x12, 0xB7, 0x6A)  # --a, the aim's mark
+DOSE_RGB = (0x7A, 0x5A, 0xF8)  # --d, the dose so far on the power panel's right-hand scale
 INTERLOCK_CONFIG = "\n[interlock]\nrequired = true\ntimeout_ms = 20.0\narming_delay_ms = 100.0\n"
 
 
@@ -173,8 +174,9 @@ def wait_text(driver, element_id: str, pattern: str, timeout_s: float = 10.0) ->
     return text_of(driver, element_id)
 
 
-def fill_and_fire(driver, aim_c, duration_ms, max_irradiation_ms=0) -> None:
-    for element_id, value in (("aim", aim_c), ("duration", duration_ms), ("max-irradiation", max_irradiation_ms)):
+def fill_and_fire(driver, aim_c, duration_ms, max_irradiation_ms=0, dose_target=0) -> None:
+    fields = (("aim", aim_c), ("duration", duration_ms), ("max-irradiation", max_irradiation_ms))
+    for element_id, value in (*fields, ("dose-target", dose_target)):
         el = driver.find_element(By.ID, element_id)
         el.clear()
         el.send_keys(str(value))
@@ -304,7 +306,7 @@ def test_a_shot_is_drawn_as_it_runs_and_becomes_a_row_with_its_marks(launched, b
 
     def safety(a):  # a healthy shot: DONE, or a host stall's fault
         _, _, _, outcome, cells = a
-        assert outcome == "DONE" or (outcome == "FAULT" and any(f in cells[10] for f in HOST_STALL_FAULTS)), cells
+        assert outcome == "DONE" or (outcome == "FAULT" and any(f in cells[11] for f in HOST_STALL_FAULTS)), cells
 
     def figures(a):  # the page drew the shot while it ran (the browser in time), and it ended DONE
         _, during, _, outcome, cells = a
@@ -324,8 +326,12 @@ def test_a_shot_is_drawn_as_it_runs_and_becomes_a_row_with_its_marks(launched, b
     WebDriverWait(browser, 5).until(lambda d: canvas(d)["ended"] == "1")
     assert int(canvas(browser)["points"]) >= 603
     assert pixels_like(browser, AIM_RGB) > 100, "the aim is not marked"
-    shot_no, _when, out, aim, t_rise, m, m_fit, t_ratio, peak_p, energy, reason, csv = cells
+    assert pixels_like(browser, DOSE_RGB) > 100, "no dose line on the canvas"
+    shot_no, _when, out, aim, t_rise, m, m_fit, t_ratio, peak_p, energy, dose, reason, csv = cells
     assert (shot_no, out, aim, reason, csv) == (str(shot_id), "DONE", "40.0", "", "CSV")
+    # a fixed-time shot's dose at its end, with the calibration's 1 sd; the plot's title says it too
+    assert re.fullmatch(r"[0-9.e+-]+ ± \d+ %", dose), dose
+    assert text_of(browser, "plot-title").upper() == f"shot {shot_id} · dose Ω {dose.split(' ')[0]}".upper()
     assert 15.0 < float(t_rise) < 60.0 and 0.0 <= float(m) < 20.0 and 0.0 <= float(m_fit) < 20.0
     assert 95.0 < float(t_ratio) < 105.0 and 0.0 < float(peak_p) <= 120.0 and float(energy) > 0.0
     assert re.fullmatch(rf"Shot {shot_id} DONE: t_rise \d+\.\d ms, M \d+\.\d\d %", text_of(browser, "form-msg"))
@@ -363,7 +369,7 @@ def test_a_shots_csv_downloads_and_identify_reads_it(launched, browser, tmp_path
 
     def safety(a):  # a healthy shot: DONE, or a host stall's fault
         _, outcome, cells, _, _ = a
-        assert outcome == "DONE" or (outcome == "FAULT" and any(f in cells[10] for f in HOST_STALL_FAULTS)), cells
+        assert outcome == "DONE" or (outcome == "FAULT" and any(f in cells[11] for f in HOST_STALL_FAULTS)), cells
 
     def figures(a):  # DONE, the CSV in the table's format, identified, and the plant's site found
         _, outcome, cells, csv, ident = a
@@ -383,13 +389,44 @@ def test_a_shots_csv_downloads_and_identify_reads_it(launched, browser, tmp_path
     measure(witness, run, figures, safety, between=between)
 
 
+def test_a_dose_guided_shot_from_the_form_ends_at_its_dose_and_the_row_says_so(launched, browser, witness):
+    target = 0.1  # about 80 ms held at 50 degC (docs/dose.md), well within the shot's 1000 ms cap
+
+    def run(_i):
+        fill_and_fire(browser, 50, 100, max_irradiation_ms=1000, dose_target=target)
+        shot_id = requested_shot(browser)
+        return shot_id, *row(browser, shot_id, timeout_s=15.0)
+
+    def safety(a):  # a healthy shot: DONE, or a host stall's fault
+        _, outcome, cells = a
+        assert outcome == "DONE" or (outcome == "FAULT" and any(f in cells[11] for f in HOST_STALL_FAULTS)), cells
+
+    def figures(a):
+        _, outcome, cells = a
+        assert outcome == "DONE", cells
+        return a
+
+    def between(a):
+        if a[1] != "DONE":
+            reset_from_the_page(browser)
+
+    shot_id, _, cells = measure(witness, run, figures, safety, between=between)
+    m = re.fullmatch(r"([0-9.]+) ± \d+ % of 0\.1 \(reached at (\d+) ms\)", cells[10])
+    assert m, cells[10]
+    # the engine's dose within half a step's increment at the aim's neighbourhood of the target, 3 digits shown
+    assert abs(float(m.group(1)) - target) <= 0.01 and 30 <= int(m.group(2)) < 1000, cells[10]
+    WebDriverWait(browser, 5).until(lambda d: canvas(d)["ended"] == "1" and canvas(d)["shot"] == str(shot_id))
+    assert pixels_like(browser, DOSE_RGB) > 100, "no dose line on the canvas"
+    assert text_of(browser, "plot-title").upper() == f"shot {shot_id} · dose Ω {m.group(1)}".upper()
+
+
 def test_an_aim_out_of_range_shows_the_engines_reason_or_the_pages_own(launched, browser):
     fill_and_fire(browser, 85, 100)  # within the console's bounds, beyond the config's 70 degC
     shot_id = requested_shot(browser)
     msg = wait_text(browser, "form-msg", "rejected")
     assert msg == f"The engine rejected shot {shot_id}: shot.aim_c = 85 is invalid: must be in (20, 70)", msg
     outcome, cells = row(browser, shot_id)
-    assert outcome == "REJECTED" and "shot.aim_c = 85 is invalid" in cells[10] and cells[11] == ""
+    assert outcome == "REJECTED" and "shot.aim_c = 85 is invalid" in cells[11] and cells[12] == ""
     rows = len(browser.find_elements(By.CSS_SELECTOR, "#shots tbody tr"))
     fill_and_fire(browser, 150, 100)  # no engine treats that: the page says so and sends nothing
     assert text_of(browser, "form-msg") == (
@@ -434,23 +471,23 @@ def test_abort_during_a_shot_latches_fault_with_the_laser_off_and_reset_asks_fir
                 lasing = [u for u, _, _, p, st in heard.aom if p > 0.0]
                 # 2 ms for the engine's step to take the command, and the bridge's clock against the recorder's
                 assert not lasing or max(lasing) <= aborts[0] + 2000, (
-                    f"emission {max(lasing) - aborts[0]} us after the ABORT reached the bus ({outcome}: {cells[10]})"
+                    f"emission {max(lasing) - aborts[0]} us after the ABORT reached the bus ({outcome}: {cells[11]})"
                 )
                 # An ABORT heard while the shot was still controlling ends it: never DONE after it.
                 controlling = [u for u, _, _, _, st in heard.aom if st == aom_command_t.STATE_CONTROLLING]
                 if controlling and aborts[0] + 2000 < max(controlling):
-                    assert outcome == "FAULT", (outcome, cells[10], "the ABORT came during the shot")
+                    assert outcome == "FAULT", (outcome, cells[11], "the ABORT came during the shot")
             if outcome == "FAULT":
                 off = first_off_after(heard, 0)
                 assert off is not None and emitted_after(heard, off) == 0.0, "not latched at 0 mW"
-                assert cells[10] == "aborted: aborted by the operator" or any(
-                    f in cells[10] for f in HOST_STALL_FAULTS
-                ), cells[10]
+                assert cells[11] == "aborted: aborted by the operator" or any(
+                    f in cells[11] for f in HOST_STALL_FAULTS
+                ), cells[11]
 
         def figures(a):  # the ABORT came during the shot (not after its end) and it ended the shot, in time
             _, clicked_us, (outcome, cells), heard, _ = a
-            assert clicked_us is not None, f"the shot ended before the page showed it running: {cells[10]}"
-            assert outcome == "FAULT" and cells[10] == "aborted: aborted by the operator", (outcome, cells[10])
+            assert clicked_us is not None, f"the shot ended before the page showed it running: {cells[11]}"
+            assert outcome == "FAULT" and cells[11] == "aborted: aborted by the operator", (outcome, cells[11])
             # From the click to the laser off: Selenium's click (0.2-0.5 s on a busy VM), the page, the
             # console's POST and the bus, a figure of the host's timing (the safety, nothing emitted once the
             # ABORT reached the bus, is checked above on every attempt). make stress: 1.04 and 1.23 s in
@@ -569,7 +606,7 @@ def test_with_the_e_stop_pressed_the_page_shows_standby_and_the_engine_refuses_a
         assert msg == f"The engine rejected shot {shot_id}: interlock: the emergency stop is pressed", msg
         outcome, cells = row(browser, shot_id)
         assert outcome == "REJECTED" and cells[2] == "REJECTED", cells
-        assert cells[10] == "interlock: the emergency stop is pressed" and cells[11] == "", cells
+        assert cells[11] == "interlock: the emergency stop is pressed" and cells[12] == "", cells
         assert text_of(browser, "state") == "IDLE" and text_of(browser, "readiness") == "STANDBY"
 
 
@@ -612,7 +649,7 @@ def test_ready_with_the_default_switches_and_a_shot_the_foot_switch_ends_is_show
             "foot": "pressed",
             "class": "readiness READY",
         }, ready
-        assert outcome == "STOPPED" or (outcome == "FAULT" and any(f in cells[10] for f in HOST_STALL_FAULTS)), cells
+        assert outcome == "STOPPED" or (outcome == "FAULT" and any(f in cells[11] for f in HOST_STALL_FAULTS)), cells
 
     def figures(a):  # STOPPED, not a host stall's FAULT before the foot switch came up
         _, _, outcome, cells, _, _ = a
@@ -620,7 +657,7 @@ def test_ready_with_the_default_switches_and_a_shot_the_foot_switch_ends_is_show
         return a
 
     shot_id, _, outcome, cells, after, _ = measure(witness, run, figures, safety, window=lambda a: a[5])
-    assert (cells[0], cells[2], cells[10], cells[11]) == (
+    assert (cells[0], cells[2], cells[11], cells[12]) == (
         str(shot_id),
         "STOPPED",
         "interlock: foot switch released",

@@ -122,7 +122,9 @@ def test_a_foreign_host_header_is_refused(client, token):
         ({"aim_c": 40, "duration_ms": 0.5}, "duration_ms = 0.5 is out of range: must be in [1, 60000] ms"),
         ({"aim_c": 40, "max_irradiation_ms": -1}, "max_irradiation_ms = -1 is out of range: must be in [0, 60000] ms"),
         ({"aim_c": 40, "power_mw": 50}, "unknown field 'power_mw' in the shot request"),
-        ([40], "a shot request is a JSON object of aim_c, duration_ms, max_irradiation_ms"),
+        ({"aim_c": 40, "dose_target": -0.5}, "dose_target = -0.5 is out of range: must be in [0, 1e+06] Omega"),
+        ({"aim_c": 40, "dose_target": "1"}, "dose_target = '1' is not a number"),
+        ([40], "a shot request is a JSON object of aim_c, duration_ms, max_irradiation_ms, dose_target"),
     ],
 )
 def test_the_shot_form_is_checked_with_messages_that_name_the_field_and_range(client, token, body, message):
@@ -155,7 +157,7 @@ def test_without_an_engine_nothing_is_sent_but_abort_and_the_page_is_told(client
     state = client.get("/api/state", headers=bearer(token)).json()
     assert state["link"] == {"connected": False, "status_age_s": None, "reason": "no engine status heard yet"}
     assert state["status"] is None and state["shots"] == [] and state["live"] is None
-    assert [f["name"] for f in state["fields"]] == ["aim_c", "duration_ms", "max_irradiation_ms"]
+    assert [f["name"] for f in state["fields"]] == ["aim_c", "duration_ms", "max_irradiation_ms", "dose_target"]
     r = client.post("/api/shot", json={"aim_c": 40}, headers=bearer(token))
     assert r.status_code == 503 and "the engine is not connected (no engine status heard yet)" in r.json()["error"]
     r = client.post("/api/reset", json={"confirm": True}, headers=bearer(token))

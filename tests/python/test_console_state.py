@@ -40,6 +40,7 @@ def trace(n: int = 20) -> dict:
         "reference_c": np.where(t < 0, np.nan, 21.0),
         "power_mw": np.where(t < 0, 0.0, 30.0),
         "state": np.where(t < 0, 1, 2),
+        "dose": np.where(t < 0, 0.0, 0.125 * np.maximum(t, 0)),  # float32-exact
     }
 
 
@@ -49,7 +50,7 @@ def result_event(shot_id: int, outcome=shot_result_t.OUTCOME_DONE, tr=None, reas
 
 
 def telemetry(shot_id: int, tr: dict, lo: int, hi: int) -> TelemetryEvent:
-    cols = {c: json_floats(tr[c][lo:hi]) for c in ("t_ms", "temperature_c", "reference_c", "power_mw")}
+    cols = {c: json_floats(tr[c][lo:hi]) for c in ("t_ms", "temperature_c", "reference_c", "power_mw", "dose")}
     return TelemetryEvent(shot_id, lo, state=[int(v) for v in tr["state"][lo:hi]], dropped=0, **cols)
 
 
@@ -134,7 +135,10 @@ def test_the_live_shot_grows_by_batches_then_the_result_makes_it_whole_with_its_
         "peak_t_ms": 7.0,
         "peak_temperature_c": 43.0,
         "overshoot_pct": 7.5,
+        "dose_target": 0.0,
     }
+    assert live["dose"] == json_floats(tr["dose"])  # the dose so far, row by row, as the result carries it
+    assert res["shot"]["dose"] == 0.0 and res["shot"]["dose_reached"] is False
     st.handle(telemetry(6, tr, 0, 3), now=2.0)  # the next shot replaces it
     assert st.live["shot_id"] == 6 and len(st.live["t_ms"]) == 3
     json.loads(encode(st.snapshot(2.0)))  # all of it is JSON
@@ -166,6 +170,7 @@ def test_the_table_keeps_the_newest_and_a_row_downloads_as_the_trace_csv(tmp_pat
     assert np.array_equal(back["t_ms"], trace()["t_ms"])
     assert np.array_equal(back["temperature_c"], trace()["temperature_c"], equal_nan=True)
     assert list(back["state"][:4]) == ["CALIBRATING"] * 3 + ["CONTROLLING"]
+    assert np.array_equal(back["dose"], trace()["dose"])  # the CSV's dose column
 
 
 def test_the_peak_time_is_taken_from_loop_start_on():

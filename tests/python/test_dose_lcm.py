@@ -15,6 +15,7 @@ import time
 
 import pytest
 import retherm._core as core
+from retherm.campaign.true_dose import true_dose_of_plant_truth
 from retherm.processes import ProcessGroup
 from retherm.recorder import TrafficRecorder, emitted_after
 from retherm.transport import EngineClient
@@ -26,15 +27,6 @@ TAU_MS, KAPPA, AIM_C, TARGET = 20.0, 0.553, 55.0, 1.0  # Omega 1: 95 ms held at 
 # The true dose at laser-off against the target: the issue's goal (+-15 %) for a noise-free probe with an
 # exact calibration; only the loop's timing (dead time, the step's rectangle of the 3-sample mean) is between.
 GOAL_REL = 0.15
-
-
-def true_dose(cfg, truth, from_us: int, to_us: int) -> float:
-    """Omega of the plant's true temperature (1 kHz, its own stamps) over [from_us, to_us], trapezoids."""
-    pts = [(u, t) for u, t, *_ in truth if from_us <= u <= to_us]
-    omega = 0.0
-    for (u0, t0), (u1, t1) in zip(pts, pts[1:]):
-        omega += 0.5 * (core.ArrheniusRatePerS(cfg.dose, t0) + core.ArrheniusRatePerS(cfg.dose, t1)) * (u1 - u0) * 1e-6
-    return omega
 
 
 def run(tmp_path, url, config, target, max_irradiation_ms=800.0):
@@ -80,7 +72,17 @@ def test_a_dose_target_ends_the_irradiation_at_that_dose(build_dir, lcm_url, tmp
         start = next(u for u, _, s in ours if s == 2)  # the loop's first command
         off = next(u for u, p, s in ours if s == 3)
         assert (off - start) * 1e-3 == pytest.approx(out.t_dose_ms, abs=1.5)
-        got = true_dose(cfg, traffic.truth, start, off)
+        # the campaigns' rule (the plant's truth from the laser's first power to its off), against trapezoids of the
+        # same truth between the engine's first command and its laser-off command
+        got = true_dose_of_plant_truth(
+            cfg.dose, cfg.calibration.start_temperature_c, [(u, t, p) for u, t, _, p in traffic.truth]
+        )
+        pts = [(u, t) for u, t, *_ in traffic.truth if start <= u <= off]
+        rates = [core.ArrheniusRatePerS(cfg.dose, t) for _, t in pts]
+        between = sum(
+            0.5 * (r0 + r1) * (u1 - u0) * 1e-6 for (u0, _), (u1, _), r0, r1 in zip(pts, pts[1:], rates, rates[1:])
+        )
+        assert got == pytest.approx(between, rel=0.05), (got, between)
         print(f"dose: measured {out.dose:.4f}, true {got:.4f} at laser-off, target {TARGET}, t_dose {out.t_dose_ms} ms")
         assert abs(got / TARGET - 1.0) <= GOAL_REL, f"true dose {got:.4f} against the target {TARGET}"
 

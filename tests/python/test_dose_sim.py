@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import retherm._core as core
-from retherm.campaign.sim_runner import true_dose_at_laser_off
+from retherm.campaign.true_dose import true_dose_at_laser_off
 
 TAU_MS, KAPPA, AIM_C, TARGET, NOISE_C = 20.0, 0.553, 55.0, 1.0, 0.5
 
@@ -43,3 +43,25 @@ def test_the_engines_dose_uncertainty_is_the_spread_the_true_dose_shows():
         told_by[samples] = told
     # the sd goes as 1/sqrt(samples): 9 -> 63 is 2.6 times narrower
     assert 2.0 < told_by[9] / told_by[63] < 3.3
+
+
+def test_a_dose_guided_shot_calibrates_on_the_doses_own_samples_and_traces_its_dose():
+    """[dose] calibration_samples: only a dose-guided shot calibrates on them (their ms with the laser off before
+    the loop), and its uncertainty narrows with them; the trace's dose column is the dose so far."""
+    cfg = core.LoadEngineConfigFile("config/model_based.toml")
+    base = cfg.calibration.samples
+    cfg.dose.calibration_samples = 150
+    cfg.Validate()
+    probe = core.OaProbeParams()
+    probe.grueneisen, probe.noise_c, probe.seed = cfg.calibration.grueneisen, NOISE_C, 3
+    site = core.ThermalSiteParams(TAU_MS, KAPPA, 20.0)
+    o = core.ShotSimulationOptions()
+    fixed = core.SimulateShot(cfg, site, probe, core.ShotRequest(1, AIM_C, 50.0, 0.0, 20.0, 0.0), o).record
+    guided = core.SimulateShot(cfg, site, probe, core.ShotRequest(2, AIM_C, 50.0, 1000.0, 20.0, TARGET), o).record
+    before = {k: int(np.sum(r.trace["t_ms"] < 0)) for k, r in (("fixed", fixed), ("guided", guided))}
+    assert before == {"fixed": base // 3 - 1, "guided": 150 // 3 - 1}, before
+    assert guided.dose_reached and 0.0 < guided.dose_rel_sd < 0.06, guided.dose_rel_sd
+    for r in (fixed, guided):
+        dose = r.trace["dose"]
+        assert dose[0] == 0.0 and np.all(np.diff(dose) >= 0.0)
+        assert dose[-1] == np.float32(r.dose), (dose[-1], r.dose)

@@ -241,7 +241,7 @@ def test_shot_tool_end_to_end_and_without_engine(build_dir, lcm_url, tmp_path, c
     assert r.returncode == 0, r.stdout + r.stderr
     assert "DONE" in r.stdout and "t_rise" in r.stdout
     head = first.splitlines()
-    assert head[0] == "t_ms,temperature_c,power_mw,state,reference_c"
+    assert head[0] == "t_ms,temperature_c,power_mw,state,reference_c,dose"
     assert len(head) > 80
     assert again.returncode == 2 and "exists (give --overwrite" in again.stderr, again.stderr
     assert into_dir.returncode == 2 and "is a directory" in into_dir.stderr, into_dir.stderr

@@ -421,7 +421,10 @@ def _print_results(args: argparse.Namespace, plan: Plan, camp: Campaign, summary
     print(stats.format_table2(summary))
     print("\nWorst case over sites and aims (t99/bnd: time to 99 % of the rise over the 120 mW bound):")
     print(stats.format_worst(summary))
-    print("\nThermal dose Omega at laser-off (docs/dose.md; the true dose where the site is simulated):")
+    print(
+        "\nThermal dose Omega at laser-off (docs/dose.md; true: the site's true temperature's, simulated or the"
+        " plant's):"
+    )
     print(stats.format_dose(camp.shots))
     if meta["status"] != "complete":
         print(

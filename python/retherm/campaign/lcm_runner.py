@@ -24,11 +24,13 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from retherm import _core
 from retherm.aom_command_t import aom_command_t
 from retherm.campaign.figures import trace_figures
 from retherm.campaign.progress import ProgressPublisher
 from retherm.campaign.shot import CampaignError, CampaignShot
 from retherm.campaign.sites import Site
+from retherm.campaign.true_dose import true_dose_of_plant_truth
 from retherm.processes import ProcessGroup, wait_until
 from retherm.transport import EngineClient, TransportError, shot_with_repeats, status_dict
 
@@ -157,7 +159,7 @@ def _start_site(group, client, cfg, site, seed, noise_c, start_c, url, log: Path
         noise_c=noise_c,
         seed=seed,
         room_c=start_c,
-        extra=plant_extra,
+        extra=["--publish-truth", *(plant_extra or [])],  # the true temperature: each shot's true dose
         name=f"plant_{site.name}",
     )
     client.spin(0.3)  # the probe is firing; the engine has measured the loop's dead time
@@ -184,8 +186,15 @@ def _treat_site(
     announce,
     dose_target=0.0,
 ) -> int:
-    """Every aim of one site with one config's engine; returns the last shot id used."""
+    """Every aim of one site with one config's engine; returns the last shot id used. Each shot's true dose
+    is that of the plant's truth over its last attempt (true_dose.true_dose_of_plant_truth)."""
     cool_s = COOL_TAUS * site.tau_ms * 1e-3
+    dose_cfg = _core.LoadEngineConfigFile(str(cfg.path)).dose
+
+    def before():
+        _ready(client, group)
+        client.truth_reset()  # the truth of this attempt only
+
     for aim in aims:
         if announce:
             announce.starting(cfg.label, index, site.name, aim)
@@ -198,7 +207,7 @@ def _treat_site(
                 shot_id + 1,
                 attempts,
                 cool_s=cool_s,
-                before=lambda: _ready(client, group),
+                before=before,
                 results=results,
                 start_temperature_c=start_c,
                 timeout_s=5.0,
@@ -215,7 +224,8 @@ def _treat_site(
             progress(1)
         if announce:
             announce.shot_done(res.outcome, len(stalls) + 1)
-        client.spin(cool_s)
+        client.spin(cool_s)  # the laser-off's truth reports are in by now
+        shots[-1].true_dose = true_dose_of_plant_truth(dose_cfg, start_c, client.truth_rows)
         if res.outcome == "FAULT":
             client.reset()
     return shot_id
@@ -281,6 +291,7 @@ def _shot(label, index, site, aim, start_c, seed, res, power_max_mw, stalls) -> 
         dose=res.dose,
         dose_target=res.dose_target,
         dose_reached=res.dose_reached,
+        t_dose_ms=res.t_dose_ms,
     )
 
 

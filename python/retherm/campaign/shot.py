@@ -45,9 +45,10 @@ class CampaignShot:
     trace: dict[str, np.ndarray] = field(default_factory=dict)
     true_temperature_c: np.ndarray | None = None  # per trace step, simulation only
     # The thermal dose Omega (docs/dose.md): the engine's, of the measured temperature, to the shot's end; the
-    # site's true one to the laser-off step where it is known (simulation; NaN otherwise); the request's target
-    # (0: a fixed-time shot) and whether it ended the irradiation.
+    # site's true one to the laser-off step (simulation; over LCM from the plant's truth, campaign.true_dose);
+    # the request's target (0: a fixed-time shot), whether it ended the irradiation and when (ms from loop start).
     dose: float = float("nan")
     true_dose: float = float("nan")
     dose_target: float = 0.0
     dose_reached: bool = False
+    t_dose_ms: float = float("nan")

@@ -18,6 +18,7 @@ from retherm import _core
 from retherm.campaign.figures import trace_figures
 from retherm.campaign.shot import CampaignError, CampaignShot
 from retherm.campaign.sites import Site
+from retherm.campaign.true_dose import true_dose_at_laser_off
 from retherm.transport import CONTROLLER_NAMES, FAULT_NAMES
 
 
@@ -62,6 +63,7 @@ def _one(
         true_dose=true_dose_at_laser_off(cfg, trace, true_c, start_c),
         dose_target=dose_target,
         dose_reached=bool(rec.dose_reached),
+        t_dose_ms=rec.t_dose_ms,
         config=label,
         site_index=index,
         site=site,
@@ -77,23 +79,6 @@ def _one(
         trace=trace,
         true_temperature_c=true_c,
     )
-
-
-def true_dose_at_laser_off(cfg, trace: dict, true_c: np.ndarray, start_c: float) -> float:
-    """The thermal dose of the site's true temperature at the control instants, by the engine's own rule
-    (_core.DoseAccumulator, the config's [dose]), from the loop's first step to the one that turned the laser
-    off (the first after the loop not CONTROLLING); NaN for a shot that never controlled."""
-    t, state = trace["t_ms"], trace["state"]
-    loop = np.flatnonzero(t >= 0.0)
-    if loop.size == 0:
-        return math.nan
-    ended = loop[state[loop] != 2]  # EngineState.kControlling
-    end = int(ended[0]) if ended.size else int(loop[-1])
-    acc = _core.DoseAccumulator()
-    acc.Begin(cfg.dose, start_c, cfg.ts_s)
-    for k in loop[loop <= end]:
-        acc.Add(float(true_c[k]))
-    return acc.omega()
 
 
 def _chunk(args, out: list[CampaignShot] | None = None) -> list[CampaignShot]:

@@ -162,8 +162,9 @@ DOSE_GOAL_REL = 0.15
 
 def dose_rows(shots: list[CampaignShot]) -> list[dict]:
     """Per config and aim, the thermal dose of the shots that ended DONE: the engine's (measured) mean and the
-    true one's (simulation) mean, spread (CV, min and max over the mean) and, for dose-guided shots, the share
-    within DOSE_GOAL_REL of the target. The true dose where it is known, else the measured one."""
+    true one's (the simulated site's, or over LCM the plant's truth) mean, spread (CV, min and max over the
+    mean) and, for dose-guided shots, the share within DOSE_GOAL_REL of the target. The true dose where it is
+    known, else the measured one."""
     rows = []
     for label in dict.fromkeys(s.config for s in shots):
         for aim in sorted({s.aim_c for s in shots if s.config == label}):
@@ -175,6 +176,7 @@ def dose_rows(shots: list[CampaignShot]) -> list[dict]:
                 continue
             mean = float(judged.mean())
             target = max((s.dose_target for s in done), default=0.0)
+            t_dose = np.asarray([s.t_dose_ms for s in done if s.dose_reached and math.isfinite(s.t_dose_ms)])
             on_target = np.abs(judged / target - 1.0) <= DOSE_GOAL_REL if target > 0 else None
             rows.append(
                 {
@@ -190,6 +192,8 @@ def dose_rows(shots: list[CampaignShot]) -> list[dict]:
                     "target": target,
                     "within_goal_pct": float(np.mean(on_target) * 100.0) if on_target is not None else math.nan,
                     "reached": sum(s.dose_reached for s in done),
+                    "t_dose_median_ms": float(np.median(t_dose)) if t_dose.size else math.nan,
+                    "t_dose_p99_ms": float(np.percentile(t_dose, 99)) if t_dose.size else math.nan,
                 }
             )
     return rows
@@ -202,7 +206,7 @@ def format_dose(shots: list[CampaignShot]) -> str:
     for r in rows:
         tail = (
             f"{r['target']:.4g}: {r['within_goal_pct']:.1f} % within +-{DOSE_GOAL_REL * 100:.0f} %,"
-            f" {r['reached']} reached"
+            f" {r['reached']} reached (t_dose median {r['t_dose_median_ms']:.0f}, p99 {r['t_dose_p99_ms']:.0f} ms)"
             if r["target"] > 0
             else "- (fixed-time)"
         )

@@ -40,13 +40,14 @@ SHOT_COLUMNS = (
     "true_dose",
     "dose_target",
     "dose_reached",
+    "t_dose_ms",
     *FIGURE_COLUMNS,
     *(f"true_{c}" for c in FIGURE_COLUMNS),
 )
 
 
 #: columns a campaign written before they existed may lack (read as empty)
-OPTIONAL_COLUMNS = ("stall_reasons", "shot_id", "dose", "true_dose", "dose_target", "dose_reached")
+OPTIONAL_COLUMNS = ("stall_reasons", "shot_id", "dose", "true_dose", "dose_target", "dose_reached", "t_dose_ms")
 
 
 class CampaignFormatError(ValueError):
@@ -98,6 +99,7 @@ def write_campaign(out: Path, campaign: Campaign) -> None:
                     _num(s.true_dose),
                     _num(s.dose_target),
                     int(s.dose_reached),
+                    _num(s.t_dose_ms),
                     *(_num(v) for v in s.figures.as_dict().values()),
                     *(_num(tf.get(c, math.nan)) for c in FIGURE_COLUMNS),
                 ]
@@ -229,6 +231,7 @@ def load_campaign(path: Path | str, traces: bool = True) -> Campaign:
                     true_dose=_f(r, "true_dose") if r.get("true_dose") is not None else math.nan,
                     dose_target=float(r.get("dose_target") or 0.0),
                     dose_reached=(r.get("dose_reached") or "0") == "1",
+                    t_dose_ms=_f(r, "t_dose_ms") if r.get("t_dose_ms") is not None else math.nan,
                 )
             )
         except (ValueError, TypeError) as exc:

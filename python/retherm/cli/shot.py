@@ -43,7 +43,9 @@ def main(argv=None) -> int:
         " or at --max-irradiation-ms; --duration-ms is then not used (default 0: a fixed-time shot)",
     )
     ap.add_argument("--shot-id", type=int, default=None, help="shot id (default: from the clock)")
-    ap.add_argument("--out", metavar="CSV", help="write the trace here (t_ms,temperature_c,power_mw,state,reference_c)")
+    ap.add_argument(
+        "--out", metavar="CSV", help="write the trace here (t_ms,temperature_c,power_mw,state,reference_c,dose)"
+    )
     ap.add_argument("--overwrite", action="store_true", help="replace an existing --out file (default: refuse it)")
     ap.add_argument("--reset", action="store_true", help="send RESET first (clears a latched fault)")
     ap.add_argument("--timeout-s", type=float, default=5.0, help="how long to wait for the result")

@@ -5,7 +5,7 @@ Routes (every one behind the access token, retherm.console.access):
 
 - ``GET /``: the page; ``GET /static/...``: its script and style (package data);
 - ``GET /api/state``: everything the page is first sent (the ``snapshot`` message);
-- ``POST /api/shot`` ``{"aim_c", "duration_ms", "max_irradiation_ms"}``: 202 and
+- ``POST /api/shot`` ``{"aim_c", "duration_ms", "max_irradiation_ms", "dose_target"}``: 202 and
   the shot's id, the engine's answer (its result, or its rejection and reason)
   following on the WebSocket; 422 with the reason when the console refuses the
   request (retherm.console.requests), 503 while the engine is lost;

@@ -67,6 +67,7 @@ class TelemetryEvent:
     power_mw: list
     state: list
     dropped: int
+    dose: list
 
 
 @dataclass(frozen=True)
@@ -124,7 +125,9 @@ class LcmBridge:
     def request_shot(self, form: ShotForm, shot_id: int) -> None:
         """Send a shot request (EngineClient.request_shot); its result comes as a ResultEvent."""
         self._outgoing.put(
-            lambda: self._client.request_shot(form.aim_c, form.duration_ms, form.max_irradiation_ms, shot_id=shot_id)
+            lambda: self._client.request_shot(
+                form.aim_c, form.duration_ms, form.max_irradiation_ms, shot_id=shot_id, dose_target=form.dose_target
+            )
         )
 
     def abort(self) -> None:
@@ -197,6 +200,7 @@ class LcmBridge:
                 json_floats(m.power_mw),
                 list(m.state),
                 m.dropped,
+                json_floats(m.omega),
             )
         )
 

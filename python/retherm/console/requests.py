@@ -59,6 +59,9 @@ SHOT_FIELDS = (
     FieldRange("aim_c", "degC", 0.0, 100.0, low_open=True, high_open=True, note="absolute; the config limits it"),
     FieldRange("duration_ms", "ms", 1.0, 60000.0, default=100.0),
     FieldRange("max_irradiation_ms", "ms", 0.0, 60000.0, default=0.0, note="0: the config's limit"),
+    FieldRange(
+        "dose_target", "Omega", 0.0, 1e6, default=0.0, note="0: none; else the irradiation ends at this thermal dose"
+    ),
 )
 
 
@@ -69,10 +72,11 @@ class ShotForm:
     aim_c: float
     duration_ms: float
     max_irradiation_ms: float
+    dose_target: float = 0.0
 
 
 def parse_shot_request(body) -> ShotForm:
-    """The shot of a JSON body ``{"aim_c": .., "duration_ms": .., "max_irradiation_ms": ..}``.
+    """The shot of a JSON body ``{"aim_c": .., "duration_ms": .., "max_irradiation_ms": .., "dose_target": ..}``.
 
     Raises
     ------

@@ -47,6 +47,11 @@ RESULT_FIELDS = (
     "peak_power_mw",
     "energy_mj",
     "controller",
+    "dose",
+    "dose_target",
+    "dose_reached",
+    "t_dose_ms",
+    "dose_rel_sd",
 )
 
 

@@ -20,7 +20,7 @@ from retherm.console.shots import ShotTable, finite_or_none
 from retherm.transport import STATE_NAMES, status_dict
 
 #: trace columns of the live shot, as the telemetry and the page name them
-LIVE_COLUMNS = ("t_ms", "temperature_c", "reference_c", "power_mw", "state")
+LIVE_COLUMNS = ("t_ms", "temperature_c", "reference_c", "power_mw", "state", "dose")
 
 
 @dataclass
@@ -169,7 +169,10 @@ class ConsoleState:
             tr = row.trace
             trace = {c: (json_floats(tr[c]) if c != "state" else [int(v) for v in tr[c]]) for c in LIVE_COLUMNS}
             shown = msg["shot"]
-            marks = {k: shown[k] for k in ("aim_c", "t_rise_ms", "peak_t_ms", "peak_temperature_c", "overshoot_pct")}
+            marks = {
+                k: shown[k]
+                for k in ("aim_c", "t_rise_ms", "peak_t_ms", "peak_temperature_c", "overshoot_pct", "dose_target")
+            }
             self.live = {"shot_id": row.shot_id, "ended": True, "marks": marks, **trace}
             msg["trace"] = self.live
         return [msg]

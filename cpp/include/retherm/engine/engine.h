@@ -42,6 +42,7 @@ struct TracePoint {
   float reference_c = 0.0f;
   float power_mw = 0.0f;
   EngineState state = EngineState::kIdle;
+  float dose = 0.0f;  ///< Omega so far, from loop start to this step (ShotRecord::dose; 0 while calibrating)
 };
 
 /// Which control law ran a shot.

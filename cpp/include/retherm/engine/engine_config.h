@@ -10,6 +10,7 @@
 #include "retherm/engine/thermal_dose.h"
 #include "retherm/enum_names.h"
 #include "retherm/oa/grueneisen.h"
+#include "retherm/oa/oa_calibration.h"
 
 namespace retherm::engine {
 
@@ -53,8 +54,8 @@ struct CalibrationConfig {
   static constexpr double kStartTemperatureMinC = 0.0;
   static constexpr double kStartTemperatureMaxC = 45.0;
   // The integer fields' ranges (Validate() and the TOML reader refuse others).
-  static constexpr int kSamplesMin = 1;
-  static constexpr int kSamplesMax = 64;
+  static constexpr int kSamplesMin = oa::OaCalibration::kSamplesMin;
+  static constexpr int kSamplesMax = oa::OaCalibration::kSamplesMax;
   static constexpr int kAverageWindowMin = 1;
   static constexpr int kAverageWindowMax = 8;
   void Validate() const;

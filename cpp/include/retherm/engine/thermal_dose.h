@@ -18,6 +18,9 @@ struct DoseConfig {
   double activation_energy_j_per_mol = 273e3;
   double tissue_rise_factor = 1.0;
   double tissue_offset_c = 0.0;
+  /// OA calibration samples of a dose-guided shot (0: [calibration] samples, as every shot): the calibration's
+  /// error is the dose's largest term, and a longer one costs its milliseconds with the laser off (docs/dose.md).
+  int calibration_samples = 0;
   void Validate() const;
 };
 

@@ -32,12 +32,20 @@ const char* ToString(CalibrationStatus status);
 /// Allocation- and exception-free after construction.
 class OaCalibration {
  public:
-  /// `samples_required` in [1, 64]; `max_relative_spread` > 0 bounds
+  /// The range of `samples_required` (300 = 100 ms at 3 kHz).
+  static constexpr int kSamplesMin = 1;
+  static constexpr int kSamplesMax = 300;
+
+  /// `samples_required` in [kSamplesMin, kSamplesMax]; `max_relative_spread` > 0 bounds
   /// std(s_i)/mean(s_i). Throws std::invalid_argument on bad values.
   OaCalibration(const GrueneisenModel& model, int samples_required, double max_relative_spread);
 
-  /// Start a calibration at the known temperature `start_temperature_c`.
-  void Begin(double start_temperature_c);
+  /// Start a calibration at the known temperature `start_temperature_c`, on
+  /// the constructor's `samples_required` samples.
+  void Begin(double start_temperature_c) noexcept;
+  /// The same on `samples_required` samples (this calibration only; clamped
+  /// to [kSamplesMin, kSamplesMax]): e.g. a longer one for a dose-guided shot.
+  void Begin(double start_temperature_c, int samples_required) noexcept;
 
   /// Add one sample taken at the start temperature.
   [[nodiscard]] CalibrationStatus Add(const OaSample& sample) noexcept;
@@ -57,6 +65,7 @@ class OaCalibration {
 
  private:
   GrueneisenModel model_;
+  int default_required_;
   int required_;
   double max_spread_;
   double t0_c_ = 20.0;

@@ -9,6 +9,7 @@ from retherm.campaign.store import Campaign
 from retherm.outputs import write_text_atomically
 
 from .controllers import controllers_section
+from .dose import dose_section
 from .figures import figures_section, remove_stale_figures
 from .inputs import find_config, load_campaign_dir, load_identification, models_path, power_limits, read_config
 from .logs import log_identification_section
@@ -55,7 +56,8 @@ def build_report(campaign_dir: Path | str, models: Path | None = None) -> tuple[
     controllers_section(doc, files)
     table2_section(doc, camp, st_by, limits)
     figdir = cdir / "figures"
-    made = figures_section(doc, camp, figdir, limits, ident)
+    made = dose_section(doc, camp, figdir)
+    made += figures_section(doc, camp, figdir, limits, ident)
     log_identification_section(doc, camp, cdir, figdir, made, notes)
     remove_stale_figures(figdir, made)
     notes_section(doc, camp, st_by, limits, notes)

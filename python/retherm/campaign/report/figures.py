@@ -28,6 +28,7 @@ FIGURE_FILES = (
     "fig_power_limit.png",
     "fig_t99_bound.png",
     "fig_box.png",
+    "fig_dose.png",
 )
 DPI = 110
 _CYCLE = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive"]

@@ -6,7 +6,8 @@
 
 (() => {
   const $ = (id) => document.getElementById(id);
-  const COLORS = { t: "#d92d20", r: "#98a2b3", p: "#1570ef", a: "#12b76a", grid: "#e4e7ec", ink: "#475467" };
+  const COLORS = { t: "#d92d20", r: "#98a2b3", p: "#1570ef", a: "#12b76a", d: "#7a5af8", grid: "#e4e7ec",
+    ink: "#475467" };
   const CONSOLE_SILENCE_MS = 1000; // the server beats every 0.25 s: this long without a message is a lost console
 
   const page = {
@@ -16,7 +17,7 @@
     consoleUp: false, // the WebSocket to the console
     status: null,
     fields: [],
-    live: null, // {shot_id, ended, marks, t_ms, temperature_c, reference_c, power_mw, state}
+    live: null, // {shot_id, ended, marks, t_ms, temperature_c, reference_c, power_mw, state, dose}
     pendingShot: null, // the shot this page requested and awaits
     requested: null, // {shot_id, aim_c, duration_ms} of the last shot this page requested
     results: new Map(), // the latest results by shot id
@@ -147,6 +148,20 @@
     return kind && !r.reason.startsWith(kind) ? kind + r.reason : r.reason;
   }
 
+  // The dose at the end; with a target, whether it ended the irradiation and the calibration's 1 sd.
+  function doseCell(r) {
+    if (r.dose === null || r.dose === undefined) return "—";
+    const sd = r.dose_rel_sd !== null && r.dose_rel_sd !== undefined ? ` ± ${num(100 * r.dose_rel_sd, 0)} %` : "";
+    if (!r.dose_target) return `${precise(r.dose)}${sd}`;
+    const how = r.dose_reached ? `reached at ${num(r.t_dose_ms, 0)} ms` : "target not reached";
+    return `${precise(r.dose)}${sd} of ${precise(r.dose_target)} (${how})`;
+  }
+
+  // A dose spans decades: 3 significant digits.
+  function precise(x) {
+    return x === null || !Number.isFinite(x) ? "—" : Number(x.toPrecision(3)).toString();
+  }
+
   function addShotRow(r) {
     const body = $("shots").tBodies[0];
     const old = body.querySelector(`tr[data-shot-id="${r.shot_id}"]`);
@@ -155,7 +170,7 @@
     tr.dataset.outcome = r.outcome;
     const when = new Date(r.received_unix_s * 1000).toLocaleTimeString();
     const cells = [String(r.shot_id), when, r.outcome, num(r.aim_c, 1), num(r.t_rise_ms, 2), num(r.overshoot_pct, 2),
-      num(r.m_fit_pct, 2), num(r.t_ratio_pct, 2), num(r.peak_power_mw, 1), num(r.energy_mj, 2), why(r)];
+      num(r.m_fit_pct, 2), num(r.t_ratio_pct, 2), num(r.peak_power_mw, 1), num(r.energy_mj, 2), doseCell(r), why(r)];
     cells.forEach((c, i) => {
       const td = document.createElement("td");
       td.textContent = c;
@@ -202,7 +217,7 @@
 
   // ---- the live trace ---------------------------------------------------
 
-  const COLUMNS = ["t_ms", "temperature_c", "reference_c", "power_mw", "state"];
+  const COLUMNS = ["t_ms", "temperature_c", "reference_c", "power_mw", "state", "dose"];
 
   function onTelemetry(m) {
     if (page.live && page.live.shot_id === m.shot_id && page.live.ended) return; // that shot is already whole
@@ -241,7 +256,9 @@
     cv.dataset.points = String(n);
     cv.dataset.shot = live ? String(live.shot_id) : "";
     cv.dataset.ended = live && live.ended ? "1" : "0";
-    text("plot-title", live ? `shot ${live.shot_id}${live.ended ? "" : " (running)"}` : "");
+    const omega = n && live.dose ? live.dose[n - 1] : null;
+    text("plot-title", live ? `shot ${live.shot_id}${live.ended ? "" : " (running)"}` +
+      (omega !== null && omega !== undefined ? ` · dose Ω ${precise(omega)}` : "") : "");
 
     const L = 56, R = 56, T = 10, gap = 26;
     const hT = Math.round((h - T - gap - 30) * 0.62), hP = h - T - gap - 30 - hT;
@@ -270,7 +287,30 @@
     line(g, live.t_ms, live.reference_c, X, YT, COLORS.r, 1.5);
     line(g, live.t_ms, live.temperature_c, X, YT, COLORS.t, 2);
     line(g, live.t_ms, live.power_mw, X, YP, COLORS.p, 1.5, true);
+    drawDose(g, live, marks ? marks.dose_target : req ? req.dose_target : 0, X, boxP);
     drawMarks(g, marks || { aim_c: aim, t_rise_ms: null, peak_t_ms: null }, X, YT, boxT);
+  }
+
+  // The dose so far on the power panel's right-hand scale (0 .. the larger of its last value and a target).
+  function drawDose(g, live, target, X, b) {
+    if (!live.dose || !live.dose.length) return;
+    target = target || 0;
+    const [, d1raw] = extent(live.dose, 0, target);
+    if (!(d1raw > 0)) return;
+    const d1 = niceStep(d1raw, 1) * Math.ceil(d1raw / niceStep(d1raw, 1));
+    const YD = (v) => b.y + b.h - v / d1 * b.h;
+    line(g, live.t_ms, live.dose, X, YD, COLORS.d, 1.5);
+    g.save();
+    g.fillStyle = COLORS.d;
+    g.font = "11px system-ui, sans-serif";
+    g.fillText(`Ω ${precise(d1)}`, b.x + b.w + 4, b.y + 10);
+    g.fillText("0", b.x + b.w + 4, b.y + b.h);
+    if (target > 0) {
+      g.strokeStyle = COLORS.d; g.setLineDash([4, 3]);
+      g.beginPath(); g.moveTo(b.x, YD(target)); g.lineTo(b.x + b.w, YD(target)); g.stroke();
+      g.fillText(`target ${precise(target)}`, b.x + 4, YD(target) - 4);
+    }
+    g.restore();
   }
 
   function axes(g, b, t0, t1, v0, v1, unit, xlabels) {
@@ -383,7 +423,8 @@
     const r = await api("/api/shot", values);
     if (!r.ok) { message(`Not sent: ${r.data.error}`, "error"); return; }
     page.pendingShot = r.data.shot_id;
-    page.requested = { shot_id: r.data.shot_id, aim_c: values.aim_c, duration_ms: values.duration_ms };
+    page.requested = { shot_id: r.data.shot_id, aim_c: values.aim_c, duration_ms: values.duration_ms,
+      dose_target: values.dose_target };
     message(`Shot ${r.data.shot_id} requested; waiting for the engine…`);
     const answered = page.results.get(r.data.shot_id);
     if (answered) reportOutcome(answered);
