@@ -168,7 +168,9 @@ def main(argv=None) -> int:
         type=int,
         action="append",
         help="run each config with [calibration] samples = N instead of its own (repeatable: one run per N; each"
-        " 3 samples cost a millisecond of calibration before the laser fires)",
+        " 3 samples cost a millisecond of calibration before the laser fires); a dose-guided shot still calibrates"
+        " on [dose] calibration_samples where the config sets it (the shipped ones: 210), unless"
+        " --dose-calibration-samples 0",
     )
     ap.add_argument(
         "--dose-calibration-samples",

@@ -193,6 +193,10 @@ void DefineEngine(py::module_& m) {
            py::arg("gamma_offset_over_slope_c") = 0.0)
       .def("Add", &DoseAccumulator::Add, py::arg("measured_c"))
       .def("CalibrationSensitivity", &DoseAccumulator::CalibrationSensitivity)
+      .def("Reached", py::overload_cast<double>(&DoseAccumulator::Reached, py::const_), py::arg("target"))
+      .def("Reached", py::overload_cast<double, double>(&DoseAccumulator::Reached, py::const_), py::arg("target"),
+           py::arg("lead_s"))
+      .def("LeadDose", &DoseAccumulator::LeadDose, py::arg("lead_s"))
       .def("omega", &DoseAccumulator::omega);
   py::class_<EngineConfig> engine_config_py(m, "EngineConfig", "The whole engine configuration.");
   Copyable(engine_config_py)
@@ -287,6 +291,7 @@ void DefineEngine(py::module_& m) {
       .def_readonly("dose", &ShotRecord::dose)
       .def_readonly("dose_reached", &ShotRecord::dose_reached)
       .def_readonly("t_dose_ms", &ShotRecord::t_dose_ms)
+      .def_readonly("dose_lead_us", &ShotRecord::dose_lead_us)
       .def_readonly("dose_rel_sd", &ShotRecord::dose_rel_sd)
       .def_readonly("calibration_scale", &ShotRecord::calibration_scale)
       .def_readonly("calibration_spread", &ShotRecord::calibration_spread)

@@ -121,6 +121,9 @@ bool Engine::StartShot(const ShotRequest& request, std::int64_t now_us) noexcept
       config_.ts_s * 1e6 + DeadTimeEstimate::kLateUs +
       (d0.observations >= kDeadTimeMinObservations ? std::max(d0.max_us - d0.min_us, 0.0) : DeadTimeEstimate::kLateUs);
   record_.dead_time_at_end = record_.dead_time_at_start;
+  const int window = config_.calibration.average_window;
+  record_.dose_lead_us = 0.5 * (window - 1) / window * config_.ts_s * 1e6 +
+                         (d0.observations >= kDeadTimeMinObservations ? std::max(d0.p50_us, 0.0) : 0.0);
   record_.planned_dead_time_us = model_based_active_ ? plan.nominal_us : kNaN;
   record_.planned_dead_time_lo_us = model_based_active_ ? plan.lo_us : kNaN;
   record_.planned_dead_time_hi_us = model_based_active_ ? plan.hi_us : kNaN;
@@ -599,7 +602,7 @@ StepOutput Engine::ControlStep(SupervisorInput* in, int samples, std::int64_t no
     }
     return EndingStep(m.temperature_c, samples, now_us);
   }
-  if (record_.request.dose_target > 0.0 && dose_.Reached(record_.request.dose_target)) {
+  if (record_.request.dose_target > 0.0 && dose_.Reached(record_.request.dose_target, record_.dose_lead_us * 1e-6)) {
     record_.dose_reached = true;  // the laser off in this step: the dose is given
     record_.t_dose_ms = k_ * ts_ms;
     EndShot();

@@ -46,6 +46,8 @@ void DoseAccumulator::Begin(const DoseConfig& config, double start_c, double ts_
   weighted_ = 0.0;
   last_sensitivity_ = 0.0;
   last_rate_ = 0.0;
+  last_c_ = std::numeric_limits<double>::quiet_NaN();
+  slope_c_per_s_ = 0.0;
   first_ = true;
 }
 
@@ -63,8 +65,23 @@ void DoseAccumulator::Add(double measured_c) noexcept {
   } else {
     weighted_ += increment * last_sensitivity_;
   }
+  if (finite) {
+    slope_c_per_s_ = std::isfinite(last_c_) ? (measured_c - last_c_) / ts_s_ : 0.0;
+    last_c_ = measured_c;
+  }
   last_rate_ = rate;
   first_ = false;
+}
+
+double DoseAccumulator::LeadDose(double lead_s) const noexcept {
+  if (!(lead_s > 0.0) || !std::isfinite(last_c_)) return last_rate_ * std::max(lead_s, 0.0);
+  const double rise_c = std::clamp(slope_c_per_s_ * lead_s, -kLeadExtrapolationMaxC, kLeadExtrapolationMaxC);
+  const double ahead = ArrheniusRatePerS(config_, TissueTemperatureC(config_, last_c_ + rise_c, start_c_));
+  return 0.5 * (last_rate_ + ahead) * lead_s;
+}
+
+bool DoseAccumulator::Reached(double target, double lead_s) const noexcept {
+  return omega_ + LeadDose(lead_s) + 0.5 * last_rate_ * ts_s_ >= target;
 }
 
 }  // namespace retherm::engine

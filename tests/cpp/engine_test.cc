@@ -1289,16 +1289,21 @@ TEST(DoseTest, ADoseTargetEndsTheIrradiationInTheStepThatReachesIt) {
       if (out.shot_ended) break;
       ASSERT_LT(b.engine.record().dose, target);  // below it, the laser stays under control
     }
-    // Ended in the step nearest to the target: within half the last step's increment of it.
+    // Ended in the step nearest to the dose the laser will have given when it goes off: the measured dose
+    // plus the lead's (half the 3-sample window, 1/3 ms: no dead time is reported on this bench), within
+    // half the last step's increment of the target.
     const double last = b.engine.record().dose - before;
     ASSERT_TRUE(out.shot_ended);
     const ShotRecord& rec = b.engine.record();
     EXPECT_EQ(rec.fault, Fault::kNone);
     EXPECT_TRUE(rec.dose_reached);
-    EXPECT_LE(std::abs(rec.dose - target), 0.5 * last + 1e-12) << rec.dose;  // the step nearest to the target
-    EXPECT_LT(before + 0.25 * last, target);  // the step before was farther from it, below
-    EXPECT_EQ(out.power_mw, 0.0);             // off in that step
-    EXPECT_GT(rec.t_dose_ms, 20.0);           // past the duration: the dose decides
+    EXPECT_NEAR(rec.dose_lead_us, 1e3 / 3.0, 1e-9);
+    const double lead_steps = rec.dose_lead_us * 1e-3;
+    EXPECT_LE(rec.dose, target + 0.5 * last + 1e-12) << rec.dose;
+    EXPECT_GE(rec.dose, target - (0.5 + lead_steps) * last * 1.2) << rec.dose;  // (the rate rises a little)
+    EXPECT_LT(before + (0.5 + lead_steps) * last * 0.8, target);                // the step before did not reach it
+    EXPECT_EQ(out.power_mw, 0.0);                                               // off in that step
+    EXPECT_GT(rec.t_dose_ms, 20.0);                                             // past the duration: the dose decides
     for (int i = 0; i < 5; ++i) EXPECT_EQ(b.Period().power_mw, 0.0);
   }
 }

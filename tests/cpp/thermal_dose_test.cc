@@ -81,6 +81,32 @@ TEST(ThermalDoseTest, TheCalibrationSensitivityIsTheDoseWeightedLogDerivative) {
   EXPECT_LT(d.CalibrationSensitivity(), s60);
 }
 
+TEST(ThermalDoseTest, TheLeadAddsWhatTheSiteGetsUntilTheLaserGoesOff) {
+  const DoseConfig c;
+  DoseAccumulator held;
+  held.Begin(c, 20.0, 1e-3);
+  for (int i = 0; i < 50; ++i) held.Add(55.0);
+  const double r55 = ArrheniusRatePerS(c, 55.0);
+  EXPECT_NEAR(held.LeadDose(0.6e-3), r55 * 0.6e-3, 1e-15);  // held: the rate times the lead
+  EXPECT_EQ(held.LeadDose(0.0), 0.0);
+  EXPECT_EQ(held.Reached(held.omega() + 0.5 * r55 * 1e-3), held.Reached(held.omega() + 0.5 * r55 * 1e-3, 0.0));
+  // a target 0.3 of a step's increment beyond the nearest-step rule: reached only with a lead that covers it
+  const double target = held.omega() + 0.8 * r55 * 1e-3;
+  EXPECT_FALSE(held.Reached(target));
+  EXPECT_FALSE(held.Reached(target, 0.2e-3));
+  EXPECT_TRUE(held.Reached(target, 0.4e-3));
+  // rising 2 degC per ms: the lead's dose at the rate of the temperature extrapolated along the slope
+  DoseAccumulator rising;
+  rising.Begin(c, 20.0, 1e-3);
+  for (int i = 0; i <= 10; ++i) rising.Add(50.0 + 0.2 * i);  // ends at 52 degC, 0.2 degC per ms
+  EXPECT_NEAR(rising.LeadDose(1e-3), 0.5 * (ArrheniusRatePerS(c, 52.0) + ArrheniusRatePerS(c, 52.2)) * 1e-3, 1e-12);
+  DoseAccumulator steep;  // 40 degC per ms: the extrapolation stops at kLeadExtrapolationMaxC
+  steep.Begin(c, 20.0, 1e-3);
+  steep.Add(20.0);
+  steep.Add(60.0);
+  EXPECT_NEAR(steep.LeadDose(1e-3), 0.5 * (ArrheniusRatePerS(c, 60.0) + ArrheniusRatePerS(c, 65.0)) * 1e-3, 1e-12);
+}
+
 TEST(ThermalDoseTest, ConstantsOutOfRangeAreRefusedNamingTheField) {
   DoseConfig c;
   c.arrhenius_a_per_s = 0.0;

@@ -65,8 +65,12 @@ def test_a_dose_target_ends_the_irradiation_at_that_dose(build_dir, lcm_url, tmp
         out, traffic, source, status = a
         assert out.outcome == "DONE" and out.dose_reached, (out.outcome, out.reason, out.dose)
         assert out.t_dose_ms > 30.0, out.t_dose_ms
-        # ended in the step nearest to the target: within half a step's increment at the shot's peak
-        assert abs(out.dose - TARGET) <= 0.5 * core.ArrheniusRatePerS(cfg.dose, out.peak_temperature_c) * 1e-3 * 1.01
+        # ended in the step nearest to the target the laser will have given when it goes off (the measured dose
+        # plus what the site gets in the lead: half the 3-sample window + the dead time, DoseAccumulator.Reached):
+        # at most half a step's increment past the target, at most that and the lead's short of it
+        rate_per_ms = core.ArrheniusRatePerS(cfg.dose, out.peak_temperature_c) * 1e-3 * 1.01
+        lead_ms = 1.0 / 3.0 + out.dead_time["p99_us"] * 1e-3
+        assert TARGET - (0.5 + lead_ms) * rate_per_ms <= out.dose <= TARGET + 0.5 * rate_per_ms, (out.dose, lead_ms)
         assert status.dose == pytest.approx(out.dose, rel=1e-9)
         ours = [(u, p, s) for u, _, src, p, s in traffic.aom if src == source]
         start = next(u for u, _, s in ours if s == 2)  # the loop's first command

@@ -14,6 +14,7 @@ TAU_MS, KAPPA, AIM_C, TARGET, NOISE_C = 20.0, 0.553, 55.0, 1.0, 0.5
 def shots(samples: int, n: int = 80):
     cfg = core.LoadEngineConfigFile("config/model_based.toml")
     cfg.calibration.samples = samples
+    cfg.dose.calibration_samples = 0  # the dose-guided shots on these samples, not the config's own for them
     cfg.Validate()
     true, predicted = [], []
     for seed in range(1, n + 1):

@@ -49,9 +49,19 @@ def test_rows_without_a_whole_irradiation_give_nan(powers, why):
     assert math.isnan(true_dose_of_plant_truth(_core.DoseConfig(), 20.0, [])), "no rows"
 
 
-def test_only_the_first_irradiation_of_the_rows_counts():
+def test_a_step_at_0_mw_mid_shot_does_not_end_it():
+    """A controller may command 0 mW for a step at its hold (the model-based one did over LCM, 17 ms into a
+    shot: the first report without power had put its true dose at 0.05 of the target)."""
     cfg = _core.DoseConfig()
-    temps = np.r_[np.full(3, 20.0), np.full(11, 55.0), np.full(3, 20.0), np.full(11, 60.0)]
-    powers = np.r_[np.zeros(3), np.full(10, 50.0), np.zeros(4), np.full(10, 50.0), 0.0]
-    one = true_dose_of_plant_truth(cfg, 20.0, rows(temps[:15], powers[:15]))
-    assert true_dose_of_plant_truth(cfg, 20.0, rows(temps, powers)) == pytest.approx(one, rel=1e-15)
+    temps = np.r_[np.full(3, 20.0), np.full(60, 55.0), np.full(3, 40.0)]
+    powers = np.r_[np.zeros(3), np.full(60, 50.0), np.zeros(3)]
+    whole = true_dose_of_plant_truth(cfg, 20.0, rows(temps, powers))
+    powers[20] = 0.0  # one report of the hold without power
+    assert true_dose_of_plant_truth(cfg, 20.0, rows(temps, powers)) == pytest.approx(whole, rel=1e-15)
+    r55 = _core.ArrheniusRatePerS(cfg, 55.0)
+    assert whole == pytest.approx(
+        0.5 * (_core.ArrheniusRatePerS(cfg, 20.0) + r55) * 1e-3
+        + r55 * 59e-3
+        + 0.5 * (r55 + _core.ArrheniusRatePerS(cfg, 47.5)) * 0.5e-3,
+        rel=1e-12,
+    )

@@ -9,7 +9,9 @@ Two sources of truth, one rule: from the loop's first step to the step that turn
   --publish-truth, plant_truth_t): trapezoids over the reports' own stamps, from the last report before the
   laser came on to the laser-off, taken half-way between the last report with power and the first without
   (it fell somewhere in that millisecond; the first report without power alone put the true dose ~1 % high
-  at a 55 degC hold: one more millisecond of it).
+  at a 55 degC hold: one more millisecond of it). The rows are of one shot: a controller may command 0 mW for
+  a step mid-shot (the model-based one did, at its hold), so the laser-off is after the last report with
+  power, not the first without.
 """
 
 from __future__ import annotations
@@ -43,7 +45,8 @@ def true_dose_at_laser_off(cfg, trace: dict, true_c: np.ndarray, start_c: float)
 
 def true_dose_of_plant_truth(dose_cfg, start_c: float, rows) -> float:
     """Omega of the plant's true temperature over one shot: `rows` are (utime_us, temperature_c, power_mw) of its
-    truth reports in arrival order, covering the shot (from before the laser came on to after it went off);
+    truth reports in arrival order, covering the shot and nothing after it but the cooling (from before the
+    laser came on to after it went off for the last time);
     `dose_cfg` the engine's [dose] (_core.DoseConfig), `start_c` the shot's start temperature (the tissue rule's
     base). NaN when the rows do not hold a whole irradiation (the laser never on, or not off again)."""
 
@@ -56,11 +59,10 @@ def true_dose_of_plant_truth(dose_cfg, start_c: float, rows) -> float:
     on = np.flatnonzero(power > 0.0)
     if on.size == 0:
         return math.nan
-    first = int(on[0])
-    off = np.flatnonzero(power[first:] <= 0.0)
-    if off.size == 0:
+    first, last = int(on[0]), int(on[-1])  # the first and the last report with power
+    if last + 1 >= power.size:
         return math.nan
-    lo, last = max(first - 1, 0), first + int(off[0]) - 1  # the last report with power, then the first without
+    lo = max(first - 1, 0)
     r = np.asarray([rate(x) for x in temp[lo : last + 1]])
     omega = float(np.sum(0.5 * (r[1:] + r[:-1]) * np.diff(u[lo : last + 1])))
     # half-way to the first report without power: the expected laser-off instant, its temperature interpolated

@@ -77,6 +77,11 @@ struct ShotRecord {
   /// The dose's relative standard deviation from the calibration's standard error (its relative spread /
   /// sqrt(samples)) through DoseAccumulator::CalibrationSensitivity(); NaN before a calibration completed.
   double dose_rel_sd = 0.0;
+  /// How long after the instant its last measurement stands for the laser goes off, us, as a dose target's
+  /// stop rule counts it (DoseAccumulator::Reached(target, lead)): the samples' mean lags the step by half the
+  /// averaging window, and the command reaches the laser the loop's dead time later (its median at the
+  /// request; 0 while not measured).
+  double dose_lead_us = 0.0;
   Fault fault = Fault::kNone;
   std::array<char, 192> reason{};  ///< fault reason, NUL-terminated
   std::vector<TracePoint> trace;   ///< capacity reserved at construction

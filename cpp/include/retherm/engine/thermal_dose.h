@@ -1,5 +1,7 @@
 #pragma once
 
+#include <limits>
+
 namespace retherm::engine {
 
 /// [dose]: the thermal dose, the Arrhenius damage integral
@@ -64,6 +66,15 @@ class DoseAccumulator {
   /// would: omega + rate * Ts / 2 >= target (the laser's last period, ending
   /// the irradiation in the step nearest to the target, not the one past it).
   bool Reached(double target) const noexcept { return omega_ + 0.5 * last_rate_ * ts_s_ >= target; }
+  /// The same for a laser that goes off `lead_s` after the instant the last measurement stands for (the
+  /// samples' mean lags the step, and the command reaches the laser a dead time later): the dose the site
+  /// gets in that lead is added, at the rate of the temperature extrapolated along the last step's slope
+  /// (trapezoid from the measured to the extrapolated; the extrapolation at most kLeadExtrapolationMaxC).
+  /// With lead_s = 0 it is Reached(target).
+  bool Reached(double target, double lead_s) const noexcept;
+  /// The dose the site gets in `lead_s` after the last measurement, as Reached(target, lead_s) counts it.
+  double LeadDose(double lead_s) const noexcept;
+  static constexpr double kLeadExtrapolationMaxC = 5.0;
 
  private:
   DoseConfig config_{};
@@ -73,6 +84,8 @@ class DoseAccumulator {
   double gamma_c_ = 0.0;   // offset / slope of the Grueneisen model, degC
   double last_rate_ = 0.0;
   double last_sensitivity_ = 0.0;
+  double last_c_ = std::numeric_limits<double>::quiet_NaN();  // the last finite measurement, degC
+  double slope_c_per_s_ = 0.0;                                // between the last two finite measurements
   bool first_ = true;
 };
 
