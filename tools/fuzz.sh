@@ -19,11 +19,9 @@ while [ $# -gt 0 ]; do
   esac
 done
 build="${RETHERM_FUZZ_BUILD:-build-asan}"
-status=0
-for target in fuzz_engine_messages fuzz_config; do
-  bin=$build/tests/fuzz/$target
-  [ -x "$bin" ] || { echo "fuzz.sh: $bin not built: run 'make sanitize' (or 'make fuzz')" >&2; exit 2; }
-  work=$build/corpus/$target
+# The targets run side by side, one per core (each is single-threaded), each for its own --seconds.
+fuzz_one() {
+  local target=$1 bin=$build/tests/fuzz/$1 work=$build/corpus/$1
   mkdir -p "$work" "$build/artifacts"
   echo "fuzz.sh: $target for ${seconds} s"
   if ! "$bin" -max_total_time="$seconds" -timeout=5 -rss_limit_mb=2048 -max_len=4096 -print_final_stats=1 \
@@ -31,12 +29,24 @@ for target in fuzz_engine_messages fuzz_config; do
        > "$build/$target.log" 2>&1; then
     echo "fuzz.sh: $target FOUND A PROBLEM ($build/$target.log, $build/artifacts/):" >&2
     grep -E "ERROR|SUMMARY|Abort|deadly|crash-|timeout-|leak-" "$build/$target.log" | head -20 >&2
-    status=1
-  else
-    grep -E "stat::number_of_executed_units|stat::new_units_added|cov: " "$build/$target.log" | tail -3
+    return 1
   fi
+  echo "fuzz.sh: $target: $(grep -E "stat::number_of_executed_units|stat::new_units_added" "$build/$target.log" | tr -s ' ' | tr '\n' ' ')"
   if [ "$merge" = 1 ]; then
     "$bin" -merge=1 "tests/fuzz/corpus/$target" "$work" > /dev/null 2>&1
   fi
+}
+targets=(fuzz_engine_messages fuzz_config)
+for target in "${targets[@]}"; do
+  [ -x "$build/tests/fuzz/$target" ] || { echo "fuzz.sh: $build/tests/fuzz/$target not built: run 'make sanitize' (or 'make fuzz')" >&2; exit 2; }
+done
+pids=()
+for target in "${targets[@]}"; do
+  fuzz_one "$target" &
+  pids+=($!)
+done
+status=0
+for p in "${pids[@]}"; do
+  wait "$p" || status=1
 done
 exit $status

@@ -54,7 +54,7 @@ SAN_COMMON=(-G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo "-DCMAKE_CXX_FLAGS_RELWIT
             "-DRETHERM_PY_MODULE_DIR=$PWD/build/python")
 build_asan() {
   CC=clang CXX=clang++ cmake -S . -B build-asan "${SAN_COMMON[@]}" -DRETHERM_SANITIZE=address,undefined \
-    -DRETHERM_BUILD_FUZZ=ON > /dev/null && cmake --build build-asan -j 1
+    -DRETHERM_BUILD_FUZZ=ON > /dev/null && cmake --build build-asan -j 2
 }
 # The GoogleTests whose code crosses threads (the queues, the probe lock, the apps' units): the rest are
 # single-threaded, and TSan, which reports races between threads, would only build them (about a third of
@@ -62,7 +62,7 @@ build_asan() {
 TSAN_GTESTS="spsc_queue_test;probe_lock_test;engine_loop_test;engine_receiver_test;engine_publisher_test;telemetry_test;plant_cycle_test;source_arbiter_test;latency_stats_test"
 build_tsan() {
   cmake -S . -B build-tsan "${SAN_COMMON[@]}" -DRETHERM_SANITIZE=thread "-DRETHERM_GTEST_ONLY=$TSAN_GTESTS" > /dev/null &&
-    cmake --build build-tsan -j 1
+    cmake --build build-tsan -j 2
 }
 ASAN_ENV=(RETHERM_SANITIZED=address ASAN_OPTIONS=detect_leaks=1:abort_on_error=0
           UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1)
