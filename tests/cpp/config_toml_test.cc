@@ -184,13 +184,16 @@ TEST(ConfigTomlTest, TheInterlockSectionIsOptionalAndChecked) {
 }
 
 TEST(ConfigTomlTest, TheDoseSectionIsOptionalAndChecked) {
-  const EngineConfig d = ParseEngineConfig(PaperToml());  // no [dose]: Schlott et al. 2012's constants
+  // The shipped paper config with its [dose] section (the last) taken out.
+  const std::string NoDose = PaperToml().substr(0, PaperToml().find("\n[dose]"));
+  ASSERT_EQ(ParseEngineConfig(PaperToml()).dose.calibration_samples, 210);  // the shipped dose-guided calibration
+  const EngineConfig d = ParseEngineConfig(NoDose);  // no [dose]: Schlott et al. 2012's constants
   EXPECT_EQ(d.dose.arrhenius_a_per_s, 3e44);
   EXPECT_EQ(d.dose.activation_energy_j_per_mol, 273e3);
   EXPECT_EQ(d.dose.tissue_rise_factor, 1.0);
   EXPECT_EQ(d.dose.tissue_offset_c, 0.0);
   const EngineConfig c =
-      ParseEngineConfig(PaperToml() +
+      ParseEngineConfig(NoDose +
                         "\n[dose]\narrhenius_a_per_s = 1.5e40\nactivation_energy_j_per_mol = 250e3"
                         "\ntissue_rise_factor = 1.2\ntissue_offset_c = -0.5\ncalibration_samples = 150\n");
   EXPECT_EQ(c.dose.arrhenius_a_per_s, 1.5e40);
@@ -201,13 +204,13 @@ TEST(ConfigTomlTest, TheDoseSectionIsOptionalAndChecked) {
   EXPECT_EQ(back.dose.activation_energy_j_per_mol, 250e3);
   EXPECT_EQ(back.dose.tissue_offset_c, -0.5);
   EXPECT_EQ(back.dose.calibration_samples, 150);
-  EXPECT_THAT(ErrorOf(PaperToml() + "\n[dose]\ncalibration_samples = 301\n"), HasSubstr("dose.calibration_samples"));
-  EXPECT_THAT(ErrorOf(PaperToml() + "\n[dose]\ncalibration_samples = -1\n"), HasSubstr("dose.calibration_samples"));
-  EXPECT_THAT(ErrorOf(PaperToml() + "\n[dose]\ncalibration_samples = 2.5\n"), HasSubstr("dose.calibration_samples"));
-  EXPECT_THAT(ErrorOf(PaperToml() + "\n[dose]\narrhenius_a_per_s = -1\n"),
+  EXPECT_THAT(ErrorOf(NoDose + "\n[dose]\ncalibration_samples = 301\n"), HasSubstr("dose.calibration_samples"));
+  EXPECT_THAT(ErrorOf(NoDose + "\n[dose]\ncalibration_samples = -1\n"), HasSubstr("dose.calibration_samples"));
+  EXPECT_THAT(ErrorOf(NoDose + "\n[dose]\ncalibration_samples = 2.5\n"), HasSubstr("dose.calibration_samples"));
+  EXPECT_THAT(ErrorOf(NoDose + "\n[dose]\narrhenius_a_per_s = -1\n"),
               HasSubstr("dose.arrhenius_a_per_s = -1 is invalid"));
-  EXPECT_THAT(ErrorOf(PaperToml() + "\n[dose]\ntissue_rise_factor = nan\n"), HasSubstr("dose.tissue_rise_factor"));
-  EXPECT_THAT(ErrorOf(PaperToml() + "\n[dose]\nA = 3e44\n"), HasSubstr("unknown field dose.A"));
+  EXPECT_THAT(ErrorOf(NoDose + "\n[dose]\ntissue_rise_factor = nan\n"), HasSubstr("dose.tissue_rise_factor"));
+  EXPECT_THAT(ErrorOf(NoDose + "\n[dose]\nA = 3e44\n"), HasSubstr("unknown field dose.A"));
 }
 
 TEST(ConfigTomlTest, MissingSection) {
