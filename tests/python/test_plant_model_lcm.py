@@ -50,8 +50,15 @@ def test_retherm_plant_treats_the_simulations_site(build_dir, lcm_url, tmp_path,
         sim = simulated(cfg, float(out.dead_time.get("mean_us", float("nan"))), DEVIATION)
         m = sim.engine_metrics
         assert out.t_rise_ms == pytest.approx(m.t_rise_ms, abs=RISE_TOL_MS), (out.dead_time, out.timing)
-        assert out.overshoot_pct == pytest.approx(m.overshoot_pct, abs=M_TOL_PCT), out.dead_time
         assert truth_max_c == pytest.approx(sim.true_peak_c, abs=PEAK_TOL_C), out.dead_time
+        # M against the simulation over the dead times the shot measured (its window's min..p99): M moves 0.14
+        # points per 100 us of dead time here, and is decided by the few steps around the peak. At the window's
+        # mean, 12 runs agreed to -0.057..+0.047 points; one run of `make stress` was 0.31 over (9.23 against
+        # 8.93, mean 304 us) with its rise and peak within and the witness's worst wake-up 335 us late, below
+        # its 0.5 ms threshold: the simulation at 520 us gives that M.
+        lo = simulated(cfg, float(out.dead_time["min_us"]), DEVIATION).engine_metrics.overshoot_pct
+        hi = simulated(cfg, float(out.dead_time["p99_us"]), DEVIATION).engine_metrics.overshoot_pct
+        assert min(lo, hi) - M_TOL_PCT <= out.overshoot_pct <= max(lo, hi) + M_TOL_PCT, (lo, hi, out.dead_time)
 
     with ProcessGroup(tmp_path) as group:
         group.start_engine(config, lcm_url)
