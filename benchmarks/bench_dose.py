@@ -29,9 +29,9 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "python"))
 import retherm._core as core  # noqa: E402
 from retherm.campaign.sites import paper_band_sites  # noqa: E402
+from retherm.campaign.true_dose import true_dose_at_laser_off  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-CONTROLLING = 2  # EngineState.kControlling
 GOAL_REL = 0.15
 
 
@@ -49,22 +49,15 @@ def simulate(cfg, site, aim_c, duration_ms, dose_target, noise_c, seed, delay_us
 
 
 def true_doses(cfg, r, start_c=20.0):
-    """The true Omega at laser-off (the loop's steps, the ending one included) and with the cooling after it."""
-    t = np.asarray(r.t_ms)
-    state = np.asarray(r.state)
+    """The true Omega at laser-off (the campaigns' rule, retherm.campaign.true_dose) and with the cooling after it
+    (every step of the trace from the loop's start)."""
+    trace = {"t_ms": np.asarray(r.t_ms), "state": np.asarray(r.state)}
     true_c = np.asarray(r.true_temperature_c)
-    loop = np.flatnonzero(t >= 0.0)
-    if loop.size == 0:
-        return float("nan"), float("nan")
-    after = loop[state[loop] != CONTROLLING]
-    end = after[0] if after.size else loop[-1]
+    at_off = true_dose_at_laser_off(cfg, trace, true_c, start_c)
     acc = core.DoseAccumulator()
     acc.Begin(cfg.dose, start_c, cfg.ts_s)
-    at_off = float("nan")
-    for k in loop:
+    for k in np.flatnonzero(trace["t_ms"] >= 0.0):
         acc.Add(float(true_c[k]))
-        if k == end:
-            at_off = acc.omega()
     return at_off, acc.omega()
 
 

@@ -65,7 +65,7 @@ class DoseAccumulator {
   /// Whether a dose given now comes closer to `target` than one more period
   /// would: omega + rate * Ts / 2 >= target (the laser's last period, ending
   /// the irradiation in the step nearest to the target, not the one past it).
-  bool Reached(double target) const noexcept { return omega_ + 0.5 * last_rate_ * ts_s_ >= target; }
+  bool Reached(double target) const noexcept { return Reached(target, 0.0); }
   /// The same for a laser that goes off `lead_s` after the instant the last measurement stands for (the
   /// samples' mean lags the step, and the command reaches the laser a dead time later): the dose the site
   /// gets in that lead is added, at the rate of the temperature extrapolated along the last step's slope
